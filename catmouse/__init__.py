@@ -1,0 +1,6 @@
+"""catmouse: a multi-agent cat-and-mouse benchmark on pymunk physics.
+
+``import catmouse.env`` for the environment (``catmouse.env.parallel_env(**overrides)``).
+"""
+
+__version__ = "0.1.0"

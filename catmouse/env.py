@@ -1,0 +1,544 @@
+"""catmouse: a cat and a toy among furniture — a PettingZoo parallel environment on pymunk.
+
+Use ``catmouse.env.parallel_env(**overrides)`` (native ``ParallelEnv``) or ``catmouse.env.env()``
+(AEC, through PettingZoo's converter). The class docstring of :class:`CatMouseEnv` is the
+documentation page.
+"""
+
+from __future__ import annotations
+
+import math
+import operator
+from collections import deque
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
+from pettingzoo import ParallelEnv
+from pettingzoo.utils.conversions import parallel_to_aec, parallel_to_aec_wrapper
+
+from catmouse import observations as O
+from catmouse import rules as R
+from catmouse.config import EnvConfig, make_config
+from catmouse.layouts import Box, Circle, check_inside, living_room, random_layout
+from catmouse.physics import World
+from catmouse.sensors import ray_distances
+from catmouse.state import WorldState
+
+__all__ = ["CatMouseEnv", "parallel_env", "env", "raw_env"]
+
+Z_BLOCK = 512  # rows of standard-normal draws taken from the RNG at a time
+
+
+class CatMouseEnv(ParallelEnv):
+    """A learned (or scripted) cat chases a toy — a rolling toy mouse or a laser dot — in a room
+    with furniture, on pymunk 2D physics. Game of Cat and Mouse (Falk & Bulusu) and PlayMeow.
+
+    Agents: ``cat_0 … cat_{n-1}`` and ``mouse_0`` (the toy, whatever its embodiment). All agents
+    act once per ``step``; one step is one control period (``1/control_hz`` s) of
+    ``physics_hz/control_hz`` physics ticks. The world: a ``4 × 3`` m room (origin at the
+    lower-left corner) with walls and furniture (axis-aligned boxes and circles).
+
+    ## Action Space
+    ``action_mode="discrete"`` (Game of Cat and Mouse): ``Discrete(9)``. Index i changes the
+    agent's velocity level on each axis by ``(a_x, a_y) = (i % 3 − 1, i // 3 − 1)``; levels are
+    clamped to −2…2, and one level is ``v_max/2`` of speed (the commanded vector is capped at
+    ``v_max``).
+
+    | index | 0 | 1 | 2 | 3 | 4 | 5 | 6 | 7 | 8 |
+    |---|---|---|---|---|---|---|---|---|---|
+    | (a_x, a_y) | (−1,−1) | (0,−1) | (1,−1) | (−1,0) | (0,0) | (1,0) | (−1,1) | (0,1) | (1,1) |
+
+    ``action_mode="continuous"`` (PlayMeow): ``Box(−1, 1, (2,), float32)``, a normalised movement
+    vector scaled by ``v_max`` (and capped at ``v_max``).
+
+    Either way the body tracks the commanded velocity with its acceleration capped at ``a_max``
+    (a force held over the control period); collisions are pymunk's. Defaults: cat radius 0.12 m,
+    v_max 3 m/s, a_max 12 m/s²; toy mouse 0.04 m, 1.5 m/s, 6 m/s²; laser dot 0.01 m, 4 m/s,
+    40 m/s². A mouse collides with walls and furniture; a dot only with walls (it passes over
+    furniture, which the cat cannot). An action outside the space, NaN or infinite, or one for an
+    agent that is not alive, raises ``ValueError`` naming the agent, before anything changes.
+
+    The cat has a heading (where its head points) that turns at most ``turn_rate`` (2π rad/s)
+    toward its direction of motion, or toward the toy while it is still.
+
+    ## Observation Space
+    ``Box(−1, 1, (window · d,), float32)``, the last ``window`` vectors, oldest first.
+
+    ``obs_mode="kinematic"``, for agent i (``n`` = number of cats):
+
+    | feature | size | scaling |
+    |---|---|---|
+    | own x, y | 2 | 2x/W − 1, 2y/H − 1 |
+    | own vx, vy | 2 | / own v_max, clipped |
+    | cats: cos, sin of heading | 2 | — |
+    | cats: tiredness | 1 | 2·t/threshold − 1 |
+    | each other agent (agent order): x, y, vx, vy | 4 each | as above, by that agent's v_max |
+    | range sensors E, NE, N, NW, W, SW, S, SE to walls and furniture | 8 | 2·d/diagonal − 1 |
+
+    so d = 4n + 15 for a cat and 4n + 12 for the toy.
+
+    ``obs_mode="playmeow"`` (PlayMeow §IV-C): the toy sees, per cat, the cat's position relative
+    to the toy (Δx/W, Δy/H), the cat's velocity (/ v_max), the engagement indicator (0/1) and the
+    time since that cat's last engagement (2·min(s, 10)/10 − 1), then its own distances to the
+    nearest x and y bounds (4·d/W − 1, 4·d/H − 1): d = 6n + 2. A cat sees the toy relative to
+    itself, its own velocity, engagement, time since engagement, distances to the bounds and
+    tiredness: d = 9.
+
+    ``state()`` is the global state for centralised critics (see ``catmouse.observations``).
+
+    ## Rewards
+    Each term is drawn from a Gaussian N(mean, std) with the env's RNG, and every step's terms are
+    in ``infos[agent]["reward_terms"]``; the reward is their sum. ``rewards="cat_and_mouse"``
+    (default, Game of Cat and Mouse), per step:
+
+    | term | cat | mouse |
+    |---|---|---|
+    | ``alive``, each step | N(5, 1) | N(1, 0.5) |
+    | ``proximity``: the other agent within one cell (Chebyshev distance ≤ 0.4 m) | N(8, 3) | N(5, 2) |
+    | ``sedentary``: speed < 0.05 m/s, or velocity level (0, 0) in discrete mode | N(−5, 1) | N(−10, 5) |
+    | ``bump``: the toy touched furniture or a wall during the step | 0 | N(−5, 1) |
+
+    The toy's proximity counts any cat. ``rewards="playmeow"`` keeps the cat's terms and gives the
+    toy PlayMeow's (§IV-D; thresholds from its public simulator): ``engaged`` +0.1 a step while a
+    cat is engaged, ``disengaged`` −0.2 a step while none is, ``session_complete`` +0.4 once after
+    100 steps of engaged play with interest above 0.6, ``early_end`` −0.3 when the session ends
+    (cat tired or gone) before that, ``distance`` +0.01 a second with the nearest cat 0.2–1.0 m
+    away, ``prohibited`` −0.1 per prohibited-zone event. ``rewards`` may also be a
+    ``RewardConfig``; the preset ``"cat_and_mouse_code"`` has the authors' code's means.
+
+    Engagement (SPEC §5): the cat faces the toy within 45° and closes on it faster than 0.2 m/s,
+    or is within 0.3 m of it while interested (interest > 0.3). Interest is 1 unless a cat model
+    sets it with :meth:`set_interest`. A prohibited-zone event: the toy inside a keep-out polygon
+    (``RoomConfig.keep_out``), or — a dot — over furniture or within 0.05 m of a cat's head
+    (0.12 m ahead of its centre).
+
+    Tiredness grows every step by a rate per second: 5/3 while the cat is sedentary, 1/3 while
+    it moves, 1/6 while the toy is within one cell (the authors' +5 / +1 / +0.5 a turn, scaled so
+    an idle cat tires in 30 s; threshold 50). It is in ``infos["cat_i"]["tiredness"]``.
+
+    ## Episode End
+    Termination, for all agents together: ``caught`` (a cat's centre within 0.2 m of the toy:
+    cat radius + toy radius + reach), ``bump`` (with ``end_on_bump=True``, the toy touched a wall
+    or furniture), ``abandoned`` (a cat's interest fell below 0.2: it walked away), ``cat_tired``
+    (a cat's tiredness reached the threshold). Truncation: ``time_limit`` after ``max_cycles``
+    steps. When several hold, the first in that order is the reason, in
+    ``infos[agent]["end_reason"]`` (``None`` while the episode runs). After the last step
+    ``agents`` is empty.
+
+    ## Arguments
+    ``parallel_env(action_mode="discrete", toy="mouse", obs_mode="kinematic", window=1,
+    rewards="cat_and_mouse", layout="random", n_cats=1, max_cycles=1000, control_hz=10,
+    physics_hz=50, render_mode=None, end_on_bump=False, turn_taking=False)``; any other
+    :class:`catmouse.config.EnvConfig` field may be overridden by name, or a whole ``config``
+    passed. ``layout`` is ``"empty"``, ``"living_room"``, ``"random"`` (redrawn from the env's RNG
+    at every reset: 3–6 pieces of 0.3–1.0 m, away from the spawn points, the free floor connected
+    for the cat, ≤ 30 % covered) or a list of ``Box(x, y, w, h)`` / ``Circle(x, y, r)`` (or
+    ``("box", x, y, w, h)`` / ``("circle", x, y, r)``). ``turn_taking=True`` moves the cats for a
+    whole control period with the toy held still, then the toy with the cats held (Game of Cat and
+    Mouse's turns). A bad value raises ``ValueError`` naming the field and the value.
+
+    Determinism: one RNG, seeded by ``reset(seed=...)``; the same seed and actions give
+    bit-identical observations, rewards and infos, in two fresh envs and across resets of one.
+
+    ## Version History
+    * v0: initial release.
+    """
+
+    metadata = {"name": "catmouse_v0", "render_modes": ["rgb_array", "human"], "render_fps": 10,
+                "is_parallelizable": True}
+
+    def __init__(self, config: EnvConfig | None = None, **overrides):
+        cfg = make_config(config, **overrides)
+        if not isinstance(cfg.layout, str):
+            check_inside(cfg.layout, cfg.room.width, cfg.room.height)
+        self.config = cfg
+        self.render_mode = cfg.render_mode
+        self.possible_agents = list(cfg.agents)
+        self.agents = []
+        self._n = cfg.n_cats
+        self._vmax = tuple([cfg.cat_body.v_max] * cfg.n_cats + [cfg.toy_body.v_max])
+        self._radii = tuple([cfg.cat_body.radius] * cfg.n_cats + [cfg.toy_body.radius])
+        self._masses = tuple([cfg.cat_body.mass] * cfg.n_cats + [cfg.toy_body.mass])
+        self._amax = tuple([cfg.cat_body.a_max] * cfg.n_cats + [cfg.toy_body.a_max])
+        self._discrete = cfg.action_mode == "discrete"
+        if self._discrete:
+            act = lambda: spaces.Discrete(9)  # noqa: E731
+        else:
+            act = lambda: spaces.Box(-1.0, 1.0, (2,), np.float32)  # noqa: E731
+        self.action_spaces = {a: act() for a in self.possible_agents}
+        self._obs_dims = [O.obs_size(cfg, i) for i in range(cfg.n_cats + 1)]
+        self.observation_spaces = {
+            a: spaces.Box(-1.0, 1.0, (cfg.obs.window * self._obs_dims[i],), np.float32)
+            for i, a in enumerate(self.possible_agents)}
+        self.state_space = spaces.Box(-1.0, 1.0, (O.state_size(cfg),), np.float32)
+        self._toy_terms = cfg.rewards.toy_terms
+        self._cat_params = cfg.rewards.cat
+        self._toy_params = cfg.rewards.toy
+        self._n_z = 4 * cfg.n_cats + len(self._toy_terms)
+        self._sx, self._sy = 2.0 / cfg.room.width, 2.0 / cfg.room.height
+        self._inv_diag2 = 2.0 / cfg.room.diagonal
+        self.np_random = None
+        self.world = None  # the WorldState of the running episode
+        self._physics = None
+        self._renderer = None
+
+    # ------------------------------------------------------------------ spaces
+    def observation_space(self, agent):
+        return self.observation_spaces[agent]
+
+    def action_space(self, agent):
+        return self.action_spaces[agent]
+
+    # ------------------------------------------------------------------ reset
+    def reset(self, seed=None, options=None):
+        if seed is not None or self.np_random is None:
+            self.np_random, _ = seeding.np_random(seed)
+        cfg = self.config
+        rng = self.np_random
+        W, H = cfg.room.width, cfg.room.height
+        n = self._n
+        fixed = () if cfg.layout == "empty" else (
+            living_room(W, H) if cfg.layout == "living_room" else
+            None if cfg.layout == "random" else cfg.layout)
+        positions = self._spawn(rng, fixed or ())
+        if fixed is None:
+            fixed = random_layout(rng, W, H, [(x, y, r) for (x, y), r in zip(positions, self._radii)],
+                                  cfg.room.random_count, cfg.room.random_size, cfg.room.max_coverage,
+                                  clearance=cfg.cat_body.radius + 0.02)
+        shapes = fixed
+        self._boxes = tuple(s.bounds for s in shapes if isinstance(s, Box))
+        self._circles = tuple((s.x, s.y, s.r) for s in shapes if isinstance(s, Circle))
+        self._physics = World(W, H, shapes, self._radii, self._masses, positions,
+                              toy_passes_furniture=cfg.toy == "dot")
+        heading = [float(rng.uniform(-math.pi, math.pi)) for _ in range(n)]
+        smax = cfg.obs.since_engaged_max
+        self.world = WorldState(
+            x=[p[0] for p in positions], y=[p[1] for p in positions], vx=[0.0] * (n + 1), vy=[0.0] * (n + 1),
+            level_x=[0] * (n + 1), level_y=[0] * (n + 1), heading=heading, tiredness=[0.0] * n,
+            interest=[1.0] * n, engaged=[False] * n, since_engaged=[smax] * n, shapes=shapes)
+        self._z = None
+        self._zi = Z_BLOCK
+        self._rays = None
+        self.agents = list(self.possible_agents)
+        self._history = None
+        obs = self._observe(reset=True)
+        infos = {a: self._info(a, None, None) for a in self.agents}
+        if self.render_mode == "human":
+            self.render()
+        return obs, infos
+
+    def _spawn(self, rng, shapes):
+        """Spawn points on free floor: cats first, then the toy, at least `spawn_separation` from
+        every cat; redrawn until they fit (the fixed layouts leave plenty of room)."""
+        cfg = self.config
+        W, H = cfg.room.width, cfg.room.height
+        out = []
+        for i, r in enumerate(self._radii):
+            is_toy = i == self._n
+            for _ in range(10_000):
+                x = float(r + (W - 2 * r) * rng.random())
+                y = float(r + (H - 2 * r) * rng.random())
+                if any(s.distance(x, y) < r + 0.02 for s in shapes):
+                    continue
+                if is_toy and any(math.hypot(x - px, y - py) < cfg.spawn_separation for px, py in out):
+                    continue
+                if not is_toy and any(math.hypot(x - px, y - py) < 2 * r + 0.05 for px, py in out):
+                    continue
+                out.append((x, y))
+                break
+            else:
+                raise ValueError(f"layout={cfg.layout!r}: no free floor to spawn {self.possible_agents[i]}")
+        return out
+
+    # ------------------------------------------------------------------ step
+    def _parse_actions(self, actions):
+        """Validated commanded velocities per agent; raises before anything changes."""
+        if not self.agents:
+            raise ValueError("step() called with no live agents: the episode has ended, call reset()")
+        if not isinstance(actions, dict):
+            raise ValueError(f"actions={actions!r}: must be a dict {{agent: action}}")
+        for a in actions:
+            if a not in self.agents:
+                raise ValueError(f"action for agent {a!r}={actions[a]!r}: that agent is not alive "
+                                 f"(live agents: {self.agents})")
+        out = []
+        st = self.world
+        for i, a in enumerate(self.possible_agents):
+            try:
+                act = actions[a]
+            except KeyError:
+                raise ValueError(f"no action for live agent {a!r}") from None
+            if self._discrete:
+                try:
+                    if isinstance(act, (bool, np.bool_)):
+                        raise TypeError
+                    k = operator.index(act)
+                except TypeError:
+                    k = None
+                if k is None or not 0 <= k <= 8:
+                    raise ValueError(f"action for agent {a!r}={act!r}: must be an integer in 0..8 (Discrete(9))")
+                dx, dy = R.DISCRETE_ACTIONS[k]
+                lx = R.next_level(st.level_x[i], dx)
+                ly = R.next_level(st.level_y[i], dy)
+                tx, ty = R.target_velocity_discrete(lx, ly, self._vmax[i])
+            else:
+                try:
+                    if len(act) != 2 or getattr(act, "ndim", 1) != 1:
+                        raise TypeError
+                    ax, ay = float(act[0]), float(act[1])
+                except (TypeError, ValueError):
+                    raise ValueError(f"action for agent {a!r}={act!r}: must be 2 numbers in [-1, 1] "
+                                     "(Box(-1, 1, (2,)))") from None
+                if not (-1.0 <= ax <= 1.0 and -1.0 <= ay <= 1.0):
+                    raise ValueError(f"action for agent {a!r}={act!r}: outside [-1, 1] or not finite")
+                lx = ly = 0
+                tx, ty = R.target_velocity_continuous(ax, ay, self._vmax[i])
+            out.append((lx, ly, tx, ty))
+        return out
+
+    def step(self, actions):
+        commands = self._parse_actions(actions)
+        cfg = self.config
+        st = self.world
+        n = self._n
+        T = cfg.dt
+        forces = []
+        for i, (lx, ly, tx, ty) in enumerate(commands):
+            st.level_x[i] = lx
+            st.level_y[i] = ly
+            forces.append(R.control_force(st.vx[i], st.vy[i], tx, ty, T, self._amax[i], self._masses[i]))
+        phys = self._physics
+        phys.toy_contact = False
+        phys.toy_bumps = 0
+        if cfg.turn_taking:
+            phys.step(forces, cfg.dt_physics, cfg.substeps, moving=[True] * n + [False])
+            phys.step(forces, cfg.dt_physics, cfg.substeps, moving=[False] * n + [True])
+        else:
+            phys.step(forces, cfg.dt_physics, cfg.substeps)
+        for i, (x, y, vx, vy) in enumerate(phys.read()):
+            st.x[i] = x
+            st.y[i] = y
+            st.vx[i] = vx
+            st.vy[i] = vy
+        st.step += 1
+        st.toy_contact = phys.toy_contact
+        st.bumps = phys.toy_bumps
+        self._rays = None
+        return self._finish_step()
+
+    def _finish_step(self):
+        cfg = self.config
+        st = self.world
+        n = self._n
+        T = cfg.dt
+        rw = cfg.rewards
+        en = cfg.energy
+        tx, ty = st.x[n], st.y[n]
+        toy_speed = math.hypot(st.vx[n], st.vy[n])
+        toy_sed = R.sedentary(toy_speed, self._discrete and st.level_x[n] == 0 and st.level_y[n] == 0,
+                              rw.sedentary_speed)
+        facing_cos = math.cos(cfg.facing_angle)
+        max_turn = cfg.turn_rate * T
+        cat_flags = []
+        any_near = any_caught = any_tired = any_abandoned = any_engaged = False
+        nearest = math.inf
+        head_hit = 0
+        for c in range(n):
+            dx, dy = tx - st.x[c], ty - st.y[c]
+            dist = math.hypot(dx, dy)
+            nearest = min(nearest, dist)
+            vx, vy = st.vx[c], st.vy[c]
+            speed = math.hypot(vx, vy)
+            st.heading[c] = h = R.turn_heading(st.heading[c], vx, vy, dx, dy, rw.sedentary_speed, max_turn)
+            near = R.proximity(dx, dy, rw.proximity_cell)
+            sed = R.sedentary(speed, self._discrete and st.level_x[c] == 0 and st.level_y[c] == 0,
+                              rw.sedentary_speed)
+            rate = R.tiredness_rate(sed, near, en.still_rate, en.moving_rate, en.near_toy_rate)
+            st.tiredness[c] = min(st.tiredness[c] + rate * T, en.threshold)
+            eng = R.engaged(h, vx, vy, dx, dy, dist, st.interest[c], facing_cos, cfg.approach_speed,
+                            rw.engaged_distance, cfg.interested_above)
+            st.engaged[c] = eng
+            st.since_engaged[c] = 0.0 if eng else st.since_engaged[c] + T
+            any_engaged |= eng
+            any_near |= near
+            any_caught |= R.caught(dist, cfg.catch_distance)
+            any_tired |= st.tiredness[c] >= en.threshold
+            any_abandoned |= st.interest[c] < cfg.abandon_below
+            if cfg.toy == "dot":
+                hx = st.x[c] + cfg.cat_body.radius * math.cos(h)
+                hy = st.y[c] + cfg.cat_body.radius * math.sin(h)
+                head_hit += math.hypot(tx - hx, ty - hy) <= cfg.head_keep_out
+            cat_flags.append((near, sed))
+        st.prohibited = self._prohibited(tx, ty) + head_hit
+        reason = R.end_reason(any_caught, cfg.end_on_bump and st.toy_contact, any_abandoned, any_tired)
+        truncated = reason is None and st.step >= cfg.max_cycles
+        # ---- rewards
+        z = self._draw_z()
+        rewards, terms = {}, {}
+        cp = self._cat_params
+        for c in range(n):
+            near, sed = cat_flags[c]
+            zc = z[4 * c: 4 * c + 4]
+            t = R.gaussian_terms({"alive": 1, "proximity": near, "sedentary": sed, "bump": 0}, cp,
+                                 {"alive": zc[0], "proximity": zc[1], "sedentary": zc[2], "bump": zc[3]})
+            a = self.possible_agents[c]
+            terms[a] = t
+            rewards[a] = t["alive"] + t["proximity"] + t["sedentary"] + t["bump"]
+        zt = dict(zip(self._toy_terms, z[4 * n:]))
+        if rw.toy_preset == "playmeow":
+            if any_engaged and max(st.interest) > rw.complete_interest:
+                st.engaged_steps += 1
+            completes = not st.session_complete and st.engaged_steps >= rw.session_target_steps
+            st.session_complete |= completes
+            early = reason in ("cat_tired", "abandoned") and not st.session_complete
+            lo, hi = rw.appropriate_distance
+            flags = {"engaged": any_engaged, "disengaged": not any_engaged, "session_complete": completes,
+                     "early_end": early, "distance": T * R.appropriate_distance(nearest, lo, hi),
+                     "prohibited": st.prohibited}
+        else:
+            flags = {"alive": 1, "proximity": any_near, "sedentary": toy_sed, "bump": st.toy_contact}
+        t = R.gaussian_terms(flags, self._toy_params, zt)
+        terms["mouse_0"] = t
+        rewards["mouse_0"] = sum(t.values())
+        # ---- outputs
+        if self.render_mode is not None:
+            st.trail.append(tuple(zip(st.x, st.y)))
+            del st.trail[:-30]
+        obs = self._observe()
+        end = reason if reason is not None else ("time_limit" if truncated else None)
+        done = end is not None
+        terminations = {a: reason is not None for a in self.agents}
+        truncations = {a: truncated for a in self.agents}
+        infos = {a: self._info(a, terms[a], end) for a in self.agents}
+        if done:
+            self.agents = []
+        if self.render_mode == "human":
+            self.render()
+        return obs, rewards, terminations, truncations, infos
+
+    def _draw_z(self):
+        """The next row of standard-normal draws (one per reward term), from the env's RNG."""
+        if self._zi >= Z_BLOCK:
+            self._z = self.np_random.standard_normal((Z_BLOCK, self._n_z)).tolist()
+            self._zi = 0
+        row = self._z[self._zi]
+        self._zi += 1
+        return row
+
+    def _prohibited(self, x, y) -> int:
+        cfg = self.config
+        count = 0
+        for poly in cfg.room.keep_out:
+            count += _in_polygon(x, y, poly)
+        if cfg.toy == "dot":
+            for x0, y0, x1, y1 in self._boxes:
+                if x0 <= x <= x1 and y0 <= y <= y1:
+                    count += 1
+            for cx, cy, r in self._circles:
+                if (x - cx) ** 2 + (y - cy) ** 2 <= r * r:
+                    count += 1
+        return count
+
+    def _info(self, agent, terms, end):
+        st = self.world
+        if terms is None:
+            terms = {k: 0.0 for k in (self._cat_params if agent != "mouse_0" else self._toy_params)}
+        info = {"reward_terms": terms, "end_reason": end}
+        if agent == "mouse_0":
+            info["bumps"] = st.bumps
+            info["contact"] = st.toy_contact
+            info["prohibited"] = st.prohibited
+        else:
+            c = int(agent[4:])
+            info["tiredness"] = st.tiredness[c]
+            info["engaged"] = st.engaged[c]
+            info["interest"] = st.interest[c]
+        return info
+
+    # ------------------------------------------------------------------ observations
+    def rays(self) -> list:
+        """Range-sensor distances (m) of every agent for the current state (cached per step)."""
+        if self._rays is None:
+            st = self.world
+            W, H = self.config.room.width, self.config.room.height
+            self._rays = [ray_distances(st.x[i], st.y[i], self._boxes, self._circles, W, H)
+                          for i in range(self._n + 1)]
+        return self._rays
+
+    def _observe(self, reset=False):
+        cfg = self.config
+        st = self.world
+        if cfg.obs.mode == "kinematic":
+            rays = self.rays()
+            vecs = [O.kinematic(st, i, rays, cfg, self._sx, self._sy, self._vmax, self._inv_diag2)
+                    for i in range(self._n + 1)]
+        else:
+            vecs = [O.playmeow(st, i, cfg, self._vmax) for i in range(self._n + 1)]
+        k = cfg.obs.window
+        if k == 1:
+            return {a: np.array(v, dtype=np.float32) for a, v in zip(self.possible_agents, vecs)}
+        arrs = [np.array(v, dtype=np.float32) for v in vecs]
+        if reset:
+            self._history = [deque([a] * k, maxlen=k) for a in arrs]
+        else:
+            for h, a in zip(self._history, arrs):
+                h.append(a)
+        return {a: np.concatenate(h) for a, h in zip(self.possible_agents, self._history)}
+
+    def state(self) -> np.ndarray:
+        if self.world is None:
+            raise ValueError("state() before reset()")
+        return np.array(O.global_state(self.world, self.rays(), self.config, self._vmax), dtype=np.float32)
+
+    # ------------------------------------------------------------------ hooks for cat models
+    def set_interest(self, agent: str, interest: float) -> None:
+        """Set a cat's interest (0…1), e.g. from a scripted cat's interest model. Used for
+        engagement, PlayMeow's session completion and `abandoned` (interest < abandon_below)."""
+        if agent not in self.possible_agents[: self._n]:
+            raise ValueError(f"set_interest: agent={agent!r} is not a cat of this env")
+        v = float(interest)
+        if not 0.0 <= v <= 1.0:
+            raise ValueError(f"set_interest: interest for {agent!r}={interest!r} must be in [0, 1]")
+        self.world.interest[int(agent[4:])] = v
+
+    # ------------------------------------------------------------------ render
+    def render(self):
+        if self.render_mode is None:
+            return None
+        from catmouse.render import Renderer
+        if self._renderer is None:
+            self._renderer = Renderer(self.config, human=self.render_mode == "human")
+        return self._renderer.draw(self.world)
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+
+def _in_polygon(x, y, poly) -> bool:
+    inside = False
+    j = len(poly) - 1
+    for i in range(len(poly)):
+        xi, yi = poly[i]
+        xj, yj = poly[j]
+        if (yi > y) != (yj > y) and x < (xj - xi) * (y - yi) / (yj - yi) + xi:
+            inside = not inside
+        j = i
+    return inside
+
+
+def parallel_env(config: EnvConfig | None = None, **overrides) -> CatMouseEnv:
+    """The native parallel env. See :class:`CatMouseEnv` for the arguments."""
+    return CatMouseEnv(config, **overrides)
+
+
+def raw_env(config: EnvConfig | None = None, **overrides):
+    """The AEC env through PettingZoo's converter, without the order-enforcing wrapper."""
+    return parallel_to_aec_wrapper(CatMouseEnv(config, **overrides))
+
+
+def env(config: EnvConfig | None = None, **overrides):
+    """The AEC env: PettingZoo's converter, with its order-enforcing wrapper."""
+    return parallel_to_aec(CatMouseEnv(config, **overrides))

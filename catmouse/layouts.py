@@ -1,0 +1,209 @@
+"""Furniture layouts: axis-aligned boxes and circles on the floor of the room.
+
+A layout is a tuple of :class:`Box` and :class:`Circle` (centre coordinates, metres, room frame
+with the origin at the lower-left corner). ``living_room`` is fixed; ``random`` is drawn from the
+env's RNG at every reset: a count and size range, no overlap with the spawn points, the free floor
+kept connected for the cat (checked on a 5 cm grid with obstacles inflated by the cat's radius),
+and at most ``max_coverage`` of the floor covered.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Iterable, Sequence, Union
+
+import numpy as np
+from scipy import ndimage
+
+
+@dataclass(frozen=True)
+class Box:
+    """An axis-aligned box centred at (x, y), w wide (along x) and h high (along y)."""
+
+    x: float
+    y: float
+    w: float
+    h: float
+
+    @property
+    def bounds(self) -> tuple:
+        """(x0, y0, x1, y1)."""
+        return (self.x - self.w / 2, self.y - self.h / 2, self.x + self.w / 2, self.y + self.h / 2)
+
+    @property
+    def area(self) -> float:
+        return self.w * self.h
+
+    def distance(self, px: float, py: float) -> float:
+        """Distance from a point to the box (0 inside)."""
+        x0, y0, x1, y1 = self.bounds
+        dx = max(x0 - px, 0.0, px - x1)
+        dy = max(y0 - py, 0.0, py - y1)
+        return math.hypot(dx, dy)
+
+    def contains(self, px: float, py: float) -> bool:
+        x0, y0, x1, y1 = self.bounds
+        return x0 <= px <= x1 and y0 <= py <= y1
+
+
+@dataclass(frozen=True)
+class Circle:
+    """A circle centred at (x, y) of radius r."""
+
+    x: float
+    y: float
+    r: float
+
+    @property
+    def bounds(self) -> tuple:
+        return (self.x - self.r, self.y - self.r, self.x + self.r, self.y + self.r)
+
+    @property
+    def area(self) -> float:
+        return math.pi * self.r * self.r
+
+    def distance(self, px: float, py: float) -> float:
+        return max(math.hypot(px - self.x, py - self.y) - self.r, 0.0)
+
+    def contains(self, px: float, py: float) -> bool:
+        return (px - self.x) ** 2 + (py - self.y) ** 2 <= self.r * self.r
+
+
+Shape = Union[Box, Circle]
+
+
+def coerce_shapes(items: Iterable) -> tuple:
+    """Turn a user's layout into a tuple of shapes.
+
+    Accepts :class:`Box` / :class:`Circle` instances, or tuples ``("box", x, y, w, h)`` and
+    ``("circle", x, y, r)``. Raises ``ValueError`` naming the bad item.
+    """
+    if isinstance(items, (str, bytes)) or not hasattr(items, "__iter__"):
+        raise ValueError("must be 'empty', 'living_room', 'random' or a list of Box/Circle shapes")
+    out = []
+    for i, it in enumerate(items):
+        shape = it
+        if isinstance(it, (tuple, list)) and it and it[0] in ("box", "circle"):
+            try:
+                shape = Box(*map(float, it[1:])) if it[0] == "box" else Circle(*map(float, it[1:]))
+            except (TypeError, ValueError):
+                raise ValueError(f"layout[{i}]={it!r}: expected ('box', x, y, w, h) or ('circle', x, y, r)") from None
+        if isinstance(shape, Box):
+            vals = (shape.x, shape.y, shape.w, shape.h)
+            ok = all(math.isfinite(v) for v in vals) and shape.w >= 0.3 and shape.h >= 0.3
+        elif isinstance(shape, Circle):
+            vals = (shape.x, shape.y, shape.r)
+            ok = all(math.isfinite(v) for v in vals) and shape.r >= 0.15
+        else:
+            raise ValueError(f"layout[{i}]={it!r}: not a Box, Circle or shape tuple")
+        if not ok:
+            raise ValueError(f"layout[{i}]={it!r}: needs finite values, box sides >= 0.3 m, circle radius >= 0.15 m "
+                             "(thinner obstacles let fast bodies tunnel through at 50 Hz)")
+        out.append(shape)
+    return tuple(out)
+
+
+def check_inside(shapes: Sequence[Shape], width: float, height: float) -> None:
+    for i, s in enumerate(shapes):
+        x0, y0, x1, y1 = s.bounds
+        if x0 < 0 or y0 < 0 or x1 > width or y1 > height:
+            raise ValueError(f"layout[{i}]={s!r}: lies outside the {width} x {height} m room")
+
+
+def living_room(width: float = 4.0, height: float = 3.0) -> tuple:
+    """A fixed living room, scaled to the room: sofa, coffee table, armchair, TV stand, side table."""
+    sx, sy = width / 4.0, height / 3.0
+    return (
+        Box(2.0 * sx, 2.6 * sy, 1.8 * sx, 0.6 * sy),    # sofa along the top wall
+        Box(2.0 * sx, 1.55 * sy, 0.9 * sx, 0.45 * sy),  # coffee table
+        Box(0.45 * sx, 0.55 * sy, 0.7 * sx, 0.7 * sy),  # armchair, lower-left corner
+        Box(3.3 * sx, 0.25 * sy, 1.0 * sx, 0.35 * sy),  # TV stand on the bottom wall
+        Circle(3.55 * sx, 2.45 * sy, 0.22 * min(sx, sy)),  # round side table
+    )
+
+
+GRID = 0.05  # metres per cell of the connectivity grid
+
+
+def occupancy(shapes: Sequence[Shape], width: float, height: float, inflate: float) -> np.ndarray:
+    """Boolean grid (ny, nx) of cell centres that a disc of radius `inflate` cannot occupy."""
+    nx, ny = int(round(width / GRID)), int(round(height / GRID))
+    xs = (np.arange(nx) + 0.5) * GRID
+    ys = (np.arange(ny) + 0.5) * GRID
+    occ = np.zeros((ny, nx), dtype=bool)
+    occ[:, xs < inflate] = True
+    occ[:, xs > width - inflate] = True
+    occ[ys < inflate, :] = True
+    occ[ys > height - inflate, :] = True
+    for s in shapes:
+        add_shape(occ, s, xs, ys, inflate)
+    return occ
+
+
+def add_shape(occ: np.ndarray, s: Shape, xs: np.ndarray, ys: np.ndarray, inflate: float) -> None:
+    x0, y0, x1, y1 = s.bounds
+    ix = slice(np.searchsorted(xs, x0 - inflate), np.searchsorted(xs, x1 + inflate, side="right"))
+    iy = slice(np.searchsorted(ys, y0 - inflate), np.searchsorted(ys, y1 + inflate, side="right"))
+    cx, cy = xs[ix][None, :], ys[iy][:, None]
+    if isinstance(s, Box):
+        dx = np.maximum(np.maximum(x0 - cx, cx - x1), 0.0)
+        dy = np.maximum(np.maximum(y0 - cy, cy - y1), 0.0)
+        occ[iy, ix] |= dx * dx + dy * dy <= inflate * inflate
+    else:
+        occ[iy, ix] |= (cx - s.x) ** 2 + (cy - s.y) ** 2 <= (s.r + inflate) ** 2
+
+
+def connected(occ: np.ndarray) -> bool:
+    """True when the free cells form one 4-connected region (and there is one)."""
+    _, n = ndimage.label(~occ)
+    return n == 1
+
+
+def random_layout(rng: np.random.Generator, width: float, height: float, spawns: Sequence[tuple],
+                  count: tuple, size: tuple, max_coverage: float, clearance: float,
+                  tries_per_piece: int = 8) -> tuple:
+    """Draw a random layout from `rng`.
+
+    `spawns` are (x, y, radius) discs that no piece may come within `clearance` of. A piece is
+    redrawn (up to `tries_per_piece` times, then dropped) if it overlaps a spawn disc, would push
+    the covered fraction over `max_coverage`, or would disconnect the free floor for a disc of
+    radius `clearance`. The result is a pure function of the RNG state and the arguments.
+    """
+    n = int(rng.integers(count[0], count[1] + 1))
+    lo, hi = size
+    floor = width * height
+    shapes: list = []
+    covered = 0.0
+    nx, ny = int(round(width / GRID)), int(round(height / GRID))
+    xs = (np.arange(nx) + 0.5) * GRID
+    ys = (np.arange(ny) + 0.5) * GRID
+    occ = occupancy((), width, height, clearance)
+    for _ in range(n):
+        for _ in range(tries_per_piece):
+            u = rng.random(4).tolist()
+            if u[0] < 0.75:
+                w, h = lo + (hi - lo) * u[1], lo + (hi - lo) * u[2]
+                w, h = round(w, 3), round(h, 3)
+                x = round(w / 2 + (width - w) * u[3], 3)
+                y = round(h / 2 + (height - h) * float(rng.random()), 3)
+                s: Shape = Box(x, y, w, h)
+            else:
+                r = round((lo + (hi - lo) * u[1]) / 2, 3)
+                r = max(r, 0.15)
+                x = round(r + (width - 2 * r) * u[2], 3)
+                y = round(r + (height - 2 * r) * u[3], 3)
+                s = Circle(x, y, r)
+            if covered + s.area > max_coverage * floor:
+                continue
+            if any(s.distance(px, py) < pr + clearance for px, py, pr in spawns):
+                continue
+            trial = occ.copy()
+            add_shape(trial, s, xs, ys, clearance)
+            if not connected(trial):
+                continue
+            occ = trial
+            shapes.append(s)
+            covered += s.area
+            break
+    return tuple(shapes)

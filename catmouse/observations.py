@@ -1,0 +1,101 @@
+"""Observation vectors, each feature scaled to [-1, 1], and their sizes from the config.
+
+``kinematic`` (agent i; cats are 0…n-1, the toy is n):
+    own x, y (2·x/W − 1, 2·y/H − 1); own vx, vy (/ own v_max, clipped);
+    cats only: cos and sin of the heading, tiredness (2·t/threshold − 1);
+    every other agent in agent order: x, y, vx, vy (scaled the same way, by that agent's v_max);
+    8 range sensors E, NE, N, NW, W, SW, S, SE (2·d/diagonal − 1).
+``playmeow`` (PlayMeow §IV-C):
+    toy: per cat: cat position relative to the toy ((x_c − x_t)/W, (y_c − y_t)/H), cat velocity
+    (/ v_max), engagement indicator (0/1), time since that cat's last engagement
+    (2·min(s, s_max)/s_max − 1); then the toy's distances to the nearest x and y bounds
+    (2·d/(W/2) − 1, 2·d/(H/2) − 1).
+    cat: the toy's position relative to the cat, own velocity, own engagement indicator, time
+    since own last engagement, own distances to the bounds, tiredness.
+A window of k stacks the last k vectors, oldest first (the first observation of an episode fills
+the window).
+"""
+
+from __future__ import annotations
+
+
+def _c(v: float) -> float:
+    return -1.0 if v < -1.0 else (1.0 if v > 1.0 else v)
+
+
+def obs_size(cfg, agent_index: int) -> int:
+    """Length of one (unstacked) observation of agent `agent_index`."""
+    n = cfg.n_cats
+    is_cat = agent_index < n
+    if cfg.obs.mode == "kinematic":
+        return 4 + (3 if is_cat else 0) + 4 * n + 8
+    return 9 if is_cat else 6 * n + 2
+
+
+def state_size(cfg) -> int:
+    n = cfg.n_cats
+    return 4 * (n + 1) + 5 * n + 8 * (n + 1) + 1
+
+
+def kinematic(st, i: int, rays: list, cfg, sx: float, sy: float, vmax: tuple, inv_diag2: float) -> list:
+    """`sx`, `sy` = 2/W, 2/H; `vmax` per agent; `inv_diag2` = 2/diagonal."""
+    n = cfg.n_cats
+    vm = vmax[i]
+    out = [st.x[i] * sx - 1.0, st.y[i] * sy - 1.0, _c(st.vx[i] / vm), _c(st.vy[i] / vm)]
+    if i < n:
+        h = st.heading[i]
+        out += [_cos(h), _sin(h), _c(2.0 * st.tiredness[i] / cfg.energy.threshold - 1.0)]
+    for j in range(n + 1):
+        if j != i:
+            vj = vmax[j]
+            out += [st.x[j] * sx - 1.0, st.y[j] * sy - 1.0, _c(st.vx[j] / vj), _c(st.vy[j] / vj)]
+    out += [d * inv_diag2 - 1.0 for d in rays[i]]
+    return out
+
+
+def playmeow(st, i: int, cfg, vmax: tuple) -> list:
+    n = cfg.n_cats
+    W, H = cfg.room.width, cfg.room.height
+    smax = cfg.obs.since_engaged_max
+    t = n
+    if i < n:
+        out = [(st.x[t] - st.x[i]) / W, (st.y[t] - st.y[i]) / H,
+               _c(st.vx[i] / vmax[i]), _c(st.vy[i] / vmax[i]),
+               1.0 if st.engaged[i] else 0.0,
+               2.0 * min(st.since_engaged[i], smax) / smax - 1.0]
+        out += _bounds(st.x[i], st.y[i], W, H)
+        out.append(_c(2.0 * st.tiredness[i] / cfg.energy.threshold - 1.0))
+        return out
+    out = []
+    for c in range(n):
+        out += [(st.x[c] - st.x[t]) / W, (st.y[c] - st.y[t]) / H,
+                _c(st.vx[c] / vmax[c]), _c(st.vy[c] / vmax[c]),
+                1.0 if st.engaged[c] else 0.0,
+                2.0 * min(st.since_engaged[c], smax) / smax - 1.0]
+    out += _bounds(st.x[t], st.y[t], W, H)
+    return out
+
+
+def _bounds(x, y, W, H):
+    return [_c(4.0 * min(x, W - x) / W - 1.0), _c(4.0 * min(y, H - y) / H - 1.0)]
+
+
+def global_state(st, rays: list, cfg, vmax: tuple) -> list:
+    """For centralised critics: every agent's position and velocity, each cat's heading (cos,
+    sin), tiredness, interest and engagement, every agent's range sensors, and time elapsed."""
+    n = cfg.n_cats
+    W, H = cfg.room.width, cfg.room.height
+    inv_diag2 = 2.0 / cfg.room.diagonal
+    out = []
+    for j in range(n + 1):
+        out += [2.0 * st.x[j] / W - 1.0, 2.0 * st.y[j] / H - 1.0, _c(st.vx[j] / vmax[j]), _c(st.vy[j] / vmax[j])]
+    for c in range(n):
+        out += [_cos(st.heading[c]), _sin(st.heading[c]), _c(2.0 * st.tiredness[c] / cfg.energy.threshold - 1.0),
+                2.0 * st.interest[c] - 1.0, 1.0 if st.engaged[c] else 0.0]
+    for j in range(n + 1):
+        out += [d * inv_diag2 - 1.0 for d in rays[j]]
+    out.append(_c(2.0 * st.step / cfg.max_cycles - 1.0))
+    return out
+
+
+from math import cos as _cos, sin as _sin  # noqa: E402

@@ -1,0 +1,158 @@
+"""The one module that touches pymunk.
+
+A :class:`World` is one pymunk ``Space``, rebuilt from scratch at every reset with its shapes
+added in a fixed order (a reused space diverges through cached contact impulses, pymunk #181).
+Bodies are discs with infinite moment (they do not spin) and no friction; the walls are thick
+segments whose inner faces are the room's bounds. Agents are driven by forces held constant over
+a control period (see :func:`catmouse.rules.control_acceleration`); collisions are pymunk's.
+
+Collision categories: cats collide with walls, furniture and other cats; a `mouse` toy with walls
+and furniture; a `dot` toy with walls only (it passes over furniture). Cats and the toy never
+collide: a catch is a distance test in the rules.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Callable, Optional, Sequence
+
+import pymunk
+
+from catmouse.layouts import Box, Circle
+
+WALL, FURNITURE, CAT, TOY = 1, 2, 4, 8
+WALL_RADIUS = 0.25
+SLOP = 0.001
+PENETRATION = 0.01  # metres a disc may sink into a wall before read() clamps it
+
+
+class World:
+    """Physics of one room. Positions in metres, origin at the room's lower-left corner.
+
+    ``bodies[i]`` follows the env's agent order: cats first, then the toy.
+    """
+
+    def __init__(self, width: float, height: float, shapes: Sequence, radii: Sequence[float],
+                 masses: Sequence[float], positions: Sequence[tuple], toy_passes_furniture: bool):
+        space = pymunk.Space()
+        space.gravity = (0.0, 0.0)
+        space.damping = 1.0
+        space.collision_slop = SLOP
+        static = space.static_body
+        r = WALL_RADIUS
+        wall_filter = pymunk.ShapeFilter(categories=WALL)
+        walls = [((-r, -r), (width + r, -r)), ((width + r, -r), (width + r, height + r)),
+                 ((width + r, height + r), (-r, height + r)), ((-r, height + r), (-r, -r))]
+        for a, b in walls:
+            seg = pymunk.Segment(static, a, b, r)
+            seg.friction = 0.0
+            seg.elasticity = 0.0
+            seg.filter = wall_filter
+            seg.collision_type = WALL
+            space.add(seg)
+        furn_filter = pymunk.ShapeFilter(categories=FURNITURE)
+        for s in shapes:
+            if isinstance(s, Box):
+                x0, y0, x1, y1 = s.bounds
+                shape = pymunk.Poly(static, [(x0, y0), (x1, y0), (x1, y1), (x0, y1)])
+            else:
+                shape = pymunk.Circle(static, s.r, (s.x, s.y))
+            shape.friction = 0.0
+            shape.elasticity = 0.0
+            shape.filter = furn_filter
+            shape.collision_type = FURNITURE
+            space.add(shape)
+        self.bodies = []
+        self._shapes = []
+        n = len(radii)
+        for i, (rad, m, pos) in enumerate(zip(radii, masses, positions)):
+            body = pymunk.Body(m, math.inf)
+            body.position = pos
+            shape = pymunk.Circle(body, rad)
+            shape.friction = 0.0
+            shape.elasticity = 0.0
+            if i < n - 1:
+                shape.filter = pymunk.ShapeFilter(categories=CAT, mask=WALL | FURNITURE | CAT)
+                shape.collision_type = CAT
+            else:
+                mask = WALL if toy_passes_furniture else WALL | FURNITURE
+                shape.filter = pymunk.ShapeFilter(categories=TOY, mask=mask)
+                shape.collision_type = TOY
+            space.add(body, shape)
+            self.bodies.append(body)
+            self._shapes.append(shape)
+        self.toy_contact = False
+        for other in (WALL, FURNITURE):
+            space.on_collision(TOY, other, begin=self._toy_begin, pre_solve=self._toy_touch)
+        self.toy_bumps = 0
+        self.space = space
+        self.width, self.height = width, height
+        self.radii = tuple(radii)
+
+    def _toy_touch(self, arbiter, space, data):
+        self.toy_contact = True
+
+    def _toy_begin(self, arbiter, space, data):
+        self.toy_contact = True
+        self.toy_bumps += 1
+
+    def step(self, forces: Sequence[tuple], dt: float, substeps: int,
+             moving: Optional[Sequence[bool]] = None,
+             on_substep: Optional[Callable[["World"], None]] = None) -> None:
+        """Advance `substeps` ticks of `dt`, each body pushed by its constant force.
+
+        Bodies with ``moving[i]`` False are held still (velocity zeroed before every tick) — used
+        for turn-taking. ``on_substep(world)`` is called after every tick (session recording).
+        """
+        bodies = self.bodies
+        space = self.space
+        if moving is None:
+            pairs = list(zip(bodies, forces))
+            for _ in range(substeps):
+                for b, f in pairs:
+                    b.force = f
+                space.step(dt)
+                if on_substep is not None:
+                    on_substep(self)
+        else:
+            saved = [b.velocity for b in bodies]
+            for _ in range(substeps):
+                for b, f, m in zip(bodies, forces, moving):
+                    if m:
+                        b.force = f
+                    else:
+                        b.velocity = (0.0, 0.0)
+                space.step(dt)
+                if on_substep is not None:
+                    on_substep(self)
+            for b, v, m in zip(bodies, saved, moving):
+                if not m:
+                    b.velocity = v
+
+    def read(self) -> list:
+        """[(x, y, vx, vy)] per body.
+
+        A body whose disc pushes more than ``PENETRATION`` into a wall is put back inside (the
+        thick walls and the speed cap already prevent it; this is the last line of defence).
+        """
+        out = []
+        w, h = self.width, self.height
+        for b, r in zip(self.bodies, self.radii):
+            x, y = b.position
+            vx, vy = b.velocity
+            lo = r - PENETRATION
+            if not (lo <= x <= w - lo and lo <= y <= h - lo):
+                # Never leave the room (and never keep a NaN): clamp and stop the offending axis.
+                if x != x or y != y:
+                    raise FloatingPointError(f"physics produced a NaN position {(x, y)}")
+                cx, cy = min(max(x, r), w - r), min(max(y, r), h - r)
+                if cx != x:
+                    vx = 0.0
+                if cy != y:
+                    vy = 0.0
+                b.position = (cx, cy)
+                b.velocity = (vx, vy)
+                self.space.reindex_shapes_for_body(b)
+                x, y = cx, cy
+            out.append((x, y, vx, vy))
+        return out

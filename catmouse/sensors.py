@@ -1,0 +1,104 @@
+"""Eight range sensors, computed analytically.
+
+The rays leave the agent's centre in the room frame at 0, 45, ..., 315 degrees (E, NE, N, NW, W,
+SW, S, SE) and stop at the first wall or furniture surface. Because the directions are axis
+aligned or diagonal and the boxes are axis aligned, each box costs a few float comparisons; this
+plain-float version is several times faster than pymunk's ``segment_query_first`` per ray (a test
+checks the two agree). A ray that starts inside a shape (a laser dot over a table) reads 0.
+"""
+
+from __future__ import annotations
+
+import math
+
+SQRT2 = math.sqrt(2.0)
+INV_SQRT2 = 1.0 / SQRT2
+DIRECTIONS = tuple((math.cos(k * math.pi / 4), math.sin(k * math.pi / 4)) for k in range(8))
+INF = math.inf
+
+
+def ray_distances(x: float, y: float, boxes: tuple, circles: tuple, width: float, height: float) -> list:
+    """Distances (m) along the 8 directions from (x, y) to the walls, boxes and circles.
+
+    `boxes` are (x0, y0, x1, y1) bounds, `circles` (cx, cy, r).
+    """
+    de, dn, dw, ds = width - x, height - y, x, y
+    e, n, w, s = de, dn, dw, ds
+    ne = (de if de < dn else dn) * SQRT2
+    nw = (dw if dw < dn else dn) * SQRT2
+    sw = (dw if dw < ds else ds) * SQRT2
+    se = (de if de < ds else ds) * SQRT2
+    for x0, y0, x1, y1 in boxes:
+        a0 = x0 - x
+        a1 = x1 - x
+        b0 = y0 - y
+        b1 = y1 - y
+        if b0 <= 0.0 <= b1:  # the horizontal line through the origin crosses the box
+            if a1 >= 0.0:
+                d = a0 if a0 > 0.0 else 0.0
+                if d < e:
+                    e = d
+            if a0 <= 0.0:
+                d = -a1 if a1 < 0.0 else 0.0
+                if d < w:
+                    w = d
+        if a0 <= 0.0 <= a1:  # the vertical line crosses it
+            if b1 >= 0.0:
+                d = b0 if b0 > 0.0 else 0.0
+                if d < n:
+                    n = d
+            if b0 <= 0.0:
+                d = -b1 if b1 < 0.0 else 0.0
+                if d < s:
+                    s = d
+        # Diagonals: along (+-1, +-1) the parameter t covers x in [a0, a1] and y in [b0, b1].
+        if a1 >= 0.0:
+            if b1 >= 0.0:  # NE: t in [a0, a1] and [b0, b1]
+                lo = a0 if a0 > b0 else b0
+                hi = a1 if a1 < b1 else b1
+                if lo <= hi:
+                    d = (lo if lo > 0.0 else 0.0) * SQRT2
+                    if d < ne:
+                        ne = d
+            if b0 <= 0.0:  # SE: t in [a0, a1] and [-b1, -b0]
+                lo = a0 if a0 > -b1 else -b1
+                hi = a1 if a1 < -b0 else -b0
+                if lo <= hi:
+                    d = (lo if lo > 0.0 else 0.0) * SQRT2
+                    if d < se:
+                        se = d
+        if a0 <= 0.0:
+            if b1 >= 0.0:  # NW: t in [-a1, -a0] and [b0, b1]
+                lo = -a1 if -a1 > b0 else b0
+                hi = -a0 if -a0 < b1 else b1
+                if lo <= hi:
+                    d = (lo if lo > 0.0 else 0.0) * SQRT2
+                    if d < nw:
+                        nw = d
+            if b0 <= 0.0:  # SW: t in [-a1, -a0] and [-b1, -b0]
+                lo = -a1 if -a1 > -b1 else -b1
+                hi = -a0 if -a0 < -b0 else -b0
+                if lo <= hi:
+                    d = (lo if lo > 0.0 else 0.0) * SQRT2
+                    if d < sw:
+                        sw = d
+    out = [e, ne, n, nw, w, sw, s, se]
+    for cx, cy, r in circles:
+        px = cx - x
+        py = cy - y
+        c = px * px + py * py - r * r
+        if c <= 0.0:
+            out = [0.0] * 8
+            continue
+        for k in range(8):
+            ux, uy = DIRECTIONS[k]
+            b = px * ux + py * uy
+            if b <= 0.0:
+                continue
+            disc = b * b - c
+            if disc < 0.0:
+                continue
+            d = b - math.sqrt(disc)
+            if d < out[k]:
+                out[k] = d
+    return out
