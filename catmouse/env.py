@@ -160,7 +160,6 @@ class CatMouseEnv(ParallelEnv):
         self._vmax = tuple([cfg.cat_body.v_max] * cfg.n_cats + [cfg.toy_body.v_max])
         self._radii = tuple([cfg.cat_body.radius] * cfg.n_cats + [cfg.toy_body.radius])
         self._masses = tuple([cfg.cat_body.mass] * cfg.n_cats + [cfg.toy_body.mass])
-        self._amax = tuple([cfg.cat_body.a_max] * cfg.n_cats + [cfg.toy_body.a_max])
         self._discrete = cfg.action_mode == "discrete"
         if self._discrete:
             act = lambda: spaces.Discrete(9)  # noqa: E731
@@ -172,10 +171,8 @@ class CatMouseEnv(ParallelEnv):
             a: spaces.Box(-1.0, 1.0, (cfg.obs.window * self._obs_dims[i],), np.float32)
             for i, a in enumerate(self.possible_agents)}
         self.state_space = spaces.Box(-1.0, 1.0, (O.state_size(cfg),), np.float32)
-        self._toy_terms = cfg.rewards.toy_terms
-        self._cat_params = cfg.rewards.cat
-        self._toy_params = cfg.rewards.toy
-        self._n_z = 4 * cfg.n_cats + len(self._toy_terms)
+        self._p = R.RuleParams.from_config(cfg)
+        self._cat_index = {a: i for i, a in enumerate(cfg.cats)}
         self._sx, self._sy = 2.0 / cfg.room.width, 2.0 / cfg.room.height
         self._inv_diag2 = 2.0 / cfg.room.diagonal
         self.np_random = None
@@ -201,7 +198,10 @@ class CatMouseEnv(ParallelEnv):
         fixed = () if cfg.layout == "empty" else (
             living_room(W, H) if cfg.layout == "living_room" else
             None if cfg.layout == "random" else cfg.layout)
+        opts = options or {}  # other keys are ignored, as Gymnasium's envs do (PettingZoo's API test passes some)
         positions = self._spawn(rng, fixed or ())
+        if "positions" in opts:
+            positions = self._placed(opts["positions"], positions, fixed or ())
         if fixed is None:
             fixed = random_layout(rng, W, H, [(x, y, r) for (x, y), r in zip(positions, self._radii)],
                                   cfg.room.random_count, cfg.room.random_size, cfg.room.max_coverage,
@@ -212,6 +212,10 @@ class CatMouseEnv(ParallelEnv):
         self._physics = World(W, H, shapes, self._radii, self._masses, positions,
                               toy_passes_furniture=cfg.toy == "dot")
         heading = [float(rng.uniform(-math.pi, math.pi)) for _ in range(n)]
+        for a, h in opts.get("headings", {}).items():
+            if a not in self._cat_index or not math.isfinite(float(h)):
+                raise ValueError(f"reset options headings[{a!r}]={h!r}: needs a cat name and a finite angle")
+            heading[self._cat_index[a]] = float(h)
         smax = cfg.obs.since_engaged_max
         self.world = WorldState(
             x=[p[0] for p in positions], y=[p[1] for p in positions], vx=[0.0] * (n + 1), vy=[0.0] * (n + 1),
@@ -227,6 +231,27 @@ class CatMouseEnv(ParallelEnv):
         if self.render_mode == "human":
             self.render()
         return obs, infos
+
+    def _placed(self, given, drawn, shapes):
+        """Positions from ``reset(options={"positions": {agent: (x, y)}})``, checked."""
+        cfg = self.config
+        out = list(drawn)
+        for a, pos in given.items():
+            if a not in self.possible_agents:
+                raise ValueError(f"reset options positions[{a!r}]: unknown agent")
+            i = self.possible_agents.index(a)
+            try:
+                x, y = float(pos[0]), float(pos[1])
+            except (TypeError, ValueError, IndexError):
+                raise ValueError(f"reset options positions[{a!r}]={pos!r}: must be (x, y)") from None
+            r = self._radii[i]
+            if not (r <= x <= cfg.room.width - r and r <= y <= cfg.room.height - r):
+                raise ValueError(f"reset options positions[{a!r}]={pos!r}: the disc of radius {r} m must lie "
+                                 f"inside the {cfg.room.width} x {cfg.room.height} m room")
+            if not (cfg.toy == "dot" and i == self._n) and any(s.distance(x, y) < r for s in shapes):
+                raise ValueError(f"reset options positions[{a!r}]={pos!r}: overlaps furniture")
+            out[i] = (x, y)
+        return out
 
     def _spawn(self, rng, shapes):
         """Spawn points on free floor: cats first, then the toy, at least `spawn_separation` from
@@ -253,35 +278,35 @@ class CatMouseEnv(ParallelEnv):
 
     # ------------------------------------------------------------------ step
     def _parse_actions(self, actions):
-        """Validated commanded velocities per agent; raises before anything changes."""
-        if not self.agents:
-            raise ValueError("step() called with no live agents: the episode has ended, call reset()")
+        """Validated actions in agent order (an index, or an (ax, ay) pair of floats); raises
+        ``ValueError`` naming the agent before anything changes."""
         if not isinstance(actions, dict):
             raise ValueError(f"actions={actions!r}: must be a dict {{agent: action}}")
-        for a in actions:
-            if a not in self.agents:
-                raise ValueError(f"action for agent {a!r}={actions[a]!r}: that agent is not alive "
-                                 f"(live agents: {self.agents})")
+        if not self.agents:
+            who = f"action for agent {next(iter(actions))!r}: that agent is not alive; " if actions else ""
+            raise ValueError(f"{who}step() called with no live agents: the episode has ended, call reset()")
+        if len(actions) != len(self.agents) or any(a not in actions for a in self.agents):
+            for a in actions:
+                if a not in self.agents:
+                    raise ValueError(f"action for agent {a!r}={actions[a]!r}: that agent is not alive "
+                                     f"(live agents: {self.agents})")
+            missing = [a for a in self.agents if a not in actions]
+            raise ValueError(f"no action for live agent {missing[0]!r}")
         out = []
-        st = self.world
-        for i, a in enumerate(self.possible_agents):
-            try:
-                act = actions[a]
-            except KeyError:
-                raise ValueError(f"no action for live agent {a!r}") from None
+        for a in self.possible_agents:
+            act = actions[a]
             if self._discrete:
-                try:
-                    if isinstance(act, (bool, np.bool_)):
-                        raise TypeError
-                    k = operator.index(act)
-                except TypeError:
-                    k = None
-                if k is None or not 0 <= k <= 8:
-                    raise ValueError(f"action for agent {a!r}={act!r}: must be an integer in 0..8 (Discrete(9))")
-                dx, dy = R.DISCRETE_ACTIONS[k]
-                lx = R.next_level(st.level_x[i], dx)
-                ly = R.next_level(st.level_y[i], dy)
-                tx, ty = R.target_velocity_discrete(lx, ly, self._vmax[i])
+                if type(act) is not int:
+                    try:
+                        if isinstance(act, (bool, np.bool_)):
+                            raise TypeError
+                        act = operator.index(act)
+                    except TypeError:
+                        act = -1
+                if not 0 <= act <= 8:
+                    raise ValueError(f"action for agent {a!r}={actions[a]!r}: must be an integer in 0..8 "
+                                     "(Discrete(9))")
+                out.append(act)
             else:
                 try:
                     if len(act) != 2 or getattr(act, "ndim", 1) != 1:
@@ -292,26 +317,23 @@ class CatMouseEnv(ParallelEnv):
                                      "(Box(-1, 1, (2,)))") from None
                 if not (-1.0 <= ax <= 1.0 and -1.0 <= ay <= 1.0):
                     raise ValueError(f"action for agent {a!r}={act!r}: outside [-1, 1] or not finite")
-                lx = ly = 0
-                tx, ty = R.target_velocity_continuous(ax, ay, self._vmax[i])
-            out.append((lx, ly, tx, ty))
+                out.append((ax, ay))
         return out
 
     def step(self, actions):
-        commands = self._parse_actions(actions)
+        acts = self._parse_actions(actions)
         cfg = self.config
         st = self.world
-        n = self._n
-        T = cfg.dt
+        p = self._p
         forces = []
-        for i, (lx, ly, tx, ty) in enumerate(commands):
-            st.level_x[i] = lx
-            st.level_y[i] = ly
-            forces.append(R.control_force(st.vx[i], st.vy[i], tx, ty, T, self._amax[i], self._masses[i]))
+        for i, act in enumerate(acts):
+            st.level_x[i], st.level_y[i], fx, fy = R.command(p, i, st.level_x[i], st.level_y[i],
+                                                             st.vx[i], st.vy[i], act)
+            forces.append((fx, fy))
         phys = self._physics
-        phys.toy_contact = False
-        phys.toy_bumps = 0
+        phys.clear_events()
         if cfg.turn_taking:
+            n = self._n
             phys.step(forces, cfg.dt_physics, cfg.substeps, moving=[True] * n + [False])
             phys.step(forces, cfg.dt_physics, cfg.substeps, moving=[False] * n + [True])
         else:
@@ -325,93 +347,25 @@ class CatMouseEnv(ParallelEnv):
         st.toy_contact = phys.toy_contact
         st.bumps = phys.toy_bumps
         self._rays = None
-        return self._finish_step()
-
-    def _finish_step(self):
-        cfg = self.config
-        st = self.world
-        n = self._n
-        T = cfg.dt
-        rw = cfg.rewards
-        en = cfg.energy
-        tx, ty = st.x[n], st.y[n]
-        toy_speed = math.hypot(st.vx[n], st.vy[n])
-        toy_sed = R.sedentary(toy_speed, self._discrete and st.level_x[n] == 0 and st.level_y[n] == 0,
-                              rw.sedentary_speed)
-        facing_cos = math.cos(cfg.facing_angle)
-        max_turn = cfg.turn_rate * T
-        cat_flags = []
-        any_near = any_caught = any_tired = any_abandoned = any_engaged = False
-        nearest = math.inf
-        head_hit = 0
-        for c in range(n):
-            dx, dy = tx - st.x[c], ty - st.y[c]
-            dist = math.hypot(dx, dy)
-            nearest = min(nearest, dist)
-            vx, vy = st.vx[c], st.vy[c]
-            speed = math.hypot(vx, vy)
-            st.heading[c] = h = R.turn_heading(st.heading[c], vx, vy, dx, dy, rw.sedentary_speed, max_turn)
-            near = R.proximity(dx, dy, rw.proximity_cell)
-            sed = R.sedentary(speed, self._discrete and st.level_x[c] == 0 and st.level_y[c] == 0,
-                              rw.sedentary_speed)
-            rate = R.tiredness_rate(sed, near, en.still_rate, en.moving_rate, en.near_toy_rate)
-            st.tiredness[c] = min(st.tiredness[c] + rate * T, en.threshold)
-            eng = R.engaged(h, vx, vy, dx, dy, dist, st.interest[c], facing_cos, cfg.approach_speed,
-                            rw.engaged_distance, cfg.interested_above)
-            st.engaged[c] = eng
-            st.since_engaged[c] = 0.0 if eng else st.since_engaged[c] + T
-            any_engaged |= eng
-            any_near |= near
-            any_caught |= R.caught(dist, cfg.catch_distance)
-            any_tired |= st.tiredness[c] >= en.threshold
-            any_abandoned |= st.interest[c] < cfg.abandon_below
-            if cfg.toy == "dot":
-                hx = st.x[c] + cfg.cat_body.radius * math.cos(h)
-                hy = st.y[c] + cfg.cat_body.radius * math.sin(h)
-                head_hit += math.hypot(tx - hx, ty - hy) <= cfg.head_keep_out
-            cat_flags.append((near, sed))
-        st.prohibited = self._prohibited(tx, ty) + head_hit
-        reason = R.end_reason(any_caught, cfg.end_on_bump and st.toy_contact, any_abandoned, any_tired)
-        truncated = reason is None and st.step >= cfg.max_cycles
-        # ---- rewards
-        z = self._draw_z()
-        rewards, terms = {}, {}
-        cp = self._cat_params
-        for c in range(n):
-            near, sed = cat_flags[c]
-            zc = z[4 * c: 4 * c + 4]
-            t = R.gaussian_terms({"alive": 1, "proximity": near, "sedentary": sed, "bump": 0}, cp,
-                                 {"alive": zc[0], "proximity": zc[1], "sedentary": zc[2], "bump": zc[3]})
-            a = self.possible_agents[c]
-            terms[a] = t
-            rewards[a] = t["alive"] + t["proximity"] + t["sedentary"] + t["bump"]
-        zt = dict(zip(self._toy_terms, z[4 * n:]))
-        if rw.toy_preset == "playmeow":
-            if any_engaged and max(st.interest) > rw.complete_interest:
-                st.engaged_steps += 1
-            completes = not st.session_complete and st.engaged_steps >= rw.session_target_steps
-            st.session_complete |= completes
-            early = reason in ("cat_tired", "abandoned") and not st.session_complete
-            lo, hi = rw.appropriate_distance
-            flags = {"engaged": any_engaged, "disengaged": not any_engaged, "session_complete": completes,
-                     "early_end": early, "distance": T * R.appropriate_distance(nearest, lo, hi),
-                     "prohibited": st.prohibited}
-        else:
-            flags = {"alive": 1, "proximity": any_near, "sedentary": toy_sed, "bump": st.toy_contact}
-        t = R.gaussian_terms(flags, self._toy_params, zt)
-        terms["mouse_0"] = t
-        rewards["mouse_0"] = sum(t.values())
-        # ---- outputs
+        cat_terms, toy_terms, reason, truncated = R.advance(st, p, self._draw_z(), self._boxes, self._circles)
+        agents = self.possible_agents
+        rewards = {}
+        terms = {}
+        for c, t in enumerate(cat_terms):
+            terms[agents[c]] = t
+            rewards[agents[c]] = sum(t.values())
+        terms["mouse_0"] = toy_terms
+        rewards["mouse_0"] = sum(toy_terms.values())
         if self.render_mode is not None:
             st.trail.append(tuple(zip(st.x, st.y)))
             del st.trail[:-30]
         obs = self._observe()
         end = reason if reason is not None else ("time_limit" if truncated else None)
-        done = end is not None
-        terminations = {a: reason is not None for a in self.agents}
-        truncations = {a: truncated for a in self.agents}
-        infos = {a: self._info(a, terms[a], end) for a in self.agents}
-        if done:
+        terminated = reason is not None
+        terminations = {a: terminated for a in agents}
+        truncations = {a: truncated for a in agents}
+        infos = {a: self._info(a, terms[a], end) for a in agents}
+        if end is not None:
             self.agents = []
         if self.render_mode == "human":
             self.render()
@@ -420,41 +374,22 @@ class CatMouseEnv(ParallelEnv):
     def _draw_z(self):
         """The next row of standard-normal draws (one per reward term), from the env's RNG."""
         if self._zi >= Z_BLOCK:
-            self._z = self.np_random.standard_normal((Z_BLOCK, self._n_z)).tolist()
+            self._z = self.np_random.standard_normal((Z_BLOCK, self._p.n_draws)).tolist()
             self._zi = 0
         row = self._z[self._zi]
         self._zi += 1
         return row
 
-    def _prohibited(self, x, y) -> int:
-        cfg = self.config
-        count = 0
-        for poly in cfg.room.keep_out:
-            count += _in_polygon(x, y, poly)
-        if cfg.toy == "dot":
-            for x0, y0, x1, y1 in self._boxes:
-                if x0 <= x <= x1 and y0 <= y <= y1:
-                    count += 1
-            for cx, cy, r in self._circles:
-                if (x - cx) ** 2 + (y - cy) ** 2 <= r * r:
-                    count += 1
-        return count
-
     def _info(self, agent, terms, end):
         st = self.world
         if terms is None:
-            terms = {k: 0.0 for k in (self._cat_params if agent != "mouse_0" else self._toy_params)}
-        info = {"reward_terms": terms, "end_reason": end}
+            terms = dict.fromkeys(R.CAT_TERMS if agent != "mouse_0" else self._p.toy_keys, 0.0)
         if agent == "mouse_0":
-            info["bumps"] = st.bumps
-            info["contact"] = st.toy_contact
-            info["prohibited"] = st.prohibited
-        else:
-            c = int(agent[4:])
-            info["tiredness"] = st.tiredness[c]
-            info["engaged"] = st.engaged[c]
-            info["interest"] = st.interest[c]
-        return info
+            return {"reward_terms": terms, "end_reason": end, "bumps": st.bumps, "contact": st.toy_contact,
+                    "prohibited": st.prohibited}
+        c = self._cat_index[agent]
+        return {"reward_terms": terms, "end_reason": end, "tiredness": st.tiredness[c],
+                "engaged": st.engaged[c], "interest": st.interest[c]}
 
     # ------------------------------------------------------------------ observations
     def rays(self) -> list:
@@ -515,18 +450,6 @@ class CatMouseEnv(ParallelEnv):
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
-
-
-def _in_polygon(x, y, poly) -> bool:
-    inside = False
-    j = len(poly) - 1
-    for i in range(len(poly)):
-        xi, yi = poly[i]
-        xj, yj = poly[j]
-        if (yi > y) != (yj > y) and x < (xj - xi) * (y - yi) / (yj - yi) + xi:
-            inside = not inside
-        j = i
-    return inside
 
 
 def parallel_env(config: EnvConfig | None = None, **overrides) -> CatMouseEnv:

@@ -17,12 +17,14 @@ import math
 from typing import Callable, Optional, Sequence
 
 import pymunk
+from pymunk._chipmunk import lib as _cp  # the C functions behind Space.step and Body.force
 
 from catmouse.layouts import Box, Circle
 
 WALL, FURNITURE, CAT, TOY = 1, 2, 4, 8
 WALL_RADIUS = 0.25
 SLOP = 0.001
+BIAS = 0.5 ** 60
 PENETRATION = 0.01  # metres a disc may sink into a wall before read() clamps it
 
 
@@ -38,6 +40,9 @@ class World:
         space.gravity = (0.0, 0.0)
         space.damping = 1.0
         space.collision_slop = SLOP
+        # Correct half of an overlap every 1/60 s (pymunk's default is 10 %): a cat slamming into
+        # a table at 3 m/s then sinks in ~3 mm instead of ~14 mm.
+        space.collision_bias = BIAS
         static = space.static_body
         r = WALL_RADIUS
         wall_filter = pymunk.ShapeFilter(categories=WALL)
@@ -81,20 +86,31 @@ class World:
             space.add(body, shape)
             self.bodies.append(body)
             self._shapes.append(shape)
-        self.toy_contact = False
+        self.toy_contact = False  # the toy touched a wall or furniture since the flag was cleared
+        self.toy_bumps = 0        # new toy contacts since the counter was cleared
+        self._touching = 0        # toy contacts open now (begin minus separate)
         for other in (WALL, FURNITURE):
-            space.on_collision(TOY, other, begin=self._toy_begin, pre_solve=self._toy_touch)
-        self.toy_bumps = 0
+            space.on_collision(TOY, other, begin=self._toy_begin, separate=self._toy_separate)
+        # Space.step would check these bodies once; they are valid by construction.
+        space._bodies_to_check.clear()
+        self._cspace = space._space
+        self._cbodies = [b._body for b in self.bodies]
         self.space = space
         self.width, self.height = width, height
         self.radii = tuple(radii)
 
-    def _toy_touch(self, arbiter, space, data):
-        self.toy_contact = True
-
     def _toy_begin(self, arbiter, space, data):
+        self._touching += 1
         self.toy_contact = True
         self.toy_bumps += 1
+
+    def _toy_separate(self, arbiter, space, data):
+        self._touching -= 1
+
+    def clear_events(self) -> None:
+        """Start a new control period: the contact flag holds if the toy is still touching."""
+        self.toy_contact = self._touching > 0
+        self.toy_bumps = 0
 
     def step(self, forces: Sequence[tuple], dt: float, substeps: int,
              moving: Optional[Sequence[bool]] = None,
@@ -104,30 +120,40 @@ class World:
         Bodies with ``moving[i]`` False are held still (velocity zeroed before every tick) — used
         for turn-taking. ``on_substep(world)`` is called after every tick (session recording).
         """
+        # The hot loop calls chipmunk directly: pymunk's Space.step and Body.force wrappers cost
+        # more than the physics here (Body.__setattr__ is Python). Nothing is added to or removed
+        # from the space during a step, which is all Space.step's extra work handles; a test
+        # checks this path against the public API bit for bit.
         bodies = self.bodies
-        space = self.space
-        if moving is None:
-            pairs = list(zip(bodies, forces))
-            for _ in range(substeps):
-                for b, f in pairs:
-                    b.force = f
-                space.step(dt)
-                if on_substep is not None:
-                    on_substep(self)
-        else:
+        cspace = self._cspace
+        set_force = _cp.cpBodySetForce
+        space_step = _cp.cpSpaceStep
+        self.space._locked = True
+        try:
+            if moving is None:
+                pairs = list(zip(self._cbodies, forces))
+                for _ in range(substeps):
+                    for b, f in pairs:
+                        set_force(b, f)
+                    space_step(cspace, dt)
+                    if on_substep is not None:
+                        on_substep(self)
+                return
             saved = [b.velocity for b in bodies]
             for _ in range(substeps):
-                for b, f, m in zip(bodies, forces, moving):
+                for b, cb, f, m in zip(bodies, self._cbodies, forces, moving):
                     if m:
-                        b.force = f
+                        set_force(cb, f)
                     else:
-                        b.velocity = (0.0, 0.0)
-                space.step(dt)
+                        _cp.cpBodySetVelocity(cb, (0.0, 0.0))
+                space_step(cspace, dt)
                 if on_substep is not None:
                     on_substep(self)
             for b, v, m in zip(bodies, saved, moving):
                 if not m:
                     b.velocity = v
+        finally:
+            self.space._locked = False
 
     def read(self) -> list:
         """[(x, y, vx, vy)] per body.
@@ -137,9 +163,11 @@ class World:
         """
         out = []
         w, h = self.width, self.height
-        for b, r in zip(self.bodies, self.radii):
-            x, y = b.position
-            vx, vy = b.velocity
+        get_p, get_v = _cp.cpBodyGetPosition, _cp.cpBodyGetVelocity
+        for b, cb, r in zip(self.bodies, self._cbodies, self.radii):
+            p = get_p(cb)
+            v = get_v(cb)
+            x, y, vx, vy = p.x, p.y, v.x, v.y
             lo = r - PENETRATION
             if not (lo <= x <= w - lo and lo <= y <= h - lo):
                 # Never leave the room (and never keep a NaN): clamp and stop the offending axis.

@@ -13,6 +13,7 @@ for Python bools and numpy bool arrays alike.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from types import SimpleNamespace
 
 import numpy as np
@@ -124,13 +125,13 @@ def tiredness_rate(is_sedentary, near_toy, still_rate, moving_rate, near_toy_rat
 
 
 # --------------------------------------------------------------------------- rewards
-def gaussian_terms(flags: dict, params: dict, z: dict) -> dict:
-    """Reward terms: ``flags[k] * (mean_k + std_k * z_k)`` for each term k.
+def gaussian_terms(keys: tuple, flags: tuple, params: tuple, z) -> dict:
+    """Reward terms ``{key: flag * (mean + std * z)}``, in the order of `keys`.
 
-    `flags` are 0/1 (or counts, or a scale such as seconds); `z` are standard-normal draws. A term
-    that is not active is exactly 0.0 (never -0.0).
+    `flags` are 0/1 (or counts, or a scale such as seconds), `params` (mean, std) pairs, `z`
+    standard-normal draws. A term that is not active is exactly 0.0 (never -0.0).
     """
-    return {k: flags[k] * (params[k].mean + params[k].std * z[k]) + 0.0 for k in params}
+    return {k: f * (m + s * zz) + 0.0 for k, f, (m, s), zz in zip(keys, flags, params, z)}
 
 
 def appropriate_distance(dist, lo, hi):
@@ -149,3 +150,174 @@ def end_reason(any_caught, bump_end, any_abandoned, any_tired):
     if any_tired:
         return "cat_tired"
     return None
+
+
+def in_polygon(x, y, poly) -> bool:
+    """Even-odd point-in-polygon test."""
+    inside = False
+    j = len(poly) - 1
+    for i in range(len(poly)):
+        xi, yi = poly[i]
+        xj, yj = poly[j]
+        if (yi > y) != (yj > y) and x < (xj - xi) * (y - yi) / (yj - yi) + xi:
+            inside = not inside
+        j = i
+    return inside
+
+
+# --------------------------------------------------------------------------- one step
+CAT_TERMS = ("alive", "proximity", "sedentary", "bump")
+
+
+@dataclass(frozen=True)
+class RuleParams:
+    """The config flattened to the numbers the rules read (built once per env)."""
+
+    n_cats: int
+    dt: float
+    discrete: bool
+    dot: bool
+    v_max: tuple
+    a_max: tuple
+    mass: tuple
+    sedentary_speed: float
+    proximity_cell: float
+    still_rate: float
+    moving_rate: float
+    near_toy_rate: float
+    threshold: float
+    facing_cos: float
+    approach_speed: float
+    engaged_distance: float
+    interested_above: float
+    abandon_below: float
+    catch_distance: float
+    max_turn: float
+    cat_radius: float
+    head_keep_out: float
+    end_on_bump: bool
+    max_cycles: int
+    keep_out: tuple
+    cat_params: tuple     # (mean, std) per CAT_TERMS
+    toy_keys: tuple
+    toy_params: tuple     # (mean, std) per toy_keys
+    playmeow: bool
+    complete_interest: float
+    session_target_steps: int
+    appropriate: tuple
+
+    @classmethod
+    def from_config(cls, cfg) -> "RuleParams":
+        rw, en, n = cfg.rewards, cfg.energy, cfg.n_cats
+        bodies = [cfg.cat_body] * n + [cfg.toy_body]
+        return cls(
+            n_cats=n, dt=cfg.dt, discrete=cfg.action_mode == "discrete", dot=cfg.toy == "dot",
+            v_max=tuple(b.v_max for b in bodies), a_max=tuple(b.a_max for b in bodies),
+            mass=tuple(b.mass for b in bodies),
+            sedentary_speed=rw.sedentary_speed, proximity_cell=rw.proximity_cell,
+            still_rate=en.still_rate, moving_rate=en.moving_rate, near_toy_rate=en.near_toy_rate,
+            threshold=en.threshold, facing_cos=math.cos(cfg.facing_angle), approach_speed=cfg.approach_speed,
+            engaged_distance=rw.engaged_distance, interested_above=cfg.interested_above,
+            abandon_below=cfg.abandon_below, catch_distance=cfg.catch_distance,
+            max_turn=cfg.turn_rate * cfg.dt, cat_radius=cfg.cat_body.radius, head_keep_out=cfg.head_keep_out,
+            end_on_bump=cfg.end_on_bump, max_cycles=cfg.max_cycles, keep_out=cfg.room.keep_out,
+            cat_params=tuple((rw.cat[k].mean, rw.cat[k].std) for k in CAT_TERMS),
+            toy_keys=rw.toy_terms, toy_params=tuple((rw.toy[k].mean, rw.toy[k].std) for k in rw.toy_terms),
+            playmeow=rw.toy_preset == "playmeow", complete_interest=rw.complete_interest,
+            session_target_steps=rw.session_target_steps, appropriate=tuple(rw.appropriate_distance))
+
+    @property
+    def n_draws(self) -> int:
+        """Standard-normal draws one step consumes (one per reward term)."""
+        return 4 * self.n_cats + len(self.toy_keys)
+
+
+def command(p: RuleParams, i: int, level_x: int, level_y: int, vx: float, vy: float, action):
+    """Agent i's validated action -> (new level_x, new level_y, force x, force y).
+
+    `action` is a discrete index or a pair in [-1, 1]; validation is the caller's.
+    """
+    if p.discrete:
+        ax, ay = DISCRETE_ACTIONS[action]
+        level_x = next_level(level_x, ax)
+        level_y = next_level(level_y, ay)
+        tx, ty = target_velocity_discrete(level_x, level_y, p.v_max[i])
+    else:
+        tx, ty = target_velocity_continuous(action[0], action[1], p.v_max[i])
+    fx, fy = control_force(vx, vy, tx, ty, p.dt, p.a_max[i], p.mass[i])
+    return level_x, level_y, fx, fy
+
+
+def advance(st, p: RuleParams, z, boxes: tuple, circles: tuple):
+    """Everything that follows the physics of one control period, on the plain state `st`.
+
+    Updates headings, tiredness, engagement, PlayMeow's session counters and the prohibited-zone
+    count in place; `z` holds ``p.n_draws`` standard-normal draws. Returns
+    ``(cat_terms, toy_terms, reason, truncated)``: a reward-term dict per cat, the toy's, the
+    termination reason (None if the episode goes on) and whether it is truncated.
+    """
+    n = p.n_cats
+    T = p.dt
+    tx, ty = st.x[n], st.y[n]
+    sed_speed = p.sedentary_speed
+    any_near = any_caught = any_tired = any_abandoned = any_engaged = False
+    nearest = math.inf
+    head_hit = 0
+    cat_terms = []
+    for c in range(n):
+        dx, dy = tx - st.x[c], ty - st.y[c]
+        dist = math.hypot(dx, dy)
+        if dist < nearest:
+            nearest = dist
+        vx, vy = st.vx[c], st.vy[c]
+        st.heading[c] = h = turn_heading(st.heading[c], vx, vy, dx, dy, sed_speed, p.max_turn)
+        near = proximity(dx, dy, p.proximity_cell)
+        sed = sedentary(math.hypot(vx, vy), p.discrete and st.level_x[c] == 0 and st.level_y[c] == 0, sed_speed)
+        rate = tiredness_rate(sed, near, p.still_rate, p.moving_rate, p.near_toy_rate)
+        tired = st.tiredness[c] + rate * T
+        st.tiredness[c] = tired = tired if tired < p.threshold else p.threshold
+        eng = engaged(h, vx, vy, dx, dy, dist, st.interest[c], p.facing_cos, p.approach_speed,
+                      p.engaged_distance, p.interested_above)
+        st.engaged[c] = eng
+        st.since_engaged[c] = 0.0 if eng else st.since_engaged[c] + T
+        any_engaged |= eng
+        any_near |= near
+        any_caught |= caught(dist, p.catch_distance)
+        any_tired |= tired >= p.threshold
+        any_abandoned |= st.interest[c] < p.abandon_below
+        if p.dot:
+            hx = st.x[c] + p.cat_radius * math.cos(h)
+            hy = st.y[c] + p.cat_radius * math.sin(h)
+            head_hit += math.hypot(tx - hx, ty - hy) <= p.head_keep_out
+        cat_terms.append(gaussian_terms(CAT_TERMS, (1, near, sed, 0), p.cat_params, z[4 * c: 4 * c + 4]))
+    st.prohibited = prohibited_count(tx, ty, p, boxes, circles) + head_hit
+    reason = end_reason(any_caught, p.end_on_bump and st.toy_contact, any_abandoned, any_tired)
+    truncated = reason is None and st.step >= p.max_cycles
+    if p.playmeow:
+        if any_engaged and max(st.interest) > p.complete_interest:
+            st.engaged_steps += 1
+        completes = not st.session_complete and st.engaged_steps >= p.session_target_steps
+        st.session_complete |= completes
+        early = (reason == "cat_tired" or reason == "abandoned") and not st.session_complete
+        flags = (any_engaged, not any_engaged, completes, early,
+                 T * appropriate_distance(nearest, p.appropriate[0], p.appropriate[1]), st.prohibited)
+    else:
+        toy_sed = sedentary(math.hypot(st.vx[n], st.vy[n]),
+                            p.discrete and st.level_x[n] == 0 and st.level_y[n] == 0, sed_speed)
+        flags = (1, any_near, toy_sed, st.toy_contact)
+    toy_terms = gaussian_terms(p.toy_keys, flags, p.toy_params, z[4 * n:])
+    return cat_terms, toy_terms, reason, truncated
+
+
+def prohibited_count(x, y, p: RuleParams, boxes: tuple, circles: tuple) -> int:
+    """Prohibited-zone events of a toy at (x, y): inside a keep-out polygon, or — a dot — over a
+    piece of furniture (`boxes` as bounds, `circles` as (cx, cy, r))."""
+    count = 0
+    for poly in p.keep_out:
+        count += in_polygon(x, y, poly)
+    if p.dot:
+        for x0, y0, x1, y1 in boxes:
+            count += x0 <= x <= x1 and y0 <= y <= y1
+        for cx, cy, r in circles:
+            count += (x - cx) ** 2 + (y - cy) ** 2 <= r * r
+    return count

@@ -1,0 +1,91 @@
+"""Env speed: ``python -m benchmarks.speed``.
+
+Steps per second of one env (every agent acts once per step, random valid actions drawn in
+advance, resets included), for the default config (random layout, kinematic observations with
+range sensors) and for ``obs_mode="playmeow"`` (no range sensors), and the reset time. Where the
+``mpe2`` package is installed, MPE2's ``simple_tag_v3`` parallel env is measured in the same run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import time
+
+import numpy as np
+
+from catmouse.env import parallel_env
+
+
+def _actions(env, n, rng):
+    out = []
+    for _ in range(n):
+        acts = {}
+        for a in env.possible_agents:
+            sp = env.action_space(a)
+            acts[a] = int(rng.integers(sp.n)) if hasattr(sp, "n") else rng.uniform(-1, 1, sp.shape).astype(np.float32)
+        out.append(acts)
+    return out
+
+
+def steps_per_second(make, steps: int, seed: int = 0) -> float:
+    env = make()
+    env.reset(seed=seed)
+    acts = _actions(env, steps, np.random.default_rng(seed))
+    t0 = time.perf_counter()
+    for a in acts:
+        if not env.agents:
+            env.reset()
+        env.step({k: v for k, v in a.items() if k in env.agents})
+    return steps / (time.perf_counter() - t0)
+
+
+def reset_seconds(make, n: int) -> float:
+    env = make()
+    env.reset(seed=0)
+    t0 = time.perf_counter()
+    for _ in range(n):
+        env.reset()
+    return (time.perf_counter() - t0) / n
+
+
+def best(f, repeats):
+    return max(f() for _ in range(repeats))
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=20_000, help="env steps per measurement")
+    ap.add_argument("--repeats", type=int, default=3, help="measurements per figure; the best is reported")
+    ap.add_argument("--json", help="also write the figures to this JSON file")
+    args = ap.parse_args(argv)
+    rows = {}
+    configs = {"default (random layout, kinematic + rays)": {},
+               "obs_mode=playmeow": {"obs_mode": "playmeow"},
+               "continuous dot, playmeow obs and rewards": {"action_mode": "continuous", "toy": "dot",
+                                                            "obs_mode": "playmeow", "rewards": "playmeow"}}
+    for name, kw in configs.items():
+        rows[name] = best(lambda: steps_per_second(lambda: parallel_env(**kw), args.steps), args.repeats)
+        print(f"{name:48s} {rows[name]:10,.0f} steps/s")
+    reset_ms = min(reset_seconds(parallel_env, 500) for _ in range(args.repeats)) * 1e3
+    print(f"{'reset, default config':48s} {reset_ms:10.3f} ms")
+    out = {"steps_per_second": rows, "reset_ms": reset_ms, "python": platform.python_version(),
+           "machine": platform.machine()}
+    try:
+        from mpe2 import simple_tag_v3
+    except ImportError:
+        print("mpe2 not installed: no MPE2 simple_tag_v3 comparison (pip install mpe2)")
+    else:
+        mpe = best(lambda: steps_per_second(lambda: simple_tag_v3.parallel_env(max_cycles=1000), args.steps // 4),
+                   args.repeats)
+        ratio = rows["default (random layout, kinematic + rays)"] / mpe
+        print(f"{'MPE2 simple_tag_v3 (parallel)':48s} {mpe:10,.0f} steps/s   catmouse default / MPE2 = {ratio:.1f}x")
+        out["mpe2_simple_tag_v3"] = mpe
+    if args.json:
+        from benchmarks.io import write_json_atomic
+        write_json_atomic(args.json, out)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,142 @@
+"""PettingZoo API and seed tests, spaces and determinism over a grid of configs."""
+
+import numpy as np
+import pytest
+from pettingzoo.test import parallel_api_test, parallel_seed_test
+
+from catmouse.env import env as aec_env
+from catmouse.env import parallel_env
+
+CONFIGS = [
+    dict(),
+    dict(action_mode="continuous", toy="dot", obs_mode="playmeow", rewards="playmeow", window=10),
+    dict(action_mode="continuous", toy="mouse", layout="living_room"),
+    dict(action_mode="discrete", toy="dot", layout="empty", n_cats=2),
+    dict(obs_mode="playmeow", layout="living_room", n_cats=3, window=3),
+    dict(action_mode="continuous", rewards="playmeow", layout="random", n_cats=2, window=2),
+    dict(toy="dot", obs_mode="kinematic", rewards="playmeow", layout="empty", end_on_bump=True),
+    dict(turn_taking=True, end_on_bump=True, layout=[("box", 2.0, 1.5, 0.6, 0.4), ("circle", 0.8, 0.8, 0.2)]),
+    dict(action_mode="continuous", toy="dot", obs_mode="playmeow", n_cats=2, control_hz=5, physics_hz=50),
+]
+IDS = [",".join(f"{k}={v}" for k, v in c.items() if k != "layout" or isinstance(v, str)) or "default"
+       for c in CONFIGS]
+
+
+def random_actions(env, rng):
+    out = {}
+    for a in env.agents:
+        space = env.action_space(a)
+        if hasattr(space, "n"):
+            out[a] = int(rng.integers(space.n))
+        else:
+            out[a] = rng.uniform(-1, 1, space.shape).astype(np.float32)
+    return out
+
+
+@pytest.mark.parametrize("cfg", CONFIGS, ids=IDS)
+def test_parallel_api(cfg):
+    parallel_api_test(parallel_env(max_cycles=200, **cfg), num_cycles=300)
+
+
+@pytest.mark.parametrize("cfg", CONFIGS, ids=IDS)
+def test_parallel_seed(cfg):
+    parallel_seed_test(lambda: parallel_env(max_cycles=100, **cfg), num_cycles=100)
+
+
+def test_aec_env_runs():
+    e = aec_env(max_cycles=50)
+    e.reset(seed=3)
+    steps = 0
+    for agent in e.agent_iter():
+        obs, rew, term, trunc, info = e.last()
+        e.step(None if term or trunc else e.action_space(agent).sample())
+        steps += 1
+    assert steps >= 2 * 50 or info["end_reason"] in ("caught", "cat_tired", "bump")
+
+
+def rollout(env, seed, n_steps, action_seed):
+    rng = np.random.default_rng(action_seed)
+    obs, infos = env.reset(seed=seed)
+    trace = [(obs, infos)]
+    for _ in range(n_steps):
+        if not env.agents:
+            obs, infos = env.reset()
+            trace.append(("reset", obs, infos))
+        out = env.step(random_actions(env, rng))
+        trace.append(out)
+    return trace
+
+
+def assert_same(a, b):
+    if isinstance(a, dict):
+        assert a.keys() == b.keys()
+        for k in a:
+            assert_same(a[k], b[k])
+    elif isinstance(a, (list, tuple)):
+        assert len(a) == len(b)
+        for x, y in zip(a, b):
+            assert_same(x, y)
+    elif isinstance(a, np.ndarray):
+        assert a.dtype == b.dtype and a.shape == b.shape
+        assert np.array_equal(a, b)
+    else:
+        assert type(a) is type(b) and a == b, (a, b)
+
+
+@pytest.mark.parametrize("cfg", CONFIGS[:4], ids=IDS[:4])
+def test_two_envs_same_seed_match_exactly(cfg):
+    e1, e2 = parallel_env(**cfg), parallel_env(**cfg)
+    t1 = rollout(e1, 7, 600, 11)
+    t2 = rollout(e2, 7, 600, 11)
+    assert_same(t1, t2)
+
+
+def test_reset_with_same_seed_repeats_the_episode():
+    e = parallel_env()
+    t1 = rollout(e, 5, 500, 1)
+    t2 = rollout(e, 5, 500, 1)
+    assert_same(t1, t2)
+    t3 = rollout(e, 6, 50, 1)
+    assert not np.array_equal(t1[0][0]["cat_0"], t3[0][0]["cat_0"])
+
+
+@pytest.mark.parametrize("cfg", CONFIGS, ids=IDS)
+def test_observations_in_space(cfg):
+    e = parallel_env(max_cycles=400, **cfg)
+    rng = np.random.default_rng(0)
+    obs, _ = e.reset(seed=2)
+    for _ in range(800):
+        for a, o in obs.items():
+            sp = e.observation_space(a)
+            assert o.shape == sp.shape and o.dtype == np.float32
+            assert sp.contains(o), (a, o.min(), o.max())
+        s = e.state()
+        assert e.state_space.contains(s)
+        if not e.agents:
+            obs, _ = e.reset()
+            continue
+        obs, *_ = e.step(random_actions(e, rng))
+
+
+def test_spaces_follow_config():
+    e = parallel_env(n_cats=2, window=3)
+    assert e.possible_agents == ["cat_0", "cat_1", "mouse_0"]
+    assert e.observation_space("cat_0").shape == (3 * (4 * 2 + 15),)
+    assert e.observation_space("mouse_0").shape == (3 * (4 * 2 + 12),)
+    assert e.action_space("cat_1").n == 9
+    e = parallel_env(obs_mode="playmeow", action_mode="continuous", window=10)
+    assert e.observation_space("mouse_0").shape == (10 * 8,)
+    assert e.observation_space("cat_0").shape == (10 * 9,)
+    assert e.action_space("mouse_0").shape == (2,)
+
+
+def test_window_stacks_oldest_first():
+    e = parallel_env(window=3, layout="empty")
+    obs, _ = e.reset(seed=0)
+    d = e.observation_space("cat_0").shape[0] // 3
+    first = obs["cat_0"][:d]
+    assert np.array_equal(obs["cat_0"][d:2 * d], first) and np.array_equal(obs["cat_0"][2 * d:], first)
+    obs2, *_ = e.step({"cat_0": 8, "mouse_0": 0})
+    assert np.array_equal(obs2["cat_0"][:d], first)
+    assert np.array_equal(obs2["cat_0"][d:2 * d], first)
+    assert not np.array_equal(obs2["cat_0"][2 * d:], first)

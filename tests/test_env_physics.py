@@ -1,0 +1,141 @@
+"""Physics stays in the room and finite; rays agree with pymunk; the fast path equals pymunk's API."""
+
+import math
+
+import numpy as np
+import pymunk
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from catmouse.env import parallel_env
+from catmouse.layouts import Box, Circle, connected, living_room, occupancy
+from catmouse.physics import World
+from catmouse.sensors import DIRECTIONS, ray_distances
+
+
+def in_room(env):
+    W, H = env.config.room.width, env.config.room.height
+    for x, y, vx, vy in zip(env.world.x, env.world.y, env.world.vx, env.world.vy):
+        assert all(math.isfinite(v) for v in (x, y, vx, vy))
+        assert 0.0 <= x <= W and 0.0 <= y <= H
+
+
+@pytest.mark.parametrize("cfg", [dict(), dict(toy="dot", action_mode="continuous"), dict(n_cats=3, turn_taking=True),
+                                 dict(layout="living_room", action_mode="continuous", n_cats=2)])
+def test_long_random_rollouts_stay_finite_and_inside(cfg):
+    e = parallel_env(max_cycles=500, **cfg)
+    rng = np.random.default_rng(1)
+    e.reset(seed=1)
+    for _ in range(3000):
+        if not e.agents:
+            e.reset()
+        acts = {}
+        for a in e.agents:
+            sp = e.action_space(a)
+            acts[a] = int(rng.integers(9)) if hasattr(sp, "n") else np.sign(rng.uniform(-1, 1, 2)).astype(np.float32)
+        e.step(acts)
+        in_room(e)
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1),
+       actions=st.lists(st.tuples(st.floats(-1, 1), st.floats(-1, 1), st.floats(-1, 1), st.floats(-1, 1)),
+                        min_size=1, max_size=60))
+def test_any_continuous_actions_keep_bodies_in_the_room(seed, actions):
+    e = parallel_env(action_mode="continuous", toy="dot")
+    e.reset(seed=seed)
+    for a in actions:
+        if not e.agents:
+            break
+        e.step({"cat_0": np.array(a[:2], np.float32), "mouse_0": np.array(a[2:], np.float32)})
+        in_room(e)
+
+
+def pymunk_rays(x, y, shapes, W, H, max_range):
+    """Reference: pymunk's segment_query_first against a space of the same shapes."""
+    space = pymunk.Space()
+    for s in shapes:
+        if isinstance(s, Box):
+            x0, y0, x1, y1 = s.bounds
+            space.add(pymunk.Poly(space.static_body, [(x0, y0), (x1, y0), (x1, y1), (x0, y1)]))
+        else:
+            space.add(pymunk.Circle(space.static_body, s.r, (s.x, s.y)))
+    out = []
+    for ux, uy in DIRECTIONS:
+        # walls by plane distance, furniture by pymunk
+        tw = min((W - x) / ux if ux > 1e-9 else math.inf, -x / ux if ux < -1e-9 else math.inf,
+                 (H - y) / uy if uy > 1e-9 else math.inf, -y / uy if uy < -1e-9 else math.inf)
+        hit = space.segment_query_first((x, y), (x + ux * max_range, y + uy * max_range), 0.0,
+                                        pymunk.ShapeFilter())
+        tf = hit.alpha * max_range if hit is not None else math.inf
+        out.append(min(tw, tf))
+    return out
+
+
+def test_rays_match_pymunk_queries():
+    rng = np.random.default_rng(0)
+    W, H = 4.0, 3.0
+    checked = 0
+    for trial in range(60):
+        e = parallel_env(layout="random" if trial % 3 else "living_room")
+        e.reset(seed=trial)
+        shapes = e.world.shapes
+        boxes = tuple(s.bounds for s in shapes if isinstance(s, Box))
+        circles = tuple((s.x, s.y, s.r) for s in shapes if isinstance(s, Circle))
+        for _ in range(20):
+            x, y = rng.uniform(0.05, W - 0.05), rng.uniform(0.05, H - 0.05)
+            if any(s.distance(x, y) < 0.01 for s in shapes):
+                continue
+            ours = ray_distances(x, y, boxes, circles, W, H)
+            ref = pymunk_rays(x, y, shapes, W, H, 10.0)
+            np.testing.assert_allclose(ours, ref, atol=1e-6)
+            checked += 1
+    assert checked > 800
+
+
+def test_ray_from_inside_furniture_reads_zero():
+    assert ray_distances(2.0, 1.5, ((1.5, 1.0, 2.5, 2.0),), (), 4.0, 3.0) == [0.0] * 8
+    assert ray_distances(2.0, 1.5, (), ((2.1, 1.5, 0.3),), 4.0, 3.0) == [0.0] * 8
+
+
+def test_fast_physics_path_equals_pymunk_api():
+    shapes = living_room()
+    args = (4.0, 3.0, shapes, (0.12, 0.04), (4.0, 0.2), [(0.5, 1.2), (3.0, 1.5)], False)
+    fast, ref = World(*args), World(*args)
+    rng = np.random.default_rng(3)
+    for _ in range(300):
+        forces = [tuple(rng.uniform(-60, 60, 2)), tuple(rng.uniform(-2, 2, 2))]
+        fast.step(forces, 0.02, 5)
+        for _ in range(5):
+            for b, f in zip(ref.bodies, forces):
+                b.force = f
+            ref.space.step(0.02)
+        for a, b in zip(fast.bodies, ref.bodies):
+            assert tuple(a.position) == tuple(b.position) and tuple(a.velocity) == tuple(b.velocity)
+        fast.read(), ref.read()
+
+
+def test_random_layouts_follow_their_rules():
+    for seed in range(40):
+        e = parallel_env()
+        e.reset(seed=seed)
+        shapes = e.world.shapes
+        cfg = e.config.room
+        assert cfg.random_count[0] - 1 <= len(shapes) <= cfg.random_count[1]
+        assert sum(s.area for s in shapes) <= cfg.max_coverage * cfg.width * cfg.height + 1e-9
+        occ = occupancy(shapes, cfg.width, cfg.height, e.config.cat_body.radius + 0.02)
+        assert connected(occ)
+        for i in range(2):
+            assert all(s.distance(e.world.x[i], e.world.y[i]) > e._radii[i] for s in shapes)
+    assert connected(occupancy(living_room(), 4.0, 3.0, 0.14))
+
+
+def test_toy_contacts_open_and_close():
+    e = parallel_env(layout="empty", action_mode="continuous")
+    e.reset(seed=0, options={"positions": {"cat_0": (3.5, 1.5), "mouse_0": (0.06, 1.5)}})
+    z = np.zeros(2, np.float32)
+    _, _, _, _, info = e.step({"cat_0": z, "mouse_0": np.array([-1, 0], np.float32)})
+    assert info["mouse_0"]["contact"] and info["mouse_0"]["bumps"] == 1
+    for _ in range(10):
+        _, _, _, _, info = e.step({"cat_0": z, "mouse_0": np.array([1, 0], np.float32)})
+    assert not info["mouse_0"]["contact"] and e._physics._touching == 0
