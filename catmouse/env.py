@@ -179,6 +179,9 @@ class CatMouseEnv(ParallelEnv):
         self.world = None  # the WorldState of the running episode
         self._physics = None
         self._renderer = None
+        self.on_substep = None
+        """Optional ``f(env, bodies)`` called after every physics tick with ``[(x, y, vx, vy)]`` per
+        agent (session recording at the physics rate); None costs nothing."""
 
     # ------------------------------------------------------------------ spaces
     def observation_space(self, agent):
@@ -332,12 +335,13 @@ class CatMouseEnv(ParallelEnv):
             forces.append((fx, fy))
         phys = self._physics
         phys.clear_events()
+        hook = None if self.on_substep is None else self._substep
         if cfg.turn_taking:
             n = self._n
-            phys.step(forces, cfg.dt_physics, cfg.substeps, moving=[True] * n + [False])
-            phys.step(forces, cfg.dt_physics, cfg.substeps, moving=[False] * n + [True])
+            phys.step(forces, cfg.dt_physics, cfg.substeps, moving=[True] * n + [False], on_substep=hook)
+            phys.step(forces, cfg.dt_physics, cfg.substeps, moving=[False] * n + [True], on_substep=hook)
         else:
-            phys.step(forces, cfg.dt_physics, cfg.substeps)
+            phys.step(forces, cfg.dt_physics, cfg.substeps, on_substep=hook)
         for i, (x, y, vx, vy) in enumerate(phys.read()):
             st.x[i] = x
             st.y[i] = y
@@ -370,6 +374,9 @@ class CatMouseEnv(ParallelEnv):
         if self.render_mode == "human":
             self.render()
         return obs, rewards, terminations, truncations, infos
+
+    def _substep(self, world):
+        self.on_substep(self, [(b.position.x, b.position.y, b.velocity.x, b.velocity.y) for b in world.bodies])
 
     def _draw_z(self):
         """The next row of standard-normal draws (one per reward term), from the env's RNG."""
