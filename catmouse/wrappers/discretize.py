@@ -1,0 +1,129 @@
+"""Discretize: one agent's observation -> one index of a table, for tabular methods.
+
+``kinematic`` observations (the default) give an index built from three parts:
+
+=================  ==================================================================  =========
+part               bins                                                                count
+=================  ==================================================================  =========
+other agent        direction of the other agent (the toy for a cat, the nearest cat     sectors ×
+                   for the toy) in ``sectors`` sectors centred on E, N, W, S (and the   (len(edges)+1)
+                   diagonals), × distance bins split at ``distance_edges`` (m)
+own velocity       velocity level −2…2 per axis (v / (v_max/2), rounded): the Game of  25
+                   Cat and Mouse state
+nearest obstacle   which of the 8 range sensors reads the shortest distance, when it   9
+                   is under ``obstacle_near`` (m); "none near" otherwise
+=================  ==================================================================  =========
+
+index = ((other · 25) + velocity) · 9 + obstacle; ``n`` = sectors·(len(edges)+1)·25·9 (7200 by
+default). ``playmeow`` observations give the other agent's direction and distance as above ×
+the engagement indicator (2) × the other agent's speed (3 bins: < 0.05, < 1.0, ≥ 1.0 m/s) ×
+the toy's nearness to an x and a y bound (4): 768 by default. With a window, the last frame is
+used. The mapping is a pure function of the observation.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from catmouse.observations import obs_size
+
+
+class Discretize:
+    def __init__(self, config, agent: str, sectors: int = 8, distance_edges: tuple = (0.4, 1.0, 2.0),
+                 obstacle_near: float = 0.3, bound_near: float = 0.3):
+        if agent not in config.agents:
+            raise ValueError(f"Discretize: agent={agent!r} is not one of {config.agents}")
+        if not isinstance(sectors, int) or isinstance(sectors, bool) or sectors < 1:
+            raise ValueError(f"Discretize: sectors={sectors!r} must be an integer >= 1")
+        edges = tuple(float(e) for e in distance_edges)
+        if any(b <= a for a, b in zip(edges, edges[1:])) or any(e <= 0 for e in edges):
+            raise ValueError(f"Discretize: distance_edges={distance_edges!r} must be positive and increasing")
+        self.config = config
+        self.agent = agent
+        self.sectors = sectors
+        self.edges = edges
+        self.obstacle_near = float(obstacle_near)
+        self.bound_near = float(bound_near)
+        self._i = config.agents.index(agent)
+        self._n_cats = config.n_cats
+        self._is_cat = self._i < config.n_cats
+        self._mode = config.obs.mode
+        self._d = obs_size(config, self._i)
+        self._size = config.obs.window * self._d
+        self._W, self._H = config.room.width, config.room.height
+        self._diag = config.room.diagonal
+        self._cat_vmax = config.cat_body.v_max
+        self._other = self.sectors * (len(self.edges) + 1)
+
+    @property
+    def n(self) -> int:
+        """Number of table rows."""
+        if self._mode == "kinematic":
+            return self._other * 25 * 9
+        return self._other * 2 * 3 * 4
+
+    def _relative(self, dx: float, dy: float) -> int:
+        s = self.sectors
+        sector = int(math.floor(math.atan2(dy, dx) / (2 * math.pi) * s + 0.5)) % s
+        d = math.hypot(dx, dy)
+        b = 0
+        for e in self.edges:
+            if d >= e:
+                b += 1
+        return sector * (len(self.edges) + 1) + b
+
+    def index(self, obs) -> int:
+        """The table index of one observation of this agent."""
+        a = np.asarray(obs)
+        if a.shape != (self._size,):
+            raise ValueError(f"Discretize({self.agent}): observation of shape {a.shape}, expected ({self._size},)")
+        v = a[self._size - self._d:].tolist()
+        if self._mode == "kinematic":
+            return self._kinematic(v)
+        return self._playmeow(v)
+
+    __call__ = index
+
+    def _kinematic(self, v: list) -> int:
+        W2, H2 = self._W / 2, self._H / 2
+        x, y = v[0], v[1]
+        lx = min(max(int(round(2 * v[2])), -2), 2) + 2
+        ly = min(max(int(round(2 * v[3])), -2), 2) + 2
+        others = 4 + (3 if self._is_cat else 0)
+        if self._is_cat:  # the toy is the last of the others
+            j = others + 4 * (self._n_cats - 1)
+            dx, dy = (v[j] - x) * W2, (v[j + 1] - y) * H2
+        else:
+            best = math.inf
+            for c in range(self._n_cats):
+                j = others + 4 * c
+                ex, ey = (v[j] - x) * W2, (v[j + 1] - y) * H2
+                if ex * ex + ey * ey < best:
+                    best, dx, dy = ex * ex + ey * ey, ex, ey
+        rays = v[-8:]
+        k = min(range(8), key=rays.__getitem__)
+        obstacle = k if (rays[k] + 1) * 0.5 * self._diag < self.obstacle_near else 8
+        return (self._relative(dx, dy) * 25 + lx * 5 + ly) * 9 + obstacle
+
+    def _playmeow(self, v: list) -> int:
+        W, H = self._W, self._H
+        if self._is_cat:  # from the cat to the toy; its own speed and nearness to the bounds
+            dx, dy, vx, vy, eng = v[0] * W, v[1] * H, v[2], v[3], v[4]
+            bx, by = v[6], v[7]
+            speed = math.hypot(vx, vy) * self._cat_vmax
+        else:
+            best = math.inf
+            for c in range(self._n_cats):
+                j = 6 * c
+                ex, ey = v[j] * W, v[j + 1] * H  # from the toy to cat c
+                if ex * ex + ey * ey < best:
+                    best, dx, dy, vx, vy, eng = ex * ex + ey * ey, ex, ey, v[j + 2], v[j + 3], v[j + 4]
+            bx, by = v[-2], v[-1]
+            speed = math.hypot(vx, vy) * self._cat_vmax
+        sp = 0 if speed < 0.05 else (1 if speed < 1.0 else 2)
+        # bounds are scaled 4 d / W - 1: nearness when d < bound_near
+        near_x = (bx + 1) * W / 4 < self.bound_near
+        near_y = (by + 1) * H / 4 < self.bound_near
+        return ((self._relative(dx, dy) * 2 + (eng > 0.5)) * 3 + sp) * 4 + near_x * 2 + near_y
