@@ -56,6 +56,10 @@ class Discretize:
         self._diag = config.room.diagonal
         self._cat_vmax = config.cat_body.v_max
         self._other = self.sectors * (len(self.edges) + 1)
+        self._shape = (self._size,)
+        self._kin = self._mode == "kinematic"
+        self._nb = len(self.edges) + 1
+        self._sector_scale = self.sectors / (2 * math.pi)
 
     @property
     def n(self) -> int:
@@ -65,22 +69,21 @@ class Discretize:
         return self._other * 2 * 3 * 4
 
     def _relative(self, dx: float, dy: float) -> int:
-        s = self.sectors
-        sector = int(math.floor(math.atan2(dy, dx) / (2 * math.pi) * s + 0.5)) % s
+        sector = int(math.floor(math.atan2(dy, dx) * self._sector_scale + 0.5)) % self.sectors
         d = math.hypot(dx, dy)
         b = 0
         for e in self.edges:
             if d >= e:
                 b += 1
-        return sector * (len(self.edges) + 1) + b
+        return sector * self._nb + b
 
     def index(self, obs) -> int:
         """The table index of one observation of this agent."""
-        a = np.asarray(obs)
-        if a.shape != (self._size,):
-            raise ValueError(f"Discretize({self.agent}): observation of shape {a.shape}, expected ({self._size},)")
-        v = a[self._size - self._d:].tolist()
-        if self._mode == "kinematic":
+        a = obs if type(obs) is np.ndarray else np.asarray(obs)
+        if a.shape != self._shape:
+            raise ValueError(f"Discretize({self.agent}): observation of shape {a.shape}, expected {self._shape}")
+        v = a.tolist() if self._size == self._d else a[self._size - self._d:].tolist()
+        if self._kin:
             return self._kinematic(v)
         return self._playmeow(v)
 
@@ -103,8 +106,8 @@ class Discretize:
                 if ex * ex + ey * ey < best:
                     best, dx, dy = ex * ex + ey * ey, ex, ey
         rays = v[-8:]
-        k = min(range(8), key=rays.__getitem__)
-        obstacle = k if (rays[k] + 1) * 0.5 * self._diag < self.obstacle_near else 8
+        r = min(rays)
+        obstacle = rays.index(r) if (r + 1) * 0.5 * self._diag < self.obstacle_near else 8
         return (self._relative(dx, dy) * 25 + lx * 5 + ly) * 9 + obstacle
 
     def _playmeow(self, v: list) -> int:
