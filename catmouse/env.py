@@ -413,8 +413,7 @@ class CatMouseEnv(ParallelEnv):
         st = self.world
         if cfg.obs.mode == "kinematic":
             rays = self.rays()
-            vecs = [O.kinematic(st, i, rays, cfg, self._sx, self._sy, self._vmax, self._inv_diag2)
-                    for i in range(self._n + 1)]
+            vecs = O.kinematic_all(st, rays, cfg, self._sx, self._sy, self._vmax, self._inv_diag2)
         else:
             vecs = [O.playmeow(st, i, cfg, self._vmax) for i in range(self._n + 1)]
         k = cfg.obs.window

@@ -37,19 +37,30 @@ def state_size(cfg) -> int:
     return 4 * (n + 1) + 5 * n + 8 * (n + 1) + 1
 
 
-def kinematic(st, i: int, rays: list, cfg, sx: float, sy: float, vmax: tuple, inv_diag2: float) -> list:
-    """`sx`, `sy` = 2/W, 2/H; `vmax` per agent; `inv_diag2` = 2/diagonal."""
+def kinematic_all(st, rays: list, cfg, sx: float, sy: float, vmax: tuple, inv_diag2: float) -> list:
+    """Every agent's kinematic vector. `sx`, `sy` = 2/W, 2/H; `vmax` per agent; `inv_diag2` =
+    2/diagonal. The scaled position and velocity of each agent are computed once and shared."""
     n = cfg.n_cats
-    vm = vmax[i]
-    out = [st.x[i] * sx - 1.0, st.y[i] * sy - 1.0, _c(st.vx[i] / vm), _c(st.vy[i] / vm)]
-    if i < n:
-        h = st.heading[i]
-        out += [_cos(h), _sin(h), _c(2.0 * st.tiredness[i] / cfg.energy.threshold - 1.0)]
+    thr2 = 2.0 / cfg.energy.threshold
+    xs, ys, vxs, vys = st.x, st.y, st.vx, st.vy
+    kin = []
     for j in range(n + 1):
-        if j != i:
-            vj = vmax[j]
-            out += [st.x[j] * sx - 1.0, st.y[j] * sy - 1.0, _c(st.vx[j] / vj), _c(st.vy[j] / vj)]
-    out += [d * inv_diag2 - 1.0 for d in rays[i]]
+        vm = vmax[j]
+        vx, vy = vxs[j] / vm, vys[j] / vm
+        kin.append([xs[j] * sx - 1.0, ys[j] * sy - 1.0,
+                    -1.0 if vx < -1.0 else (1.0 if vx > 1.0 else vx),
+                    -1.0 if vy < -1.0 else (1.0 if vy > 1.0 else vy)])
+    out = []
+    for i in range(n + 1):
+        v = list(kin[i])
+        if i < n:
+            h = st.heading[i]
+            v += (_cos(h), _sin(h), _c(st.tiredness[i] * thr2 - 1.0))
+        for j in range(n + 1):
+            if j != i:
+                v += kin[j]
+        v += [d * inv_diag2 - 1.0 for d in rays[i]]
+        out.append(v)
     return out
 
 

@@ -12,6 +12,7 @@ for Python bools and numpy bool arrays alike.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from types import SimpleNamespace
@@ -238,14 +239,24 @@ def command(p: RuleParams, i: int, level_x: int, level_y: int, vx: float, vy: fl
     `action` is a discrete index or a pair in [-1, 1]; validation is the caller's.
     """
     if p.discrete:
-        ax, ay = DISCRETE_ACTIONS[action]
-        level_x = next_level(level_x, ax)
-        level_y = next_level(level_y, ay)
-        tx, ty = target_velocity_discrete(level_x, level_y, p.v_max[i])
+        level_x, level_y, tx, ty = _discrete_table(p.v_max[i])[level_x, level_y, action]
     else:
         tx, ty = target_velocity_continuous(action[0], action[1], p.v_max[i])
     fx, fy = control_force(vx, vy, tx, ty, p.dt, p.a_max[i], p.mass[i])
     return level_x, level_y, fx, fy
+
+
+@functools.lru_cache(maxsize=64)
+def _discrete_table(v_max: float) -> dict:
+    """(level_x, level_y, index) -> (new level_x, new level_y, target vx, target vy), tabulated
+    from :func:`next_level` and :func:`target_velocity_discrete`."""
+    table = {}
+    for lx in range(-MAX_LEVEL, MAX_LEVEL + 1):
+        for ly in range(-MAX_LEVEL, MAX_LEVEL + 1):
+            for k, (ax, ay) in enumerate(DISCRETE_ACTIONS):
+                nx, ny = next_level(lx, ax), next_level(ly, ay)
+                table[lx, ly, k] = (nx, ny) + target_velocity_discrete(nx, ny, v_max)
+    return table
 
 
 def advance(st, p: RuleParams, z, boxes: tuple, circles: tuple):
