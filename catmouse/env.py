@@ -138,6 +138,12 @@ class CatMouseEnv(ParallelEnv):
     whole control period with the toy held still, then the toy with the cats held (Game of Cat and
     Mouse's turns). A bad value raises ``ValueError`` naming the field and the value.
 
+    ``reset(seed=None, options=None)``: ``options={"positions": {agent: (x, y)}, "headings":
+    {cat: radians}}`` places agents (checked against the room and the furniture; a random layout
+    is then drawn around them); other keys are ignored. Hooks: :meth:`set_interest` (a cat
+    model's interest), ``env.on_substep = f(env, [(x, y, vx, vy)])`` (called after every physics
+    tick, for 50 Hz session logs), ``env.world`` (the live :class:`catmouse.state.WorldState`).
+
     Determinism: one RNG, seeded by ``reset(seed=...)``; the same seed and actions give
     bit-identical observations, rewards and infos, in two fresh envs and across resets of one.
 

@@ -63,8 +63,11 @@ class Renderer:
                 pts = [self.to_px(*p[i]) for p in st.trail]
                 d.line(pts, fill=TRAIL_TOY if i == n else TRAIL_CAT, width=2)
         toy_r = cfg.toy_body.radius
-        self._disc(d, st.x[n], st.y[n], max(toy_r, 0.02),
-                   TOY_DOT if cfg.toy == "dot" else TOY_MOUSE)
+        if cfg.toy == "dot":  # drawn larger than it is, with a halo, so it can be seen
+            self._disc(d, st.x[n], st.y[n], 0.045, (255, 200, 200))
+            self._disc(d, st.x[n], st.y[n], 0.025, TOY_DOT)
+        else:
+            self._disc(d, st.x[n], st.y[n], toy_r, TOY_MOUSE)
         r = cfg.cat_body.radius
         for c in range(n):
             x, y, h = st.x[c], st.y[c], st.heading[c]
