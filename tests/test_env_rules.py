@@ -199,3 +199,28 @@ def test_discrete_levels_are_clamped():
         e.step({"cat_0": 5, "mouse_0": STILL})  # +1 on x each step
     assert e.world.level_x[0] == 2 and e.world.level_y[0] == 0
     assert e.world.vx[0] == pytest.approx(3.0, abs=0.05)
+
+
+def test_rule_primitives_vectorise_with_numpy():
+    """A batched stepper calls the same rule functions on arrays: they must agree with the scalars."""
+    rng = np.random.default_rng(0)
+    n = 200
+    h, vx, vy, dx, dy = (rng.uniform(-3, 3, n) for _ in range(5))
+    dist = np.hypot(dx, dy)
+    interest = rng.uniform(0, 1, n)
+    vec = {
+        "heading": R.turn_heading(h, vx, vy, dx, dy, 0.05, 0.6, ops=R.NUMPY),
+        "prox": R.proximity(dx, dy, 0.4, ops=R.NUMPY),
+        "eng": R.engaged(h, vx, vy, dx, dy, dist, interest, math.cos(0.78), 0.2, 0.3, 0.3, ops=R.NUMPY),
+        "rate": R.tiredness_rate(vx > 0, dy > 0, 5 / 3, 1 / 3, 1 / 6, ops=R.NUMPY),
+        "clip": np.stack(R.clip_norm(vx, vy, 1.0, ops=R.NUMPY)),
+        "level": R.next_level(np.round(vx).astype(int), np.sign(vy).astype(int), ops=R.NUMPY),
+    }
+    for k in range(n):
+        assert vec["heading"][k] == pytest.approx(R.turn_heading(h[k], vx[k], vy[k], dx[k], dy[k], 0.05, 0.6))
+        assert vec["prox"][k] == R.proximity(dx[k], dy[k], 0.4)
+        assert vec["eng"][k] == R.engaged(h[k], vx[k], vy[k], dx[k], dy[k], dist[k], interest[k], math.cos(0.78),
+                                          0.2, 0.3, 0.3)
+        assert vec["rate"][k] == R.tiredness_rate(vx[k] > 0, dy[k] > 0, 5 / 3, 1 / 3, 1 / 6)
+        assert tuple(vec["clip"][:, k]) == pytest.approx(R.clip_norm(vx[k], vy[k], 1.0))
+        assert vec["level"][k] == R.next_level(int(np.round(vx[k])), int(np.sign(vy[k])))
