@@ -75,9 +75,12 @@ def control_force(vx, vy, tx, ty, period, a_max, mass, ops=PY):
 
 
 # --------------------------------------------------------------------------- heading
+TWO_PI = 2.0 * math.pi
+
+
 def wrap_angle(a, ops=PY):
-    """Angle wrapped to (-pi, pi]."""
-    return ops.atan2(ops.sin(a), ops.cos(a))
+    """Angle wrapped to [-pi, pi) (``%`` works on floats and arrays alike)."""
+    return (a + math.pi) % TWO_PI - math.pi
 
 
 def turn_heading(heading, vx, vy, dx, dy, moving_speed, max_turn, ops=PY):
