@@ -1,0 +1,233 @@
+"""``python -m catmouse.turret``: run a turret session, fit a calibration.
+
+Run a session::
+
+    python -m catmouse.turret run --policy scripted:circle --backend sim --cat-source replay:FILE \\
+        --hz 50 --duration 60 --log runs/turret --calibration cal.json
+
+``--policy``      ``scripted:NAME`` (still, circle, figure8, runaway, wander), a ``.py`` file with
+                  ``make_policy()``, or ``module:factory``.
+``--backend``     ``sim``, ``servokit`` (PCA9685), ``pigpio``, ``gpiozero``, ``serial``.
+``--cat-source``  ``sim``, ``replay:FILE`` (a session log), ``udp:PORT`` (JSON datagrams),
+                  ``vive:PORT`` (triad_openvr udp_emitter.py datagrams).
+``--calibration`` the calibration JSON; required for real backends (the runtime refuses to run
+                  uncalibrated); with ``--backend sim`` the simulated turret's own is the default.
+``--fast``        simulated time, as fast as the CPU allows (``sim`` backend with a ``sim`` or
+                  ``replay:`` source only).
+
+Fit a calibration from measured pairs (a CSV with columns ``pan,tilt,x,y``: the servo angles at
+which the dot sat on a floor mark, and the mark's room coordinates)::
+
+    python -m catmouse.turret calibrate pairs.csv --initial guess.json --out cal.json [--quick]
+
+``guess.json`` is a calibration file with a tape-measured pose (see docs/turret.md);
+``python -m catmouse.turret sim-calibration --out guess.json`` writes a template.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from catmouse.turret.backends import BACKENDS, BackendError
+from catmouse.turret.calibration import (
+    CalibrationError,
+    fit_calibration,
+    load_calibration,
+    save_calibration,
+    simulated_calibration,
+)
+
+
+def _state_path(args) -> Path | None:
+    if args.state:
+        return Path(args.state)
+    if args.backend == "sim":
+        return None
+    base = Path(os.environ.get("XDG_STATE_HOME", Path.home() / ".local" / "state")) / "catmouse"
+    base.mkdir(parents=True, exist_ok=True)
+    return base / "turret_session.json"
+
+
+def _make_backend(args, cal, clock):
+    home = (cal.servos.home_pan, cal.servos.home_tilt)
+    kw = dict(home=home, actuation_range=args.actuation_range)
+    if args.backend == "sim":
+        from catmouse.turret.backends import SimulatedServos
+        return SimulatedServos(clock.now, **kw)
+    pulse = dict(min_us=args.min_us, max_us=args.max_us)
+    if args.backend == "servokit":
+        return BACKENDS["servokit"](args.pan_channel, args.tilt_channel, args.laser_channel,
+                                    address=int(args.i2c_address, 0), **kw, **pulse)
+    if args.backend == "pigpio":
+        return BACKENDS["pigpio"](args.pan_pin, args.tilt_pin, args.laser_pin, host=args.pigpio_host,
+                                  port=args.pigpio_port, **kw, **pulse)
+    if args.backend == "gpiozero":
+        return BACKENDS["gpiozero"](args.pan_pin, args.tilt_pin, args.laser_pin, **kw, **pulse)
+    if args.backend == "serial":
+        return BACKENDS["serial"](args.serial_port, args.baud, **kw)
+    raise ValueError(f"--backend must be one of {sorted(BACKENDS)}, got {args.backend!r}")
+
+
+def _make_source(spec: str, args, cal, cat_ids):
+    kind, _, rest = spec.partition(":")
+    if kind == "sim" and not rest:
+        from catmouse.turret.sim_source import make_sim_source
+        return make_sim_source(args.hz, arena=(cal.arena.width, cal.arena.height), seed=args.seed,
+                               n_cats=len(cat_ids), max_seconds=(args.duration or 3600.0) + 10)
+    if kind == "replay" and rest:
+        from catmouse.turret.sources import ReplaySource
+        return ReplaySource(rest, cat_ids)
+    if kind in ("udp", "vive") and rest:
+        try:
+            port = int(rest)
+        except ValueError:
+            raise ValueError(f"--cat-source {spec!r}: the port must be an integer") from None
+        from catmouse.turret.sources import UdpSource, ViveSource
+        if kind == "udp":
+            return UdpSource(port, default_id=cat_ids[0])
+        return ViveSource(port, cal.room_transform, cat_id=cat_ids[0])
+    raise ValueError(f"--cat-source must be sim, replay:FILE, udp:PORT or vive:PORT, got {spec!r}")
+
+
+def cmd_run(args) -> int:
+    from catmouse.turret.policies import load_policy
+    from catmouse.turret.runtime import FakeClock, RealClock, TurretRuntime
+    from catmouse.turret.safety import SafetyConfig, SafetyLayer, SessionBudget
+
+    if args.calibration:
+        cal = load_calibration(args.calibration)
+    elif args.backend == "sim":
+        cal = simulated_calibration()
+    else:
+        raise CalibrationError(f"--backend {args.backend}: refusing to run uncalibrated; pass --calibration FILE "
+                               "(fit one with `python -m catmouse.turret calibrate`)")
+    cal.require_fitted(args.max_residual)
+    if args.fast:
+        if args.backend != "sim" or not (args.cat_source == "sim" or args.cat_source.startswith("replay:")):
+            raise ValueError("--fast runs in simulated time: it needs --backend sim and a sim or replay: cat source")
+        if args.duration is None:
+            raise ValueError("--fast needs --duration")
+    cfg = SafetyConfig.from_dict(json.loads(Path(args.safety).read_text())) if args.safety else SafetyConfig()
+    cat_ids = tuple(f"cat_{i}" for i in range(args.cats))
+    clock = FakeClock() if args.fast else RealClock()
+    rng = np.random.default_rng(args.seed)
+    policy = load_policy(args.policy, rng=rng, dot_speed=args.dot_speed)
+    source = _make_source(args.cat_source, args, cal, cat_ids)
+    budget = SessionBudget(cfg.session_limit_s, cfg.rest_s, state_path=_state_path(args))
+    safety = SafetyLayer(cal, cfg, cat_ids, budget)
+    backend = _make_backend(args, cal, clock)
+    log_path = None
+    if args.log:
+        d = Path(args.log)
+        d.mkdir(parents=True, exist_ok=True)
+        log_path = d / (args.name or time.strftime("turret_%Y%m%d-%H%M%S"))
+    rt = TurretRuntime(cal, backend, source, policy, safety, clock, hz=args.hz, duration=args.duration,
+                       dot_speed=args.dot_speed, log_path=log_path, keys=not args.fast,
+                       max_residual_m=args.max_residual,
+                       meta={"seed": args.seed, "policy": args.policy, "cat_source": args.cat_source,
+                             "command": " ".join(sys.argv)})
+    summary = rt.run()
+    print(json.dumps(summary.to_dict(), indent=2))
+    return 0
+
+
+def cmd_calibrate(args) -> int:
+    initial = load_calibration(args.initial) if args.initial else simulated_calibration()
+    rows = list(csv.DictReader(Path(args.pairs).read_text().splitlines()))
+    for k in ("pan", "tilt", "x", "y"):
+        if rows and k not in rows[0]:
+            raise CalibrationError(f"{args.pairs}: needs columns pan,tilt,x,y; missing {k!r}")
+    try:
+        angles = [[float(r["pan"]), float(r["tilt"])] for r in rows]
+        points = [[float(r["x"]), float(r["y"])] for r in rows]
+    except ValueError as e:
+        raise CalibrationError(f"{args.pairs}: {e}") from None
+    cal = fit_calibration(angles, points, initial, level=args.quick)
+    save_calibration(cal, args.out)
+    print(json.dumps({"out": args.out, "fit": cal.fit.to_dict(), "pose": cal.pose.to_dict(),
+                      "tilt_zero": cal.servos.tilt_zero}, indent=2))
+    ok = cal.fit.rms_m <= args.max_residual
+    if not ok:
+        print(f"residual {cal.fit.rms_m:.3f} m is above {args.max_residual} m: the runtime will refuse this "
+              "calibration; re-measure the points", file=sys.stderr)
+    return 0 if ok else 1
+
+
+def cmd_sim_calibration(args) -> int:
+    save_calibration(simulated_calibration(), args.out)
+    print(args.out)
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m catmouse.turret", description=__doc__.split("\n\n")[0])
+    sub = p.add_subparsers(dest="cmd", required=True)
+    r = sub.add_parser("run", help="run a turret session")
+    r.add_argument("--policy", required=True)
+    r.add_argument("--backend", required=True, choices=sorted(BACKENDS))
+    r.add_argument("--cat-source", required=True)
+    r.add_argument("--hz", type=float, default=50.0)
+    r.add_argument("--duration", type=float, default=None, help="seconds (default: until stopped)")
+    r.add_argument("--log", default=None, help="directory for the session log")
+    r.add_argument("--name", default=None, help="session log name (default turret_<date-time>)")
+    r.add_argument("--calibration", default=None)
+    r.add_argument("--max-residual", type=float, default=0.05, help="refuse a calibration worse than this (m)")
+    r.add_argument("--safety", default=None, help="JSON file overriding SafetyConfig fields")
+    r.add_argument("--state", default=None, help="session-budget state file (rest enforcement across runs)")
+    r.add_argument("--cats", type=int, default=1)
+    r.add_argument("--seed", type=int, default=0)
+    r.add_argument("--dot-speed", type=float, default=4.0, help="m/s at action magnitude 1")
+    r.add_argument("--fast", action="store_true", help="simulated time (sim backend, sim/replay source)")
+    r.add_argument("--actuation-range", type=float, default=180.0)
+    r.add_argument("--min-us", type=float, default=500.0)
+    r.add_argument("--max-us", type=float, default=2500.0)
+    r.add_argument("--pan-channel", type=int, default=0)
+    r.add_argument("--tilt-channel", type=int, default=1)
+    r.add_argument("--laser-channel", type=int, default=2)
+    r.add_argument("--i2c-address", default="0x40")
+    r.add_argument("--pan-pin", type=int, default=17)
+    r.add_argument("--tilt-pin", type=int, default=18)
+    r.add_argument("--laser-pin", type=int, default=27)
+    r.add_argument("--pigpio-host", default="localhost")
+    r.add_argument("--pigpio-port", type=int, default=8888)
+    r.add_argument("--serial-port", default="/dev/ttyUSB0")
+    r.add_argument("--baud", type=int, default=115200)
+    r.set_defaults(func=cmd_run)
+    c = sub.add_parser("calibrate", help="fit a calibration to measured (angles, floor point) pairs")
+    c.add_argument("pairs")
+    c.add_argument("--initial", default=None, help="calibration JSON with the tape-measured pose")
+    c.add_argument("--out", required=True)
+    c.add_argument("--quick", action="store_true", help="4-point quick fit (level mount)")
+    c.add_argument("--max-residual", type=float, default=0.05)
+    c.set_defaults(func=cmd_calibrate)
+    s = sub.add_parser("sim-calibration", help="write the simulated turret's calibration (a template)")
+    s.add_argument("--out", required=True)
+    s.set_defaults(func=cmd_sim_calibration)
+    return p
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    if getattr(args, "cats", 1) < 1:
+        print("error: --cats must be >= 1", file=sys.stderr)
+        return 2
+    try:
+        return args.func(args)
+    except (BackendError, CalibrationError, ValueError, RuntimeError, FileNotFoundError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted: laser off, servos home", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

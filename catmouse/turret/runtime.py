@@ -1,0 +1,533 @@
+"""The turret runtime: a fixed-rate loop, cat position → observation → policy → safety → servos.
+
+:class:`TurretRuntime` runs one session: every tick (default 50 Hz) it reads the cat source, builds
+a :class:`~catmouse.turret.policies.TurretObservation`, asks the policy for a dot velocity,
+integrates it into a floor target, passes the target through the
+:class:`~catmouse.turret.safety.SafetyLayer`, sends the angles and the laser state to the backend,
+and writes one session-log row (§6 format, plus the turret columns). It ends after ``duration``
+seconds, at the end of a replay, at the session limit, on a policy or backend error, or when asked
+(signal, key ``q``); at the end the laser is off and the servos home.
+
+Guards around the loop, none of which the policy can reach:
+
+* :class:`LaserGuard`: laser off at interpreter exit (``atexit``) and on SIGINT/SIGTERM (which then
+  end the session); SIGUSR1 latches the emergency stop.
+* :class:`HostWatchdog`: a thread that turns the laser off and homes the servos when the loop has
+  not fed it for 500 ms (a stalled host), and latches the emergency stop.
+* Keys (when stdin is a terminal): ``e`` + Enter latches the emergency stop, ``r`` resets it,
+  ``q`` ends the session.
+
+Time comes from a clock object: :class:`RealClock` for real time, :class:`FakeClock` to run a
+simulated backend and source faster than real time (tests, benchmarks).
+"""
+
+from __future__ import annotations
+
+import atexit
+import json
+import logging
+import math
+import os
+import signal
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from catmouse.data.sessionlog import TURRET_COLUMNS, SessionLogWriter, standard_columns
+from catmouse.turret.backends import BackendError, ServoBackend
+from catmouse.turret.calibration import Calibration
+from catmouse.turret.policies import Policy, TurretObservation
+from catmouse.turret.safety import CatFix, SafetyLayer
+
+__all__ = ["RealClock", "FakeClock", "LoopStats", "HostWatchdog", "LaserGuard", "RunSummary", "TurretRuntime",
+           "turret_columns"]
+
+log = logging.getLogger("catmouse.turret.runtime")
+
+
+class RealClock:
+    """Monotonic time; ``sleep_until`` sleeps, then spins the last ``spin_s`` for a precise wake-up."""
+
+    realtime = True
+
+    def __init__(self, spin_s: float = 0.0005) -> None:
+        self.spin_s = spin_s
+
+    def now(self) -> float:
+        return time.perf_counter()
+
+    def sleep_until(self, t: float) -> None:
+        while True:
+            d = t - time.perf_counter()
+            if d <= 0:
+                return
+            if d > self.spin_s:
+                time.sleep(d - self.spin_s)
+
+
+class FakeClock:
+    """Simulated time: ``sleep_until`` jumps there at once."""
+
+    realtime = False
+
+    def __init__(self, t0: float = 0.0) -> None:
+        self.t = float(t0)
+
+    def now(self) -> float:
+        return self.t
+
+    def sleep_until(self, t: float) -> None:
+        if t > self.t:
+            self.t = t
+
+    def advance(self, dt: float) -> None:
+        self.t += dt
+
+
+@dataclass
+class LoopStats:
+    """Loop timing: periods between tick starts and the work time of each tick (s)."""
+
+    nominal: float
+    periods: list = field(default_factory=list)
+    work: list = field(default_factory=list)
+    missed: int = 0
+
+    def summary(self) -> dict:
+        p = np.array(self.periods) if self.periods else np.zeros(1)
+        w = np.array(self.work) if self.work else np.zeros(1)
+        return {
+            "nominal_period_s": self.nominal,
+            "ticks": len(self.work),
+            "mean_period_s": float(p.mean()),
+            "max_period_s": float(p.max()),
+            "min_period_s": float(p.min()),
+            "p99_period_s": float(np.percentile(p, 99)),
+            "std_period_s": float(p.std()),
+            "missed_deadlines": int(self.missed),
+            "mean_work_s": float(w.mean()),
+            "max_work_s": float(w.max()),
+        }
+
+
+class HostWatchdog:
+    """Laser off and servos home when :meth:`feed` has not been called for ``timeout_s`` (real time)."""
+
+    def __init__(self, backend: ServoBackend, lock: threading.Lock, timeout_s: float = 0.5, on_trip=None) -> None:
+        self.backend, self.lock, self.timeout_s, self.on_trip = backend, lock, timeout_s, on_trip
+        self.trips = 0
+        self._last = time.monotonic()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="turret-watchdog", daemon=True)
+        self._tripped = False
+
+    def start(self) -> None:
+        self._last = time.monotonic()
+        self._thread.start()
+
+    def feed(self) -> None:
+        self._last = time.monotonic()
+        self._tripped = False
+
+    def _run(self) -> None:
+        while not self._stop.wait(min(0.05, self.timeout_s / 5)):
+            if not self._tripped and time.monotonic() - self._last > self.timeout_s:
+                self._tripped = True
+                self.trips += 1
+                if self.lock.acquire(timeout=0.2):
+                    try:
+                        self.backend.laser(False)
+                        self.backend.home()
+                    except Exception:  # the loop will see the backend fail too
+                        log.exception("watchdog could not home the turret")
+                    finally:
+                        self.lock.release()
+                log.error("turret host watchdog: no loop tick for %.0f ms: laser off, servos home", self.timeout_s * 1e3)
+                if self.on_trip is not None:
+                    self.on_trip()
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout=1.0)
+
+
+class LaserGuard:
+    """Laser off at exit and on signals; installs and removes its handlers (main thread only)."""
+
+    def __init__(self, backend: ServoBackend, lock: threading.Lock, on_stop=None, on_estop=None) -> None:
+        self.backend, self.lock, self.on_stop, self.on_estop = backend, lock, on_stop, on_estop
+        self._old: dict[int, Any] = {}
+        self.signals_seen: list[str] = []
+
+    def laser_off_now(self) -> None:
+        """Best effort from any context: only if nobody is talking to the backend right now."""
+        if self.lock.acquire(blocking=False):
+            try:
+                self.backend.laser(False)
+            except Exception:
+                pass
+            finally:
+                self.lock.release()
+
+    def _handle(self, signum, frame) -> None:
+        name = signal.Signals(signum).name
+        self.signals_seen.append(name)
+        self.laser_off_now()
+        if signum == getattr(signal, "SIGUSR1", None):
+            if self.on_estop:
+                self.on_estop(name)
+            return
+        if self.on_stop:
+            self.on_stop(name)
+
+    def install(self) -> None:
+        atexit.register(self.laser_off_now)
+        if threading.current_thread() is not threading.main_thread():
+            return
+        for sig in (signal.SIGINT, signal.SIGTERM, getattr(signal, "SIGUSR1", None)):
+            if sig is not None:
+                self._old[sig] = signal.signal(sig, self._handle)
+
+    def uninstall(self) -> None:
+        atexit.unregister(self.laser_off_now)
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+        self._old.clear()
+
+
+@dataclass
+class RunSummary:
+    end_reason: str
+    ticks: int
+    seconds: float
+    laser_on_fraction: float
+    interventions: dict
+    loop_timing: dict
+    host_watchdog_trips: int
+    log_path: str | None
+
+    def to_dict(self) -> dict:
+        return dict(self.__dict__)
+
+
+def turret_columns(cat_ids: Sequence[str]) -> list[str]:
+    """The runtime's log columns: the standard ones for the cats and ``mouse_0`` (the dot), the
+    turret columns, and ``<cat>_tracked`` (1 when a fresh fix of that cat was in hand)."""
+    return standard_columns(list(cat_ids) + ["mouse_0"]) + list(TURRET_COLUMNS) + [f"{c}_tracked" for c in cat_ids]
+
+
+class _CatView:
+    """Velocity estimates of the cats from the fixes the safety layer accepted."""
+
+    def __init__(self, cat_ids: Sequence[str]) -> None:
+        self.last: dict[str, tuple[float, float, float] | None] = {c: None for c in cat_ids}
+        self.vel: dict[str, tuple[float, float]] = {c: (0.0, 0.0) for c in cat_ids}
+
+    def update(self, cid: str, t: float, x: float, y: float) -> None:
+        prev = self.last[cid]
+        if prev is not None and t > prev[0]:
+            dt = t - prev[0]
+            if dt >= 0.015:
+                self.vel[cid] = ((x - prev[1]) / dt, (y - prev[2]) / dt)
+            else:
+                return
+        self.last[cid] = (t, x, y)
+
+
+class TurretRuntime:
+    """One turret session (see the module docstring).
+
+    Args:
+        calibration: the installation; must be fitted (:meth:`Calibration.require_fitted`).
+        backend: the servos and the laser.
+        source: the cat positions (``read(now) -> list[CatFix]``).
+        policy: the dot policy (``act(obs) -> (ax, ay)``).
+        safety: the safety layer (built for ``calibration``).
+        clock: :class:`RealClock` or :class:`FakeClock`.
+        hz: loop rate.
+        duration: seconds to run (``None``: until stopped).
+        dot_speed: m/s of target motion at action magnitude 1.
+        log_path: where to write the session log (``<dir>/<name>``), or ``None``.
+        meta: extra sidecar fields (``seed`` and anything else).
+        keys: read e/r/q commands from stdin.
+        max_residual_m: the calibration residual above which the runtime refuses to start.
+    """
+
+    def __init__(self, calibration: Calibration, backend: ServoBackend, source: Any, policy: Policy,
+                 safety: SafetyLayer, clock: Any, *, hz: float = 50.0, duration: float | None = None,
+                 dot_speed: float = 4.0, log_path: str | os.PathLike | None = None, meta: dict | None = None,
+                 keys: bool = False, max_residual_m: float = 0.05, host_watchdog: bool | None = None) -> None:
+        calibration.require_fitted(max_residual_m)
+        if not (isinstance(hz, (int, float)) and 1 <= hz <= 500):
+            raise ValueError(f"hz must be within 1..500, got {hz!r}")
+        if duration is not None and not (isinstance(duration, (int, float)) and duration > 0 and math.isfinite(duration)):
+            raise ValueError(f"duration must be a positive number of seconds, got {duration!r}")
+        if not (isinstance(dot_speed, (int, float)) and 0 < dot_speed <= 10):
+            raise ValueError(f"dot_speed must be within (0, 10] m/s, got {dot_speed!r}")
+        if safety.cal is not calibration:
+            raise ValueError("the safety layer must be built for the same calibration")
+        self.cal, self.backend, self.source, self.policy, self.safety, self.clock = (
+            calibration, backend, source, policy, safety, clock)
+        self.hz, self.duration, self.dot_speed = float(hz), duration, float(dot_speed)
+        self.period = 1.0 / self.hz
+        self.log_path = None if log_path is None else Path(log_path)
+        self.meta = dict(meta or {})
+        self.keys = keys
+        self.lock = threading.Lock()
+        self._stop_reason: str | None = None
+        self.host_watchdog = clock.realtime if host_watchdog is None else host_watchdog
+        self.cat_ids = safety.cat_ids
+        self.columns = turret_columns(self.cat_ids)
+
+    # -- control from outside ------------------------------------------------------------------
+    def request_stop(self, reason: str = "stopped") -> None:
+        if self._stop_reason is None:
+            self._stop_reason = reason
+
+    def _keys_thread(self) -> None:
+        for line in sys.stdin:
+            k = line.strip().lower()
+            if k == "e":
+                self.safety.estop("key")
+            elif k == "r":
+                self.safety.reset()
+            elif k == "q":
+                self.request_stop("key_q")
+                return
+
+    # -- the loop --------------------------------------------------------------------------------
+    def run(self) -> RunSummary:
+        cal, backend, safety, clock = self.cal, self.backend, self.safety, self.clock
+        guard = LaserGuard(backend, self.lock, on_stop=lambda s: self.request_stop(f"signal_{s}"),
+                           on_estop=lambda s: safety.estop(f"signal_{s}"))
+        wd = HostWatchdog(backend, self.lock, safety.cfg.watchdog_s, on_trip=lambda: safety.estop("host_watchdog"))
+        writer = None
+        stats = LoopStats(self.period)
+        cats = _CatView(self.cat_ids)
+        counts: dict[str, int] = {}
+        n_ticks, laser_ticks = 0, 0
+        end_reason = "duration"
+        with self.lock:
+            backend.laser(False)
+        t0 = clock.now()
+        guard.install()
+        try:
+            if self.host_watchdog:
+                wd.start()
+            if self.keys and sys.stdin is not None and sys.stdin.isatty():
+                threading.Thread(target=self._keys_thread, name="turret-keys", daemon=True).start()
+            if self.log_path is not None:
+                writer = SessionLogWriter(self.log_path, self.columns, self._session_meta())
+            w, h = cal.arena.width, cal.arena.height
+            target = (0.5 * w, 0.5 * h)
+            deadline = t0
+            prev_start = None
+            dot = cal.floor_point(*backend.commanded) if backend.commanded else None
+            last_dot = dot if dot is not None else target
+            last_dot_t = t0
+            dot_vel = (0.0, 0.0)
+            laser_was = False
+            prev_reasons: frozenset = frozenset()
+            while True:
+                clock.sleep_until(deadline)
+                start = clock.now()
+                work0 = time.perf_counter()
+                if prev_start is not None:
+                    stats.periods.append(start - prev_start)
+                prev_start = start
+                if start - deadline > 0.5 * self.period:
+                    stats.missed += 1
+                    deadline = start  # do not burst to catch up
+                t = start - t0
+                if self.duration is not None and t >= self.duration - 1e-9:
+                    end_reason = "duration"
+                    break
+                if self._stop_reason is not None:
+                    end_reason = self._stop_reason
+                    break
+
+                # 1. cats
+                try:
+                    fixes = list(self.source.read(start))
+                except Exception as e:  # a broken source is invalid input, not a crash
+                    fixes = [CatFix(self.cat_ids[0], math.nan, math.nan, math.nan, start,
+                                    problem=f"source error: {type(e).__name__}: {e}"[:200])]
+                for f in fixes:
+                    if isinstance(f, CatFix) and not f.problem and f.id in cats.last:
+                        if all(isinstance(v, float) and math.isfinite(v) for v in (f.t, f.x, f.y)):
+                            cats.update(f.id, f.t, f.x, f.y)
+                safety.ingest(start, fixes)
+                tracked = safety.fresh_cats(start)
+
+                # 2. policy
+                obs = TurretObservation(
+                    t=t, dt=self.period, dot=last_dot, target=target, laser_on=laser_was,
+                    cats={c: (None if c not in tracked else (*tracked[c], *cats.vel[c])) for c in self.cat_ids},
+                    arena=(w, h), dot_speed=self.dot_speed)
+                try:
+                    action = self.policy.act(obs)
+                    ax, ay = (float(v) for v in action)
+                except Exception as e:
+                    log.error("policy failed: %s: %s", type(e).__name__, e)
+                    safety.estop("policy_error", start)
+                    end_reason = "policy_error"
+                    ax = ay = 0.0
+                    self.request_stop("policy_error")
+                if math.isfinite(ax) and math.isfinite(ay):
+                    ax, ay = min(max(ax, -1.0), 1.0), min(max(ay, -1.0), 1.0)
+                    n = math.hypot(ax, ay)
+                    if n > 1.0:
+                        ax, ay = ax / n, ay / n
+                    want = (target[0] + ax * self.dot_speed * self.period, target[1] + ay * self.dot_speed * self.period)
+                else:
+                    want = (ax, ay)  # non-finite: the safety layer stops on it
+
+                # 3. safety, 4. servos
+                current = backend.angles()
+                d = safety.step(start, want, (), laser=True, command_time=start, current=current)
+                with self.lock:
+                    try:
+                        backend.set_angles(d.pan, d.tilt)
+                        backend.laser(d.laser_on)
+                    except Exception as e:
+                        try:
+                            backend.laser(False)
+                        except Exception:
+                            pass
+                        end_reason = "backend_error"
+                        raise BackendError(f"{backend.name}: {type(e).__name__}: {e}") from e
+                if self.host_watchdog:
+                    wd.feed()
+                if d.target is not None:
+                    target = d.target
+                actual = backend.angles() or (d.pan, d.tilt)
+                dot = cal.floor_point(*actual)
+                if dot is not None:
+                    if start > last_dot_t:
+                        dot_vel = ((dot[0] - last_dot[0]) / (start - last_dot_t), (dot[1] - last_dot[1]) / (start - last_dot_t))
+                    last_dot, last_dot_t = dot, start
+                on_dot = getattr(self.source, "on_dot", None)
+                if on_dot is not None:
+                    on_dot(start, dot if d.laser_on else None, d.laser_on)
+                laser_was = d.laser_on
+                n_ticks += 1
+                laser_ticks += int(d.laser_on)
+                reasons = frozenset(d.reasons)
+                new = sorted(reasons - prev_reasons)
+                prev_reasons = reasons
+                for r in new:
+                    counts[r] = counts.get(r, 0) + 1
+
+                # 5. log
+                if writer is not None:
+                    writer.write(self._row(t, cats, tracked, last_dot, dot_vel, d, actual, new))
+                stats.work.append(time.perf_counter() - work0)
+
+                if "session_limit" in reasons:
+                    end_reason = "session_limit"
+                    break
+                if getattr(self.source, "finished", False):
+                    end_reason = "source_finished"
+                    break
+                if self._stop_reason is not None:
+                    end_reason = self._stop_reason
+                    break
+                deadline += self.period
+        except BaseException as e:
+            if end_reason == "duration":
+                end_reason = f"error:{type(e).__name__}"
+            if writer is not None:
+                writer.meta["ended_by"] = type(e).__name__
+            raise
+        finally:
+            with self.lock:
+                try:
+                    backend.laser(False)
+                finally:
+                    try:
+                        backend.close()
+                    except Exception:
+                        log.exception("backend close failed")
+            wd.stop()
+            guard.uninstall()
+            safety.budget.close()
+            close = getattr(self.source, "close", None)
+            if close is not None:
+                try:
+                    close()
+                except Exception:
+                    pass
+            timing = stats.summary()
+            timing["host_watchdog_trips"] = wd.trips
+            timing["realtime"] = bool(clock.realtime)
+            self.summary = RunSummary(
+                end_reason=end_reason, ticks=n_ticks, seconds=n_ticks * self.period,
+                laser_on_fraction=laser_ticks / n_ticks if n_ticks else 0.0,
+                interventions=counts, loop_timing=timing, host_watchdog_trips=wd.trips,
+                log_path=None if writer is None else str(writer.csv_path))
+            if writer is not None:
+                writer.meta["loop_timing"] = timing
+                writer.meta["end_reason"] = end_reason
+                writer.meta["interventions"] = [
+                    {"t": i.t - t0 if math.isfinite(i.t) else None, "reason": i.reason, "detail": i.detail}
+                    for i in safety.interventions]
+                writer.close()
+        return self.summary
+
+    # -- helpers ---------------------------------------------------------------------------------
+    def _session_meta(self) -> dict:
+        cal = self.cal
+        meta = {
+            "rates": {"physics_hz": self.hz, "control_hz": self.hz},
+            "room": {"width": cal.arena.width, "height": cal.arena.height, "furniture": [],
+                     "prohibited": [[list(p) for p in poly] for poly in cal.arena.prohibited]},
+            "seed": None,
+            "turret_calibration": cal.to_dict(),
+            "source": "turret",
+            "turret": {"dot_speed": self.dot_speed, "backend": self.backend.name,
+                       "safety": dict(self.safety.cfg.__dict__), "cat_ids": list(self.cat_ids)},
+        }
+        if getattr(self.source, "cat_state", None) is None:
+            meta["unobserved_columns"] = [f"{c}_{k}" for c in self.cat_ids for k in ("tiredness", "interest")]
+            meta["engaged_estimate"] = "within 0.3 m of the dot, or moving toward it faster than 0.2 m/s within 45 deg"
+        meta.update(self.meta)
+        return meta
+
+    def _row(self, t, cats, tracked, dot, dot_vel, d, actual, events) -> list:
+        row: list = [t]
+        for c in self.cat_ids:
+            last = cats.last[c]
+            x, y = (last[1], last[2]) if last is not None else (0.0, 0.0)
+            row += [x, y, *cats.vel[c]]
+        row += [dot[0], dot[1], dot_vel[0], dot_vel[1]]
+        get_state = getattr(self.source, "cat_state", None)
+        for c in self.cat_ids:
+            st = get_state(c) if get_state is not None else None
+            if st is None:
+                st = {"tiredness": 0.0, "interest": 0.0, "engaged": float(self._engaged(cats, c, dot))}
+            row += [st.get("tiredness", 0.0), st.get("interest", 0.0), st.get("engaged", 0.0)]
+        row.append(";".join(events))
+        row += [d.pan, d.tilt, actual[0], actual[1], int(d.laser_on), d.safety_text]
+        row += [int(c in tracked) for c in self.cat_ids]
+        return row
+
+    @staticmethod
+    def _engaged(cats: _CatView, c: str, dot) -> bool:
+        """PlayMeow's engagement estimate for a real cat: within 0.3 m of the dot, or moving
+        toward it faster than 0.2 m/s within 45°."""
+        last = cats.last[c]
+        if last is None:
+            return False
+        dx, dy = dot[0] - last[1], dot[1] - last[2]
+        d = math.hypot(dx, dy)
+        if d < 0.3:
+            return True
+        vx, vy = cats.vel[c]
+        sp = math.hypot(vx, vy)
+        return sp > 0.2 and (vx * dx + vy * dy) / (sp * d) > math.cos(math.radians(45)) and (vx * dx + vy * dy) / d > 0.2

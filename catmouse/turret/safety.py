@@ -1,0 +1,823 @@
+"""The safety layer: below the policy, and no policy, argument or exception can bypass it.
+
+:class:`SafetyLayer` turns whatever the policy wants (a floor target, laser on or off) and whatever
+the tracker says (cat fixes) into servo angles and a laser state that are safe, once per tick::
+
+    decision = safety.step(now, target=(x, y), fixes=cat_fixes, laser=True, current=servo_angles)
+    backend.set_angles(decision.pan, decision.tilt); backend.laser(decision.laser_on)
+
+What it enforces, in order (each intervention is named in ``decision.reasons`` and recorded, on
+its rising edge, in :attr:`SafetyLayer.interventions` and the ``catmouse.turret.safety`` logger):
+
+* **Latched stops** (laser off, servos home, until :meth:`SafetyLayer.reset`): an emergency stop
+  (:meth:`SafetyLayer.estop`, from the API, a signal or a key) and the anomalies: a non-finite input
+  (``non_finite_input``), a tracker jump faster than a cat can move (``tracker_jump``, default
+  15 m/s), a cat not seen for more than 5 s (``cat_lost``).
+* **Laser off for this tick**: any invalid input — an unparseable or out-of-room fix
+  (``invalid_fix``), a fix whose timestamp does not advance (``stale_fix``), a cat without a fresh
+  fix (``cat_unseen``: its head cannot be protected), a target beyond ``max_abs_coord``
+  (``invalid_target``), no target (``no_target``), a clock that does not advance (``invalid_clock``);
+  the watchdog (``watchdog``: the command is older than 500 ms → laser off and servos home); the
+  session budget (``session_limit``: 20 min, then ``resting`` for 10 min, laser off and home).
+* **Target moved to the nearest allowed point**: outside the arena (``outside_arena``), inside or
+  near a prohibited polygon (``prohibited_zone``), within the keep-out radius of a cat's head
+  (``keepout``), a beam that would cross the sphere around a head (``beam_over_head``: the beam
+  passes over the cat when the cat is between the turret and the target), beyond the turret's reach
+  (``out_of_range``; inside ``min_range`` the pan is held: ``hold_pan``). If no allowed point is
+  found: ``no_safe_point``, laser off.
+* **Servo limits**: the slew-rate limit (``slew_limit``) and the travel limits (always applied).
+  Then the beam of the angles actually commanded, and its sweep from where the servos are, is checked
+  again; if it crosses anything not allowed, the laser is off while it moves (``beam_blocked``).
+
+Nothing here imports hardware libraries, pymunk or the env. Every function is pure except
+:class:`SafetyLayer` and :class:`SessionBudget`, whose state is explicit and whose time is passed in.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Iterable, Sequence
+
+import numpy as np
+
+from catmouse.turret.calibration import Calibration
+from catmouse.turret.geometry import Unreachable, aim, beam, beam_origin_many
+
+__all__ = [
+    "CatFix",
+    "SafetyConfig",
+    "SafetyDecision",
+    "Intervention",
+    "SessionBudget",
+    "SafetyLayer",
+    "point_in_polygon",
+    "segment_sphere_distance",
+    "LATCHING",
+]
+
+log = logging.getLogger("catmouse.turret.safety")
+
+LATCHING = frozenset({"non_finite_input", "tracker_jump", "cat_lost"})
+"""Anomalies that latch the stop until an explicit reset."""
+
+
+def _isfinite_num(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+@dataclass(frozen=True)
+class CatFix:
+    """One position report of one cat, as a cat source delivers it.
+
+    Attributes:
+        id: the cat (``"cat_0"`` …).
+        t: the source's timestamp (s); must increase from one fix of a cat to the next.
+        x, y: room-frame floor position (m) of the tracked point (harness).
+        received: the runtime clock (s) when the report arrived.
+        heading: where the cat's head points (rad, room frame), ``None`` when unknown; with it the
+            keep-out is centred ``head_offset`` ahead of the tracked point, without it the keep-out
+            grows by ``head_offset`` all around.
+        problem: non-empty when the source could not turn its input into a position (the text
+            says why); the safety layer treats it as an invalid input.
+    """
+
+    id: str
+    t: float
+    x: float
+    y: float
+    received: float
+    heading: float | None = None
+    problem: str = ""
+
+
+@dataclass(frozen=True)
+class SafetyConfig:
+    """The safety layer's numbers (SI units, degrees for angles).
+
+    Attributes:
+        keepout_radius: the dot stays this far (m, on the floor) from the centre of a cat's head.
+        head_offset: distance (m) from the tracked point to the head centre; added to the radii
+            when the heading is unknown.
+        head_height: height (m) of the head-sphere centre above the floor.
+        head_radius: radius (m) of the sphere around the head that the beam must not cross.
+        arena_margin: the dot stays this far (m) inside the room's walls.
+        zone_margin: the dot stays this far (m) outside every prohibited polygon.
+        max_slew_dps: the servo command changes at most this fast (deg/s, each axis).
+        max_dt: longest tick (s) the slew limit accounts for (a stalled loop does not buy a jump).
+        watchdog_s: a command older than this → laser off and servos home.
+        fix_fresh_s: a cat whose last fix is older than this is unseen → laser off.
+        cat_lost_s: a cat unseen for longer than this → latched ``cat_lost``.
+        max_cat_speed: a fix implying a faster move (m/s) → latched ``tracker_jump``.
+        jump_min_dt: the speed check divides by at least this (s), so tracker noise between two
+            fixes a millisecond apart is not a jump.
+        cat_room_margin: a fix further than this (m) outside the room is invalid.
+        max_abs_coord: a target coordinate beyond this (m) is invalid, not clamped.
+        session_limit_s: longest session (s), PlayMeow §IV-F: 20 min.
+        rest_s: rest after a session (s): 10 min.
+        sweep_step_deg: the commanded beam's sweep is checked every this many degrees.
+    """
+
+    keepout_radius: float = 0.20
+    head_offset: float = 0.15
+    head_height: float = 0.22
+    head_radius: float = 0.12
+    arena_margin: float = 0.05
+    zone_margin: float = 0.05
+    max_slew_dps: float = 360.0
+    max_dt: float = 0.1
+    watchdog_s: float = 0.5
+    fix_fresh_s: float = 0.25
+    cat_lost_s: float = 5.0
+    max_cat_speed: float = 15.0
+    jump_min_dt: float = 0.02
+    cat_room_margin: float = 0.5
+    max_abs_coord: float = 100.0
+    session_limit_s: float = 1200.0
+    rest_s: float = 600.0
+    sweep_step_deg: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in self.__dataclass_fields__:
+            v = getattr(self, name)
+            if not _isfinite_num(v):
+                raise ValueError(f"SafetyConfig.{name} must be a finite number, got {v!r}")
+            if v < 0 or (v == 0 and name not in ("head_offset", "arena_margin", "zone_margin")):
+                raise ValueError(f"SafetyConfig.{name} must be > 0, got {v!r}")
+        if self.head_radius >= self.head_height + self.keepout_radius:
+            raise ValueError(
+                f"SafetyConfig.head_radius ({self.head_radius!r}) must be < head_height + keepout_radius")
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "SafetyConfig":
+        unknown = set(d) - set(cls.__dataclass_fields__)
+        if unknown:
+            raise ValueError(f"SafetyConfig: unknown field {sorted(unknown)[0]!r}")
+        return cls(**d)
+
+
+@dataclass(frozen=True)
+class SafetyDecision:
+    """What the backend must do this tick.
+
+    Attributes:
+        pan, tilt: servo angles to command (deg), always within the travel limits.
+        laser_on: whether the laser may be on.
+        target: the floor point the safety layer aims at (the policy's, or the nearest allowed
+            one), ``None`` when there is none (homing, holding).
+        dot: where the beam of ``(pan, tilt)`` lands, ``None`` when it does not hit the floor in range.
+        reasons: names of the interventions in force this tick (empty: none).
+        home: the servos are being sent home.
+    """
+
+    pan: float
+    tilt: float
+    laser_on: bool
+    target: tuple[float, float] | None
+    dot: tuple[float, float] | None
+    reasons: tuple[str, ...]
+    home: bool
+
+    @property
+    def safety_text(self) -> str:
+        return ";".join(self.reasons)
+
+
+@dataclass(frozen=True)
+class Intervention:
+    t: float
+    reason: str
+    detail: str = ""
+
+
+# ------------------------------------------------------------------------------------------------
+# Pure helpers
+# ------------------------------------------------------------------------------------------------
+
+
+def point_in_polygon(x: float, y: float, poly: Sequence[tuple[float, float]]) -> bool:
+    """Even-odd rule; points on an edge may go either way (zones have a margin anyway)."""
+    inside = False
+    n = len(poly)
+    x0, y0 = poly[n - 1]
+    for i in range(n):
+        x1, y1 = poly[i]
+        if (y1 > y) != (y0 > y) and x < (x0 - x1) * (y - y1) / (y0 - y1) + x1:
+            inside = not inside
+        x0, y0 = x1, y1
+    return inside
+
+
+def _dist_to_polygon_edges(x: float, y: float, poly: Sequence[tuple[float, float]]) -> float:
+    best = math.inf
+    n = len(poly)
+    x0, y0 = poly[n - 1]
+    for i in range(n):
+        x1, y1 = poly[i]
+        ex, ey = x1 - x0, y1 - y0
+        l2 = ex * ex + ey * ey
+        s = 0.0 if l2 == 0 else max(0.0, min(1.0, ((x - x0) * ex + (y - y0) * ey) / l2))
+        d = math.hypot(x - (x0 + s * ex), y - (y0 + s * ey))
+        if d < best:
+            best = d
+        x0, y0 = x1, y1
+    return best
+
+
+def segment_sphere_distance(o: Sequence[float], p: Sequence[float], c: Sequence[float]) -> float:
+    """Distance from point ``c`` to the segment ``o``–``p`` (3D)."""
+    dx, dy, dz = p[0] - o[0], p[1] - o[1], p[2] - o[2]
+    wx, wy, wz = c[0] - o[0], c[1] - o[1], c[2] - o[2]
+    l2 = dx * dx + dy * dy + dz * dz
+    s = 0.0 if l2 == 0 else max(0.0, min(1.0, (wx * dx + wy * dy + wz * dz) / l2))
+    return math.sqrt((wx - s * dx) ** 2 + (wy - s * dy) ** 2 + (wz - s * dz) ** 2)
+
+
+@dataclass(frozen=True)
+class _Head:
+    """Keep-out geometry of one cat this tick: floor disc and beam sphere."""
+
+    x: float
+    y: float
+    r_floor: float
+    z: float
+    r_sphere: float
+
+
+# ------------------------------------------------------------------------------------------------
+# Session budget
+# ------------------------------------------------------------------------------------------------
+
+
+class SessionBudget:
+    """At most ``limit_s`` of session, then ``rest_s`` of rest (PlayMeow §IV-F).
+
+    Time is the caller's ``now`` (s). With ``state_path`` the budget survives restarts: a run that
+    starts less than ``rest_s`` after the previous one ended continues its session time, and a rest
+    in progress is kept (restarting the program does not skip it). ``wall_clock`` is only used to
+    measure the time between runs.
+    """
+
+    def __init__(self, limit_s: float = 1200.0, rest_s: float = 600.0, state_path: str | os.PathLike | None = None,
+                 wall_clock: Callable[[], float] = time.time, save_every_s: float = 5.0) -> None:
+        self.limit_s, self.rest_s = float(limit_s), float(rest_s)
+        self.state_path = None if state_path is None else Path(state_path)
+        self.wall_clock = wall_clock
+        self.save_every_s = save_every_s
+        self.active_s = 0.0
+        self._rest_left_at_start = 0.0
+        self._rest_until: float | None = None
+        self._last_now: float | None = None
+        self._last_save = -math.inf
+        if self.state_path is not None and self.state_path.exists():
+            try:
+                st = json.loads(self.state_path.read_text())
+                elapsed = max(0.0, self.wall_clock() - float(st["saved_wall"]))
+                rest_left = float(st.get("rest_left_s", 0.0)) - elapsed
+                if rest_left > 0:
+                    self._rest_left_at_start = rest_left
+                elif float(st.get("rest_left_s", 0.0)) > 0 or elapsed >= self.rest_s:
+                    self.active_s = 0.0
+                else:
+                    self.active_s = float(st.get("active_s", 0.0))
+            except (ValueError, KeyError, TypeError, OSError) as e:
+                raise ValueError(f"session state file {self.state_path} is unreadable ({e}); delete it to start afresh") from None
+
+    @property
+    def resting(self) -> bool:
+        return self._rest_until is not None
+
+    def tick(self, now: float) -> str | None:
+        """Advance to ``now``; the reason the laser must be off, or ``None``."""
+        if self._last_now is None:
+            self._last_now = now
+            if self._rest_left_at_start > 0:
+                self._rest_until = now + self._rest_left_at_start
+        dt = min(max(now - self._last_now, 0.0), 1.0)
+        self._last_now = now
+        if self._rest_until is not None:
+            if now >= self._rest_until:
+                self._rest_until = None
+                self.active_s = 0.0
+                self._save(now, force=True)
+            else:
+                self._save(now)
+                return "resting"
+        self.active_s += dt
+        if self.active_s >= self.limit_s:
+            self._rest_until = now + self.rest_s
+            self._save(now, force=True)
+            return "session_limit"
+        self._save(now)
+        return None
+
+    def _save(self, now: float, force: bool = False) -> None:
+        if self.state_path is None or (not force and now - self._last_save < self.save_every_s):
+            return
+        self._last_save = now
+        rest_left = 0.0 if self._rest_until is None else max(0.0, self._rest_until - now)
+        st = {"saved_wall": self.wall_clock(), "active_s": self.active_s, "rest_left_s": rest_left}
+        tmp = self.state_path.with_name(self.state_path.name + ".tmp")
+        tmp.write_text(json.dumps(st))
+        os.replace(tmp, self.state_path)
+
+    def close(self) -> None:
+        if self._last_now is not None:
+            self._save(self._last_now, force=True)
+
+
+# ------------------------------------------------------------------------------------------------
+# The layer
+# ------------------------------------------------------------------------------------------------
+
+
+@dataclass
+class _Track:
+    t: float
+    x: float
+    y: float
+    received: float
+    heading: float | None
+    speed: float = 0.0
+
+
+class SafetyLayer:
+    """The stateful safety layer for one turret (see the module docstring).
+
+    Args:
+        calibration: the installation (pose, servo limits, ranges, arena and prohibited zones).
+        config: the safety numbers.
+        cat_ids: the cats that must be tracked; a fix for another id is invalid input.
+        budget: the session budget (default: in-memory, with the config's limit and rest).
+    """
+
+    def __init__(self, calibration: Calibration, config: SafetyConfig | None = None,
+                 cat_ids: Iterable[str] = ("cat_0",), budget: SessionBudget | None = None) -> None:
+        self.cal = calibration
+        self.cfg = config or SafetyConfig()
+        self.cat_ids = tuple(cat_ids)
+        if not self.cat_ids or len(set(self.cat_ids)) != len(self.cat_ids):
+            raise ValueError(f"cat_ids must be distinct and not empty, got {self.cat_ids!r}")
+        self.budget = budget or SessionBudget(self.cfg.session_limit_s, self.cfg.rest_s)
+        self.interventions: list[Intervention] = []
+        self._latched: str | None = None
+        self._tracks: dict[str, _Track] = {}
+        self._pending_why: dict[str, str] = {}
+        self._first_seen_deadline: float | None = None
+        self._last_now: float | None = None
+        s = self.cal.servos
+        self._cmd = (s.home_pan, s.home_tilt)
+        self._active: frozenset[str] = frozenset()
+        a = self.cal.arena
+        m = self.cfg.arena_margin
+        self._box = (m, m, a.width - m, a.height - m)
+        self._zones = a.prohibited
+
+    # -- latched stop --------------------------------------------------------------------------
+    @property
+    def latched(self) -> str | None:
+        """The reason of the latched stop in force, ``None`` when not stopped."""
+        return self._latched
+
+    def estop(self, reason: str = "api", now: float | None = None) -> None:
+        """Latch an emergency stop: laser off and servos home until :meth:`reset`."""
+        if self._latched is None:
+            self._latched = f"estop:{reason}"
+            self._record(now, self._latched, "")
+
+    def reset(self, now: float | None = None) -> None:
+        """Clear a latched stop (emergency stop or anomaly). The only way to clear it."""
+        if self._latched is not None:
+            self._record(now, "reset", self._latched)
+        self._latched = None
+
+    def _latch(self, now: float | None, reason: str, detail: str) -> None:
+        if self._latched is None:
+            self._latched = reason
+            self._record(now, reason, detail)
+
+    def _record(self, now: float | None, reason: str, detail: str) -> None:
+        t = self._last_now if now is None else now
+        t = float("nan") if t is None else t
+        self.interventions.append(Intervention(t, reason, detail))
+        log.warning("turret safety at t=%.3f: %s %s", t, reason, detail)
+
+    # -- cats ----------------------------------------------------------------------------------
+    def fresh_cats(self, now: float) -> dict[str, tuple[float, float]]:
+        """Positions of the cats whose last accepted fix is fresh (``fix_fresh_s``) at ``now``."""
+        out = {}
+        for cid, tr in self._tracks.items():
+            if 0.0 <= now - tr.received <= self.cfg.fix_fresh_s:
+                out[cid] = (tr.x, tr.y)
+        return out
+
+    def ingest(self, now: float, fixes: Sequence[CatFix]) -> None:
+        """Take in cat fixes before the next :meth:`step` (which also accepts them directly); the
+        problems found are reported by that step. Lets the runtime show the policy this tick's fixes."""
+        try:
+            fixes = tuple(fixes)
+        except TypeError:
+            self._pending_why.setdefault("invalid_fix", f"fixes is not a sequence: {fixes!r}"[:120])
+            return
+        if not _isfinite_num(now):
+            now = self._last_now if self._last_now is not None else 0.0
+        self._ingest(fixes, now, self._pending_why)
+
+    def _ingest(self, fixes: Sequence[CatFix], now: float, why: dict[str, str]) -> None:
+        cfg, a = self.cfg, self.cal.arena
+        for f in fixes:
+            if not isinstance(f, CatFix):
+                why.setdefault("invalid_fix", f"not a CatFix: {f!r}"[:120])
+                continue
+            if f.problem:
+                why.setdefault("invalid_fix", f"{f.id}: {f.problem}"[:200])
+                continue
+            vals = (f.t, f.x, f.y, f.received) + (() if f.heading is None else (f.heading,))
+            if not all(_isfinite_num(v) for v in vals):
+                if all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in vals):
+                    self._latch(now, "non_finite_input", f"fix {f!r}")
+                    why.setdefault("non_finite_input", "")
+                else:
+                    why.setdefault("invalid_fix", f"non-numeric fix {f!r}"[:200])
+                continue
+            if f.id not in self.cat_ids:
+                why.setdefault("invalid_fix", f"unknown cat id {f.id!r}")
+                continue
+            mg = cfg.cat_room_margin
+            if not (-mg <= f.x <= a.width + mg and -mg <= f.y <= a.height + mg) or abs(f.t) > 1e12:
+                why.setdefault("invalid_fix", f"{f.id} at ({f.x:.3g}, {f.y:.3g}) t={f.t:.3g} is outside the room")
+                continue
+            if f.received > now + 1e-6 or now - f.received > cfg.fix_fresh_s:
+                why.setdefault("stale_fix", f"{f.id} received at {f.received:.3f}, now {now:.3f}")
+                continue
+            tr = self._tracks.get(f.id)
+            if tr is not None:
+                dt = f.t - tr.t
+                if dt <= 0:
+                    why.setdefault("stale_fix", f"{f.id} timestamp {f.t!r} does not advance past {tr.t!r}")
+                    continue
+                dist = math.hypot(f.x - tr.x, f.y - tr.y)
+                speed = dist / max(dt, cfg.jump_min_dt)
+                if speed > cfg.max_cat_speed:
+                    self._latch(now, "tracker_jump", f"{f.id} moved {dist:.2f} m in {dt:.3f} s")
+                    why.setdefault("tracker_jump", "")
+                tr.t, tr.x, tr.y, tr.received, tr.heading = f.t, f.x, f.y, f.received, f.heading
+                tr.speed = min(dist / max(dt, cfg.jump_min_dt), cfg.max_cat_speed)
+            else:
+                self._tracks[f.id] = _Track(f.t, f.x, f.y, f.received, f.heading)
+
+    def _heads(self, now: float, why: dict[str, str]) -> list[_Head]:
+        cfg = self.cfg
+        heads = []
+        for cid in self.cat_ids:
+            tr = self._tracks.get(cid)
+            if tr is None:
+                if self._first_seen_deadline is not None and now > self._first_seen_deadline:
+                    self._latch(now, "cat_lost", f"{cid} never seen")
+                why.setdefault("cat_unseen", f"{cid} not seen yet")
+                continue
+            age = now - tr.received
+            if age > cfg.fix_fresh_s:
+                why.setdefault("cat_unseen", f"{cid} last seen {age:.2f} s ago")
+                if age > cfg.cat_lost_s:
+                    self._latch(now, "cat_lost", f"{cid} not seen for {age:.1f} s")
+            grow = tr.speed * max(age, 0.0)  # where the cat may have gone since the fix
+            if tr.heading is None:
+                hx, hy, extra = tr.x, tr.y, cfg.head_offset
+            else:
+                hx = tr.x + cfg.head_offset * math.cos(tr.heading)
+                hy = tr.y + cfg.head_offset * math.sin(tr.heading)
+                extra = 0.0
+            heads.append(_Head(hx, hy, cfg.keepout_radius + extra + grow, cfg.head_height,
+                               cfg.head_radius + extra + grow))
+        return heads
+
+    # -- allowed points ------------------------------------------------------------------------
+    def violation(self, x: float, y: float, heads: Sequence[_Head], angles: tuple[float, float] | None = None,
+                  check_reach: bool = True) -> str | None:
+        """The first rule the floor point ``(x, y)`` breaks, or ``None`` when the dot may go there.
+
+        ``angles`` (servo degrees), when given, are the angles the beam is at (else computed)."""
+        x0, y0, x1, y1 = self._box
+        if not (x0 <= x <= x1 and y0 <= y <= y1):
+            return "outside_arena"
+        zm = self.cfg.zone_margin
+        for poly in self._zones:
+            if point_in_polygon(x, y, poly) or (zm > 0 and _dist_to_polygon_edges(x, y, poly) < zm):
+                return "prohibited_zone"
+        for h in heads:
+            if (x - h.x) ** 2 + (y - h.y) ** 2 < h.r_floor * h.r_floor:
+                return "keepout"
+        cal = self.cal
+        if angles is None:
+            if not check_reach:
+                raise ValueError("violation(): need angles when check_reach is False")
+            angles = cal.angles_for(x, y)
+            if angles is None:
+                return "out_of_range"
+        elif check_reach:
+            rho = math.hypot(x - cal.pose.x, y - cal.pose.y)
+            if not (cal.min_range <= rho <= cal.max_range and cal.servos.within(*angles)):
+                return "out_of_range"
+        if heads:
+            bp, bd = cal.servos.to_beam(*angles)
+            origin, _ = beam(cal.pose, bp, bd)
+            for h in heads:
+                if segment_sphere_distance(origin, (x, y, 0.0), (h.x, h.y, h.z)) < h.r_sphere:
+                    return "beam_over_head"
+        return None
+
+    def _allowed_many(self, xy: np.ndarray, heads: Sequence[_Head]) -> np.ndarray:
+        x0, y0, x1, y1 = self._box
+        x, y = xy[:, 0], xy[:, 1]
+        ok = np.isfinite(x) & np.isfinite(y) & (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1)
+        zm = self.cfg.zone_margin
+        for poly in self._zones:
+            p = np.asarray(poly)
+            q = np.roll(p, 1, axis=0)
+            inside = np.zeros(len(xy), dtype=bool)
+            dmin = np.full(len(xy), np.inf)
+            for (ax, ay), (bx, by) in zip(q, p):
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    cross = ((by > y) != (ay > y)) & (x < (ax - bx) * (y - by) / (ay - by) + bx)
+                inside ^= cross
+                ex, ey = bx - ax, by - ay
+                l2 = ex * ex + ey * ey
+                s = np.clip(((x - ax) * ex + (y - ay) * ey) / l2, 0.0, 1.0) if l2 > 0 else 0.0
+                dmin = np.minimum(dmin, np.hypot(x - (ax + s * ex), y - (ay + s * ey)))
+            ok &= ~inside & ~(dmin < zm)
+        for h in heads:
+            ok &= (x - h.x) ** 2 + (y - h.y) ** 2 >= h.r_floor * h.r_floor
+        sp, st, reach = self.cal.reachable_many(xy)
+        ok &= reach
+        if heads and ok.any():
+            idx = np.flatnonzero(ok)
+            s = self.cal.servos
+            bp = (sp[idx] - s.pan_zero) * s.pan_sign
+            bd = (st[idx] - s.tilt_zero) * s.tilt_sign
+            o = beam_origin_many(self.cal.pose, bp, bd)
+            p = np.column_stack([xy[idx], np.zeros(len(idx))])
+            d = p - o
+            l2 = np.maximum((d * d).sum(1), 1e-300)
+            for h in heads:
+                c = np.array([h.x, h.y, h.z])
+                w = c - o
+                s_ = np.clip((w * d).sum(1) / l2, 0.0, 1.0)
+                dist = np.linalg.norm(w - s_[:, None] * d, axis=1)
+                bad = dist < h.r_sphere
+                ok[idx[bad]] = False
+        return ok
+
+    def nearest_allowed(self, x: float, y: float, heads: Sequence[_Head]) -> tuple[float, float] | None:
+        """An allowed floor point near ``(x, y)`` (the nearest among the candidates: projections
+        onto the arena, keep-out circles, zone edges and range circles, rings of samples around
+        the target, then a bisection toward the target), or ``None`` when none is allowed."""
+        cal = self.cal
+        x0, y0, x1, y1 = self._box
+        cx, cy = min(max(x, x0), x1), min(max(y, y0), y1)
+        cands = [(cx, cy)]
+        eps = 1e-6
+        for h in heads:
+            for (px, py) in ((x, y), (cx, cy)):
+                dx, dy = px - h.x, py - h.y
+                d = math.hypot(dx, dy)
+                if d < h.r_floor:
+                    ux, uy = (dx / d, dy / d) if d > 1e-12 else (1.0, 0.0)
+                    r = h.r_floor * (1 + 1e-6) + eps
+                    cands.append((h.x + ux * r, h.y + uy * r))
+        zm = self.cfg.zone_margin
+        for poly in self._zones:
+            n = len(poly)
+            for i in range(n):
+                ax, ay = poly[i - 1]
+                bx, by = poly[i]
+                ex, ey = bx - ax, by - ay
+                l2 = ex * ex + ey * ey
+                s = max(0.0, min(1.0, ((cx - ax) * ex + (cy - ay) * ey) / l2))
+                qx, qy = ax + s * ex, ay + s * ey
+                nx, ny = ey, -ex  # a normal; try both sides
+                nl = math.hypot(nx, ny)
+                for sgn in (1.0, -1.0):
+                    cands.append((qx + sgn * nx / nl * (zm + 1e-4), qy + sgn * ny / nl * (zm + 1e-4)))
+        px, py = cal.pose.x, cal.pose.y
+        dx, dy = cx - px, cy - py
+        rho = math.hypot(dx, dy)
+        if rho > 1e-12:
+            for r in (cal.min_range + 1e-4, cal.max_range - 1e-4):
+                cands.append((px + dx / rho * r, py + dy / rho * r))
+        diag = math.hypot(x1 - x0, y1 - y0)
+        radii = np.geomspace(0.005, diag, 28)
+        ang = np.linspace(0.0, 2 * math.pi, 36, endpoint=False)
+        ring = np.stack([np.cos(ang), np.sin(ang)], 1)
+        samples = (radii[:, None, None] * ring[None, :, :]).reshape(-1, 2) + np.array([cx, cy])
+        pts = np.vstack([np.array(cands), samples])
+        ok = self._allowed_many(pts, heads)
+        if not ok.any():
+            return None
+        good = pts[ok]
+        dd = np.hypot(good[:, 0] - x, good[:, 1] - y)
+        i = int(np.argmin(dd))
+        bx, by = float(good[i, 0]), float(good[i, 1])
+        if self.violation(bx, by, heads) is not None:  # the batch and the scalar checks disagree
+            return None
+        lo, hi = (bx, by), (x, y)
+        for _ in range(20):  # move toward the target while allowed
+            mx, my = 0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1])
+            if self.violation(mx, my, heads) is None:
+                lo = (mx, my)
+            else:
+                hi = (mx, my)
+        return lo
+
+    # -- the step --------------------------------------------------------------------------------
+    def step(self, now: float, target: tuple[float, float] | None, fixes: Sequence[CatFix] = (), *,
+             laser: bool = True, command_time: float | None = None,
+             current: tuple[float, float] | None = None) -> SafetyDecision:
+        """One tick. See the module docstring for what is enforced.
+
+        Args:
+            now: the runtime clock (s); must not go backwards.
+            target: the policy's floor point (m), or ``None``.
+            fixes: the cat fixes received since the last tick, oldest first.
+            laser: whether the policy wants the laser on.
+            command_time: when the command was produced (s, runtime clock); default ``now``.
+            current: where the servos are (servo degrees), if the backend knows; the slew limit and
+                the sweep check start there, else at the last command.
+        """
+        cfg, cal = self.cfg, self.cal
+        why: dict[str, str] = {}
+        home = False
+        if not _isfinite_num(now):
+            if isinstance(now, (int, float)) and not isinstance(now, bool):
+                self._latch(None, "non_finite_input", f"now={now!r}")
+            why["invalid_clock"] = f"now={now!r}"
+            now_eff = self._last_now if self._last_now is not None else 0.0
+        elif self._last_now is not None and now < self._last_now:
+            why["invalid_clock"] = f"now={now!r} < {self._last_now!r}"
+            now_eff = self._last_now
+        else:
+            now_eff = float(now)
+        dt = 0.0 if self._last_now is None else min(max(now_eff - self._last_now, 0.0), cfg.max_dt)
+        if self._first_seen_deadline is None:
+            self._first_seen_deadline = now_eff + cfg.cat_lost_s
+        self._last_now = now_eff
+
+        self.ingest(now_eff, fixes)
+        for k, v in self._pending_why.items():
+            why.setdefault(k, v)
+        self._pending_why = {}
+        heads = self._heads(now_eff, why)
+
+        # the command itself
+        tgt = None
+        if target is None:
+            why["no_target"] = ""
+        else:
+            try:
+                tx, ty = target
+            except (TypeError, ValueError):
+                why["invalid_target"] = f"target {target!r} is not a pair"[:120]
+            else:
+                if isinstance(tx, bool) or isinstance(ty, bool) or not isinstance(tx, (int, float, np.floating)) \
+                        or not isinstance(ty, (int, float, np.floating)):
+                    why["invalid_target"] = f"target {target!r} is not numeric"[:120]
+                elif not (math.isfinite(tx) and math.isfinite(ty)):
+                    self._latch(now_eff, "non_finite_input", f"target {target!r}")
+                    why["non_finite_input"] = ""
+                elif abs(tx) > cfg.max_abs_coord or abs(ty) > cfg.max_abs_coord:
+                    why["invalid_target"] = f"target {target!r} is beyond {cfg.max_abs_coord} m"
+                else:
+                    tgt = (float(tx), float(ty))
+        ct = now_eff if command_time is None else command_time
+        if not _isfinite_num(ct):
+            if isinstance(ct, (int, float)) and not isinstance(ct, bool):
+                self._latch(now_eff, "non_finite_input", f"command_time={ct!r}")
+                why["non_finite_input"] = ""
+            else:
+                why["invalid_target"] = f"command_time {ct!r} is not a number"
+            home = True
+        elif now_eff - ct > cfg.watchdog_s or ct > now_eff + 1e-6:
+            why["watchdog"] = f"command from t={ct:.3f}, now {now_eff:.3f}"
+            home = True
+        if current is not None:
+            try:
+                c0, c1 = current
+                if not (_isfinite_num(c0) and _isfinite_num(c1)):
+                    raise ValueError
+                current = (float(c0), float(c1))
+            except (TypeError, ValueError):
+                why["invalid_feedback"] = f"servo feedback {current!r}"[:120]
+                current = None
+
+        budget = self.budget.tick(now_eff)
+        if budget is not None:
+            why[budget] = ""
+            home = True
+        if self._latched is not None:
+            why[self._latched] = ""
+            home = True
+
+        # where to aim
+        aim_pt = None
+        desired = None
+        if home:
+            desired = (cal.servos.home_pan, cal.servos.home_tilt)
+        elif tgt is not None:
+            v = self.violation(tgt[0], tgt[1], heads)
+            if v is None:
+                aim_pt = tgt
+            else:
+                why[v] = ""
+                if v in ("outside_arena", "out_of_range"):
+                    # the first rule broken hides the others: name them after the move
+                    pass
+                aim_pt = None
+                rho = math.hypot(tgt[0] - cal.pose.x, tgt[1] - cal.pose.y)
+                if rho < cal.min_range:
+                    held = self._held_pan_point(heads)
+                    if held is not None:
+                        aim_pt = held
+                        why["hold_pan"] = ""
+                if aim_pt is None:
+                    aim_pt = self.nearest_allowed(tgt[0], tgt[1], heads)
+                if aim_pt is None:
+                    why["no_safe_point"] = ""
+            if aim_pt is not None:
+                desired = cal.angles_for(*aim_pt)
+                if desired is None:  # cannot happen for an allowed point; be safe anyway
+                    why["no_safe_point"] = ""
+                    aim_pt = None
+        if desired is None:
+            desired = self._cmd
+
+        # servo limits
+        start = current if current is not None else self._cmd
+        step = cfg.max_slew_dps * dt
+        dp, dtl = desired[0] - self._cmd[0], desired[1] - self._cmd[1]
+        if abs(dp) > step or abs(dtl) > step:
+            why.setdefault("slew_limit", "")
+            dp = max(-step, min(step, dp))
+            dtl = max(-step, min(step, dtl))
+        cmd = cal.servos.clip(self._cmd[0] + dp, self._cmd[1] + dtl)
+        self._cmd = cmd
+
+        # the beam we really command, and its sweep from where the servos are
+        dot = cal.floor_point(*cmd)
+        forced_off = any(r not in _SOFT for r in why)
+        if not isinstance(laser, (bool, np.bool_)):
+            why["invalid_target"] = f"laser request {laser!r} is not a bool"[:120]
+            forced_off = True
+        laser_on = (not forced_off) and bool(laser) and aim_pt is not None
+        if laser_on:
+            blocked = self._sweep_blocked(start, cmd, heads)
+            if blocked:
+                why["beam_blocked"] = blocked
+                laser_on = False
+
+        reasons = tuple(why)
+        new = frozenset(reasons)
+        for r in reasons:
+            if r not in self._active and r not in LATCHING and not r.startswith("estop:"):
+                self._record(now_eff, r, why[r])
+        self._active = new
+        return SafetyDecision(cmd[0], cmd[1], laser_on, aim_pt, dot, reasons, home)
+
+    def _held_pan_point(self, heads: Sequence[_Head]) -> tuple[float, float] | None:
+        """Below the turret: the point at min_range along the current beam's azimuth."""
+        cal = self.cal
+        dot = cal.floor_point(*self._cmd)
+        px, py = cal.pose.x, cal.pose.y
+        if dot is None:
+            return None
+        dx, dy = dot[0] - px, dot[1] - py
+        d = math.hypot(dx, dy)
+        if d < 1e-9:
+            return None
+        r = cal.min_range + 1e-4
+        p = (px + dx / d * r, py + dy / d * r)
+        return p if self.violation(p[0], p[1], heads) is None else None
+
+    def _sweep_blocked(self, start: tuple[float, float], end: tuple[float, float], heads: Sequence[_Head]) -> str:
+        """Why the beam moving from ``start`` to ``end`` (servo deg) would cross a forbidden point
+        ('' when it does not); the end point is always checked."""
+        n = max(1, math.ceil(max(abs(end[0] - start[0]), abs(end[1] - start[1])) / self.cfg.sweep_step_deg))
+        cal = self.cal
+        for k in range(1, n + 1):
+            a = (start[0] + (end[0] - start[0]) * k / n, start[1] + (end[1] - start[1]) * k / n)
+            hit = cal.floor_point(*a)
+            if hit is None:
+                return f"beam at {a[0]:.1f}, {a[1]:.1f} deg does not hit the floor in range"
+            v = self.violation(hit[0], hit[1], heads, angles=a, check_reach=False)
+            if v is not None:
+                return f"{v} at ({hit[0]:.2f}, {hit[1]:.2f})"
+        return ""
+
+
+_SOFT = frozenset({"outside_arena", "prohibited_zone", "keepout", "beam_over_head", "out_of_range",
+                   "hold_pan", "slew_limit"})
+"""Interventions that move the dot but leave the laser on."""
