@@ -154,9 +154,12 @@ def add_shape(occ: np.ndarray, s: Shape, xs: np.ndarray, ys: np.ndarray, inflate
         occ[iy, ix] |= (cx - s.x) ** 2 + (cy - s.y) ** 2 <= (s.r + inflate) ** 2
 
 
+_FOUR = ndimage.generate_binary_structure(2, 1)
+
+
 def connected(occ: np.ndarray) -> bool:
     """True when the free cells form one 4-connected region (and there is one)."""
-    _, n = ndimage.label(~occ)
+    _, n = ndimage.label(~occ, structure=_FOUR)
     return n == 1
 
 
@@ -166,31 +169,27 @@ def random_layout(rng: np.random.Generator, width: float, height: float, spawns:
     """Draw a random layout from `rng`.
 
     `spawns` are (x, y, radius) discs that no piece may come within `clearance` of. A piece is
-    redrawn (up to `tries_per_piece` times, then dropped) if it overlaps a spawn disc, would push
-    the covered fraction over `max_coverage`, or would disconnect the free floor for a disc of
-    radius `clearance`. The result is a pure function of the RNG state and the arguments.
+    redrawn (up to `tries_per_piece` times, then skipped) if it comes that close to a spawn disc or
+    would push the covered fraction over `max_coverage`. Then, if the free floor (for a disc of
+    radius `clearance`) is not one connected region, the pieces are laid again in order and any
+    piece that would disconnect it is dropped. The result is a pure function of the RNG state and
+    the arguments.
     """
     n = int(rng.integers(count[0], count[1] + 1))
     lo, hi = size
     floor = width * height
     shapes: list = []
     covered = 0.0
-    nx, ny = int(round(width / GRID)), int(round(height / GRID))
-    xs = (np.arange(nx) + 0.5) * GRID
-    ys = (np.arange(ny) + 0.5) * GRID
-    occ = occupancy((), width, height, clearance)
     for _ in range(n):
         for _ in range(tries_per_piece):
             u = rng.random(4).tolist()
             if u[0] < 0.75:
-                w, h = lo + (hi - lo) * u[1], lo + (hi - lo) * u[2]
-                w, h = round(w, 3), round(h, 3)
+                w, h = round(lo + (hi - lo) * u[1], 3), round(lo + (hi - lo) * u[2], 3)
                 x = round(w / 2 + (width - w) * u[3], 3)
                 y = round(h / 2 + (height - h) * float(rng.random()), 3)
                 s: Shape = Box(x, y, w, h)
             else:
-                r = round((lo + (hi - lo) * u[1]) / 2, 3)
-                r = max(r, 0.15)
+                r = max(round((lo + (hi - lo) * u[1]) / 2, 3), 0.15)
                 x = round(r + (width - 2 * r) * u[2], 3)
                 y = round(r + (height - 2 * r) * u[3], 3)
                 s = Circle(x, y, r)
@@ -198,12 +197,20 @@ def random_layout(rng: np.random.Generator, width: float, height: float, spawns:
                 continue
             if any(s.distance(px, py) < pr + clearance for px, py, pr in spawns):
                 continue
-            trial = occ.copy()
-            add_shape(trial, s, xs, ys, clearance)
-            if not connected(trial):
-                continue
-            occ = trial
             shapes.append(s)
             covered += s.area
             break
-    return tuple(shapes)
+    if connected(occupancy(shapes, width, height, clearance)):
+        return tuple(shapes)
+    nx, ny = int(round(width / GRID)), int(round(height / GRID))
+    xs = (np.arange(nx) + 0.5) * GRID
+    ys = (np.arange(ny) + 0.5) * GRID
+    occ = occupancy((), width, height, clearance)
+    kept = []
+    for s in shapes:
+        trial = occ.copy()
+        add_shape(trial, s, xs, ys, clearance)
+        if connected(trial):
+            occ = trial
+            kept.append(s)
+    return tuple(kept)

@@ -3,7 +3,8 @@
 A :class:`World` is one pymunk ``Space``, rebuilt from scratch at every reset with its shapes
 added in a fixed order (a reused space diverges through cached contact impulses, pymunk #181).
 Bodies are discs with infinite moment (they do not spin) and no friction; the walls are thick
-segments whose inner faces are the room's bounds. Agents are driven by forces held constant over
+segments whose inner faces are the room's bounds. Shapes keep pymunk's defaults of friction 0 and
+elasticity 0 (bodies slide along walls and do not bounce). Agents are driven by forces held constant over
 a control period (see :func:`catmouse.rules.control_acceleration`); collisions are pymunk's.
 
 Collision categories: cats collide with walls, furniture and other cats; a `mouse` toy with walls
@@ -50,8 +51,6 @@ class World:
                  ((width + r, height + r), (-r, height + r)), ((-r, height + r), (-r, -r))]
         for a, b in walls:
             seg = pymunk.Segment(static, a, b, r)
-            seg.friction = 0.0
-            seg.elasticity = 0.0
             seg.filter = wall_filter
             seg.collision_type = WALL
             space.add(seg)
@@ -62,8 +61,6 @@ class World:
                 shape = pymunk.Poly(static, [(x0, y0), (x1, y0), (x1, y1), (x0, y1)])
             else:
                 shape = pymunk.Circle(static, s.r, (s.x, s.y))
-            shape.friction = 0.0
-            shape.elasticity = 0.0
             shape.filter = furn_filter
             shape.collision_type = FURNITURE
             space.add(shape)
@@ -74,8 +71,6 @@ class World:
             body = pymunk.Body(m, math.inf)
             body.position = pos
             shape = pymunk.Circle(body, rad)
-            shape.friction = 0.0
-            shape.elasticity = 0.0
             if i < n - 1:
                 shape.filter = pymunk.ShapeFilter(categories=CAT, mask=WALL | FURNITURE | CAT)
                 shape.collision_type = CAT
