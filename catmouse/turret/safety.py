@@ -788,18 +788,21 @@ class SafetyLayer:
         return SafetyDecision(cmd[0], cmd[1], laser_on, aim_pt, dot, reasons, home)
 
     def _held_pan_point(self, heads: Sequence[_Head]) -> tuple[float, float] | None:
-        """Below the turret: the point at min_range along the current beam's azimuth."""
+        """Below the turret: the point at ``min_range`` on the floor line of the current pan angle
+        (the pan servo keeps its angle exactly for a level mount), if it is allowed."""
         cal = self.cal
-        dot = cal.floor_point(*self._cmd)
-        px, py = cal.pose.x, cal.pose.y
-        if dot is None:
+        bp, _ = cal.servos.to_beam(*self._cmd)
+        r = cal.pose.rotation
+        c, s_ = math.cos(math.radians(bp)), math.sin(math.radians(bp))
+        ux, uy = r[0] * c + r[1] * s_, r[3] * c + r[4] * s_  # pan direction, projected on the floor
+        n = math.hypot(ux, uy)
+        if n < 1e-9:
             return None
-        dx, dy = dot[0] - px, dot[1] - py
-        d = math.hypot(dx, dy)
-        if d < 1e-9:
-            return None
-        r = cal.min_range + 1e-4
-        p = (px + dx / d * r, py + dy / d * r)
+        ux, uy = ux / n, uy / n
+        e = cal.pose.lateral_offset
+        rr = cal.min_range + 1e-4
+        big_x = math.sqrt(rr * rr - e * e)
+        p = (cal.pose.x + big_x * ux - e * uy, cal.pose.y + big_x * uy + e * ux)
         return p if self.violation(p[0], p[1], heads) is None else None
 
     def _sweep_blocked(self, start: tuple[float, float], end: tuple[float, float], heads: Sequence[_Head]) -> str:
