@@ -211,6 +211,16 @@ class CatMouseEnv(ParallelEnv):
         positions = self._spawn(rng, fixed or ())
         if "positions" in opts:
             positions = self._placed(opts["positions"], positions, fixed or ())
+        heading = [float(rng.uniform(-math.pi, math.pi)) for _ in range(n)]
+        for a, h in opts.get("headings", {}).items():
+            try:
+                h = float(h)
+            except (TypeError, ValueError):
+                h = math.nan
+            if a not in self._cat_index or not math.isfinite(h):
+                raise ValueError(f"reset options headings[{a!r}]={opts['headings'][a]!r}: needs a cat name "
+                                 "and a finite angle")
+            heading[self._cat_index[a]] = h
         if fixed is None:
             fixed = random_layout(rng, W, H, [(x, y, r) for (x, y), r in zip(positions, self._radii)],
                                   cfg.room.random_count, cfg.room.random_size, cfg.room.max_coverage,
@@ -220,11 +230,6 @@ class CatMouseEnv(ParallelEnv):
         self._circles = tuple((s.x, s.y, s.r) for s in shapes if isinstance(s, Circle))
         self._physics = World(W, H, shapes, self._radii, self._masses, positions,
                               toy_passes_furniture=cfg.toy == "dot")
-        heading = [float(rng.uniform(-math.pi, math.pi)) for _ in range(n)]
-        for a, h in opts.get("headings", {}).items():
-            if a not in self._cat_index or not math.isfinite(float(h)):
-                raise ValueError(f"reset options headings[{a!r}]={h!r}: needs a cat name and a finite angle")
-            heading[self._cat_index[a]] = float(h)
         smax = cfg.obs.since_engaged_max
         self.world = WorldState(
             x=[p[0] for p in positions], y=[p[1] for p in positions], vx=[0.0] * (n + 1), vy=[0.0] * (n + 1),
