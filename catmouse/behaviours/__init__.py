@@ -1,0 +1,35 @@
+"""Scripted behaviours: the cats and toys that learned agents train and are measured against.
+
+Every policy follows one protocol (``catmouse.behaviours.base.ScriptedPolicy``)::
+
+    policy = Policy(config, agent, **params)   # config: the env's EnvConfig; agent: "cat_0", "mouse_0"
+    policy.reset(rng)                          # at each episode start; rng: np.random.Generator
+    action = policy.act(world_or_obs)          # a valid action in config.action_mode
+
+``act`` takes the env's live :class:`catmouse.state.WorldState` (``env.world``) or, in
+``obs_mode="kinematic"``, the agent's own observation (a wrong shape raises ``ValueError``). A cat
+with an interest model exposes ``policy.interest`` (0…1); :class:`ScriptedDriver` feeds it to the
+env with ``env.set_interest`` before every step.
+
+Cats (:data:`SCRIPTED_CATS`): ``chaser`` (:class:`ChaserCat`), ``stalker`` (:class:`StalkingCat`,
+parameters :class:`StalkingParams`), ``playmeow`` (:class:`PlayMeowCat`); :class:`ReplayCat`
+follows a recorded session. Toys (:data:`SCRIPTED_TOYS`): ``still``, ``random_walk``, ``circle``,
+``figure8``, ``run_away``.
+"""
+
+from catmouse.behaviours.base import ScriptedPolicy
+from catmouse.behaviours.cats import (ChaserCat, Habituation, PlayMeowCat, ReplayCat, StalkingCat,
+                                      StalkingParams)
+from catmouse.behaviours.driver import EPISODE_METRICS, ScriptedDriver, rollout
+from catmouse.behaviours.toys import CircleToy, Figure8Toy, RandomWalkToy, RunAwayToy, StillToy
+
+SCRIPTED_CATS: dict = {"chaser": ChaserCat, "stalker": StalkingCat, "playmeow": PlayMeowCat}
+"""Scripted cats by name (``ReplayCat`` needs a log, so it is not listed)."""
+
+SCRIPTED_TOYS: dict = {"still": StillToy, "random_walk": RandomWalkToy, "circle": CircleToy,
+                       "figure8": Figure8Toy, "run_away": RunAwayToy}
+"""Scripted toys by name: the "programmed behaviours" both papers compare against."""
+
+__all__ = ["ScriptedPolicy", "ChaserCat", "StalkingCat", "StalkingParams", "Habituation", "PlayMeowCat",
+           "ReplayCat", "StillToy", "RandomWalkToy", "CircleToy", "Figure8Toy", "RunAwayToy",
+           "ScriptedDriver", "rollout", "EPISODE_METRICS", "SCRIPTED_CATS", "SCRIPTED_TOYS"]

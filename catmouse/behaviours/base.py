@@ -1,0 +1,202 @@
+"""The policy protocol every scripted cat and toy follows, and the action maths they share.
+
+A policy decides a *desired velocity* (m/s, room frame) from the world; :meth:`ScriptedPolicy.act`
+turns it into an action of the env's ``action_mode``:
+
+* ``continuous``: ``desired / v_max`` (length capped at 1) as a float32 pair in ``Box(-1, 1, (2,))``
+  — the env scales it back by ``v_max``, so the commanded velocity is the desired one.
+* ``discrete``: the velocity-level pair ``(l_x, l_y) ∈ {-2..2}²`` whose commanded velocity
+  (:func:`catmouse.rules.target_velocity_discrete`) is nearest to the desired one, approached by
+  one level per axis and step (the action changes levels by at most 1, see
+  :data:`catmouse.rules.DISCRETE_ACTIONS`).
+
+The policy knows its own velocity level: it reads ``world.level_x/level_y`` when given the
+:class:`~catmouse.state.WorldState`, and otherwise tracks the levels its own actions produced since
+:meth:`reset` (exactly what the env does).
+
+Observations: in ``obs_mode="kinematic"`` a policy may be given its agent's own observation
+instead of the world; positions and velocities are read back from it (velocities are clipped at
+``v_max`` there), the furniture from the config (a fixed layout; ``"random"`` layouts are unknown to
+an observation-driven policy, which then plans as in an empty room). Any other observation — the
+wrong length, ``obs_mode="playmeow"``, non-finite values — raises ``ValueError``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from catmouse import observations as O
+from catmouse import rules as R
+from catmouse.config import EnvConfig
+from catmouse.layouts import living_room
+from catmouse.state import WorldState
+
+__all__ = ["ScriptedPolicy", "fixed_shapes", "velocity_to_action"]
+
+
+def fixed_shapes(config: EnvConfig) -> tuple:
+    """The furniture a config fixes: ``()`` for ``empty`` (and ``random``, unknown in advance)."""
+    if config.layout == "living_room":
+        return living_room(config.room.width, config.room.height)
+    if isinstance(config.layout, str):
+        return ()
+    return tuple(config.layout)
+
+
+_LEVELS = tuple((lx, ly) for ly in range(-R.MAX_LEVEL, R.MAX_LEVEL + 1) for lx in range(-R.MAX_LEVEL, R.MAX_LEVEL + 1))
+
+
+def velocity_to_action(discrete: bool, v_max: float, level: tuple, vx: float, vy: float):
+    """The action that commands (vx, vy) m/s, and the velocity level it leads to.
+
+    Returns ``(action, (level_x, level_y))``; in continuous mode the level is ``level`` unchanged.
+    """
+    if not (math.isfinite(vx) and math.isfinite(vy)):
+        raise ValueError(f"desired velocity ({vx!r}, {vy!r}) is not finite")
+    if not discrete:
+        ax, ay = vx / v_max, vy / v_max
+        n = math.hypot(ax, ay)
+        if n > 1.0:
+            ax, ay = ax / n, ay / n
+        a = np.array([ax, ay], dtype=np.float32)
+        np.clip(a, -1.0, 1.0, out=a)
+        return a, level
+    best, best_d = None, math.inf
+    for lx, ly in _LEVELS:
+        tx, ty = R.target_velocity_discrete(lx, ly, v_max)
+        d = (tx - vx) ** 2 + (ty - vy) ** 2
+        if d < best_d - 1e-12:
+            best, best_d = (lx, ly), d
+    dx = (best[0] > level[0]) - (best[0] < level[0])
+    dy = (best[1] > level[1]) - (best[1] < level[1])
+    return (dx + 1) + 3 * (dy + 1), (level[0] + dx, level[1] + dy)
+
+
+class ScriptedPolicy:
+    """Base class: ``Policy(config, agent, **params)``, ``reset(rng)``, ``act(world or obs)``.
+
+    Subclasses set ``role`` (``"cat"``, ``"toy"`` or ``None`` for either) and implement
+    :meth:`desired_velocity` (and optionally :meth:`_reset`); they draw every random number from
+    ``self.rng``, the generator given to :meth:`reset`.
+    """
+
+    role: str | None = None
+
+    def __init__(self, config: EnvConfig, agent: str):
+        if not isinstance(config, EnvConfig):
+            raise ValueError(f"config={config!r}: must be the env's EnvConfig (env.config)")
+        if agent not in config.agents:
+            raise ValueError(f"agent={agent!r}: not an agent of this config {config.agents}")
+        is_cat = agent in config.cats
+        if self.role == "cat" and not is_cat:
+            raise ValueError(f"agent={agent!r}: {type(self).__name__} is a cat policy; give it one of {config.cats}")
+        if self.role == "toy" and is_cat:
+            raise ValueError(f"agent={agent!r}: {type(self).__name__} is a toy policy; give it 'mouse_0'")
+        self.config = config
+        self.agent = agent
+        self.index = config.agents.index(agent)
+        self.is_cat = is_cat
+        self.toy_index = config.n_cats
+        body = config.cat_body if is_cat else config.toy_body
+        self.v_max = body.v_max
+        self.radius = body.radius
+        self.discrete = config.action_mode == "discrete"
+        self.dt = config.dt
+        self.rng = None
+        self._level = (0, 0)
+        self._obs_dim = config.obs.window * O.obs_size(config, self.index)
+        self._shapes = fixed_shapes(config)
+
+    # ------------------------------------------------------------------ protocol
+    def reset(self, rng: np.random.Generator) -> None:
+        """Start an episode; every random draw of the episode comes from `rng`."""
+        if not isinstance(rng, np.random.Generator):
+            raise ValueError(f"{type(self).__name__}.reset(rng={rng!r}): rng must be a numpy Generator")
+        self.rng = rng
+        self._level = (0, 0)
+        self._reset()
+
+    def act(self, x):
+        """The action for the world state (or own kinematic observation) `x`."""
+        world = self.world_of(x)
+        if self.rng is None:
+            raise ValueError(f"{type(self).__name__}: call reset(rng) before act()")
+        vx, vy = self.desired_velocity(world)
+        return self.to_action(vx, vy)
+
+    def desired_velocity(self, world: WorldState) -> tuple:
+        raise NotImplementedError
+
+    def _reset(self) -> None:
+        pass
+
+    # ------------------------------------------------------------------ helpers
+    def to_action(self, vx: float, vy: float):
+        """The action commanding (vx, vy) m/s (and the tracked level updated)."""
+        action, self._level = velocity_to_action(self.discrete, self.v_max, self._level, vx, vy)
+        return action
+
+    def world_of(self, x) -> WorldState:
+        """`x` itself if it is a WorldState (the level is read from it), else the world rebuilt from
+        this agent's kinematic observation."""
+        if isinstance(x, WorldState):
+            if len(x.x) != self.config.n_cats + 1:
+                raise ValueError(f"{type(self).__name__}: the WorldState has {len(x.x)} agents, "
+                                 f"the config {self.config.n_cats + 1}")
+            self._level = (x.level_x[self.index], x.level_y[self.index])
+            return x
+        return self._from_observation(x)
+
+    def _from_observation(self, obs) -> WorldState:
+        cfg = self.config
+        name = type(self).__name__
+        try:
+            a = np.asarray(obs, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ValueError(f"{name}.act: expected a WorldState or an observation of shape "
+                             f"({self._obs_dim},), got {type(obs).__name__}") from None
+        if cfg.obs.mode != "kinematic":
+            raise ValueError(f"{name}.act: acting on an observation needs obs_mode='kinematic' "
+                             f"(this config has {cfg.obs.mode!r}); pass the WorldState (env.world)")
+        if a.shape != (self._obs_dim,):
+            raise ValueError(f"{name}.act: observation for {self.agent!r} has shape {a.shape}, "
+                             f"expected ({self._obs_dim},) (window {cfg.obs.window} x {self._obs_dim // cfg.obs.window})")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"{name}.act: observation for {self.agent!r} has non-finite values")
+        d = self._obs_dim // cfg.obs.window
+        o = a[-d:].tolist()  # the newest vector of the window
+        n = cfg.n_cats
+        W, H = cfg.room.width, cfg.room.height
+        vmax = [cfg.cat_body.v_max] * n + [cfg.toy_body.v_max]
+        x = [0.0] * (n + 1)
+        y = [0.0] * (n + 1)
+        vx = [0.0] * (n + 1)
+        vy = [0.0] * (n + 1)
+        heading = [0.0] * n
+        tired = [0.0] * n
+        i = self.index
+
+        def put(j, k):
+            x[j], y[j] = (o[k] + 1.0) * W / 2, (o[k + 1] + 1.0) * H / 2
+            vx[j], vy[j] = o[k + 2] * vmax[j], o[k + 3] * vmax[j]
+
+        put(i, 0)
+        k = 4
+        if i < n:
+            heading[i] = math.atan2(o[5], o[4])
+            tired[i] = (o[6] + 1.0) * cfg.energy.threshold / 2
+            k = 7
+        for j in range(n + 1):
+            if j != i:
+                put(j, k)
+                k += 4
+                if j < n:  # another cat's heading is not observed: take its direction of motion
+                    heading[j] = math.atan2(vy[j], vx[j])
+        level_x = [0] * (n + 1)
+        level_y = [0] * (n + 1)
+        level_x[i], level_y[i] = self._level
+        return WorldState(x=x, y=y, vx=vx, vy=vy, level_x=level_x, level_y=level_y, heading=heading,
+                          tiredness=tired, interest=[1.0] * n, engaged=[False] * n,
+                          since_engaged=[0.0] * n, shapes=self._shapes)
