@@ -393,7 +393,7 @@ class SerialBackend(ServoBackend):
 
     Every command is one framed, checksummed :mod:`~catmouse.turret.protocol` frame; the device's
     own watchdog turns the laser off when frames stop. Status frames from the device are parsed
-    when they arrive (:attr:`status`).
+    by :meth:`poll` (the runtime polls once a tick through :meth:`angles`) into :attr:`status`.
 
     Args:
         port: a device path or a pyserial URL (``loop://`` in tests), or an open serial object.
@@ -429,7 +429,6 @@ class SerialBackend(ServoBackend):
     def _send(self, frame: bytes) -> None:
         self.ser.write(frame)
         self.frames_sent += 1
-        self.poll()
 
     def poll(self) -> None:
         """Read whatever the device sent; keep its last STATUS."""
@@ -438,6 +437,12 @@ class SerialBackend(ServoBackend):
             for f in self._decoder.feed(self.ser.read(n)):
                 if f.type == protocol.STATUS:
                     self.status = protocol.decode_status(f.payload)
+
+    def angles(self) -> None:
+        """Polls the device's STATUS (commanded angles and flags, in :attr:`status`); the device
+        cannot measure where the servos are, so this returns ``None``."""
+        self.poll()
+        return None
 
     def _write_angles(self, pan: float, tilt: float) -> None:
         self._send(protocol.encode_set(self._next_seq(), pan, tilt, self.laser_state))
