@@ -120,10 +120,14 @@ def cmd_run(args) -> int:
     clock = FakeClock() if args.fast else RealClock()
     rng = np.random.default_rng(args.seed)
     policy = load_policy(args.policy, rng=rng, dot_speed=args.dot_speed)
-    source = _make_source(args.cat_source, args, cal, cat_ids)
     budget = SessionBudget(cfg.session_limit_s, cfg.rest_s, state_path=_state_path(args))
     safety = SafetyLayer(cal, cfg, cat_ids, budget)
     backend = _make_backend(args, cal, clock)
+    try:
+        source = _make_source(args.cat_source, args, cal, cat_ids)
+    except BaseException:
+        backend.close()
+        raise
     log_path = None
     if args.log:
         d = Path(args.log)

@@ -433,7 +433,8 @@ class TurretRuntime:
                     end_reason = "session_limit"
                     break
                 if getattr(self.source, "finished", False):
-                    end_reason = "source_finished"
+                    why = getattr(self.source, "end_reason", None)
+                    end_reason = "source_finished" if not why else f"source_finished:{why}"
                     break
                 if self._stop_reason is not None:
                     end_reason = self._stop_reason

@@ -1,0 +1,300 @@
+"""The runtime: sessions in simulated time end to end, the session log, refusals, failures, signals,
+the host watchdog, the CLI, and that importing the turret package loads no physics."""
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from catmouse.data.sessionlog import SessionLogWriter, read_session, standard_columns
+from catmouse.turret import __main__ as cli
+from catmouse.turret.backends import BackendError, SimulatedServos
+from catmouse.turret.calibration import CalibrationError, save_calibration, simulated_calibration
+from catmouse.turret.policies import ScriptedDot, load_policy
+from catmouse.turret.runtime import FakeClock, HostWatchdog, LaserGuard, TurretRuntime, turret_columns
+from catmouse.turret.safety import SafetyConfig, SafetyLayer
+from catmouse.turret.sources import ReplaySource
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _cat_log(path, seconds=30.0):
+    cols = standard_columns(["cat_0", "mouse_0"])
+    meta = {"rates": {"physics_hz": 50, "control_hz": 10}, "room": {"width": 4.0, "height": 3.0, "furniture": []},
+            "seed": 0}
+    with SessionLogWriter(path, cols, meta) as w:
+        for i in range(int(seconds * 50)):
+            t = i / 50
+            row = dict.fromkeys(cols, 0.0)
+            row.update(t=t, cat_0_x=2.0 + 1.2 * math.cos(0.3 * t), cat_0_y=1.5 + 0.9 * math.sin(0.3 * t), events="")
+            w.write(row)
+    return Path(str(path) + ".csv")
+
+
+def _runtime(tmp_path, policy="scripted:runaway", duration=20.0, source=None, backend=None, cal=None, **kw):
+    cal = cal or simulated_calibration()
+    clock = FakeClock()
+    src = source or ReplaySource(_cat_log(tmp_path / "cat"))
+    backend = backend or SimulatedServos(clock.now, home=(cal.servos.home_pan, cal.servos.home_tilt))
+    pol = policy if not isinstance(policy, str) else load_policy(policy, rng=np.random.default_rng(0))
+    safety = SafetyLayer(cal, SafetyConfig())
+    rt = TurretRuntime(cal, backend, src, pol, safety, clock, duration=duration, log_path=tmp_path / "session", **kw)
+    return rt, backend, safety
+
+
+def test_session_in_simulated_time_writes_the_log(tmp_path):
+    rt, backend, safety = _runtime(tmp_path, duration=20.0)
+    summary = rt.run()
+    assert summary.end_reason == "duration" and summary.ticks == 1000
+    assert backend.closed and backend.laser_state is False and backend.commanded == (90.0, 80.0)
+    log = read_session(tmp_path / "session")
+    assert list(log.columns) == turret_columns(["cat_0"])
+    assert log.n_rows == 1000
+    assert np.allclose(log.column("t"), np.arange(1000) * 0.02, atol=1e-9)
+    assert log.meta["end_reason"] == "duration" and log.meta["turret_calibration"]["kind"] == "catmouse.turret.calibration"
+    timing = log.meta["loop_timing"]
+    assert timing["ticks"] == 1000 and timing["missed_deadlines"] == 0 and timing["realtime"] is False
+    assert timing["max_period_s"] == pytest.approx(0.02, abs=1e-9)
+    cal = simulated_calibration()  # the commanded angles respect the limits; the actual ones lag behind
+    assert (log.column("pan_cmd") >= cal.servos.pan_min).all() and (log.column("pan_cmd") <= cal.servos.pan_max).all()
+    assert (log.column("tilt_cmd") >= cal.servos.tilt_min).all() and (log.column("tilt_cmd") <= cal.servos.tilt_max).all()
+    lag = np.abs(log.column("pan_cmd") - log.column("pan"))
+    assert lag.max() > 0.1  # the simulated servos really lag
+    assert log.column("laser_on").mean() > 0.9
+    # the runaway dot keeps away from the cat; never inside the keep-out while the laser is on
+    on = log.column("laser_on") == 1
+    d = np.hypot(log.column("cat_0_x") - log.column("mouse_0_x"), log.column("cat_0_y") - log.column("mouse_0_y"))
+    assert d[on].min() >= 0.3
+    reasons = {r for s in log.column("safety") for r in s.split(";") if r}
+    assert reasons <= {"slew_limit", "keepout", "beam_over_head", "beam_blocked", "out_of_range", "outside_arena",
+                       "hold_pan"}  # only moves and blanking: no invalid input, no stop
+    assert log.column("cat_0_tracked")[0] == 1  # this tick's fix is in hand on the first row
+
+
+def test_replay_end_ends_the_session(tmp_path):
+    src = ReplaySource(_cat_log(tmp_path / "short", seconds=2.0))
+    rt, backend, _ = _runtime(tmp_path, source=src, duration=30.0)
+    summary = rt.run()
+    assert summary.end_reason == "source_finished" and 95 <= summary.ticks <= 102
+    assert backend.laser_state is False
+
+
+def test_refuses_to_run_uncalibrated(tmp_path):
+    cal = replace(simulated_calibration(), fit=None)
+    with pytest.raises(CalibrationError, match="uncalibrated"):
+        _runtime(tmp_path, cal=cal)
+
+
+class _Boom:
+    def __init__(self, after):
+        self.n, self.after = 0, after
+
+    def act(self, obs):
+        self.n += 1
+        if self.n > self.after:
+            raise RuntimeError("policy bug")
+        return (0.0, 0.0)
+
+
+def test_policy_exception_stops_with_the_laser_off(tmp_path):
+    rt, backend, safety = _runtime(tmp_path, policy=_Boom(after=50))
+    summary = rt.run()
+    assert summary.end_reason == "policy_error"
+    assert safety.latched == "estop:policy_error" and backend.laser_state is False
+    log = read_session(tmp_path / "session")
+    assert log.column("laser_on")[-1] == 0 and "estop:policy_error" in log.column("safety")[-1]
+
+
+class _NaN:
+    def act(self, obs):
+        return (float("nan"), 0.0) if obs.t > 1.0 else (0.1, 0.0)
+
+
+def test_non_finite_action_latches_and_keeps_the_laser_off(tmp_path):
+    rt, backend, safety = _runtime(tmp_path, policy=_NaN(), duration=3.0)
+    rt.run()
+    log = read_session(tmp_path / "session")
+    t, on = log.column("t"), log.column("laser_on")
+    assert on[t < 1.0].mean() > 0.9 and (on[t > 1.0 + 1e-9] == 0).all()
+    assert safety.latched == "non_finite_input"
+    assert any("non_finite_input" in s for s in log.column("safety"))
+
+
+class _FailingServos(SimulatedServos):
+    def __init__(self, clock, fail_at):
+        super().__init__(clock)
+        self.calls, self.fail_at, self.laser_calls = 0, fail_at, []
+
+    def _write_angles(self, pan, tilt):
+        self.calls += 1
+        if self.calls == self.fail_at:
+            raise OSError("I2C bus error")
+        super()._write_angles(pan, tilt)
+
+    def _write_laser(self, on):
+        self.laser_calls.append(on)
+
+
+def test_backend_failure_raises_clearly_and_turns_the_laser_off(tmp_path):
+    clock = FakeClock()
+    cal = simulated_calibration()
+    backend = _FailingServos(clock.now, fail_at=30)
+    src = ReplaySource(_cat_log(tmp_path / "cat"))
+    rt = TurretRuntime(cal, backend, src, ScriptedDot("circle"), SafetyLayer(cal), clock, duration=10.0,
+                       log_path=tmp_path / "session")
+    with pytest.raises(BackendError, match="sim: OSError: I2C bus error"):
+        rt.run()
+    assert backend.laser_calls[-1] is False and backend.laser_state is False
+    log = read_session(tmp_path / "session")  # the log is finalised all the same
+    assert log.meta["ended_by"] == "BackendError" and log.n_rows == 29  # ticks 1-29; tick 30 failed
+
+
+def test_laser_guard_signals():
+    class B:
+        laser_calls = []
+
+        def laser(self, on):
+            self.laser_calls.append(on)
+
+    b = B()
+    stops, estops = [], []
+    g = LaserGuard(b, threading.Lock(), on_stop=stops.append, on_estop=estops.append)
+    g._handle(signal.SIGTERM, None)
+    g._handle(signal.SIGUSR1, None)
+    assert stops == ["SIGTERM"] and estops == ["SIGUSR1"] and b.laser_calls == [False, False]
+    g.install()
+    try:
+        assert signal.getsignal(signal.SIGINT) == g._handle
+    finally:
+        g.uninstall()
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+def test_host_watchdog_turns_the_laser_off_when_the_loop_stalls():
+    clock = FakeClock()
+    b = SimulatedServos(clock.now)
+    b.set_angles(30.0, 40.0)
+    b.laser(True)
+    tripped = threading.Event()
+    wd = HostWatchdog(b, threading.Lock(), timeout_s=0.05, on_trip=tripped.set)
+    wd.start()
+    try:
+        assert tripped.wait(5.0)  # the loop never fed it
+    finally:
+        wd.stop()
+    assert wd.trips == 1 and b.laser_state is False and b.commanded == b.home_angles
+
+
+def test_cli_fast_run_and_refusals(tmp_path, capsys):
+    cat = _cat_log(tmp_path / "cat")
+    rc = cli.main(["run", "--policy", "scripted:figure8", "--backend", "sim", "--cat-source", f"replay:{cat}",
+                   "--duration", "5", "--fast", "--log", str(tmp_path / "logs"), "--name", "s"])
+    assert rc == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["ticks"] == 250 and summary["end_reason"] == "duration"
+    assert read_session(tmp_path / "logs" / "s").n_rows == 250
+    rc = cli.main(["run", "--policy", "scripted:circle", "--backend", "servokit", "--cat-source", "udp:0"])
+    assert rc == 2 and "refusing to run uncalibrated" in capsys.readouterr().err
+    save_calibration(simulated_calibration(), tmp_path / "cal.json")
+    rc = cli.main(["run", "--policy", "scripted:circle", "--backend", "servokit", "--cat-source", "udp:0",
+                   "--calibration", str(tmp_path / "cal.json"), "--state", str(tmp_path / "state.json")])
+    err = capsys.readouterr().err
+    assert rc == 2 and "servokit: no PCA9685 board found" in err and "Traceback" not in err
+    rc = cli.main(["run", "--policy", "scripted:nope", "--backend", "sim", "--cat-source", "udp:0"])
+    assert rc == 2 and "unknown scripted policy 'nope'" in capsys.readouterr().err
+    rc = cli.main(["run", "--policy", "scripted:circle", "--backend", "sim", "--cat-source", "udp:0", "--fast",
+                   "--duration", "1"])
+    assert rc == 2 and "--fast runs in simulated time" in capsys.readouterr().err
+
+
+def test_cli_calibrate(tmp_path, capsys):
+    truth = simulated_calibration()
+    pts = [(0.5, 0.8), (3.5, 0.8), (0.6, 2.6), (3.4, 2.6), (2.0, 1.5), (1.2, 2.0), (2.8, 1.1)]
+    rows = ["pan,tilt,x,y"] + [f"{a[0]!r},{a[1]!r},{x},{y}" for (x, y) in pts for a in [truth.angles_for(x, y)]]
+    (tmp_path / "pairs.csv").write_text("\n".join(rows) + "\n")
+    save_calibration(replace(truth, fit=None), tmp_path / "guess.json")
+    rc = cli.main(["calibrate", str(tmp_path / "pairs.csv"), "--initial", str(tmp_path / "guess.json"),
+                   "--out", str(tmp_path / "cal.json")])
+    out = json.loads(capsys.readouterr().out)
+    assert rc == 0 and out["fit"]["method"] == "full" and out["fit"]["rms_m"] < 1e-6
+
+
+def test_policy_file(tmp_path):
+    (tmp_path / "pol.py").write_text(
+        "class P:\n    def act(self, obs):\n        return (0.5, 0.0)\n\n"
+        "def make_policy(dot_speed, rng):\n    assert dot_speed == 4.0\n    return P()\n")
+    p = load_policy(str(tmp_path / "pol.py"), rng=np.random.default_rng(0))
+    assert p.act(None) == (0.5, 0.0)
+    with pytest.raises(ValueError, match="defines no make_policy"):
+        (tmp_path / "empty.py").write_text("x = 1\n")
+        load_policy(str(tmp_path / "empty.py"), rng=np.random.default_rng(0))
+
+
+def test_sigterm_ends_a_real_time_session_cleanly(tmp_path):
+    """A real-time run (udp source, no tracker: laser off) ended by SIGTERM finalises its log."""
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "catmouse.turret", "run", "--policy", "scripted:circle", "--backend", "sim",
+         "--cat-source", "udp:0", "--duration", "30", "--log", str(tmp_path), "--name", "rt"],
+        cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, stdin=subprocess.DEVNULL)
+    deadline = time.monotonic() + 20
+    while not (tmp_path / "rt.json").exists() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    time.sleep(0.3)
+    proc.send_signal(signal.SIGTERM)
+    out, err = proc.communicate(timeout=20)
+    assert proc.returncode == 0, err.decode()
+    summary = json.loads(out)
+    assert summary["end_reason"] == "signal_SIGTERM" and summary["laser_on_fraction"] == 0.0
+    log = read_session(tmp_path / "rt")
+    assert log.meta["end_reason"] == "signal_SIGTERM" and (log.column("laser_on") == 0).all()
+    assert "cat_unseen" in log.column("safety")[0]
+
+
+def test_importing_the_turret_loads_no_physics_env_or_hardware():
+    code = ("import sys, catmouse.turret, catmouse.turret.__main__, catmouse.turret.sim_source, "
+            "catmouse.turret.runtime, catmouse.turret.sources; "
+            "bad = [m for m in ('pymunk', 'catmouse.env', 'pettingzoo', 'torch', 'board', 'adafruit_servokit', "
+            "'pigpio', 'gpiozero', 'serial') if m in sys.modules]; print(bad)")
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
+                         env=dict(os.environ, PYTHONPATH=str(ROOT)), timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "[]"
+
+
+def test_hardware_in_the_loop_with_the_simulator(tmp_path):
+    pytest.importorskip("pymunk")
+    from catmouse.turret.sim_source import make_sim_source
+
+    cal = simulated_calibration()
+    clock = FakeClock()
+    src = make_sim_source(50.0, arena=(4.0, 3.0), seed=3)
+    backend = SimulatedServos(clock.now)
+    rt = TurretRuntime(cal, backend, src, ScriptedDot("runaway"), SafetyLayer(cal), clock, duration=10.0,
+                       log_path=tmp_path / "hil")
+    summary = rt.run()
+    log = read_session(tmp_path / "hil")
+    assert summary.ticks == log.n_rows > 10
+    # the env's dot follows where the simulated servos put the beam
+    on = log.column("laser_on") == 1
+    assert on.mean() > 0.5
+    assert summary.end_reason in ("duration",) or summary.end_reason.startswith("source_finished")
+    assert "unobserved_columns" not in log.meta  # the simulator knows the cat's tiredness and interest
+
+
+def test_no_global_rng_in_the_turret_or_the_session_log():
+    import re
+
+    files = list((ROOT / "catmouse" / "turret").rglob("*.py")) + [ROOT / "catmouse" / "data" / "sessionlog.py"]
+    pat = re.compile(r"np\.random\.(?!default_rng|Generator)\w+|^\s*import random|^\s*from random import", re.M)
+    hits = [f"{f.name}: {m.group(0)}" for f in files for m in pat.finditer(f.read_text())]
+    assert hits == []
