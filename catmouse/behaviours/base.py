@@ -6,9 +6,9 @@ turns it into an action of the env's ``action_mode``:
 * ``continuous``: ``desired / v_max`` (length capped at 1) as a float32 pair in ``Box(-1, 1, (2,))``
   — the env scales it back by ``v_max``, so the commanded velocity is the desired one.
 * ``discrete``: the velocity-level pair ``(l_x, l_y) ∈ {-2..2}²`` whose commanded velocity
-  (:func:`catmouse.rules.target_velocity_discrete`) is nearest to the desired one, approached by
-  one level per axis and step (the action changes levels by at most 1, see
-  :data:`catmouse.rules.DISCRETE_ACTIONS`).
+  (:func:`catmouse.rules.target_velocity_discrete`) is nearest to the desired one plus the error
+  the earlier steps left (error diffusion, so slow speeds average out right), approached by one
+  level per axis and step (see :data:`catmouse.rules.DISCRETE_ACTIONS`).
 
 The policy knows its own velocity level: it reads ``world.level_x/level_y`` when given the
 :class:`~catmouse.state.WorldState`, and otherwise tracks the levels its own actions produced since
@@ -48,10 +48,16 @@ def fixed_shapes(config: EnvConfig) -> tuple:
 _LEVELS = tuple((lx, ly) for ly in range(-R.MAX_LEVEL, R.MAX_LEVEL + 1) for lx in range(-R.MAX_LEVEL, R.MAX_LEVEL + 1))
 
 
-def velocity_to_action(discrete: bool, v_max: float, level: tuple, vx: float, vy: float):
-    """The action that commands (vx, vy) m/s, and the velocity level it leads to.
+def velocity_to_action(discrete: bool, v_max: float, level: tuple, vx: float, vy: float,
+                       residual: tuple = (0.0, 0.0)):
+    """The action that commands (vx, vy) m/s.
 
-    Returns ``(action, (level_x, level_y))``; in continuous mode the level is ``level`` unchanged.
+    Returns ``(action, level, residual)``. Continuous: the level and residual come back
+    unchanged. Discrete: velocity levels are coarse (``v_max/2`` apart), so the choice is
+    error-diffusing (sigma-delta): it aims at ``desired + residual``, the velocity error the
+    earlier steps left over, and returns the new residual (at most one level per axis), so that
+    over a few steps the commanded velocity averages to the desired one — a cat can walk at
+    0.7 m/s on levels 1.5 m/s apart. A desired velocity of exactly zero clears the residual.
     """
     if not (math.isfinite(vx) and math.isfinite(vy)):
         raise ValueError(f"desired velocity ({vx!r}, {vy!r}) is not finite")
@@ -62,16 +68,24 @@ def velocity_to_action(discrete: bool, v_max: float, level: tuple, vx: float, vy
             ax, ay = ax / n, ay / n
         a = np.array([ax, ay], dtype=np.float32)
         np.clip(a, -1.0, 1.0, out=a)
-        return a, level
+        return a, level, residual
+    if vx == 0.0 and vy == 0.0:
+        residual = (0.0, 0.0)
+    wx, wy = vx + residual[0], vy + residual[1]
     best, best_d = None, math.inf
     for lx, ly in _LEVELS:
         tx, ty = R.target_velocity_discrete(lx, ly, v_max)
-        d = (tx - vx) ** 2 + (ty - vy) ** 2
+        d = (tx - wx) ** 2 + (ty - wy) ** 2
         if d < best_d - 1e-12:
             best, best_d = (lx, ly), d
     dx = (best[0] > level[0]) - (best[0] < level[0])
     dy = (best[1] > level[1]) - (best[1] < level[1])
-    return (dx + 1) + 3 * (dy + 1), (level[0] + dx, level[1] + dy)
+    new = (level[0] + dx, level[1] + dy)
+    tx, ty = R.target_velocity_discrete(new[0], new[1], v_max)
+    h = v_max / R.MAX_LEVEL
+    rx = min(max(wx - tx, -h), h)
+    ry = min(max(wy - ty, -h), h)
+    return (dx + 1) + 3 * (dy + 1), new, (rx, ry)
 
 
 class ScriptedPolicy:
@@ -106,6 +120,7 @@ class ScriptedPolicy:
         self.dt = config.dt
         self.rng = None
         self._level = (0, 0)
+        self._residual = (0.0, 0.0)
         self._obs_dim = config.obs.window * O.obs_size(config, self.index)
         self._shapes = fixed_shapes(config)
 
@@ -116,6 +131,7 @@ class ScriptedPolicy:
             raise ValueError(f"{type(self).__name__}.reset(rng={rng!r}): rng must be a numpy Generator")
         self.rng = rng
         self._level = (0, 0)
+        self._residual = (0.0, 0.0)
         self._reset()
 
     def act(self, x):
@@ -135,7 +151,8 @@ class ScriptedPolicy:
     # ------------------------------------------------------------------ helpers
     def to_action(self, vx: float, vy: float):
         """The action commanding (vx, vy) m/s (and the tracked level updated)."""
-        action, self._level = velocity_to_action(self.discrete, self.v_max, self._level, vx, vy)
+        action, self._level, self._residual = velocity_to_action(self.discrete, self.v_max, self._level, vx, vy,
+                                                                  self._residual)
         return action
 
     def world_of(self, x) -> WorldState:

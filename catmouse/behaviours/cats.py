@@ -106,7 +106,7 @@ class StalkingParams:
     """Within this distance the cat stops, crouches and treads."""
     pounce_reach: float = 0.6
     """A pounce is launched when the toy is within this distance (an indoor leap at a small toy)."""
-    pounce_error: float = 0.12
+    pounce_error: float = 0.3
     """Standard deviation (m) of where the pounce is aimed around the predicted toy position."""
     # times, s
     reaction_time: float = 0.125
@@ -128,11 +128,12 @@ class StalkingParams:
     """Per second while the toy moves like prey: at a prey-like speed, away from or across the
     cat, and not predictably."""
     gain_hiding: float = 0.10
-    """Per second while the toy has just vanished behind furniture (for up to ``hide_memory`` s)."""
+    """Per second while the toy is hidden behind furniture, having been seen moving within the last
+    ``hide_memory`` s (it vanished behind cover)."""
     gain_stop_and_go: float = 0.05
     """Once, each time the toy moves off again after a pause of at least ``min_pause`` s."""
     loss_still: float = 0.05
-    """Per second while the toy is still (or hidden for longer than ``hide_memory``)."""
+    """Per second while the toy is still (or hidden and not seen moving for ``hide_memory`` s)."""
     loss_predictable: float = 0.08
     """Per second while the toy's motion is predictable (a fixed circle, a repeated route)."""
     loss_too_fast: float = 0.10
@@ -146,7 +147,10 @@ class StalkingParams:
     min_pause: float = 0.3
     """A stop of at least this long, then motion, is stop-and-go."""
     hide_memory: float = 3.0
-    """Seconds a hidden toy keeps the cat's interest up."""
+    """Seconds a toy that vanished behind cover keeps raising interest."""
+    attention_span: float = 5.0
+    """The cat hunts a toy it saw move within this many seconds; otherwise it sits and watches
+    (a toy that never moves is never hunted)."""
     predict_horizon: float = 1.0
     """Predictability: the error of a prediction made this many seconds earlier ..."""
     predict_tolerance: float = 0.1
@@ -303,8 +307,9 @@ class StalkingCat(_Cat):
         self.phase = "stalk"
         self._timer = 0.0
         self._seen = None            # (x, y, vx, vy) of the toy as last seen
-        self._hidden_for = 0.0
+        self._since_moved = math.inf  # seconds since the toy was last seen moving
         self._still_for = 0.0
+        self.pounces = 0              # pounces launched this episode
         self._sprint_for = 0.0
         self._aim = None
         self._toy_hist = deque(maxlen=max(self.delay_steps + 1, 2))
@@ -312,7 +317,7 @@ class StalkingCat(_Cat):
         self._path = deque(maxlen=n)  # toy positions, for predictability
         self._vel = deque(maxlen=n)
         self._pending = deque()       # (due step, predicted x, y)
-        self._err = None
+        self._err = [None, None]   # smoothed errors of the two predictors
         self._step = 0
 
     # ------------------------------------------------------------------ perception
@@ -322,60 +327,55 @@ class StalkingCat(_Cat):
         tx, ty, tvx, tvy = self._toy_hist[0] if len(self._toy_hist) > self.delay_steps else self._toy_hist[-1]
         if visible(world.shapes, world.x[i], world.y[i], tx, ty):
             self._seen = (tx, ty, tvx, tvy)
-            self._hidden_for = 0.0
             return True
         if self._seen is None:
             self._seen = (tx, ty, 0.0, 0.0)
-        self._hidden_for += self.dt
         return False
 
     def _prediction_error(self, x, y):
-        """Update the predictability estimate with the toy at (x, y); returns the smoothed error
-        of the predictions that fall due now (None until there is one)."""
+        """Feed the toy's position (x, y); returns the smoothed error (m) of the better of the two
+        predictors (None until a prediction has fallen due)."""
         h = self.horizon_steps
         step = self._step
-        due = None
+        a = min(1.0, self.dt / 2.0)
         while self._pending and self._pending[0][0] <= step:
-            due = self._pending.popleft()
-        if due is not None:
-            e = math.hypot(x - due[1], y - due[2])
-            a = min(1.0, self.dt / 2.0)
-            self._err = e if self._err is None else (1 - a) * self._err + a * e
+            _, preds = self._pending.popleft()
+            for k, pr in enumerate(preds):
+                e = 1.0 if pr is None else math.hypot(x - pr[0], y - pr[1])  # no prediction: a miss
+                old = self._err[k]
+                self._err[k] = e if old is None else (1 - a) * old + a * e
         path = self._path
-        if len(path) >= 3:
-            (x0, y0), (x1, y1), (x2, y2) = path[-3], path[-2], (x, y)
-            h1, h2 = math.atan2(y1 - y0, x1 - x0), math.atan2(y2 - y1, x2 - x1)
-            v = math.hypot(x2 - x1, y2 - y1)
+        preds = [None, None]
+        if len(path) >= 2:
+            (x0, y0), (x1, y1) = path[-2], path[-1]
+            # constant speed and turn rate from the last three positions
+            h1, h2 = math.atan2(y1 - y0, x1 - x0), math.atan2(y - y1, x - x1)
+            v = math.hypot(x - x1, y - y1)
             w = math.atan2(math.sin(h2 - h1), math.cos(h2 - h1))
-            px, py, hh = x2, y2, h2
+            px, py, hh = x, y, h2
             for _ in range(h):
                 hh += w
                 px += v * math.cos(hh)
                 py += v * math.sin(hh)
-            best = (px, py)
-            # the toy's own earlier motion from the nearest earlier point heading the same way
-            if len(path) > 2 * h + 10:
-                arr = np.asarray(path)[: len(path) - h - 5]
-                vel = np.asarray(self._vel)[: len(arr)]
-                cvx, cvy = x2 - x1, y2 - y1
+            preds[0] = (px, py)
+            # the toy's own earlier motion from the nearest earlier point of its path heading the
+            # same way (a repeated route)
+            old = len(path) - h - 5
+            if old > h:
+                arr = np.asarray(path)[:old]
+                vel = np.asarray(self._vel)[:old]
+                cvx, cvy = x - x1, y - y1
                 d2 = (arr[:, 0] - x) ** 2 + (arr[:, 1] - y) ** 2
                 same = vel[:, 0] * cvx + vel[:, 1] * cvy > 0.7 * np.hypot(vel[:, 0], vel[:, 1]) * v
-                if same.any():
-                    d2 = np.where(same, d2, np.inf)
-                    j = int(np.argmin(d2))
-                    if d2[j] < 0.05 ** 2:
-                        ax = x + path[j + h][0] - path[j][0]
-                        ay = y + path[j + h][1] - path[j][1]
-                        # keep the prediction that would have been better last time
-                        if self._err is None or self._route_better:
-                            best = (ax, ay)
-            self._pending.append((step + h, best[0], best[1]))
-        if len(path) >= 1:
-            self._vel.append((x - path[-1][0], y - path[-1][1]))
-        else:
-            self._vel.append((0.0, 0.0))
+                d2[~same] = np.inf
+                j = int(np.argmin(d2))
+                if d2[j] < 0.05 ** 2:
+                    preds[1] = (x + path[j + h][0] - path[j][0], y + path[j + h][1] - path[j][1])
+            self._pending.append((step + h, preds))
+        self._vel.append((x - path[-1][0], y - path[-1][1]) if path else (0.0, 0.0))
         path.append((x, y))
-        return self._err
+        errs = [e for e in self._err if e is not None]
+        return min(errs) if errs else None
 
     def _update_interest(self, world, visible_now):
         p = self.params
@@ -387,38 +387,39 @@ class StalkingCat(_Cat):
         app = 1.0 if self.habituation is None else self.habituation.appetite
         dx, dy = x - world.x[i], y - world.y[i]
         d = max(math.hypot(dx, dy), 1e-9)
-        toward = speed > p.prey_speed[0] and -(vx * dx + vy * dy) / d > 0.5 * speed
-        gain = loss = 0.0
         moving = speed >= p.prey_speed[0]
+        toward = moving and -(vx * dx + vy * dy) / d > 0.5 * speed
+        gain = loss = bonus = 0.0
         if not visible_now:
-            if self._hidden_for <= p.hide_memory:
-                gain += p.gain_hiding
+            self._since_moved += dt
+            if self._since_moved <= p.hide_memory:
+                gain = p.gain_hiding
             else:
-                loss += p.loss_still
-        elif self.config.toy == "dot" and inside_furniture(world.shapes, x, y):
-            loss += p.loss_out_of_reach
-        elif not moving:
-            loss += p.loss_still
-        elif speed > p.prey_speed[1]:
-            loss += p.loss_too_fast
-        elif toward:
-            loss += p.loss_toward
-        elif err is not None and err < p.predict_tolerance:
-            loss += p.loss_predictable
+                loss = p.loss_still
         else:
-            gain += p.gain_prey_motion
-        bonus = 0.0
-        if moving:
-            if self._still_for >= p.min_pause and visible_now:
-                bonus = p.gain_stop_and_go
-            self._still_for = 0.0
-        else:
-            self._still_for += dt
+            if moving:
+                if self._still_for >= p.min_pause:
+                    bonus = p.gain_stop_and_go
+                self._still_for = 0.0
+                self._since_moved = 0.0
+            else:
+                self._still_for += dt
+                self._since_moved += dt
+            if self.config.toy == "dot" and inside_furniture(world.shapes, x, y):
+                loss = p.loss_out_of_reach
+            elif not moving:
+                loss = p.loss_still
+            elif speed > p.prey_speed[1]:
+                loss = p.loss_too_fast
+            elif toward:
+                loss = p.loss_toward
+            elif err is not None and err < p.predict_tolerance:
+                loss = p.loss_predictable
+            else:
+                gain = p.gain_prey_motion
         self.interest = min(1.0, max(0.0, self.interest + (gain * dt + bonus) * app - loss * dt))
         if self.habituation is not None and world.engaged[i]:
             self.habituation.play(dt)
-
-    _route_better = True
 
     # ------------------------------------------------------------------ behaviour
     def desired_velocity(self, world):
@@ -435,20 +436,27 @@ class StalkingCat(_Cat):
             self.phase = "leave"
         elif self.phase == "leave":
             self.phase = "stalk"
+        hunting = self._since_moved <= p.attention_span
+        if self.phase in ("stalk", "watch"):
+            self.phase = "stalk" if hunting else "watch"
         ph = self.phase
+        if ph == "watch":
+            return 0.0, 0.0
         if ph == "leave":
             ux, uy = (x - sx) / max(dist, 1e-9), (y - sy) / max(dist, 1e-9)
-            gx, gy = x + ux, y + uy
             W, H = self.config.room.width, self.config.room.height
-            gx, gy = min(max(gx, self.radius), W - self.radius), min(max(gy, self.radius), H - self.radius)
+            r = self.radius
+            gx, gy = min(max(x + ux, r), W - r), min(max(y + uy, r), H - r)
             return self.head_for(world, gx, gy, p.walk_speed, arrive=False)
         if ph == "pounce":
             self._timer -= dt
-            if self._timer <= 0.0:
+            gx, gy = self._aim
+            rest = math.hypot(gx - x, gy - y)
+            if self._timer <= 0.0 or rest < 0.02:
                 self.phase, self._timer = "recover", p.recover_time
                 return 0.0, 0.0
-            ax, ay = self._aim
-            return self.sprint_speed * ax, self.sprint_speed * ay
+            v = min(self.sprint_speed, rest / dt)
+            return v * (gx - x) / rest, v * (gy - y) / rest
         if ph == "recover":
             self._timer -= dt
             if self._timer <= 0.0:
@@ -484,15 +492,27 @@ class StalkingCat(_Cat):
         return self.head_for(world, sx, sy, speed)
 
     def _pounce(self, x, y):
+        """Launch a leap that lands where the toy is predicted to be, give or take ``pounce_error``."""
         p = self.params
         sx, sy, svx, svy = self._seen
-        lead = p.pounce_time / 2 + p.reaction_time
+        d = math.hypot(sx - x, sy - y)
+        lead = d / self.sprint_speed + p.reaction_time
         gx = sx + svx * lead + p.pounce_error * float(self.rng.standard_normal())
         gy = sy + svy * lead + p.pounce_error * float(self.rng.standard_normal())
-        d = math.hypot(gx - x, gy - y)
-        self._aim = (1.0, 0.0) if d < 1e-9 else ((gx - x) / d, (gy - y) / d)
+        W, H = self.config.room.width, self.config.room.height
+        r = self.radius
+        self._aim = (min(max(gx, r), W - r), min(max(gy, r), H - r))
         self.phase, self._timer = "pounce", p.pounce_time
-        return self.sprint_speed * self._aim[0], self.sprint_speed * self._aim[1]
+        self.pounces += 1
+        return self.desired_velocity_pounce(x, y)
+
+    def desired_velocity_pounce(self, x, y):
+        gx, gy = self._aim
+        rest = math.hypot(gx - x, gy - y)
+        if rest < 1e-9:
+            return 0.0, 0.0
+        v = min(self.sprint_speed, rest / self.dt)
+        return v * (gx - x) / rest, v * (gy - y) / rest
 
 
 # --------------------------------------------------------------------------- PlayMeow's cat

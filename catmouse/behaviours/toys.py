@@ -6,9 +6,10 @@
   wall or piece of furniture it is about to hit (or has hit).
 * :class:`CircleToy`: a fixed circle (default: radius 0.6 m around the room's centre, 0.8 m/s).
 * :class:`Figure8Toy`: a Lissajous figure-8, ``x = cx + a·sin(ωt)``, ``y = cy + b·sin(2ωt)``.
-* :class:`RunAwayToy`: keeps away from the nearest cat along a keep-away circle: still while
-  the cat is far, circling it (faster the closer it comes) and backing off to the circle's
-  radius once the cat is inside; it reverses its sense of rotation when the way ahead is blocked.
+* :class:`RunAwayToy`: keeps away from the nearest cat along a keep-away circle around it:
+  circling the cat (faster the closer it comes), backing off to the circle's radius when the cat
+  is inside it and spiralling in when it is far; it reverses its sense of rotation when the way
+  ahead is blocked.
 
 All take ``(config, agent="mouse_0", **params)`` and work in both action modes (see
 :mod:`catmouse.behaviours.base`). Furniture only stops a ``mouse`` toy; a ``dot`` sees walls only.
@@ -213,21 +214,28 @@ class RunAwayToy(_Toy):
 
     Args:
         keep_away: radius of the keep-away circle, m.
-        alert_distance: the toy stays still while every cat is farther than this, m.
-        speed: top speed along the circle, m/s (default the toy's v_max).
+        alert_distance: inside this distance the toy flees at full speed; farther out it circles
+            at ``cruise`` of its speed, m.
+        cruise: the fraction of the speed it circles at when the cat is far.
+        speed: top speed, m/s (default the toy's v_max).
 
-    Inside ``alert_distance`` the toy circles the cat at a speed that grows as the cat comes
-    closer, and corrects its distance toward ``keep_away``; it reverses the sense of rotation
-    (at most once a second) when the way ahead is blocked.
+    The toy moves along the circle of radius ``keep_away`` around the cat (tangentially), faster
+    the closer the cat comes, and corrects its distance toward the circle: outward as fast as it
+    must, inward (a far cat) by spiralling in with at most 0.4 of its tangential speed, so it
+    moves across the cat, never at it. It reverses its sense of rotation (at most once a second)
+    when the way ahead is blocked.
     """
 
-    def __init__(self, config, agent="mouse_0", keep_away=0.8, alert_distance=1.6, speed=None):
+    def __init__(self, config, agent="mouse_0", keep_away=0.8, alert_distance=1.6, cruise=0.4, speed=None):
         super().__init__(config, agent)
         o = type(self).__name__
         self.keep_away = _positive(o, "keep_away", keep_away)
         self.alert_distance = _positive(o, "alert_distance", alert_distance)
         if self.alert_distance <= self.keep_away:
             raise ValueError(f"{o}.alert_distance={alert_distance!r}: must exceed keep_away={keep_away!r}")
+        self.cruise = float(cruise)
+        if not 0.0 < self.cruise <= 1.0:
+            raise ValueError(f"{o}.cruise={cruise!r}: must be in (0, 1]")
         self.speed = self.v_max if speed is None else min(_positive(o, "speed", speed), self.v_max)
 
     def _reset(self):
@@ -236,28 +244,25 @@ class RunAwayToy(_Toy):
 
     def desired_velocity(self, world):
         i = self.index
-        n = self.config.n_cats
         best = None
-        for c in range(n):
+        for c in range(self.config.n_cats):
             d = math.hypot(world.x[i] - world.x[c], world.y[i] - world.y[c])
             if best is None or d < best[0]:
                 best = (d, c)
         d, c = best
         self._cooldown = max(0.0, self._cooldown - self.dt)
-        if d >= self.alert_distance:
-            return 0.0, 0.0
         if d < 1e-6:
             ux, uy = 1.0, 0.0
         else:
             ux, uy = (world.x[i] - world.x[c]) / d, (world.y[i] - world.y[c]) / d
-        threat = min(1.0, (self.alert_distance - d) / (self.alert_distance - self.keep_away))
-        k = 3.0 * (self.keep_away - d)
+        threat = min(1.0, max(self.cruise, (self.alert_distance - d) / (self.alert_distance - self.keep_away)))
+        st = self.speed * threat
+        radial = min(max(3.0 * (self.keep_away - d), -0.4 * st), self.speed)
         for _ in range(2):
             tx, ty = -uy * self._sense, ux * self._sense
-            vx = self.speed * threat * tx + k * ux
-            vy = self.speed * threat * ty + k * uy
+            vx, vy = st * tx + radial * ux, st * ty + radial * uy
             m = math.hypot(vx, vy)
-            if m < 1e-9 or not self.blocked(world, vx / m, vy / m) or self._cooldown > 0.0:
+            if m < 1e-9 or self._cooldown > 0.0 or not self.blocked(world, vx / m, vy / m):
                 break
             self._sense = -self._sense
             self._cooldown = 1.0
