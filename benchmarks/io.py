@@ -1,20 +1,28 @@
-"""Atomic file writes for results: a crash never leaves half a file."""
+"""Atomic file writes for results: a crash never leaves half a file.
+
+Every writer writes a temporary file in the target's folder, flushes and fsyncs it, then renames
+it over the target (``os.replace`` is atomic on POSIX and Windows), so a reader sees the old file
+or the new one, never a mix.
+"""
 
 from __future__ import annotations
 
+import io
 import json
 import os
 import tempfile
 from pathlib import Path
 
+import numpy as np
 
-def write_text_atomic(path, text: str) -> Path:
+
+def write_bytes_atomic(path, data: bytes) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
@@ -25,5 +33,24 @@ def write_text_atomic(path, text: str) -> Path:
     return path
 
 
+def write_text_atomic(path, text: str) -> Path:
+    return write_bytes_atomic(path, text.encode("utf-8"))
+
+
 def write_json_atomic(path, obj) -> Path:
     return write_text_atomic(path, json.dumps(obj, indent=2, sort_keys=True, default=str) + "\n")
+
+
+def write_npz_atomic(path, **arrays) -> Path:
+    """``np.savez_compressed`` to `path`, atomically."""
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **arrays)
+    return write_bytes_atomic(path, buf.getvalue())
+
+
+def write_figure_atomic(path, fig, **savefig_kw) -> Path:
+    """A matplotlib figure saved (format from the suffix) to `path`, atomically."""
+    path = Path(path)
+    buf = io.BytesIO()
+    fig.savefig(buf, format=path.suffix.lstrip(".") or "png", **savefig_kw)
+    return write_bytes_atomic(path, buf.getvalue())

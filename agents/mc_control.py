@@ -1,0 +1,75 @@
+"""Every-visit Monte Carlo control with an ε-soft policy: ``--algo mc_control``.
+
+What the authors' public code actually runs (Crista2019/Cat_And_mouse ``main.py``,
+``control_func``): each agent keeps a Q table and, after every episode, walks the episode
+backwards with ``G ← γ · G + r_t`` and sets Q(s_t, a_t) to the mean of every return that followed
+a visit of (s_t, a_t) (every visit counts, incrementally: ``N += 1; Q += (G − Q) / N``). The
+policy is ε-soft around the greedy action: probability 1 − ε + ε/9 for argmax Q(s, ·) and ε/9
+for each other action, i.e. ε-greedy with a uniform draw over all 9 actions; ε = 0.1 and
+γ = 0.99 as in the code, fixed (no decay).
+
+Differences from the authors' code, on purpose: their episode tuples pair each action with the
+position *after* it and drop the last step (whose reward is the string ``"done"``); here
+(s_t, a_t, r_t+1) is the standard triple and the last step's reward counts. As in their code, an
+episode cut at the time limit is treated as complete (returns are not bootstrapped).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from agents.tabular import TabularLearner, _check, check_common, new_table
+
+
+@dataclass
+class MCControlConfig:
+    """Arguments of every-visit Monte Carlo control (``--set name=value``)."""
+
+    epsilon: float = 0.1
+    """ε of the ε-soft policy (the authors' code: 0.1), fixed."""
+    gamma: float = 0.99
+    """Discount factor γ (the authors' code: 0.99)."""
+    q_init: float = 0.0
+    """Initial value of every Q(s, a) (the authors' code: 0)."""
+    eval_epsilon: float = 0.0
+    """ε of the evaluation policy (0: greedy)."""
+    sectors: int = 8
+    """Discretiser: direction sectors of the other agent."""
+    distance_edges: tuple = (0.4, 1.0, 2.0)
+    """Discretiser: distance bin edges (m) of the other agent."""
+    obstacle_near: float = 0.3
+    """Discretiser: a range sensor under this distance (m) names the nearest obstacle's direction."""
+
+    def validate(self) -> None:
+        o = "MCControlConfig"
+        _check(o, "epsilon", self.epsilon, 0.0, 1.0)
+        check_common(o, self)
+
+
+class MCControl(TabularLearner):
+    Config = MCControlConfig
+    extra_tables = ("visits",)
+
+    def __init__(self, task, config, seed):
+        super().__init__(task, config, seed)
+        self.visits = [new_table(d.n, 0.0) for d in self.disc]
+        self.episode = [[] for _ in self.agents]  # per learner: (s, a, r) of the running episode
+
+    def epsilon(self, steps: int, total: int) -> float:
+        return self.cfg.epsilon
+
+    def learn(self, i, s, a, r, s2, terminal):
+        self.episode[i].append((s, a, r))
+
+    def end_of_episode(self):
+        gamma = self.cfg.gamma
+        for i, traj in enumerate(self.episode):
+            q, n = self.q[i], self.visits[i]
+            g = 0.0
+            for s, a, r in reversed(traj):
+                g = gamma * g + r
+                n[s][a] += 1.0
+                q[s][a] += (g - q[s][a]) / n[s][a]
+            traj.clear()
+
+

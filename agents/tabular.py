@@ -1,0 +1,203 @@
+"""What the tabular learners share: tables, epsilon-greedy choice, the episode loop, .npz files.
+
+A table is a list of rows, one per state (``Discretize.index`` of the agent's observation), each a
+list of 9 Python floats, one per action: row lookups, ``max`` and in-place updates on plain
+lists are several times faster than numpy scalar indexing, and the hot loop is all there is.
+Tables become float64 arrays only in checkpoints and in ``tables.npz``.
+
+Actions are the env's ``Discrete(9)`` indices (``catmouse.rules.DISCRETE_ACTIONS``: each changes
+the velocity level by (a_x, a_y) ∈ {−1, 0, 1}²); on a continuous-action task index i is the
+movement vector (a_x, a_y) itself, at full speed (capped to v_max), index 4 standing still.
+"""
+
+from __future__ import annotations
+
+import json
+import random
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+
+from benchmarks.io import write_npz_atomic
+from catmouse.rules import DISCRETE_ACTIONS
+from catmouse.wrappers.discretize import Discretize
+
+N_ACTIONS = 9
+TABLES_FILE = "tables.npz"
+VECTORS = tuple(np.array(a, dtype=np.float32) for a in DISCRETE_ACTIONS)
+"""Continuous-action tasks: action index -> movement vector."""
+
+
+def _check(owner, name, value, lo, hi, lo_open=False, hi_open=False):
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or value != value:
+        raise ValueError(f"{owner}.{name}={value!r}: must be a number")
+    if value < lo or (lo_open and value == lo) or value > hi or (hi_open and value == hi):
+        raise ValueError(f"{owner}.{name}={value!r}: must be in {'(' if lo_open else '['}{lo}, {hi}"
+                         f"{')' if hi_open else ']'}")
+
+
+def discretize_kwargs(cfg: dict) -> dict:
+    """The ``Discretize`` arguments in a tabular config's dict (its ``sectors``,
+    ``distance_edges`` and ``obstacle_near`` fields)."""
+    return {"sectors": int(cfg["sectors"]), "distance_edges": tuple(float(e) for e in cfg["distance_edges"]),
+            "obstacle_near": float(cfg["obstacle_near"])}
+
+
+def config_dict(cfg) -> dict:
+    d = asdict(cfg)
+    return {k: list(v) if isinstance(v, tuple) else v for k, v in d.items()}
+
+
+def new_table(n_states: int, init: float) -> list:
+    return [[init] * N_ACTIONS for _ in range(n_states)]
+
+
+def greedy(row: list, rnd) -> int:
+    """argmax of a row, ties broken uniformly at random with ``rnd()`` (a float in [0, 1))."""
+    m = max(row)
+    if row.count(m) == 1:
+        return row.index(m)
+    ties = [i for i, v in enumerate(row) if v == m]
+    return ties[int(rnd() * len(ties))]
+
+
+def epsilon_greedy(row: list, eps: float, rnd) -> int:
+    if rnd() < eps:
+        return int(rnd() * N_ACTIONS)
+    return greedy(row, rnd)
+
+
+def rng_state(rng: random.Random) -> list:
+    v, internal, gauss = rng.getstate()
+    return [v, list(internal), gauss]
+
+
+def set_rng_state(rng: random.Random, state) -> None:
+    rng.setstate((state[0], tuple(state[1]), state[2]))
+
+
+class TabularLearner:
+    """Base of the tabular learners (see ``benchmarks.registry`` for the learner protocol).
+
+    Subclasses set ``Config`` and write ``train(session)``: the hot loop, kept inline (plain
+    lists and locals, no per-step calls beyond the env and the discretiser) for speed.
+    """
+
+    Config = None
+    csv_extras = ("epsilon",)
+    extra_tables = ()
+    """Names of further per-agent tables a subclass keeps (e.g. visit counts)."""
+
+    def __init__(self, task, config, seed: int):
+        config.validate()
+        self.task = task
+        self.cfg = config
+        self.seed = seed
+        self.agents = tuple(task.learners)
+        env_cfg = task.config
+        self.disc = [Discretize(env_cfg, a, **discretize_kwargs(config_dict(config))) for a in self.agents]
+        self.n_states = self.disc[0].n
+        self.q = [new_table(d.n, float(config.q_init)) for d in self.disc]
+        self.rng = random.Random(seed)
+        self.continuous = env_cfg.action_mode == "continuous"
+
+    # ------------------------------------------------------------------ protocol
+    @classmethod
+    def check_task(cls, task) -> None:
+        if not task.learners:
+            raise ValueError(f"{cls.__name__}: task {task.name} has no learning agent")
+
+    @classmethod
+    def default_steps(cls, task) -> int:
+        return task.steps
+
+    def scripted_agents(self) -> dict:
+        return {}
+
+    def train(self, session) -> None:
+        """Whole episodes until ``session.done`` (the loop is each algorithm's own, top to bottom)."""
+        raise NotImplementedError
+
+    # ------------------------------------------------------------------ state
+    def state_dict(self) -> dict:
+        out = {"rng": rng_state(self.rng)}
+        for i, a in enumerate(self.agents):
+            out[f"q_{a}"] = np.array(self.q[i], dtype=np.float64)
+            for name in self.extra_tables:
+                out[f"{name}_{a}"] = np.array(getattr(self, name)[i], dtype=np.float64)
+        return out
+
+    def load_state_dict(self, state: dict) -> None:
+        set_rng_state(self.rng, state["rng"])
+        for i, a in enumerate(self.agents):
+            self.q[i] = self._table(state, f"q_{a}")
+            for name in self.extra_tables:
+                getattr(self, name)[i] = self._table(state, f"{name}_{a}")
+
+    def _table(self, state, key):
+        arr = np.asarray(state[key], dtype=np.float64)
+        if arr.shape != (self.n_states, N_ACTIONS):
+            raise ValueError(f"checkpoint table {key} has shape {arr.shape}, expected {(self.n_states, N_ACTIONS)}")
+        return arr.tolist()
+
+    def save(self, run_dir) -> Path:
+        """``tables.npz``: one (states × 9) float64 Q table per learning agent, and ``meta`` (JSON:
+        the algorithm, its config, the agents, the discretiser's arguments and table size)."""
+        meta = {"algo": type(self).__name__, "config": config_dict(self.cfg), "agents": list(self.agents),
+                "n_states": self.n_states, "n_actions": N_ACTIONS, "continuous": self.continuous}
+        arrays = {a: np.array(self.q[i], dtype=np.float64) for i, a in enumerate(self.agents)}
+        return write_npz_atomic(Path(run_dir) / TABLES_FILE, meta=np.array(json.dumps(meta)), **arrays)
+
+    @classmethod
+    def load_policy(cls, run_dir, task) -> "TablePolicy":
+        return TablePolicy.load(Path(run_dir) / TABLES_FILE, task)
+
+
+class TablePolicy:
+    """Greedy (or ``eval_epsilon``-greedy) play from saved Q tables: ``reset(seed)``, ``act(obs)``."""
+
+    def __init__(self, task, tables: dict, discretize_kwargs: dict, eval_epsilon: float = 0.0,
+                 continuous: bool = False):
+        env_cfg = task.config
+        self.agents = tuple(tables)
+        self.disc = {a: Discretize(env_cfg, a, **discretize_kwargs) for a in self.agents}
+        for a, t in tables.items():
+            if t.shape != (self.disc[a].n, N_ACTIONS):
+                raise ValueError(f"Q table for {a} has shape {t.shape}, expected {(self.disc[a].n, N_ACTIONS)}")
+        self.tables = {a: t.tolist() for a, t in tables.items()}
+        self.eps = eval_epsilon
+        self.values = VECTORS if continuous else range(N_ACTIONS)
+        self.rng = random.Random(0)
+
+    @classmethod
+    def load(cls, path, task) -> "TablePolicy":
+        path = Path(path)
+        if not path.exists():
+            raise FileNotFoundError(f"no Q tables at {path}")
+        with np.load(path, allow_pickle=False) as z:
+            meta = json.loads(str(z["meta"]))
+            tables = {a: z[a] for a in meta["agents"]}
+        cfg = meta["config"]
+        return cls(task, tables, discretize_kwargs(cfg), cfg.get("eval_epsilon", 0.0), meta["continuous"])
+
+    def scripted_agents(self) -> dict:
+        return {}
+
+    def reset(self, seed: int) -> None:
+        self.rng.seed(seed)
+
+    def act(self, obs: dict) -> dict:
+        rnd = self.rng.random
+        return {a: self.values[epsilon_greedy(self.tables[a][self.disc[a].index(obs[a])], self.eps, rnd)]
+                for a in self.agents}
+
+
+def check_common(owner: str, cfg) -> None:
+    """Checks of the fields every tabular config has."""
+    _check(owner, "gamma", cfg.gamma, 0.0, 1.0)
+    _check(owner, "eval_epsilon", cfg.eval_epsilon, 0.0, 1.0)
+    _check(owner, "q_init", cfg.q_init, -1e9, 1e9)
+    if isinstance(cfg.sectors, bool) or not isinstance(cfg.sectors, int) or cfg.sectors < 1:
+        raise ValueError(f"{owner}.sectors={cfg.sectors!r}: must be an integer >= 1")
+    _check(owner, "obstacle_near", cfg.obstacle_near, 0.0, 10.0)

@@ -1,0 +1,467 @@
+"""One benchmark run — (task, algorithm, seed) — from an empty folder to its evaluation.
+
+The run folder ``<out>/<task>/<algo>/seed_<n>/`` (``<algo>`` is ``--name`` when given) holds:
+
+``config.json``
+    ``run``: everything that defines the result (the task and its full env config, the
+    algorithm and its config, the seed, the step budget, the evaluation episodes);
+    ``provenance``: git commit (and whether the tree was dirty), package versions, Python, the
+    command line, the start time; ``resumed``: one entry per ``--resume``.
+``episodes.csv``
+    one row per training episode: ``episode, steps`` (env steps at its end), ``length,
+    duration_s, return_<agent>`` (every agent), ``end_reason, bumps, prohibited,
+    engaged_fraction`` and the learner's extras (``epsilon``). Definitions: ``benchmarks.metrics``.
+``checkpoints/step_<steps>.npz``
+    the learner's state (tables, RNG state) and the counters, at episode boundaries every
+    ``checkpoint_every`` steps, at the start, on Ctrl-C and at the end (the last two kept).
+``tables.npz`` (tabular) / the learner's policy files
+    the final policy, which the evaluation reloads.
+``eval.json``
+    the final evaluation on held-out env seeds (every metric with its 95 % interval, every
+    episode) and the learning curve in 20 step bins. Written last: its presence marks a finished run.
+``curves.png``
+    Game of Cat and Mouse's Figures 2 and 3 for this run.
+``timing.json``
+    wall time and env steps per second of each training segment (not part of the result).
+
+Determinism: episode k resets the env with ``train_env_seed(seed, k)`` and the learner's RNG is
+seeded with ``seed``; a checkpoint holds the learner's whole state at an episode boundary, so a
+run resumed from any checkpoint ends bit-identical to an uninterrupted one.
+
+Every file is written atomically (``benchmarks.io``). ``episodes.csv`` is rewritten with each
+checkpoint (rows are kept in memory in between), so it never holds fewer rows than the latest
+checkpoint; on resume the rows after the checkpoint are dropped and played again.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import datetime as _dt
+import io
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from importlib import metadata
+from pathlib import Path
+
+import numpy as np
+
+from benchmarks.evaluate import clean, evaluate
+from benchmarks.io import write_json_atomic, write_npz_atomic, write_text_atomic
+from benchmarks.metrics import learning_curve
+from benchmarks.registry import get_algorithm
+from benchmarks.tasks import get_task, train_env_seed
+
+PACKAGES = ("catmouse", "numpy", "scipy", "pymunk", "gymnasium", "pettingzoo", "matplotlib", "tqdm", "torch",
+            "torchrl", "ray")
+CKPT_DIR = "checkpoints"
+
+
+class RunError(Exception):
+    """Bad input: the runner prints it and exits with status 2, having written nothing."""
+
+
+class _Never:
+    def is_set(self):
+        return False
+
+
+@dataclass
+class RunSpec:
+    """What the command line asks of one run."""
+
+    task: str
+    algo: str
+    seed: int
+    out: str = "results"
+    steps: int | None = None
+    """Env steps of training (default: the algorithm's default for the task)."""
+    overrides: dict = field(default_factory=dict)
+    """Algorithm config fields (``--set``)."""
+    name: str | None = None
+    """Folder name under the task (default: the algorithm's name)."""
+    eval_episodes: int | None = None
+    checkpoint_every: int | None = None
+    """Env steps between checkpoints (default: a tenth of the budget)."""
+    keep_checkpoints: int = 2
+    resume: bool = False
+    quiet: bool = False
+    position: int = 0
+    """Line of the progress bar (parallel runs)."""
+    command: list = field(default_factory=list)
+
+    @property
+    def run_dir(self) -> Path:
+        return Path(self.out) / self.task / (self.name or self.algo) / f"seed_{self.seed}"
+
+    @property
+    def label(self) -> str:
+        return f"{self.task} {self.name or self.algo} seed {self.seed}"
+
+
+# --------------------------------------------------------------------------- config parsing
+def parse_value(text: str):
+    """``--set`` values: JSON when it parses (numbers, lists, dicts, true/false), else a string."""
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError:
+        return text
+
+
+def build_config(cls, overrides: dict, algo: str):
+    """The algorithm's config dataclass with `overrides`, coerced to the defaults' types, validated."""
+    base = cls()
+    known = {f.name: f for f in dataclasses.fields(cls)}
+    kw = {}
+    for k, v in overrides.items():
+        if k not in known:
+            raise RunError(f"--set {k}=...: {algo} has no argument {k!r}; its arguments: {', '.join(known)}")
+        default = getattr(base, k)
+        if isinstance(default, tuple) and isinstance(v, list):
+            v = tuple(v)
+        elif isinstance(default, float) and isinstance(v, int) and not isinstance(v, bool):
+            v = float(v)
+        kw[k] = v
+    cfg = dataclasses.replace(base, **kw)
+    try:
+        cfg.validate()
+    except ValueError as e:
+        raise RunError(f"--set: {e}") from None
+    return cfg
+
+
+def normalise(obj):
+    """The JSON form of `obj` (tuples become lists), as read back from config.json."""
+    return json.loads(json.dumps(clean(_jsonable(obj)), sort_keys=True, default=str))
+
+
+def _jsonable(obj):
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return {f.name: _jsonable(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    return obj
+
+
+def differences(a, b, path="") -> list:
+    if isinstance(a, dict) and isinstance(b, dict):
+        out = []
+        for k in sorted(set(a) | set(b)):
+            out += differences(a.get(k, "<absent>"), b.get(k, "<absent>"), f"{path}.{k}" if path else k)
+        return out
+    return [] if a == b else [f"{path}: {a!r} there, {b!r} here"]
+
+
+def provenance(command) -> dict:
+    root = Path(__file__).resolve().parent.parent
+    commit = dirty = None
+    try:
+        commit = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True,
+                                timeout=10).stdout.strip() or None
+        status = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+                                capture_output=True, text=True, timeout=10).stdout
+        dirty = bool(status.strip()) if commit else None
+    except (OSError, subprocess.SubprocessError):
+        pass
+    versions = {}
+    for p in PACKAGES:
+        try:
+            versions[p] = metadata.version(p)
+        except metadata.PackageNotFoundError:
+            pass
+    return {"git_commit": commit, "git_dirty": dirty, "packages": versions, "python": platform.python_version(),
+            "platform": platform.platform(), "command": list(command),
+            "started": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")}
+
+
+# --------------------------------------------------------------------------- preparation
+@dataclass
+class Prepared:
+    spec: RunSpec
+    task: object
+    learner_cls: type
+    config: object
+    steps: int
+    eval_episodes: int
+    identity: dict
+    state: str
+    """``new``, ``resume`` (from ``checkpoint``) or ``complete`` (skipped with --resume)."""
+    checkpoint: Path | None = None
+
+
+def latest_checkpoint(run_dir: Path) -> Path | None:
+    found = sorted((run_dir / CKPT_DIR).glob("step_*.npz"))
+    return found[-1] if found else None
+
+
+def prepare(spec: RunSpec, task=None) -> Prepared:
+    """Check everything about a run before anything is written; raise RunError on bad input.
+
+    `task` overrides the registered task named ``spec.task`` (a custom ``Task`` through the same
+    runner; its description is recorded in config.json all the same)."""
+    try:
+        task = task if task is not None else get_task(spec.task)
+        cls = get_algorithm(spec.algo)
+    except ValueError as e:
+        raise RunError(str(e)) from None
+    try:
+        cls.check_task(task)
+    except ValueError as e:
+        raise RunError(str(e)) from None
+    cfg = build_config(cls.Config, spec.overrides, spec.algo)
+    steps = spec.steps if spec.steps is not None else cls.default_steps(task)
+    if steps < 1:
+        raise RunError(f"--steps={steps}: must be at least 1")
+    n_eval = spec.eval_episodes if spec.eval_episodes is not None else task.eval_episodes
+    if not 1 <= n_eval <= 1000:
+        raise RunError(f"--eval-episodes={n_eval}: must be in 1..1000")
+    if spec.seed < 0 or spec.seed > 1999:
+        raise RunError(f"--seeds: seed {spec.seed} must be in 0..1999 (env seeds are derived from it)")
+    identity = normalise({"task": dict(task.describe(), env_config=task.config), "algo": spec.algo,
+                          "name": spec.name or spec.algo, "algo_config": cfg, "seed": spec.seed, "steps": steps,
+                          "eval_episodes": n_eval})
+    run_dir = spec.run_dir
+    cfg_path = run_dir / "config.json"
+    state, ckpt = "new", None
+    if cfg_path.exists():
+        try:
+            existing = json.loads(cfg_path.read_text())["run"]
+        except (json.JSONDecodeError, KeyError, OSError) as e:
+            raise RunError(f"{cfg_path} is not a run's config ({e}); not touching {run_dir}") from None
+        diff = differences(existing, identity)
+        if diff:
+            raise RunError(f"{run_dir} holds a run with another config; not overwriting it. Differences: "
+                           + "; ".join(diff[:6]) + (" ..." if len(diff) > 6 else "")
+                           + ". Use another --out or --name, or delete the folder.")
+        if (run_dir / "eval.json").exists():
+            if not spec.resume:
+                raise RunError(f"{run_dir} already holds this finished run; not overwriting it "
+                               "(--resume skips finished runs; delete the folder to run it again)")
+            state = "complete"
+        elif not spec.resume:
+            raise RunError(f"{run_dir} holds an unfinished run of this config: continue it with --resume, "
+                           "or delete the folder")
+        else:
+            ckpt = latest_checkpoint(run_dir)
+            if ckpt is None:
+                raise RunError(f"--resume: no checkpoint in {run_dir / CKPT_DIR}; cannot continue that run "
+                               "(delete the folder to start it again)")
+            state = "resume"
+    elif spec.resume:
+        raise RunError(f"--resume: no run to resume at {run_dir} (no config.json; missing checkpoint). "
+                       "Run without --resume to start it.")
+    elif run_dir.exists() and any(run_dir.iterdir()):
+        raise RunError(f"{run_dir} exists and is not a run folder (no config.json); not writing into it")
+    return Prepared(spec, task, cls, cfg, steps, n_eval, identity, state, ckpt)
+
+
+# --------------------------------------------------------------------------- the session
+class Session:
+    """What a learner's ``train`` sees: the stepper, the budget, and ``end_episode``."""
+
+    def __init__(self, run, stepper, env, steps=0, episodes=0):
+        self.run = run
+        self.stepper = stepper
+        self.env = env
+        self.total_steps = run.p.steps
+        self.steps = steps
+        self.episodes = episodes
+        self.stop_requested = False
+        self._dt = env.config.dt
+        self._agents = list(env.possible_agents)
+        self._learners = list(run.p.task.learners)
+        self._recent = deque(maxlen=100)
+        self._next_post = 0.0
+
+    @property
+    def done(self) -> bool:
+        return self.stop_requested or self.steps >= self.total_steps
+
+    def env_seed(self, episode: int) -> int:
+        return train_env_seed(self.run.p.spec.seed, episode)
+
+    def end_episode(self, length, returns, end_reason, bumps, prohibited, engaged_steps, extras=()):
+        """Record a finished episode (see ``episodes.csv``); checkpoint when one is due."""
+        self.steps += length
+        ep = self.episodes
+        self.episodes += 1
+        rets = ",".join(f"{returns[a]:.4f}" for a in self._agents)
+        ext = "".join(f",{x:.4f}" for x in extras)
+        self.run.rows.append(f"{ep},{self.steps},{length},{length * self._dt:.1f},{rets},{end_reason},"
+                             f"{bumps},{prohibited},{engaged_steps / length:.4f}{ext}")
+        bar = self.run.bar
+        if bar is not None:
+            self._recent.append((length * self._dt, [returns[a] for a in self._learners]))
+            bar.update(length)
+            now = time.monotonic()
+            if now >= self._next_post:
+                self._next_post = now + 0.5
+                n = len(self._recent)
+                post = {"dur": f"{sum(d for d, _ in self._recent) / n:.1f}s"}
+                for j, a in enumerate(self._learners):
+                    post[f"R[{a}]"] = f"{sum(r[j] for _, r in self._recent) / n:.0f}"
+                bar.set_postfix(post, refresh=False)
+        if self.run.stop.is_set():
+            self.stop_requested = True
+        if self.steps >= self.run.next_checkpoint and not self.done:
+            self.run.checkpoint(self)
+
+
+# --------------------------------------------------------------------------- the run
+class Run:
+    def __init__(self, p: Prepared, stop=None):
+        self.p = p
+        self.dir = p.spec.run_dir
+        self.stop = stop or _Never()
+        self.rows = []
+        self.bar = None
+        self.learner = None
+        every = p.spec.checkpoint_every or max(1, p.steps // 10)
+        self.every = every
+        self.next_checkpoint = every
+
+    # ---------------------------------------------------------------- files
+    def header(self, env) -> str:
+        cols = ["episode", "steps", "length", "duration_s"] + [f"return_{a}" for a in env.possible_agents]
+        cols += ["end_reason", "bumps", "prohibited", "engaged_fraction"] + list(self.p.learner_cls.csv_extras)
+        return ",".join(cols)
+
+    def flush_rows(self):
+        write_text_atomic(self.dir / "episodes.csv", "\n".join([self._header] + self.rows) + "\n")
+
+    def checkpoint(self, session):
+        self.flush_rows()
+        state = self.learner.state_dict()
+        arrays = {f"state__{k}": v for k, v in state.items() if isinstance(v, np.ndarray)}
+        rest = {k: v for k, v in state.items() if not isinstance(v, np.ndarray)}
+        meta = {"format": 1, "steps": session.steps, "episodes": session.episodes, "state": rest}
+        path = self.dir / CKPT_DIR / f"step_{session.steps:012d}.npz"
+        write_npz_atomic(path, meta=np.array(json.dumps(meta)), **arrays)
+        for old in sorted((self.dir / CKPT_DIR).glob("step_*.npz"))[:-self.p.spec.keep_checkpoints]:
+            old.unlink()
+        while self.next_checkpoint <= session.steps:
+            self.next_checkpoint += self.every
+
+    def load_checkpoint(self, path: Path):
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                meta = json.loads(str(z["meta"]))
+                state = dict(meta["state"])
+                state.update({k[len("state__"):]: z[k] for k in z.files if k.startswith("state__")})
+        except Exception as e:  # a damaged file: say which
+            raise RunError(f"--resume: cannot read checkpoint {path}: {e}") from None
+        self.learner.load_state_dict(state)
+        rows = (self.dir / "episodes.csv").read_text().splitlines()[1:] if (self.dir / "episodes.csv").exists() else []
+        if len(rows) < meta["episodes"]:
+            raise RunError(f"--resume: {self.dir / 'episodes.csv'} has {len(rows)} episodes, the checkpoint "
+                           f"{meta['episodes']}")
+        self.rows = rows[:meta["episodes"]]
+        return meta["steps"], meta["episodes"]
+
+    def write_config(self):
+        path = self.dir / "config.json"
+        if self.p.state == "new":
+            doc = {"run": self.p.identity, "provenance": provenance(self.p.spec.command), "resumed": []}
+        else:
+            doc = json.loads(path.read_text())
+            doc.setdefault("resumed", []).append({"from": self.p.checkpoint.name,
+                                                  **{k: v for k, v in provenance(self.p.spec.command).items()
+                                                     if k in ("git_commit", "git_dirty", "command", "started")}})
+        write_json_atomic(path, doc)
+
+    # ---------------------------------------------------------------- main
+    def execute(self) -> dict:
+        p = self.p
+        spec = p.spec
+        if p.state == "complete":
+            return {"run": spec.label, "dir": str(self.dir), "status": "complete (skipped)"}
+        task = p.task
+        self.learner = p.learner_cls(task, p.config, spec.seed)
+        env = task.make_env()
+        stepper = task.make_stepper(env, self.learner.scripted_agents())
+        self._header = self.header(env)
+        self.dir.mkdir(parents=True, exist_ok=True)
+        steps0 = episodes0 = 0
+        if p.state == "resume":
+            steps0, episodes0 = self.load_checkpoint(p.checkpoint)
+            self.next_checkpoint = (steps0 // self.every + 1) * self.every
+        self.write_config()
+        session = Session(self, stepper, env, steps0, episodes0)
+        if p.state == "new":
+            self.checkpoint(session)
+        if not spec.quiet:
+            from tqdm import tqdm
+            tty = sys.stderr.isatty()
+            self.bar = tqdm(total=p.steps, initial=steps0, desc=spec.label, unit="step", unit_scale=True,
+                            position=spec.position, leave=True, dynamic_ncols=True,
+                            mininterval=0.5 if tty else 30.0, smoothing=0.05)
+        t0 = time.perf_counter()
+        try:
+            self.learner.train(session)
+        except KeyboardInterrupt:
+            self.flush_rows()  # what is done; the latest checkpoint stays the resume point
+            raise
+        finally:
+            if self.bar is not None:
+                self.bar.close()
+        seconds = time.perf_counter() - t0
+        self.checkpoint(session)
+        segment = {"start_steps": steps0, "end_steps": session.steps, "seconds": round(seconds, 3),
+                   "steps_per_s": round((session.steps - steps0) / max(seconds, 1e-9), 1)}
+        timing = self._timing(segment)
+        out = {"run": spec.label, "dir": str(self.dir), "steps": session.steps, "episodes": session.episodes,
+               "steps_per_s": segment["steps_per_s"]}
+        if session.steps < p.steps:
+            write_json_atomic(self.dir / "timing.json", timing)
+            return dict(out, status="interrupted")
+        self.learner.save(self.dir)
+        t1 = time.perf_counter()
+        policy = p.learner_cls.load_policy(self.dir, task)
+        ev = evaluate(task, policy, spec.seed, p.eval_episodes)
+        timing["eval_seconds"] = round(time.perf_counter() - t1, 3)
+        cols = self.columns(env)
+        ev["learning_curve"] = learning_curve(cols["steps"], {k: cols[k] for k in
+                                              ["duration_s"] + [f"return_{a}" for a in env.possible_agents]},
+                                              p.steps)
+        ev.update({"task": spec.task, "algo": spec.algo, "name": spec.name or spec.algo, "seed": spec.seed,
+                   "train_steps": session.steps, "train_episodes": session.episodes,
+                   "policy": "greedy" if getattr(p.config, "eval_epsilon", 0.0) == 0 else "epsilon-greedy"})
+        from benchmarks.plots import curves
+        curves(self.dir / "curves.png", cols, task.learners,
+               f"{spec.task} · {spec.name or spec.algo} · seed {spec.seed} · {session.steps:,} steps",
+               env.config.max_cycles * env.config.dt)
+        write_json_atomic(self.dir / "timing.json", timing)
+        write_json_atomic(self.dir / "eval.json", clean(ev))
+        m = ev["metrics"]
+        return dict(out, status="done", eval_duration_s=m["duration_s"]["mean"],
+                    eval_duration_ci=m["duration_s"]["ci95"])
+
+    def columns(self, env) -> dict:
+        reader = csv.DictReader(io.StringIO("\n".join([self._header] + self.rows)))
+        cols = {k: [] for k in reader.fieldnames}
+        for row in reader:
+            for k, v in row.items():
+                cols[k].append(v)
+        out = {k: np.asarray(v, dtype=float) for k, v in cols.items() if k != "end_reason"}
+        out["agents"] = list(env.possible_agents)
+        return out
+
+    def _timing(self, segment) -> dict:
+        path = self.dir / "timing.json"
+        old = json.loads(path.read_text()) if path.exists() else {"segments": []}
+        old["segments"] = [s for s in old.get("segments", []) if s["end_steps"] <= segment["start_steps"]] + [segment]
+        old["machine"] = {"python": platform.python_version(), "cpu_count": os.cpu_count()}
+        return old
+
+
+def run_one(spec: RunSpec, stop=None, task=None) -> dict:
+    """Prepare and execute one run (in this process); `task` as in :func:`prepare`."""
+    return Run(prepare(spec, task), stop).execute()

@@ -1,0 +1,97 @@
+"""Plots: a run's ``curves.png`` (Game of Cat and Mouse's Figures 2 and 3) and the report's
+comparison figure. matplotlib is imported lazily, with the Agg backend (no window)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from benchmarks.io import write_figure_atomic
+
+
+def _plt():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def moving_average(y, window: int):
+    y = np.asarray(y, dtype=float)
+    if y.size == 0 or window <= 1:
+        return y
+    window = min(window, y.size)
+    c = np.cumsum(np.insert(y, 0, 0.0))
+    out = (c[window:] - c[:-window]) / window
+    head = c[1:window] / np.arange(1, window)  # running mean before the window is full
+    return np.concatenate([head, out])
+
+
+def curves(path, columns: dict, learners, title: str, max_duration_s: float):
+    """Figure 2 (episode duration against episodes) and Figure 3 (average reward per step against
+    episodes, each agent) of one training run; thin lines are episodes, thick a moving average over
+    2 % of the episodes, dashed the average over all episodes so far."""
+    plt = _plt()
+    ep = np.asarray(columns["episode"], dtype=float)
+    n = ep.size
+    w = max(1, n // 50)
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    ax = axes[0]
+    dur = np.asarray(columns["duration_s"], dtype=float)
+    ax.plot(ep, dur, lw=0.3, alpha=0.35, color="C0")
+    ax.plot(ep, moving_average(dur, w), lw=1.8, color="C0", label=f"moving average ({w} episodes)")
+    ax.axhline(max_duration_s, color="grey", ls=":", lw=1, label="time limit")
+    ax.set_xlabel("episode")
+    ax.set_ylabel("episode duration (s)")
+    ax.set_title("Figure 2: duration of episodes")
+    ax.legend(fontsize=8)
+    ax = axes[1]
+    length = np.maximum(np.asarray(columns["length"], dtype=float), 1.0)
+    for j, a in enumerate(columns["agents"]):
+        avg = np.asarray(columns[f"return_{a}"], dtype=float) / length
+        c = f"C{j + 1}"
+        tag = a + ("" if a in learners else " (scripted)")
+        ax.plot(ep, avg, lw=0.3, alpha=0.25, color=c)
+        ax.plot(ep, moving_average(avg, w), lw=1.8, color=c, label=f"{tag}: moving average")
+        ax.plot(ep, np.cumsum(avg) / np.arange(1, n + 1), lw=1.2, ls="--", color=c, label=f"{tag}: running mean")
+    ax.set_xlabel("episode")
+    ax.set_ylabel("average reward per step")
+    ax.set_title("Figure 3: average reward")
+    ax.legend(fontsize=8)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    write_figure_atomic(path, fig, dpi=110)
+    plt.close(fig)
+
+
+def comparison(path, tasks: dict):
+    """One row per task: final evaluation (duration, mean ± 95 % CI over seeds, per algorithm) and
+    the mean learning curve of the episode duration against env steps.
+
+    `tasks`: task -> {algo: {"duration": (mean, lo, hi), "curve": (steps, mean, lo, hi)}}.
+    """
+    plt = _plt()
+    names = list(tasks)
+    fig, axes = plt.subplots(len(names), 2, figsize=(11, 3.6 * len(names)), squeeze=False)
+    for r, task in enumerate(names):
+        algos = tasks[task]
+        ax = axes[r][0]
+        xs = np.arange(len(algos))
+        for i, (algo, d) in enumerate(algos.items()):
+            m, lo, hi = d["duration"]
+            err = [[m - lo if np.isfinite(lo) else 0], [hi - m if np.isfinite(hi) else 0]]
+            ax.bar(i, m, color=f"C{i}", yerr=err, capsize=5)
+        ax.set_xticks(xs, list(algos), rotation=15)
+        ax.set_ylabel("evaluation episode duration (s)")
+        ax.set_title(f"{task}: final evaluation (mean ± 95 % CI over seeds)")
+        ax = axes[r][1]
+        for i, (algo, d) in enumerate(algos.items()):
+            steps, m, lo, hi = (np.asarray(v, dtype=float) for v in d["curve"])
+            ax.plot(steps, m, color=f"C{i}", label=algo)
+            ax.fill_between(steps, lo, hi, color=f"C{i}", alpha=0.2)
+        ax.set_xlabel("env steps")
+        ax.set_ylabel("training episode duration (s)")
+        ax.set_title(f"{task}: learning curve (mean, 95 % CI over seeds)")
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    write_figure_atomic(path, fig, dpi=100)
+    plt.close(fig)

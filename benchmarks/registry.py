@@ -1,0 +1,59 @@
+"""The algorithm registry: ``--algo NAME`` -> a learner class, imported only when used.
+
+Adding an algorithm (a TorchRL PPO, say) is one entry in :data:`ALGORITHMS` and a module under
+``agents/`` that defines a class following the protocol below; the runner's core does not change.
+
+The learner protocol
+--------------------
+``Learner(task, config, seed)`` with
+
+* ``Config`` (class attribute): a dataclass, one documented field per argument, with
+  ``validate()`` raising ``ValueError`` that names the field and the value. ``--set k=v`` on the
+  command line overrides a field.
+* ``check_task(task)`` (classmethod): raise ``ValueError`` when the algorithm cannot run `task`.
+* ``default_steps(task)`` (classmethod): the training budget when ``--steps`` is not given.
+* ``scripted_agents()``: agent -> (behaviour, params) that the learner adds to the task's scripted
+  agents (``scripted`` uses it for its toy; ``{}`` for learners).
+* ``train(session)``: run whole episodes until ``session.done``; after each episode call
+  ``session.end_episode(...)`` (it logs the row, draws the progress bar, writes checkpoints and
+  tells when to stop). ``session.stepper`` is what to step, ``session.env_seed(k)`` the seed of
+  episode k, ``session.steps`` the env steps so far.
+* ``state_dict() -> dict`` / ``load_state_dict(d)``: everything needed to continue exactly
+  (arrays as numpy, the rest JSON-able), for checkpoints and ``--resume``.
+* ``save(run_dir)``: the final policy artefacts; ``load_policy(run_dir, task)`` (classmethod):
+  an evaluation policy rebuilt from those files, with ``reset(seed)`` and ``act(obs) -> actions``
+  for the task's learners.
+* ``csv_extras``: names of extra per-episode columns the learner passes to ``end_episode``.
+"""
+
+from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class AlgoEntry:
+    name: str
+    module: str
+    cls: str
+    summary: str
+
+    def load(self):
+        return getattr(importlib.import_module(self.module), self.cls)
+
+
+ALGORITHMS = {e.name: e for e in (
+    AlgoEntry("qlearning", "agents.qlearning", "QLearning",
+              "tabular Q-learning, Game of Cat and Mouse §3.3, epsilon-greedy with a decay, every learner independent"),
+    AlgoEntry("mc_control", "agents.mc_control", "MCControl",
+              "every-visit Monte Carlo control, epsilon-soft (0.1), gamma 0.99: the authors' code (main.py)"),
+    AlgoEntry("scripted", "agents.scripted", "Scripted",
+              "a scripted toy from catmouse.behaviours (--set toy=random_walk|still|circle|figure8|run_away)"),
+)}
+
+
+def get_algorithm(name: str):
+    if name not in ALGORITHMS:
+        raise ValueError(f"unknown algorithm {name!r}; known algorithms: {', '.join(ALGORITHMS)}")
+    return ALGORITHMS[name].load()
