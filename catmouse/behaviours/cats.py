@@ -638,7 +638,8 @@ class ReplayCat(_Cat):
       reproduced exactly.
     * ``"track"``: a tracking controller: at every step it commands the velocity that takes the
       cat to the recorded position at the end of the step. In continuous mode it inverts the
-      env's controller (the force held over the period's ticks of semi-implicit Euler), so on
+      env's controller (a force held over the period's ticks; chipmunk moves each tick by the
+      velocity before that tick's acceleration), so on
       free floor the path is reproduced to floating-point precision while the needed
       acceleration stays within ``a_max``; in discrete mode it picks the nearest velocity level
       (approximate). For logs without actions (a real cat's, PlayMeow's imports).
@@ -714,14 +715,14 @@ class ReplayCat(_Cat):
                 ax, ay = R.DISCRETE_ACTIONS[a]
                 self._level = (R.next_level(self._level[0], ax), R.next_level(self._level[1], ay))
                 return a
-            return np.array([self._actions[0][first], self._actions[1][first]], dtype=np.float64)
+            return np.array([self._actions[0][first], self._actions[1][first]], dtype=np.float32)  # exact: recorded from float32
         i = self.index
         gx, gy = float(self._x[end]), float(self._y[end])
         if not self.discrete:
             cfg = self.config
             h = cfg.dt_physics
             k = cfg.substeps
-            c = h * h * k * (k + 1) / 2.0
+            c = h * h * k * (k - 1) / 2.0  # chipmunk moves by the old velocity, then accelerates
             vx, vy = world.vx[i], world.vy[i]
             ax = (gx - world.x[i] - k * h * vx) / c
             ay = (gy - world.y[i] - k * h * vy) / c
