@@ -5,10 +5,12 @@ Run a session::
     python -m catmouse.turret run --policy scripted:circle --backend sim --cat-source replay:FILE \\
         --hz 50 --duration 60 --log runs/turret --calibration cal.json
 
-``--policy``      ``scripted:NAME`` (still, circle, figure8, runaway, wander), a ``.py`` file with
-                  ``make_policy()``, or ``module:factory``.
+``--policy``      ``scripted:NAME`` (the scripted toys of catmouse.behaviours: still, random_walk,
+                  circle, figure8, run_away), ``builtin:NAME`` (still, circle, figure8, runaway,
+                  wander), a ``.py`` file with ``make_policy()``, or ``module:factory``.
 ``--backend``     ``sim``, ``servokit`` (PCA9685), ``pigpio``, ``gpiozero``, ``serial``.
-``--cat-source``  ``sim``, ``replay:FILE`` (a session log), ``udp:PORT`` (JSON datagrams),
+``--cat-source``  ``sim`` (the simulator with a scripted cat, ``--sim-cat``), ``replay:FILE`` (a
+                  session log), ``udp:PORT`` (JSON datagrams),
                   ``vive:PORT`` (triad_openvr udp_emitter.py datagrams).
 ``--calibration`` the calibration JSON; required for real backends (the runtime refuses to run
                   uncalibrated); with ``--backend sim`` the simulated turret's own is the default.
@@ -80,8 +82,9 @@ def _make_source(spec: str, args, cal, cat_ids):
     kind, _, rest = spec.partition(":")
     if kind == "sim" and not rest:
         from catmouse.turret.sim_source import make_sim_source
-        return make_sim_source(args.hz, arena=(cal.arena.width, cal.arena.height), seed=args.seed,
-                               n_cats=len(cat_ids), max_seconds=(args.duration or 3600.0) + 10)
+        return make_sim_source(args.hz, arena=(cal.arena.width, cal.arena.height), prohibited=cal.arena.prohibited,
+                               seed=args.seed, n_cats=len(cat_ids), cat=args.sim_cat,
+                               max_seconds=(args.duration or 3600.0) + 10)
     if kind == "replay" and rest:
         from catmouse.turret.sources import ReplaySource
         return ReplaySource(rest, cat_ids)
@@ -190,6 +193,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--seed", type=int, default=0)
     r.add_argument("--dot-speed", type=float, default=4.0, help="m/s at action magnitude 1")
     r.add_argument("--fast", action="store_true", help="simulated time (sim backend, sim/replay source)")
+    r.add_argument("--sim-cat", default="stalker", help="the scripted cat of --cat-source sim (stalker, chaser, "
+                   "playmeow, greedy)")
     r.add_argument("--actuation-range", type=float, default=180.0)
     r.add_argument("--min-us", type=float, default=500.0)
     r.add_argument("--max-us", type=float, default=2500.0)

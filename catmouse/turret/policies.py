@@ -5,11 +5,16 @@ scaled by the runtime's ``dot_speed`` (m/s, default 4.0 = the env's laser-dot ``
 runtime integrates it into a floor target, which the safety layer then checks. Values outside
 ``[−1, 1]`` are clipped; a non-finite action is a non-finite input (the safety layer stops).
 
-Built in (``--policy scripted:NAME``): ``still``, ``circle``, ``figure8``, ``runaway`` (keeps
-about 0.8 m from the nearest cat, moving along a keep-away circle around it) and ``wander`` (a
-seeded random walk). ``--policy PATH`` loads ``PATH.py`` and calls its ``make_policy(**kw)``;
-``--policy pkg.module:factory`` does the same for an importable factory. The factory receives
-``dot_speed`` and ``rng`` (a ``numpy.random.Generator``) keyword arguments when it accepts them.
+``--policy scripted:NAME`` is a scripted toy of ``catmouse.behaviours`` (``still``,
+``random_walk``, ``circle``, ``figure8``, ``run_away``: the "programmed behaviours" of both
+papers), run on a world state rebuilt from the turret's observation (:class:`BehaviourToy`).
+``--policy builtin:NAME`` (and ``scripted:NAME`` for a name the behaviours do not have) is one of
+this module's minimal dots, which need nothing but numpy: ``still``, ``circle``, ``figure8``,
+``runaway`` (keeps about 0.8 m from the nearest cat, sliding along a keep-away circle) and
+``wander`` (a seeded random walk). ``--policy PATH`` loads ``PATH.py`` and calls its
+``make_policy(**kw)``; ``--policy pkg.module:factory`` does the same for an importable factory.
+Factories receive ``dot_speed`` and ``rng`` (a ``numpy.random.Generator``) keyword arguments when
+they accept them.
 """
 
 from __future__ import annotations
@@ -24,7 +29,7 @@ from typing import Any, Callable, Protocol
 
 import numpy as np
 
-__all__ = ["TurretObservation", "Policy", "ScriptedDot", "SCRIPTED", "load_policy"]
+__all__ = ["TurretObservation", "Policy", "ScriptedDot", "BehaviourToy", "SCRIPTED", "load_policy"]
 
 
 @dataclass(frozen=True)
@@ -114,6 +119,77 @@ class ScriptedDot:
 SCRIPTED = frozenset({"still", "circle", "figure8", "runaway", "wander"})
 
 
+def _behaviour_toys() -> dict:
+    try:
+        from catmouse.behaviours import SCRIPTED_TOYS
+    except ImportError:
+        return {}
+    return SCRIPTED_TOYS
+
+
+class BehaviourToy:
+    """A scripted toy of ``catmouse.behaviours`` driving the dot.
+
+    Each tick it rebuilds a :class:`catmouse.state.WorldState` from the observation (the cats'
+    tracked positions and velocities, headings from their motion; the toy at the runtime's floor
+    target) for an env config of the turret's room and rate (laser dot, continuous actions), asks
+    the toy for its action and rescales it from the env's dot ``v_max`` to the runtime's
+    ``dot_speed``. The config is built on the first observation (room size, rate, number of cats).
+    """
+
+    def __init__(self, name: str, rng: np.random.Generator, dot_speed: float = 4.0, **params: Any) -> None:
+        toys = _behaviour_toys()
+        if name not in toys:
+            raise ValueError(f"unknown scripted toy {name!r}; catmouse.behaviours has {sorted(toys)}")
+        if not isinstance(rng, np.random.Generator):
+            raise ValueError(f"BehaviourToy needs a numpy Generator, got {rng!r}")
+        self.name, self.rng, self.dot_speed, self.params = name, rng, float(dot_speed), params
+        self.policy = None
+        self._last: dict[str, tuple[float, float, float]] = {}
+        self._prev_target: tuple[float, float] | None = None
+
+    def _build(self, obs: TurretObservation) -> None:
+        from catmouse.behaviours import SCRIPTED_TOYS
+        from catmouse.config import RoomConfig, make_config
+
+        hz = 1.0 / obs.dt
+        self.ids = sorted(obs.cats)
+        self.config = make_config(toy="dot", action_mode="continuous", control_hz=hz, physics_hz=hz, layout="empty",
+                                  n_cats=len(self.ids), room=RoomConfig(width=obs.arena[0], height=obs.arena[1]))
+        self.policy = SCRIPTED_TOYS[self.name](self.config, "mouse_0", **self.params)
+        self.policy.reset(self.rng)
+        self.vmax = self.config.toy_body.v_max
+
+    def act(self, obs: TurretObservation) -> tuple[float, float]:
+        from catmouse.state import WorldState
+
+        if self.policy is None:
+            self._build(obs)
+        n = len(self.ids)
+        xs, ys, vxs, vys, heads = [], [], [], [], []
+        for cid in self.ids:
+            c = obs.cats.get(cid)
+            if c is None:  # unseen: where it was last (the laser is off meanwhile anyway)
+                x, y, h = self._last.get(cid, (0.5 * obs.arena[0], 0.5 * obs.arena[1], 0.0))
+                vx = vy = 0.0
+            else:
+                x, y, vx, vy = c
+                h = math.atan2(vy, vx) if math.hypot(vx, vy) > 0.05 else self._last.get(cid, (0, 0, 0.0))[2]
+            self._last[cid] = (x, y, h)
+            xs.append(x), ys.append(y), vxs.append(vx), vys.append(vy), heads.append(h)
+        tx, ty = obs.target
+        px, py = self._prev_target if self._prev_target is not None else (tx, ty)
+        self._prev_target = (tx, ty)
+        world = WorldState(
+            x=xs + [tx], y=ys + [ty], vx=vxs + [(tx - px) / obs.dt], vy=vys + [(ty - py) / obs.dt],
+            level_x=[0] * (n + 1), level_y=[0] * (n + 1), heading=heads, tiredness=[0.0] * n, interest=[1.0] * n,
+            engaged=[False] * n, since_engaged=[0.0] * n, shapes=())
+        a = self.policy.act(world)
+        ax, ay = float(a[0]) * self.vmax / self.dot_speed, float(a[1]) * self.vmax / self.dot_speed
+        m = math.hypot(ax, ay)
+        return (ax / m, ay / m) if m > 1.0 else (ax, ay)
+
+
 def _call_factory(factory: Callable, where: str, **kw) -> Policy:
     try:
         params = inspect.signature(factory).parameters
@@ -131,9 +207,16 @@ def load_policy(spec: str, *, rng: np.random.Generator, dot_speed: float = 4.0) 
     """``scripted:NAME`` (built in), a ``.py`` file with ``make_policy()``, or ``module:factory``."""
     if not isinstance(spec, str) or not spec:
         raise ValueError(f"--policy must be scripted:NAME, a .py file or module:factory, got {spec!r}")
+    if spec.startswith("builtin:"):
+        return ScriptedDot(spec.split(":", 1)[1], rng=rng)
     if spec.startswith("scripted:"):
         name = spec.split(":", 1)[1]
-        return ScriptedDot(name, rng=rng)
+        toys = _behaviour_toys()
+        if name in toys:
+            return BehaviourToy(name, rng=rng, dot_speed=dot_speed)
+        if name in SCRIPTED:
+            return ScriptedDot(name, rng=rng)
+        raise ValueError(f"unknown scripted policy {name!r}; choose one of {sorted(set(toys) | SCRIPTED)}")
     p = Path(spec)
     if p.suffix == ".py":
         if not p.exists():

@@ -257,12 +257,17 @@ class TurretRuntime:
         meta: extra sidecar fields (``seed`` and anything else).
         keys: read e/r/q commands from stdin.
         max_residual_m: the calibration residual above which the runtime refuses to start.
+        host_watchdog: run the :class:`HostWatchdog` thread (default: with a real-time clock).
+        preposition_s: before the session the servos move to the start target (the source's
+            ``toy_start`` if it has one, else the middle of the room) with the laser off, for at
+            most this long; not logged.
     """
 
     def __init__(self, calibration: Calibration, backend: ServoBackend, source: Any, policy: Policy,
                  safety: SafetyLayer, clock: Any, *, hz: float = 50.0, duration: float | None = None,
                  dot_speed: float = 4.0, log_path: str | os.PathLike | None = None, meta: dict | None = None,
-                 keys: bool = False, max_residual_m: float = 0.05, host_watchdog: bool | None = None) -> None:
+                 keys: bool = False, max_residual_m: float = 0.05, host_watchdog: bool | None = None,
+                 preposition_s: float = 1.0) -> None:
         calibration.require_fitted(max_residual_m)
         if not (isinstance(hz, (int, float)) and 1 <= hz <= 500):
             raise ValueError(f"hz must be within 1..500, got {hz!r}")
@@ -279,6 +284,7 @@ class TurretRuntime:
         self.log_path = None if log_path is None else Path(log_path)
         self.meta = dict(meta or {})
         self.keys = keys
+        self.preposition_s = float(preposition_s)
         self.lock = threading.Lock()
         self._stop_reason: str | None = None
         self.host_watchdog = clock.realtime if host_watchdog is None else host_watchdog
@@ -325,7 +331,9 @@ class TurretRuntime:
             if self.log_path is not None:
                 writer = SessionLogWriter(self.log_path, self.columns, self._session_meta())
             w, h = cal.arena.width, cal.arena.height
-            target = (0.5 * w, 0.5 * h)
+            target = getattr(self.source, "toy_start", None) or (0.5 * w, 0.5 * h)
+            target = self._preposition(target, wd)
+            t0 = clock.now()
             deadline = t0
             prev_start = None
             dot = cal.floor_point(*backend.commanded) if backend.commanded else None
@@ -482,6 +490,31 @@ class TurretRuntime:
         return self.summary
 
     # -- helpers ---------------------------------------------------------------------------------
+    def _preposition(self, target: tuple[float, float], wd: HostWatchdog) -> tuple[float, float]:
+        """Before the session: move the servos to the start target with the laser off (through the
+        safety layer, slew limits included), for at most ``preposition_s``. Returns the start target."""
+        clock, safety, backend, cal = self.clock, self.safety, self.backend, self.cal
+        t = clock.now()
+        end = t + self.preposition_s
+        while t < end:
+            d = safety.step(t, target, (), laser=False, command_time=t, current=backend.angles())
+            with self.lock:
+                backend.set_angles(d.pan, d.tilt)
+                backend.laser(False)
+            if self.host_watchdog:
+                wd.feed()
+            if d.target is not None:
+                target = d.target
+                want = cal.angles_for(*target)
+                actual = backend.angles()
+                if want is not None and (d.pan, d.tilt) == want and (
+                        actual is None or max(abs(actual[0] - want[0]), abs(actual[1] - want[1])) < 0.5):
+                    break
+            t += self.period
+            clock.sleep_until(t)
+            t = clock.now()
+        return target
+
     def _session_meta(self) -> dict:
         cal = self.cal
         meta = {

@@ -499,14 +499,16 @@ class SafetyLayer:
 
     # -- allowed points ------------------------------------------------------------------------
     def violation(self, x: float, y: float, heads: Sequence[_Head], angles: tuple[float, float] | None = None,
-                  check_reach: bool = True) -> str | None:
+                  check_reach: bool = True, margins: bool = True) -> str | None:
         """The first rule the floor point ``(x, y)`` breaks, or ``None`` when the dot may go there.
 
-        ``angles`` (servo degrees), when given, are the angles the beam is at (else computed)."""
-        x0, y0, x1, y1 = self._box
+        ``angles`` (servo degrees), when given, are the angles the beam is at (else computed).
+        ``margins=False`` (the sweep check between ticks) drops the arena and zone margins — the
+        walls and the polygons themselves stay forbidden, as do the keep-outs with their full radii."""
+        x0, y0, x1, y1 = self._box if margins else (0.0, 0.0, self.cal.arena.width, self.cal.arena.height)
         if not (x0 <= x <= x1 and y0 <= y <= y1):
             return "outside_arena"
-        zm = self.cfg.zone_margin
+        zm = self.cfg.zone_margin if margins else 0.0
         for poly in self._zones:
             if point_in_polygon(x, y, poly) or (zm > 0 and _dist_to_polygon_edges(x, y, poly) < zm):
                 return "prohibited_zone"
@@ -815,7 +817,7 @@ class SafetyLayer:
             hit = cal.floor_point(*a)
             if hit is None:
                 return f"beam at {a[0]:.1f}, {a[1]:.1f} deg does not hit the floor in range"
-            v = self.violation(hit[0], hit[1], heads, angles=a, check_reach=False)
+            v = self.violation(hit[0], hit[1], heads, angles=a, check_reach=False, margins=k < n)
             if v is not None:
                 return f"{v} at ({hit[0]:.2f}, {hit[1]:.2f})"
         return ""

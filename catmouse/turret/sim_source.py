@@ -11,9 +11,9 @@ safety layer's moves all reach the cat); the env's dot is driven toward that poi
 speed and acceleration limits, the cat acts through its policy, and the cat's position comes back
 as a :class:`~catmouse.turret.safety.CatFix` (with the heading the env knows).
 
-The cat policy is ``cat_policy(env, cat_id) -> action``; by default
-``catmouse.behaviours`` (issue 3) is used when it exists, else :func:`greedy_cat`, a stand-in that
-runs straight at the dot (to be replaced by the scripted cats once they land).
+The cats are the scripted cats of ``catmouse.behaviours`` (``stalker`` by default, ``chaser``,
+``playmeow``), driven by its ``ScriptedDriver`` (which also feeds their interest to the env), or
+:func:`greedy_cat`, a stand-in that runs straight at the dot.
 """
 
 from __future__ import annotations
@@ -36,20 +36,54 @@ def greedy_cat(env: Any, cat_id: str) -> tuple[float, float]:
 
 
 class SimCatSource:
-    """A ``catmouse.env`` episode as the cat source (see the module docstring)."""
+    """A ``catmouse.env`` episode as the cat source (see the module docstring).
 
-    def __init__(self, env: Any, hz: float, cat_policy: Callable[[Any, str], Any] = greedy_cat, seed: int | None = 0) -> None:
-        self.env, self.hz, self.cat_policy = env, float(hz), cat_policy
-        self.env.reset(seed=seed)
+    Args:
+        env: a ``catmouse.env`` parallel env with the laser-dot toy and continuous actions, at the
+            turret's rate.
+        hz: the turret's loop rate.
+        cat_policies: ``{cat_id: policy}`` with ``reset(rng)`` and ``act(world)`` (the scripted
+            cats of ``catmouse.behaviours``), driven by ``catmouse.behaviours.ScriptedDriver``; or
+            ``None`` for :func:`greedy_cat`.
+        seed: the episode's seed (env and cats).
+    """
+
+    def __init__(self, env: Any, hz: float, cat_policies: dict | None = None, seed: int | None = 0) -> None:
+        self.env, self.hz = env, float(hz)
         self.cat_ids = tuple(a for a in env.possible_agents if a.startswith("cat_"))
+        self.driver = None
+        if cat_policies:
+            from catmouse.behaviours import ScriptedDriver
+
+            self.driver = ScriptedDriver(env, cat_policies)
+            self.driver.reset(seed=seed)
+        else:
+            env.reset(seed=seed)
         self._dot: tuple[float, float] | None = None
         self._t: float | None = None
         self.finished = False
         self.end_reason: str | None = None
+        self.steps = 0
         self._vmax = env.config.toy_body.v_max
+
+    @property
+    def toy_start(self) -> tuple[float, float]:
+        """Where the env's dot starts (the runtime pre-positions the beam there)."""
+        st = self.env.world
+        return float(st.x[-1]), float(st.y[-1])
 
     def on_dot(self, now: float, dot: tuple[float, float] | None, laser_on: bool) -> None:
         self._dot = dot if laser_on else None
+
+    def _toy_action(self) -> tuple[float, float]:
+        st = self.env.world
+        if self._dot is None:  # laser off: the dot stays where it was
+            return (0.0, 0.0)
+        dt = 1.0 / self.hz
+        ax = (self._dot[0] - st.x[-1]) / (self._vmax * dt)
+        ay = (self._dot[1] - st.y[-1]) / (self._vmax * dt)
+        n = math.hypot(ax, ay)
+        return (ax / n, ay / n) if n > 1 else (ax, ay)
 
     def read(self, now: float) -> list[CatFix]:
         env = self.env
@@ -57,18 +91,14 @@ class SimCatSource:
             self._t = now
         elif not self.finished and now - self._t >= 0.5 / self.hz:
             self._t = now
-            st = env.world
-            if self._dot is None:
-                toy = (0.0, 0.0)
+            toy = self._toy_action()
+            if self.driver is not None:
+                _obs, _r, term, trunc, infos = self.driver.step({"mouse_0": toy})
             else:
-                dt = 1.0 / self.hz
-                ax = (self._dot[0] - st.x[-1]) / (self._vmax * dt)
-                ay = (self._dot[1] - st.y[-1]) / (self._vmax * dt)
-                n = math.hypot(ax, ay)
-                toy = (ax / n, ay / n) if n > 1 else (ax, ay)
-            actions = {c: self.cat_policy(env, c) for c in self.cat_ids}
-            actions["mouse_0"] = toy
-            _obs, _r, term, trunc, infos = env.step(actions)
+                actions = {c: greedy_cat(env, c) for c in self.cat_ids}
+                actions["mouse_0"] = toy
+                _obs, _r, term, trunc, infos = env.step(actions)
+            self.steps += 1
             if any(term.values()) or any(trunc.values()):
                 self.finished = True
                 self.end_reason = infos["mouse_0"].get("end_reason")
@@ -83,28 +113,30 @@ class SimCatSource:
                 "engaged": float(bool(st.engaged[i]))}
 
 
-def make_sim_source(hz: float, *, arena: tuple[float, float], seed: int | None = 0, n_cats: int = 1,
-                    layout: str = "empty", max_seconds: float = 3600.0,
-                    cat_policy: Callable[[Any, str], Any] | None = None) -> SimCatSource:
-    """Build the ``sim`` cat source; imports the env here (never at module import)."""
+def make_sim_source(hz: float, *, arena: tuple[float, float], prohibited: tuple = (), seed: int | None = 0,
+                    n_cats: int = 1, cat: str = "stalker", layout: str = "empty",
+                    max_seconds: float = 3600.0, **env_overrides: Any) -> SimCatSource:
+    """Build the ``sim`` cat source; imports the env (and pymunk) here, never at module import.
+
+    ``cat`` names a scripted cat of ``catmouse.behaviours.SCRIPTED_CATS`` (``chaser``, ``stalker``,
+    ``playmeow``), or ``greedy`` for :func:`greedy_cat`. ``prohibited`` polygons become the env's
+    keep-out zones, so its prohibited-zone events match the turret's.
+    """
     try:
+        from catmouse.config import RoomConfig
         from catmouse.env import parallel_env
     except ImportError as e:
         raise RuntimeError(f"the 'sim' cat source needs catmouse.env and its dependencies (pymunk): {e}") from None
-    if cat_policy is None:
-        cat_policy = _behaviours_cat() or greedy_cat
     env = parallel_env(toy="dot", action_mode="continuous", control_hz=hz, physics_hz=hz, layout=layout,
-                       n_cats=n_cats, max_cycles=max(1, int(max_seconds * hz)))
-    w, h = env.config.room.width, env.config.room.height
-    if abs(w - arena[0]) > 1e-9 or abs(h - arena[1]) > 1e-9:
-        raise ValueError(f"sim: the env's room is {w} x {h} m but the calibration's arena is {arena[0]} x {arena[1]} m")
-    return SimCatSource(env, hz, cat_policy, seed)
-
-
-def _behaviours_cat():
-    """The scripted cat of ``catmouse.behaviours`` once it exists (issue 3); ``None`` until then."""
+                       n_cats=n_cats, max_cycles=max(1, int(round(max_seconds * hz))),
+                       room=RoomConfig(width=arena[0], height=arena[1], keep_out=tuple(prohibited)), **env_overrides)
+    if cat == "greedy":
+        return SimCatSource(env, hz, None, seed)
     try:
-        import catmouse.behaviours  # noqa: F401
-    except ImportError:
-        return None
-    return None  # wiring lands with the behaviours module: see docs/turret.md
+        from catmouse.behaviours import SCRIPTED_CATS
+    except ImportError as e:
+        raise RuntimeError(f"sim cat {cat!r} needs catmouse.behaviours ({e}); use cat='greedy'") from None
+    if cat not in SCRIPTED_CATS:
+        raise ValueError(f"sim cat {cat!r}: choose one of {sorted(SCRIPTED_CATS)} or 'greedy'")
+    cats = {c: SCRIPTED_CATS[cat](env.config, c) for c in env.possible_agents if c.startswith("cat_")}
+    return SimCatSource(env, hz, cats, seed)

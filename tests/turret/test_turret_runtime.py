@@ -150,7 +150,7 @@ def test_backend_failure_raises_clearly_and_turns_the_laser_off(tmp_path):
     backend = _FailingServos(clock.now, fail_at=30)
     src = ReplaySource(_cat_log(tmp_path / "cat"))
     rt = TurretRuntime(cal, backend, src, ScriptedDot("circle"), SafetyLayer(cal), clock, duration=10.0,
-                       log_path=tmp_path / "session")
+                       log_path=tmp_path / "session", preposition_s=0.0)
     with pytest.raises(BackendError, match="sim: OSError: I2C bus error"):
         rt.run()
     assert backend.laser_calls[-1] is False and backend.laser_state is False
@@ -271,24 +271,46 @@ def test_importing_the_turret_loads_no_physics_env_or_hardware():
     assert out.stdout.strip() == "[]"
 
 
-def test_hardware_in_the_loop_with_the_simulator(tmp_path):
+@pytest.mark.parametrize("cat", ["stalker", "greedy"])
+def test_hardware_in_the_loop_with_the_simulator(tmp_path, cat):
     pytest.importorskip("pymunk")
     from catmouse.turret.sim_source import make_sim_source
 
     cal = simulated_calibration()
     clock = FakeClock()
-    src = make_sim_source(50.0, arena=(4.0, 3.0), seed=3)
+    src = make_sim_source(50.0, arena=(4.0, 3.0), seed=3, cat=cat, max_seconds=10.0)
+    start = src.toy_start
     backend = SimulatedServos(clock.now)
-    rt = TurretRuntime(cal, backend, src, ScriptedDot("runaway"), SafetyLayer(cal), clock, duration=10.0,
-                       log_path=tmp_path / "hil")
+    policy = load_policy("scripted:run_away", rng=np.random.default_rng(3))
+    rt = TurretRuntime(cal, backend, src, policy, SafetyLayer(cal), clock, duration=10.0, log_path=tmp_path / "hil")
     summary = rt.run()
     log = read_session(tmp_path / "hil")
     assert summary.ticks == log.n_rows > 10
-    # the env's dot follows where the simulated servos put the beam
-    on = log.column("laser_on") == 1
-    assert on.mean() > 0.5
-    assert summary.end_reason in ("duration",) or summary.end_reason.startswith("source_finished")
+    assert summary.end_reason == "duration" or summary.end_reason.startswith("source_finished:")
+    # the beam was pre-positioned on the env's dot with the laser off: the session starts there
+    assert math.hypot(log.column("mouse_0_x")[0] - start[0], log.column("mouse_0_y")[0] - start[1]) < 0.02
+    assert log.column("laser_on")[0] == 1
     assert "unobserved_columns" not in log.meta  # the simulator knows the cat's tiredness and interest
+    assert (log.column("cat_0_interest") > 0).any()
+    # the env's dot follows the real beam: where the simulated servos put it
+    env_dot = np.array([src.env.world.x[-1], src.env.world.y[-1]])
+    assert np.hypot(*(env_dot - [log.column("mouse_0_x")[-1], log.column("mouse_0_y")[-1]])) < 0.3
+
+
+def test_behaviour_toy_adapter_and_builtin_prefix():
+    pytest.importorskip("catmouse.behaviours")
+    from catmouse.turret.policies import BehaviourToy, TurretObservation
+
+    toy = load_policy("scripted:run_away", rng=np.random.default_rng(0), dot_speed=4.0)
+    assert isinstance(toy, BehaviourToy)
+    assert isinstance(load_policy("builtin:circle", rng=np.random.default_rng(0)), ScriptedDot)
+    obs = TurretObservation(t=0.0, dt=0.02, dot=(2.0, 1.5), target=(2.0, 1.5), laser_on=True,
+                            cats={"cat_0": (2.3, 1.5, -1.0, 0.0)}, arena=(4.0, 3.0), dot_speed=4.0)
+    ax, ay = toy.act(obs)
+    assert math.hypot(ax, ay) <= 1.0 + 1e-9
+    assert ax < 0  # the cat comes from +x: the toy moves away from it
+    with pytest.raises(ValueError, match="unknown scripted policy 'zzz'"):
+        load_policy("scripted:zzz", rng=np.random.default_rng(0))
 
 
 def test_no_global_rng_in_the_turret_or_the_session_log():
