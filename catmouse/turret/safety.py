@@ -817,7 +817,7 @@ class SafetyLayer:
             hit = cal.floor_point(*a)
             if hit is None:
                 return f"beam at {a[0]:.1f}, {a[1]:.1f} deg does not hit the floor in range"
-            v = self.violation(hit[0], hit[1], heads, angles=a, check_reach=False, margins=k < n)
+            v = self.violation(hit[0], hit[1], heads, angles=a, check_reach=False, margins=k == n)
             if v is not None:
                 return f"{v} at ({hit[0]:.2f}, {hit[1]:.2f})"
         return ""
