@@ -715,7 +715,9 @@ class ReplayCat(_Cat):
                 ax, ay = R.DISCRETE_ACTIONS[a]
                 self._level = (R.next_level(self._level[0], ax), R.next_level(self._level[1], ay))
                 return a
-            return np.array([self._actions[0][first], self._actions[1][first]], dtype=np.float32)  # exact: recorded from float32
+            a = np.array([self._actions[0][first], self._actions[1][first]], dtype=np.float64)
+            a32 = a.astype(np.float32)
+            return a32 if np.array_equal(a32, a) else a  # float32 (the Box's dtype) whenever that is exact
         i = self.index
         gx, gy = float(self._x[end]), float(self._y[end])
         if not self.discrete:
