@@ -46,7 +46,10 @@ class _Cat(ScriptedPolicy):
         when `arrive`)."""
         i = self.index
         x, y = world.x[i], world.y[i]
-        wx, wy = self.planner(world).waypoint(x, y, gx, gy, skip_end=self.radius)
+        planner = self.planner(world)
+        if planner.occupied(gx, gy):  # the goal is where the cat cannot be: go as near as it can
+            gx, gy = planner.nearest_free(gx, gy)
+        wx, wy = planner.waypoint(x, y, gx, gy)
         dx, dy = wx - x, wy - y
         d = math.hypot(dx, dy)
         if d < 1e-9:
@@ -187,8 +190,8 @@ class Habituation:
     Share one instance between a cat's sessions (episodes): ``StalkingCat(..., habituation=h)``;
     call :meth:`rest` between sessions (none: back to back) and :meth:`change_toy` for a new toy.
     The cat's appetite for the current toy is ``1 − H``: it scales the interest gains and the
-    interest a session starts with (``0.2 + (initial − 0.2)·appetite``, so a saturated cat barely
-    plays). ``H`` grows while the cat is engaged, ``dH/dt = rate·(1 − H)`` (three back-to-back
+    interest a session starts with (``0.2 + (initial − 0.2)·appetite``), and interest ebbs by a
+    further ``boredom·H`` per second, so a saturated cat barely plays. ``H`` grows while the cat is engaged, ``dH/dt = rate·(1 − H)`` (three back-to-back
     sessions of about two minutes of play leave almost none); a rest of ``s`` seconds multiplies
     it by ``1 − rebound(s)``, where::
 
@@ -200,6 +203,7 @@ class Habituation:
     """
 
     rate: float = 0.0064
+    boredom: float = 0.1
     short: float = 0.7
     tau_short: float = 120.0
     tau_fade: float = 1800.0
@@ -208,7 +212,7 @@ class Habituation:
     levels: dict = field(default_factory=dict)
 
     def __post_init__(self):
-        for name in ("rate", "short", "tau_short", "tau_fade", "tau_long"):
+        for name in ("rate", "boredom", "short", "tau_short", "tau_fade", "tau_long"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
                 raise ValueError(f"Habituation.{name}={v!r}: must be a positive number")
@@ -249,6 +253,8 @@ class StalkingCat(_Cat):
 
     Phases (``phase``):
 
+    * ``watch``: the cat has not seen the toy move within ``attention_span``: it sits and watches
+      (a toy that never moves is never hunted, and interest ebbs away).
     * ``stalk``: toward the toy around the furniture — walking while farther than
       ``stalk_distance``, stalking low inside it; when a toy within sprinting range is getting away
       at prey speed and interest is high (> 0.5), it sprints.
@@ -295,8 +301,11 @@ class StalkingCat(_Cat):
         self.sprint_speed = min(params.sprint_speed, self.v_max)
         self.delay_steps = int(round(params.reaction_time / self.dt))
         self.horizon_steps = max(1, int(round(params.predict_horizon / self.dt)))
+        self._half_window = max(1, int(round(0.5 / self.dt)))  # 0.5 s chords for the turn-rate fit
         self.interest = params.initial_interest
         self.phase = "stalk"
+        self.predictable = False
+        self.pounces = 0
 
     # ------------------------------------------------------------------ episode
     def _reset(self):
@@ -315,9 +324,9 @@ class StalkingCat(_Cat):
         self._toy_hist = deque(maxlen=max(self.delay_steps + 1, 2))
         n = int(round(15.0 / self.dt))
         self._path = deque(maxlen=n)  # toy positions, for predictability
-        self._vel = deque(maxlen=n)
         self._pending = deque()       # (due step, predicted x, y)
         self._err = [None, None]   # smoothed errors of the two predictors
+        self.predictable = False    # the toy's motion was predictable at the last step
         self._step = 0
 
     # ------------------------------------------------------------------ perception
@@ -346,33 +355,37 @@ class StalkingCat(_Cat):
                 self._err[k] = e if old is None else (1 - a) * old + a * e
         path = self._path
         preds = [None, None]
-        if len(path) >= 2:
-            (x0, y0), (x1, y1) = path[-2], path[-1]
-            # constant speed and turn rate from the last three positions
+        m = self._half_window
+        if len(path) >= 2 * m:
+            # constant speed and turn rate, from the chords of the last two half-windows (robust to
+            # the jitter of discrete velocity levels)
+            (x0, y0), (x1, y1) = path[-2 * m], path[-m]
             h1, h2 = math.atan2(y1 - y0, x1 - x0), math.atan2(y - y1, x - x1)
-            v = math.hypot(x - x1, y - y1)
-            w = math.atan2(math.sin(h2 - h1), math.cos(h2 - h1))
-            px, py, hh = x, y, h2
+            v = math.hypot(x - x1, y - y1) / m
+            w = math.atan2(math.sin(h2 - h1), math.cos(h2 - h1)) / m
+            px, py, hh = x, y, h2 + w * m / 2
             for _ in range(h):
                 hh += w
                 px += v * math.cos(hh)
                 py += v * math.sin(hh)
             preds[0] = (px, py)
             # the toy's own earlier motion from the nearest earlier point of its path heading the
-            # same way (a repeated route)
+            # same way (a repeated route: a figure-8, a circle driven on coarse levels)
             old = len(path) - h - 5
-            if old > h:
-                arr = np.asarray(path)[:old]
-                vel = np.asarray(self._vel)[:old]
-                cvx, cvy = x - x1, y - y1
-                d2 = (arr[:, 0] - x) ** 2 + (arr[:, 1] - y) ** 2
-                same = vel[:, 0] * cvx + vel[:, 1] * cvy > 0.7 * np.hypot(vel[:, 0], vel[:, 1]) * v
+            if old > h + m:
+                arr = np.asarray(path)
+                cvx, cvy = x - x1, y - y1  # the last half-window's chord
+                cn = math.hypot(cvx, cvy)
+                pts = arr[m:old]
+                dis = arr[m:old] - arr[:old - m]
+                d2 = (pts[:, 0] - x) ** 2 + (pts[:, 1] - y) ** 2
+                same = dis[:, 0] * cvx + dis[:, 1] * cvy > 0.7 * np.hypot(dis[:, 0], dis[:, 1]) * cn
                 d2[~same] = np.inf
                 j = int(np.argmin(d2))
-                if d2[j] < 0.05 ** 2:
-                    preds[1] = (x + path[j + h][0] - path[j][0], y + path[j + h][1] - path[j][1])
+                if cn > 0 and d2[j] < 0.1 ** 2:
+                    j += m
+                    preds[1] = (x + arr[j + h, 0] - arr[j, 0], y + arr[j + h, 1] - arr[j, 1])
             self._pending.append((step + h, preds))
-        self._vel.append((x - path[-1][0], y - path[-1][1]) if path else (0.0, 0.0))
         path.append((x, y))
         errs = [e for e in self._err if e is not None]
         return min(errs) if errs else None
@@ -384,6 +397,7 @@ class StalkingCat(_Cat):
         x, y, vx, vy = world.x[t], world.y[t], world.vx[t], world.vy[t]
         speed = math.hypot(vx, vy)
         err = self._prediction_error(x, y)
+        self.predictable = err is not None and err < p.predict_tolerance
         app = 1.0 if self.habituation is None else self.habituation.appetite
         dx, dy = x - world.x[i], y - world.y[i]
         d = max(math.hypot(dx, dy), 1e-9)
@@ -413,10 +427,12 @@ class StalkingCat(_Cat):
                 loss = p.loss_too_fast
             elif toward:
                 loss = p.loss_toward
-            elif err is not None and err < p.predict_tolerance:
+            elif self.predictable:
                 loss = p.loss_predictable
             else:
                 gain = p.gain_prey_motion
+        if self.habituation is not None:
+            loss += self.habituation.boredom * (1.0 - app)
         self.interest = min(1.0, max(0.0, self.interest + (gain * dt + bonus) * app - loss * dt))
         if self.habituation is not None and world.engaged[i]:
             self.habituation.play(dt)
