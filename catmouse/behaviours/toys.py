@@ -149,15 +149,17 @@ class CircleToy(_Toy):
         cx, cy = self.centre
         dx, dy = world.x[i] - cx, world.y[i] - cy
         d = math.hypot(dx, dy)
+        R = self.circle_radius
         if d < 1e-6:
             return self.speed, 0.0
-        ux, uy = dx / d, dy / d
-        tx, ty = -uy * self.sense, ux * self.sense
-        k = 2.0 * (self.circle_radius - d)
-        vx, vy = self.speed * tx + k * ux, self.speed * ty + k * uy
+        # aim at the circle's point one step of arc ahead, reached along the chord
+        th = math.atan2(dy, dx) + self.sense * self.speed * self.dt / R
+        vx = (cx + R * math.cos(th) - world.x[i]) / self.dt
+        vy = (cy + R * math.sin(th) - world.y[i]) / self.dt
         n = math.hypot(vx, vy)
-        if n > self.v_max:
-            vx, vy = vx * self.v_max / n, vy * self.v_max / n
+        lim = min(self.v_max, max(self.speed, 0.5 * self.v_max))
+        if n > lim:
+            vx, vy = vx * lim / n, vy * lim / n
         return vx, vy
 
 
