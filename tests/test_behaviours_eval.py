@@ -1,0 +1,25 @@
+"""benchmarks.eval_scripted end to end on a tiny budget."""
+
+import json
+
+from benchmarks.eval_scripted import main
+
+
+def test_eval_scripted_writes_the_table(tmp_path):
+    res = main(["--episodes", "3", "--workers", "1", "--cats", "chaser", "stalker", "--toys", "still", "run_away",
+                "--out", str(tmp_path)])
+    data = json.loads((tmp_path / "scripted_mouse_discrete.json").read_text())
+    md = (tmp_path / "scripted_mouse_discrete.md").read_text()
+    assert data["command"].startswith("python -m benchmarks.eval_scripted --episodes 3")
+    assert data["command"] in md
+    assert [(p["cat"], p["toy"]) for p in data["pairs"]] == [("chaser", "still"), ("chaser", "run_away"),
+                                                            ("stalker", "still"), ("stalker", "run_away")]
+    by = {(p["cat"], p["toy"]): p["summary"] for p in data["pairs"]}
+    assert by["chaser", "still"]["catch_rate"] >= 2 / 3
+    assert by["stalker", "still"]["end_reasons"]["abandoned"] == 3
+    s = by["stalker", "still"]
+    assert s["duration_ci95"][0] <= s["duration_s"] <= s["duration_ci95"][1]
+    assert all(len(p["episodes"]) == 3 for p in data["pairs"])
+    assert [e["seed"] for e in data["pairs"][0]["episodes"]] == [0, 1, 2]
+    assert res["pairs"][0]["summary"] == data["pairs"][0]["summary"]
+    assert "| chaser | still |" in md
