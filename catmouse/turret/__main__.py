@@ -24,6 +24,9 @@ which the dot sat on a floor mark, and the mark's room coordinates)::
 
 ``guess.json`` is a calibration file with a tape-measured pose (see docs/turret.md);
 ``python -m catmouse.turret sim-calibration --out guess.json`` writes a template.
+``python -m catmouse.turret aim --backend B --pan P --tilt T [--laser]`` points the turret while
+you measure; ``python -m catmouse.turret room-transform samples.csv --calibration cal.json`` adds
+the SteamVR → room transform for ``vive:`` trackers.
 """
 
 from __future__ import annotations
@@ -31,6 +34,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import math
 import os
 import sys
 import time
@@ -138,7 +142,7 @@ def cmd_run(args) -> int:
         log_path = d / (args.name or time.strftime("turret_%Y%m%d-%H%M%S"))
     rt = TurretRuntime(cal, backend, source, policy, safety, clock, hz=args.hz, duration=args.duration,
                        dot_speed=args.dot_speed, log_path=log_path, keys=not args.fast,
-                       max_residual_m=args.max_residual,
+                       max_residual_m=args.max_residual, rt_priority=args.rt_priority,
                        meta={"seed": args.seed, "policy": args.policy, "cat_source": args.cat_source,
                              "command": " ".join(sys.argv)})
     summary = rt.run()
@@ -168,10 +172,79 @@ def cmd_calibrate(args) -> int:
     return 0 if ok else 1
 
 
+def cmd_aim(args) -> int:
+    """Point the turret at servo angles (for calibration); the laser only with --laser, for --hold s."""
+    from catmouse.turret.runtime import LaserGuard, RealClock
+
+    if not 0 < args.hold <= 30:
+        raise ValueError(f"--hold must be within (0, 30] s, got {args.hold!r}")
+    cal = load_calibration(args.calibration) if args.calibration else simulated_calibration()
+    clock = RealClock()
+    backend = _make_backend(args, cal, clock)
+    import threading
+
+    guard = LaserGuard(backend, threading.Lock())
+    guard.install()
+    try:
+        backend.set_angles(args.pan, args.tilt)
+        backend.laser(bool(args.laser))
+        hit = cal.floor_point(args.pan, args.tilt)
+        print(json.dumps({"pan": args.pan, "tilt": args.tilt, "laser": bool(args.laser),
+                          "predicted_floor_point": hit}))
+        end = time.monotonic() + args.hold
+        while time.monotonic() < end and not guard.signals_seen:
+            time.sleep(0.05)
+    finally:
+        try:
+            backend.laser(False)
+        finally:
+            backend.close()
+            guard.uninstall()
+    return 0
+
+
+def cmd_room_transform(args) -> int:
+    """Fit the SteamVR → room transform from a CSV vr_x,vr_y,vr_z,x,y and store it in a calibration."""
+    from dataclasses import replace
+
+    from catmouse.turret.calibration import fit_room_transform
+
+    rows = list(csv.DictReader(Path(args.samples).read_text().splitlines()))
+    try:
+        vr = [[float(r["vr_x"]), float(r["vr_y"]), float(r["vr_z"])] for r in rows]
+        room = [[float(r["x"]), float(r["y"])] for r in rows]
+    except (KeyError, ValueError) as e:
+        raise CalibrationError(f"{args.samples}: needs columns vr_x,vr_y,vr_z,x,y ({e})") from None
+    tf = fit_room_transform(vr, room)
+    cal = replace(load_calibration(args.calibration), room_transform=tf)
+    save_calibration(cal, args.out or args.calibration)
+    res = [math.dist(tf.apply(*v)[:2], r) for v, r in zip(vr, room)]
+    print(json.dumps({"room_transform": tf.to_dict(), "max_error_m": max(res)}, indent=2))
+    return 0
+
+
 def cmd_sim_calibration(args) -> int:
     save_calibration(simulated_calibration(), args.out)
     print(args.out)
     return 0
+
+
+def _backend_args(r: argparse.ArgumentParser) -> None:
+    g = r.add_argument_group("backend wiring")
+    g.add_argument("--actuation-range", type=float, default=180.0, help="servo travel (deg) for min-us..max-us")
+    g.add_argument("--min-us", type=float, default=500.0)
+    g.add_argument("--max-us", type=float, default=2500.0)
+    g.add_argument("--pan-channel", type=int, default=0, help="servokit: PCA9685 channel")
+    g.add_argument("--tilt-channel", type=int, default=1, help="servokit: PCA9685 channel")
+    g.add_argument("--laser-channel", type=int, default=2, help="servokit: PCA9685 channel switching the laser")
+    g.add_argument("--i2c-address", default="0x40")
+    g.add_argument("--pan-pin", type=int, default=17, help="pigpio/gpiozero: BCM GPIO")
+    g.add_argument("--tilt-pin", type=int, default=18, help="pigpio/gpiozero: BCM GPIO")
+    g.add_argument("--laser-pin", type=int, default=27, help="pigpio/gpiozero: BCM GPIO")
+    g.add_argument("--pigpio-host", default="localhost")
+    g.add_argument("--pigpio-port", type=int, default=8888)
+    g.add_argument("--serial-port", default="/dev/ttyUSB0")
+    g.add_argument("--baud", type=int, default=115200)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -193,22 +266,11 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--seed", type=int, default=0)
     r.add_argument("--dot-speed", type=float, default=4.0, help="m/s at action magnitude 1")
     r.add_argument("--fast", action="store_true", help="simulated time (sim backend, sim/replay source)")
+    r.add_argument("--rt-priority", type=int, default=None, help="run the loop under SCHED_FIFO at this priority "
+                   "(1-99, needs root/CAP_SYS_NICE) for less jitter")
     r.add_argument("--sim-cat", default="stalker", help="the scripted cat of --cat-source sim (stalker, chaser, "
                    "playmeow, greedy)")
-    r.add_argument("--actuation-range", type=float, default=180.0)
-    r.add_argument("--min-us", type=float, default=500.0)
-    r.add_argument("--max-us", type=float, default=2500.0)
-    r.add_argument("--pan-channel", type=int, default=0)
-    r.add_argument("--tilt-channel", type=int, default=1)
-    r.add_argument("--laser-channel", type=int, default=2)
-    r.add_argument("--i2c-address", default="0x40")
-    r.add_argument("--pan-pin", type=int, default=17)
-    r.add_argument("--tilt-pin", type=int, default=18)
-    r.add_argument("--laser-pin", type=int, default=27)
-    r.add_argument("--pigpio-host", default="localhost")
-    r.add_argument("--pigpio-port", type=int, default=8888)
-    r.add_argument("--serial-port", default="/dev/ttyUSB0")
-    r.add_argument("--baud", type=int, default=115200)
+    _backend_args(r)
     r.set_defaults(func=cmd_run)
     c = sub.add_parser("calibrate", help="fit a calibration to measured (angles, floor point) pairs")
     c.add_argument("pairs")
@@ -217,6 +279,20 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--quick", action="store_true", help="4-point quick fit (level mount)")
     c.add_argument("--max-residual", type=float, default=0.05)
     c.set_defaults(func=cmd_calibrate)
+    a = sub.add_parser("aim", help="point the turret at servo angles (calibration); laser only with --laser")
+    a.add_argument("--backend", required=True, choices=sorted(BACKENDS))
+    a.add_argument("--pan", type=float, required=True)
+    a.add_argument("--tilt", type=float, required=True)
+    a.add_argument("--laser", action="store_true", help="switch the laser on while holding (never at people)")
+    a.add_argument("--hold", type=float, default=10.0, help="seconds to hold (at most 30), then laser off and home")
+    a.add_argument("--calibration", default=None, help="to print where the dot should land")
+    _backend_args(a)
+    a.set_defaults(func=cmd_aim)
+    t = sub.add_parser("room-transform", help="fit the SteamVR -> room transform (vive:) into a calibration")
+    t.add_argument("samples", help="CSV with columns vr_x,vr_y,vr_z,x,y: tracker on >= 2 known floor points")
+    t.add_argument("--calibration", required=True)
+    t.add_argument("--out", default=None, help="default: update --calibration in place")
+    t.set_defaults(func=cmd_room_transform)
     s = sub.add_parser("sim-calibration", help="write the simulated turret's calibration (a template)")
     s.add_argument("--out", required=True)
     s.set_defaults(func=cmd_sim_calibration)

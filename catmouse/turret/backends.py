@@ -296,11 +296,11 @@ class PigpioBackend(ServoBackend):
         pins = (pan_gpio, tilt_gpio, laser_gpio)
         if len(set(pins)) != 3 or not all(isinstance(p, int) and 0 <= p <= 53 for p in pins):
             raise ValueError(f"pigpio: GPIO numbers must be distinct integers in 0..53, got {pins!r}")
-        try:
-            import pigpio
-        except ImportError as e:
-            raise BackendError(f"pigpio: the pigpio library is not installed ({e}); {_INSTALL}") from None
         if pi is None:
+            try:
+                import pigpio
+            except ImportError as e:
+                raise BackendError(f"pigpio: the pigpio library is not installed ({e}); {_INSTALL}") from None
             with contextlib.redirect_stdout(io.StringIO()):  # pigpio prints a banner when it cannot connect
                 try:
                     pi = pigpio.pi(host, port)
@@ -312,8 +312,7 @@ class PigpioBackend(ServoBackend):
                 "(on the Raspberry Pi that drives the servos)")
         self.pi = pi
         self.pan_gpio, self.tilt_gpio, self.laser_gpio = pan_gpio, tilt_gpio, laser_gpio
-        self._output = getattr(pigpio, "OUTPUT", 1)
-        pi.set_mode(laser_gpio, self._output)
+        pi.set_mode(laser_gpio, 1)  # pigpio.OUTPUT
         self._write_laser(False)
 
     def set_pulse_width(self, gpio: int, us: float) -> None:

@@ -261,13 +261,16 @@ class TurretRuntime:
         preposition_s: before the session the servos move to the start target (the source's
             ``toy_start`` if it has one, else the middle of the room) with the laser off, for at
             most this long; not logged.
+        rt_priority: run the loop under ``SCHED_FIFO`` at this priority (1–99; needs root or
+            CAP_SYS_NICE, Linux only) and freeze the garbage collector's older generations, for
+            less jitter on a busy machine. Refused permissions are logged, not fatal.
     """
 
     def __init__(self, calibration: Calibration, backend: ServoBackend, source: Any, policy: Policy,
                  safety: SafetyLayer, clock: Any, *, hz: float = 50.0, duration: float | None = None,
                  dot_speed: float = 4.0, log_path: str | os.PathLike | None = None, meta: dict | None = None,
                  keys: bool = False, max_residual_m: float = 0.05, host_watchdog: bool | None = None,
-                 preposition_s: float = 1.0) -> None:
+                 preposition_s: float = 1.0, rt_priority: int | None = None) -> None:
         calibration.require_fitted(max_residual_m)
         if not (isinstance(hz, (int, float)) and 1 <= hz <= 500):
             raise ValueError(f"hz must be within 1..500, got {hz!r}")
@@ -285,6 +288,7 @@ class TurretRuntime:
         self.meta = dict(meta or {})
         self.keys = keys
         self.preposition_s = float(preposition_s)
+        self.rt_priority = rt_priority
         self.lock = threading.Lock()
         self._stop_reason: str | None = None
         self.host_watchdog = clock.realtime if host_watchdog is None else host_watchdog
@@ -321,6 +325,7 @@ class TurretRuntime:
         end_reason = "duration"
         with self.lock:
             backend.laser(False)
+        sched = self._realtime_on()
         t0 = clock.now()
         guard.install()
         try:
@@ -465,6 +470,7 @@ class TurretRuntime:
                         log.exception("backend close failed")
             wd.stop()
             guard.uninstall()
+            self._realtime_off(sched)
             safety.budget.close()
             close = getattr(self.source, "close", None)
             if close is not None:
@@ -475,6 +481,7 @@ class TurretRuntime:
             timing = stats.summary()
             timing["host_watchdog_trips"] = wd.trips
             timing["realtime"] = bool(clock.realtime)
+            timing["sched_fifo_priority"] = None if sched is None else self.rt_priority
             self.summary = RunSummary(
                 end_reason=end_reason, ticks=n_ticks, seconds=n_ticks * self.period,
                 laser_on_fraction=laser_ticks / n_ticks if n_ticks else 0.0,
@@ -490,6 +497,36 @@ class TurretRuntime:
         return self.summary
 
     # -- helpers ---------------------------------------------------------------------------------
+    def _realtime_on(self):
+        """SCHED_FIFO and a frozen GC when ``rt_priority`` is set; returns what to restore (or None)."""
+        if self.rt_priority is None:
+            return None
+        import gc
+
+        if not (isinstance(self.rt_priority, int) and 1 <= self.rt_priority <= 99):
+            raise ValueError(f"rt_priority must be an integer in 1..99, got {self.rt_priority!r}")
+        gc.collect()
+        gc.freeze()
+        try:
+            old = (os.sched_getscheduler(0), os.sched_getparam(0))
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.rt_priority))
+            return old
+        except (AttributeError, PermissionError, OSError) as e:
+            log.warning("cannot run the loop under SCHED_FIFO (%s); running at normal priority", e)
+            return None
+
+    @staticmethod
+    def _realtime_off(old) -> None:
+        if old is None:
+            return
+        import gc
+
+        gc.unfreeze()
+        try:
+            os.sched_setscheduler(0, old[0], old[1])
+        except OSError:
+            pass
+
     def _preposition(self, target: tuple[float, float], wd: HostWatchdog) -> tuple[float, float]:
         """Before the session: move the servos to the start target with the laser off (through the
         safety layer, slew limits included), for at most ``preposition_s``. Returns the start target."""

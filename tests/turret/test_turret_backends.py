@@ -116,10 +116,17 @@ def test_servokit_with_an_injected_kit():
 
 
 def test_servokit_real_constructor_fails_clearly_here():
-    with pytest.raises(BackendError, match="servokit: no PCA9685 board found") as e:
+    """No PCA9685 here: ``ServoKit(channels=16)`` raises AttributeError from ``board``, which the
+    backend turns into one clear line (or, without the library, says how to install it)."""
+    with pytest.raises(BackendError, match="servokit: (no PCA9685 board found|adafruit-circuitpython-servokit "
+                                           "is not installed)") as e:
         ServoKitBackend()
     assert e.value.__cause__ is None and e.value.__suppress_context__
-    assert "I2C" in str(e.value)
+    try:
+        import adafruit_servokit  # noqa: F401
+    except Exception:
+        return
+    assert "I2C" in str(e.value) and "AttributeError" in str(e.value)
 
 
 def test_servokit_bad_channels():
@@ -179,7 +186,7 @@ def test_pigpio_not_connected_fails_clearly():
 
 
 def test_pigpio_real_constructor_fails_clearly_here(capsys):
-    with pytest.raises(BackendError, match="pigpio: not connected to the pigpio daemon"):
+    with pytest.raises(BackendError, match="pigpio: (not connected to the pigpio daemon|the pigpio library is not installed)"):
         PigpioBackend(port=1)  # nothing listens there
     assert "%%%" not in capsys.readouterr().out  # pigpio's banner is swallowed
 

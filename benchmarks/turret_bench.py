@@ -1,0 +1,263 @@
+"""Turret benchmarks (issue 5): ``python -m benchmarks.turret_bench [speed|jitter|hil|all]``.
+
+* ``speed``: per-call cost of the safety + geometry path (``SafetyLayer.step``: input checks, keep-out,
+  zones, reach, aim, the commanded beam's sweep check). Target: ≤ 50 µs a call on the nominal path.
+  Also reported: the intervention path (the target inside a keep-out: the nearest-allowed-point
+  search), which is rarer and not held to the target.
+* ``jitter``: the 50 Hz runtime loop in real time (``RealClock``) with simulated servos, a synthetic
+  moving cat, the built-in run-away dot, the safety layer and the session log, for ``--seconds``
+  (default 300 = 5 minutes). Targets: worst-case period ≤ 25 ms, no host-watchdog trip.
+* ``hil``: the hardware-in-the-loop figure: the run-away scripted toy against the stalking cat,
+  ``--episodes`` (default 20) seeded episodes in pure simulation (50 Hz control) versus through the
+  turret (the same env and seeds, the toy's action going through the safety layer and simulated
+  servos at 50 Hz, the env's dot following the real beam): engagement duration and episode length.
+
+Results go to ``results/turret/<name>.json`` (with the command, the machine and the git commit);
+``hil`` also writes ``results/turret/hil.png``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+OUT = ROOT / "results" / "turret"
+
+
+def _machine() -> dict:
+    try:
+        commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True,
+                                timeout=10).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        commit = None
+    return {"python": platform.python_version(), "platform": platform.platform(), "cpus": os.cpu_count(),
+            "processor": platform.processor() or platform.machine(), "git_commit": commit}
+
+
+def _write(name: str, result: dict) -> Path:
+    OUT.mkdir(parents=True, exist_ok=True)
+    result = {"command": "python -m benchmarks.turret_bench " + " ".join(sys.argv[1:]), "machine": _machine(), **result}
+    path = OUT / f"{name}.json"
+    path.write_text(json.dumps(result, indent=2) + "\n")
+    return path
+
+
+# ------------------------------------------------------------------------------------------------
+# speed
+# ------------------------------------------------------------------------------------------------
+
+
+def bench_speed(calls: int = 20000) -> dict:
+    import logging
+
+    from catmouse.turret.calibration import simulated_calibration
+    from catmouse.turret.safety import CatFix, SafetyLayer
+
+    logging.getLogger("catmouse.turret.safety").setLevel(logging.ERROR)
+    cal = simulated_calibration()
+
+    def run(target_fn, n):
+        layer = SafetyLayer(cal)
+        times = []
+        reasons = {}
+        dt = 0.02
+        for k in range(n):
+            t = k * dt
+            cx, cy = 3.1 + 0.3 * math.cos(0.2 * t), 2.2 + 0.3 * math.sin(0.2 * t)  # the cat ambles about
+            fixes = [CatFix("cat_0", t, cx, cy, t)]
+            tgt = target_fn(t, cx, cy)
+            t0 = time.perf_counter()
+            d = layer.step(t, tgt, fixes)
+            times.append(time.perf_counter() - t0)
+            for r in d.reasons:
+                reasons[r] = reasons.get(r, 0) + 1
+        us = np.array(times[100:]) * 1e6  # skip the first (slewing from home)
+        return {"calls": int(len(us)), "mean_us": float(us.mean()), "median_us": float(np.median(us)),
+                "p99_us": float(np.percentile(us, 99)), "max_us": float(us.max()), "reasons": reasons}
+
+    # nominal: the dot circles in the other half of the room at 0.35 m/s: no intervention is needed
+    nominal = run(lambda t, cx, cy: (1.2 + 0.5 * math.cos(0.7 * t), 1.3 + 0.5 * math.sin(0.7 * t)), calls)
+    # intervention: the target sits on the cat: every call searches for the nearest allowed point
+    interv = run(lambda t, cx, cy: (cx + 0.05, cy), max(500, calls // 20))
+    return {"nominal": nominal, "intervention": interv, "target_us": 50.0,
+            "pass": nominal["mean_us"] <= 50.0}
+
+
+# ------------------------------------------------------------------------------------------------
+# jitter
+# ------------------------------------------------------------------------------------------------
+
+
+class _SyntheticCat:
+    """A cat walking an ellipse in real time (no files, no sockets: only the loop is measured)."""
+
+    def __init__(self, clock):
+        self.clock = clock
+
+    def read(self, now):
+        from catmouse.turret.safety import CatFix
+
+        return [CatFix("cat_0", now, 2.0 + 1.2 * math.cos(0.3 * now), 1.5 + 0.9 * math.sin(0.3 * now), now)]
+
+
+def bench_jitter(seconds: float, rt_priority: int | None = None) -> dict:
+    import logging
+
+    from catmouse.turret.backends import SimulatedServos
+    from catmouse.turret.calibration import simulated_calibration
+    from catmouse.turret.policies import ScriptedDot
+    from catmouse.turret.runtime import RealClock, TurretRuntime
+    from catmouse.turret.safety import SafetyLayer
+
+    logging.getLogger("catmouse.turret.safety").setLevel(logging.ERROR)
+    cal = simulated_calibration()
+    clock = RealClock()
+    with tempfile.TemporaryDirectory() as d:
+        rt = TurretRuntime(cal, SimulatedServos(clock.now), _SyntheticCat(clock), ScriptedDot("runaway"),
+                           SafetyLayer(cal), clock, hz=50.0, duration=seconds, log_path=Path(d) / "jitter",
+                           rt_priority=rt_priority)
+        s = rt.run()
+    t = s.loop_timing
+    try:
+        load = os.getloadavg()
+    except OSError:
+        load = None
+    return {"seconds": seconds, "rt_priority": rt_priority, "load_average_at_end": load, "loop_timing": t, "laser_on_fraction": s.laser_on_fraction,
+            "interventions": s.interventions, "target_max_period_s": 0.025,
+            "pass": t["max_period_s"] <= 0.025 and s.host_watchdog_trips == 0}
+
+
+# ------------------------------------------------------------------------------------------------
+# hardware in the loop
+# ------------------------------------------------------------------------------------------------
+
+
+def _ci95(x) -> list:
+    x = np.asarray(x, dtype=float)
+    if len(x) < 2:
+        return [float(x.mean()), float(x.mean())]
+    from scipy import stats
+
+    h = stats.t.ppf(0.975, len(x) - 1) * x.std(ddof=1) / math.sqrt(len(x))
+    return [float(x.mean() - h), float(x.mean() + h)]
+
+
+def bench_hil(episodes: int, max_seconds: float, cat: str, toy: str) -> dict:
+    import logging
+
+    from catmouse.behaviours import SCRIPTED_CATS, SCRIPTED_TOYS, ScriptedDriver, rollout
+    from catmouse.data.sessionlog import read_session
+    from catmouse.env import parallel_env
+    from catmouse.turret.backends import SimulatedServos
+    from catmouse.turret.calibration import simulated_calibration
+    from catmouse.turret.policies import BehaviourToy
+    from catmouse.turret.runtime import FakeClock, TurretRuntime
+    from catmouse.turret.safety import SafetyLayer
+    from catmouse.turret.sim_source import make_sim_source
+
+    logging.getLogger("catmouse.turret.safety").setLevel(logging.ERROR)
+    hz = 50.0
+    sim, tur = [], []
+    for seed in range(episodes):
+        env = parallel_env(toy="dot", action_mode="continuous", control_hz=hz, physics_hz=hz, layout="empty",
+                           max_cycles=int(max_seconds * hz))
+        drv = ScriptedDriver(env, {"cat_0": SCRIPTED_CATS[cat](env.config, "cat_0"),
+                                   "mouse_0": SCRIPTED_TOYS[toy](env.config, "mouse_0")})
+        r = rollout(drv, seed=seed)
+        sim.append({"seed": seed, "duration_s": r["duration_s"], "engaged_s": r["engaged_s"], "end_reason": r["end_reason"]})
+
+        cal = simulated_calibration()
+        clock = FakeClock()
+        src = make_sim_source(hz, arena=(cal.arena.width, cal.arena.height), seed=seed, cat=cat, max_seconds=max_seconds)
+        policy = BehaviourToy(toy, rng=np.random.default_rng(seed))
+        with tempfile.TemporaryDirectory() as d:
+            rt = TurretRuntime(cal, SimulatedServos(clock.now), src, policy, SafetyLayer(cal), clock, hz=hz,
+                               duration=max_seconds + 1.0, log_path=Path(d) / "hil")
+            s = rt.run()
+            log = read_session(Path(d) / "hil")
+        engaged_s = float(log.column("cat_0_engaged").sum() / hz)
+        tur.append({"seed": seed, "duration_s": src.steps / hz, "engaged_s": engaged_s,
+                    "end_reason": src.end_reason or s.end_reason, "laser_on_fraction": s.laser_on_fraction,
+                    "interventions": s.interventions})
+
+    def agg(rows, k):
+        x = [r[k] for r in rows]
+        return {"mean": float(np.mean(x)), "ci95": _ci95(x)}
+
+    res = {"episodes": episodes, "cat": cat, "toy": toy, "hz": hz, "max_seconds": max_seconds,
+           "pure_simulation": {"engaged_s": agg(sim, "engaged_s"), "duration_s": agg(sim, "duration_s"),
+                               "episodes": sim},
+           "through_turret": {"engaged_s": agg(tur, "engaged_s"), "duration_s": agg(tur, "duration_s"),
+                              "laser_on_fraction": float(np.mean([r["laser_on_fraction"] for r in tur])),
+                              "episodes": tur},
+           "notes": "same env config and seeds; through the turret the toy's action is integrated into a floor "
+                    "target, passed through the safety layer (default SafetyConfig) and simulated servos "
+                    "(600 deg/s, 0.3 deg deadband, 50 Hz), and the env's dot is driven toward the beam of the "
+                    "servos' actual angles (standing still while the laser is off)."}
+    _plot_hil(res)
+    return res
+
+
+def _plot_hil(res: dict) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(8, 3.2))
+    for ax, key, label in ((axes[0], "engaged_s", "engagement duration (s)"), (axes[1], "duration_s", "episode length (s)")):
+        for i, (name, part) in enumerate((("pure simulation", "pure_simulation"), ("through the turret", "through_turret"))):
+            vals = [e[key] for e in res[part]["episodes"]]
+            m, (lo, hi) = res[part][key]["mean"], res[part][key]["ci95"]
+            ax.bar(i, m, yerr=[[m - lo], [hi - m]], capsize=6, color=("#4c72b0", "#dd8452")[i], alpha=0.8)
+            ax.scatter(np.full(len(vals), i) + np.linspace(-0.2, 0.2, len(vals)), vals, s=8, color="k", zorder=3)
+        ax.set_xticks([0, 1], ["pure simulation", "through the turret"])
+        ax.set_ylabel(label)
+    fig.suptitle(f"{res['toy']} toy vs {res['cat']} cat, {res['episodes']} episodes (mean, 95 % CI)")
+    fig.tight_layout()
+    OUT.mkdir(parents=True, exist_ok=True)
+    fig.savefig(OUT / "hil.png", dpi=120)
+    plt.close(fig)
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="python -m benchmarks.turret_bench", description=__doc__.split("\n\n")[0])
+    p.add_argument("what", nargs="?", default="all", choices=["speed", "jitter", "hil", "all"])
+    p.add_argument("--seconds", type=float, default=300.0, help="jitter: seconds of real-time running")
+    p.add_argument("--rt-priority", type=int, default=None, help="jitter: SCHED_FIFO priority for the loop")
+    p.add_argument("--name", default=None, help="result file name (default: the benchmark's name)")
+    p.add_argument("--calls", type=int, default=20000, help="speed: safety calls to time")
+    p.add_argument("--episodes", type=int, default=20, help="hil: episodes per condition")
+    p.add_argument("--max-seconds", type=float, default=120.0, help="hil: episode time limit")
+    p.add_argument("--cat", default="stalker")
+    p.add_argument("--toy", default="run_away")
+    p.add_argument("--no-write", action="store_true", help="print only; write nothing under results/")
+    a = p.parse_args(argv)
+    todo = ["speed", "jitter", "hil"] if a.what == "all" else [a.what]
+    for w in todo:
+        if w == "speed":
+            res = bench_speed(a.calls)
+        elif w == "jitter":
+            res = bench_jitter(a.seconds, a.rt_priority)
+        else:
+            res = bench_hil(a.episodes, a.max_seconds, a.cat, a.toy)
+        print(json.dumps({w: res}, indent=2, default=str)[:4000])
+        if not a.no_write:
+            print("wrote", _write(a.name if a.name and len(todo) == 1 else w, res))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
