@@ -18,7 +18,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from agents.tabular import TabularLearner, _check, check_common, new_table
+from agents.tabular import N_ACTIONS, VECTORS, TabularLearner, _check, check_common, epsilon_greedy, new_table
 
 
 @dataclass
@@ -58,10 +58,54 @@ class MCControl(TabularLearner):
     def epsilon(self, steps: int, total: int) -> float:
         return self.cfg.epsilon
 
-    def learn(self, i, s, a, r, s2, terminal):
-        self.episode[i].append((s, a, r))
+    def train(self, session) -> None:
+        stepper = session.stepper
+        agents = self.agents
+        ks = range(len(agents))
+        index = [d.index for d in self.disc]
+        tables = self.q
+        rnd = self.rng.random
+        eps = self.cfg.epsilon
+        values = VECTORS if self.continuous else range(N_ACTIONS)
+        everyone = session.env.possible_agents
+        cats = [a for a in everyone if a.startswith("cat")]
+        while not session.done:
+            # --- play one episode with the epsilon-soft policy, recording (s, a, r) per learner
+            obs, _ = stepper.reset(seed=session.env_seed(session.episodes))
+            S = [index[i](obs[agents[i]]) for i in ks]
+            A = [epsilon_greedy(tables[i][S[i]], eps, rnd) for i in ks]
+            acts = {agents[i]: values[A[i]] for i in ks}
+            returns = dict.fromkeys(everyone, 0.0)
+            length = bumps = prohibited = engaged = 0
+            while True:
+                obs, rew, term, trunc, infos = stepper.step(acts)
+                length += 1
+                for a in everyone:
+                    returns[a] += rew[a]
+                im = infos["mouse_0"]
+                bumps += im["bumps"]
+                prohibited += im["prohibited"]
+                for c in cats:
+                    if infos[c]["engaged"]:
+                        engaged += 1
+                        break
+                over = term["mouse_0"] or trunc["mouse_0"]
+                for i in ks:
+                    a = agents[i]
+                    self.episode[i].append((S[i], A[i], rew[a]))
+                    if not over:
+                        S[i] = index[i](obs[a])
+                        A[i] = epsilon_greedy(tables[i][S[i]], eps, rnd)
+                        acts[a] = values[A[i]]
+                if over:
+                    break
+            # --- then every visit's return updates the running mean of its Q(s, a)
+            self.end_of_episode()
+            session.end_episode(length, returns, im["end_reason"], bumps, prohibited, engaged, (eps,))
 
     def end_of_episode(self):
+        """Every-visit update from the recorded episode: Q(s, a) is the mean of the returns
+        that followed each visit of (s, a)."""
         gamma = self.cfg.gamma
         for i, traj in enumerate(self.episode):
             q, n = self.q[i], self.visits[i]

@@ -54,6 +54,11 @@ class Scripted:
             raise ValueError(f"scripted: task {task.name} has learners {list(task.learners)}; the scripted "
                              "baseline replaces a learning toy against a scripted cat (e.g. toy_vs_stalker-v0)")
 
+    @staticmethod
+    def run_name(config) -> str:
+        """The run folder's name: ``scripted_<toy>``, so the scripted toys sit side by side."""
+        return f"scripted_{config.toy}"
+
     @classmethod
     def default_steps(cls, task) -> int:
         return min(task.steps, 100_000)

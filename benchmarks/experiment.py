@@ -85,7 +85,7 @@ class RunSpec:
     overrides: dict = field(default_factory=dict)
     """Algorithm config fields (``--set``)."""
     name: str | None = None
-    """Folder name under the task (default: the algorithm's name)."""
+    """Folder name under the task (default: the learner's ``run_name(config)``, else the algorithm's name)."""
     eval_episodes: int | None = None
     checkpoint_every: int | None = None
     """Env steps between checkpoints (default: a tenth of the budget)."""
@@ -217,6 +217,8 @@ def prepare(spec: RunSpec, task=None) -> Prepared:
     except ValueError as e:
         raise RunError(str(e)) from None
     cfg = build_config(cls.Config, spec.overrides, spec.algo)
+    if spec.name is None:
+        spec = dataclasses.replace(spec, name=cls.run_name(cfg) if hasattr(cls, "run_name") else spec.algo)
     steps = spec.steps if spec.steps is not None else cls.default_steps(task)
     if steps < 1:
         raise RunError(f"--steps={steps}: must be at least 1")

@@ -24,6 +24,8 @@ The learner protocol
   an evaluation policy rebuilt from those files, with ``reset(seed)`` and ``act(obs) -> actions``
   for the task's learners.
 * ``csv_extras``: names of extra per-episode columns the learner passes to ``end_episode``.
+* ``run_name(config)`` (optional, static): the run folder's name when ``--name`` is not given
+  (default: the algorithm's name; ``scripted`` gives ``scripted_<toy>``).
 """
 
 from __future__ import annotations

@@ -227,11 +227,11 @@ def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     args = parser().parse_args(argv)
     try:
-        specs = specs_from(args, argv)
         errors = []
-        for s in specs:
+        specs = []
+        for s in specs_from(args, argv):
             try:
-                prepare(s)
+                specs.append(prepare(s).spec)  # with its folder name filled in
             except RunError as e:
                 errors.append(str(e))
         if errors:

@@ -1,0 +1,213 @@
+"""Aggregate finished runs into ``results/README.md``: ``python -m benchmarks.report``.
+
+For every task folder under ``--results`` and every algorithm folder in it, the runs
+``seed_*/eval.json`` contribute their evaluation means; the table gives, per metric, the mean over
+seeds ± the half-width of a 95 % Student-t interval over seeds (definitions:
+``benchmarks.metrics``). The README also lists the commands that produced the runs (from each
+``config.json``), the git commits, the comparison figure (``comparison.png``: final duration per
+algorithm and the mean learning curves), a task's ``NOTES.md`` when there is one, and the speed
+figures of ``runner_speed.json`` when present. Unfinished runs (no ``eval.json``) are listed, not
+averaged.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from benchmarks.io import write_text_atomic
+from benchmarks.metrics import mean_ci
+
+COLUMNS = (
+    ("duration_s", "duration (s)", 1),
+    ("engaged_fraction", "engaged fraction", 3),
+    ("engagement_s", "engaged (s)", 1),
+    ("caught", "catch rate", 2),
+    ("bumps", "bumps", 2),
+    ("prohibited", "prohibited", 2),
+    ("response_latency_s", "response latency (s)", 2),
+    ("path_efficiency", "engagements per m", 2),
+)
+
+
+def _num(v):
+    return math.nan if v is None else float(v)
+
+
+def collect(results: Path) -> dict:
+    """task -> algo folder -> {"seeds": [...], "evals": [...], "configs": [...], "unfinished": [...]}."""
+    out = {}
+    for cfg_path in sorted(results.glob("*/*/seed_*/config.json")):
+        run_dir = cfg_path.parent
+        task, algo = run_dir.parent.parent.name, run_dir.parent.name
+        try:
+            seed = int(run_dir.name.split("_", 1)[1])
+        except ValueError:
+            continue
+        g = out.setdefault(task, {}).setdefault(algo, {"seeds": [], "evals": [], "configs": [], "unfinished": []})
+        cfg = json.loads(cfg_path.read_text())
+        ev_path = run_dir / "eval.json"
+        if not ev_path.exists():
+            g["unfinished"].append(seed)
+            continue
+        g["seeds"].append(seed)
+        g["evals"].append(json.loads(ev_path.read_text()))
+        g["configs"].append(cfg)
+    return out
+
+
+def aggregate(group: dict, metric: str) -> dict:
+    """mean_ci over seeds of the per-seed evaluation means of `metric`."""
+    return mean_ci([_num(e["metrics"][metric]["mean"]) for e in group["evals"] if metric in e["metrics"]])
+
+
+def fmt(agg: dict, digits: int) -> str:
+    m, (lo, hi) = agg["mean"], agg["ci95"]
+    if not math.isfinite(m):
+        return "–"
+    if not math.isfinite(lo):
+        return f"{m:.{digits}f}"
+    return f"{m:.{digits}f} ± {(hi - lo) / 2:.{digits}f}"
+
+
+def learners_of(group) -> list:
+    return list(group["configs"][0]["run"]["task"]["learners"]) if group["configs"] else []
+
+
+def table(groups: dict) -> list:
+    learners = sorted({a for g in groups.values() for a in learners_of(g)})
+    head = ["algorithm", "seeds", "train steps"] + [c[1] for c in COLUMNS] + [f"return {a}" for a in learners]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for algo, g in groups.items():
+        if not g["evals"]:
+            continue
+        steps = sorted({e["train_steps"] for e in g["evals"]})
+        cells = [algo, str(len(g["evals"])), f"{steps[0]:,}" if len(steps) == 1 else f"{steps[0]:,}–{steps[-1]:,}"]
+        cells += [fmt(aggregate(g, k), d) for k, _, d in COLUMNS]
+        cells += [fmt(aggregate(g, f"return_{a}"), 1) for a in learners]
+        lines.append("| " + " | ".join(cells) + " |")
+    return lines
+
+
+def curve(group) -> tuple:
+    """(bin centres in env steps, mean, lo, hi) over seeds of the training duration curve."""
+    curves = [e["learning_curve"] for e in group["evals"] if "learning_curve" in e]
+    if not curves:
+        return [], [], [], []
+    edges = np.asarray(curves[0]["step_bin_edges"], dtype=float)
+    centres = (edges[:-1] + edges[1:]) / 2
+    ys = np.array([[_num(v) for v in c["duration_s"]] for c in curves if len(c["duration_s"]) == len(centres)])
+    stats = [mean_ci(list(col)) for col in ys.T]
+    m = [s["mean"] for s in stats]
+    lo = [s["ci95"][0] if math.isfinite(s["ci95"][0]) else s["mean"] for s in stats]
+    hi = [s["ci95"][1] if math.isfinite(s["ci95"][1]) else s["mean"] for s in stats]
+    return centres.tolist(), m, lo, hi
+
+
+def commands(data: dict) -> list:
+    seen = []
+    for groups in data.values():
+        for g in groups.values():
+            for cfg in g["configs"]:
+                cmds = [cfg["provenance"]["command"]] + [r["command"] for r in cfg.get("resumed", [])]
+                for c in cmds:
+                    line = " ".join(c)
+                    if line not in seen:
+                        seen.append(line)
+    return seen
+
+
+def commits(data: dict) -> list:
+    out = set()
+    for groups in data.values():
+        for g in groups.values():
+            for cfg in g["configs"]:
+                p = cfg["provenance"]
+                out.add(f"{p['git_commit']}{' (dirty tree)' if p.get('git_dirty') else ''}")
+    return sorted(out)
+
+
+def render(results: Path, data: dict, plot_name: str | None, report_cmd: str) -> str:
+    lines = ["# Reference results", "",
+             "Generated by `" + report_cmd + "` from the run folders below "
+             "(`<task>/<algorithm>/seed_<n>/`: config.json, episodes.csv, eval.json, curves.png, checkpoints). "
+             "Each cell is the mean over seeds of the runs' final evaluation means (held-out env seeds, "
+             "greedy policies) ± the half-width of a 95 % Student-t interval over seeds. Metric definitions: "
+             "`benchmarks/metrics.py`.", "", "## How they were produced", "", "```bash"]
+    lines += commands(data) + [report_cmd, "```", ""]
+    cs = commits(data)
+    if cs:
+        lines += ["Git commit(s) of the runs: " + ", ".join(f"`{c}`" for c in cs) + ".", ""]
+    if plot_name:
+        lines += [f"![comparison]({plot_name})", ""]
+    for task, groups in data.items():
+        lines += [f"## {task}", ""]
+        cfgs = [c for g in groups.values() for c in g["configs"]]
+        if cfgs:
+            lines += [cfgs[0]["run"]["task"]["description"], ""]
+        lines += table(groups) + [""]
+        for algo, g in groups.items():
+            c = curve(g)
+            if c[0]:
+                first, last = c[1][0], c[1][-1]
+                lines.append(f"- {algo}: training episode duration {first:.1f} s in the first "
+                             f"{100 // len(c[0])} % of the steps → {last:.1f} s in the last (mean over seeds).")
+            if g["unfinished"]:
+                lines.append(f"- {algo}: unfinished seeds {sorted(g['unfinished'])} (not averaged).")
+        lines.append("")
+        notes = results / task / "NOTES.md"
+        if notes.exists():
+            lines += [notes.read_text().strip(), ""]
+    speed = results / "runner_speed.json"
+    if speed.exists():
+        s = json.loads(speed.read_text())
+        lines += ["## Speed", "", f"`{s.get('command', 'python -m benchmarks.runner_speed')}`", ""]
+        lines += ["| measurement | env steps/s |", "|---|---|"]
+        for k, v in s["steps_per_second"].items():
+            lines.append(f"| {k} | {v:,.0f} |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m benchmarks.report", description=__doc__.splitlines()[0])
+    ap.add_argument("--results", default="results", help="results root (default: results)")
+    ap.add_argument("--out", help="Markdown file (default: <results>/README.md)")
+    ap.add_argument("--no-plot", action="store_true", help="skip comparison.png")
+    args = ap.parse_args(argv)
+    results = Path(args.results)
+    data = collect(results)
+    if not data:
+        print(f"error: no runs under {results} (expected <task>/<algo>/seed_<n>/config.json)", file=sys.stderr)
+        return 2
+    out = Path(args.out) if args.out else results / "README.md"
+    plot_name = None
+    if not args.no_plot:
+        from benchmarks.plots import comparison
+        fig_data = {}
+        for task, groups in data.items():
+            fig_data[task] = {}
+            for a, g in groups.items():
+                if g["evals"]:
+                    d = aggregate(g, "duration_s")
+                    fig_data[task][a] = {"duration": (d["mean"], *d["ci95"]), "curve": curve(g)}
+        fig_data = {t: d for t, d in fig_data.items() if d}
+        if fig_data:
+            plot_path = results / "comparison.png"
+            comparison(plot_path, fig_data)
+            plot_name = str(plot_path.resolve().relative_to(out.parent.resolve())) if \
+                plot_path.resolve().is_relative_to(out.parent.resolve()) else str(plot_path.resolve())
+    cmd = "python -m benchmarks.report" + ("" if args.results == "results" else f" --results {args.results}")
+    text = render(results, data, plot_name, cmd)
+    write_text_atomic(out, text + "\n")
+    print(f"wrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

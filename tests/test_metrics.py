@@ -1,0 +1,60 @@
+"""Metric definitions (benchmarks.metrics): intervals, behaviour events, response latency, the tracker."""
+
+import math
+
+import pytest
+
+from benchmarks.metrics import (EpisodeTracker, behaviour_events, learning_curve, mean_ci, response_latency,
+                                summarize_episodes)
+
+
+def test_mean_ci_student_t():
+    m = mean_ci([1.0, 2.0, 3.0, float("nan"), None])
+    # n=3, sd=1, t(0.975, 2)=4.3027: half-width 4.3027/sqrt(3)
+    assert m["n"] == 3 and m["mean"] == 2.0
+    assert m["ci95"][1] - 2.0 == pytest.approx(4.302653 / math.sqrt(3), rel=1e-5)
+    assert math.isnan(mean_ci([5.0])["ci95"][0]) and mean_ci([])["n"] == 0
+
+
+def test_behaviour_events_engagement_flips_and_speed_changes():
+    dt = 0.1
+    engaged = [False] * 3 + [True] * 7 + [False] * 10
+    speed = [1.0] * 12 + [0.2] * 8   # halves at step 12 (against 5 steps earlier), held: one event
+    ev = behaviour_events(engaged, speed, dt)
+    assert ev == [3, 10, 12]
+
+
+def test_response_latency_heading_turn_or_speed_change():
+    dt = 0.1
+    vx = [1.0] * 5 + [0.0] * 5   # at step 5 the toy turns 90 degrees ...
+    vy = [0.0] * 5 + [1.0] * 5
+    assert response_latency([2], vx, vy, dt) == pytest.approx(0.3)
+    vx = [1.0] * 4 + [0.4] * 6   # ... or slows by more than half
+    vy = [0.0] * 10
+    assert response_latency([1], vx, vy, dt) == pytest.approx(0.3)
+    assert math.isnan(response_latency([1], [1.0] * 10, [0.0] * 10, dt))  # no response: censored
+    assert response_latency([0, 2], [1.0] * 4 + [0.0] * 6, [0.0] * 10, dt) == pytest.approx((0.4 + 0.2) / 2)
+
+
+def test_tracker_on_a_real_episode():
+    import catmouse.env
+    env = catmouse.env.parallel_env(layout="empty", max_cycles=50)
+    obs, _ = env.reset(seed=0)
+    tr = EpisodeTracker(env)
+    tr.reset(env)
+    ret = 0.0
+    while env.agents:
+        obs, rew, term, trunc, infos = env.step({"cat_0": 5, "mouse_0": 3})
+        ret += rew["mouse_0"]
+        tr.step(env, rew, infos)
+    row = tr.finish(infos["mouse_0"]["end_reason"])
+    assert row["length"] == row["duration_s"] * 10 and row["return_mouse_0"] == pytest.approx(ret)
+    assert 0 <= row["engaged_fraction"] <= 1 and row["path_m"] > 0
+    assert row["path_efficiency"] == pytest.approx(row["engagements"] / row["path_m"])
+    s = summarize_episodes([row, row], env.possible_agents)
+    assert s["duration_s"]["mean"] == row["duration_s"] and s["end_reasons"] == {row["end_reason"]: 2}
+
+
+def test_learning_curve_bins_by_steps():
+    c = learning_curve([10, 40, 60, 100], {"d": [1.0, 3.0, 5.0, 7.0]}, total_steps=100, bins=2)
+    assert c["step_bin_edges"] == [0.0, 50.0, 100.0] and c["d"] == [2.0, 6.0]

@@ -1,0 +1,67 @@
+"""benchmarks.report aggregates a fixture of two seeds correctly (mean and 95 % t interval over seeds)."""
+
+import json
+import math
+
+import pytest
+
+from benchmarks import report
+
+
+def metric(m):
+    return {"mean": m, "ci95": [m - 1, m + 1], "n": 10}
+
+
+def write_run(root, task, algo, seed, duration, ret, latency=None):
+    d = root / task / algo / f"seed_{seed}"
+    d.mkdir(parents=True)
+    cfg = {"run": {"task": {"name": task, "description": "a fixture task", "learners": ["mouse_0"]}, "seed": seed},
+           "provenance": {"command": ["python", "-m", "benchmarks.run", "--algo", algo, "--seeds", "0", "1"],
+                          "git_commit": "abc123", "git_dirty": False}, "resumed": []}
+    (d / "config.json").write_text(json.dumps(cfg))
+    metrics = {k: metric(0.5) for k, _, _ in report.COLUMNS}
+    metrics["duration_s"] = metric(duration)
+    metrics["return_mouse_0"] = metric(ret)
+    metrics["response_latency_s"] = {"mean": latency, "ci95": [None, None], "n": 0 if latency is None else 3}
+    ev = {"metrics": metrics, "train_steps": 1000,
+          "learning_curve": {"step_bin_edges": [0, 500, 1000], "duration_s": [duration / 2, duration],
+                             "return_mouse_0": [0, ret]}}
+    (d / "eval.json").write_text(json.dumps(ev))
+
+
+def test_two_seeds_aggregate(tmp_path):
+    write_run(tmp_path, "toy_vs_stalker-v0", "qlearning", 0, 10.0, 100.0, latency=0.4)
+    write_run(tmp_path, "toy_vs_stalker-v0", "qlearning", 1, 14.0, 300.0, latency=None)
+    write_run(tmp_path, "toy_vs_stalker-v0", "scripted_random_walk", 0, 6.0, -5.0)
+    (tmp_path / "toy_vs_stalker-v0" / "scripted_random_walk" / "seed_1").mkdir()
+    (tmp_path / "toy_vs_stalker-v0" / "scripted_random_walk" / "seed_1" / "config.json").write_text(
+        (tmp_path / "toy_vs_stalker-v0" / "scripted_random_walk" / "seed_0" / "config.json").read_text())
+    data = report.collect(tmp_path)
+    g = data["toy_vs_stalker-v0"]["qlearning"]
+    d = report.aggregate(g, "duration_s")
+    # two seeds: mean 12, sd = 2*sqrt(2), t(0.975, 1) = 12.706: half-width 12.706 * 2*sqrt(2) / sqrt(2) = 25.41
+    assert d["mean"] == pytest.approx(12.0)
+    assert d["n"] == 2
+    assert (d["ci95"][1] - d["ci95"][0]) / 2 == pytest.approx(12.7062 * 2.0, rel=1e-4)
+    lat = report.aggregate(g, "response_latency_s")
+    assert lat["n"] == 1 and lat["mean"] == pytest.approx(0.4)  # a run without latency events is left out
+    assert report.main(["--results", str(tmp_path)]) == 0
+    text = (tmp_path / "README.md").read_text()
+    row = next(line for line in text.splitlines() if line.startswith("| qlearning"))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    assert cells[1] == "2" and cells[2] == "1,000"
+    assert cells[3] == "12.0 ± 25.4"
+    assert cells[-1] == "200.0 ± 1270.6"
+    assert "| scripted_random_walk | 1 |" in text and "6.0 |" in text  # one seed: no interval
+    assert "unfinished seeds [1]" in text
+    assert "python -m benchmarks.run --algo qlearning --seeds 0 1" in text
+    assert (tmp_path / "comparison.png").read_bytes()[:4] == b"\x89PNG"
+    assert "![comparison](comparison.png)" in text
+    centres, m, lo, hi = report.curve(g)
+    assert centres == [250.0, 750.0] and m == [6.0, 12.0]
+    assert not math.isnan(lo[0])
+
+
+def test_no_runs_is_an_error(tmp_path, capsys):
+    assert report.main(["--results", str(tmp_path)]) == 2
+    assert "no runs" in capsys.readouterr().err

@@ -1,0 +1,215 @@
+"""The benchmark runner end to end: every algorithm on a tiny budget in a subprocess writes every
+file; resume equals an uninterrupted run; Ctrl-C; bad input is refused without touching files."""
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from benchmarks import run as runner
+from benchmarks.experiment import RunSpec, run_one
+from benchmarks.metrics import EPISODE_METRICS
+
+ROOT = Path(__file__).resolve().parent.parent
+ENV = dict(os.environ, PYTHONPATH=str(ROOT))
+
+
+def cli(*args, timeout=120, **kw):
+    return subprocess.run([sys.executable, "-m", "benchmarks.run", *args], cwd=ROOT, env=ENV, capture_output=True,
+                          text=True, timeout=timeout, **kw)
+
+
+def check_run_folder(run_dir: Path, learners, agents=("cat_0", "mouse_0"), tables=True):
+    cfg = json.loads((run_dir / "config.json").read_text())
+    assert cfg["provenance"]["command"][:3] == ["python", "-m", "benchmarks.run"]
+    assert "numpy" in cfg["provenance"]["packages"] and "git_commit" in cfg["provenance"]
+    assert cfg["run"]["task"]["env_config"]["max_cycles"] == 1000  # the full env config
+    rows = list(csv.DictReader((run_dir / "episodes.csv").open()))
+    assert rows and [int(r["episode"]) for r in rows] == list(range(len(rows)))
+    for a in agents:
+        assert f"return_{a}" in rows[0]
+    for k in ("steps", "length", "duration_s", "end_reason", "bumps", "prohibited", "engaged_fraction"):
+        assert k in rows[0]
+    ev = json.loads((run_dir / "eval.json").read_text())
+    for k in EPISODE_METRICS + tuple(f"return_{a}" for a in agents):
+        m = ev["metrics"][k]
+        assert set(m) == {"mean", "ci95", "n"}, k
+    assert all(s >= 2_000_000_000 for s in ev["env_seeds"])  # held out
+    assert len(ev["learning_curve"]["duration_s"]) == 20
+    assert (run_dir / "curves.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert list((run_dir / "checkpoints").glob("step_*.npz"))
+    if tables:
+        with np.load(run_dir / "tables.npz") as z:
+            assert sorted(json.loads(str(z["meta"]))["agents"]) == sorted(learners)
+            for a in learners:
+                assert z[a].shape == (7200, 9)
+    return cfg, rows, ev
+
+
+@pytest.mark.parametrize("algo", ["qlearning", "mc_control"])
+def test_tabular_end_to_end_in_a_subprocess(tmp_path, algo):
+    r = cli("--algo", algo, "--task", "cat_and_mouse-v0", "--steps", "1500", "--eval-episodes", "2",
+            "--out", str(tmp_path), "--quiet")
+    assert r.returncode == 0, r.stderr
+    assert "steps/s" in r.stdout
+    check_run_folder(tmp_path / "cat_and_mouse-v0" / algo / "seed_0", ["cat_0", "mouse_0"])
+
+
+def test_scripted_and_toy_learning_in_parallel_workers(tmp_path):
+    """Two runs in --workers 2: the scripted random-walk toy and Q-learning of the toy alone,
+    both against the stalking cat."""
+    r = cli("--algo", "qlearning", "scripted", "--task", "toy_vs_stalker-v0", "--steps", "600", "--eval-episodes",
+            "2", "--out", str(tmp_path), "--workers", "2", "--quiet")
+    assert r.returncode == 0, r.stderr
+    base = tmp_path / "toy_vs_stalker-v0"
+    check_run_folder(base / "qlearning" / "seed_0", ["mouse_0"])
+    check_run_folder(base / "scripted_random_walk" / "seed_0", [], tables=False)
+    assert json.loads((base / "scripted_random_walk" / "seed_0" / "scripted.json").read_text())["toy"] == "random_walk"
+
+
+class StopAfter:
+    """A Ctrl-C that arrives after `n` episodes (the runner polls it once per episode)."""
+
+    def __init__(self, n):
+        self.n = n
+
+    def is_set(self):
+        self.n -= 1
+        return self.n < 0
+
+
+def files_of(run_dir):
+    with np.load(run_dir / "tables.npz") as z:
+        tables = {k: z[k].copy() for k in z.files}
+    ev = json.loads((run_dir / "eval.json").read_text())
+    return (run_dir / "episodes.csv").read_text(), tables, ev
+
+
+@pytest.mark.parametrize("algo", ["qlearning", "mc_control"])
+def test_resume_equals_uninterrupted(tmp_path, algo):
+    kw = dict(task="cat_and_mouse-v0", algo=algo, seed=3, steps=3000, eval_episodes=2, checkpoint_every=700,
+              quiet=True)
+    full = run_one(RunSpec(out=str(tmp_path / "a"), **kw))
+    assert full["status"] == "done"
+    part = run_one(RunSpec(out=str(tmp_path / "b"), **kw), stop=StopAfter(60))
+    assert part["status"] == "interrupted" and part["steps"] < 3000
+    run_b = tmp_path / "b" / "cat_and_mouse-v0" / algo / "seed_3"
+    assert not (run_b / "eval.json").exists()
+    # a crash after the checkpoint: episodes.csv ahead of it must be cut back on resume
+    (run_b / "episodes.csv").write_text((run_b / "episodes.csv").read_text() + "999,1,1,0.1,0,0,caught,0,0,0,0\n")
+    again = run_one(RunSpec(out=str(tmp_path / "b"), resume=True, **kw))
+    assert again["status"] == "done"
+    a = files_of(tmp_path / "a" / "cat_and_mouse-v0" / algo / "seed_3")
+    b = files_of(run_b)
+    assert a[0] == b[0]
+    assert a[1].keys() == b[1].keys()
+    for k in a[1]:
+        np.testing.assert_array_equal(a[1][k], b[1][k])
+    assert a[2] == b[2]
+    cfg = json.loads((run_b / "config.json").read_text())
+    assert len(cfg["resumed"]) == 1
+
+
+def test_ctrl_c_writes_what_is_done_and_resume_finishes(tmp_path):
+    args = ["--algo", "qlearning", "--steps", "60000", "--eval-episodes", "2", "--out", str(tmp_path), "--quiet"]
+    run_dir = tmp_path / "cat_and_mouse-v0" / "qlearning" / "seed_0"
+    p = subprocess.Popen([sys.executable, "-m", "benchmarks.run", *args], cwd=ROOT, env=ENV, stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True)
+    t0 = time.time()
+    while not list((run_dir / "checkpoints").glob("step_*.npz")) and time.time() - t0 < 60:
+        time.sleep(0.05)
+    time.sleep(0.3)
+    p.send_signal(signal.SIGINT)
+    out, err = p.communicate(timeout=60)
+    assert p.returncode == runner.EXIT_INTERRUPTED, (out, err)
+    assert "--resume" in out
+    rows = (run_dir / "episodes.csv").read_text().splitlines()
+    assert len(rows) > 1 and not (run_dir / "eval.json").exists()
+    r = cli(*args, "--resume")
+    assert r.returncode == 0, r.stderr
+    check_run_folder(run_dir, ["cat_0", "mouse_0"])
+
+
+# --------------------------------------------------------------------------- bad input
+def test_unknown_algorithm_and_task_exit_non_zero(tmp_path):
+    r = cli("--algo", "nope", "--out", str(tmp_path))
+    assert r.returncode == 2 and "invalid choice" in r.stderr and "qlearning" in r.stderr
+    r = cli("--algo", "qlearning", "--task", "nope-v0", "--out", str(tmp_path))
+    assert r.returncode == 2 and "cat_and_mouse-v0" in r.stderr
+    assert not any(tmp_path.iterdir())
+
+
+def test_help_lists_algorithms_and_tasks():
+    r = cli("--help")
+    assert r.returncode == 0
+    for name in ("qlearning", "mc_control", "scripted", "cat_and_mouse-v0", "toy_vs_stalker-v0", "playmeow_dot-v0"):
+        assert name in r.stdout
+
+
+def snapshot(root: Path) -> dict:
+    return {p: p.read_bytes() for p in root.rglob("*") if p.is_file()}
+
+
+def test_bad_input_refused_and_nothing_overwritten(tmp_path, capsys):
+    out = str(tmp_path)
+    base = ["--algo", "qlearning", "--steps", "300", "--eval-episodes", "1", "--out", out, "--quiet"]
+    assert runner.main(["--resume", *base]) == 2
+    assert "no run to resume" in capsys.readouterr().err
+    assert runner.main(base) == 0
+    before = snapshot(tmp_path)
+    capsys.readouterr()
+    # the same finished run again, another config in the same folder, bad --set values
+    assert runner.main(base) == 2
+    assert "already holds this finished run" in capsys.readouterr().err
+    assert runner.main([*base, "--set", "alpha=0.5"]) == 2
+    err = capsys.readouterr().err
+    assert "another config" in err and "alpha" in err
+    assert runner.main([*base[:3], "600", *base[4:]]) == 2
+    assert "steps" in capsys.readouterr().err
+    assert runner.main([*base, "--set", "alpha=2"]) == 2
+    assert "alpha" in capsys.readouterr().err
+    assert runner.main([*base, "--set", "nope=1"]) == 2
+    assert "no argument 'nope'" in capsys.readouterr().err
+    assert runner.main(["--algo", "scripted", "--task", "cat_and_mouse-v0", "--out", out]) == 2
+    assert "scripted" in capsys.readouterr().err
+    assert snapshot(tmp_path) == before
+    # --resume of a finished run skips it
+    assert runner.main(["--resume", *base]) == 0
+    assert snapshot(tmp_path) == before
+
+
+def test_resume_without_checkpoint_is_an_error(tmp_path, capsys):
+    base = ["--algo", "qlearning", "--steps", "300", "--eval-episodes", "1", "--out", str(tmp_path), "--quiet"]
+    run_dir = tmp_path / "cat_and_mouse-v0" / "qlearning" / "seed_0"
+    assert runner.main(base) == 0
+    (run_dir / "eval.json").unlink()
+    for p in (run_dir / "checkpoints").glob("*.npz"):
+        p.unlink()
+    before = snapshot(tmp_path)
+    assert runner.main(base) == 2
+    assert "unfinished run" in capsys.readouterr().err
+    assert runner.main(["--resume", *base]) == 2
+    assert "no checkpoint" in capsys.readouterr().err
+    assert snapshot(tmp_path) == before
+
+
+def test_ray_local_writes_the_same_layout(tmp_path):
+    pytest.importorskip("ray")
+    r = cli("--algo", "qlearning", "--steps", "400", "--eval-episodes", "1", "--seeds", "0", "1", "--out",
+            str(tmp_path), "--ray", "local", timeout=300)
+    assert r.returncode == 0, r.stderr
+    for s in (0, 1):
+        check_run_folder(tmp_path / "cat_and_mouse-v0" / "qlearning" / f"seed_{s}", ["cat_0", "mouse_0"])
+    local = tmp_path / "local"
+    run_one(RunSpec(task="cat_and_mouse-v0", algo="qlearning", seed=1, steps=400, eval_episodes=1, quiet=True,
+                    out=str(local)))
+    ray_run = files_of(tmp_path / "cat_and_mouse-v0" / "qlearning" / "seed_1")
+    loc_run = files_of(local / "cat_and_mouse-v0" / "qlearning" / "seed_1")
+    assert ray_run[0] == loc_run[0] and ray_run[2] == loc_run[2]
