@@ -174,8 +174,8 @@ def test_stalker_finds_a_fixed_circle_predictable_and_a_random_walk_not():
     from catmouse.behaviours import RandomWalkToy
     for mode in MODES:
         env = parallel_env(action_mode=mode, layout="empty", catch_distance=0.01)
-        cat = StalkingCat(env.config, walk_away_below=0.0, stalk_distance=0.2, crouch_distance=0.1,
-                          loss_predictable=0.0, loss_still=0.0)  # keep it watching: only the flag is tested
+        cat = StalkingCat(env.config, walk_away_below=0.0, walk_speed=0.0, stalk_speed=0.0, sprint_speed=0.0,
+                          loss_predictable=0.0, loss_still=0.0)  # it only watches: the flag is tested
         flags = {}
         for name, toy in (("circle", CircleToy(env.config)), ("random", RandomWalkToy(env.config))):
             d = ScriptedDriver(env, {"cat_0": cat, "mouse_0": toy})

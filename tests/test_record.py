@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from catmouse.behaviours import RandomWalkToy, ReplayCat, RunAwayToy, ScriptedDriver, StalkingCat
+from catmouse.behaviours.base import ScriptedPolicy
 from catmouse.data import SessionLogError, read_session
 from catmouse.data.sessionlog import SCHEMA_VERSION
 from catmouse.env import parallel_env
@@ -87,9 +88,32 @@ def test_record_then_replay_reproduces_the_cat_path(tmp_path, mode, turn_taking)
     assert out.meta["end_reason"] == log.meta["end_reason"]
 
 
+class WanderingCat(ScriptedPolicy):
+    """A cat on free floor: a figure-8 whose speed jumps every second (so the controller's
+    acceleration cap is hit), never touching a wall."""
+    role = "cat"
+
+    def _reset(self):
+        self.t = self.phase = 0.0
+
+    def desired_velocity(self, world):
+        self.t += self.dt
+        w = 0.6 * (1.0 + (int(self.t) % 3))  # the pace jumps every second
+        self.phase += w * self.dt
+        ph = self.phase
+        px, py = 2.0 + 0.9 * math.sin(ph), 1.5 + 0.5 * math.sin(2 * ph)
+        return (0.9 * w * math.cos(ph) + 2.0 * (px - world.x[0]),
+                w * math.cos(2 * ph) + 2.0 * (py - world.y[0]))
+
+
 def test_tracking_replay_is_within_a_millimetre_in_continuous_mode(tmp_path):
-    env, m, log = _record(tmp_path, "continuous", seed=5, layout="empty", toy=RunAwayToy)
-    env2 = parallel_env(action_mode="continuous", layout="empty")
+    env = parallel_env(action_mode="continuous", layout="empty", catch_distance=0.01, max_cycles=300)
+    record_episode(env, {"cat_0": WanderingCat(env.config, "cat_0"), "mouse_0": RunAwayToy(env.config)},
+                   tmp_path / "w", seed=5, options={"positions": {"cat_0": (2.0, 1.5)}})
+    log = read_session(tmp_path / "w")
+    xs, ys = log.column("cat_0_x"), log.column("cat_0_y")
+    assert xs.min() > 0.3 and xs.max() < 3.7 and ys.min() > 0.3 and ys.max() < 2.7  # free floor
+    env2 = parallel_env(action_mode="continuous", layout="empty", catch_distance=0.01, max_cycles=300)
     cat = ReplayCat(env2.config, "cat_0", log=log, mode="track")
     assert cat.mode == "track"
     d = ScriptedDriver(env2, {"cat_0": cat, "mouse_0": RunAwayToy(env2.config)})
@@ -98,10 +122,9 @@ def test_tracking_replay_is_within_a_millimetre_in_continuous_mode(tmp_path):
     while env2.agents:
         d.step()
         k += 1
-        r = min(k * env2.config.substeps, log.n_rows - 1)
-        worst = max(worst, math.hypot(env2.world.x[0] - log.column("cat_0_x")[r],
-                                      env2.world.y[0] - log.column("cat_0_y")[r]))
-    assert k == m["steps"]
+        r = k * env2.config.substeps
+        worst = max(worst, math.hypot(env2.world.x[0] - xs[r], env2.world.y[0] - ys[r]))
+    assert k == 300
     assert worst < 1e-3
 
 

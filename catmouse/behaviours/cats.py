@@ -109,8 +109,12 @@ class StalkingParams:
     """Within this distance the cat stops, crouches and treads."""
     pounce_reach: float = 0.6
     """A pounce is launched when the toy is within this distance (an indoor leap at a small toy)."""
-    pounce_error: float = 0.3
+    pounce_error: float = 0.15
     """Standard deviation (m) of where the pounce is aimed around the predicted toy position."""
+    pounce_lead: float = 0.0
+    """How far ahead the pounce aims, as a fraction of the toy's travel during the reaction time
+    and the leap: 0 aims where the toy was seen (a moving toy is often missed, roughly the 13 %
+    success of real hunts), 1 at where it will be."""
     # times, s
     reaction_time: float = 0.125
     """The cat sees the toy this late (eye reaction)."""
@@ -512,7 +516,7 @@ class StalkingCat(_Cat):
         p = self.params
         sx, sy, svx, svy = self._seen
         d = math.hypot(sx - x, sy - y)
-        lead = d / self.sprint_speed + p.reaction_time
+        lead = p.pounce_lead * (d / self.sprint_speed + p.reaction_time)
         gx = sx + svx * lead + p.pounce_error * float(self.rng.standard_normal())
         gy = sy + svy * lead + p.pounce_error * float(self.rng.standard_normal())
         W, H = self.config.room.width, self.config.room.height
@@ -653,12 +657,14 @@ class ReplayCat(_Cat):
       the same toy actions, layout and start, the env is deterministic, so the cat's path is
       reproduced exactly.
     * ``"track"``: a tracking controller: at every step it commands the velocity that takes the
-      cat to the recorded position at the end of the step. In continuous mode it inverts the
+      cat to the recorded position (and velocity) at the end of the step. In continuous mode it inverts the
       env's controller (a force held over the period's ticks; chipmunk moves each tick by the
       velocity before that tick's acceleration), so on
       free floor the path is reproduced to floating-point precision while the needed
-      acceleration stays within ``a_max``; in discrete mode it picks the nearest velocity level
-      (approximate). For logs without actions (a real cat's, PlayMeow's imports).
+      acceleration stays within ``a_max``; contacts (a recorded cat pushing against a wall or
+      furniture) leave its velocity off the record and make it approximate, as does discrete
+      mode (the nearest velocity level). For logs without actions (a real cat's, PlayMeow's
+      imports).
 
     ``interest`` follows the log's ``<agent>_interest`` column (1 without it). Past the end of
     the log the cat stands still. The log's rates must be the config's (``ValueError`` otherwise).
@@ -698,6 +704,7 @@ class ReplayCat(_Cat):
         self.start_row = start_row
         self.m = config.substeps * (2 if config.turn_taking else 1)
         self._x, self._y = cols[f"{agent}_x"], cols[f"{agent}_y"]
+        self._vx, self._vy = cols[f"{agent}_vx"], cols[f"{agent}_vy"]
         self._interest = cols.get(f"{agent}_interest")
         self._actions = [cols[c] for c in act_cols] if self.mode == "actions" else None
         self.interest = 1.0 if self._interest is None else float(self._interest[start_row])
@@ -742,7 +749,12 @@ class ReplayCat(_Cat):
             k = cfg.substeps
             c = h * h * k * (k - 1) / 2.0  # chipmunk moves by the old velocity, then accelerates
             vx, vy = world.vx[i], world.vy[i]
-            ax = (gx - world.x[i] - k * h * vx) / c
-            ay = (gy - world.y[i] - k * h * vy) / c
-            return self.to_action(vx + ax * cfg.dt, vy + ay * cfg.dt)
+            gvx, gvy = float(self._vx[end]), float(self._vy[end])
+            T = cfg.dt
+            # the mean of the accelerations that would land on the recorded position and on the
+            # recorded velocity: exact when both are reachable, and it damps any error (matching
+            # the position alone makes velocity errors grow 1.5x a step)
+            ax = 0.5 * ((gx - world.x[i] - k * h * vx) / c + (gvx - vx) / T)
+            ay = 0.5 * ((gy - world.y[i] - k * h * vy) / c + (gvy - vy) / T)
+            return self.to_action(vx + ax * T, vy + ay * T)
         return self.to_action((gx - world.x[i]) / self.dt, (gy - world.y[i]) / self.dt)
