@@ -516,7 +516,7 @@ class StalkingCat(_Cat):
         p = self.params
         sx, sy, svx, svy = self._seen
         d = math.hypot(sx - x, sy - y)
-        lead = p.pounce_lead * (d / self.sprint_speed + p.reaction_time)
+        lead = p.pounce_lead * (d / max(self.sprint_speed, 1e-9) + p.reaction_time)
         gx = sx + svx * lead + p.pounce_error * float(self.rng.standard_normal())
         gy = sy + svy * lead + p.pounce_error * float(self.rng.standard_normal())
         W, H = self.config.room.width, self.config.room.height
