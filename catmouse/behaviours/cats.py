@@ -563,6 +563,10 @@ class PlayMeowCat(_Cat):
         lo, hi = (float(v) for v in speed_range)
         if not (0 <= lo <= hi and math.isfinite(hi)):
             raise ValueError(f"PlayMeowCat.speed_range={speed_range!r}: must be (min, max) with 0 <= min <= max")
+        step_seconds = float(step_seconds)
+        if not (math.isfinite(step_seconds) and step_seconds > 0):
+            raise ValueError(f"PlayMeowCat.step_seconds={step_seconds!r}: must be a positive number of seconds")
+        self.step_seconds = step_seconds
         self.speed_range = (lo / step_seconds, hi / step_seconds)
         self.engagement_threshold = float(engagement_threshold)
         self.interest = 1.0
@@ -637,7 +641,7 @@ class PlayMeowCat(_Cat):
                 vx, vy = vx * 0.9, vy * 0.9
         if rng.random() < 0.01 and not near:
             ix, iy = rng.normal(0, 0.5, 2)
-            vx, vy = vx + ix / 0.2, vy + iy / 0.2
+            vx, vy = vx + ix / self.step_seconds, vy + iy / self.step_seconds
         n = math.hypot(vx, vy)
         if n > self.v_max:
             vx, vy = vx * self.v_max / n, vy * self.v_max / n
