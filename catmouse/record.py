@@ -21,7 +21,7 @@ of ``steps`` and the whole ``env_config``. :func:`replay_reset` turns it back in
 ``reset(seed, options)`` that rebuilds the same start.
 
 Use :class:`SessionRecorder` in place of the env (it forwards everything else to it, so a
-:class:`~catmouse.behaviours.ScriptedDriver` can drive it), or :func:`record_episode`.
+:class:`~catmouse.behaviours.ScriptedDriver` can drive it), or :func:`record_session`.
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ from pathlib import Path
 from catmouse.data.sessionlog import SessionLogWriter, default_units, read_session, standard_columns
 from catmouse.layouts import Box
 
-__all__ = ["SessionRecorder", "record_episode", "replay_reset", "action_columns", "furniture_json"]
+__all__ = ["SessionRecorder", "record_session", "replay_reset", "action_columns", "furniture_json"]
 
 
 def action_columns(agents, action_mode: str) -> list:
@@ -219,7 +219,7 @@ class SessionRecorder:
         self.close()
 
 
-def record_episode(env, policies: dict, path, seed=None, options=None, free_policy=None, meta=None,
+def record_session(env, policies: dict, path, seed=None, options=None, free_policy=None, meta=None,
                    overwrite: bool = False) -> dict:
     """Play one episode with scripted `policies` (and `free_policy(obs) -> actions` for the other
     agents), record it to `path`, and return its metrics (:func:`catmouse.behaviours.rollout`)."""

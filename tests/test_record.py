@@ -11,14 +11,14 @@ from catmouse.behaviours.base import ScriptedPolicy
 from catmouse.data import SessionLogError, read_session
 from catmouse.data.sessionlog import SCHEMA_VERSION
 from catmouse.env import parallel_env
-from catmouse.record import SessionRecorder, action_columns, record_episode, replay_reset
+from catmouse.record import SessionRecorder, action_columns, record_session, replay_reset
 
 MODES = ["discrete", "continuous"]
 
 
 def _record(tmp_path, mode="continuous", seed=3, name="s", turn_taking=False, toy=RandomWalkToy, **kw):
     env = parallel_env(action_mode=mode, turn_taking=turn_taking, **kw)
-    m = record_episode(env, {"cat_0": StalkingCat(env.config), "mouse_0": toy(env.config)}, tmp_path / name,
+    m = record_session(env, {"cat_0": StalkingCat(env.config), "mouse_0": toy(env.config)}, tmp_path / name,
                        seed=seed)
     return env, m, read_session(tmp_path / name)
 
@@ -108,7 +108,7 @@ class WanderingCat(ScriptedPolicy):
 
 def test_tracking_replay_is_within_a_millimetre_in_continuous_mode(tmp_path):
     env = parallel_env(action_mode="continuous", layout="empty", catch_distance=0.01, max_cycles=300)
-    record_episode(env, {"cat_0": WanderingCat(env.config, "cat_0"), "mouse_0": RunAwayToy(env.config)},
+    record_session(env, {"cat_0": WanderingCat(env.config, "cat_0"), "mouse_0": RunAwayToy(env.config)},
                    tmp_path / "w", seed=5, options={"positions": {"cat_0": (2.0, 1.5)}})
     log = read_session(tmp_path / "w")
     xs, ys = log.column("cat_0_x"), log.column("cat_0_y")
