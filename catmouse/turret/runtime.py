@@ -24,7 +24,6 @@ simulated backend and source faster than real time (tests, benchmarks).
 from __future__ import annotations
 
 import atexit
-import json
 import logging
 import math
 import os

@@ -40,14 +40,14 @@ import logging
 import math
 import os
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Iterable, Sequence
 
 import numpy as np
 
 from catmouse.turret.calibration import Calibration
-from catmouse.turret.geometry import Unreachable, aim, beam, beam_origin_many
+from catmouse.turret.geometry import beam, beam_origin_many
 
 __all__ = [
     "CatFix",
@@ -734,10 +734,7 @@ class SafetyLayer:
             if v is None:
                 aim_pt = tgt
             else:
-                why[v] = ""
-                if v in ("outside_arena", "out_of_range"):
-                    # the first rule broken hides the others: name them after the move
-                    pass
+                why[v] = ""  # the first rule the target breaks
                 aim_pt = None
                 rho = math.hypot(tgt[0] - cal.pose.x, tgt[1] - cal.pose.y)
                 if rho < cal.min_range:

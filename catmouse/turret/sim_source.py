@@ -19,7 +19,7 @@ The cats are the scripted cats of ``catmouse.behaviours`` (``stalker`` by defaul
 from __future__ import annotations
 
 import math
-from typing import Any, Callable
+from typing import Any
 
 from catmouse.turret.safety import CatFix
 

@@ -1,8 +1,6 @@
 """Servo backends: simulated servos' dynamics, each hardware backend through an injected fake or
 mock, the clear failures of the real constructors here, and the serial protocol over loop://."""
 
-import math
-import os
 import struct
 
 import pytest

@@ -6,7 +6,6 @@ import json
 import math
 import socket
 import struct
-import sys
 import time
 from pathlib import Path
 
@@ -15,7 +14,7 @@ import pytest
 from catmouse.data.sessionlog import SessionLogWriter, standard_columns
 from catmouse.turret import protocol
 from catmouse.turret.calibration import RoomTransform
-from catmouse.turret.sources import ReplaySource, UdpSource, ViveSource, parse_json_fix, parse_vive_datagram
+from catmouse.turret.sources import ReplaySource, UdpSource, ViveSource, parse_json_fix
 
 
 def _send(port, payloads):
