@@ -246,10 +246,10 @@ def test_sigterm_ends_a_real_time_session_cleanly(tmp_path):
         [sys.executable, "-m", "catmouse.turret", "run", "--policy", "scripted:circle", "--backend", "sim",
          "--cat-source", "udp:0", "--duration", "30", "--log", str(tmp_path), "--name", "rt"],
         cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, stdin=subprocess.DEVNULL)
-    deadline = time.monotonic() + 20
-    while not (tmp_path / "rt.json").exists() and time.monotonic() < deadline:
+    deadline = time.monotonic() + 30
+    partial = tmp_path / "rt.csv.partial"  # rows are flushed every 50 ticks: wait for the first batch
+    while time.monotonic() < deadline and not (partial.exists() and partial.read_text().count("\n") >= 3):
         time.sleep(0.05)
-    time.sleep(0.3)
     proc.send_signal(signal.SIGTERM)
     out, err = proc.communicate(timeout=20)
     assert proc.returncode == 0, err.decode()
