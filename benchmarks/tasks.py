@@ -6,7 +6,7 @@ records the task's full env config in every run's ``config.json``.
 | task | env | learners | scripted | what it reproduces |
 |---|---|---|---|---|
 | ``cat_and_mouse-v0`` | discrete actions, toy ``mouse``, kinematic observations, ``cat_and_mouse`` rewards, ``random`` furniture, ``end_on_bump=True`` | ``cat_0``, ``mouse_0`` | – | Game of Cat and Mouse §3–4: both agents learn at once |
-| ``toy_vs_stalker-v0`` | as above but ``end_on_bump=False`` (a bump costs N(−5, 1) but the session goes on) | ``mouse_0`` | ``cat_0``: ``stalker`` | a toy that keeps a stalking cat playing |
+| ``toy_vs_stalker-v0`` | as above but ``end_on_bump=False`` (a bump costs reward but the session goes on) and the toy's rewards :data:`TOY_VS_STALKER_TOY` | ``mouse_0`` | ``cat_0``: ``stalker`` | a toy that keeps a stalking cat playing |
 | ``playmeow_dot-v0`` | continuous actions, toy ``dot``, ``playmeow`` observations (window 10) and rewards, ``living_room`` | ``mouse_0`` | ``cat_0``: ``stalker`` | PlayMeow's laser dot against a simulated cat |
 
 All three keep the env's defaults otherwise: a 4 × 3 m room, 10 Hz decisions on 50 Hz physics,
@@ -19,7 +19,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from catmouse.config import EnvConfig, make_config
+from catmouse.config import CAT_AND_MOUSE_MOUSE, EnvConfig, Gaussian, RewardConfig, make_config
 
 TRAIN_SEED_STRIDE = 1_000_000
 """Training episode k of seed s uses env seed s * TRAIN_SEED_STRIDE + k (k < TRAIN_SEED_STRIDE)."""
@@ -93,6 +93,15 @@ class Task:
                 "default_steps": self.steps, "eval_episodes": self.eval_episodes}
 
 
+TOY_VS_STALKER_TOY = dict(CAT_AND_MOUSE_MOUSE, alive=Gaussian(5.0, 1.0), proximity=Gaussian(0.0, 0.0))
+"""The toy's rewards on ``toy_vs_stalker-v0``: Game of Cat and Mouse's mouse terms (sedentary
+N(−10, 5), bump N(−5, 1)) with two changes. No proximity reward: the paper pays the mouse N(5, 2)
+for staying within 0.4 m of the cat, but a stalking cat pounces from 0.6 m, so that term pays the
+toy for being caught. And the cat's alive reward, N(5, 1) a step, instead of the mouse's N(1, 0.5):
+with the mouse's, a toy that still bumps and stops now and then earns less than nothing per step,
+and both tabular learners then learn to end the session early (get caught). With N(5, 1) every
+step the session lasts is worth more than those penalties, so the return tracks the duration."""
+
 _GAME = dict(action_mode="discrete", toy="mouse", obs_mode="kinematic", rewards="cat_and_mouse",
              layout="random")
 
@@ -103,9 +112,10 @@ TASKS = {t.name: t for t in (
          env=dict(_GAME, end_on_bump=True), learners=("cat_0", "mouse_0"), steps=2_000_000),
     Task("toy_vs_stalker-v0",
          "The toy mouse learns to keep a scripted stalking cat playing (its interest model decides when "
-         "it walks away); bumps cost reward but do not end the session.",
-         env=dict(_GAME, end_on_bump=False), learners=("mouse_0",), scripted={"cat_0": ("stalker", {})},
-         steps=1_000_000),
+         "it walks away): +N(5, 1) a step, no proximity reward, bumps and standing still cost reward, a "
+         "bump does not end the session.",
+         env=dict(_GAME, end_on_bump=False, rewards=RewardConfig(name="toy_vs_stalker", toy=TOY_VS_STALKER_TOY)),
+         learners=("mouse_0",), scripted={"cat_0": ("stalker", {})}, steps=600_000, eval_episodes=50),
     Task("playmeow_dot-v0",
          "PlayMeow: a laser dot with continuous actions, PlayMeow observations (window 10) and rewards, "
          "in the living room, against a scripted stalking cat.",

@@ -1,0 +1,71 @@
+"""Training speed of the runner: ``python -m benchmarks.runner_speed``.
+
+In one process, alternating, best of ``--repeats``:
+
+* the env alone (``benchmarks.speed.steps_per_second``: random valid actions drawn in advance,
+  resets included) and
+* tabular Q-learning with both agents learning, through the real runner (``run_one`` into a
+  temporary folder: discretiser, table updates, ε-greedy choice, episode bookkeeping, the progress
+  bar off, checkpoints only at the start and the end); the figure is the training segment's env
+  steps per second (``timing.json``), evaluation excluded,
+
+on two env configs: the env's default (``cat_and_mouse-v0`` without ``end_on_bump``: the config
+``python -m benchmarks.speed`` measures) and ``cat_and_mouse-v0`` itself, where a bump ends the
+episode, so that a near-random toy's episodes last ~15 steps and the env's reset (~0.8 ms, as
+much as ~15 steps) dominates both figures.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import sys
+import tempfile
+from dataclasses import replace
+
+from benchmarks.experiment import RunSpec, run_one
+from benchmarks.speed import steps_per_second
+from benchmarks.tasks import get_task
+
+
+def train_steps_per_second(task, steps: int, seed: int = 0) -> float:
+    with tempfile.TemporaryDirectory() as tmp:
+        res = run_one(RunSpec(task=task.name, algo="qlearning", seed=seed, out=tmp, steps=steps, eval_episodes=1,
+                              checkpoint_every=10 * steps, quiet=True), task=task)
+        return res["steps_per_s"]
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m benchmarks.runner_speed", description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=200_000, help="env steps per measurement (default 200,000)")
+    ap.add_argument("--repeats", type=int, default=2, help="measurements per figure; the best is reported")
+    ap.add_argument("--json", help="also write the figures to this JSON file")
+    args = ap.parse_args(argv)
+    task = get_task("cat_and_mouse-v0")
+    default = replace(task, name="cat_and_mouse-v0/no-end-on-bump", env=dict(task.env, end_on_bump=False))
+    rows = {}
+    pairs = [(f"env alone, default config ({default.name})", lambda: steps_per_second(default.make_env, args.steps)),
+             (f"Q-learning, cat and toy learning, {default.name}", lambda: train_steps_per_second(default, args.steps)),
+             (f"env alone, {task.name}", lambda: steps_per_second(task.make_env, args.steps)),
+             (f"Q-learning, cat and toy learning, {task.name}", lambda: train_steps_per_second(task, args.steps))]
+    for _ in range(args.repeats):
+        for name, f in pairs:
+            rows[name] = max(rows.get(name, 0.0), f())
+    for name, v in rows.items():
+        print(f"{name:62s} {v:10,.0f} steps/s", flush=True)
+    names = list(rows)
+    ratio = {default.name: rows[names[1]] / rows[names[0]], task.name: rows[names[3]] / rows[names[2]]}
+    for k, v in ratio.items():
+        print(f"training / env alone on {k}: {v:.2f}")
+    if args.json:
+        from benchmarks.io import write_json_atomic
+        write_json_atomic(args.json, {"steps_per_second": rows, "training_over_env": ratio, "steps": args.steps,
+                                      "repeats": args.repeats, "python": platform.python_version(),
+                                      "command": " ".join(["python -m benchmarks.runner_speed"] + list(
+                                          sys.argv[1:] if argv is None else argv))})
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
