@@ -120,6 +120,8 @@ def _init_worker(stop):
 
 
 def _worker_job(spec):
+    if _STOP.is_set():  # Ctrl-C came before this run started: leave its folder alone
+        return {"run": spec.label, "dir": str(spec.run_dir), "status": "not started (Ctrl-C)"}
     return run_one(spec, _STOP)
 
 

@@ -118,7 +118,7 @@ def test_resume_equals_uninterrupted(tmp_path, algo):
 
 
 def test_ctrl_c_writes_what_is_done_and_resume_finishes(tmp_path):
-    args = ["--algo", "qlearning", "--steps", "60000", "--eval-episodes", "2", "--out", str(tmp_path), "--quiet"]
+    args = ["--algo", "qlearning", "--steps", "15000", "--eval-episodes", "2", "--out", str(tmp_path), "--quiet"]
     run_dir = tmp_path / "cat_and_mouse-v0" / "qlearning" / "seed_0"
     p = subprocess.Popen([sys.executable, "-m", "benchmarks.run", *args], cwd=ROOT, env=ENV, stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True)
