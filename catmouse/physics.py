@@ -49,11 +49,15 @@ class World:
         wall_filter = pymunk.ShapeFilter(categories=WALL)
         walls = [((-r, -r), (width + r, -r)), ((width + r, -r), (width + r, height + r)),
                  ((width + r, height + r), (-r, height + r)), ((-r, height + r), (-r, -r))]
+        # Shape properties are set through chipmunk directly: pymunk's Python __setattr__ costs
+        # more than the C call (reset time matters: end-on-bump tasks reset every few seconds).
+        set_filter, set_type = _cp.cpShapeSetFilter, _cp.cpShapeSetCollisionType
+        statics = []
         for a, b in walls:
             seg = pymunk.Segment(static, a, b, r)
-            seg.filter = wall_filter
-            seg.collision_type = WALL
-            space.add(seg)
+            set_filter(seg._shape, wall_filter)
+            set_type(seg._shape, WALL)
+            statics.append(seg)
         furn_filter = pymunk.ShapeFilter(categories=FURNITURE)
         for s in shapes:
             if isinstance(s, Box):
@@ -61,23 +65,24 @@ class World:
                 shape = pymunk.Poly(static, [(x0, y0), (x1, y0), (x1, y1), (x0, y1)])
             else:
                 shape = pymunk.Circle(static, s.r, (s.x, s.y))
-            shape.filter = furn_filter
-            shape.collision_type = FURNITURE
-            space.add(shape)
+            set_filter(shape._shape, furn_filter)
+            set_type(shape._shape, FURNITURE)
+            statics.append(shape)
+        space.add(*statics)
         self.bodies = []
         self._shapes = []
         n = len(radii)
         for i, (rad, m, pos) in enumerate(zip(radii, masses, positions)):
             body = pymunk.Body(m, math.inf)
-            body.position = pos
+            _cp.cpBodySetPosition(body._body, pos)
             shape = pymunk.Circle(body, rad)
             if i < n - 1:
-                shape.filter = pymunk.ShapeFilter(categories=CAT, mask=WALL | FURNITURE | CAT)
-                shape.collision_type = CAT
+                set_filter(shape._shape, pymunk.ShapeFilter(categories=CAT, mask=WALL | FURNITURE | CAT))
+                set_type(shape._shape, CAT)
             else:
                 mask = WALL if toy_passes_furniture else WALL | FURNITURE
-                shape.filter = pymunk.ShapeFilter(categories=TOY, mask=mask)
-                shape.collision_type = TOY
+                set_filter(shape._shape, pymunk.ShapeFilter(categories=TOY, mask=mask))
+                set_type(shape._shape, TOY)
             space.add(body, shape)
             self.bodies.append(body)
             self._shapes.append(shape)
