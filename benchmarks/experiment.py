@@ -4,7 +4,8 @@ The run folder ``<out>/<task>/<algo>/seed_<n>/`` (``<algo>`` is ``--name`` when 
 
 ``config.json``
     ``run``: everything that defines the result (the task and its full env config, the
-    algorithm and its config, the seed, the step budget, the evaluation episodes);
+    algorithm and its config, the seed, the step budget, the evaluation episodes): a folder whose
+    ``run`` differs from the command line's is "another config"; ``task_description``;
     ``provenance``: git commit (and whether the tree was dirty), package versions, Python, the
     command line, the start time; ``resumed``: one entry per ``--resume``.
 ``episodes.csv``
@@ -371,7 +372,8 @@ class Run:
     def write_config(self):
         path = self.dir / "config.json"
         if self.p.state == "new":
-            doc = {"run": self.p.identity, "provenance": provenance(self.p.spec.command), "resumed": []}
+            doc = {"run": self.p.identity, "task_description": self.p.task.description,
+                   "provenance": provenance(self.p.spec.command), "resumed": []}
         else:
             doc = json.loads(path.read_text())
             doc.setdefault("resumed", []).append({"from": self.p.checkpoint.name,

@@ -149,7 +149,7 @@ def render(results: Path, data: dict, plot_name: str | None, report_cmd: str) ->
         lines += [f"## {task}", ""]
         cfgs = [c for g in groups.values() for c in g["configs"]]
         if cfgs:
-            lines += [cfgs[0]["run"]["task"]["description"], ""]
+            lines += [cfgs[0].get("task_description", ""), ""]
         lines += table(groups) + [""]
         for algo, g in groups.items():
             c = curve(g)

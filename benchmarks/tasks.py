@@ -86,11 +86,10 @@ class Task:
         return ScriptedDriver(env, policies)
 
     def describe(self) -> dict:
-        """The task as recorded in ``config.json``."""
-        return {"name": self.name, "description": self.description, "env_overrides": self.env,
-                "learners": list(self.learners),
-                "scripted": {a: {"behaviour": n, "params": p} for a, (n, p) in self.scripted.items()},
-                "default_steps": self.steps, "eval_episodes": self.eval_episodes}
+        """What defines the task's results, as recorded in ``config.json`` (the full env config
+        is added by the runner)."""
+        return {"name": self.name, "env_overrides": self.env, "learners": list(self.learners),
+                "scripted": {a: {"behaviour": n, "params": p} for a, (n, p) in self.scripted.items()}}
 
 
 TOY_VS_STALKER_TOY = dict(CAT_AND_MOUSE_MOUSE, alive=Gaussian(5.0, 1.0), proximity=Gaussian(0.0, 0.0))

@@ -15,7 +15,7 @@ def metric(m):
 def write_run(root, task, algo, seed, duration, ret, latency=None):
     d = root / task / algo / f"seed_{seed}"
     d.mkdir(parents=True)
-    cfg = {"run": {"task": {"name": task, "description": "a fixture task", "learners": ["mouse_0"]}, "seed": seed},
+    cfg = {"run": {"task": {"name": task, "learners": ["mouse_0"]}, "seed": seed}, "task_description": "a fixture task",
            "provenance": {"command": ["python", "-m", "benchmarks.run", "--algo", algo, "--seeds", "0", "1"],
                           "git_commit": "abc123", "git_dirty": False}, "resumed": []}
     (d / "config.json").write_text(json.dumps(cfg))
