@@ -136,8 +136,18 @@ def occupancy(shapes: Sequence[Shape], width: float, height: float, inflate: flo
     occ[:, xs > width - inflate] = True
     occ[ys < inflate, :] = True
     occ[ys > height - inflate, :] = True
-    for s in shapes:
-        add_shape(occ, s, xs, ys, inflate)
+    X, Y = xs[None, None, :], ys[None, :, None]
+    r2 = inflate * inflate
+    boxes = np.array([s.bounds for s in shapes if isinstance(s, Box)], dtype=float).reshape(-1, 4)
+    if len(boxes):  # all boxes at once: distance from each cell centre to each box
+        b = boxes[:, :, None, None]
+        dx = np.maximum(np.maximum(b[:, 0] - X, X - b[:, 2]), 0.0)
+        dy = np.maximum(np.maximum(b[:, 1] - Y, Y - b[:, 3]), 0.0)
+        occ |= (dx * dx + dy * dy <= r2).any(axis=0)
+    circles = np.array([(s.x, s.y, s.r) for s in shapes if isinstance(s, Circle)], dtype=float).reshape(-1, 3)
+    if len(circles):
+        c = circles[:, :, None, None]
+        occ |= ((X - c[:, 0]) ** 2 + (Y - c[:, 1]) ** 2 <= (c[:, 2] + inflate) ** 2).any(axis=0)
     return occ
 
 
