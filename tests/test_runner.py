@@ -200,6 +200,7 @@ def test_resume_without_checkpoint_is_an_error(tmp_path, capsys):
     assert snapshot(tmp_path) == before
 
 
+@pytest.mark.slow  # ray.init and its workers take most of a minute
 def test_ray_local_writes_the_same_layout(tmp_path):
     pytest.importorskip("ray")
     r = cli("--algo", "qlearning", "--steps", "400", "--eval-episodes", "1", "--seeds", "0", "1", "--out",
