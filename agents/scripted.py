@@ -61,7 +61,7 @@ class Scripted:
 
     @classmethod
     def default_steps(cls, task) -> int:
-        return min(task.steps, 100_000)
+        return min(task.steps, 50_000)
 
     def scripted_agents(self) -> dict:
         return {"mouse_0": (self.cfg.toy, dict(self.cfg.params))}
