@@ -82,6 +82,7 @@ def learners_of(group) -> list:
 def table(groups: dict) -> list:
     learners = sorted({a for g in groups.values() for a in learners_of(g)})
     head = ["algorithm", "seeds", "train steps"] + [c[1] for c in COLUMNS] + [f"return {a}" for a in learners]
+    head.append("how evaluation episodes ended")
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for algo, g in groups.items():
         if not g["evals"]:
@@ -90,8 +91,19 @@ def table(groups: dict) -> list:
         cells = [algo, str(len(g["evals"])), f"{steps[0]:,}" if len(steps) == 1 else f"{steps[0]:,}–{steps[-1]:,}"]
         cells += [fmt(aggregate(g, k), d) for k, _, d in COLUMNS]
         cells += [fmt(aggregate(g, f"return_{a}"), 1) for a in learners]
+        cells.append(end_reasons(g))
         lines.append("| " + " | ".join(cells) + " |")
     return lines
+
+
+def end_reasons(group) -> str:
+    """How the evaluation episodes of all seeds ended, in percent, most common first."""
+    counts = {}
+    for e in group["evals"]:
+        for k, v in e["metrics"].get("end_reasons", {}).items():
+            counts[k] = counts.get(k, 0) + v
+    total = sum(counts.values()) or 1
+    return ", ".join(f"{k} {100 * v / total:.0f} %" for k, v in sorted(counts.items(), key=lambda kv: -kv[1]))
 
 
 def curve(group) -> tuple:

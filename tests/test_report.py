@@ -23,6 +23,7 @@ def write_run(root, task, algo, seed, duration, ret, latency=None):
     metrics["duration_s"] = metric(duration)
     metrics["return_mouse_0"] = metric(ret)
     metrics["response_latency_s"] = {"mean": latency, "ci95": [None, None], "n": 0 if latency is None else 3}
+    metrics["end_reasons"] = {"caught": 3, "abandoned": 1}
     ev = {"metrics": metrics, "train_steps": 1000,
           "learning_curve": {"step_bin_edges": [0, 500, 1000], "duration_s": [duration / 2, duration],
                              "return_mouse_0": [0, ret]}}
@@ -51,7 +52,8 @@ def test_two_seeds_aggregate(tmp_path):
     cells = [c.strip() for c in row.strip("|").split("|")]
     assert cells[1] == "2" and cells[2] == "1,000"
     assert cells[3] == "12.0 ± 25.4"
-    assert cells[-1] == "200.0 ± 1270.6"
+    assert cells[-2] == "200.0 ± 1270.6"
+    assert cells[-1] == "caught 75 %, abandoned 25 %"
     assert "| scripted_random_walk | 1 |" in text and "6.0 |" in text  # one seed: no interval
     assert "unfinished seeds [1]" in text
     assert "python -m benchmarks.run --algo qlearning --seeds 0 1" in text
