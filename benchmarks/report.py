@@ -180,7 +180,8 @@ def render(results: Path, data: dict, plot_name: str | None, report_cmd: str) ->
         s = json.loads(speed.read_text())
         lines += ["## Speed", "", f"`{s.get('command', 'python -m benchmarks.runner_speed')}`", ""]
         lines += ["| measurement | env steps/s |", "|---|---|"]
-        for k, v in s["steps_per_second"].items():
+        rows = s["steps_per_second"]
+        for k, v in (rows.items() if isinstance(rows, dict) else rows):
             lines.append(f"| {k} | {v:,.0f} |")
         lines.append("")
     return "\n".join(lines)

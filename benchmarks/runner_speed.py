@@ -60,7 +60,8 @@ def main(argv=None) -> int:
         print(f"training / env alone on {k}: {v:.2f}")
     if args.json:
         from benchmarks.io import write_json_atomic
-        write_json_atomic(args.json, {"steps_per_second": rows, "training_over_env": ratio, "steps": args.steps,
+        write_json_atomic(args.json, {"steps_per_second": [[k, round(v)] for k, v in rows.items()],
+                                      "training_over_env": ratio, "steps": args.steps,
                                       "repeats": args.repeats, "python": platform.python_version(),
                                       "command": " ".join(["python -m benchmarks.runner_speed"] + list(
                                           sys.argv[1:] if argv is None else argv))})
