@@ -82,15 +82,19 @@ def comparison(path, tasks: dict):
             ax.bar(i, m, color=f"C{i}", yerr=err, capsize=5)
         ax.set_xticks(xs, list(algos), rotation=15)
         ax.set_ylabel("evaluation episode duration (s)")
-        ax.set_title(f"{task}: final evaluation (mean ± 95 % CI over seeds)")
+        ax.set_title(f"{task}: evaluation (mean, 95 % CI over seeds)", fontsize=10)
         ax = axes[r][1]
+        top = max((max(d["curve"][0]) for d in algos.values() if len(d["curve"][0])), default=1.0)
         for i, (algo, d) in enumerate(algos.items()):
             steps, m, lo, hi = (np.asarray(v, dtype=float) for v in d["curve"])
+            if algo.startswith("scripted"):  # nothing learns: its mean level as a reference line
+                ax.hlines(np.nanmean(m), 0, top, color=f"C{i}", ls="--", lw=1.2, label=f"{algo} (no training)")
+                continue
             ax.plot(steps, m, color=f"C{i}", label=algo)
             ax.fill_between(steps, lo, hi, color=f"C{i}", alpha=0.2)
         ax.set_xlabel("env steps")
         ax.set_ylabel("training episode duration (s)")
-        ax.set_title(f"{task}: learning curve (mean, 95 % CI over seeds)")
+        ax.set_title(f"{task}: learning curve (mean, 95 % CI over seeds)", fontsize=10)
         ax.legend(fontsize=8)
     fig.tight_layout()
     write_figure_atomic(path, fig, dpi=100)

@@ -57,8 +57,8 @@ def test_two_seeds_aggregate(tmp_path):
     assert "| scripted_random_walk | 1 |" in text and "6.0 |" in text  # one seed: no interval
     assert "unfinished seeds [1]" in text
     assert "python -m benchmarks.run --algo qlearning --seeds 0 1" in text
-    assert (tmp_path / "comparison.png").read_bytes()[:4] == b"\x89PNG"
-    assert "![comparison](comparison.png)" in text
+    assert (tmp_path / "toy_vs_stalker-v0" / "comparison.png").read_bytes()[:4] == b"\x89PNG"
+    assert "(toy_vs_stalker-v0/comparison.png)" in text
     centres, m, lo, hi = report.curve(g)
     assert centres == [250.0, 750.0] and m == [6.0, 12.0]
     assert not math.isnan(lo[0])
