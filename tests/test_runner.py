@@ -59,7 +59,12 @@ def test_tabular_end_to_end_in_a_subprocess(tmp_path, algo):
             "--out", str(tmp_path), "--quiet")
     assert r.returncode == 0, r.stderr
     assert "steps/s" in r.stdout
-    check_run_folder(tmp_path / "cat_and_mouse-v0" / algo / "seed_0", ["cat_0", "mouse_0"])
+    run_dir = tmp_path / "cat_and_mouse-v0" / algo / "seed_0"
+    _, _, ev = check_run_folder(run_dir, ["cat_0", "mouse_0"])
+    # the saved tables evaluate again to the same episodes
+    from benchmarks.evaluate import main as evaluate_main
+    evaluate_main([str(run_dir), "--out", str(tmp_path / "again.json")])
+    assert json.loads((tmp_path / "again.json").read_text())["per_episode"] == ev["per_episode"]
 
 
 def test_scripted_and_toy_learning_in_parallel_workers(tmp_path):
