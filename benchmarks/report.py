@@ -40,6 +40,14 @@ def _num(v):
     return math.nan if v is None else float(v)
 
 
+ORDER = ("qlearning", "mc_control")
+"""Rows come in this order, then the rest alphabetically (scripted baselines last)."""
+
+
+def _order(algo: str):
+    return (ORDER.index(algo) if algo in ORDER else len(ORDER) + algo.startswith("scripted"), algo)
+
+
 def collect(results: Path) -> dict:
     """task -> algo folder -> {"seeds": [...], "evals": [...], "configs": [...], "unfinished": [...]}."""
     out = {}
@@ -59,7 +67,7 @@ def collect(results: Path) -> dict:
         g["seeds"].append(seed)
         g["evals"].append(json.loads(ev_path.read_text()))
         g["configs"].append(cfg)
-    return out
+    return {t: {a: groups[a] for a in sorted(groups, key=_order)} for t, groups in sorted(out.items())}
 
 
 def aggregate(group: dict, metric: str) -> dict:
