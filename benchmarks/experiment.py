@@ -54,6 +54,7 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks.evaluate import clean, evaluate
+from catmouse.config import jsonable
 from benchmarks.io import write_json_atomic, write_npz_atomic, write_text_atomic
 from benchmarks.metrics import learning_curve
 from benchmarks.registry import get_algorithm
@@ -139,17 +140,7 @@ def build_config(cls, overrides: dict, algo: str):
 
 def normalise(obj):
     """The JSON form of `obj` (tuples become lists), as read back from config.json."""
-    return json.loads(json.dumps(clean(_jsonable(obj)), sort_keys=True, default=str))
-
-
-def _jsonable(obj):
-    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
-        return {f.name: _jsonable(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    return obj
+    return json.loads(json.dumps(clean(jsonable(obj)), sort_keys=True, default=str))
 
 
 def differences(a, b, path="") -> list:

@@ -127,7 +127,7 @@ def _worker_job(spec):
 
 def run_local(specs, workers, stop) -> list:
     import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures import ProcessPoolExecutor
     ctx = mp.get_context("spawn")
     shared = ctx.Event()
     results = []
@@ -161,7 +161,6 @@ def _ray_job(spec, files_in):
     and send every file of the folder back."""
     import dataclasses
     import tempfile
-    from pathlib import Path
     with tempfile.TemporaryDirectory() as tmp:
         s = dataclasses.replace(spec, out=tmp, quiet=True)
         for rel, data in files_in.items():

@@ -18,7 +18,6 @@ much as ~15 steps) dominates both figures.
 from __future__ import annotations
 
 import argparse
-import json
 import platform
 import sys
 import tempfile

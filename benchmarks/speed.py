@@ -9,7 +9,6 @@ range sensors) and for ``obs_mode="playmeow"`` (no range sensors), and the reset
 from __future__ import annotations
 
 import argparse
-import json
 import platform
 import time
 

@@ -12,11 +12,11 @@ never stored twice.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field, fields, is_dataclass, replace
 from numbers import Integral, Real
-from typing import Sequence, Union
+from typing import Union
 
-from catmouse.layouts import Box, Circle, Shape, coerce_shapes
+from catmouse.layouts import coerce_shapes
 
 ACTION_MODES = ("discrete", "continuous")
 TOYS = ("mouse", "dot")
@@ -384,6 +384,20 @@ class EnvConfig:
     @property
     def agents(self) -> tuple:
         return self.cats + ("mouse_0",)
+
+
+def jsonable(obj):
+    """`obj` with dataclasses turned into dicts, tuples into lists and non-finite floats into
+    strings: what ``json.dumps`` can write (configs in result folders and session-log sidecars)."""
+    if is_dataclass(obj) and not isinstance(obj, type):
+        return {f.name: jsonable(getattr(obj, f.name)) for f in fields(obj)}
+    if isinstance(obj, dict):
+        return {str(k): jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [jsonable(v) for v in obj]
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return str(obj)
+    return obj
 
 
 OVERRIDES = ("action_mode", "toy", "obs_mode", "window", "rewards", "layout", "n_cats", "max_cycles",

@@ -20,7 +20,7 @@ from typing import Callable, Optional, Sequence
 import pymunk
 from pymunk._chipmunk import lib as _cp  # the C functions behind Space.step and Body.force
 
-from catmouse.layouts import Box, Circle
+from catmouse.layouts import Box
 
 WALL, FURNITURE, CAT, TOY = 1, 2, 4, 8
 WALL_RADIUS = 0.25

@@ -26,10 +26,9 @@ Use :class:`SessionRecorder` in place of the env (it forwards everything else to
 
 from __future__ import annotations
 
-import dataclasses
-import math
 from pathlib import Path
 
+from catmouse.config import jsonable
 from catmouse.data.sessionlog import SessionLogWriter, default_units, read_session, standard_columns
 from catmouse.layouts import Box
 
@@ -53,18 +52,6 @@ def furniture_json(shapes) -> list:
         else:
             out.append({"type": "circle", "x": s.x, "y": s.y, "r": s.r})
     return out
-
-
-def _jsonable(obj):
-    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
-        return {f.name: _jsonable(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return str(obj)
-    return obj
 
 
 class SessionRecorder:
@@ -117,7 +104,7 @@ class SessionRecorder:
             "action_mode": cfg.action_mode, "toy": cfg.toy, "agents": self._agents,
             "headings": {c: w.heading[i] for i, c in enumerate(self._cats)},
             "turn_taking": cfg.turn_taking,
-            "env_config": _jsonable(cfg),
+            "env_config": jsonable(cfg),
         }
         meta.update(self._extra)
         units = default_units(self.columns)

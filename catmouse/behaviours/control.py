@@ -15,7 +15,7 @@ import numpy as np
 from scipy import ndimage, sparse
 from scipy.sparse import csgraph
 
-from catmouse.layouts import GRID, Box, Circle, occupancy
+from catmouse.layouts import GRID, Box, occupancy
 
 __all__ = ["Planner", "visible", "inside_furniture", "segment_hits_box", "segment_hits_circle"]
 

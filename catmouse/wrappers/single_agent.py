@@ -34,7 +34,6 @@ agent's info (``reward_terms``, ``end_reason``, …) plus ``"others"``: every ot
 from __future__ import annotations
 
 import gymnasium as gym
-import numpy as np
 
 from catmouse.env import CatMouseEnv
 
