@@ -172,9 +172,8 @@ class CatMouseEnv(ParallelEnv):
         else:
             act = lambda: spaces.Box(-1.0, 1.0, (2,), np.float32)  # noqa: E731
         self.action_spaces = {a: act() for a in self.possible_agents}
-        self._obs_dims = [O.obs_size(cfg, i) for i in range(cfg.n_cats + 1)]
         self.observation_spaces = {
-            a: spaces.Box(-1.0, 1.0, (cfg.obs.window * self._obs_dims[i],), np.float32)
+            a: spaces.Box(-1.0, 1.0, (cfg.obs.window * O.obs_size(cfg, i),), np.float32)
             for i, a in enumerate(self.possible_agents)}
         self.state_space = spaces.Box(-1.0, 1.0, (O.state_size(cfg),), np.float32)
         self._p = R.RuleParams.from_config(cfg)

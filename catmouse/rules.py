@@ -19,15 +19,17 @@ from types import SimpleNamespace
 
 import numpy as np
 
+from catmouse.config import CAT_TERMS
+
 PY = SimpleNamespace(
     minimum=min, maximum=max, sqrt=math.sqrt, atan2=math.atan2, cos=math.cos, sin=math.sin,
-    hypot=math.hypot, where=lambda c, a, b: a if c else b, logical_not=lambda a: not a,
+    hypot=math.hypot, where=lambda c, a, b: a if c else b,
 )
 """Scalar operations (Python floats)."""
 
 NUMPY = SimpleNamespace(
     minimum=np.minimum, maximum=np.maximum, sqrt=np.sqrt, atan2=np.arctan2, cos=np.cos, sin=np.sin,
-    hypot=np.hypot, where=np.where, logical_not=np.logical_not,
+    hypot=np.hypot, where=np.where,
 )
 """Array operations (numpy), for batched worlds."""
 
@@ -170,7 +172,6 @@ def in_polygon(x, y, poly) -> bool:
 
 
 # --------------------------------------------------------------------------- one step
-CAT_TERMS = ("alive", "proximity", "sedentary", "bump")
 
 
 @dataclass(frozen=True)

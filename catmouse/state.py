@@ -35,7 +35,3 @@ class WorldState:
     @property
     def n_cats(self) -> int:
         return len(self.heading)
-
-    def copy(self) -> "WorldState":
-        return WorldState(*(list(v) if isinstance(v, list) else v for v in
-                            (getattr(self, f) for f in self.__dataclass_fields__)))
