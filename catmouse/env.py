@@ -177,6 +177,7 @@ class CatMouseEnv(ParallelEnv):
             for i, a in enumerate(self.possible_agents)}
         self.state_space = spaces.Box(-1.0, 1.0, (O.state_size(cfg),), np.float32)
         self._p = R.RuleParams.from_config(cfg)
+        self._draw_mean, self._draw_std = (np.array(v) for v in self._p.draw_scale())
         self._cat_index = {a: i for i, a in enumerate(cfg.cats)}
         self._sx, self._sy = 2.0 / cfg.room.width, 2.0 / cfg.room.height
         self._inv_diag2 = 2.0 / cfg.room.diagonal
@@ -240,7 +241,7 @@ class CatMouseEnv(ParallelEnv):
         self.agents = list(self.possible_agents)
         self._history = None
         obs = self._observe(reset=True)
-        infos = {a: self._info(a, None, None) for a in self.agents}
+        infos = self._infos([dict.fromkeys(R.CAT_TERMS, 0.0) for _ in range(n)], dict.fromkeys(self._p.toy_keys, 0.0), None)
         if self.render_mode == "human":
             self.render()
         return obs, infos
@@ -293,6 +294,17 @@ class CatMouseEnv(ParallelEnv):
     def _parse_actions(self, actions):
         """Validated actions in agent order (an index, or an (ax, ay) pair of floats); raises
         ``ValueError`` naming the agent before anything changes."""
+        if self._discrete and type(actions) is dict and len(actions) == len(self.agents):
+            # Fast path: plain ints for exactly the live agents (all agents live until the end).
+            try:
+                acts = [actions[a] for a in self.agents]
+            except KeyError:
+                acts = None
+            if acts and all(type(a) is int and 0 <= a <= 8 for a in acts):
+                return acts
+        return self._check_actions(actions)
+
+    def _check_actions(self, actions):
         if not isinstance(actions, dict):
             raise ValueError(f"actions={actions!r}: must be a dict {{agent: action}}")
         if not self.agents:
@@ -338,11 +350,7 @@ class CatMouseEnv(ParallelEnv):
         cfg = self.config
         st = self.world
         p = self._p
-        forces = []
-        for i, act in enumerate(acts):
-            st.level_x[i], st.level_y[i], fx, fy = R.command(p, i, st.level_x[i], st.level_y[i],
-                                                             st.vx[i], st.vy[i], act)
-            forces.append((fx, fy))
+        forces = R.commands(p, st, acts)
         phys = self._physics
         phys.clear_events()
         hook = None if self.on_substep is None else self._substep
@@ -352,33 +360,23 @@ class CatMouseEnv(ParallelEnv):
             phys.step(forces, cfg.dt_physics, cfg.substeps, moving=[False] * n + [True], on_substep=hook)
         else:
             phys.step(forces, cfg.dt_physics, cfg.substeps, on_substep=hook)
-        for i, (x, y, vx, vy) in enumerate(phys.read()):
-            st.x[i] = x
-            st.y[i] = y
-            st.vx[i] = vx
-            st.vy[i] = vy
+        phys.read_into(st.x, st.y, st.vx, st.vy)
         st.step += 1
         st.toy_contact = phys.toy_contact
         st.bumps = phys.toy_bumps
         self._rays = None
-        cat_terms, toy_terms, reason, truncated = R.advance(st, p, self._draw_z(), self._boxes, self._circles)
-        agents = self.possible_agents
-        rewards = {}
-        terms = {}
-        for c, t in enumerate(cat_terms):
-            terms[agents[c]] = t
-            rewards[agents[c]] = sum(t.values())
-        terms["mouse_0"] = toy_terms
-        rewards["mouse_0"] = sum(toy_terms.values())
+        cat_terms, toy_terms, reason, truncated = R.advance(st, p, self._draw(), self._boxes, self._circles)
         if self.render_mode is not None:
             st.trail.append(tuple(zip(st.x, st.y)))
             del st.trail[:-30]
         obs = self._observe()
         end = reason if reason is not None else ("time_limit" if truncated else None)
-        terminated = reason is not None
-        terminations = {a: terminated for a in agents}
-        truncations = {a: truncated for a in agents}
-        infos = {a: self._info(a, terms[a], end) for a in agents}
+        agents = self.possible_agents
+        rewards = {a: sum(t.values()) for a, t in zip(agents, cat_terms)}
+        rewards["mouse_0"] = sum(toy_terms.values())
+        infos = self._infos(cat_terms, toy_terms, end)
+        terminations = dict.fromkeys(agents, reason is not None)
+        truncations = dict.fromkeys(agents, truncated)
         if end is not None:
             self.agents = []
         if self.render_mode == "human":
@@ -388,25 +386,28 @@ class CatMouseEnv(ParallelEnv):
     def _substep(self, world):
         self.on_substep(self, [(b.position.x, b.position.y, b.velocity.x, b.velocity.y) for b in world.bodies])
 
-    def _draw_z(self):
-        """The next row of standard-normal draws (one per reward term), from the env's RNG."""
+    def _draw(self):
+        """The next row of Gaussian reward samples (one per term, ``mean + std * z``), from the
+        env's RNG, drawn a block at a time."""
         if self._zi >= Z_BLOCK:
-            self._z = self.np_random.standard_normal((Z_BLOCK, self._p.n_draws)).tolist()
+            z = self.np_random.standard_normal((Z_BLOCK, self._p.n_draws))
+            self._z = (self._draw_mean + self._draw_std * z).tolist()
             self._zi = 0
         row = self._z[self._zi]
         self._zi += 1
         return row
 
-    def _info(self, agent, terms, end):
+    def _infos(self, cat_terms, toy_terms, end):
+        """Every agent's info dict for the current state."""
         st = self.world
-        if terms is None:
-            terms = dict.fromkeys(R.CAT_TERMS if agent != "mouse_0" else self._p.toy_keys, 0.0)
-        if agent == "mouse_0":
-            return {"reward_terms": terms, "end_reason": end, "bumps": st.bumps, "contact": st.toy_contact,
-                    "prohibited": st.prohibited}
-        c = self._cat_index[agent]
-        return {"reward_terms": terms, "end_reason": end, "tiredness": st.tiredness[c],
-                "engaged": st.engaged[c], "interest": st.interest[c]}
+        agents = self.possible_agents
+        infos = {}
+        for c, t in enumerate(cat_terms):
+            infos[agents[c]] = {"reward_terms": t, "end_reason": end, "tiredness": st.tiredness[c],
+                                "engaged": st.engaged[c], "interest": st.interest[c]}
+        infos["mouse_0"] = {"reward_terms": toy_terms, "end_reason": end, "bumps": st.bumps,
+                            "contact": st.toy_contact, "prohibited": st.prohibited}
+        return infos
 
     # ------------------------------------------------------------------ observations
     def rays(self) -> list:
@@ -425,7 +426,7 @@ class CatMouseEnv(ParallelEnv):
             rays = self.rays()
             vecs = O.kinematic_all(st, rays, cfg, self._sx, self._sy, self._vmax, self._inv_diag2)
         else:
-            vecs = [O.playmeow(st, i, cfg, self._vmax) for i in range(self._n + 1)]
+            vecs = O.playmeow_all(st, cfg, self._vmax)
         k = cfg.obs.window
         if k == 1:
             return {a: np.array(v, dtype=np.float32) for a, v in zip(self.possible_agents, vecs)}

@@ -65,25 +65,34 @@ def kinematic_all(st, rays: list, cfg, sx: float, sy: float, vmax: tuple, inv_di
 
 
 def playmeow(st, i: int, cfg, vmax: tuple) -> list:
+    """Agent i's PlayMeow vector (see :func:`playmeow_all`)."""
+    return playmeow_all(st, cfg, vmax)[i]
+
+
+def playmeow_all(st, cfg, vmax: tuple) -> list:
+    """Every agent's PlayMeow vector, cats first, then the toy; `vmax` per agent."""
     n = cfg.n_cats
     W, H = cfg.room.width, cfg.room.height
     smax = cfg.obs.since_engaged_max
-    t = n
-    if i < n:
-        out = [(st.x[t] - st.x[i]) / W, (st.y[t] - st.y[i]) / H,
-               _c(st.vx[i] / vmax[i]), _c(st.vy[i] / vmax[i]),
-               1.0 if st.engaged[i] else 0.0,
-               2.0 * min(st.since_engaged[i], smax) / smax - 1.0]
-        out += _bounds(st.x[i], st.y[i], W, H)
-        out.append(_c(2.0 * st.tiredness[i] / cfg.energy.threshold - 1.0))
-        return out
+    thr = cfg.energy.threshold
+    xs, ys, vxs, vys = st.x, st.y, st.vx, st.vy
+    tx, ty = xs[n], ys[n]
     out = []
+    toy = []
     for c in range(n):
-        out += [(st.x[c] - st.x[t]) / W, (st.y[c] - st.y[t]) / H,
-                _c(st.vx[c] / vmax[c]), _c(st.vy[c] / vmax[c]),
-                1.0 if st.engaged[c] else 0.0,
-                2.0 * min(st.since_engaged[c], smax) / smax - 1.0]
-    out += _bounds(st.x[t], st.y[t], W, H)
+        x, y, vm = xs[c], ys[c], vmax[c]
+        vx, vy = vxs[c] / vm, vys[c] / vm
+        vx = -1.0 if vx < -1.0 else (1.0 if vx > 1.0 else vx)
+        vy = -1.0 if vy < -1.0 else (1.0 if vy > 1.0 else vy)
+        s = st.since_engaged[c]
+        eng, since = 1.0 if st.engaged[c] else 0.0, 2.0 * (s if s < smax else smax) / smax - 1.0
+        toy += ((x - tx) / W, (y - ty) / H, vx, vy, eng, since)
+        v = [(tx - x) / W, (ty - y) / H, vx, vy, eng, since]
+        v += _bounds(x, y, W, H)
+        v.append(_c(2.0 * st.tiredness[c] / thr - 1.0))
+        out.append(v)
+    toy += _bounds(tx, ty, W, H)
+    out.append(toy)
     return out
 
 

@@ -156,18 +156,25 @@ class World:
             self.space._locked = False
 
     def read(self) -> list:
-        """[(x, y, vx, vy)] per body.
+        """[(x, y, vx, vy)] per body (see :meth:`read_into`)."""
+        n = len(self.bodies)
+        x, y, vx, vy = [0.0] * n, [0.0] * n, [0.0] * n, [0.0] * n
+        self.read_into(x, y, vx, vy)
+        return list(zip(x, y, vx, vy))
+
+    def read_into(self, xs: list, ys: list, vxs: list, vys: list) -> None:
+        """Write every body's position and velocity into the lists (one entry per body).
 
         A body whose disc pushes more than ``PENETRATION`` into a wall is put back inside (the
         thick walls and the speed cap already prevent it; this is the last line of defence).
         """
-        out = []
         w, h = self.width, self.height
         get_p, get_v = _cp.cpBodyGetPosition, _cp.cpBodyGetVelocity
-        for b, cb, r in zip(self.bodies, self._cbodies, self.radii):
+        for i, cb in enumerate(self._cbodies):
             p = get_p(cb)
             v = get_v(cb)
             x, y, vx, vy = p.x, p.y, v.x, v.y
+            r = self.radii[i]
             lo = r - PENETRATION
             if not (lo <= x <= w - lo and lo <= y <= h - lo):
                 # Never leave the room (and never keep a NaN): clamp and stop the offending axis.
@@ -178,9 +185,12 @@ class World:
                     vx = 0.0
                 if cy != y:
                     vy = 0.0
+                b = self.bodies[i]
                 b.position = (cx, cy)
                 b.velocity = (vx, vy)
                 self.space.reindex_shapes_for_body(b)
                 x, y = cx, cy
-            out.append((x, y, vx, vy))
-        return out
+            xs[i] = x
+            ys[i] = y
+            vxs[i] = vx
+            vys[i] = vy

@@ -1,7 +1,7 @@
 """The rules of the game as pure functions of plain values.
 
-Nothing here touches pymunk, the PettingZoo layer or an RNG: random reward terms take the
-standard-normal draw ``z`` as an argument. Each function works on Python floats and bools (the
+Nothing here touches pymunk, the PettingZoo layer or an RNG: random reward terms take their
+Gaussian samples (``mean + std * z``, z drawn by the caller) as an argument. Each function works on Python floats and bools (the
 single env) and, given ``ops=NUMPY``, on numpy arrays of any shape (a batched stepper over many
 worlds): this module is the one source of truth for actions to forces, heading, energy,
 engagement, rewards and episode ends.
@@ -49,9 +49,8 @@ def next_level(level, delta, ops=PY):
 
 
 def clip_norm(x, y, limit, ops=PY):
-    """Scale (x, y) down to length `limit` when it is longer."""
-    n = ops.hypot(x, y)
-    s = ops.where(n > limit, limit / ops.maximum(n, 1e-12), 1.0)
+    """Scale (x, y) down to length `limit` (> 0) when it is longer (limit / limit is exactly 1)."""
+    s = limit / ops.maximum(ops.hypot(x, y), limit)
     return x * s, y * s
 
 
@@ -131,13 +130,14 @@ def tiredness_rate(is_sedentary, near_toy, still_rate, moving_rate, near_toy_rat
 
 
 # --------------------------------------------------------------------------- rewards
-def gaussian_terms(keys: tuple, flags: tuple, params: tuple, z) -> dict:
-    """Reward terms ``{key: flag * (mean + std * z)}``, in the order of `keys`.
+def gaussian_terms(keys: tuple, flags: tuple, samples) -> dict:
+    """Reward terms ``{key: flag * sample}``, in the order of `keys`.
 
-    `flags` are 0/1 (or counts, or a scale such as seconds), `params` (mean, std) pairs, `z`
-    standard-normal draws. A term that is not active is exactly 0.0 (never -0.0).
+    `flags` are 0/1 (or counts, or a scale such as seconds); `samples` are the terms' Gaussian
+    draws ``mean + std * z`` (see :meth:`RuleParams.draw_scale`). A term that is not active is
+    exactly 0.0 (never -0.0).
     """
-    return {k: f * (m + s * zz) + 0.0 for k, f, (m, s), zz in zip(keys, flags, params, z)}
+    return {k: f * g + 0.0 for k, f, g in zip(keys, flags, samples)}
 
 
 def appropriate_distance(dist, lo, hi):
@@ -210,6 +210,7 @@ class RuleParams:
     complete_interest: float
     session_target_steps: int
     appropriate: tuple
+    tables: tuple         # per agent: the discrete table of its v_max (see _discrete_table), or None
 
     @classmethod
     def from_config(cls, cfg) -> "RuleParams":
@@ -229,25 +230,37 @@ class RuleParams:
             cat_params=tuple((rw.cat[k].mean, rw.cat[k].std) for k in CAT_TERMS),
             toy_keys=rw.toy_terms, toy_params=tuple((rw.toy[k].mean, rw.toy[k].std) for k in rw.toy_terms),
             playmeow=rw.toy_preset == "playmeow", complete_interest=rw.complete_interest,
-            session_target_steps=rw.session_target_steps, appropriate=tuple(rw.appropriate_distance))
+            session_target_steps=rw.session_target_steps, appropriate=tuple(rw.appropriate_distance),
+            tables=tuple(_discrete_table(b.v_max) if cfg.action_mode == "discrete" else None for b in bodies))
 
     @property
     def n_draws(self) -> int:
-        """Standard-normal draws one step consumes (one per reward term)."""
+        """Gaussian samples one step consumes (one per reward term)."""
         return 4 * self.n_cats + len(self.toy_keys)
 
+    def draw_scale(self) -> tuple:
+        """``(means, stds)`` of one step's samples in draw order (each cat's CAT_TERMS, then the
+        toy's terms): a step's samples are ``means + stds * z`` for standard-normal draws z."""
+        params = self.cat_params * self.n_cats + self.toy_params
+        return tuple(m for m, _ in params), tuple(sd for _, sd in params)
 
-def command(p: RuleParams, i: int, level_x: int, level_y: int, vx: float, vy: float, action):
-    """Agent i's validated action -> (new level_x, new level_y, force x, force y).
 
-    `action` is a discrete index or a pair in [-1, 1]; validation is the caller's.
+def commands(p: RuleParams, st, actions) -> list:
+    """Every agent's validated action -> the force ``(fx, fy)`` it holds over the period.
+
+    `actions` are in agent order: discrete indices or pairs in [-1, 1] (validation is the
+    caller's). Discrete actions update the velocity levels of `st` in place.
     """
-    if p.discrete:
-        level_x, level_y, tx, ty = _discrete_table(p.v_max[i])[level_x, level_y, action]
-    else:
-        tx, ty = target_velocity_continuous(action[0], action[1], p.v_max[i])
-    fx, fy = control_force(vx, vy, tx, ty, p.dt, p.a_max[i], p.mass[i])
-    return level_x, level_y, fx, fy
+    forces = []
+    dt = p.dt
+    lx, ly, vx, vy = st.level_x, st.level_y, st.vx, st.vy
+    for i, act in enumerate(actions):
+        if p.discrete:
+            lx[i], ly[i], tx, ty = p.tables[i][lx[i], ly[i], act]
+        else:
+            tx, ty = target_velocity_continuous(act[0], act[1], p.v_max[i])
+        forces.append(control_force(vx[i], vy[i], tx, ty, dt, p.a_max[i], p.mass[i]))
+    return forces
 
 
 @functools.lru_cache(maxsize=64)
@@ -263,35 +276,38 @@ def _discrete_table(v_max: float) -> dict:
     return table
 
 
-def advance(st, p: RuleParams, z, boxes: tuple, circles: tuple):
+def advance(st, p: RuleParams, samples, boxes: tuple, circles: tuple):
     """Everything that follows the physics of one control period, on the plain state `st`.
 
     Updates headings, tiredness, engagement, PlayMeow's session counters and the prohibited-zone
-    count in place; `z` holds ``p.n_draws`` standard-normal draws. Returns
+    count in place; `samples` holds the step's ``p.n_draws`` Gaussian samples (each cat's
+    CAT_TERMS, then the toy's terms; see :meth:`RuleParams.draw_scale`). Returns
     ``(cat_terms, toy_terms, reason, truncated)``: a reward-term dict per cat, the toy's, the
     termination reason (None if the episode goes on) and whether it is truncated.
     """
     n = p.n_cats
     T = p.dt
-    tx, ty = st.x[n], st.y[n]
+    xs, ys, vxs, vys = st.x, st.y, st.vx, st.vy
+    tx, ty = xs[n], ys[n]
     sed_speed = p.sedentary_speed
+    cell = p.proximity_cell
     any_near = any_caught = any_tired = any_abandoned = any_engaged = False
     nearest = math.inf
     head_hit = 0
     cat_terms = []
     for c in range(n):
-        dx, dy = tx - st.x[c], ty - st.y[c]
+        x, y, vx, vy = xs[c], ys[c], vxs[c], vys[c]
+        dx, dy = tx - x, ty - y
         dist = math.hypot(dx, dy)
         if dist < nearest:
             nearest = dist
-        vx, vy = st.vx[c], st.vy[c]
         st.heading[c] = h = turn_heading(st.heading[c], vx, vy, dx, dy, sed_speed, p.max_turn)
-        near = proximity(dx, dy, p.proximity_cell)
+        near = proximity(dx, dy, cell)
         sed = sedentary(math.hypot(vx, vy), p.discrete and st.level_x[c] == 0 and st.level_y[c] == 0, sed_speed)
-        rate = tiredness_rate(sed, near, p.still_rate, p.moving_rate, p.near_toy_rate)
-        tired = st.tiredness[c] + rate * T
+        tired = st.tiredness[c] + tiredness_rate(sed, near, p.still_rate, p.moving_rate, p.near_toy_rate) * T
         st.tiredness[c] = tired = tired if tired < p.threshold else p.threshold
-        eng = engaged(h, vx, vy, dx, dy, dist, st.interest[c], p.facing_cos, p.approach_speed,
+        interest = st.interest[c]
+        eng = engaged(h, vx, vy, dx, dy, dist, interest, p.facing_cos, p.approach_speed,
                       p.engaged_distance, p.interested_above)
         st.engaged[c] = eng
         st.since_engaged[c] = 0.0 if eng else st.since_engaged[c] + T
@@ -299,13 +315,15 @@ def advance(st, p: RuleParams, z, boxes: tuple, circles: tuple):
         any_near |= near
         any_caught |= caught(dist, p.catch_distance)
         any_tired |= tired >= p.threshold
-        any_abandoned |= st.interest[c] < p.abandon_below
+        any_abandoned |= interest < p.abandon_below
         if p.dot:
-            hx = st.x[c] + p.cat_radius * math.cos(h)
-            hy = st.y[c] + p.cat_radius * math.sin(h)
+            hx = x + p.cat_radius * math.cos(h)
+            hy = y + p.cat_radius * math.sin(h)
             head_hit += math.hypot(tx - hx, ty - hy) <= p.head_keep_out
-        cat_terms.append(gaussian_terms(CAT_TERMS, (1, near, sed, 0), p.cat_params, z[4 * c: 4 * c + 4]))
-    st.prohibited = prohibited_count(tx, ty, p, boxes, circles) + head_hit
+        k = 4 * c  # the CAT_TERMS, in their order
+        cat_terms.append({"alive": samples[k] + 0.0, "proximity": near * samples[k + 1] + 0.0,
+                          "sedentary": sed * samples[k + 2] + 0.0, "bump": 0.0})
+    st.prohibited = head_hit + (prohibited_count(tx, ty, p, boxes, circles) if p.dot or p.keep_out else 0)
     reason = end_reason(any_caught, p.end_on_bump and st.toy_contact, any_abandoned, any_tired)
     truncated = reason is None and st.step >= p.max_cycles
     if p.playmeow:
@@ -317,10 +335,10 @@ def advance(st, p: RuleParams, z, boxes: tuple, circles: tuple):
         flags = (any_engaged, not any_engaged, completes, early,
                  T * appropriate_distance(nearest, p.appropriate[0], p.appropriate[1]), st.prohibited)
     else:
-        toy_sed = sedentary(math.hypot(st.vx[n], st.vy[n]),
+        toy_sed = sedentary(math.hypot(vxs[n], vys[n]),
                             p.discrete and st.level_x[n] == 0 and st.level_y[n] == 0, sed_speed)
         flags = (1, any_near, toy_sed, st.toy_contact)
-    toy_terms = gaussian_terms(p.toy_keys, flags, p.toy_params, z[4 * n:])
+    toy_terms = gaussian_terms(p.toy_keys, flags, samples[4 * n:])
     return cat_terms, toy_terms, reason, truncated
 
 
