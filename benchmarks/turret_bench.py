@@ -11,9 +11,14 @@
   ``--episodes`` (default 20) seeded episodes in pure simulation (50 Hz control) versus through the
   turret (the same env and seeds, the toy's action going through the safety layer and simulated
   servos at 50 Hz, the env's dot following the real beam): engagement duration and episode length.
+  With ``--learned`` (default ``auto``) the same comparison for a learned toy as well
+  (``--policy run:DIR``, :class:`catmouse.turret.policies.LearnedToy`): ``auto`` picks the committed
+  ``toy_vs_stalker-v0`` Q-learning or MC-control run with the longest mean episode in its
+  ``eval.json``; ``--learned none`` leaves it out. The run-away toy stays the headline: on the
+  task's held-out seeds it outlasts every learned toy (see docs/turret.md).
 
 Results go to ``results/turret/<name>.json`` (with the command, the machine and the git commit);
-``hil`` also writes ``results/turret/hil.png``.
+``hil`` also writes ``results/turret/hil.png`` (not with ``--no-write``).
 """
 
 from __future__ import annotations
@@ -153,59 +158,146 @@ def _ci95(x) -> list:
     return [float(x.mean() - h), float(x.mean() + h)]
 
 
-def bench_hil(episodes: int, max_seconds: float, cat: str, toy: str) -> dict:
-    import logging
+LEARNED_TASK = "toy_vs_stalker-v0"
+"""The task whose learned toys ``hil --learned auto`` considers (the toy against the stalking cat)."""
 
+
+def best_learned_run(task: str = LEARNED_TASK, results: Path | None = None) -> dict | None:
+    """The committed learned toy with the longest mean episode (``metrics.duration_s`` of its
+    ``eval.json``: the task's objective, keeping the cat playing) among
+    ``results/<task>/{qlearning,mc_control}/seed_*``, with the scripted run-away toy's numbers on
+    the same held-out env seeds (``scripted_run_away/seed_<same n>``) for comparison; ``None``
+    when there is none."""
+    from catmouse.turret.policies import TABULAR_ALGOS
+
+    base = (results or ROOT / "results") / task
+    keys = ("duration_s", "engagement_s", "return_mouse_0")
+    best = None
+    for algo in TABULAR_ALGOS:
+        for ev in sorted(base.glob(f"{algo}/seed_*/eval.json")):
+            m = json.loads(ev.read_text())["metrics"]
+            if best is None or m["duration_s"]["mean"] > best["eval"]["duration_s"]["mean"]:
+                best = {"run_dir": ev.parent, "algo": algo, "eval": {k: m[k] for k in keys}}
+    if best is None:
+        return None
+    ra = best["run_dir"].parent.parent / "scripted_run_away" / best["run_dir"].name / "eval.json"
+    if ra.exists():
+        m = json.loads(ra.read_text())["metrics"]
+        best["run_away_eval_same_seeds"] = {k: m[k] for k in keys}
+    try:
+        best["run_dir"] = best["run_dir"].relative_to(ROOT)
+    except ValueError:
+        pass
+    return best
+
+
+def _hil_pair(seed: int, hz: float, max_seconds: float, cat: str, make_toy, sim_action) -> tuple[dict, dict]:
+    """One seeded episode in pure simulation and one through the turret.
+
+    `make_toy(seed)` builds the turret policy; `sim_action(toy, env)` is its env action from
+    ``env.world`` (``None``: the toy is the scripted toy ``toy.name`` and the driver plays it)."""
     from catmouse.behaviours import SCRIPTED_CATS, SCRIPTED_TOYS, ScriptedDriver, rollout
     from catmouse.data.sessionlog import read_session
     from catmouse.env import parallel_env
     from catmouse.turret.backends import SimulatedServos
     from catmouse.turret.calibration import simulated_calibration
-    from catmouse.turret.policies import BehaviourToy
     from catmouse.turret.runtime import FakeClock, TurretRuntime
     from catmouse.turret.safety import SafetyLayer
     from catmouse.turret.sim_source import make_sim_source
+
+    env = parallel_env(toy="dot", action_mode="continuous", control_hz=hz, physics_hz=hz, layout="empty",
+                       max_cycles=int(max_seconds * hz))
+    toy = make_toy(seed)
+    policies = {"cat_0": SCRIPTED_CATS[cat](env.config, "cat_0")}
+    if sim_action is None:
+        policies["mouse_0"] = SCRIPTED_TOYS[toy.name](env.config, "mouse_0")
+        r = rollout(ScriptedDriver(env, policies), seed=seed)
+    else:
+        r = rollout(ScriptedDriver(env, policies), seed=seed, free_policy=lambda obs: {"mouse_0": sim_action(toy, env)})
+    sim = {"seed": seed, "duration_s": r["duration_s"], "engaged_s": r["engaged_s"], "end_reason": r["end_reason"]}
+
+    cal = simulated_calibration()
+    clock = FakeClock()
+    src = make_sim_source(hz, arena=(cal.arena.width, cal.arena.height), seed=seed, cat=cat, max_seconds=max_seconds)
+    policy = make_toy(seed)
+    with tempfile.TemporaryDirectory() as d:
+        rt = TurretRuntime(cal, SimulatedServos(clock.now), src, policy, SafetyLayer(cal), clock, hz=hz,
+                           duration=max_seconds + 1.0, log_path=Path(d) / "hil")
+        s = rt.run()
+        log = read_session(Path(d) / "hil")
+    engaged_s = float(log.column("cat_0_engaged").sum() / hz)
+    tur = {"seed": seed, "duration_s": src.steps / hz, "engaged_s": engaged_s,
+           "end_reason": src.end_reason or s.end_reason, "laser_on_fraction": s.laser_on_fraction,
+           "interventions": s.interventions}
+    return sim, tur
+
+
+def _hil_summary(sim: list, tur: list) -> tuple[dict, dict]:
+    def agg(rows, k):
+        x = [r[k] for r in rows]
+        return {"mean": float(np.mean(x)), "ci95": _ci95(x)}
+
+    return ({"engaged_s": agg(sim, "engaged_s"), "duration_s": agg(sim, "duration_s"), "episodes": sim},
+            {"engaged_s": agg(tur, "engaged_s"), "duration_s": agg(tur, "duration_s"),
+             "laser_on_fraction": float(np.mean([r["laser_on_fraction"] for r in tur])), "episodes": tur})
+
+
+def bench_hil(episodes: int, max_seconds: float, cat: str, toy: str, learned: str | None = None,
+              plot: bool = True) -> dict:
+    """`toy` (a scripted toy) and, when `learned` is a run path (``"auto"``: :func:`best_learned_run`),
+    a learned toy (:class:`catmouse.turret.policies.LearnedToy`), each over the same seeds in pure
+    simulation and through the turret."""
+    import logging
+
+    from catmouse.turret.policies import BehaviourToy, LearnedToy, unit_action
 
     logging.getLogger("catmouse.turret.safety").setLevel(logging.ERROR)
     hz = 50.0
     sim, tur = [], []
     for seed in range(episodes):
-        env = parallel_env(toy="dot", action_mode="continuous", control_hz=hz, physics_hz=hz, layout="empty",
-                           max_cycles=int(max_seconds * hz))
-        drv = ScriptedDriver(env, {"cat_0": SCRIPTED_CATS[cat](env.config, "cat_0"),
-                                   "mouse_0": SCRIPTED_TOYS[toy](env.config, "mouse_0")})
-        r = rollout(drv, seed=seed)
-        sim.append({"seed": seed, "duration_s": r["duration_s"], "engaged_s": r["engaged_s"], "end_reason": r["end_reason"]})
-
-        cal = simulated_calibration()
-        clock = FakeClock()
-        src = make_sim_source(hz, arena=(cal.arena.width, cal.arena.height), seed=seed, cat=cat, max_seconds=max_seconds)
-        policy = BehaviourToy(toy, rng=np.random.default_rng(seed))
-        with tempfile.TemporaryDirectory() as d:
-            rt = TurretRuntime(cal, SimulatedServos(clock.now), src, policy, SafetyLayer(cal), clock, hz=hz,
-                               duration=max_seconds + 1.0, log_path=Path(d) / "hil")
-            s = rt.run()
-            log = read_session(Path(d) / "hil")
-        engaged_s = float(log.column("cat_0_engaged").sum() / hz)
-        tur.append({"seed": seed, "duration_s": src.steps / hz, "engaged_s": engaged_s,
-                    "end_reason": src.end_reason or s.end_reason, "laser_on_fraction": s.laser_on_fraction,
-                    "interventions": s.interventions})
-
-    def agg(rows, k):
-        x = [r[k] for r in rows]
-        return {"mean": float(np.mean(x)), "ci95": _ci95(x)}
-
+        a, b = _hil_pair(seed, hz, max_seconds, cat, lambda s: BehaviourToy(toy, rng=np.random.default_rng(s)), None)
+        sim.append(a), tur.append(b)
+    ps, pt = _hil_summary(sim, tur)
     res = {"episodes": episodes, "cat": cat, "toy": toy, "hz": hz, "max_seconds": max_seconds,
-           "pure_simulation": {"engaged_s": agg(sim, "engaged_s"), "duration_s": agg(sim, "duration_s"),
-                               "episodes": sim},
-           "through_turret": {"engaged_s": agg(tur, "engaged_s"), "duration_s": agg(tur, "duration_s"),
-                              "laser_on_fraction": float(np.mean([r["laser_on_fraction"] for r in tur])),
-                              "episodes": tur},
+           "pure_simulation": ps, "through_turret": pt,
            "notes": "same env config and seeds; through the turret the toy's action is integrated into a floor "
                     "target, passed through the safety layer (default SafetyConfig) and simulated servos "
                     "(600 deg/s, 0.3 deg deadband, 50 Hz), and the env's dot is driven toward the beam of the "
                     "servos' actual angles (standing still while the laser is off)."}
-    _plot_hil(res)
+    pick = None
+    if learned == "auto":
+        pick = best_learned_run()
+        if pick is None:
+            res["learned"] = {"skipped": f"no learned toy under results/{LEARNED_TASK}/{{qlearning,mc_control}}"}
+        learned = str(pick["run_dir"]) if pick else None
+    if learned:
+        def make(s):
+            return LearnedToy(learned, rng=np.random.default_rng(s))
+
+        def sim_action(t, env):
+            if t.config is None:
+                t.prepare((env.config.room.width, env.config.room.height), env.config.n_cats, env.config.dt)
+            return np.array(unit_action(*t.act_world(env.world), env.config.toy_body.v_max), dtype=np.float32)
+
+        sim, tur = [], []
+        for seed in range(episodes):
+            a, b = _hil_pair(seed, hz, max_seconds, cat, make, sim_action)
+            sim.append(a), tur.append(b)
+        ls, lt = _hil_summary(sim, tur)
+        block = {**make(0).describe(), "pure_simulation": ls, "through_turret": lt,
+                 "notes": "the learned toy (--policy run:DIR) on the same seeds; in pure simulation it acts on the "
+                          "env's world state through the same adapter as through the turret (its task's kinematic "
+                          "observation rebuilt in this empty room, decisions at the task's 10 Hz, velocity levels "
+                          "of the mouse it was trained as: at most 1.5 m/s)."}
+        if pick is not None:
+            block["selected_by"] = (f"highest mean duration_s in results/{LEARNED_TASK}/{{qlearning,mc_control}}/"
+                                    "seed_*/eval.json")
+            block["eval_json"] = pick["eval"]
+            if "run_away_eval_same_seeds" in pick:
+                block["run_away_eval_same_seeds"] = pick["run_away_eval_same_seeds"]
+        res["learned"] = block
+    if plot:
+        _plot_hil(res)
     return res
 
 
@@ -215,16 +307,29 @@ def _plot_hil(res: dict) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 2, figsize=(8, 3.2))
-    for ax, key, label in ((axes[0], "engaged_s", "engagement duration (s)"), (axes[1], "duration_s", "episode length (s)")):
-        for i, (name, part) in enumerate((("pure simulation", "pure_simulation"), ("through the turret", "through_turret"))):
-            vals = [e[key] for e in res[part]["episodes"]]
-            m, (lo, hi) = res[part][key]["mean"], res[part][key]["ci95"]
-            ax.bar(i, m, yerr=[[m - lo], [hi - m]], capsize=6, color=("#4c72b0", "#dd8452")[i], alpha=0.8)
-            ax.scatter(np.full(len(vals), i) + np.linspace(-0.2, 0.2, len(vals)), vals, s=8, color="k", zorder=3)
-        ax.set_xticks([0, 1], ["pure simulation", "through the turret"])
+    groups = [(res["toy"], res)]
+    if "pure_simulation" in res.get("learned", {}):
+        lr = res["learned"]
+        groups.append((f"learned ({lr['algo']} seed {lr['seed']})", lr))
+    fig, axes = plt.subplots(1, 2, figsize=(4.5 + 3.5 * len(groups), 3.4))
+    panels = ((axes[0], "engaged_s", "engagement duration (s)"), (axes[1], "duration_s", "episode length (s)"))
+    parts = (("pure simulation", "pure_simulation"), ("through the turret", "through_turret"))
+    for ax, key, label in panels:
+        ticks, names = [], []
+        for g, (gname, part_res) in enumerate(groups):
+            for i, (name, part) in enumerate(parts):
+                x = 2.5 * g + i
+                vals = [e[key] for e in part_res[part]["episodes"]]
+                m, (lo, hi) = part_res[part][key]["mean"], part_res[part][key]["ci95"]
+                ax.bar(x, m, yerr=[[m - lo], [hi - m]], capsize=6, color=("#4c72b0", "#dd8452")[i], alpha=0.8,
+                       label=name if (g == 0 and ax is axes[0]) else None)
+                ax.scatter(np.full(len(vals), x) + np.linspace(-0.2, 0.2, len(vals)), vals, s=8, color="k", zorder=3)
+            ticks.append(2.5 * g + 0.5), names.append(gname)
+        ax.set_xticks(ticks, names)
         ax.set_ylabel(label)
-    fig.suptitle(f"{res['toy']} toy vs {res['cat']} cat, {res['episodes']} episodes (mean, 95 % CI)")
+    axes[0].legend(fontsize=8)
+    toys = " and ".join(n for n, _ in groups)
+    fig.suptitle(f"{toys} toy vs {res['cat']} cat, {res['episodes']} episodes (mean, 95 % CI)", fontsize=10)
     fig.tight_layout()
     OUT.mkdir(parents=True, exist_ok=True)
     fig.savefig(OUT / "hil.png", dpi=120)
@@ -241,8 +346,11 @@ def main(argv=None) -> int:
     p.add_argument("--episodes", type=int, default=20, help="hil: episodes per condition")
     p.add_argument("--max-seconds", type=float, default=120.0, help="hil: episode time limit")
     p.add_argument("--cat", default="stalker")
-    p.add_argument("--toy", default="run_away")
-    p.add_argument("--no-write", action="store_true", help="print only; write nothing under results/")
+    p.add_argument("--toy", default="run_away", help="hil: the scripted toy")
+    p.add_argument("--learned", default="auto", help="hil: a learned toy too: a run directory (or a .npz in one) of "
+                   "`python -m benchmarks.run --algo qlearning|mc_control`, 'auto' (the committed "
+                   f"{LEARNED_TASK} run with the longest eval.json duration) or 'none'")
+    p.add_argument("--no-write", action="store_true", help="print only; write nothing under results/ (no hil.png)")
     a = p.parse_args(argv)
     todo = ["speed", "jitter", "hil"] if a.what == "all" else [a.what]
     for w in todo:
@@ -251,7 +359,8 @@ def main(argv=None) -> int:
         elif w == "jitter":
             res = bench_jitter(a.seconds, a.rt_priority)
         else:
-            res = bench_hil(a.episodes, a.max_seconds, a.cat, a.toy)
+            res = bench_hil(a.episodes, a.max_seconds, a.cat, a.toy,
+                            learned=None if a.learned == "none" else a.learned, plot=not a.no_write)
         print(json.dumps({w: res}, indent=2, default=str)[:4000])
         if not a.no_write:
             print("wrote", _write(a.name if a.name and len(todo) == 1 else w, res))

@@ -8,7 +8,7 @@
 * :mod:`~catmouse.turret.protocol`: the framed serial protocol (``firmware/main.py`` is the ESP32 side).
 * :mod:`~catmouse.turret.sources`: cat positions from a replay, UDP JSON or Vive trackers;
   :mod:`~catmouse.turret.sim_source`: from the simulator.
-* :mod:`~catmouse.turret.policies`: the policy interface and scripted dots.
+* :mod:`~catmouse.turret.policies`: the policy interface, scripted dots and the runner's learned toys.
 * :mod:`~catmouse.turret.runtime`: the fixed-rate loop; ``python -m catmouse.turret run ...``.
 
 Nothing here imports pymunk, the env or a hardware library at import time.
@@ -36,13 +36,13 @@ from catmouse.turret.calibration import (
     simulated_calibration,
 )
 from catmouse.turret.geometry import ServoMap, TurretPose, Unreachable, aim, floor_hit
-from catmouse.turret.policies import ScriptedDot, TurretObservation, load_policy
+from catmouse.turret.policies import LearnedToy, ScriptedDot, TurretObservation, load_policy
 from catmouse.turret.runtime import FakeClock, RealClock, TurretRuntime
 from catmouse.turret.safety import CatFix, SafetyConfig, SafetyDecision, SafetyLayer, SessionBudget
 
 __all__ = [
     "Arena", "BackendError", "Calibration", "CalibrationError", "CatFix", "FakeClock", "FitReport",
-    "GpiozeroBackend", "PigpioBackend", "RealClock", "RoomTransform", "SafetyConfig", "SafetyDecision",
+    "GpiozeroBackend", "LearnedToy", "PigpioBackend", "RealClock", "RoomTransform", "SafetyConfig", "SafetyDecision",
     "SafetyLayer", "ScriptedDot", "SerialBackend", "ServoBackend", "ServoKitBackend", "ServoMap",
     "SessionBudget", "SimulatedServos", "TurretObservation", "TurretPose", "TurretRuntime", "Unreachable",
     "aim", "fit_calibration", "fit_room_transform", "floor_hit", "load_calibration", "load_policy",

@@ -7,7 +7,10 @@ Run a session::
 
 ``--policy``      ``scripted:NAME`` (the scripted toys of catmouse.behaviours: still, random_walk,
                   circle, figure8, run_away), ``builtin:NAME`` (still, circle, figure8, runaway,
-                  wander), a ``.py`` file with ``make_policy()``, or ``module:factory``.
+                  wander), ``run:DIR`` (a toy learned by ``python -m benchmarks.run --algo
+                  qlearning|mc_control``: its run directory, e.g.
+                  results/toy_vs_stalker-v0/mc_control/seed_2, or a .npz in it), a ``.py`` file
+                  with ``make_policy()``, or ``module:factory``.
 ``--backend``     ``sim``, ``servokit`` (PCA9685), ``pigpio``, ``gpiozero``, ``serial``.
 ``--cat-source``  ``sim`` (the simulator with a scripted cat, ``--sim-cat``), ``replay:FILE`` (a
                   session log), ``udp:PORT`` (JSON datagrams),
@@ -251,7 +254,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m catmouse.turret", description=__doc__.split("\n\n")[0])
     sub = p.add_subparsers(dest="cmd", required=True)
     r = sub.add_parser("run", help="run a turret session")
-    r.add_argument("--policy", required=True)
+    r.add_argument("--policy", required=True, help="scripted:NAME, builtin:NAME, run:DIR (a learned toy of "
+                   "benchmarks.run), a .py file with make_policy(), or module:factory")
     r.add_argument("--backend", required=True, choices=sorted(BACKENDS))
     r.add_argument("--cat-source", required=True)
     r.add_argument("--hz", type=float, default=50.0)

@@ -11,10 +11,18 @@ papers), run on a world state rebuilt from the turret's observation (:class:`Beh
 ``--policy builtin:NAME`` (and ``scripted:NAME`` for a name the behaviours do not have) is one of
 this module's minimal dots, which need nothing but numpy: ``still``, ``circle``, ``figure8``,
 ``runaway`` (keeps about 0.8 m from the nearest cat, sliding along a keep-away circle) and
-``wander`` (a seeded random walk). ``--policy PATH`` loads ``PATH.py`` and calls its
+``wander`` (a seeded random walk). ``--policy run:PATH`` is a toy learned by the benchmark runner
+(``python -m benchmarks.run --algo qlearning|mc_control``): ``PATH`` is its run directory, its
+``tables.npz`` or a ``checkpoints/step_*.npz``; the toy's env observation is rebuilt from the
+turret's and its greedy Q-table action becomes a dot velocity (:class:`LearnedToy`, which says how a
+discrete action maps to ``(ax, ay)``). ``--policy PATH`` loads ``PATH.py`` and calls its
 ``make_policy(**kw)``; ``--policy pkg.module:factory`` does the same for an importable factory.
 Factories receive ``dot_speed`` and ``rng`` (a ``numpy.random.Generator``) keyword arguments when
 they accept them.
+
+Nothing here imports the env, pymunk or the learners at import time: :class:`BehaviourToy` and
+:class:`LearnedToy` import what they need when built (loading a run imports ``agents.tabular``,
+``benchmarks.tasks`` and, through ``catmouse.wrappers``, the env and pymunk).
 """
 
 from __future__ import annotations
@@ -23,13 +31,15 @@ import importlib
 import importlib.util
 import inspect
 import math
+import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Protocol
 
 import numpy as np
 
-__all__ = ["TurretObservation", "Policy", "ScriptedDot", "BehaviourToy", "SCRIPTED", "load_policy"]
+__all__ = ["TurretObservation", "Policy", "ScriptedDot", "BehaviourToy", "LearnedToy", "SCRIPTED", "load_policy",
+           "unit_action"]
 
 
 @dataclass(frozen=True)
@@ -127,6 +137,53 @@ def _behaviour_toys() -> dict:
     return SCRIPTED_TOYS
 
 
+class _WorldFromObs:
+    """Rebuilds a :class:`catmouse.state.WorldState` from turret observations, tick by tick.
+
+    The cats (in ``ids`` order) at their tracked positions and velocities, each heading from its
+    motion (kept while it moves slower than 0.05 m/s); an unseen cat where it was last seen (the
+    room's centre before that), standing still. The toy is the last agent, at the runtime's floor
+    target, with the target's motion over the last tick as its velocity (0 on the first tick).
+    Tiredness 0, interest 1, not engaged, no furniture: the turret tracks none of these.
+    """
+
+    def __init__(self, ids) -> None:
+        self.ids = list(ids)
+        self._last: dict[str, tuple[float, float, float]] = {}
+        self._prev_target: tuple[float, float] | None = None
+
+    def world(self, obs: TurretObservation):
+        from catmouse.state import WorldState
+
+        n = len(self.ids)
+        xs, ys, vxs, vys, heads = [], [], [], [], []
+        for cid in self.ids:
+            c = obs.cats.get(cid)
+            if c is None:  # unseen: where it was last (the laser is off meanwhile anyway)
+                x, y, h = self._last.get(cid, (0.5 * obs.arena[0], 0.5 * obs.arena[1], 0.0))
+                vx = vy = 0.0
+            else:
+                x, y, vx, vy = c
+                h = math.atan2(vy, vx) if math.hypot(vx, vy) > 0.05 else self._last.get(cid, (0, 0, 0.0))[2]
+            self._last[cid] = (x, y, h)
+            xs.append(x), ys.append(y), vxs.append(vx), vys.append(vy), heads.append(h)
+        tx, ty = obs.target
+        px, py = self._prev_target if self._prev_target is not None else (tx, ty)
+        self._prev_target = (tx, ty)
+        return WorldState(
+            x=xs + [tx], y=ys + [ty], vx=vxs + [(tx - px) / obs.dt], vy=vys + [(ty - py) / obs.dt],
+            level_x=[0] * (n + 1), level_y=[0] * (n + 1), heading=heads, tiredness=[0.0] * n, interest=[1.0] * n,
+            engaged=[False] * n, since_engaged=[0.0] * n, shapes=())
+
+
+def unit_action(vx: float, vy: float, speed: float) -> tuple[float, float]:
+    """A velocity (m/s) as the action of a dot moving at `speed` m/s at magnitude 1, its length
+    capped at 1 (so a velocity faster than `speed` keeps its direction at `speed`)."""
+    ax, ay = float(vx) / speed, float(vy) / speed
+    m = math.hypot(ax, ay)
+    return (ax / m, ay / m) if m > 1.0 else (ax, ay)
+
+
 class BehaviourToy:
     """A scripted toy of ``catmouse.behaviours`` driving the dot.
 
@@ -145,8 +202,6 @@ class BehaviourToy:
             raise ValueError(f"BehaviourToy needs a numpy Generator, got {rng!r}")
         self.name, self.rng, self.dot_speed, self.params = name, rng, float(dot_speed), params
         self.policy = None
-        self._last: dict[str, tuple[float, float, float]] = {}
-        self._prev_target: tuple[float, float] | None = None
 
     def _build(self, obs: TurretObservation) -> None:
         from catmouse.behaviours import SCRIPTED_TOYS
@@ -154,6 +209,7 @@ class BehaviourToy:
 
         hz = 1.0 / obs.dt
         self.ids = sorted(obs.cats)
+        self._rebuild = _WorldFromObs(self.ids)
         self.config = make_config(toy="dot", action_mode="continuous", control_hz=hz, physics_hz=hz, layout="empty",
                                   n_cats=len(self.ids), room=RoomConfig(width=obs.arena[0], height=obs.arena[1]))
         self.policy = SCRIPTED_TOYS[self.name](self.config, "mouse_0", **self.params)
@@ -161,33 +217,259 @@ class BehaviourToy:
         self.vmax = self.config.toy_body.v_max
 
     def act(self, obs: TurretObservation) -> tuple[float, float]:
-        from catmouse.state import WorldState
-
         if self.policy is None:
             self._build(obs)
-        n = len(self.ids)
-        xs, ys, vxs, vys, heads = [], [], [], [], []
-        for cid in self.ids:
-            c = obs.cats.get(cid)
-            if c is None:  # unseen: where it was last (the laser is off meanwhile anyway)
-                x, y, h = self._last.get(cid, (0.5 * obs.arena[0], 0.5 * obs.arena[1], 0.0))
-                vx = vy = 0.0
+        a = self.policy.act(self._rebuild.world(obs))
+        return unit_action(float(a[0]) * self.vmax, float(a[1]) * self.vmax, self.dot_speed)
+
+
+TABULAR_ALGOS = ("qlearning", "mc_control")
+"""The runner's algorithms whose runs ``--policy run:DIR`` loads (their greedy Q-table policy)."""
+
+
+class LearnedToy:
+    """A toy trained by the benchmark runner (``python -m benchmarks.run --algo qlearning|mc_control``)
+    driving the dot: ``--policy run:PATH``.
+
+    ``PATH`` is a run directory (``results/<task>/<algo>/seed_<n>``: its ``tables.npz``), its
+    ``tables.npz``, or one of its ``checkpoints/step_*.npz`` (the Q table at that point of
+    training). The run's ``config.json`` names the algorithm, the task and the discretiser; the
+    toy's table (``mouse_0``) is checked against that task's discretiser when loading. Any problem
+    (no such path, not a run directory, another algorithm, a task the turret cannot observe, no
+    table for the toy, a table of the wrong shape) is a ``ValueError`` that says which.
+
+    **What the toy sees.** At each decision the toy's observation of the task's env is rebuilt
+    from the turret's observation: a :class:`catmouse.state.WorldState` (as :class:`BehaviourToy`
+    does: the cats' tracked positions and velocities; the toy at the runtime's floor target,
+    moving as the target moved over the last tick) passed to the env's own observation function
+    (:func:`catmouse.observations.kinematic_all`) and range sensors
+    (:func:`catmouse.sensors.ray_distances`), for the task's config with the turret's room size,
+    the tracked cats and no furniture (the turret knows none: the range sensors see the walls
+    only). The observation is float32, as the env returns it, and the run's own greedy policy
+    (:class:`agents.tabular.TablePolicy`, ``eval_epsilon`` forced to 0; ties broken at random
+    from ``rng``) picks the action from it. Only ``kinematic`` tasks can be rebuilt
+    (``playmeow`` observations need the cats' engagement, which the turret does not track).
+
+    **Rate.** The toy decides at the task's control rate (10 Hz on the committed tasks): every
+    ``round(1 / (dt · control_hz))`` ticks (at least every tick), holding its velocity between.
+
+    **Actions.** A discrete-action task's index ``i`` is *not* a direction: as in the env
+    (:data:`catmouse.rules.DISCRETE_ACTIONS`) it changes the toy's velocity level per axis by
+    ``(i % 3 − 1, i // 3 − 1)``, levels clamped to −2…2 (:func:`catmouse.rules.next_level`), and
+    the commanded velocity is ``level · v_max / 2`` with its length capped at ``v_max``
+    (:func:`catmouse.rules.target_velocity_discrete`; ``v_max`` of the task's toy body, 1.5 m/s
+    for the mouse). The toy keeps its levels (from 0 at the start of the session) exactly as the
+    env would. On a continuous-action task index ``i`` is the movement vector
+    ``DISCRETE_ACTIONS[i]`` at full speed (:func:`catmouse.rules.target_velocity_continuous`).
+    Either way the turret action is that velocity in m/s divided by the runtime's ``dot_speed``
+    (length capped at 1): the dot moves at the speeds the toy learned with, never faster than
+    ``dot_speed`` — a mouse-trained toy tops out at 1.5 m/s, an action of length 0.375 at the
+    default 4 m/s. The dot has no acceleration limit (the mouse's 6 m/s² is not modelled).
+    """
+
+    agent = "mouse_0"
+
+    def __init__(self, path: str | os.PathLike, rng: np.random.Generator | None = None,
+                 dot_speed: float = 4.0) -> None:
+        self.path = Path(path)
+        self.dot_speed = float(dot_speed)
+        loaded = _load_run(self.path, self.agent)
+        self.run_dir, self.algo, self.seed = loaded["run_dir"], loaded["algo"], loaded["seed"]
+        self.task = loaded["task"]
+        self.table, self.table_file, self.discretize_kwargs = loaded["table"], loaded["table_file"], loaded["kw"]
+        self.continuous = self.task.config.action_mode == "continuous"
+        self.config = None
+        self._rebuild = None
+        self.reset(int(rng.integers(2**32)) if isinstance(rng, np.random.Generator) else 0)
+
+    # ------------------------------------------------------------------ setup
+    def reset(self, seed: int) -> None:
+        """A new session: velocity levels 0, the decision clock at 0, tie-breaking reseeded."""
+        self._seed = int(seed)
+        self.level = (0, 0)
+        self.last_action = None
+        self.velocity = (0.0, 0.0)
+        self._tick = 0
+        self._history = None
+        if self.config is not None:
+            self.greedy.reset(self._seed)
+
+    def prepare(self, arena: tuple[float, float], n_cats: int, dt: float) -> None:
+        """The env config the toy's observation is rebuilt for: the task's, in a room of
+        `arena` (m) with `n_cats` cats and no furniture, decided every ``round(1/(dt·control_hz))``
+        ticks of `dt` s. :meth:`act` calls it on the first observation."""
+        from agents.tabular import TablePolicy
+        from catmouse.config import RoomConfig, make_config
+
+        base = self.task.config
+        self.config = make_config(base, layout="empty", n_cats=int(n_cats),
+                                  room=RoomConfig(width=float(arena[0]), height=float(arena[1])))
+        cfg = self.config
+        n = cfg.n_cats
+        self._W, self._H = cfg.room.width, cfg.room.height
+        self._sx, self._sy, self._inv_diag2 = 2.0 / self._W, 2.0 / self._H, 2.0 / cfg.room.diagonal
+        self._vmax = tuple([cfg.cat_body.v_max] * n + [cfg.toy_body.v_max])
+        self.toy_vmax = cfg.toy_body.v_max
+        self.every = max(1, int(round(1.0 / (float(dt) * cfg.control_hz))))
+        self.greedy = TablePolicy(_TaskView(cfg), {self.agent: self.table}, self.discretize_kwargs, eval_epsilon=0.0,
+                                  continuous=self.continuous)
+        self.greedy.reset(self._seed)
+
+    # ------------------------------------------------------------------ acting
+    def env_observation(self, world) -> np.ndarray:
+        """The toy's observation of the env (``obs["mouse_0"]``, float32, window-stacked) in `world`."""
+        from catmouse.observations import kinematic_all
+        from catmouse.sensors import ray_distances
+
+        cfg = self.config
+        W, H = self._W, self._H
+        rays = [ray_distances(world.x[i], world.y[i], (), (), W, H) for i in range(cfg.n_cats + 1)]
+        vec = np.array(kinematic_all(world, rays, cfg, self._sx, self._sy, self._vmax, self._inv_diag2)[cfg.n_cats],
+                       dtype=np.float32)
+        k = cfg.obs.window
+        if k == 1:
+            return vec
+        if self._history is None:
+            self._history = [vec] * k
+        else:
+            self._history = self._history[1:] + [vec]
+        return np.concatenate(self._history)
+
+    def decide(self, world) -> tuple[float, float]:
+        """One decision in `world`: the greedy action on the rebuilt observation; returns the
+        commanded velocity (m/s). ``last_action`` is the table's action (index or vector)."""
+        from catmouse.rules import DISCRETE_ACTIONS, next_level, target_velocity_continuous, target_velocity_discrete
+
+        a = self.greedy.act({self.agent: self.env_observation(world)})[self.agent]
+        self.last_action = a
+        if self.continuous:
+            vx, vy = target_velocity_continuous(float(a[0]), float(a[1]), self.toy_vmax)
+        else:
+            dx, dy = DISCRETE_ACTIONS[int(a)]
+            self.level = (int(next_level(self.level[0], dx)), int(next_level(self.level[1], dy)))
+            vx, vy = target_velocity_discrete(self.level[0], self.level[1], self.toy_vmax)
+        self.velocity = (float(vx), float(vy))
+        return self.velocity
+
+    def act_world(self, world) -> tuple[float, float]:
+        """The toy's velocity (m/s) this tick: a new decision every ``every`` ticks, else the last."""
+        if self._tick % self.every == 0:
+            self.decide(world)
+        self._tick += 1
+        return self.velocity
+
+    def act(self, obs: TurretObservation) -> tuple[float, float]:
+        if self.config is None:
+            self.prepare(obs.arena, len(obs.cats), obs.dt)
+            self._rebuild = _WorldFromObs(sorted(obs.cats))
+        world = self._rebuild.world(obs)
+        vx, vy = self.act_world(world)
+        return unit_action(vx, vy, obs.dot_speed)
+
+    def describe(self) -> dict:
+        return {"policy": f"run:{self.path}", "run_dir": str(self.run_dir), "algo": self.algo, "seed": self.seed,
+                "task": self.task.name, "table": str(self.table_file)}
+
+
+class _TaskView:
+    """What :class:`agents.tabular.TablePolicy` reads of a task: its env config."""
+
+    def __init__(self, config) -> None:
+        self.config = config
+
+
+def _load_run(path: Path, agent: str) -> dict:
+    """The toy's Q table of a runner's run (a directory, its tables.npz or a checkpoint), checked."""
+    import json
+
+    where = f"--policy run:{path}"
+    if not path.exists():
+        raise ValueError(f"{where}: {path} does not exist (give a run directory of `python -m benchmarks.run`, "
+                         "e.g. results/toy_vs_stalker-v0/qlearning/seed_0, or a .npz inside one)")
+    from agents.tabular import N_ACTIONS, TABLES_FILE, discretize_kwargs
+
+    if path.is_dir():
+        run_dir, table_file = path, path / TABLES_FILE
+    elif path.suffix == ".npz":
+        table_file = path
+        run_dir = path.parent.parent if path.parent.name == "checkpoints" else path.parent
+    else:
+        raise ValueError(f"{where}: {path} is neither a run directory nor a .npz "
+                         "(tables.npz or checkpoints/step_*.npz)")
+    cfg_path = run_dir / "config.json"
+    if not cfg_path.exists():
+        raise ValueError(f"{where}: {run_dir} has no config.json: not a run directory of `python -m benchmarks.run`")
+    try:
+        run = json.loads(cfg_path.read_text())["run"]
+        algo, task_name, algo_cfg, seed = run["algo"], run["task"]["name"], run["algo_config"], run.get("seed")
+    except (ValueError, KeyError, TypeError) as e:
+        raise ValueError(f"{where}: {cfg_path} is not a runner's config.json (needs run.algo, run.task.name and "
+                         f"run.algo_config): {type(e).__name__}: {e}") from None
+    if algo not in TABULAR_ALGOS:
+        hint = " (a scripted toy: use --policy scripted:NAME)" if algo == "scripted" else ""
+        raise ValueError(f"{where}: the run was made with --algo {algo!r}; the turret loads the runs of the tabular "
+                         f"learners only ({', '.join(TABULAR_ALGOS)}){hint}")
+    from benchmarks.registry import get_algorithm
+    from benchmarks.tasks import get_task
+
+    try:
+        task = get_task(task_name)
+    except ValueError as e:
+        raise ValueError(f"{where}: {cfg_path}: {e}") from None
+    cfg = task.config
+    if agent not in task.learners:
+        raise ValueError(f"{where}: in task {task.name} the toy {agent} is not a learner (learners: "
+                         f"{', '.join(task.learners)}): the run has no toy to play")
+    if cfg.obs.mode != "kinematic":
+        raise ValueError(f"{where}: task {task.name} uses obs_mode={cfg.obs.mode!r}; the turret rebuilds only "
+                         "kinematic observations (playmeow ones need the cats' engagement, which it does not track)")
+    if not table_file.exists():
+        raise ValueError(f"{where}: {run_dir} has no {TABLES_FILE} (an unfinished run? give one of its "
+                         "checkpoints/step_*.npz)")
+    cls_name = get_algorithm(algo).__name__
+    checkpoint = table_file.name != TABLES_FILE
+    try:
+        with np.load(table_file, allow_pickle=False) as z:
+            files = set(z.files)
+            meta = json.loads(str(z["meta"])) if "meta" in files else {}
+            prefix = "state__q_" if checkpoint else ""
+            key = prefix + agent
+            if checkpoint:
+                agents = sorted(k[len(prefix):] for k in files if k.startswith(prefix))
             else:
-                x, y, vx, vy = c
-                h = math.atan2(vy, vx) if math.hypot(vx, vy) > 0.05 else self._last.get(cid, (0, 0, 0.0))[2]
-            self._last[cid] = (x, y, h)
-            xs.append(x), ys.append(y), vxs.append(vx), vys.append(vy), heads.append(h)
-        tx, ty = obs.target
-        px, py = self._prev_target if self._prev_target is not None else (tx, ty)
-        self._prev_target = (tx, ty)
-        world = WorldState(
-            x=xs + [tx], y=ys + [ty], vx=vxs + [(tx - px) / obs.dt], vy=vys + [(ty - py) / obs.dt],
-            level_x=[0] * (n + 1), level_y=[0] * (n + 1), heading=heads, tiredness=[0.0] * n, interest=[1.0] * n,
-            engaged=[False] * n, since_engaged=[0.0] * n, shapes=())
-        a = self.policy.act(world)
-        ax, ay = float(a[0]) * self.vmax / self.dot_speed, float(a[1]) * self.vmax / self.dot_speed
-        m = math.hypot(ax, ay)
-        return (ax / m, ay / m) if m > 1.0 else (ax, ay)
+                agents = list(meta.get("agents", sorted(files - {"meta"})))
+            if key not in files:
+                raise ValueError(f"{where}: {table_file} has Q tables for {agents or 'no agent'} but none for the "
+                                 f"toy {agent}: a run of a different agent, or not a Q-table file")
+            table = np.asarray(z[key], dtype=np.float64)
+    except ValueError as e:
+        if str(e).startswith(where):
+            raise
+        raise ValueError(f"{where}: cannot read {table_file}: {e}") from None
+    except (OSError, KeyError) as e:
+        raise ValueError(f"{where}: cannot read {table_file}: {type(e).__name__}: {e}") from None
+    if not checkpoint and meta.get("algo", cls_name) != cls_name:
+        raise ValueError(f"{where}: {table_file} was written by {meta['algo']} but config.json says --algo {algo} "
+                         f"({cls_name})")
+    if not checkpoint and "continuous" in meta and bool(meta["continuous"]) != (cfg.action_mode == "continuous"):
+        raise ValueError(f"{where}: {table_file} is for {'continuous' if meta['continuous'] else 'discrete'} actions "
+                         f"but task {task.name} has action_mode={cfg.action_mode!r}")
+    try:
+        kw = discretize_kwargs(meta["config"] if "config" in meta else algo_cfg)
+    except (KeyError, TypeError, ValueError) as e:
+        raise ValueError(f"{where}: the run's discretiser arguments are incomplete: {type(e).__name__}: {e}") from None
+    from catmouse.wrappers.discretize import Discretize
+
+    n = Discretize(cfg, agent, **kw).n
+    if table.shape != (n, N_ACTIONS):
+        raise ValueError(f"{where}: the Q table for {agent} in {table_file} has shape {table.shape}, but task "
+                         f"{task.name}'s discretiser (sectors={kw['sectors']}, "
+                         f"distance_edges={list(kw['distance_edges'])}, obstacle_near={kw['obstacle_near']}) has "
+                         f"{n} states x {N_ACTIONS} actions")
+    if not np.isfinite(table).all():
+        raise ValueError(f"{where}: the Q table for {agent} in {table_file} has non-finite values")
+    return {"run_dir": run_dir, "algo": algo, "seed": seed, "task": task, "table": table, "table_file": table_file,
+            "kw": kw}
 
 
 def _call_factory(factory: Callable, where: str, **kw) -> Policy:
@@ -203,10 +485,20 @@ def _call_factory(factory: Callable, where: str, **kw) -> Policy:
     return policy
 
 
+_SPECS = "scripted:NAME, builtin:NAME, run:DIR (a benchmark runner's run), a .py file or module:factory"
+
+
 def load_policy(spec: str, *, rng: np.random.Generator, dot_speed: float = 4.0) -> Policy:
-    """``scripted:NAME`` (built in), a ``.py`` file with ``make_policy()``, or ``module:factory``."""
+    """``scripted:NAME``, ``builtin:NAME``, ``run:DIR`` (:class:`LearnedToy`), a ``.py`` file with
+    ``make_policy()``, or ``module:factory``."""
     if not isinstance(spec, str) or not spec:
-        raise ValueError(f"--policy must be scripted:NAME, a .py file or module:factory, got {spec!r}")
+        raise ValueError(f"--policy must be {_SPECS}, got {spec!r}")
+    if spec.startswith("run:"):
+        path = spec.split(":", 1)[1]
+        if not path:
+            raise ValueError("--policy run:DIR needs a run directory, "
+                             "e.g. run:results/toy_vs_stalker-v0/qlearning/seed_0")
+        return LearnedToy(path, rng=rng, dot_speed=dot_speed)
     if spec.startswith("builtin:"):
         return ScriptedDot(spec.split(":", 1)[1], rng=rng)
     if spec.startswith("scripted:"):
@@ -238,4 +530,4 @@ def load_policy(spec: str, *, rng: np.random.Generator, dot_speed: float = 4.0) 
         if factory is None:
             raise ValueError(f"policy {spec}: {modname} has no {attr!r}")
         return _call_factory(factory, spec, rng=rng, dot_speed=dot_speed)
-    raise ValueError(f"--policy must be scripted:NAME, a .py file or module:factory, got {spec!r}")
+    raise ValueError(f"--policy must be {_SPECS}, got {spec!r}")

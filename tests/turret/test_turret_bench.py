@@ -22,3 +22,21 @@ def test_hil_tiny(tmp_path, monkeypatch):
     assert (tmp_path / "hil.png").exists()
     for e in res["through_turret"]["episodes"]:
         assert 0.0 <= e["engaged_s"] <= e["duration_s"] + 1e-9 <= 3.0 + 1e-9
+
+
+def test_hil_tiny_with_the_best_learned_toy(tmp_path, monkeypatch):
+    pytest.importorskip("pymunk")
+    pick = turret_bench.best_learned_run()
+    assert pick is not None and pick["algo"] in ("qlearning", "mc_control")
+    assert pick["eval"]["duration_s"]["mean"] >= 8.0 and "run_away_eval_same_seeds" in pick
+    monkeypatch.setattr(turret_bench, "OUT", tmp_path)
+    res = turret_bench.bench_hil(episodes=2, max_seconds=3.0, cat="stalker", toy="run_away", learned="auto")
+    lr = res["learned"]
+    assert lr["run_dir"] == str(pick["run_dir"]) and lr["eval_json"] == pick["eval"]
+    for part in ("pure_simulation", "through_turret"):
+        assert [e["seed"] for e in lr[part]["episodes"]] == [0, 1]
+        for e in lr[part]["episodes"]:
+            assert 0.0 <= e["engaged_s"] <= e["duration_s"] + 1e-9 <= 3.0 + 1e-9
+    assert (tmp_path / "hil.png").exists()
+    res = turret_bench.bench_hil(episodes=1, max_seconds=1.0, cat="stalker", toy="run_away", plot=False)
+    assert "learned" not in res
