@@ -6,7 +6,10 @@
   search), which is rarer and not held to the target.
 * ``jitter``: the 50 Hz runtime loop in real time (``RealClock``) with simulated servos, a synthetic
   moving cat, the built-in run-away dot, the safety layer and the session log, for ``--seconds``
-  (default 300 = 5 minutes). Targets: worst-case period ≤ 25 ms, no host-watchdog trip.
+  (default 300 = 5 minutes). Targets: worst-case period ≤ 25 ms, no host-watchdog trip. Then, for
+  the same duration and priority, the platform's bare loop (the same clock at 50 Hz doing no work;
+  ``--no-baseline`` skips it) and, on Linux, the CPU time the hypervisor stole during each run:
+  what the machine itself allows, against which the runtime's figure is read.
 * ``hil``: the hardware-in-the-loop figure: the run-away scripted toy against the stalking cat,
   ``--episodes`` (default 20) seeded episodes in pure simulation (50 Hz control) versus through the
   turret (the same env and seeds, the toy's action going through the safety layer and simulated
@@ -116,7 +119,60 @@ class _SyntheticCat:
         return [CatFix("cat_0", now, 2.0 + 1.2 * math.cos(0.3 * now), 1.5 + 0.9 * math.sin(0.3 * now), now)]
 
 
-def bench_jitter(seconds: float, rt_priority: int | None = None) -> dict:
+def _steal_jiffies() -> int | None:
+    """CPU time the hypervisor gave to others (the `steal` field of /proc/stat), or None."""
+    try:
+        with open("/proc/stat") as f:
+            fields = f.readline().split()
+        return int(fields[8])
+    except (OSError, IndexError, ValueError):
+        return None
+
+
+def _with_fifo(rt_priority, fn):
+    """Run `fn()` under SCHED_FIFO at `rt_priority` (None: as is), restoring the policy after."""
+    if rt_priority is None:
+        return fn()
+    old = os.sched_getscheduler(0), os.sched_getparam(0)
+    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(rt_priority))
+    try:
+        return fn()
+    finally:
+        os.sched_setscheduler(0, *old)
+
+
+def bare_loop(seconds: float, rt_priority: int | None = None, hz: float = 50.0) -> dict:
+    """The platform's own jitter: the runtime's clock (sleep, then spin) at the same rate and
+    priority, with no work at all. A loop that does nothing cannot beat this worst case."""
+    from catmouse.turret.runtime import RealClock
+
+    clock = RealClock()
+    period = 1.0 / hz
+
+    def run():
+        periods = []
+        t0 = deadline = clock.now()
+        prev = None
+        while True:
+            clock.sleep_until(deadline)
+            start = clock.now()
+            if prev is not None:
+                periods.append(start - prev)
+            prev = start
+            if start - t0 >= seconds:
+                return periods
+            deadline += period
+
+    steal0 = _steal_jiffies()
+    periods = np.array(_with_fifo(rt_priority, run))
+    steal1 = _steal_jiffies()
+    return {"seconds": seconds, "rt_priority": rt_priority, "ticks": int(len(periods)) + 1,
+            "mean_period_s": float(periods.mean()), "p99_period_s": float(np.percentile(periods, 99)),
+            "max_period_s": float(periods.max()), "periods_over_25ms": int((periods > 0.025).sum()),
+            "steal_jiffies": None if steal0 is None else steal1 - steal0}
+
+
+def bench_jitter(seconds: float, rt_priority: int | None = None, baseline: bool = True) -> dict:
     import logging
 
     from catmouse.turret.backends import SimulatedServos
@@ -128,24 +184,25 @@ def bench_jitter(seconds: float, rt_priority: int | None = None) -> dict:
     logging.getLogger("catmouse.turret.safety").setLevel(logging.ERROR)
     cal = simulated_calibration()
     clock = RealClock()
+    steal0 = _steal_jiffies()
     with tempfile.TemporaryDirectory() as d:
         rt = TurretRuntime(cal, SimulatedServos(clock.now), _SyntheticCat(clock), ScriptedDot("runaway"),
                            SafetyLayer(cal), clock, hz=50.0, duration=seconds, log_path=Path(d) / "jitter",
                            rt_priority=rt_priority)
         s = rt.run()
+    steal1 = _steal_jiffies()
     t = s.loop_timing
     try:
         load = os.getloadavg()
     except OSError:
         load = None
-    return {"seconds": seconds, "rt_priority": rt_priority, "load_average_at_end": load, "loop_timing": t, "laser_on_fraction": s.laser_on_fraction,
-            "interventions": s.interventions, "target_max_period_s": 0.025,
-            "pass": t["max_period_s"] <= 0.025 and s.host_watchdog_trips == 0}
-
-
-# ------------------------------------------------------------------------------------------------
-# hardware in the loop
-# ------------------------------------------------------------------------------------------------
+    out = {"seconds": seconds, "rt_priority": rt_priority, "load_average_at_end": load, "loop_timing": t,
+           "steal_jiffies": None if steal0 is None else steal1 - steal0,
+           "laser_on_fraction": s.laser_on_fraction, "interventions": s.interventions,
+           "target_max_period_s": 0.025, "pass": t["max_period_s"] <= 0.025 and s.host_watchdog_trips == 0}
+    if baseline:
+        out["platform_bare_loop"] = bare_loop(seconds, rt_priority)
+    return out
 
 
 def _ci95(x) -> list:
@@ -341,6 +398,8 @@ def main(argv=None) -> int:
     p.add_argument("what", nargs="?", default="all", choices=["speed", "jitter", "hil", "all"])
     p.add_argument("--seconds", type=float, default=300.0, help="jitter: seconds of real-time running")
     p.add_argument("--rt-priority", type=int, default=None, help="jitter: SCHED_FIFO priority for the loop")
+    p.add_argument("--no-baseline", action="store_true",
+                   help="jitter: skip the platform's bare loop (same clock, rate, priority and duration, no work)")
     p.add_argument("--name", default=None, help="result file name (default: the benchmark's name)")
     p.add_argument("--calls", type=int, default=20000, help="speed: safety calls to time")
     p.add_argument("--episodes", type=int, default=20, help="hil: episodes per condition")
@@ -357,7 +416,7 @@ def main(argv=None) -> int:
         if w == "speed":
             res = bench_speed(a.calls)
         elif w == "jitter":
-            res = bench_jitter(a.seconds, a.rt_priority)
+            res = bench_jitter(a.seconds, a.rt_priority, baseline=not a.no_baseline)
         else:
             res = bench_hil(a.episodes, a.max_seconds, a.cat, a.toy,
                             learned=None if a.learned == "none" else a.learned, plot=not a.no_write)

@@ -11,7 +11,11 @@ def test_speed_and_jitter_tiny(tmp_path, monkeypatch):
     assert "keepout" in res["intervention"]["reasons"]
     res = turret_bench.bench_jitter(0.3)
     assert res["loop_timing"]["ticks"] > 0 and res["loop_timing"]["host_watchdog_trips"] == 0
-    assert set(res) >= {"pass", "loop_timing", "target_max_period_s"}
+    assert set(res) >= {"pass", "loop_timing", "target_max_period_s", "platform_bare_loop"}
+    bare = res["platform_bare_loop"]
+    assert 14 <= bare["ticks"] <= 17 and 0.015 < bare["mean_period_s"] < 0.03  # 0.3 s at 50 Hz
+    assert bare["max_period_s"] >= bare["p99_period_s"] > 0 and bare["max_period_s"] >= bare["mean_period_s"]
+    assert "platform_bare_loop" not in turret_bench.bench_jitter(0.1, baseline=False)
 
 
 def test_hil_tiny(tmp_path, monkeypatch):
