@@ -49,6 +49,60 @@ def reset_seconds(make, n: int) -> float:
     return (time.perf_counter() - t0) / n
 
 
+class BarePymunk:
+    """The floor under any env on this physics: two force-driven discs in a walled 4 x 3 m room,
+    5 ticks of pymunk per step like the default config (through the same direct chipmunk calls
+    as ``catmouse.physics``), and the PettingZoo parallel return values (float32 observations of
+    the positions and velocities, rewards, terminations, truncations, infos) — no rules, no
+    furniture, no validation, no resets inside the 1000-step episode."""
+
+    possible_agents = ["cat_0", "mouse_0"]
+
+    def __init__(self):
+        import pymunk
+        self.space = space = pymunk.Space()
+        space.damping = 1.0
+        walls = [((0, 0), (4, 0)), ((4, 0), (4, 3)), ((4, 3), (0, 3)), ((0, 3), (0, 0))]
+        space.add(*[pymunk.Segment(space.static_body, a, b, 0.05) for a, b in walls])
+        self.bodies = []
+        for x in (1.0, 3.0):
+            b = pymunk.Body(4.0, float("inf"))
+            b.position = (x, 1.5)
+            space.add(b, pymunk.Circle(b, 0.15))
+            self.bodies.append(b)
+        self.agents = list(self.possible_agents)
+        self.t = 0
+        self._space = space._space
+        self._bodies = [b._body for b in self.bodies]
+
+    def action_space(self, agent):
+        from gymnasium import spaces
+        return spaces.Discrete(9)
+
+    def reset(self, seed=None):
+        self.t = 0
+        self.agents = list(self.possible_agents)
+
+    def step(self, actions):
+        from pymunk._chipmunk import lib
+
+        pairs = [(b, ((a % 3 - 1) * 4.0, (a // 3 - 1) * 4.0)) for b, a in zip(self._bodies, actions.values())]
+        for _ in range(5):
+            for b, f in pairs:
+                lib.cpBodySetForce(b, f)
+            lib.cpSpaceStep(self._space, 0.02)
+        obs = {}
+        for a, b in zip(self.agents, self._bodies):
+            p, v = lib.cpBodyGetPosition(b), lib.cpBodyGetVelocity(b)
+            obs[a] = np.array((p.x, p.y, v.x, v.y), dtype=np.float32)
+        self.t += 1
+        done = self.t >= 1000
+        if done:
+            self.agents = []
+        return (obs, dict.fromkeys(obs, 0.0), dict.fromkeys(obs, False), dict.fromkeys(obs, done),
+                {a: {} for a in obs})
+
+
 def best(f, repeats):
     return max(f() for _ in range(repeats))
 
@@ -67,6 +121,10 @@ def main(argv=None):
     for name, kw in configs.items():
         rows[name] = best(lambda: steps_per_second(lambda: parallel_env(**kw), args.steps), args.repeats)
         print(f"{name:48s} {rows[name]:10,.0f} steps/s")
+    rows["reference: bare pymunk, 2 discs, no rules"] = best(lambda: steps_per_second(BarePymunk, args.steps),
+                                                             args.repeats)
+    print(f"{'reference: bare pymunk, 2 discs, no rules':48s} {rows['reference: bare pymunk, 2 discs, no rules']:10,.0f}"
+          " steps/s")
     reset_ms = min(reset_seconds(parallel_env, 500) for _ in range(args.repeats)) * 1e3
     print(f"{'reset, default config':48s} {reset_ms:10.3f} ms")
     out = {"steps_per_second": rows, "reset_ms": reset_ms, "python": platform.python_version(),

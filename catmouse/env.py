@@ -294,14 +294,20 @@ class CatMouseEnv(ParallelEnv):
     def _parse_actions(self, actions):
         """Validated actions in agent order (an index, or an (ax, ay) pair of floats); raises
         ``ValueError`` naming the agent before anything changes."""
-        if self._discrete and type(actions) is dict and len(actions) == len(self.agents):
-            # Fast path: plain ints for exactly the live agents (all agents live until the end).
+        if type(actions) is dict and len(actions) == len(self.agents):
+            # Fast paths, for exactly the live agents (all agents live until the end): plain ints,
+            # or float arrays of shape (2,). Anything else is checked (and its error named) below.
             try:
                 acts = [actions[a] for a in self.agents]
             except KeyError:
-                acts = None
-            if acts and all(type(a) is int and 0 <= a <= 8 for a in acts):
-                return acts
+                acts = ()
+            if self._discrete:
+                if acts and all(type(a) is int and 0 <= a <= 8 for a in acts):
+                    return acts
+            elif acts and all(type(a) is np.ndarray and a.shape == (2,) and a.dtype.kind == "f" for a in acts):
+                pairs = [a.tolist() for a in acts]
+                if all(-1.0 <= ax <= 1.0 and -1.0 <= ay <= 1.0 for ax, ay in pairs):
+                    return pairs
         return self._check_actions(actions)
 
     def _check_actions(self, actions):

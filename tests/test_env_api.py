@@ -91,6 +91,31 @@ def test_two_envs_same_seed_match_exactly(cfg):
     assert_same(t1, t2)
 
 
+@pytest.mark.parametrize("mode", ["discrete", "continuous"])
+def test_action_types_give_the_same_episode(mode):
+    """The fast path (plain ints, float arrays of shape (2,)) and the checked path (numpy ints,
+    tuples, lists, float64) step the env identically."""
+    rng = np.random.default_rng(3)
+    if mode == "discrete":
+        raw = rng.integers(9, size=(300, 2))
+        kinds = [lambda a: int(a), lambda a: np.int64(a)]
+    else:
+        raw = rng.uniform(-1, 1, (300, 2, 2)).astype(np.float32)
+        kinds = [lambda a: a, lambda a: tuple(float(v) for v in a), lambda a: list(a.astype(np.float64))]
+    traces = []
+    for kind in kinds:
+        e = parallel_env(action_mode=mode)
+        e.reset(seed=4)
+        trace = []
+        for acts in raw:
+            if not e.agents:
+                e.reset()
+            trace.append(e.step({a: kind(v) for a, v in zip(e.possible_agents, acts)}))
+        traces.append(trace)
+    for t in traces[1:]:
+        assert_same(traces[0], t)
+
+
 def test_reset_with_same_seed_repeats_the_episode():
     e = parallel_env()
     t1 = rollout(e, 5, 500, 1)
