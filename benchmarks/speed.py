@@ -2,8 +2,13 @@
 
 Steps per second of one env (every agent acts once per step, random valid actions drawn in
 advance, resets included), for the default config (random layout, kinematic observations with
-range sensors) and for ``obs_mode="playmeow"`` (no range sensors), and the reset time. Where the
-``mpe2`` package is installed, MPE2's ``simple_tag_v3`` parallel env is measured in the same run.
+range sensors) and for ``obs_mode="playmeow"`` (no range sensors), each against its target, and
+the reset time. A reference row gives the floor under any env on this physics: two discs pushed
+by forces through the same 5 pymunk ticks a step, returning PettingZoo's dicts and nothing else
+(:class:`BarePymunk`). Where the ``mpe2`` package is installed, MPE2's ``simple_tag_v3`` parallel
+env is measured in the same run, and every figure is also given as a multiple of it: this
+shared 2-core VM's speed drifts over hours (MPE2 has measured 1,500–1,900 steps/s in this
+project's runs, and 2,800 when the environment issue was filed); the multiples drift less.
 """
 
 from __future__ import annotations
@@ -107,6 +112,11 @@ def best(f, repeats):
     return max(f() for _ in range(repeats))
 
 
+TARGETS = {"default (random layout, kinematic + rays)": 20_000, "obs_mode=playmeow": 40_000}
+"""Steps/s the environment issue asks of this 2-core machine."""
+FLOOR = "reference: bare pymunk, 2 discs, no rules"
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=20_000, help="env steps per measurement")
@@ -120,15 +130,15 @@ def main(argv=None):
                                                             "obs_mode": "playmeow", "rewards": "playmeow"}}
     for name, kw in configs.items():
         rows[name] = best(lambda: steps_per_second(lambda: parallel_env(**kw), args.steps), args.repeats)
-        print(f"{name:48s} {rows[name]:10,.0f} steps/s")
-    rows["reference: bare pymunk, 2 discs, no rules"] = best(lambda: steps_per_second(BarePymunk, args.steps),
-                                                             args.repeats)
-    print(f"{'reference: bare pymunk, 2 discs, no rules':48s} {rows['reference: bare pymunk, 2 discs, no rules']:10,.0f}"
-          " steps/s")
+        target = TARGETS.get(name)
+        verdict = "" if target is None else f"   target {target:,}: {'met' if rows[name] >= target else 'NOT met'}"
+        print(f"{name:48s} {rows[name]:10,.0f} steps/s{verdict}")
+    rows[FLOOR] = best(lambda: steps_per_second(BarePymunk, args.steps), args.repeats)
+    print(f"{FLOOR:48s} {rows[FLOOR]:10,.0f} steps/s")
     reset_ms = min(reset_seconds(parallel_env, 500) for _ in range(args.repeats)) * 1e3
-    print(f"{'reset, default config':48s} {reset_ms:10.3f} ms")
-    out = {"steps_per_second": rows, "reset_ms": reset_ms, "python": platform.python_version(),
-           "machine": platform.machine()}
+    print(f"{'reset, default config':48s} {reset_ms:10.3f} ms   target < 1 ms: {'met' if reset_ms < 1 else 'NOT met'}")
+    out = {"steps_per_second": rows, "targets": TARGETS, "reset_ms": reset_ms, "python": platform.python_version(),
+           "machine": platform.machine(), "command": "python -m benchmarks.speed" + (f" --json {args.json}" if args.json else "")}
     try:
         from mpe2 import simple_tag_v3
     except ImportError:
@@ -136,9 +146,12 @@ def main(argv=None):
     else:
         mpe = best(lambda: steps_per_second(lambda: simple_tag_v3.parallel_env(max_cycles=1000), args.steps // 4),
                    args.repeats)
-        ratio = rows["default (random layout, kinematic + rays)"] / mpe
-        print(f"{'MPE2 simple_tag_v3 (parallel)':48s} {mpe:10,.0f} steps/s   catmouse default / MPE2 = {ratio:.1f}x")
+        print(f"{'MPE2 simple_tag_v3 (parallel)':48s} {mpe:10,.0f} steps/s")
         out["mpe2_simple_tag_v3"] = mpe
+        out["times_mpe2"] = {k: v / mpe for k, v in rows.items()}
+        print("as multiples of MPE2 in this run (a machine-independent figure):")
+        for k, v in out["times_mpe2"].items():
+            print(f"  {k:46s} {v:8.1f}x")
     if args.json:
         from benchmarks.io import write_json_atomic
         write_json_atomic(args.json, out)
