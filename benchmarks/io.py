@@ -1,36 +1,21 @@
 """Atomic file writes for results: a crash never leaves half a file.
 
-Every writer writes a temporary file in the target's folder, flushes and fsyncs it, then renames
-it over the target (``os.replace`` is atomic on POSIX and Windows), so a reader sees the old file
-or the new one, never a mix.
+Every writer goes through :func:`catmouse.data.atomic.write_bytes_atomic`: a temporary file in the
+target's folder, flushed, fsynced and renamed over the target, so a reader sees the old file or
+the new one, never a mix.
 """
 
 from __future__ import annotations
 
 import io
 import json
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from catmouse.data.atomic import write_bytes_atomic
 
-def write_bytes_atomic(path, data: bytes) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+__all__ = ["write_bytes_atomic", "write_text_atomic", "write_json_atomic", "write_npz_atomic", "write_figure_atomic"]
 
 
 def write_text_atomic(path, text: str) -> Path:

@@ -118,7 +118,8 @@ FLOOR = "reference: bare pymunk, 2 discs, no rules"
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="python -m benchmarks.speed", description=__doc__.splitlines()[0],
+                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     ap.add_argument("--steps", type=int, default=20_000, help="env steps per measurement")
     ap.add_argument("--repeats", type=int, default=3, help="measurements per figure; the best is reported")
     ap.add_argument("--json", help="also write the figures to this JSON file")

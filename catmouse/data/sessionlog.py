@@ -59,12 +59,13 @@ import json
 import math
 import os
 import re
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
+
+from catmouse.data.atomic import write_bytes_atomic
 
 __all__ = [
     "SCHEMA_VERSION",
@@ -236,21 +237,7 @@ def _check_meta(meta: Mapping[str, Any], columns: list[str], where: str) -> None
 
 
 def _atomic_write_json(path: Path, obj: Mapping[str, Any]) -> None:
-    text = json.dumps(obj, indent=2, sort_keys=False, allow_nan=False)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-            f.write("\n")
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
+    write_bytes_atomic(path, (json.dumps(obj, indent=2, sort_keys=False, allow_nan=False) + "\n").encode("utf-8"))
 
 
 def _format_number(value: Any, col: str, row: int, where: str) -> str:
