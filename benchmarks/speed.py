@@ -3,12 +3,13 @@
 Steps per second of one env (every agent acts once per step, random valid actions drawn in
 advance, resets included), for the default config (random layout, kinematic observations with
 range sensors) and for ``obs_mode="playmeow"`` (no range sensors), each against its target, and
-the reset time. A reference row gives the floor under any env on this physics: two discs pushed
-by forces through the same 5 pymunk ticks a step, returning PettingZoo's dicts and nothing else
-(:class:`BarePymunk`). Where the ``mpe2`` package is installed, MPE2's ``simple_tag_v3`` parallel
-env is measured in the same run, and every figure is also given as a multiple of it: this
-shared 2-core VM's speed drifts over hours (MPE2 has measured 1,500–1,900 steps/s in this
-project's runs, and 2,800 when the environment issue was filed); the multiples drift less.
+the reset time. A reference row gives the floor under any env on this physics: two discs pushed by
+forces through the same 5 pymunk ticks a step, returning PettingZoo's dicts and nothing else
+(:class:`BarePymunk`); each env figure is also given as a fraction of it, which drifts less than
+the figures themselves on a shared VM. Where the ``mpe2`` package is installed, MPE2's
+``simple_tag_v3`` parallel env is measured in the same run, and every figure is also given as a
+multiple of it (this shared 2-core VM's speed drifts over hours: MPE2 has measured 1,500–1,900
+steps/s in this project's runs, and 2,800 when the environment issue was filed).
 """
 
 from __future__ import annotations
@@ -136,9 +137,14 @@ def main(argv=None):
         print(f"{name:48s} {rows[name]:10,.0f} steps/s{verdict}")
     rows[FLOOR] = best(lambda: steps_per_second(BarePymunk, args.steps), args.repeats)
     print(f"{FLOOR:48s} {rows[FLOOR]:10,.0f} steps/s")
+    print("as fractions of the floor in this run (the targets are 0.20 and 0.40 of the ~100,000 steps/s the env issue "
+          "gives for a bare pymunk env here):")
+    for k in configs:
+        print(f"  {k:46s} {rows[k] / rows[FLOOR]:8.2f}")
     reset_ms = min(reset_seconds(parallel_env, 500) for _ in range(args.repeats)) * 1e3
     print(f"{'reset, default config':48s} {reset_ms:10.3f} ms   target < 1 ms: {'met' if reset_ms < 1 else 'NOT met'}")
-    out = {"steps_per_second": rows, "targets": TARGETS, "reset_ms": reset_ms, "python": platform.python_version(),
+    out = {"steps_per_second": rows, "fraction_of_floor": {k: rows[k] / rows[FLOOR] for k in configs},
+           "targets": TARGETS, "reset_ms": reset_ms, "python": platform.python_version(),
            "machine": platform.machine(), "command": "python -m benchmarks.speed" + (f" --json {args.json}" if args.json else "")}
     try:
         from mpe2 import simple_tag_v3
