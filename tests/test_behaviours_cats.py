@@ -368,3 +368,35 @@ def test_policy_base_needs_reset_before_act():
     with pytest.raises(ValueError, match="reset"):
         ChaserCat(env.config).act(env.world)
     assert issubclass(ChaserCat, ScriptedPolicy)
+
+
+def test_planner_linspace_equals_numpy():
+    from catmouse.behaviours.control import linspace
+
+    rng = np.random.default_rng(5)
+    for _ in range(2000):
+        a = float(rng.uniform(0, 3))
+        b = a + float(rng.choice([rng.uniform(1e-9, 1e-3), rng.uniform(0, 6)]))
+        n = int(rng.integers(2, 300))
+        assert np.array_equal(linspace(a, b, n), np.linspace(a, b, n)), (a, b, n)
+    assert np.array_equal(linspace(0.0, 5e-324, 3), np.linspace(0.0, 5e-324, 3))  # the denormal case
+
+
+def test_velocity_to_action_matches_the_levels_one_by_one():
+    """The cached level targets give the same choice as computing every level's target."""
+    from catmouse import rules as R
+    from catmouse.behaviours.base import _LEVELS, velocity_to_action
+
+    rng = np.random.default_rng(2)
+    for _ in range(500):
+        v_max = float(rng.choice([1.5, 3.0, 4.0]))
+        level = tuple(int(v) for v in rng.integers(-2, 3, 2))
+        vx, vy = (float(v) for v in rng.uniform(-1.2 * v_max, 1.2 * v_max, 2))
+        act, new, res = velocity_to_action(True, v_max, level, vx, vy)
+        best = min(_LEVELS, key=lambda lv: ((R.target_velocity_discrete(*lv, v_max)[0] - vx) ** 2
+                                           + (R.target_velocity_discrete(*lv, v_max)[1] - vy) ** 2))
+        step = tuple((b > a) - (b < a) for a, b in zip(level, best))
+        assert act == (step[0] + 1) + 3 * (step[1] + 1) and new == (level[0] + step[0], level[1] + step[1])
+        tx, ty = R.target_velocity_discrete(*new, v_max)
+        h = v_max / R.MAX_LEVEL
+        assert res == (min(max(vx - tx, -h), h), min(max(vy - ty, -h), h))

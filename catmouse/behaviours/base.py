@@ -23,6 +23,7 @@ wrong length, ``obs_mode="playmeow"``, non-finite values — raises ``ValueError
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -46,6 +47,12 @@ def fixed_shapes(config: EnvConfig) -> tuple:
 
 
 _LEVELS = tuple((lx, ly) for ly in range(-R.MAX_LEVEL, R.MAX_LEVEL + 1) for lx in range(-R.MAX_LEVEL, R.MAX_LEVEL + 1))
+
+
+@functools.lru_cache(maxsize=64)
+def _level_targets(v_max: float) -> tuple:
+    """``(level, target velocity)`` of every velocity level, in `_LEVELS` order."""
+    return tuple((lv, R.target_velocity_discrete(lv[0], lv[1], v_max)) for lv in _LEVELS)
 
 
 def velocity_to_action(discrete: bool, v_max: float, level: tuple, vx: float, vy: float,
@@ -73,15 +80,14 @@ def velocity_to_action(discrete: bool, v_max: float, level: tuple, vx: float, vy
         residual = (0.0, 0.0)
     wx, wy = vx + residual[0], vy + residual[1]
     best, best_d = None, math.inf
-    for lx, ly in _LEVELS:
-        tx, ty = R.target_velocity_discrete(lx, ly, v_max)
+    for lv, (tx, ty) in _level_targets(v_max):
         d = (tx - wx) ** 2 + (ty - wy) ** 2
         if d < best_d - 1e-12:
-            best, best_d = (lx, ly), d
+            best, best_d = lv, d
     dx = (best[0] > level[0]) - (best[0] < level[0])
     dy = (best[1] > level[1]) - (best[1] < level[1])
     new = (level[0] + dx, level[1] + dy)
-    tx, ty = R.target_velocity_discrete(new[0], new[1], v_max)
+    tx, ty = _level_targets(v_max)[(new[1] + R.MAX_LEVEL) * (2 * R.MAX_LEVEL + 1) + new[0] + R.MAX_LEVEL][1]
     h = v_max / R.MAX_LEVEL
     rx = min(max(wx - tx, -h), h)
     ry = min(max(wy - ty, -h), h)

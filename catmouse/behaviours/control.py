@@ -70,6 +70,20 @@ def inside_furniture(shapes, x, y) -> bool:
     return any(s.contains(x, y) for s in shapes)
 
 
+
+def linspace(a: float, b: float, n: int) -> np.ndarray:
+    """``np.linspace(a, b, n)`` for n >= 2, by the same floating-point operations (``k * step + a``,
+    the last point exactly `b`) without its per-call overhead, which dominates for the short lines
+    the cats check many times a step. A test checks it against numpy's."""
+    step = (b - a) / (n - 1)
+    if step == 0.0:  # numpy's special case for denormal steps
+        return np.linspace(a, b, n)
+    t = np.arange(n, dtype=np.float64)
+    t *= step
+    t += a
+    t[-1] = b
+    return t
+
 class Planner:
     """Shortest paths for a disc of `radius` among `shapes` in a `width` x `height` room.
 
@@ -137,11 +151,12 @@ class Planner:
         if b <= a:
             return True
         n = int((b - a) / (GRID / 2)) + 2
-        t = np.linspace(a, b, n) / max(L, 1e-12)
+        t = linspace(a, b, n) / max(L, 1e-12)
         xs = x0 + (x1 - x0) * t
         ys = y0 + (y1 - y0) * t
-        cx = np.clip((xs / GRID).astype(np.int64), 0, self.nx - 1)
-        cy = np.clip((ys / GRID).astype(np.int64), 0, self.ny - 1)
+        # np.minimum/np.maximum rather than np.clip: the same integers, without np.clip's overhead.
+        cx = np.minimum(np.maximum((xs / GRID).astype(np.int64), 0), self.nx - 1)
+        cy = np.minimum(np.maximum((ys / GRID).astype(np.int64), 0), self.ny - 1)
         return not self.occ[cy, cx].any()
 
     # ------------------------------------------------------------------ paths
