@@ -241,7 +241,8 @@ class CatMouseEnv(ParallelEnv):
         self.agents = list(self.possible_agents)
         self._history = None
         obs = self._observe(reset=True)
-        infos = self._infos([dict.fromkeys(R.CAT_TERMS, 0.0) for _ in range(n)], dict.fromkeys(self._p.toy_keys, 0.0), None)
+        zero_cats = [dict.fromkeys(R.CAT_TERMS, 0.0) for _ in range(n)]
+        infos = self._infos(zero_cats, dict.fromkeys(self._p.toy_keys, 0.0), None)
         if self.render_mode == "human":
             self.render()
         return obs, infos

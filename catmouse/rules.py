@@ -1,10 +1,10 @@
 """The rules of the game as pure functions of plain values.
 
 Nothing here touches pymunk, the PettingZoo layer or an RNG: random reward terms take their
-Gaussian samples (``mean + std * z``, z drawn by the caller) as an argument. Each function works on Python floats and bools (the
-single env) and, given ``ops=NUMPY``, on numpy arrays of any shape (a batched stepper over many
-worlds): this module is the one source of truth for actions to forces, heading, energy,
-engagement, rewards and episode ends.
+Gaussian samples (``mean + std * z``, z drawn by the caller) as an argument. Each function works
+on Python floats and bools (the single env) and, given ``ops=NUMPY``, on numpy arrays of any shape
+(a batched stepper over many worlds): this module is the one source of truth for actions to
+forces, heading, energy, engagement, rewards and episode ends.
 
 Booleans are combined with ``&`` and ``|`` and turned into numbers by multiplication, which holds
 for Python bools and numpy bool arrays alike.
