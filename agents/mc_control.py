@@ -19,6 +19,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from agents.tabular import N_ACTIONS, VECTORS, TabularLearner, _check, check_common, epsilon_greedy, new_table
+from benchmarks.metrics import EpisodeTally
 
 
 @dataclass
@@ -68,27 +69,16 @@ class MCControl(TabularLearner):
         eps = self.cfg.epsilon
         values = VECTORS if self.continuous else range(N_ACTIONS)
         everyone = session.env.possible_agents
-        cats = [a for a in everyone if a.startswith("cat")]
         while not session.done:
             # --- play one episode with the epsilon-soft policy, recording (s, a, r) per learner
             obs, _ = stepper.reset(seed=session.env_seed(session.episodes))
             S = [index[i](obs[agents[i]]) for i in ks]
             A = [epsilon_greedy(tables[i][S[i]], eps, rnd) for i in ks]
             acts = {agents[i]: values[A[i]] for i in ks}
-            returns = dict.fromkeys(everyone, 0.0)
-            length = bumps = prohibited = engaged = 0
+            tally = EpisodeTally(everyone)
             while True:
                 obs, rew, term, trunc, infos = stepper.step(acts)
-                length += 1
-                for a in everyone:
-                    returns[a] += rew[a]
-                im = infos["mouse_0"]
-                bumps += im["bumps"]
-                prohibited += im["prohibited"]
-                for c in cats:
-                    if infos[c]["engaged"]:
-                        engaged += 1
-                        break
+                tally.add(rew, infos)
                 over = term["mouse_0"] or trunc["mouse_0"]
                 for i in ks:
                     a = agents[i]
@@ -101,7 +91,7 @@ class MCControl(TabularLearner):
                     break
             # --- then every visit's return updates the running mean of its Q(s, a)
             self.end_of_episode()
-            session.end_episode(length, returns, im["end_reason"], bumps, prohibited, engaged, (eps,))
+            session.end_episode(*tally.row(), (eps,))
 
     def end_of_episode(self):
         """Every-visit update from the recorded episode: Q(s, a) is the mean of the returns

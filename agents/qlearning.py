@@ -21,6 +21,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from agents.tabular import N_ACTIONS, VECTORS, TabularLearner, _check, check_common, epsilon_greedy
+from benchmarks.metrics import EpisodeTally
 
 
 @dataclass
@@ -87,7 +88,6 @@ class QLearning(TabularLearner):
         alpha, gamma = self._alpha, self._gamma
         values = VECTORS if self.continuous else range(N_ACTIONS)
         everyone = session.env.possible_agents
-        cats = [a for a in everyone if a.startswith("cat")]
         while not session.done:
             # --- a new episode: its env seed, this episode's epsilon, the first actions
             eps = self.epsilon(session.steps, session.total_steps)
@@ -95,21 +95,10 @@ class QLearning(TabularLearner):
             S = [index[i](obs[agents[i]]) for i in ks]
             A = [epsilon_greedy(tables[i][S[i]], eps, rnd) for i in ks]
             acts = {agents[i]: values[A[i]] for i in ks}
-            returns = dict.fromkeys(everyone, 0.0)
-            length = bumps = prohibited = engaged = 0
+            tally = EpisodeTally(everyone)
             while True:
                 obs, rew, term, trunc, infos = stepper.step(acts)
-                # --- bookkeeping for episodes.csv
-                length += 1
-                for a in everyone:
-                    returns[a] += rew[a]
-                im = infos["mouse_0"]
-                bumps += im["bumps"]
-                prohibited += im["prohibited"]
-                for c in cats:
-                    if infos[c]["engaged"]:
-                        engaged += 1
-                        break
+                tally.add(rew, infos)  # bookkeeping for episodes.csv
                 terminal = term["mouse_0"]
                 over = terminal or trunc["mouse_0"]
                 # --- every learner: Q(s,a) += alpha [r + gamma max Q(s',.) - Q(s,a)], then its next action
@@ -138,4 +127,4 @@ class QLearning(TabularLearner):
                         acts[a] = values[x]
                 if over:
                     break
-            session.end_episode(length, returns, im["end_reason"], bumps, prohibited, engaged, (eps,))
+            session.end_episode(*tally.row(), (eps,))

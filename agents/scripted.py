@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from benchmarks.io import write_json_atomic
+from benchmarks.metrics import EpisodeTally
 
 POLICY_FILE = "scripted.json"
 
@@ -69,23 +70,15 @@ class Scripted:
     def train(self, session) -> None:
         stepper = session.stepper
         everyone = session.env.possible_agents
-        cats = [a for a in everyone if a.startswith("cat")]
         while not session.done:
             stepper.reset(seed=session.env_seed(session.episodes))
-            returns = dict.fromkeys(everyone, 0.0)
-            length = bumps = prohibited = engaged = 0
+            tally = EpisodeTally(everyone)
             while True:
                 _, rew, term, trunc, infos = stepper.step({})
-                length += 1
-                for a in everyone:
-                    returns[a] += rew[a]
-                im = infos["mouse_0"]
-                bumps += im["bumps"]
-                prohibited += im["prohibited"]
-                engaged += any(infos[c]["engaged"] for c in cats)
+                tally.add(rew, infos)
                 if term["mouse_0"] or trunc["mouse_0"]:
                     break
-            session.end_episode(length, returns, im["end_reason"], bumps, prohibited, engaged, ())
+            session.end_episode(*tally.row(), ())
 
     def state_dict(self) -> dict:
         return {}

@@ -149,6 +149,45 @@ def response_latency(events, toy_vx, toy_vy, dt: float) -> float:
     return float(np.median(out)) if out else math.nan
 
 
+class EpisodeTally:
+    """One training episode's figures for ``episodes.csv``, added up step by step from the step's
+    rewards and infos alone (the light sibling of :class:`EpisodeTracker`, which evaluation uses
+    and which reads the env's state for its behaviour metrics).
+
+    ``add(rewards, infos)`` after every env step; then ``session.end_episode(*tally.row(), extras)``.
+    It counts the steps, every agent's return, the toy's bumps and prohibited-zone events, and the
+    steps in which at least one cat was engaged; the end reason is the toy's last one.
+    """
+
+    __slots__ = ("agents", "cats", "returns", "length", "bumps", "prohibited", "engaged", "end_reason")
+
+    def __init__(self, agents):
+        self.agents = list(agents)
+        self.cats = [a for a in self.agents if a.startswith("cat")]
+        self.returns = dict.fromkeys(self.agents, 0.0)
+        self.length = self.bumps = self.prohibited = self.engaged = 0
+        self.end_reason = None
+
+    def add(self, rewards: dict, infos: dict) -> None:
+        self.length += 1
+        returns = self.returns
+        for a in self.agents:
+            returns[a] += rewards[a]
+        im = infos["mouse_0"]
+        self.bumps += im["bumps"]
+        self.prohibited += im["prohibited"]
+        self.end_reason = im["end_reason"]
+        for c in self.cats:
+            if infos[c]["engaged"]:
+                self.engaged += 1
+                break
+
+    def row(self) -> tuple:
+        """``(length, returns, end_reason, bumps, prohibited, engaged steps)``: the arguments of
+        :meth:`benchmarks.experiment.Session.end_episode` before its extras."""
+        return self.length, self.returns, self.end_reason, self.bumps, self.prohibited, self.engaged
+
+
 class EpisodeTracker:
     """Collects one evaluation episode's metrics from the env's state after every step.
 

@@ -4,8 +4,8 @@ import math
 
 import pytest
 
-from benchmarks.metrics import (EpisodeTracker, behaviour_events, learning_curve, mean_ci, response_latency,
-                                summarize_episodes)
+from benchmarks.metrics import (EpisodeTally, EpisodeTracker, behaviour_events, learning_curve, mean_ci,
+                                response_latency, summarize_episodes)
 
 
 def test_mean_ci_student_t():
@@ -58,3 +58,15 @@ def test_tracker_on_a_real_episode():
 def test_learning_curve_bins_by_steps():
     c = learning_curve([10, 40, 60, 100], {"d": [1.0, 3.0, 5.0, 7.0]}, total_steps=100, bins=2)
     assert c["step_bin_edges"] == [0.0, 50.0, 100.0] and c["d"] == [2.0, 6.0]
+
+
+def test_episode_tally_adds_up_a_training_episode():
+    t = EpisodeTally(["cat_0", "cat_1", "mouse_0"])
+    steps = [({"cat_0": 1.0, "cat_1": 2.0, "mouse_0": -1.0}, (True, True), 1, 0, None),
+             ({"cat_0": 0.5, "cat_1": 0.0, "mouse_0": 3.0}, (False, False), 0, 2, None),
+             ({"cat_0": 0.0, "cat_1": 1.0, "mouse_0": 1.0}, (False, True), 2, 1, "caught")]
+    for rew, eng, bumps, prohibited, end in steps:
+        infos = {"cat_0": {"engaged": eng[0]}, "cat_1": {"engaged": eng[1]},
+                 "mouse_0": {"bumps": bumps, "prohibited": prohibited, "end_reason": end}}
+        t.add(rew, infos)
+    assert t.row() == (3, {"cat_0": 1.5, "cat_1": 3.0, "mouse_0": 3.0}, "caught", 3, 3, 2)
