@@ -18,33 +18,22 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from agents.tabular import N_ACTIONS, VECTORS, TabularLearner, _check, check_common, epsilon_greedy, new_table
+from agents.tabular import N_ACTIONS, VECTORS, TabularConfig, TabularLearner, _check, epsilon_greedy, new_table
 from benchmarks.metrics import EpisodeTally
 
 
 @dataclass
-class MCControlConfig:
-    """Arguments of every-visit Monte Carlo control (``--set name=value``)."""
+class MCControlConfig(TabularConfig):
+    """Arguments of every-visit Monte Carlo control (``--set name=value``): these, and those of
+    :class:`agents.tabular.TabularConfig` (γ 0.99 and Q initialised to 0, as in the authors' code)."""
 
     epsilon: float = 0.1
     """ε of the ε-soft policy (the authors' code: 0.1), fixed."""
-    gamma: float = 0.99
-    """Discount factor γ (the authors' code: 0.99)."""
-    q_init: float = 0.0
-    """Initial value of every Q(s, a) (the authors' code: 0)."""
-    eval_epsilon: float = 0.0
-    """ε of the evaluation policy (0: greedy)."""
-    sectors: int = 8
-    """Discretiser: direction sectors of the other agent."""
-    distance_edges: tuple = (0.4, 1.0, 2.0)
-    """Discretiser: distance bin edges (m) of the other agent."""
-    obstacle_near: float = 0.3
-    """Discretiser: a range sensor under this distance (m) names the nearest obstacle's direction."""
 
     def validate(self) -> None:
         o = "MCControlConfig"
         _check(o, "epsilon", self.epsilon, 0.0, 1.0)
-        check_common(o, self)
+        super().validate()
 
 
 class MCControl(TabularLearner):

@@ -20,34 +20,23 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from agents.tabular import N_ACTIONS, VECTORS, TabularLearner, _check, check_common, epsilon_greedy
+from agents.tabular import N_ACTIONS, VECTORS, TabularConfig, TabularLearner, _check, epsilon_greedy
 from benchmarks.metrics import EpisodeTally
 
 
 @dataclass
-class QLearningConfig:
-    """Arguments of tabular Q-learning (``--set name=value``)."""
+class QLearningConfig(TabularConfig):
+    """Arguments of tabular Q-learning (``--set name=value``): these, and those of
+    :class:`agents.tabular.TabularConfig` (γ, Q initialised to 0 as in the paper, the discretiser)."""
 
     alpha: float = 0.1
     """Step size α of the update."""
-    gamma: float = 0.99
-    """Discount factor γ."""
     eps_start: float = 1.0
     """ε at the start of training (1: uniformly random actions)."""
     eps_end: float = 0.05
     """ε after the decay."""
     eps_decay: float = 0.5
     """Fraction of the training budget (env steps) over which ε falls linearly to eps_end."""
-    q_init: float = 0.0
-    """Initial value of every Q(s, a) (the paper: 0)."""
-    eval_epsilon: float = 0.0
-    """ε of the evaluation policy (0: greedy)."""
-    sectors: int = 8
-    """Discretiser: direction sectors of the other agent."""
-    distance_edges: tuple = (0.4, 1.0, 2.0)
-    """Discretiser: distance bin edges (m) of the other agent."""
-    obstacle_near: float = 0.3
-    """Discretiser: a range sensor under this distance (m) names the nearest obstacle's direction."""
 
     def validate(self) -> None:
         o = "QLearningConfig"
@@ -55,7 +44,7 @@ class QLearningConfig:
         _check(o, "eps_start", self.eps_start, 0.0, 1.0)
         _check(o, "eps_end", self.eps_end, 0.0, 1.0)
         _check(o, "eps_decay", self.eps_decay, 0.0, 1.0, lo_open=True)
-        check_common(o, self)
+        super().validate()
 
 
 class QLearning(TabularLearner):

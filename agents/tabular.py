@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import json
 import random
-from dataclasses import asdict
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
@@ -193,11 +193,30 @@ class TablePolicy:
                 for a in self.agents}
 
 
-def check_common(owner: str, cfg) -> None:
-    """Checks of the fields every tabular config has."""
-    _check(owner, "gamma", cfg.gamma, 0.0, 1.0)
-    _check(owner, "eval_epsilon", cfg.eval_epsilon, 0.0, 1.0)
-    _check(owner, "q_init", cfg.q_init, -1e9, 1e9)
-    if isinstance(cfg.sectors, bool) or not isinstance(cfg.sectors, int) or cfg.sectors < 1:
-        raise ValueError(f"{owner}.sectors={cfg.sectors!r}: must be an integer >= 1")
-    _check(owner, "obstacle_near", cfg.obstacle_near, 0.0, 10.0)
+@dataclass
+class TabularConfig:
+    """The fields every tabular learner's config has (``--set name=value``); the learners'
+    configs add their own."""
+
+    gamma: float = 0.99
+    """Discount factor γ."""
+    q_init: float = 0.0
+    """Initial value of every Q(s, a)."""
+    eval_epsilon: float = 0.0
+    """ε of the evaluation policy (0: greedy)."""
+    sectors: int = 8
+    """Discretiser: direction sectors of the other agent."""
+    distance_edges: tuple = (0.4, 1.0, 2.0)
+    """Discretiser: distance bin edges (m) of the other agent."""
+    obstacle_near: float = 0.3
+    """Discretiser: a range sensor under this distance (m) names the nearest obstacle's direction."""
+
+    def validate(self) -> None:
+        """Checks of these fields; a ``ValueError`` names the config, the field and the value."""
+        owner = type(self).__name__
+        _check(owner, "gamma", self.gamma, 0.0, 1.0)
+        _check(owner, "eval_epsilon", self.eval_epsilon, 0.0, 1.0)
+        _check(owner, "q_init", self.q_init, -1e9, 1e9)
+        if isinstance(self.sectors, bool) or not isinstance(self.sectors, int) or self.sectors < 1:
+            raise ValueError(f"{owner}.sectors={self.sectors!r}: must be an integer >= 1")
+        _check(owner, "obstacle_near", self.obstacle_near, 0.0, 10.0)
