@@ -129,22 +129,11 @@ def _steal_jiffies() -> int | None:
         return None
 
 
-def _with_fifo(rt_priority, fn):
-    """Run `fn()` under SCHED_FIFO at `rt_priority` (None: as is), restoring the policy after."""
-    if rt_priority is None:
-        return fn()
-    old = os.sched_getscheduler(0), os.sched_getparam(0)
-    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(rt_priority))
-    try:
-        return fn()
-    finally:
-        os.sched_setscheduler(0, *old)
-
-
 def bare_loop(seconds: float, rt_priority: int | None = None, hz: float = 50.0) -> dict:
     """The platform's own jitter: the runtime's clock (sleep, then spin) at the same rate and
-    priority, with no work at all. A loop that does nothing cannot beat this worst case."""
-    from catmouse.turret.runtime import RealClock
+    priority (and the runtime's real-time setup), with no work at all. A loop that does nothing
+    cannot beat this worst case."""
+    from catmouse.turret.runtime import RealClock, realtime_off, realtime_on
 
     clock = RealClock()
     period = 1.0 / hz
@@ -164,7 +153,11 @@ def bare_loop(seconds: float, rt_priority: int | None = None, hz: float = 50.0) 
             deadline += period
 
     steal0 = _steal_jiffies()
-    periods = np.array(_with_fifo(rt_priority, run))
+    old = realtime_on(rt_priority)
+    try:
+        periods = np.array(run())
+    finally:
+        realtime_off(old)
     steal1 = _steal_jiffies()
     return {"seconds": seconds, "rt_priority": rt_priority, "ticks": int(len(periods)) + 1,
             "mean_period_s": float(periods.mean()), "p99_period_s": float(np.percentile(periods, 99)),

@@ -44,7 +44,7 @@ from catmouse.turret.policies import Policy, TurretObservation
 from catmouse.turret.safety import CatFix, SafetyLayer
 
 __all__ = ["RealClock", "FakeClock", "LoopStats", "HostWatchdog", "LaserGuard", "RunSummary", "TurretRuntime",
-           "turret_columns"]
+           "turret_columns", "realtime_on", "realtime_off"]
 
 log = logging.getLogger("catmouse.turret.runtime")
 
@@ -112,6 +112,40 @@ class LoopStats:
             "mean_work_s": float(w.mean()),
             "max_work_s": float(w.max()),
         }
+
+
+def realtime_on(rt_priority: int | None):
+    """SCHED_FIFO at `rt_priority` (1–99) and a frozen GC, for a real-time loop; returns what
+    :func:`realtime_off` restores (None: nothing changed, when `rt_priority` is None or the OS
+    refuses, which is logged)."""
+    if rt_priority is None:
+        return None
+    import gc
+
+    if not (isinstance(rt_priority, int) and 1 <= rt_priority <= 99):
+        raise ValueError(f"rt_priority must be an integer in 1..99, got {rt_priority!r}")
+    gc.collect()
+    gc.freeze()
+    try:
+        old = (os.sched_getscheduler(0), os.sched_getparam(0))
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(rt_priority))
+        return old
+    except (AttributeError, PermissionError, OSError) as e:
+        log.warning("cannot run the loop under SCHED_FIFO (%s); running at normal priority", e)
+        return None
+
+
+def realtime_off(old) -> None:
+    """Undo :func:`realtime_on`."""
+    if old is None:
+        return
+    import gc
+
+    gc.unfreeze()
+    try:
+        os.sched_setscheduler(0, old[0], old[1])
+    except OSError:
+        pass
 
 
 class HostWatchdog:
@@ -324,7 +358,7 @@ class TurretRuntime:
         end_reason = "duration"
         with self.lock:
             backend.laser(False)
-        sched = self._realtime_on()
+        sched = realtime_on(self.rt_priority)
         t0 = clock.now()
         guard.install()
         try:
@@ -469,7 +503,7 @@ class TurretRuntime:
                         log.exception("backend close failed")
             wd.stop()
             guard.uninstall()
-            self._realtime_off(sched)
+            realtime_off(sched)
             safety.budget.close()
             close = getattr(self.source, "close", None)
             if close is not None:
@@ -496,36 +530,6 @@ class TurretRuntime:
         return self.summary
 
     # -- helpers ---------------------------------------------------------------------------------
-    def _realtime_on(self):
-        """SCHED_FIFO and a frozen GC when ``rt_priority`` is set; returns what to restore (or None)."""
-        if self.rt_priority is None:
-            return None
-        import gc
-
-        if not (isinstance(self.rt_priority, int) and 1 <= self.rt_priority <= 99):
-            raise ValueError(f"rt_priority must be an integer in 1..99, got {self.rt_priority!r}")
-        gc.collect()
-        gc.freeze()
-        try:
-            old = (os.sched_getscheduler(0), os.sched_getparam(0))
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.rt_priority))
-            return old
-        except (AttributeError, PermissionError, OSError) as e:
-            log.warning("cannot run the loop under SCHED_FIFO (%s); running at normal priority", e)
-            return None
-
-    @staticmethod
-    def _realtime_off(old) -> None:
-        if old is None:
-            return
-        import gc
-
-        gc.unfreeze()
-        try:
-            os.sched_setscheduler(0, old[0], old[1])
-        except OSError:
-            pass
-
     def _preposition(self, target: tuple[float, float], wd: HostWatchdog) -> tuple[float, float]:
         """Before the session: move the servos to the start target with the laser off (through the
         safety layer, slew limits included), for at most ``preposition_s``. Returns the start target."""
