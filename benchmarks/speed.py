@@ -66,6 +66,11 @@ class BarePymunk:
 
     def __init__(self):
         import pymunk
+        from gymnasium import spaces
+        from pymunk._chipmunk import lib
+
+        self._lib = lib
+        self._action_space = spaces.Discrete(9)
         self.space = space = pymunk.Space()
         space.damping = 1.0
         walls = [((0, 0), (4, 0)), ((4, 0), (4, 3)), ((4, 3), (0, 3)), ((0, 3), (0, 0))]
@@ -82,21 +87,20 @@ class BarePymunk:
         self._bodies = [b._body for b in self.bodies]
 
     def action_space(self, agent):
-        from gymnasium import spaces
-        return spaces.Discrete(9)
+        return self._action_space
 
     def reset(self, seed=None):
         self.t = 0
         self.agents = list(self.possible_agents)
 
     def step(self, actions):
-        from pymunk._chipmunk import lib
-
+        lib = self._lib
+        set_force, space_step, space = lib.cpBodySetForce, lib.cpSpaceStep, self._space
         pairs = [(b, ((a % 3 - 1) * 4.0, (a // 3 - 1) * 4.0)) for b, a in zip(self._bodies, actions.values())]
         for _ in range(5):
             for b, f in pairs:
-                lib.cpBodySetForce(b, f)
-            lib.cpSpaceStep(self._space, 0.02)
+                set_force(b, f)
+            space_step(space, 0.02)
         obs = {}
         for a, b in zip(self.agents, self._bodies):
             p, v = lib.cpBodyGetPosition(b), lib.cpBodyGetVelocity(b)
