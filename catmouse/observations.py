@@ -64,11 +64,6 @@ def kinematic_all(st, rays: list, cfg, sx: float, sy: float, vmax: tuple, inv_di
     return out
 
 
-def playmeow(st, i: int, cfg, vmax: tuple) -> list:
-    """Agent i's PlayMeow vector (see :func:`playmeow_all`)."""
-    return playmeow_all(st, cfg, vmax)[i]
-
-
 def playmeow_all(st, cfg, vmax: tuple) -> list:
     """Every agent's PlayMeow vector, cats first, then the toy; `vmax` per agent."""
     n = cfg.n_cats
