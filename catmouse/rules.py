@@ -320,9 +320,7 @@ def advance(st, p: RuleParams, samples, boxes: tuple, circles: tuple):
             hx = x + p.cat_radius * math.cos(h)
             hy = y + p.cat_radius * math.sin(h)
             head_hit += math.hypot(tx - hx, ty - hy) <= p.head_keep_out
-        k = 4 * c  # the CAT_TERMS, in their order
-        cat_terms.append({"alive": samples[k] + 0.0, "proximity": near * samples[k + 1] + 0.0,
-                          "sedentary": sed * samples[k + 2] + 0.0, "bump": 0.0})
+        cat_terms.append(gaussian_terms(CAT_TERMS, (1, near, sed, 0), samples[4 * c: 4 * c + 4]))
     st.prohibited = head_hit + (prohibited_count(tx, ty, p, boxes, circles) if p.dot or p.keep_out else 0)
     reason = end_reason(any_caught, p.end_on_bump and st.toy_contact, any_abandoned, any_tired)
     truncated = reason is None and st.step >= p.max_cycles
