@@ -87,7 +87,7 @@ def velocity_to_action(discrete: bool, v_max: float, level: tuple, vx: float, vy
     dx = (best[0] > level[0]) - (best[0] < level[0])
     dy = (best[1] > level[1]) - (best[1] < level[1])
     new = (level[0] + dx, level[1] + dy)
-    tx, ty = _level_targets(v_max)[(new[1] + R.MAX_LEVEL) * (2 * R.MAX_LEVEL + 1) + new[0] + R.MAX_LEVEL][1]
+    tx, ty = R.target_velocity_discrete(new[0], new[1], v_max)
     h = v_max / R.MAX_LEVEL
     rx = min(max(wx - tx, -h), h)
     ry = min(max(wy - ty, -h), h)
