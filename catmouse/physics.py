@@ -18,7 +18,7 @@ import math
 from typing import Callable, Optional, Sequence
 
 import pymunk
-from pymunk._chipmunk import lib as _cp  # the C functions behind Space.step and Body.force
+from pymunk._chipmunk import ffi as _ffi, lib as _cp  # the C functions behind Space.step and Body.force
 
 from catmouse.layouts import Box
 
@@ -95,9 +95,16 @@ class World:
         space._bodies_to_check.clear()
         self._cspace = space._space
         self._cbodies = [b._body for b in self.bodies]
+        # One cpVect per body holds its force for the period: chipmunk reads a struct passed by
+        # value faster than it converts a Python tuple, and it is passed every tick.
+        self._fptrs = [_ffi.new("cpVect *") for _ in self.bodies]
+        self._fvecs = [p[0] for p in self._fptrs]
+        self._pairs = list(zip(self._cbodies, self._fvecs))
         self.space = space
         self.width, self.height = width, height
         self.radii = tuple(radii)
+        lo = [r - PENETRATION for r in radii]
+        self._inside = [(a, width - a, height - a) for a in lo]  # per body: lo, x max, y max
 
     def _toy_begin(self, arbiter, space, data):
         self._touching += 1
@@ -131,7 +138,10 @@ class World:
         self.space._locked = True
         try:
             if moving is None:
-                pairs = list(zip(self._cbodies, forces))
+                pairs = self._pairs
+                for v, (fx, fy) in zip(self._fvecs, forces):
+                    v.x = fx
+                    v.y = fy
                 for _ in range(substeps):
                     for b, f in pairs:
                         set_force(b, f)
@@ -168,18 +178,17 @@ class World:
         A body whose disc pushes more than ``PENETRATION`` into a wall is put back inside (the
         thick walls and the speed cap already prevent it; this is the last line of defence).
         """
-        w, h = self.width, self.height
         get_p, get_v = _cp.cpBodyGetPosition, _cp.cpBodyGetVelocity
         for i, cb in enumerate(self._cbodies):
             p = get_p(cb)
             v = get_v(cb)
             x, y, vx, vy = p.x, p.y, v.x, v.y
-            r = self.radii[i]
-            lo = r - PENETRATION
-            if not (lo <= x <= w - lo and lo <= y <= h - lo):
+            lo, xmax, ymax = self._inside[i]
+            if not (lo <= x <= xmax and lo <= y <= ymax):
                 # Never leave the room (and never keep a NaN): clamp and stop the offending axis.
                 if x != x or y != y:
                     raise FloatingPointError(f"physics produced a NaN position {(x, y)}")
+                r, w, h = self.radii[i], self.width, self.height
                 cx, cy = min(max(x, r), w - r), min(max(y, r), h - r)
                 if cx != x:
                     vx = 0.0
