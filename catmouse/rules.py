@@ -14,8 +14,9 @@ from __future__ import annotations
 
 import functools
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from types import SimpleNamespace
+from typing import Callable
 
 import numpy as np
 
@@ -75,36 +76,8 @@ def control_force(vx, vy, tx, ty, period, a_max, mass, ops=PY):
     return ax * mass, ay * mass
 
 
-# --------------------------------------------------------------------------- heading
+# --------------------------------------------------------------------------- one cat
 TWO_PI = 2.0 * math.pi
-
-
-def wrap_angle(a, ops=PY):
-    """Angle wrapped to [-pi, pi) (``%`` works on floats and arrays alike)."""
-    return (a + math.pi) % TWO_PI - math.pi
-
-
-def turn_heading(heading, vx, vy, dx, dy, moving_speed, max_turn, ops=PY):
-    """The cat's new heading: it looks where it runs, and watches the toy (dx, dy) when still.
-
-    The turn is limited to `max_turn` radians (turn rate x period).
-    """
-    speed = ops.hypot(vx, vy)
-    want = ops.where(speed > moving_speed, ops.atan2(vy, vx), ops.atan2(dy, dx))
-    delta = wrap_angle(want - heading, ops)
-    delta = ops.minimum(ops.maximum(delta, -max_turn), max_turn)
-    return wrap_angle(heading + delta, ops)
-
-
-# --------------------------------------------------------------------------- relations
-def proximity(dx, dy, cell, ops=PY):
-    """The other agent within one cell: Chebyshev distance max(|dx|, |dy|) <= cell."""
-    return ops.maximum(abs(dx), abs(dy)) <= cell
-
-
-def caught(dist, catch_distance):
-    """The cat's paw reaches the toy: centre distance <= catch distance."""
-    return dist <= catch_distance
 
 
 def sedentary(speed, level_zero, threshold):
@@ -112,32 +85,77 @@ def sedentary(speed, level_zero, threshold):
     return (speed < threshold) | level_zero
 
 
-def engaged(heading, vx, vy, dx, dy, dist, interest, facing_cos, approach_speed, engaged_distance,
-            interested_above, ops=PY):
-    """SPEC §5: the cat faces the toy (within the facing angle) and closes on it faster than
-    `approach_speed`, or is within `engaged_distance` of it while interested."""
+def cat_rules(p: "RuleParams", heading, tiredness, since_engaged, interest, x, y, vx, vy, level_zero,
+              tx, ty, ops=PY):
+    """One cat's rules over one control period, after the physics: the cat at (x, y) moving at
+    (vx, vy), the toy at (tx, ty). One pass, written out so that the single env pays for one
+    call per cat; on numpy arrays (``ops=NUMPY``) it steps a batch of cats.
+
+    - Heading: the cat looks where it runs (speed > ``sedentary_speed``) and watches the toy
+      when still, turning at most ``max_turn`` radians (turn rate x period).
+    - Proximity: the toy within one cell, Chebyshev distance max(|dx|, |dy|) <= ``proximity_cell``.
+    - Sedentary: speed under ``sedentary_speed``, or (discrete mode, `level_zero`) velocity level (0, 0).
+    - Tiredness grows per second by ``near_toy_rate`` next to the toy (playing) < ``moving_rate``
+      < ``still_rate`` (the authors' code order), capped at ``threshold``; the cat is tired at it.
+    - Engaged (SPEC §5): facing the toy (within the facing angle) and closing on it faster than
+      ``approach_speed``, or within ``engaged_distance`` of it while interest > ``interested_above``.
+      ``since_engaged`` restarts at 0 when engaged and grows by the period otherwise.
+    - Caught: centre distance <= ``catch_distance``. Abandoned: interest < ``abandon_below``.
+    - Head hit (dot toy only, else 0): the dot within ``head_keep_out`` of the cat's head, a point
+      ``cat_radius`` ahead of its centre along the new heading.
+
+    Returns ``(heading, tiredness, since_engaged, engaged, near, sedentary, dist, caught, tired,
+    abandoned, head_hit)``.
+    """
+    T = p.dt
+    dx, dy = tx - x, ty - y
+    dist = ops.hypot(dx, dy)
+    speed = ops.hypot(vx, vy)
+    want = ops.where(speed > p.sedentary_speed, ops.atan2(vy, vx), ops.atan2(dy, dx))
+    delta = (want - heading + math.pi) % TWO_PI - math.pi  # wrapped to [-pi, pi)
+    delta = ops.minimum(ops.maximum(delta, -p.max_turn), p.max_turn)
+    h = (heading + delta + math.pi) % TWO_PI - math.pi
+    near = ops.maximum(abs(dx), abs(dy)) <= p.proximity_cell
+    sed = sedentary(speed, level_zero, p.sedentary_speed)
+    rate = ops.where(near, p.near_toy_rate, ops.where(sed, p.still_rate, p.moving_rate))
+    tired = ops.minimum(tiredness + rate * T, p.threshold)
     inv = 1.0 / ops.maximum(dist, 1e-9)
     ux, uy = dx * inv, dy * inv
-    facing = (ops.cos(heading) * ux + ops.sin(heading) * uy) >= facing_cos
-    closing = (vx * ux + vy * uy) > approach_speed
-    close = (dist <= engaged_distance) & (interest > interested_above)
-    return (facing & closing) | close
-
-
-def tiredness_rate(is_sedentary, near_toy, still_rate, moving_rate, near_toy_rate, ops=PY):
-    """Per-second tiredness: next to the toy (playing) < moving < still (authors' code order)."""
-    return ops.where(near_toy, near_toy_rate, ops.where(is_sedentary, still_rate, moving_rate))
+    facing = (ops.cos(h) * ux + ops.sin(h) * uy) >= p.facing_cos
+    closing = (vx * ux + vy * uy) > p.approach_speed
+    eng = (facing & closing) | ((dist <= p.engaged_distance) & (interest > p.interested_above))
+    since = ops.where(eng, 0.0, since_engaged + T)
+    head_hit = 0
+    if p.dot:
+        hx = x + p.cat_radius * ops.cos(h)
+        hy = y + p.cat_radius * ops.sin(h)
+        head_hit = ops.hypot(tx - hx, ty - hy) <= p.head_keep_out
+    return (h, tired, since, eng, near, sed, dist, dist <= p.catch_distance, tired >= p.threshold,
+            interest < p.abandon_below, head_hit)
 
 
 # --------------------------------------------------------------------------- rewards
 def gaussian_terms(keys: tuple, flags: tuple, samples) -> dict:
-    """Reward terms ``{key: flag * sample}``, in the order of `keys`.
+    """Reward terms ``{key: flag * sample + 0.0}``, in the order of `keys`.
 
     `flags` are 0/1 (or counts, or a scale such as seconds); `samples` are the terms' Gaussian
-    draws ``mean + std * z`` (see :meth:`RuleParams.draw_scale`). A term that is not active is
-    exactly 0.0 (never -0.0).
+    draws ``mean + std * z`` (see :meth:`RuleParams.draw_scale`), as many as `keys`. A term that
+    is not active is exactly 0.0 (never -0.0). Works on arrays as on floats.
     """
-    return {k: f * g + 0.0 for k, f, g in zip(keys, flags, samples)}
+    return terms_builder(keys)(flags, samples)
+
+
+@functools.lru_cache(maxsize=None)
+def terms_builder(keys: tuple):
+    """``f(flags, samples)`` that does :func:`gaussian_terms` for these `keys`, written out as one
+    dict display (several times faster than a comprehension, and the env builds two a step)."""
+    n = len(keys)
+    fs, gs = ", ".join(f"f{i}" for i in range(n)), ", ".join(f"g{i}" for i in range(n))
+    items = ", ".join(f"k{i}: f{i} * g{i} + 0.0" for i in range(n))
+    namespace = {f"k{i}": k for i, k in enumerate(keys)}
+    exec(f"def terms(flags, samples):\n    {fs}, = flags\n    {gs}, = samples\n    return {{{items}}}\n",
+         namespace)
+    return namespace["terms"]
 
 
 def appropriate_distance(dist, lo, hi):
@@ -211,6 +229,8 @@ class RuleParams:
     session_target_steps: int
     appropriate: tuple
     tables: tuple         # per agent: the discrete table of its v_max (see _discrete_table), or None
+    cat_terms: Callable = field(compare=False, repr=False)  # terms_builder(CAT_TERMS)
+    toy_terms: Callable = field(compare=False, repr=False)  # terms_builder(toy_keys)
 
     @classmethod
     def from_config(cls, cfg) -> "RuleParams":
@@ -231,7 +251,8 @@ class RuleParams:
             toy_keys=rw.toy_terms, toy_params=tuple((rw.toy[k].mean, rw.toy[k].std) for k in rw.toy_terms),
             playmeow=rw.toy_preset == "playmeow", complete_interest=rw.complete_interest,
             session_target_steps=rw.session_target_steps, appropriate=tuple(rw.appropriate_distance),
-            tables=tuple(_discrete_table(b.v_max) if cfg.action_mode == "discrete" else None for b in bodies))
+            tables=tuple(_discrete_table(b.v_max) if cfg.action_mode == "discrete" else None for b in bodies),
+            cat_terms=terms_builder(CAT_TERMS), toy_terms=terms_builder(rw.toy_terms))
 
     @property
     def n_draws(self) -> int:
@@ -279,52 +300,40 @@ def _discrete_table(v_max: float) -> dict:
 def advance(st, p: RuleParams, samples, boxes: tuple, circles: tuple):
     """Everything that follows the physics of one control period, on the plain state `st`.
 
-    Updates headings, tiredness, engagement, PlayMeow's session counters and the prohibited-zone
-    count in place; `samples` holds the step's ``p.n_draws`` Gaussian samples (each cat's
-    CAT_TERMS, then the toy's terms; see :meth:`RuleParams.draw_scale`). Returns
-    ``(cat_terms, toy_terms, reason, truncated)``: a reward-term dict per cat, the toy's, the
+    Updates headings, tiredness, engagement (:func:`cat_rules`, per cat), PlayMeow's session
+    counters and the prohibited-zone count in place; `samples` holds the step's ``p.n_draws``
+    Gaussian samples (each cat's CAT_TERMS, then the toy's terms; see :meth:`RuleParams.draw_scale`).
+    Returns ``(cat_terms, toy_terms, reason, truncated)``: a reward-term dict per cat, the toy's, the
     termination reason (None if the episode goes on) and whether it is truncated.
     """
     n = p.n_cats
-    T = p.dt
     xs, ys, vxs, vys = st.x, st.y, st.vx, st.vy
+    lxs, lys = st.level_x, st.level_y
     tx, ty = xs[n], ys[n]
-    sed_speed = p.sedentary_speed
-    cell = p.proximity_cell
+    discrete = p.discrete
     any_near = any_caught = any_tired = any_abandoned = any_engaged = False
     nearest = math.inf
     head_hit = 0
     cat_terms = []
     for c in range(n):
-        x, y, vx, vy = xs[c], ys[c], vxs[c], vys[c]
-        dx, dy = tx - x, ty - y
-        dist = math.hypot(dx, dy)
+        (st.heading[c], st.tiredness[c], st.since_engaged[c], eng, near, sed, dist, caught, tired, abandoned,
+         hit) = cat_rules(p, st.heading[c], st.tiredness[c], st.since_engaged[c], st.interest[c], xs[c], ys[c],
+                          vxs[c], vys[c], discrete and lxs[c] == 0 and lys[c] == 0, tx, ty)
+        st.engaged[c] = eng
         if dist < nearest:
             nearest = dist
-        st.heading[c] = h = turn_heading(st.heading[c], vx, vy, dx, dy, sed_speed, p.max_turn)
-        near = proximity(dx, dy, cell)
-        sed = sedentary(math.hypot(vx, vy), p.discrete and st.level_x[c] == 0 and st.level_y[c] == 0, sed_speed)
-        tired = st.tiredness[c] + tiredness_rate(sed, near, p.still_rate, p.moving_rate, p.near_toy_rate) * T
-        st.tiredness[c] = tired = tired if tired < p.threshold else p.threshold
-        interest = st.interest[c]
-        eng = engaged(h, vx, vy, dx, dy, dist, interest, p.facing_cos, p.approach_speed,
-                      p.engaged_distance, p.interested_above)
-        st.engaged[c] = eng
-        st.since_engaged[c] = 0.0 if eng else st.since_engaged[c] + T
         any_engaged |= eng
         any_near |= near
-        any_caught |= caught(dist, p.catch_distance)
-        any_tired |= tired >= p.threshold
-        any_abandoned |= interest < p.abandon_below
-        if p.dot:
-            hx = x + p.cat_radius * math.cos(h)
-            hy = y + p.cat_radius * math.sin(h)
-            head_hit += math.hypot(tx - hx, ty - hy) <= p.head_keep_out
-        cat_terms.append(gaussian_terms(CAT_TERMS, (1, near, sed, 0), samples[4 * c: 4 * c + 4]))
+        any_caught |= caught
+        any_tired |= tired
+        any_abandoned |= abandoned
+        head_hit += hit
+        cat_terms.append(p.cat_terms((1, near, sed, 0), samples[4 * c: 4 * c + 4]))
     st.prohibited = head_hit + (prohibited_count(tx, ty, p, boxes, circles) if p.dot or p.keep_out else 0)
     reason = end_reason(any_caught, p.end_on_bump and st.toy_contact, any_abandoned, any_tired)
     truncated = reason is None and st.step >= p.max_cycles
     if p.playmeow:
+        T = p.dt
         if any_engaged and max(st.interest) > p.complete_interest:
             st.engaged_steps += 1
         completes = not st.session_complete and st.engaged_steps >= p.session_target_steps
@@ -333,10 +342,9 @@ def advance(st, p: RuleParams, samples, boxes: tuple, circles: tuple):
         flags = (any_engaged, not any_engaged, completes, early,
                  T * appropriate_distance(nearest, p.appropriate[0], p.appropriate[1]), st.prohibited)
     else:
-        toy_sed = sedentary(math.hypot(vxs[n], vys[n]),
-                            p.discrete and st.level_x[n] == 0 and st.level_y[n] == 0, sed_speed)
+        toy_sed = sedentary(math.hypot(vxs[n], vys[n]), discrete and lxs[n] == 0 and lys[n] == 0, p.sedentary_speed)
         flags = (1, any_near, toy_sed, st.toy_contact)
-    toy_terms = gaussian_terms(p.toy_keys, flags, samples[4 * n:])
+    toy_terms = p.toy_terms(flags, samples[4 * n:])
     return cat_terms, toy_terms, reason, truncated
 
 

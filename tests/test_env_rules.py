@@ -94,7 +94,9 @@ def test_end_on_bump_ends_the_session():
 @pytest.mark.parametrize("dx,dy,inside", [(0.39, 0.39, True), (0.4, -0.1, True), (-0.41, 0.0, False),
                                           (0.3, 0.45, False), (0.25, 0.25, True)])
 def test_proximity_is_one_chebyshev_cell(dx, dy, inside):
-    assert R.proximity(dx, dy, 0.4) == inside
+    p = R.RuleParams.from_config(parallel_env().config)
+    assert p.proximity_cell == 0.4
+    assert R.cat_rules(p, 0.0, 0.0, 0.0, 1.0, 2.0, 1.5, 0.0, 0.0, False, 2.0 + dx, 1.5 + dy)[4] == inside
     e = parallel_env(layout="empty")
     e.reset(seed=0, options={"positions": {"cat_0": (2.0, 1.5), "mouse_0": (2.0 + dx, 1.5 + dy)}})
     _, _, _, _, info = e.step({"cat_0": STILL, "mouse_0": STILL})
@@ -189,7 +191,8 @@ def test_heading_turns_at_a_limited_rate():
                               "headings": {"cat_0": math.pi}})
     e.step({"cat_0": np.array([1, 0], np.float32), "mouse_0": np.zeros(2, np.float32)})
     # wanted 0 rad from pi: at most 2 pi rad/s * 0.1 s = 36 degrees of turn
-    assert abs(R.wrap_angle(e.world.heading[0] - math.pi)) == pytest.approx(2 * math.pi * 0.1)
+    turned = (e.world.heading[0] - math.pi + math.pi) % (2 * math.pi) - math.pi
+    assert abs(turned) == pytest.approx(2 * math.pi * 0.1)
 
 
 def test_discrete_levels_are_clamped():
@@ -202,25 +205,28 @@ def test_discrete_levels_are_clamped():
 
 
 def test_rule_primitives_vectorise_with_numpy():
-    """A batched stepper calls the same rule functions on arrays: they must agree with the scalars."""
+    """A batched stepper calls the same rule functions on arrays: they must agree with the scalars
+    (numpy's atan2, cos and sin may differ from math's in the last bit)."""
     rng = np.random.default_rng(0)
-    n = 200
-    h, vx, vy, dx, dy = (rng.uniform(-3, 3, n) for _ in range(5))
-    dist = np.hypot(dx, dy)
-    interest = rng.uniform(0, 1, n)
-    vec = {
-        "heading": R.turn_heading(h, vx, vy, dx, dy, 0.05, 0.6, ops=R.NUMPY),
-        "prox": R.proximity(dx, dy, 0.4, ops=R.NUMPY),
-        "eng": R.engaged(h, vx, vy, dx, dy, dist, interest, math.cos(0.78), 0.2, 0.3, 0.3, ops=R.NUMPY),
-        "rate": R.tiredness_rate(vx > 0, dy > 0, 5 / 3, 1 / 3, 1 / 6, ops=R.NUMPY),
-        "clip": np.stack(R.clip_norm(vx, vy, 1.0, ops=R.NUMPY)),
-        "level": R.next_level(np.round(vx).astype(int), np.sign(vy).astype(int), ops=R.NUMPY),
-    }
+    n = 400
+    h, x, y, tx, ty = (rng.uniform(-3, 3, n) for _ in range(5))
+    vx, vy = (rng.choice([0.0, 0.01, 1.0], n) * rng.uniform(-3, 3, n) for _ in range(2))
+    tired, since, interest = rng.uniform(0, 5, n), rng.uniform(0, 3, n), rng.uniform(0, 1, n)
+    level_zero = rng.random(n) < 0.3
+    for kw in ({}, {"toy": "dot", "action_mode": "continuous"}):
+        p = R.RuleParams.from_config(parallel_env(**kw).config)
+        vec = R.cat_rules(p, h, tired, since, interest, x, y, vx, vy, level_zero, tx, ty, ops=R.NUMPY)
+        for k in range(n):
+            one = R.cat_rules(p, h[k], tired[k], since[k], interest[k], x[k], y[k], vx[k], vy[k], level_zero[k],
+                              tx[k], ty[k])
+            for v, w in zip(vec, one):
+                v = np.asarray(v)[k] if np.ndim(v) else v
+                assert v == (pytest.approx(w, rel=1e-12, abs=1e-12) if isinstance(w, float) else w)
+    clip = np.stack(R.clip_norm(vx, vy, 1.0, ops=R.NUMPY))
+    level = R.next_level(np.round(vx).astype(int), np.sign(vy).astype(int), ops=R.NUMPY)
     for k in range(n):
-        assert vec["heading"][k] == pytest.approx(R.turn_heading(h[k], vx[k], vy[k], dx[k], dy[k], 0.05, 0.6))
-        assert vec["prox"][k] == R.proximity(dx[k], dy[k], 0.4)
-        assert vec["eng"][k] == R.engaged(h[k], vx[k], vy[k], dx[k], dy[k], dist[k], interest[k], math.cos(0.78),
-                                          0.2, 0.3, 0.3)
-        assert vec["rate"][k] == R.tiredness_rate(vx[k] > 0, dy[k] > 0, 5 / 3, 1 / 3, 1 / 6)
-        assert tuple(vec["clip"][:, k]) == pytest.approx(R.clip_norm(vx[k], vy[k], 1.0))
-        assert vec["level"][k] == R.next_level(int(np.round(vx[k])), int(np.sign(vy[k])))
+        assert tuple(clip[:, k]) == pytest.approx(R.clip_norm(vx[k], vy[k], 1.0), rel=1e-12)
+        assert level[k] == R.next_level(int(np.round(vx[k])), int(np.sign(vy[k])))
+    terms = R.gaussian_terms(("a", "b"), (np.array([0, 1]), np.array([1, 0])), (np.array([-1.5, 2.0]), np.array([3.0, -4.0])))
+    assert terms["a"].tolist() == [0.0, 2.0] and terms["b"].tolist() == [3.0, 0.0]
+    assert str(R.gaussian_terms(("a",), (0,), (-1.5,))["a"]) == "0.0"  # never -0.0
