@@ -176,6 +176,8 @@ class CatMouseEnv(ParallelEnv):
             a: spaces.Box(-1.0, 1.0, (cfg.obs.window * O.obs_size(cfg, i),), np.float32)
             for i, a in enumerate(self.possible_agents)}
         self.state_space = spaces.Box(-1.0, 1.0, (O.state_size(cfg),), np.float32)
+        ends = np.cumsum([O.obs_size(cfg, i) for i in range(len(self.possible_agents))]).tolist()
+        self._slices = [(a, j - O.obs_size(cfg, i), j) for i, (a, j) in enumerate(zip(self.possible_agents, ends))]
         self._p = R.RuleParams.from_config(cfg)
         self._draw_mean, self._draw_std = (np.array(v) for v in self._p.draw_scale())
         self._cat_index = {a: i for i, a in enumerate(cfg.cats)}
@@ -430,19 +432,18 @@ class CatMouseEnv(ParallelEnv):
         cfg = self.config
         st = self.world
         if cfg.obs.mode == "kinematic":
-            rays = self.rays()
-            vecs = O.kinematic_all(st, rays, cfg, self._sx, self._sy, self._vmax, self._inv_diag2)
+            flat = O.kinematic_all(st, self.rays(), cfg, self._sx, self._sy, self._vmax, self._inv_diag2)
         else:
-            vecs = O.playmeow_all(st, cfg, self._vmax)
-        k = cfg.obs.window
-        if k == 1:
-            return {a: np.array(v, dtype=np.float32) for a, v in zip(self.possible_agents, vecs)}
-        arrs = [np.array(v, dtype=np.float32) for v in vecs]
+            flat = O.playmeow_all(st, cfg, self._vmax)
+        arr = np.array(flat, dtype=np.float32)  # every agent's vector; each agent gets its slice
+        if cfg.obs.window == 1:
+            return {a: arr[i:j] for a, i, j in self._slices}
         if reset:
-            self._history = [deque([a] * k, maxlen=k) for a in arrs]
+            k = cfg.obs.window
+            self._history = [deque([arr[i:j]] * k, maxlen=k) for _, i, j in self._slices]
         else:
-            for h, a in zip(self._history, arrs):
-                h.append(a)
+            for h, (_, i, j) in zip(self._history, self._slices):
+                h.append(arr[i:j])
         return {a: np.concatenate(h) for a, h in zip(self.possible_agents, self._history)}
 
     def state(self) -> np.ndarray:

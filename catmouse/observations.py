@@ -38,8 +38,9 @@ def state_size(cfg) -> int:
 
 
 def kinematic_all(st, rays: list, cfg, sx: float, sy: float, vmax: tuple, inv_diag2: float) -> list:
-    """Every agent's kinematic vector. `sx`, `sy` = 2/W, 2/H; `vmax` per agent; `inv_diag2` =
-    2/diagonal. The scaled position and velocity of each agent are computed once and shared."""
+    """Every agent's kinematic vector, one after the other in agent order, as one flat list.
+    `sx`, `sy` = 2/W, 2/H; `vmax` per agent; `inv_diag2` = 2/diagonal. The scaled position and
+    velocity of each agent are computed once and shared."""
     n = cfg.n_cats
     thr2 = 2.0 / cfg.energy.threshold
     xs, ys, vxs, vys = st.x, st.y, st.vx, st.vy
@@ -47,25 +48,24 @@ def kinematic_all(st, rays: list, cfg, sx: float, sy: float, vmax: tuple, inv_di
     for j in range(n + 1):
         vm = vmax[j]
         vx, vy = vxs[j] / vm, vys[j] / vm
-        kin.append([xs[j] * sx - 1.0, ys[j] * sy - 1.0,
+        kin.append((xs[j] * sx - 1.0, ys[j] * sy - 1.0,
                     -1.0 if vx < -1.0 else (1.0 if vx > 1.0 else vx),
-                    -1.0 if vy < -1.0 else (1.0 if vy > 1.0 else vy)])
+                    -1.0 if vy < -1.0 else (1.0 if vy > 1.0 else vy)))
     out = []
     for i in range(n + 1):
-        v = list(kin[i])
+        out += kin[i]
         if i < n:
             h = st.heading[i]
-            v += (_cos(h), _sin(h), _c(st.tiredness[i] * thr2 - 1.0))
+            out += (_cos(h), _sin(h), _c(st.tiredness[i] * thr2 - 1.0))
         for j in range(n + 1):
             if j != i:
-                v += kin[j]
-        v += [d * inv_diag2 - 1.0 for d in rays[i]]
-        out.append(v)
+                out += kin[j]
+        out += [d * inv_diag2 - 1.0 for d in rays[i]]
     return out
 
 
 def playmeow_all(st, cfg, vmax: tuple) -> list:
-    """Every agent's PlayMeow vector, cats first, then the toy; `vmax` per agent."""
+    """Every agent's PlayMeow vector, cats first, then the toy, as one flat list; `vmax` per agent."""
     n = cfg.n_cats
     W, H = cfg.room.width, cfg.room.height
     smax = cfg.obs.since_engaged_max
@@ -82,17 +82,11 @@ def playmeow_all(st, cfg, vmax: tuple) -> list:
         s = st.since_engaged[c]
         eng, since = 1.0 if st.engaged[c] else 0.0, 2.0 * (s if s < smax else smax) / smax - 1.0
         toy += ((x - tx) / W, (y - ty) / H, vx, vy, eng, since)
-        v = [(tx - x) / W, (ty - y) / H, vx, vy, eng, since]
-        v += _bounds(x, y, W, H)
-        v.append(_c(2.0 * st.tiredness[c] / thr - 1.0))
-        out.append(v)
-    toy += _bounds(tx, ty, W, H)
-    out.append(toy)
+        out += ((tx - x) / W, (ty - y) / H, vx, vy, eng, since, _c(4.0 * min(x, W - x) / W - 1.0),
+                _c(4.0 * min(y, H - y) / H - 1.0), _c(2.0 * st.tiredness[c] / thr - 1.0))
+    out += toy
+    out += (_c(4.0 * min(tx, W - tx) / W - 1.0), _c(4.0 * min(ty, H - ty) / H - 1.0))
     return out
-
-
-def _bounds(x, y, W, H):
-    return [_c(4.0 * min(x, W - x) / W - 1.0), _c(4.0 * min(y, H - y) / H - 1.0)]
 
 
 def global_state(st, rays: list, cfg, vmax: tuple) -> list:

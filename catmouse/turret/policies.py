@@ -318,14 +318,14 @@ class LearnedToy:
     # ------------------------------------------------------------------ acting
     def env_observation(self, world) -> np.ndarray:
         """The toy's observation of the env (``obs["mouse_0"]``, float32, window-stacked) in `world`."""
-        from catmouse.observations import kinematic_all
+        from catmouse.observations import kinematic_all, obs_size
         from catmouse.sensors import ray_distances
 
         cfg = self.config
         W, H = self._W, self._H
         rays = [ray_distances(world.x[i], world.y[i], (), (), W, H) for i in range(cfg.n_cats + 1)]
-        vec = np.array(kinematic_all(world, rays, cfg, self._sx, self._sy, self._vmax, self._inv_diag2)[cfg.n_cats],
-                       dtype=np.float32)
+        flat = kinematic_all(world, rays, cfg, self._sx, self._sy, self._vmax, self._inv_diag2)
+        vec = np.array(flat[-obs_size(cfg, cfg.n_cats):], dtype=np.float32)  # the toy's comes last
         k = cfg.obs.window
         if k == 1:
             return vec
