@@ -179,6 +179,7 @@ class CatMouseEnv(ParallelEnv):
         ends = np.cumsum([O.obs_size(cfg, i) for i in range(len(self.possible_agents))]).tolist()
         self._slices = [(a, j - O.obs_size(cfg, i), j) for i, (a, j) in enumerate(zip(self.possible_agents, ends))]
         self._p = R.RuleParams.from_config(cfg)
+        self._dt_physics, self._substeps = cfg.dt_physics, cfg.substeps
         self._draw_mean, self._draw_std = (np.array(v) for v in self._p.draw_scale())
         self._cat_index = {a: i for i, a in enumerate(cfg.cats)}
         self._sx, self._sy = 2.0 / cfg.room.width, 2.0 / cfg.room.height
@@ -300,17 +301,29 @@ class CatMouseEnv(ParallelEnv):
         if type(actions) is dict and len(actions) == len(self.agents):
             # Fast paths, for exactly the live agents (all agents live until the end): plain ints,
             # or float arrays of shape (2,). Anything else is checked (and its error named) below.
+            out = []
             try:
-                acts = [actions[a] for a in self.agents]
+                if self._discrete:
+                    for a in self.agents:
+                        act = actions[a]
+                        if type(act) is not int or not 0 <= act <= 8:
+                            break
+                        out.append(act)
+                    else:
+                        return out
+                else:
+                    for a in self.agents:
+                        act = actions[a]
+                        if type(act) is not np.ndarray or act.shape != (2,) or act.dtype.kind != "f":
+                            break
+                        ax, ay = pair = act.tolist()
+                        if not (-1.0 <= ax <= 1.0 and -1.0 <= ay <= 1.0):
+                            break
+                        out.append(pair)
+                    else:
+                        return out
             except KeyError:
-                acts = ()
-            if self._discrete:
-                if acts and all(type(a) is int and 0 <= a <= 8 for a in acts):
-                    return acts
-            elif acts and all(type(a) is np.ndarray and a.shape == (2,) and a.dtype.kind == "f" for a in acts):
-                pairs = [a.tolist() for a in acts]
-                if all(-1.0 <= ax <= 1.0 and -1.0 <= ay <= 1.0 for ax, ay in pairs):
-                    return pairs
+                pass
         return self._check_actions(actions)
 
     def _check_actions(self, actions):
@@ -363,12 +376,13 @@ class CatMouseEnv(ParallelEnv):
         phys = self._physics
         phys.clear_events()
         hook = None if self.on_substep is None else self._substep
+        dt, substeps = self._dt_physics, self._substeps
         if cfg.turn_taking:
             n = self._n
-            phys.step(forces, cfg.dt_physics, cfg.substeps, moving=[True] * n + [False], on_substep=hook)
-            phys.step(forces, cfg.dt_physics, cfg.substeps, moving=[False] * n + [True], on_substep=hook)
+            phys.step(forces, dt, substeps, moving=[True] * n + [False], on_substep=hook)
+            phys.step(forces, dt, substeps, moving=[False] * n + [True], on_substep=hook)
         else:
-            phys.step(forces, cfg.dt_physics, cfg.substeps, on_substep=hook)
+            phys.step(forces, dt, substeps, on_substep=hook)
         phys.read_into(st.x, st.y, st.vx, st.vy)
         st.step += 1
         st.toy_contact = phys.toy_contact

@@ -275,12 +275,13 @@ def commands(p: RuleParams, st, actions) -> list:
     forces = []
     dt = p.dt
     lx, ly, vx, vy = st.level_x, st.level_y, st.vx, st.vy
+    discrete, tables, v_max, a_max, mass = p.discrete, p.tables, p.v_max, p.a_max, p.mass
     for i, act in enumerate(actions):
-        if p.discrete:
-            lx[i], ly[i], tx, ty = p.tables[i][lx[i], ly[i], act]
+        if discrete:
+            lx[i], ly[i], tx, ty = tables[i][lx[i], ly[i], act]
         else:
-            tx, ty = target_velocity_continuous(act[0], act[1], p.v_max[i])
-        forces.append(control_force(vx[i], vy[i], tx, ty, dt, p.a_max[i], p.mass[i]))
+            tx, ty = target_velocity_continuous(act[0], act[1], v_max[i])
+        forces.append(control_force(vx[i], vy[i], tx, ty, dt, a_max[i], mass[i]))
     return forces
 
 
