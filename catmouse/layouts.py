@@ -9,6 +9,7 @@ and at most ``max_coverage`` of the floor covered.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Iterable, Sequence, Union
@@ -126,28 +127,39 @@ def living_room(width: float = 4.0, height: float = 3.0) -> tuple:
 GRID = 0.05  # metres per cell of the connectivity grid
 
 
-def occupancy(shapes: Sequence[Shape], width: float, height: float, inflate: float) -> np.ndarray:
-    """Boolean grid (ny, nx) of cell centres that a disc of radius `inflate` cannot occupy."""
+@functools.lru_cache(maxsize=16)
+def _grid(width: float, height: float, inflate: float) -> tuple:
+    """Cell centres along x and y, and the cells a disc of radius `inflate` cannot reach for the
+    walls (read-only: copy before changing)."""
     nx, ny = int(round(width / GRID)), int(round(height / GRID))
     xs = (np.arange(nx) + 0.5) * GRID
     ys = (np.arange(ny) + 0.5) * GRID
-    occ = np.zeros((ny, nx), dtype=bool)
-    occ[:, xs < inflate] = True
-    occ[:, xs > width - inflate] = True
-    occ[ys < inflate, :] = True
-    occ[ys > height - inflate, :] = True
-    X, Y = xs[None, None, :], ys[None, :, None]
+    walls = np.zeros((ny, nx), dtype=bool)
+    walls[:, xs < inflate] = True
+    walls[:, xs > width - inflate] = True
+    walls[ys < inflate, :] = True
+    walls[ys > height - inflate, :] = True
+    for a in (xs, ys, walls):
+        a.flags.writeable = False
+    return xs, ys, walls
+
+
+def occupancy(shapes: Sequence[Shape], width: float, height: float, inflate: float) -> np.ndarray:
+    """Boolean grid (ny, nx) of cell centres that a disc of radius `inflate` cannot occupy."""
+    xs, ys, walls = _grid(width, height, inflate)
+    occ = walls.copy()
     r2 = inflate * inflate
-    boxes = np.array([s.bounds for s in shapes if isinstance(s, Box)], dtype=float).reshape(-1, 4)
-    if len(boxes):  # all boxes at once: distance from each cell centre to each box
-        b = boxes[:, :, None, None]
-        dx = np.maximum(np.maximum(b[:, 0] - X, X - b[:, 2]), 0.0)
-        dy = np.maximum(np.maximum(b[:, 1] - Y, Y - b[:, 3]), 0.0)
-        occ |= (dx * dx + dy * dy <= r2).any(axis=0)
-    circles = np.array([(s.x, s.y, s.r) for s in shapes if isinstance(s, Circle)], dtype=float).reshape(-1, 3)
-    if len(circles):
-        c = circles[:, :, None, None]
-        occ |= ((X - c[:, 0]) ** 2 + (Y - c[:, 1]) ** 2 <= (c[:, 2] + inflate) ** 2).any(axis=0)
+    boxes = [s.bounds for s in shapes if isinstance(s, Box)]
+    if boxes:  # all boxes at once: the distance from a cell centre to a box is separable in x and y
+        b = np.array(boxes, dtype=float)
+        dx = np.maximum(np.maximum(b[:, 0, None] - xs, xs - b[:, 2, None]), 0.0)  # (boxes, nx)
+        dy = np.maximum(np.maximum(b[:, 1, None] - ys, ys - b[:, 3, None]), 0.0)  # (boxes, ny)
+        occ |= ((dx * dx)[:, None, :] + (dy * dy)[:, :, None] <= r2).any(axis=0)
+    circles = [(s.x, s.y, s.r) for s in shapes if isinstance(s, Circle)]
+    if circles:
+        c = np.array(circles, dtype=float)
+        ddx, ddy = xs - c[:, 0, None], ys - c[:, 1, None]
+        occ |= ((ddx ** 2)[:, None, :] + (ddy ** 2)[:, :, None] <= ((c[:, 2] + inflate) ** 2)[:, None, None]).any(axis=0)
     return occ
 
 
@@ -212,9 +224,7 @@ def random_layout(rng: np.random.Generator, width: float, height: float, spawns:
             break
     if connected(occupancy(shapes, width, height, clearance)):
         return tuple(shapes)
-    nx, ny = int(round(width / GRID)), int(round(height / GRID))
-    xs = (np.arange(nx) + 0.5) * GRID
-    ys = (np.arange(ny) + 0.5) * GRID
+    xs, ys, _ = _grid(width, height, clearance)
     occ = occupancy((), width, height, clearance)
     kept = []
     for s in shapes:
