@@ -42,7 +42,7 @@ def steps_per_second(make, steps: int, seed: int = 0) -> float:
     for a in acts:
         if not env.agents:
             env.reset()
-        env.step({k: v for k, v in a.items() if k in env.agents})
+        env.step(a)  # every agent lives until its episode ends, so each step gets all of `a`
     return steps / (time.perf_counter() - t0)
 
 
