@@ -172,12 +172,12 @@ class CatMouseEnv(ParallelEnv):
         else:
             act = lambda: spaces.Box(-1.0, 1.0, (2,), np.float32)  # noqa: E731
         self.action_spaces = {a: act() for a in self.possible_agents}
-        self.observation_spaces = {
-            a: spaces.Box(-1.0, 1.0, (cfg.obs.window * O.obs_size(cfg, i),), np.float32)
-            for i, a in enumerate(self.possible_agents)}
+        sizes = [O.obs_size(cfg, i) for i in range(len(self.possible_agents))]
+        self.observation_spaces = {a: spaces.Box(-1.0, 1.0, (cfg.obs.window * k,), np.float32)
+                                   for a, k in zip(self.possible_agents, sizes)}
         self.state_space = spaces.Box(-1.0, 1.0, (O.state_size(cfg),), np.float32)
-        ends = np.cumsum([O.obs_size(cfg, i) for i in range(len(self.possible_agents))]).tolist()
-        self._slices = [(a, j - O.obs_size(cfg, i), j) for i, (a, j) in enumerate(zip(self.possible_agents, ends))]
+        ends = np.cumsum(sizes).tolist()  # each agent's slice of the step's one observation array
+        self._slices = [(a, j - k, j) for a, k, j in zip(self.possible_agents, sizes, ends)]
         self._p = R.RuleParams.from_config(cfg)
         self._dt_physics, self._substeps = cfg.dt_physics, cfg.substeps
         self._draw_mean, self._draw_std = (np.array(v) for v in self._p.draw_scale())
