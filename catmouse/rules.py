@@ -4,7 +4,8 @@ Nothing here touches pymunk, the PettingZoo layer or an RNG: random reward terms
 Gaussian samples (``mean + std * z``, z drawn by the caller) as an argument. Each function works
 on Python floats and bools (the single env) and, given ``ops=NUMPY``, on numpy arrays of any shape
 (a batched stepper over many worlds): this module is the one source of truth for actions to
-forces, heading, energy, engagement, rewards and episode ends.
+forces, heading, energy, engagement, rewards and episode ends. The single env steps with
+:func:`scalar_twins` of the per-step rules: the same source, compiled once for floats.
 
 Booleans are combined with ``&`` and ``|`` and turned into numbers by multiplication, which holds
 for Python bools and numpy bool arrays alike.
@@ -12,8 +13,11 @@ for Python bools and numpy bool arrays alike.
 
 from __future__ import annotations
 
+import ast
 import functools
+import inspect
 import math
+import textwrap
 from dataclasses import dataclass, field
 from types import SimpleNamespace
 from typing import Callable
@@ -132,6 +136,46 @@ def cat_rules(p: "RuleParams", heading, tiredness, since_engaged, interest, x, y
         head_hit = ops.hypot(tx - hx, ty - hy) <= p.head_keep_out
     return (h, tired, since, eng, near, sed, dist, dist <= p.catch_distance, tired >= p.threshold,
             interest < p.abandon_below, head_hit)
+
+
+# --------------------------------------------------------------------------- scalar twins
+class _Scalar(ast.NodeTransformer):
+    """Rewrites a rule written against `ops` for floats: ``ops.name`` -> ``PY.name`` (bound as a
+    global ``_py_name``), and ``ops.where(c, a, b)`` -> ``a if c else b``."""
+
+    def visit_Attribute(self, node):
+        self.generic_visit(node)
+        if isinstance(node.value, ast.Name) and node.value.id == "ops":
+            return ast.copy_location(ast.Name(id=f"_py_{node.attr}", ctx=node.ctx), node)
+        return node
+
+    def visit_Call(self, node):
+        self.generic_visit(node)
+        if isinstance(node.func, ast.Name) and node.func.id == "_py_where":
+            test, body, orelse = node.args
+            return ast.copy_location(ast.IfExp(test=test, body=body, orelse=orelse), node)
+        return node
+
+
+def scalar_twins(*fns) -> tuple:
+    """Scalar twins of rule functions: each function's own source, compiled once with its `ops`
+    operations read as Python's (``PY``) and ``ops.where`` as a conditional expression.
+
+    A twin returns exactly what ``fn(..., ops=PY)`` returns (a test checks it bit for bit) without
+    a namespace lookup per operation and a function call per ``where``; the single env calls
+    them every step. Calls from one twin to another function in `fns` go to its twin. So the
+    rules keep one source, which also runs on numpy arrays.
+    """
+    ns = dict(globals())
+    ns.update({f"_py_{k}": v for k, v in vars(PY).items()})
+    for fn in fns:
+        tree = _Scalar().visit(ast.parse(textwrap.dedent(inspect.getsource(fn))))
+        exec(compile(ast.fix_missing_locations(tree), f"<scalar twin of {fn.__qualname__}>", "exec"), ns)
+    return tuple(ns[fn.__name__] for fn in fns)
+
+
+_clip_norm, _target_velocity_continuous, _control_force, _cat_rules = scalar_twins(
+    clip_norm, target_velocity_continuous, control_force, cat_rules)
 
 
 # --------------------------------------------------------------------------- rewards
@@ -280,8 +324,8 @@ def commands(p: RuleParams, st, actions) -> list:
         if discrete:
             lx[i], ly[i], tx, ty = tables[i][lx[i], ly[i], act]
         else:
-            tx, ty = target_velocity_continuous(act[0], act[1], v_max[i])
-        forces.append(control_force(vx[i], vy[i], tx, ty, dt, a_max[i], mass[i]))
+            tx, ty = _target_velocity_continuous(act[0], act[1], v_max[i])
+        forces.append(_control_force(vx[i], vy[i], tx, ty, dt, a_max[i], mass[i]))
     return forces
 
 
@@ -318,7 +362,7 @@ def advance(st, p: RuleParams, samples, boxes: tuple, circles: tuple):
     cat_terms = []
     for c in range(n):
         (st.heading[c], st.tiredness[c], st.since_engaged[c], eng, near, sed, dist, caught, tired, abandoned,
-         hit) = cat_rules(p, st.heading[c], st.tiredness[c], st.since_engaged[c], st.interest[c], xs[c], ys[c],
+         hit) = _cat_rules(p, st.heading[c], st.tiredness[c], st.since_engaged[c], st.interest[c], xs[c], ys[c],
                           vxs[c], vys[c], discrete and lxs[c] == 0 and lys[c] == 0, tx, ty)
         st.engaged[c] = eng
         if dist < nearest:
