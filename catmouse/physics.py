@@ -14,6 +14,7 @@ collide: a catch is a distance test in the rules.
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Callable, Optional, Sequence
 
@@ -27,6 +28,17 @@ WALL_RADIUS = 0.25
 SLOP = 0.001
 BIAS = 0.5 ** 60
 PENETRATION = 0.01  # metres a disc may sink into a wall before read() clamps it
+
+
+@functools.lru_cache(maxsize=None)
+def _period(n: int, substeps: int):
+    """``run(cspace, dt, body_0, force_0, …)``: `substeps` ticks of chipmunk with every body's
+    force set before each tick (chipmunk clears forces after a tick), written out call by call."""
+    tick = "".join(f"    set_force(b{i}, f{i})\n" for i in range(n)) + "    space_step(cspace, dt)\n"
+    args = ", ".join(f"b{i}, f{i}" for i in range(n))
+    ns = {"set_force": _cp.cpBodySetForce, "space_step": _cp.cpSpaceStep}
+    exec(f"def run(cspace, dt, {args}):\n" + tick * substeps, ns)
+    return ns["run"]
 
 
 class World:
@@ -100,6 +112,7 @@ class World:
         self._fptrs = [_ffi.new("cpVect *") for _ in self.bodies]
         self._fvecs = [p[0] for p in self._fptrs]
         self._pairs = list(zip(self._cbodies, self._fvecs))
+        self._flat = tuple(x for pair in self._pairs for x in pair)
         self.space = space
         self.width, self.height = width, height
         self.radii = tuple(radii)
@@ -138,16 +151,17 @@ class World:
         self.space._locked = True
         try:
             if moving is None:
-                pairs = self._pairs
                 for v, (fx, fy) in zip(self._fvecs, forces):
                     v.x = fx
                     v.y = fy
+                if on_substep is None:
+                    _period(len(bodies), substeps)(cspace, dt, *self._flat)
+                    return
                 for _ in range(substeps):
-                    for b, f in pairs:
+                    for b, f in self._pairs:
                         set_force(b, f)
                     space_step(cspace, dt)
-                    if on_substep is not None:
-                        on_substep(self)
+                    on_substep(self)
                 return
             saved = [b.velocity for b in bodies]
             for _ in range(substeps):
