@@ -66,7 +66,7 @@ def kinematic_all(st, rays: list, cfg, sx: float, sy: float, vmax: tuple, inv_di
 
 def playmeow_all(st, cfg, vmax: tuple) -> list:
     """Every agent's PlayMeow vector, cats first, then the toy, as one flat list; `vmax` per agent.
-    (Clips are written out: this runs every step.)"""
+    (Clips and minima are written out: this runs every step.)"""
     n = cfg.n_cats
     W, H = cfg.room.width, cfg.room.height
     smax = cfg.obs.since_engaged_max
@@ -82,16 +82,18 @@ def playmeow_all(st, cfg, vmax: tuple) -> list:
         vy = -1.0 if vy < -1.0 else (1.0 if vy > 1.0 else vy)
         s = st.since_engaged[c]
         eng, since = 1.0 if st.engaged[c] else 0.0, 2.0 * (s if s < smax else smax) / smax - 1.0
-        bx = 4.0 * min(x, W - x) / W - 1.0
-        by = 4.0 * min(y, H - y) / H - 1.0
+        bx, by = W - x, H - y  # the bounds: min(x, W - x), min(y, H - y)
+        bx = 4.0 * (bx if bx < x else x) / W - 1.0
+        by = 4.0 * (by if by < y else y) / H - 1.0
         t = 2.0 * st.tiredness[c] / thr - 1.0
         toy += ((x - tx) / W, (y - ty) / H, vx, vy, eng, since)
         out += ((tx - x) / W, (ty - y) / H, vx, vy, eng, since,
                 -1.0 if bx < -1.0 else (1.0 if bx > 1.0 else bx), -1.0 if by < -1.0 else (1.0 if by > 1.0 else by),
                 -1.0 if t < -1.0 else (1.0 if t > 1.0 else t))
     out += toy
-    bx = 4.0 * min(tx, W - tx) / W - 1.0
-    by = 4.0 * min(ty, H - ty) / H - 1.0
+    bx, by = W - tx, H - ty
+    bx = 4.0 * (bx if bx < tx else tx) / W - 1.0
+    by = 4.0 * (by if by < ty else ty) / H - 1.0
     out += (-1.0 if bx < -1.0 else (1.0 if bx > 1.0 else bx), -1.0 if by < -1.0 else (1.0 if by > 1.0 else by))
     return out
 

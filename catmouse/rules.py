@@ -140,21 +140,36 @@ def cat_rules(p: "RuleParams", heading, tiredness, since_engaged, interest, x, y
 
 # --------------------------------------------------------------------------- scalar twins
 class _Scalar(ast.NodeTransformer):
-    """Rewrites a rule written against `ops` for floats: ``ops.name`` -> ``PY.name`` (bound as a
-    global ``_py_name``), and ``ops.where(c, a, b)`` -> ``a if c else b``."""
+    """Rewrites a rule written against `ops` for floats: ``ops.where(c, a, b)`` -> ``a if c else
+    b``; ``ops.minimum(a, b)`` -> ``b if b < a else a`` and ``ops.maximum(a, b)`` -> ``b if b > a
+    else a`` (exactly Python's ``min`` and ``max`` of two, without the call); any other
+    ``ops.name`` -> ``PY.name`` (bound as a global ``_py_name``)."""
 
-    def visit_Attribute(self, node):
-        self.generic_visit(node)
-        if isinstance(node.value, ast.Name) and node.value.id == "ops":
-            return ast.copy_location(ast.Name(id=f"_py_{node.attr}", ctx=node.ctx), node)
-        return node
+    def __init__(self):
+        self._temps = 0
+
+    def _once(self, node):
+        """(first use, later uses) of an operand: a name or a constant as is, else a temporary."""
+        if isinstance(node, (ast.Name, ast.Constant)):
+            return node, node
+        self._temps += 1
+        name = f"_t{self._temps}"
+        return ast.NamedExpr(target=ast.Name(id=name, ctx=ast.Store()), value=node), ast.Name(id=name, ctx=ast.Load())
 
     def visit_Call(self, node):
         self.generic_visit(node)
-        if isinstance(node.func, ast.Name) and node.func.id == "_py_where":
+        f = node.func
+        if not (isinstance(f, ast.Attribute) and isinstance(f.value, ast.Name) and f.value.id == "ops"):
+            return node
+        if f.attr == "where":
             test, body, orelse = node.args
             return ast.copy_location(ast.IfExp(test=test, body=body, orelse=orelse), node)
-        return node
+        if f.attr in ("minimum", "maximum"):
+            (a1, a2), (b1, b2) = self._once(node.args[0]), self._once(node.args[1])
+            cmp = ast.Compare(left=b1, ops=[ast.Lt() if f.attr == "minimum" else ast.Gt()], comparators=[a1])
+            return ast.copy_location(ast.IfExp(test=cmp, body=b2, orelse=a2), node)
+        return ast.copy_location(ast.Call(func=ast.Name(id=f"_py_{f.attr}", ctx=ast.Load()), args=node.args,
+                                          keywords=node.keywords), node)
 
 
 def scalar_twins(*fns) -> tuple:
