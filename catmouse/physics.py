@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import functools
 import math
+import weakref
 from typing import Callable, Optional, Sequence
 
 import pymunk
@@ -28,6 +29,18 @@ WALL_RADIUS = 0.25
 SLOP = 0.001
 BIAS = 0.5 ** 60
 PENETRATION = 0.01  # metres a disc may sink into a wall before read() clamps it
+
+
+_IDENTITY = (1.0, 0.0, 0.0, 1.0, 0.0, 0.0)  # the cpTransform that pymunk's Poly passes by default
+
+
+def _free_statics(cspace, shapes) -> None:
+    """Remove the World's static shapes from its space and free them (what pymunk's shape
+    finaliser does)."""
+    for shape in shapes:
+        if _cp.cpShapeGetSpace(shape) != _ffi.NULL:
+            _cp.cpSpaceRemoveShape(cspace, shape)
+        _cp.cpShapeFree(shape)
 
 
 @functools.lru_cache(maxsize=None)
@@ -61,26 +74,31 @@ class World:
         wall_filter = pymunk.ShapeFilter(categories=WALL)
         walls = [((-r, -r), (width + r, -r)), ((width + r, -r), (width + r, height + r)),
                  ((width + r, height + r), (-r, height + r)), ((-r, height + r), (-r, -r))]
-        # Shape properties are set through chipmunk directly: pymunk's Python __setattr__ costs
-        # more than the C call (reset time matters: end-on-bump tasks reset every few seconds).
+        # The walls and the furniture are chipmunk shapes made and added directly, with the calls
+        # (and in the order) that pymunk's Segment, Poly, Circle and Space.add make: nothing reads
+        # them from Python, and pymunk's wrappers cost more than the physics of a short episode
+        # (end-on-bump tasks reset every few seconds). `_free_statics` frees them with the World.
+        cspace, cstatic = space._space, static._body
         set_filter, set_type = _cp.cpShapeSetFilter, _cp.cpShapeSetCollisionType
         statics = []
         for a, b in walls:
-            seg = pymunk.Segment(static, a, b, r)
-            set_filter(seg._shape, wall_filter)
-            set_type(seg._shape, WALL)
-            statics.append(seg)
+            statics.append((_cp.cpSegmentShapeNew(cstatic, a, b, r), wall_filter, WALL))
         furn_filter = pymunk.ShapeFilter(categories=FURNITURE)
         for s in shapes:
             if isinstance(s, Box):
                 x0, y0, x1, y1 = s.bounds
-                shape = pymunk.Poly(static, [(x0, y0), (x1, y0), (x1, y1), (x0, y1)])
+                shape = _cp.cpPolyShapeNew(cstatic, 4, [(x0, y0), (x1, y0), (x1, y1), (x0, y1)], _IDENTITY, 0.0)
             else:
-                shape = pymunk.Circle(static, s.r, (s.x, s.y))
-            set_filter(shape._shape, furn_filter)
-            set_type(shape._shape, FURNITURE)
-            statics.append(shape)
-        space.add(*statics)
+                shape = _cp.cpCircleShapeNew(cstatic, s.r, (s.x, s.y))
+            statics.append((shape, furn_filter, FURNITURE))
+        for shape, filt, kind in statics:
+            set_filter(shape, filt)
+            set_type(shape, kind)
+            _cp.cpSpaceAddShape(cspace, shape)
+        self._statics = [shape for shape, _, _ in statics]
+        # Runs when the World is collected, before anything it holds is cleared (the space and
+        # its static body are still alive), or at exit.
+        weakref.finalize(self, _free_statics, cspace, self._statics)
         self.bodies = []
         self._shapes = []
         n = len(radii)

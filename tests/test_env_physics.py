@@ -9,6 +9,7 @@ from hypothesis import given, settings, strategies as st
 
 from catmouse.env import parallel_env
 from catmouse.layouts import Box, Circle, connected, living_room, occupancy
+from catmouse import physics as P
 from catmouse.physics import World
 from catmouse.sensors import DIRECTIONS, ray_distances
 
@@ -113,6 +114,64 @@ def test_fast_physics_path_equals_pymunk_api():
         for a, b in zip(fast.bodies, ref.bodies):
             assert tuple(a.position) == tuple(b.position) and tuple(a.velocity) == tuple(b.velocity)
         fast.read(), ref.read()
+
+
+def pymunk_world(width, height, shapes, radii, masses, positions, dot):
+    """Reference: the World's room built through pymunk's public API only (its Segment, Poly,
+    Circle, Body and Space.add, in the World's order and with its settings)."""
+    space = pymunk.Space()
+    space.damping, space.collision_slop, space.collision_bias = 1.0, P.SLOP, P.BIAS
+    r = P.WALL_RADIUS
+    walls = [((-r, -r), (width + r, -r)), ((width + r, -r), (width + r, height + r)),
+             ((width + r, height + r), (-r, height + r)), ((-r, height + r), (-r, -r))]
+    statics = [pymunk.Segment(space.static_body, a, b, r) for a, b in walls]
+    for seg in statics:
+        seg.filter, seg.collision_type = pymunk.ShapeFilter(categories=P.WALL), P.WALL
+    for s in shapes:
+        if isinstance(s, Box):
+            x0, y0, x1, y1 = s.bounds
+            shape = pymunk.Poly(space.static_body, [(x0, y0), (x1, y0), (x1, y1), (x0, y1)])
+        else:
+            shape = pymunk.Circle(space.static_body, s.r, (s.x, s.y))
+        shape.filter, shape.collision_type = pymunk.ShapeFilter(categories=P.FURNITURE), P.FURNITURE
+        statics.append(shape)
+    space.add(*statics)
+    bodies = []
+    for i, (rad, m, pos) in enumerate(zip(radii, masses, positions)):
+        body = pymunk.Body(m, math.inf)
+        body.position = pos
+        shape = pymunk.Circle(body, rad)
+        toy = i == len(radii) - 1
+        shape.filter = pymunk.ShapeFilter(categories=P.TOY if toy else P.CAT, mask=(
+            (P.WALL if dot else P.WALL | P.FURNITURE) if toy else P.WALL | P.FURNITURE | P.CAT))
+        shape.collision_type = P.TOY if toy else P.CAT
+        space.add(body, shape)
+        bodies.append(body)
+    return space, bodies
+
+
+@pytest.mark.parametrize("dot", [False, True])
+def test_world_equals_a_room_built_with_pymunks_api(dot):
+    """The World makes its walls and furniture through chipmunk directly: bodies pushed around a
+    furnished room, into the furniture and the walls, move exactly as in the same room built with
+    pymunk's public classes."""
+    shapes = living_room() + (Circle(2.0, 1.5, 0.3),)
+    args = (4.0, 3.0, shapes, (0.12, 0.12, 0.04), (4.0, 4.0, 0.2), [(0.5, 1.2), (2.6, 2.6), (3.0, 1.5)])
+    fast = World(*args, toy_passes_furniture=dot)
+    space, bodies = pymunk_world(*args, dot)
+    rng = np.random.default_rng(4)
+    touched = set()
+    for t in range(600):
+        forces = [tuple(rng.uniform(-40, 40, 2)), tuple(rng.uniform(-40, 40, 2)), tuple(rng.uniform(-3, 3, 2))]
+        fast.step(forces, 0.02, 5)
+        for _ in range(5):
+            for b, f in zip(bodies, forces):
+                b.force = f
+            space.step(0.02)
+        for a, b in zip(fast.bodies, bodies):
+            assert tuple(a.position) == tuple(b.position) and tuple(a.velocity) == tuple(b.velocity), t
+            b.each_arbiter(lambda arb: touched.add(min(s.collision_type for s in arb.shapes)))
+    assert touched == {P.WALL, P.FURNITURE, P.CAT}  # walls, furniture, and cat on cat were all hit
 
 
 def test_random_layouts_follow_their_rules():
