@@ -179,6 +179,7 @@ class CatMouseEnv(ParallelEnv):
         ends = np.cumsum(sizes).tolist()  # each agent's slice of the step's one observation array
         self._slices = [(a, j - k, j) for a, k, j in zip(self.possible_agents, sizes, ends)]
         self._p = R.RuleParams.from_config(cfg)
+        self._kinematic, self._window = cfg.obs.mode == "kinematic", cfg.obs.window
         self._dt_physics, self._substeps = cfg.dt_physics, cfg.substeps
         self._draw_mean, self._draw_std = (np.array(v) for v in self._p.draw_scale())
         self._cat_index = {a: i for i, a in enumerate(cfg.cats)}
@@ -369,21 +370,14 @@ class CatMouseEnv(ParallelEnv):
 
     def step(self, actions):
         acts = self._parse_actions(actions)
-        cfg = self.config
         st = self.world
         p = self._p
         forces = R.commands(p, st, acts)
         phys = self._physics
-        phys.clear_events()
-        hook = None if self.on_substep is None else self._substep
-        dt, substeps = self._dt_physics, self._substeps
-        if cfg.turn_taking:
-            n = self._n
-            phys.step(forces, dt, substeps, moving=[True] * n + [False], on_substep=hook)
-            phys.step(forces, dt, substeps, moving=[False] * n + [True], on_substep=hook)
+        if self.config.turn_taking or self.on_substep is not None:
+            self._turns_or_hook(phys, forces)
         else:
-            phys.step(forces, dt, substeps, on_substep=hook)
-        phys.read_into(st.x, st.y, st.vx, st.vy)
+            phys.period(forces, self._dt_physics, self._substeps, st.x, st.y, st.vx, st.vy)
         st.step += 1
         st.toy_contact = phys.toy_contact
         st.bumps = phys.toy_bumps
@@ -395,7 +389,9 @@ class CatMouseEnv(ParallelEnv):
         obs = self._observe()
         end = reason if reason is not None else ("time_limit" if truncated else None)
         agents = self.possible_agents
-        rewards = {a: sum(t.values()) for a, t in zip(agents, cat_terms)}
+        rewards = {}
+        for a, t in zip(agents, cat_terms):
+            rewards[a] = sum(t.values())
         rewards["mouse_0"] = sum(toy_terms.values())
         infos = self._infos(cat_terms, toy_terms, end)
         terminations = dict.fromkeys(agents, reason is not None)
@@ -406,19 +402,34 @@ class CatMouseEnv(ParallelEnv):
             self.render()
         return obs, rewards, terminations, truncations, infos
 
+    def _turns_or_hook(self, phys, forces):
+        """The physics of a period with turn-taking (the cats move, then the toy) or an
+        ``on_substep`` hook."""
+        phys.clear_events()
+        hook = None if self.on_substep is None else self._substep
+        dt, substeps = self._dt_physics, self._substeps
+        st = self.world
+        if self.config.turn_taking:
+            n = self._n
+            phys.step(forces, dt, substeps, moving=[True] * n + [False], on_substep=hook)
+            phys.step(forces, dt, substeps, moving=[False] * n + [True], on_substep=hook)
+        else:
+            phys.step(forces, dt, substeps, on_substep=hook)
+        phys.read_into(st.x, st.y, st.vx, st.vy)
+
     def _substep(self, world):
         self.on_substep(self, [(b.position.x, b.position.y, b.velocity.x, b.velocity.y) for b in world.bodies])
 
     def _draw(self):
         """The next row of Gaussian reward samples (one per term, ``mean + std * z``), from the
         env's RNG, drawn a block at a time."""
-        if self._zi >= Z_BLOCK:
+        zi = self._zi
+        if zi >= Z_BLOCK:
             z = self.np_random.standard_normal((Z_BLOCK, self._p.n_draws))
             self._z = (self._draw_mean + self._draw_std * z).tolist()
-            self._zi = 0
-        row = self._z[self._zi]
-        self._zi += 1
-        return row
+            zi = 0
+        self._zi = zi + 1
+        return self._z[zi]
 
     def _infos(self, cat_terms, toy_terms, end):
         """Every agent's info dict for the current state."""
@@ -445,15 +456,18 @@ class CatMouseEnv(ParallelEnv):
     def _observe(self, reset=False):
         cfg = self.config
         st = self.world
-        if cfg.obs.mode == "kinematic":
+        if self._kinematic:
             flat = O.kinematic_all(st, self.rays(), cfg, self._sx, self._sy, self._vmax, self._inv_diag2)
         else:
             flat = O.playmeow_all(st, cfg, self._vmax)
-        arr = np.array(flat, dtype=np.float32)  # every agent's vector; each agent gets its slice
-        if cfg.obs.window == 1:
-            return {a: arr[i:j] for a, i, j in self._slices}
+        arr = np.fromiter(flat, np.float32, len(flat))  # every agent's vector; each agent gets its slice
+        if self._window == 1:
+            obs = {}
+            for a, i, j in self._slices:
+                obs[a] = arr[i:j]
+            return obs
         if reset:
-            k = cfg.obs.window
+            k = self._window
             self._history = [deque([arr[i:j]] * k, maxlen=k) for _, i, j in self._slices]
         else:
             for h, (_, i, j) in zip(self._history, self._slices):

@@ -135,7 +135,7 @@ class World:
         self.width, self.height = width, height
         self.radii = tuple(radii)
         lo = [r - PENETRATION for r in radii]
-        self._inside = [(a, width - a, height - a) for a in lo]  # per body: lo, x max, y max
+        self._inside = [(cb, a, width - a, height - a) for cb, a in zip(self._cbodies, lo)]  # lo, x max, y max
 
     def _toy_begin(self, arbiter, space, data):
         self._touching += 1
@@ -197,6 +197,23 @@ class World:
         finally:
             self.space._locked = False
 
+    def period(self, forces: Sequence[tuple], dt: float, substeps: int, xs: list, ys: list, vxs: list,
+               vys: list) -> None:
+        """One control period on the plain path, in one call: :meth:`clear_events`, :meth:`step`
+        (no held bodies, no hook) and :meth:`read_into` the lists."""
+        self.toy_contact = self._touching > 0
+        self.toy_bumps = 0
+        for v, (fx, fy) in zip(self._fvecs, forces):
+            v.x = fx
+            v.y = fy
+        space = self.space
+        space._locked = True
+        try:
+            _period(len(self._fvecs), substeps)(self._cspace, dt, *self._flat)
+        finally:
+            space._locked = False
+        self.read_into(xs, ys, vxs, vys)
+
     def read(self) -> list:
         """[(x, y, vx, vy)] per body (see :meth:`read_into`)."""
         n = len(self.bodies)
@@ -211,11 +228,12 @@ class World:
         thick walls and the speed cap already prevent it; this is the last line of defence).
         """
         get_p, get_v = _cp.cpBodyGetPosition, _cp.cpBodyGetVelocity
-        for i, cb in enumerate(self._cbodies):
+        i = 0
+        for cb, lo, xmax, ymax in self._inside:
             p = get_p(cb)
+            x, y = p.x, p.y
             v = get_v(cb)
-            x, y, vx, vy = p.x, p.y, v.x, v.y
-            lo, xmax, ymax = self._inside[i]
+            vx, vy = v.x, v.y
             if not (lo <= x <= xmax and lo <= y <= ymax):
                 # Never leave the room (and never keep a NaN): clamp and stop the offending axis.
                 if x != x or y != y:
@@ -235,3 +253,4 @@ class World:
             ys[i] = y
             vxs[i] = vx
             vys[i] = vy
+            i += 1

@@ -375,11 +375,13 @@ def advance(st, p: RuleParams, samples, boxes: tuple, circles: tuple):
     nearest = math.inf
     head_hit = 0
     cat_terms = []
+    heading, tiredness, since_engaged = st.heading, st.tiredness, st.since_engaged
+    interest, engaged = st.interest, st.engaged
     for c in range(n):
-        (st.heading[c], st.tiredness[c], st.since_engaged[c], eng, near, sed, dist, caught, tired, abandoned,
-         hit) = _cat_rules(p, st.heading[c], st.tiredness[c], st.since_engaged[c], st.interest[c], xs[c], ys[c],
-                          vxs[c], vys[c], discrete and lxs[c] == 0 and lys[c] == 0, tx, ty)
-        st.engaged[c] = eng
+        (heading[c], tiredness[c], since_engaged[c], eng, near, sed, dist, caught, tired, abandoned,
+         hit) = _cat_rules(p, heading[c], tiredness[c], since_engaged[c], interest[c], xs[c], ys[c],
+                           vxs[c], vys[c], discrete and lxs[c] == 0 and lys[c] == 0, tx, ty)
+        engaged[c] = eng
         if dist < nearest:
             nearest = dist
         any_engaged |= eng
