@@ -119,8 +119,9 @@ class World:
         self.toy_contact = False  # the toy touched a wall or furniture since the flag was cleared
         self.toy_bumps = 0        # new toy contacts since the counter was cleared
         self._touching = 0        # toy contacts open now (begin minus separate)
-        for other in (WALL, FURNITURE):
-            space.on_collision(TOY, other, begin=self._toy_begin, separate=self._toy_separate)
+        # The toy collides with walls and furniture only (its mask), so one handler for the toy
+        # and any other shape sees exactly its contacts.
+        space.on_collision(TOY, None, begin=self._toy_begin, separate=self._toy_separate)
         # Space.step would check these bodies once; they are valid by construction.
         space._bodies_to_check.clear()
         self._cspace = space._space

@@ -147,23 +147,36 @@ def pymunk_world(width, height, shapes, radii, masses, positions, dot):
         shape.collision_type = P.TOY if toy else P.CAT
         space.add(body, shape)
         bodies.append(body)
-    return space, bodies
+    events = {"begin": 0, "separate": 0, P.WALL: 0, P.FURNITURE: 0}
+
+    def count(kind, other):
+        def f(arbiter, space, data):
+            events[kind] += 1
+            events[other] += kind == "begin"
+        return f
+    for other in (P.WALL, P.FURNITURE):
+        space.on_collision(P.TOY, other, begin=count("begin", other), separate=count("separate", other))
+    return space, bodies, events
 
 
 @pytest.mark.parametrize("dot", [False, True])
 def test_world_equals_a_room_built_with_pymunks_api(dot):
-    """The World makes its walls and furniture through chipmunk directly: bodies pushed around a
-    furnished room, into the furniture and the walls, move exactly as in the same room built with
-    pymunk's public classes."""
+    """The World makes its walls and furniture through chipmunk directly and counts the toy's
+    contacts with one handler: bodies pushed around a furnished room, into the furniture and the
+    walls, move exactly as in the same room built with pymunk's public classes, and the toy's
+    contacts open and close as that room's handlers for walls and for furniture see them."""
     shapes = living_room() + (Circle(2.0, 1.5, 0.3),)
     args = (4.0, 3.0, shapes, (0.12, 0.12, 0.04), (4.0, 4.0, 0.2), [(0.5, 1.2), (2.6, 2.6), (3.0, 1.5)])
     fast = World(*args, toy_passes_furniture=dot)
-    space, bodies = pymunk_world(*args, dot)
+    space, bodies, events = pymunk_world(*args, dot)
     rng = np.random.default_rng(4)
     touched = set()
+    bumps = 0
     for t in range(600):
         forces = [tuple(rng.uniform(-40, 40, 2)), tuple(rng.uniform(-40, 40, 2)), tuple(rng.uniform(-3, 3, 2))]
+        fast.clear_events()
         fast.step(forces, 0.02, 5)
+        bumps += fast.toy_bumps
         for _ in range(5):
             for b, f in zip(bodies, forces):
                 b.force = f
@@ -171,7 +184,10 @@ def test_world_equals_a_room_built_with_pymunks_api(dot):
         for a, b in zip(fast.bodies, bodies):
             assert tuple(a.position) == tuple(b.position) and tuple(a.velocity) == tuple(b.velocity), t
             b.each_arbiter(lambda arb: touched.add(min(s.collision_type for s in arb.shapes)))
+        # the toy's contacts: the same openings, and as many open now
+        assert bumps == events["begin"] and fast._touching == events["begin"] - events["separate"], t
     assert touched == {P.WALL, P.FURNITURE, P.CAT}  # walls, furniture, and cat on cat were all hit
+    assert events[P.WALL] > 5 and (events[P.FURNITURE] == 0 if dot else events[P.FURNITURE] > 5)
 
 
 def test_random_layouts_follow_their_rules():
