@@ -174,12 +174,12 @@ class _Scalar(ast.NodeTransformer):
 
 def scalar_twins(*fns) -> tuple:
     """Scalar twins of rule functions: each function's own source, compiled once with its `ops`
-    operations read as Python's (``PY``) and ``ops.where`` as a conditional expression.
+    operations rewritten for floats (see :class:`_Scalar`).
 
     A twin returns exactly what ``fn(..., ops=PY)`` returns (a test checks it bit for bit) without
-    a namespace lookup per operation and a function call per ``where``; the single env calls
-    them every step. Calls from one twin to another function in `fns` go to its twin. So the
-    rules keep one source, which also runs on numpy arrays.
+    a namespace lookup per operation and a function call per ``where``, ``minimum`` and
+    ``maximum``; the single env calls them every step. Calls from one twin to another function in
+    `fns` go to its twin. So the rules keep one source, which also runs on numpy arrays.
     """
     ns = dict(globals())
     ns.update({f"_py_{k}": v for k, v in vars(PY).items()})
