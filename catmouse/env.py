@@ -7,6 +7,7 @@ documentation page.
 
 from __future__ import annotations
 
+import functools
 import math
 import operator
 from collections import deque
@@ -28,6 +29,34 @@ from catmouse.state import WorldState
 __all__ = ["CatMouseEnv", "parallel_env", "env", "raw_env"]
 
 Z_BLOCK = 512  # rows of standard-normal draws taken from the RNG at a time
+
+
+@functools.lru_cache(maxsize=None)
+def _outputs(agents: tuple):
+    """``f(st, cat_terms, toy_terms, reason, truncated) -> (rewards, terminations, truncations,
+    infos)`` for these agents (the cats, then the toy): the step's dicts written out as dict
+    displays, several times faster than building them key by key. A reward is the sum of its
+    terms; the info dicts are documented in the env's docstring."""
+    *cats, toy = agents
+    rewards, infos = [], []
+    for c, a in enumerate(cats):
+        rewards.append(f"{a!r}: sum(t{c}.values())")
+        infos.append(f"{a!r}: {{'reward_terms': t{c}, 'end_reason': end, 'tiredness': tired[{c}], "
+                     f"'engaged': engaged[{c}], 'interest': interest[{c}]}}")
+    rewards.append(f"{toy!r}: sum(toy_terms.values())")
+    infos.append(f"{toy!r}: {{'reward_terms': toy_terms, 'end_reason': end, 'bumps': st.bumps, "
+                 "'contact': st.toy_contact, 'prohibited': st.prohibited}")
+    done = ", ".join(f"{a!r}: done" for a in agents)
+    truncated = ", ".join(f"{a!r}: truncated" for a in agents)
+    src = ("def outputs(st, cat_terms, toy_terms, reason, truncated):\n"
+           "    end = reason if reason is not None else ('time_limit' if truncated else None)\n"
+           "    done = reason is not None\n"
+           f"    {''.join(f't{c}, ' for c in range(len(cats)))}= cat_terms\n"
+           "    tired, engaged, interest = st.tiredness, st.engaged, st.interest\n"
+           f"    return {{{', '.join(rewards)}}}, {{{done}}}, {{{truncated}}}, {{{', '.join(infos)}}}\n")
+    namespace = {}
+    exec(src, namespace)
+    return namespace["outputs"]
 
 
 class CatMouseEnv(ParallelEnv):
@@ -179,6 +208,7 @@ class CatMouseEnv(ParallelEnv):
         ends = np.cumsum(sizes).tolist()  # each agent's slice of the step's one observation array
         self._slices = [(a, j - k, j) for a, k, j in zip(self.possible_agents, sizes, ends)]
         self._p = R.RuleParams.from_config(cfg)
+        self._outputs = _outputs(tuple(cfg.agents))
         self._kinematic, self._window = cfg.obs.mode == "kinematic", cfg.obs.window
         self._dt_physics, self._substeps = cfg.dt_physics, cfg.substeps
         self._draw_mean, self._draw_std = (np.array(v) for v in self._p.draw_scale())
@@ -246,7 +276,7 @@ class CatMouseEnv(ParallelEnv):
         self._history = None
         obs = self._observe(reset=True)
         zero_cats = [dict.fromkeys(R.CAT_TERMS, 0.0) for _ in range(n)]
-        infos = self._infos(zero_cats, dict.fromkeys(self._p.toy_keys, 0.0), None)
+        infos = self._outputs(self.world, zero_cats, dict.fromkeys(self._p.toy_keys, 0.0), None, False)[3]
         if self.render_mode == "human":
             self.render()
         return obs, infos
@@ -387,16 +417,8 @@ class CatMouseEnv(ParallelEnv):
             st.trail.append(tuple(zip(st.x, st.y)))
             del st.trail[:-30]
         obs = self._observe()
-        end = reason if reason is not None else ("time_limit" if truncated else None)
-        agents = self.possible_agents
-        rewards = {}
-        for a, t in zip(agents, cat_terms):
-            rewards[a] = sum(t.values())
-        rewards["mouse_0"] = sum(toy_terms.values())
-        infos = self._infos(cat_terms, toy_terms, end)
-        terminations = dict.fromkeys(agents, reason is not None)
-        truncations = dict.fromkeys(agents, truncated)
-        if end is not None:
+        rewards, terminations, truncations, infos = self._outputs(st, cat_terms, toy_terms, reason, truncated)
+        if reason is not None or truncated:
             self.agents = []
         if self.render_mode == "human":
             self.render()
@@ -430,18 +452,6 @@ class CatMouseEnv(ParallelEnv):
             zi = 0
         self._zi = zi + 1
         return self._z[zi]
-
-    def _infos(self, cat_terms, toy_terms, end):
-        """Every agent's info dict for the current state."""
-        st = self.world
-        agents = self.possible_agents
-        infos = {}
-        for c, t in enumerate(cat_terms):
-            infos[agents[c]] = {"reward_terms": t, "end_reason": end, "tiredness": st.tiredness[c],
-                                "engaged": st.engaged[c], "interest": st.interest[c]}
-        infos["mouse_0"] = {"reward_terms": toy_terms, "end_reason": end, "bumps": st.bumps,
-                            "contact": st.toy_contact, "prohibited": st.prohibited}
-        return infos
 
     # ------------------------------------------------------------------ observations
     def rays(self) -> list:

@@ -104,6 +104,30 @@ def test_proximity_is_one_chebyshev_cell(dx, dy, inside):
     assert (info["mouse_0"]["reward_terms"]["proximity"] != 0.0) == inside
 
 
+def test_step_dicts_for_three_cats():
+    """Every agent gets its reward (the sum of its terms, in their order), the shared end flags and
+    its own info; the info reads the state after the step."""
+    e = parallel_env(n_cats=3, max_cycles=5, layout="empty")
+    e.reset(seed=2)
+    e.set_interest("cat_1", 0.5)
+    e.set_interest("cat_2", 0.25)  # so that a cat reading another's entry shows
+    for t in range(5):
+        _, rew, term, trunc, info = e.step({a: 4 for a in e.agents})
+        assert list(rew) == list(term) == list(trunc) == list(info) == ["cat_0", "cat_1", "cat_2", "mouse_0"]
+        for a in rew:
+            terms = list(info[a]["reward_terms"].values())
+            assert rew[a] == sum(terms) and info[a]["end_reason"] == ("time_limit" if t == 4 else None)
+            assert term[a] is False and trunc[a] is (t == 4)
+        for c in range(3):
+            assert set(info[f"cat_{c}"]) == {"reward_terms", "end_reason", "tiredness", "engaged", "interest"}
+            assert (info[f"cat_{c}"]["tiredness"], info[f"cat_{c}"]["engaged"], info[f"cat_{c}"]["interest"]) == (
+                e.world.tiredness[c], e.world.engaged[c], e.world.interest[c])
+        assert (info["mouse_0"]["bumps"], info["mouse_0"]["contact"], info["mouse_0"]["prohibited"]) == (
+            e.world.bumps, e.world.toy_contact, e.world.prohibited)
+        assert len({id(info[a]["reward_terms"]) for a in info}) == 4  # each agent its own terms
+    assert e.agents == []
+
+
 def test_reward_term_statistics_match_the_table():
     """Cat and toy sit still in proximity: alive, proximity and sedentary fire every step."""
     e = parallel_env(layout="empty", max_cycles=100_000)
