@@ -36,7 +36,7 @@ def _outputs(agents: tuple):
     """``f(st, cat_terms, toy_terms, reason, truncated) -> (rewards, terminations, truncations,
     infos)`` for these agents (the cats, then the toy): the step's dicts written out as dict
     displays, several times faster than building them key by key. A reward is the sum of its
-    terms; the info dicts are documented in the env's docstring."""
+    terms; the info dicts are the env docstring's Infos."""
     *cats, toy = agents
     rewards, infos = [], []
     for c, a in enumerate(cats):
@@ -154,6 +154,12 @@ class CatMouseEnv(ParallelEnv):
     steps. When several hold, the first in that order is the reason, in
     ``infos[agent]["end_reason"]`` (``None`` while the episode runs). After the last step
     ``agents`` is empty.
+
+    ## Infos
+    Every agent: ``reward_terms`` (its terms, whose sum is its reward) and ``end_reason``. A cat:
+    ``tiredness``, ``engaged`` (the engagement indicator) and ``interest``. The toy: ``bumps``
+    (new contacts with walls or furniture this step), ``contact`` (it touched one this step) and
+    ``prohibited`` (prohibited-zone events this step).
 
     ## Arguments
     ``parallel_env(action_mode="discrete", toy="mouse", obs_mode="kinematic", window=1,
