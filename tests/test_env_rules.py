@@ -229,15 +229,16 @@ def test_discrete_levels_are_clamped():
 
 
 def test_scalar_twins_match_the_rules_bit_for_bit():
-    """The env steps with the scalar twins compiled from the rules' own source (ops.where as a
-    conditional expression): on floats they must give exactly what the rules give with ops=PY."""
+    """The env steps with the scalar twins compiled from the rules' own source (ops.where, minimum
+    and maximum as conditional expressions): on floats they must give exactly what the rules give
+    with ops=PY, on both sides of every clamp (turn rate, tiredness cap, speed and force caps)."""
     rng = np.random.default_rng(1)
     for kw in ({}, {"toy": "dot", "action_mode": "continuous"}):
         p = R.RuleParams.from_config(parallel_env(**kw).config)
         for _ in range(2000):
             h, x, y, tx, ty = rng.uniform(-3, 3, 5).tolist()
             vx, vy = (float(rng.choice([0.0, 0.01, 1.0]) * rng.uniform(-3, 3)) for _ in range(2))
-            tired, since, interest = float(rng.uniform(0, 5)), float(rng.uniform(0, 3)), float(rng.uniform(0, 1))
+            tired, since, interest = float(rng.uniform(0, 60)), float(rng.uniform(0, 3)), float(rng.uniform(0, 1))
             args = (p, h, tired, since, interest, x, y, vx, vy, bool(rng.random() < 0.3), tx, ty)
             assert repr(R._cat_rules(*args)) == repr(R.cat_rules(*args, ops=R.PY))
             args = (vx, vy, tx, ty, 0.1, 4.0, 0.5)
