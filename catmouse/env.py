@@ -446,7 +446,7 @@ class CatMouseEnv(ParallelEnv):
         phys.read_into(st.x, st.y, st.vx, st.vy)
 
     def _substep(self, world):
-        self.on_substep(self, [(b.position.x, b.position.y, b.velocity.x, b.velocity.y) for b in world.bodies])
+        self.on_substep(self, world.peek())
 
     def _draw(self):
         """The next row of Gaussian reward samples (one per term, ``mean + std * z``), from the

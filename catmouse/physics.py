@@ -34,13 +34,17 @@ PENETRATION = 0.01  # metres a disc may sink into a wall before read() clamps it
 _IDENTITY = (1.0, 0.0, 0.0, 1.0, 0.0, 0.0)  # the cpTransform that pymunk's Poly passes by default
 
 
-def _free_statics(cspace, shapes) -> None:
-    """Remove the World's static shapes from its space and free them (what pymunk's shape
-    finaliser does)."""
+def _free(cspace, shapes, bodies) -> None:
+    """Remove a World's shapes, then its bodies, from its space and free them (what pymunk's
+    finalisers do)."""
     for shape in shapes:
         if _cp.cpShapeGetSpace(shape) != _ffi.NULL:
             _cp.cpSpaceRemoveShape(cspace, shape)
         _cp.cpShapeFree(shape)
+    for body in bodies:
+        if _cp.cpBodyGetSpace(body) != _ffi.NULL:
+            _cp.cpSpaceRemoveBody(cspace, body)
+        _cp.cpBodyFree(body)
 
 
 @functools.lru_cache(maxsize=None)
@@ -57,7 +61,8 @@ def _period(n: int, substeps: int):
 class World:
     """Physics of one room. Positions in metres, origin at the room's lower-left corner.
 
-    ``bodies[i]`` follows the env's agent order: cats first, then the toy.
+    Body ``i`` follows the env's agent order: cats first, then the toy; :meth:`read` gives their
+    positions and velocities.
     """
 
     def __init__(self, width: float, height: float, shapes: Sequence, radii: Sequence[float],
@@ -69,17 +74,18 @@ class World:
         # Correct half of an overlap every 1/60 s (pymunk's default is 10 %): a cat slamming into
         # a table at 3 m/s then sinks in ~3 mm instead of ~14 mm.
         space.collision_bias = BIAS
-        static = space.static_body
         r = WALL_RADIUS
         wall_filter = pymunk.ShapeFilter(categories=WALL)
         walls = [((-r, -r), (width + r, -r)), ((width + r, -r), (width + r, height + r)),
                  ((width + r, height + r), (-r, height + r)), ((-r, height + r), (-r, -r))]
-        # The walls and the furniture are chipmunk shapes made and added directly, with the calls
-        # (and in the order) that pymunk's Segment, Poly, Circle and Space.add make: nothing reads
-        # them from Python, and pymunk's wrappers cost more than the physics of a short episode
-        # (end-on-bump tasks reset every few seconds). `_free_statics` frees them with the World.
-        cspace, cstatic = space._space, static._body
-        set_filter, set_type = _cp.cpShapeSetFilter, _cp.cpShapeSetCollisionType
+        # The bodies and shapes are chipmunk's, made and added directly with the calls (and in the
+        # order) that pymunk's Body, Segment, Poly, Circle, Space.static_body and Space.add make:
+        # nothing needs them as pymunk objects, and pymunk's wrappers cost more than the physics
+        # of a short episode (end-on-bump tasks reset every few seconds). `_free` frees them.
+        cspace = space._space
+        cstatic = _cp.cpBodyNewStatic()
+        _cp.cpSpaceAddBody(cspace, cstatic)
+        set_filter, set_type, add_shape = _cp.cpShapeSetFilter, _cp.cpShapeSetCollisionType, _cp.cpSpaceAddShape
         statics = []
         for a, b in walls:
             statics.append((_cp.cpSegmentShapeNew(cstatic, a, b, r), wall_filter, WALL))
@@ -94,41 +100,34 @@ class World:
         for shape, filt, kind in statics:
             set_filter(shape, filt)
             set_type(shape, kind)
-            _cp.cpSpaceAddShape(cspace, shape)
-        self._statics = [shape for shape, _, _ in statics]
-        # Runs when the World is collected, before anything it holds is cleared (the space and
-        # its static body are still alive), or at exit.
-        weakref.finalize(self, _free_statics, cspace, self._statics)
-        self.bodies = []
-        self._shapes = []
+            add_shape(cspace, shape)
+        cat_filter = pymunk.ShapeFilter(categories=CAT, mask=WALL | FURNITURE | CAT)
+        toy_filter = pymunk.ShapeFilter(categories=TOY, mask=WALL if toy_passes_furniture else WALL | FURNITURE)
         n = len(radii)
+        self._cbodies, discs = [], []
         for i, (rad, m, pos) in enumerate(zip(radii, masses, positions)):
-            body = pymunk.Body(m, math.inf)
-            _cp.cpBodySetPosition(body._body, pos)
-            shape = pymunk.Circle(body, rad)
-            if i < n - 1:
-                set_filter(shape._shape, pymunk.ShapeFilter(categories=CAT, mask=WALL | FURNITURE | CAT))
-                set_type(shape._shape, CAT)
-            else:
-                mask = WALL if toy_passes_furniture else WALL | FURNITURE
-                set_filter(shape._shape, pymunk.ShapeFilter(categories=TOY, mask=mask))
-                set_type(shape._shape, TOY)
-            space.add(body, shape)
-            self.bodies.append(body)
-            self._shapes.append(shape)
+            body = _cp.cpBodyNew(m, math.inf)
+            _cp.cpBodySetPosition(body, pos)
+            disc = _cp.cpCircleShapeNew(body, rad, (0.0, 0.0))
+            set_filter(disc, cat_filter if i < n - 1 else toy_filter)
+            set_type(disc, CAT if i < n - 1 else TOY)
+            _cp.cpSpaceAddBody(cspace, body)
+            add_shape(cspace, disc)
+            self._cbodies.append(body)
+            discs.append(disc)
+        # Runs when the World is collected, before anything it holds is cleared (the space and
+        # the handler are still alive), or at exit.
+        weakref.finalize(self, _free, cspace, [shape for shape, _, _ in statics] + discs, self._cbodies + [cstatic])
         self.toy_contact = False  # the toy touched a wall or furniture since the flag was cleared
         self.toy_bumps = 0        # new toy contacts since the counter was cleared
         self._touching = 0        # toy contacts open now (begin minus separate)
         # The toy collides with walls and furniture only (its mask), so one handler for the toy
         # and any other shape sees exactly its contacts.
         space.on_collision(TOY, None, begin=self._toy_begin, separate=self._toy_separate)
-        # Space.step would check these bodies once; they are valid by construction.
-        space._bodies_to_check.clear()
-        self._cspace = space._space
-        self._cbodies = [b._body for b in self.bodies]
+        self._cspace = cspace
         # One cpVect per body holds its force for the period: chipmunk reads a struct passed by
         # value faster than it converts a Python tuple, and it is passed every tick.
-        self._fptrs = [_ffi.new("cpVect *") for _ in self.bodies]
+        self._fptrs = [_ffi.new("cpVect *") for _ in self._cbodies]
         self._fvecs = [p[0] for p in self._fptrs]
         self._pairs = list(zip(self._cbodies, self._fvecs))
         self._flat = tuple(x for pair in self._pairs for x in pair)
@@ -160,10 +159,10 @@ class World:
         for turn-taking. ``on_substep(world)`` is called after every tick (session recording).
         """
         # The hot loop calls chipmunk directly: pymunk's Space.step and Body.force wrappers cost
-        # more than the physics here (Body.__setattr__ is Python). Nothing is added to or removed
-        # from the space during a step, which is all Space.step's extra work handles; a test
-        # checks this path against the public API bit for bit.
-        bodies = self.bodies
+        # more than the physics here. Nothing is added to or removed from the space during a
+        # step, which is all Space.step's extra work handles; a test checks the World against the
+        # same room built and stepped through pymunk's public API, bit for bit.
+        cbodies = self._cbodies
         cspace = self._cspace
         set_force = _cp.cpBodySetForce
         space_step = _cp.cpSpaceStep
@@ -174,7 +173,7 @@ class World:
                     v.x = fx
                     v.y = fy
                 if on_substep is None:
-                    _period(len(bodies), substeps)(cspace, dt, *self._flat)
+                    _period(len(cbodies), substeps)(cspace, dt, *self._flat)
                     return
                 for _ in range(substeps):
                     for b, f in self._pairs:
@@ -182,9 +181,9 @@ class World:
                     space_step(cspace, dt)
                     on_substep(self)
                 return
-            saved = [b.velocity for b in bodies]
+            saved = [_cp.cpBodyGetVelocity(cb) for cb in cbodies]
             for _ in range(substeps):
-                for b, cb, f, m in zip(bodies, self._cbodies, forces, moving):
+                for cb, f, m in zip(cbodies, forces, moving):
                     if m:
                         set_force(cb, f)
                     else:
@@ -192,9 +191,9 @@ class World:
                 space_step(cspace, dt)
                 if on_substep is not None:
                     on_substep(self)
-            for b, v, m in zip(bodies, saved, moving):
+            for cb, v, m in zip(cbodies, saved, moving):
                 if not m:
-                    b.velocity = v
+                    _cp.cpBodySetVelocity(cb, v)
         finally:
             self.space._locked = False
 
@@ -215,9 +214,18 @@ class World:
             space._locked = False
         self.read_into(xs, ys, vxs, vys)
 
+    def peek(self) -> list:
+        """[(x, y, vx, vy)] per body as chipmunk has them now, unchecked (for per-tick hooks)."""
+        get_p, get_v = _cp.cpBodyGetPosition, _cp.cpBodyGetVelocity
+        out = []
+        for cb in self._cbodies:
+            p, v = get_p(cb), get_v(cb)
+            out.append((p.x, p.y, v.x, v.y))
+        return out
+
     def read(self) -> list:
         """[(x, y, vx, vy)] per body (see :meth:`read_into`)."""
-        n = len(self.bodies)
+        n = len(self._cbodies)
         x, y, vx, vy = [0.0] * n, [0.0] * n, [0.0] * n, [0.0] * n
         self.read_into(x, y, vx, vy)
         return list(zip(x, y, vx, vy))
@@ -245,10 +253,9 @@ class World:
                     vx = 0.0
                 if cy != y:
                     vy = 0.0
-                b = self.bodies[i]
-                b.position = (cx, cy)
-                b.velocity = (vx, vy)
-                self.space.reindex_shapes_for_body(b)
+                _cp.cpBodySetPosition(cb, (cx, cy))
+                _cp.cpBodySetVelocity(cb, (vx, vy))
+                _cp.cpSpaceReindexShapesForBody(self._cspace, cb)
                 x, y = cx, cy
             xs[i] = x
             ys[i] = y

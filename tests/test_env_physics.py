@@ -10,7 +10,8 @@ from hypothesis import given, settings, strategies as st
 from catmouse.env import parallel_env
 from catmouse.layouts import Box, Circle, connected, living_room, occupancy
 from catmouse import physics as P
-from catmouse.physics import World
+from catmouse.physics import World, _cp
+from catmouse.rules import control_force
 from catmouse.sensors import DIRECTIONS, ray_distances
 
 
@@ -99,23 +100,6 @@ def test_ray_from_inside_furniture_reads_zero():
     assert ray_distances(2.0, 1.5, (), ((2.1, 1.5, 0.3),), 4.0, 3.0) == [0.0] * 8
 
 
-def test_fast_physics_path_equals_pymunk_api():
-    shapes = living_room()
-    args = (4.0, 3.0, shapes, (0.12, 0.04), (4.0, 0.2), [(0.5, 1.2), (3.0, 1.5)], False)
-    fast, ref = World(*args), World(*args)
-    rng = np.random.default_rng(3)
-    for _ in range(300):
-        forces = [tuple(rng.uniform(-60, 60, 2)), tuple(rng.uniform(-2, 2, 2))]
-        fast.step(forces, 0.02, 5)
-        for _ in range(5):
-            for b, f in zip(ref.bodies, forces):
-                b.force = f
-            ref.space.step(0.02)
-        for a, b in zip(fast.bodies, ref.bodies):
-            assert tuple(a.position) == tuple(b.position) and tuple(a.velocity) == tuple(b.velocity)
-        fast.read(), ref.read()
-
-
 def pymunk_world(width, height, shapes, radii, masses, positions, dot):
     """Reference: the World's room built through pymunk's public API only (its Segment, Poly,
     Circle, Body and Space.add, in the World's order and with its settings)."""
@@ -165,29 +149,52 @@ def test_world_equals_a_room_built_with_pymunks_api(dot):
     contacts with one handler: bodies pushed around a furnished room, into the furniture and the
     walls, move exactly as in the same room built with pymunk's public classes, and the toy's
     contacts open and close as that room's handlers for walls and for furniture see them."""
-    shapes = living_room() + (Circle(2.0, 1.5, 0.3),)
-    args = (4.0, 3.0, shapes, (0.12, 0.12, 0.04), (4.0, 4.0, 0.2), [(0.5, 1.2), (2.6, 2.6), (3.0, 1.5)])
+    shapes = living_room() + (Circle(1.0, 2.0, 0.25),)
+    args = (4.0, 3.0, shapes, (0.12, 0.12, 0.04), (4.0, 4.0, 0.2), [(0.5, 1.2), (2.8, 1.2), (3.0, 1.8)])
     fast = World(*args, toy_passes_furniture=dot)
     space, bodies, events = pymunk_world(*args, dot)
     rng = np.random.default_rng(4)
     touched = set()
     bumps = 0
+    xs, ys, vxs, vys = ([0.0] * 3 for _ in range(4))
+    limits = [(1.0, 12.0, 4.0), (1.0, 12.0, 4.0), (0.5, 6.0, 0.2)]  # v_max (slow: no clamps), a_max, mass
     for t in range(600):
-        forces = [tuple(rng.uniform(-40, 40, 2)), tuple(rng.uniform(-40, 40, 2)), tuple(rng.uniform(-3, 3, 2))]
-        fast.clear_events()
-        fast.step(forces, 0.02, 5)
+        # the env's control: a random target velocity reached within a period as a_max allows
+        forces = [control_force(vx, vy, *rng.uniform(-vm, vm, 2), 0.1, am, m)
+                  for (_, _, vx, vy), (vm, am, m) in zip(fast.peek(), limits)]
+        if t % 2:  # the env's one-call period, and the general step
+            fast.period(forces, 0.02, 5, xs, ys, vxs, vys)
+            assert list(zip(xs, ys, vxs, vys)) == fast.peek()
+        else:
+            fast.clear_events()
+            fast.step(forces, 0.02, 5)
         bumps += fast.toy_bumps
         for _ in range(5):
             for b, f in zip(bodies, forces):
                 b.force = f
             space.step(0.02)
-        for a, b in zip(fast.bodies, bodies):
-            assert tuple(a.position) == tuple(b.position) and tuple(a.velocity) == tuple(b.velocity), t
+        for a, b in zip(fast.peek(), bodies):
+            assert a == (*b.position, *b.velocity), t
             b.each_arbiter(lambda arb: touched.add(min(s.collision_type for s in arb.shapes)))
         # the toy's contacts: the same openings, and as many open now
         assert bumps == events["begin"] and fast._touching == events["begin"] - events["separate"], t
     assert touched == {P.WALL, P.FURNITURE, P.CAT}  # walls, furniture, and cat on cat were all hit
     assert events[P.WALL] > 5 and (events[P.FURNITURE] == 0 if dot else events[P.FURNITURE] > 5)
+
+
+def test_a_body_pushed_into_a_wall_is_put_back():
+    """read() puts a disc that sinks more than PENETRATION into a wall back inside, stops it on
+    that axis, and moves the chipmunk body too (the next tick starts from there)."""
+    w = World(4.0, 3.0, (), (0.12, 0.04), (4.0, 0.2), [(1.0, 1.5), (3.0, 1.5)], False)
+    cat = w._cbodies[0]
+    _cp.cpBodySetPosition(cat, (0.12 - 0.05, 2.0))
+    _cp.cpBodySetVelocity(cat, (-1.0, 0.5))
+    assert w.read()[0] == (0.12, 2.0, 0.0, 0.5) and w.peek()[0] == (0.12, 2.0, 0.0, 0.5)
+    _cp.cpBodySetPosition(cat, (0.12 - 0.005, 2.0))  # within PENETRATION: left as it is
+    assert w.read()[0][0] == 0.12 - 0.005
+    _cp.cpBodySetPosition(cat, (float("nan"), 2.0))
+    with pytest.raises(FloatingPointError, match="NaN"):
+        w.read()
 
 
 def test_random_layouts_follow_their_rules():
