@@ -2,10 +2,12 @@
 
 A :class:`World` is one pymunk ``Space``, rebuilt from scratch at every reset with its shapes
 added in a fixed order (a reused space diverges through cached contact impulses, pymunk #181).
+Its bodies and shapes are made through pymunk's chipmunk functions directly (the calls pymunk's
+classes make; a test checks the World against a room built with those classes, bit for bit).
 Bodies are discs with infinite moment (they do not spin) and no friction; the walls are thick
-segments whose inner faces are the room's bounds. Shapes keep pymunk's defaults of friction 0 and
-elasticity 0 (bodies slide along walls and do not bounce). Agents are driven by forces held constant over
-a control period (see :func:`catmouse.rules.control_acceleration`); collisions are pymunk's.
+segments whose inner faces are the room's bounds. Shapes keep chipmunk's defaults of friction 0
+and elasticity 0 (bodies slide along walls and do not bounce). Agents are driven by forces held
+constant over a control period (see :func:`catmouse.rules.control_force`); collisions are pymunk's.
 
 Collision categories: cats collide with walls, furniture and other cats; a `mouse` toy with walls
 and furniture; a `dot` toy with walls only (it passes over furniture). Cats and the toy never
