@@ -8,8 +8,10 @@ forces through the same 5 pymunk ticks a step, returning PettingZoo's dicts and 
 (:class:`BarePymunk`); each env figure is also given as a fraction of it, which drifts less than
 the figures themselves on a shared VM. Where the ``mpe2`` package is installed, MPE2's
 ``simple_tag_v3`` parallel env is measured in the same run, and every figure is also given as a
-multiple of it (this shared 2-core VM's speed drifts over hours: MPE2 has measured 1,500–1,900
-steps/s in this project's runs, and 2,800 when the environment issue was filed).
+multiple of it (this shared 2-core VM's speed drifts over hours: MPE2 has measured 1,500–2,700
+steps/s in this project's runs, and 2,800 when the environment issue was filed). The rows are
+measured round-robin, ``--repeats`` rounds of every row, and each figure is the best of its
+rounds: a slow spell of the VM, which lasts seconds, then falls on all rows alike.
 """
 
 from __future__ import annotations
@@ -113,10 +115,6 @@ class BarePymunk:
                 {a: {} for a in obs})
 
 
-def best(f, repeats):
-    return max(f() for _ in range(repeats))
-
-
 TARGETS = {"default (random layout, kinematic + rays)": 20_000, "obs_mode=playmeow": 40_000}
 """Steps/s the environment issue asks of this 2-core machine."""
 FLOOR = "reference: bare pymunk, 2 discs, no rules"
@@ -126,20 +124,32 @@ def main(argv=None):
     ap = argparse.ArgumentParser(prog="python -m benchmarks.speed", description=__doc__.splitlines()[0],
                                  formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     ap.add_argument("--steps", type=int, default=20_000, help="env steps per measurement")
-    ap.add_argument("--repeats", type=int, default=3, help="measurements per figure; the best is reported")
+    ap.add_argument("--repeats", type=int, default=3,
+                    help="rounds; each round measures every row once, and each figure is its best round")
     ap.add_argument("--json", help="also write the figures to this JSON file")
     args = ap.parse_args(argv)
-    rows = {}
     configs = {"default (random layout, kinematic + rays)": {},
                "obs_mode=playmeow": {"obs_mode": "playmeow"},
                "continuous dot, playmeow obs and rewards": {"action_mode": "continuous", "toy": "dot",
                                                             "obs_mode": "playmeow", "rewards": "playmeow"}}
-    for name, kw in configs.items():
-        rows[name] = best(lambda: steps_per_second(lambda: parallel_env(**kw), args.steps), args.repeats)
+    makers = {name: (lambda kw=kw: parallel_env(**kw)) for name, kw in configs.items()}
+    makers[FLOOR] = BarePymunk
+    try:
+        from mpe2 import simple_tag_v3
+    except ImportError:
+        simple_tag_v3 = None
+    # Round-robin: every round measures every row once, so that a slow spell of this shared VM
+    # (they last seconds) falls on all rows alike; each figure is the best of its rounds.
+    rows, mpe = dict.fromkeys(makers, 0.0), 0.0
+    for _ in range(args.repeats):
+        for name, make in makers.items():
+            rows[name] = max(rows[name], steps_per_second(make, args.steps))
+        if simple_tag_v3 is not None:
+            mpe = max(mpe, steps_per_second(lambda: simple_tag_v3.parallel_env(max_cycles=1000), args.steps // 4))
+    for name in configs:
         target = TARGETS.get(name)
         verdict = "" if target is None else f"   target {target:,}: {'met' if rows[name] >= target else 'NOT met'}"
         print(f"{name:48s} {rows[name]:10,.0f} steps/s{verdict}")
-    rows[FLOOR] = best(lambda: steps_per_second(BarePymunk, args.steps), args.repeats)
     print(f"{FLOOR:48s} {rows[FLOOR]:10,.0f} steps/s")
     print("as fractions of the floor in this run (the targets are 0.20 and 0.40 of the ~100,000 steps/s the env issue "
           "gives for a bare pymunk env here):")
@@ -150,13 +160,9 @@ def main(argv=None):
     out = {"steps_per_second": rows, "fraction_of_floor": {k: rows[k] / rows[FLOOR] for k in configs},
            "targets": TARGETS, "reset_ms": reset_ms, "python": platform.python_version(),
            "machine": platform.machine(), "command": "python -m benchmarks.speed" + (f" --json {args.json}" if args.json else "")}
-    try:
-        from mpe2 import simple_tag_v3
-    except ImportError:
+    if simple_tag_v3 is None:
         print("mpe2 not installed: no MPE2 simple_tag_v3 comparison (pip install mpe2)")
     else:
-        mpe = best(lambda: steps_per_second(lambda: simple_tag_v3.parallel_env(max_cycles=1000), args.steps // 4),
-                   args.repeats)
         print(f"{'MPE2 simple_tag_v3 (parallel)':48s} {mpe:10,.0f} steps/s")
         out["mpe2_simple_tag_v3"] = mpe
         out["times_mpe2"] = {k: v / mpe for k, v in rows.items()}
