@@ -171,12 +171,13 @@ def test_laser_guard_signals():
     g._handle(signal.SIGTERM, None)
     g._handle(signal.SIGUSR1, None)
     assert stops == ["SIGTERM"] and estops == ["SIGUSR1"] and b.laser_calls == [False, False]
+    before = signal.getsignal(signal.SIGINT)  # Python's default, or SIG_IGN when started in the background
     g.install()
     try:
         assert signal.getsignal(signal.SIGINT) == g._handle
     finally:
         g.uninstall()
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    assert signal.getsignal(signal.SIGINT) is before
 
 
 def test_host_watchdog_turns_the_laser_off_when_the_loop_stalls():
