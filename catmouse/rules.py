@@ -179,12 +179,18 @@ def scalar_twins(*fns) -> tuple:
     A twin returns exactly what ``fn(..., ops=PY)`` returns (a test checks it bit for bit) without
     a namespace lookup per operation and a function call per ``where``, ``minimum`` and
     ``maximum``; the single env calls them every step. Calls from one twin to another function in
-    `fns` go to its twin. So the rules keep one source, which also runs on numpy arrays.
+    `fns` go to its twin. So the rules keep one source, which also runs on numpy arrays. Where
+    the source cannot be read (an install without .py files), the functions themselves are
+    returned: the same results, slower.
     """
     ns = dict(globals())
     ns.update({f"_py_{k}": v for k, v in vars(PY).items()})
-    for fn in fns:
-        tree = _Scalar().visit(ast.parse(textwrap.dedent(inspect.getsource(fn))))
+    try:
+        sources = [textwrap.dedent(inspect.getsource(fn)) for fn in fns]
+    except (OSError, TypeError):
+        return fns
+    for fn, source in zip(fns, sources):
+        tree = _Scalar().visit(ast.parse(source))
         exec(compile(ast.fix_missing_locations(tree), f"<scalar twin of {fn.__qualname__}>", "exec"), ns)
     return tuple(ns[fn.__name__] for fn in fns)
 

@@ -246,6 +246,9 @@ def test_scalar_twins_match_the_rules_bit_for_bit():
             assert repr(R._target_velocity_continuous(x / 3, y / 3, 1.5)) == repr(
                 R.target_velocity_continuous(x / 3, y / 3, 1.5, ops=R.PY))
     assert R._cat_rules.__code__ is not R.cat_rules.__code__
+    namespace = {}
+    exec("def no_source(x, ops=None):\n    return x\n", namespace)  # no file to read it back from
+    assert R.scalar_twins(namespace["no_source"]) == (namespace["no_source"],)
 
 
 def test_rule_primitives_vectorise_with_numpy():
