@@ -7,7 +7,15 @@
 * ``catmouse.wrappers.torchrl_env``: the TorchRL env (imported on demand: it needs torchrl).
 """
 
-from catmouse.wrappers.discretize import Discretize
-from catmouse.wrappers.single_agent import SingleAgentEnv
+import importlib
 
 __all__ = ["SingleAgentEnv", "Discretize"]
+_HOMES = {"SingleAgentEnv": "catmouse.wrappers.single_agent", "Discretize": "catmouse.wrappers.discretize"}
+
+
+def __getattr__(name):
+    """Each view is imported when first asked for (PEP 562): importing ``Discretize`` (as the
+    turret's learned toy does) then loads no env and no physics."""
+    if name in _HOMES:
+        return getattr(importlib.import_module(_HOMES[name]), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

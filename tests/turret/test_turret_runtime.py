@@ -272,6 +272,18 @@ def test_importing_the_turret_loads_no_physics_env_or_hardware():
     assert out.stdout.strip() == "[]"
 
 
+def test_loading_a_learned_toy_loads_no_physics_or_env():
+    run = ROOT / "results" / "toy_vs_stalker-v0" / "qlearning" / "seed_0"
+    code = ("import sys; from catmouse.turret.policies import LearnedToy; "
+            f"toy = LearnedToy({str(run)!r}); toy.prepare((4.0, 3.0), 1, 0.1); "
+            "bad = [m for m in ('pymunk', 'catmouse.env', 'catmouse.physics', 'pettingzoo', 'torch') if m in sys.modules]; "
+            "print(bad)")
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
+                         env=dict(os.environ, PYTHONPATH=str(ROOT)), timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "[]"
+
+
 @pytest.mark.parametrize("cat", ["stalker", "greedy"])
 def test_hardware_in_the_loop_with_the_simulator(tmp_path, cat):
     pytest.importorskip("pymunk")
