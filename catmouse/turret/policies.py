@@ -21,8 +21,8 @@ Factories receive ``dot_speed`` and ``rng`` (a ``numpy.random.Generator``) keywo
 they accept them.
 
 Nothing here imports the env, pymunk or the learners at import time: :class:`BehaviourToy` and
-:class:`LearnedToy` import what they need when built (loading a run imports ``agents.tabular``,
-``benchmarks.tasks`` and, through ``catmouse.wrappers``, the env and pymunk).
+:class:`LearnedToy` import what they need when built (loading a run imports ``agents.tabular``
+and ``benchmarks.tasks``, but not the env or pymunk; a test checks it).
 """
 
 from __future__ import annotations
