@@ -201,19 +201,10 @@ class World:
 
     def period(self, forces: Sequence[tuple], dt: float, substeps: int, xs: list, ys: list, vxs: list,
                vys: list) -> None:
-        """One control period on the plain path, in one call: :meth:`clear_events`, :meth:`step`
-        (no held bodies, no hook) and :meth:`read_into` the lists."""
-        self.toy_contact = self._touching > 0
-        self.toy_bumps = 0
-        for v, (fx, fy) in zip(self._fvecs, forces):
-            v.x = fx
-            v.y = fy
-        space = self.space
-        space._locked = True
-        try:
-            _period(len(self._fvecs), substeps)(self._cspace, dt, *self._flat)
-        finally:
-            space._locked = False
+        """One control period on the plain path: :meth:`clear_events`, :meth:`step` (no held
+        bodies, no hook) and :meth:`read_into` the lists."""
+        self.clear_events()
+        self.step(forces, dt, substeps)
         self.read_into(xs, ys, vxs, vys)
 
     def peek(self) -> list:
