@@ -131,6 +131,7 @@ def realtime_on(rt_priority: int | None):
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(rt_priority))
         return old
     except (AttributeError, PermissionError, OSError) as e:
+        gc.unfreeze()  # nothing changed, as realtime_off(None) assumes
         log.warning("cannot run the loop under SCHED_FIFO (%s); running at normal priority", e)
         return None
 

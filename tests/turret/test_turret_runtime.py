@@ -158,6 +158,23 @@ def test_backend_failure_raises_clearly_and_turns_the_laser_off(tmp_path):
     assert log.meta["ended_by"] == "BackendError" and log.n_rows == 29  # ticks 1-29; tick 30 failed
 
 
+def test_realtime_setup_refused_changes_nothing(monkeypatch):
+    """When the OS refuses SCHED_FIFO, realtime_on returns None and leaves the GC as it was (it
+    froze it first), since realtime_off(None) restores nothing."""
+    import gc
+
+    from catmouse.turret.runtime import realtime_off, realtime_on
+
+    def refuse(*args):
+        raise PermissionError("no real-time priority here")
+
+    monkeypatch.setattr(os, "sched_setscheduler", refuse)
+    before = gc.get_freeze_count()
+    assert realtime_on(10) is None and gc.get_freeze_count() == before
+    realtime_off(None)
+    assert gc.get_freeze_count() == before
+
+
 def test_laser_guard_signals():
     class B:
         laser_calls = []
