@@ -282,14 +282,18 @@ def _hil_pair(seed: int, hz: float, max_seconds: float, cat: str, make_toy, sim_
     return sim, tur
 
 
-def _hil_summary(sim: list, tur: list) -> tuple[dict, dict]:
+def _hil_summary(episodes: int, hz: float, max_seconds: float, cat: str, make_toy, sim_action) -> tuple[dict, dict]:
+    """:func:`_hil_pair` over seeds ``0 … episodes-1``: the pure-simulation and the through-turret
+    summaries (means with 95 % intervals, and every episode)."""
+    sim, tur = zip(*(_hil_pair(seed, hz, max_seconds, cat, make_toy, sim_action) for seed in range(episodes)))
+
     def agg(rows, k):
         x = [r[k] for r in rows]
         return {"mean": float(np.mean(x)), "ci95": _ci95(x)}
 
-    return ({"engaged_s": agg(sim, "engaged_s"), "duration_s": agg(sim, "duration_s"), "episodes": sim},
+    return ({"engaged_s": agg(sim, "engaged_s"), "duration_s": agg(sim, "duration_s"), "episodes": list(sim)},
             {"engaged_s": agg(tur, "engaged_s"), "duration_s": agg(tur, "duration_s"),
-             "laser_on_fraction": float(np.mean([r["laser_on_fraction"] for r in tur])), "episodes": tur})
+             "laser_on_fraction": float(np.mean([r["laser_on_fraction"] for r in tur])), "episodes": list(tur)})
 
 
 def bench_hil(episodes: int, max_seconds: float, cat: str, toy: str, learned: str | None = None,
@@ -303,11 +307,8 @@ def bench_hil(episodes: int, max_seconds: float, cat: str, toy: str, learned: st
 
     logging.getLogger("catmouse.turret.safety").setLevel(logging.ERROR)
     hz = 50.0
-    sim, tur = [], []
-    for seed in range(episodes):
-        a, b = _hil_pair(seed, hz, max_seconds, cat, lambda s: BehaviourToy(toy, rng=np.random.default_rng(s)), None)
-        sim.append(a), tur.append(b)
-    ps, pt = _hil_summary(sim, tur)
+    ps, pt = _hil_summary(episodes, hz, max_seconds, cat, lambda s: BehaviourToy(toy, rng=np.random.default_rng(s)),
+                          None)
     res = {"episodes": episodes, "cat": cat, "toy": toy, "hz": hz, "max_seconds": max_seconds,
            "pure_simulation": ps, "through_turret": pt,
            "notes": "same env config and seeds; through the turret the toy's action is integrated into a floor "
@@ -329,11 +330,7 @@ def bench_hil(episodes: int, max_seconds: float, cat: str, toy: str, learned: st
                 t.prepare((env.config.room.width, env.config.room.height), env.config.n_cats, env.config.dt)
             return np.array(unit_action(*t.act_world(env.world), env.config.toy_body.v_max), dtype=np.float32)
 
-        sim, tur = [], []
-        for seed in range(episodes):
-            a, b = _hil_pair(seed, hz, max_seconds, cat, make, sim_action)
-            sim.append(a), tur.append(b)
-        ls, lt = _hil_summary(sim, tur)
+        ls, lt = _hil_summary(episodes, hz, max_seconds, cat, make, sim_action)
         block = {**make(0).describe(), "pure_simulation": ls, "through_turret": lt,
                  "notes": "the learned toy (--policy run:DIR) on the same seeds; in pure simulation it acts on the "
                           "env's world state through the same adapter as through the turret (its task's kinematic "

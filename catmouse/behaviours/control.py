@@ -70,7 +70,6 @@ def inside_furniture(shapes, x, y) -> bool:
     return any(s.contains(x, y) for s in shapes)
 
 
-
 def linspace(a: float, b: float, n: int) -> np.ndarray:
     """``np.linspace(a, b, n)`` for n >= 2, by the same floating-point operations (``k * step + a``,
     the last point exactly `b`) without its per-call overhead, which dominates for the short lines
@@ -83,6 +82,7 @@ def linspace(a: float, b: float, n: int) -> np.ndarray:
     t += a
     t[-1] = b
     return t
+
 
 class Planner:
     """Shortest paths for a disc of `radius` among `shapes` in a `width` x `height` room.
