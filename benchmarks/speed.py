@@ -59,8 +59,8 @@ def reset_seconds(make, n: int) -> float:
 
 class BarePymunk:
     """The floor under any env on this physics: two force-driven discs in a walled 4 x 3 m room,
-    5 ticks of pymunk per step like the default config (through the same direct chipmunk calls
-    as ``catmouse.physics``), and the PettingZoo parallel return values (float32 observations of
+    5 ticks of pymunk per step like the default config (through pymunk's public API, as
+    ``catmouse.physics``), and the PettingZoo parallel return values (float32 observations of
     the positions and velocities, rewards, terminations, truncations, infos) — no rules, no
     furniture, no validation, no resets inside the 1000-step episode."""
 
@@ -69,9 +69,7 @@ class BarePymunk:
     def __init__(self):
         import pymunk
         from gymnasium import spaces
-        from pymunk._chipmunk import lib
 
-        self._lib = lib
         self._action_space = spaces.Discrete(9)
         self.space = space = pymunk.Space()
         space.damping = 1.0
@@ -85,8 +83,6 @@ class BarePymunk:
             self.bodies.append(b)
         self.agents = list(self.possible_agents)
         self.t = 0
-        self._space = space._space
-        self._bodies = [b._body for b in self.bodies]
 
     def action_space(self, agent):
         return self._action_space
@@ -96,23 +92,29 @@ class BarePymunk:
         self.agents = list(self.possible_agents)
 
     def step(self, actions):
-        lib = self._lib
-        set_force, space_step, space = lib.cpBodySetForce, lib.cpSpaceStep, self._space
-        pairs = [(b, ((a % 3 - 1) * 4.0, (a // 3 - 1) * 4.0)) for b, a in zip(self._bodies, actions.values())]
+        forces = [((a % 3 - 1) * 4.0, (a // 3 - 1) * 4.0) for a in actions.values()]
         for _ in range(5):
-            for b, f in pairs:
-                set_force(b, f)
-            space_step(space, 0.02)
-        obs = {}
-        for a, b in zip(self.agents, self._bodies):
-            p, v = lib.cpBodyGetPosition(b), lib.cpBodyGetVelocity(b)
-            obs[a] = np.array((p.x, p.y, v.x, v.y), dtype=np.float32)
+            for b, f in zip(self.bodies, forces):
+                b.force = f
+            self.space.step(0.02)
+        obs = {a: np.array((*b.position, *b.velocity), dtype=np.float32) for a, b in zip(self.agents, self.bodies)}
         self.t += 1
         done = self.t >= 1000
         if done:
             self.agents = []
         return (obs, dict.fromkeys(obs, 0.0), dict.fromkeys(obs, False), dict.fromkeys(obs, done),
                 {a: {} for a in obs})
+
+
+def _mpe_simple_tag():
+    """MPE2's simple_tag module (``simple_tag_v4`` in mpe2 1.2, ``simple_tag_v3`` before), or None."""
+    import importlib
+    for name in ("simple_tag_v4", "simple_tag_v3"):
+        try:
+            return importlib.import_module(f"mpe2.{name}")
+        except ImportError:
+            continue
+    return None
 
 
 TARGETS = {"default (random layout, kinematic + rays)": 20_000, "obs_mode=playmeow": 40_000}
@@ -134,10 +136,7 @@ def main(argv=None):
                                                             "obs_mode": "playmeow", "rewards": "playmeow"}}
     makers = {name: (lambda kw=kw: parallel_env(**kw)) for name, kw in configs.items()}
     makers[FLOOR] = BarePymunk
-    try:
-        from mpe2 import simple_tag_v3
-    except ImportError:
-        simple_tag_v3 = None
+    simple_tag_v3 = _mpe_simple_tag()
     # Round-robin: every round measures every row once, so that a slow spell of this shared VM
     # (they last seconds) falls on all rows alike; each figure is the best of its rounds.
     rows, mpe = dict.fromkeys(makers, 0.0), 0.0

@@ -7,7 +7,6 @@ documentation page.
 
 from __future__ import annotations
 
-import functools
 import math
 import operator
 from collections import deque
@@ -21,6 +20,7 @@ from pettingzoo.utils.conversions import parallel_to_aec, parallel_to_aec_wrappe
 from catmouse import observations as O
 from catmouse import rules as R
 from catmouse.config import EnvConfig, make_config
+from catmouse.params import Params
 from catmouse.layouts import Box, Circle, check_inside, living_room, random_layout
 from catmouse.physics import World
 from catmouse.sensors import ray_distances
@@ -29,34 +29,6 @@ from catmouse.state import WorldState
 __all__ = ["CatMouseEnv", "parallel_env", "env", "raw_env"]
 
 Z_BLOCK = 512  # rows of standard-normal draws taken from the RNG at a time
-
-
-@functools.lru_cache(maxsize=None)
-def _outputs(agents: tuple):
-    """``f(st, cat_terms, toy_terms, reason, truncated) -> (rewards, terminations, truncations,
-    infos)`` for these agents (the cats, then the toy): the step's dicts written out as dict
-    displays, several times faster than building them key by key. A reward is the sum of its
-    terms; the info dicts are the env docstring's Infos."""
-    *cats, toy = agents
-    rewards, infos = [], []
-    for c, a in enumerate(cats):
-        rewards.append(f"{a!r}: sum(t{c}.values())")
-        infos.append(f"{a!r}: {{'reward_terms': t{c}, 'end_reason': end, 'tiredness': tired[{c}], "
-                     f"'engaged': engaged[{c}], 'interest': interest[{c}]}}")
-    rewards.append(f"{toy!r}: sum(toy_terms.values())")
-    infos.append(f"{toy!r}: {{'reward_terms': toy_terms, 'end_reason': end, 'bumps': st.bumps, "
-                 "'contact': st.toy_contact, 'prohibited': st.prohibited}")
-    done = ", ".join(f"{a!r}: done" for a in agents)
-    truncated = ", ".join(f"{a!r}: truncated" for a in agents)
-    src = ("def outputs(st, cat_terms, toy_terms, reason, truncated):\n"
-           "    end = reason if reason is not None else ('time_limit' if truncated else None)\n"
-           "    done = reason is not None\n"
-           f"    {''.join(f't{c}, ' for c in range(len(cats)))}= cat_terms\n"
-           "    tired, engaged, interest = st.tiredness, st.engaged, st.interest\n"
-           f"    return {{{', '.join(rewards)}}}, {{{done}}}, {{{truncated}}}, {{{', '.join(infos)}}}\n")
-    namespace = {}
-    exec(src, namespace)
-    return namespace["outputs"]
 
 
 class CatMouseEnv(ParallelEnv):
@@ -194,36 +166,28 @@ class CatMouseEnv(ParallelEnv):
         if not isinstance(cfg.layout, str):
             check_inside(cfg.layout, cfg.room.width, cfg.room.height)
         self.config = cfg
+        self.params = p = Params.of(cfg)
+        """The derived values the rules and observations read (:class:`catmouse.params.Params`)."""
         self.render_mode = cfg.render_mode
+        self.metadata = dict(self.metadata, render_fps=cfg.control_hz)
         self.possible_agents = list(cfg.agents)
         self.agents = []
-        self._n = cfg.n_cats
-        self._vmax = tuple([cfg.cat_body.v_max] * cfg.n_cats + [cfg.toy_body.v_max])
-        self._radii = tuple([cfg.cat_body.radius] * cfg.n_cats + [cfg.toy_body.radius])
-        self._masses = tuple([cfg.cat_body.mass] * cfg.n_cats + [cfg.toy_body.mass])
-        self._discrete = cfg.action_mode == "discrete"
-        if self._discrete:
-            act = lambda: spaces.Discrete(9)  # noqa: E731
+        if p.discrete:
+            self.action_spaces = {a: spaces.Discrete(R.N_ACTIONS) for a in self.possible_agents}
         else:
-            act = lambda: spaces.Box(-1.0, 1.0, (2,), np.float32)  # noqa: E731
-        self.action_spaces = {a: act() for a in self.possible_agents}
-        sizes = [O.obs_size(cfg, i) for i in range(len(self.possible_agents))]
-        self.observation_spaces = {a: spaces.Box(-1.0, 1.0, (cfg.obs.window * k,), np.float32)
+            self.action_spaces = {a: spaces.Box(-1.0, 1.0, (2,), np.float32) for a in self.possible_agents}
+        sizes = [O.obs_size(p, i) for i in range(len(self.possible_agents))]
+        self.observation_spaces = {a: spaces.Box(-1.0, 1.0, (p.window * k,), np.float32)
                                    for a, k in zip(self.possible_agents, sizes)}
-        self.state_space = spaces.Box(-1.0, 1.0, (O.state_size(cfg),), np.float32)
+        self.state_space = spaces.Box(-1.0, 1.0, (O.state_size(p),), np.float32)
         ends = np.cumsum(sizes).tolist()  # each agent's slice of the step's one observation array
         self._slices = [(a, j - k, j) for a, k, j in zip(self.possible_agents, sizes, ends)]
-        self._p = R.RuleParams.from_config(cfg)
-        self._outputs = _outputs(tuple(cfg.agents))
-        self._kinematic, self._window = cfg.obs.mode == "kinematic", cfg.obs.window
-        self._dt_physics, self._substeps = cfg.dt_physics, cfg.substeps
-        self._draw_mean, self._draw_std = (np.array(v) for v in self._p.draw_scale())
-        self._cat_index = {a: i for i, a in enumerate(cfg.cats)}
-        self._sx, self._sy = 2.0 / cfg.room.width, 2.0 / cfg.room.height
-        self._inv_diag2 = 2.0 / cfg.room.diagonal
+        self._draw_mean, self._draw_std = np.array(p.draw_mean), np.array(p.draw_std)
         self.np_random = None
-        self.world = None  # the WorldState of the running episode
-        self._physics = None
+        self.world = None
+        """The :class:`catmouse.state.WorldState` of the running episode."""
+        self.physics = None
+        """The :class:`catmouse.physics.World` of the running episode (its ``space`` is a pymunk Space)."""
         self._renderer = None
         self.on_substep = None
         """Optional ``f(env, bodies)`` called after every physics tick with ``[(x, y, vx, vy)]`` per
@@ -240,10 +204,10 @@ class CatMouseEnv(ParallelEnv):
     def reset(self, seed=None, options=None):
         if seed is not None or self.np_random is None:
             self.np_random, _ = seeding.np_random(seed)
-        cfg = self.config
+        cfg, p = self.config, self.params
         rng = self.np_random
         W, H = cfg.room.width, cfg.room.height
-        n = self._n
+        n = p.n_cats
         fixed = () if cfg.layout == "empty" else (
             living_room(W, H) if cfg.layout == "living_room" else
             None if cfg.layout == "random" else cfg.layout)
@@ -257,22 +221,21 @@ class CatMouseEnv(ParallelEnv):
                 h = float(h)
             except (TypeError, ValueError):
                 h = math.nan
-            if a not in self._cat_index or not math.isfinite(h):
+            if a not in cfg.cats or not math.isfinite(h):
                 raise ValueError(f"reset options headings[{a!r}]={opts['headings'][a]!r}: needs a cat name "
                                  "and a finite angle")
-            heading[self._cat_index[a]] = h
+            heading[cfg.cats.index(a)] = h
         if fixed is None:
-            fixed = random_layout(rng, W, H, [(x, y, r) for (x, y), r in zip(positions, self._radii)],
+            fixed = random_layout(rng, W, H, [(x, y, r) for (x, y), r in zip(positions, p.radius)],
                                   cfg.room.random_count, cfg.room.random_size, cfg.room.max_coverage,
                                   clearance=cfg.cat_body.radius + 0.02)
         shapes = fixed
         self._boxes = tuple(s.bounds for s in shapes if isinstance(s, Box))
         self._circles = tuple((s.x, s.y, s.r) for s in shapes if isinstance(s, Circle))
-        self._physics = World(W, H, shapes, self._radii, self._masses, positions,
-                              toy_passes_furniture=cfg.toy == "dot")
+        self.physics = World(W, H, shapes, p.radius, p.mass, positions, toy_passes_furniture=p.dot)
         smax = cfg.obs.since_engaged_max
         self.world = WorldState(
-            x=[p[0] for p in positions], y=[p[1] for p in positions], vx=[0.0] * (n + 1), vy=[0.0] * (n + 1),
+            x=[q[0] for q in positions], y=[q[1] for q in positions], vx=[0.0] * (n + 1), vy=[0.0] * (n + 1),
             level_x=[0] * (n + 1), level_y=[0] * (n + 1), heading=heading, tiredness=[0.0] * n,
             interest=[1.0] * n, engaged=[False] * n, since_engaged=[smax] * n, shapes=shapes)
         self._z = None
@@ -281,8 +244,9 @@ class CatMouseEnv(ParallelEnv):
         self.agents = list(self.possible_agents)
         self._history = None
         obs = self._observe(reset=True)
-        zero_cats = [dict.fromkeys(R.CAT_TERMS, 0.0) for _ in range(n)]
-        infos = self._outputs(self.world, zero_cats, dict.fromkeys(self._p.toy_keys, 0.0), None, False)[3]
+        no_terms = R.StepResult([dict.fromkeys(p.cat_terms, 0.0) for _ in range(n)],
+                                dict.fromkeys(p.toy_terms, 0.0), None, False)
+        infos = self._outputs(no_terms)[3]
         if self.render_mode == "human":
             self.render()
         return obs, infos
@@ -299,11 +263,11 @@ class CatMouseEnv(ParallelEnv):
                 x, y = float(pos[0]), float(pos[1])
             except (TypeError, ValueError, IndexError):
                 raise ValueError(f"reset options positions[{a!r}]={pos!r}: must be (x, y)") from None
-            r = self._radii[i]
+            r = self.params.radius[i]
             if not (r <= x <= cfg.room.width - r and r <= y <= cfg.room.height - r):
                 raise ValueError(f"reset options positions[{a!r}]={pos!r}: the disc of radius {r} m must lie "
                                  f"inside the {cfg.room.width} x {cfg.room.height} m room")
-            if not (cfg.toy == "dot" and i == self._n) and any(s.distance(x, y) < r for s in shapes):
+            if not (self.params.dot and i == cfg.n_cats) and any(s.distance(x, y) < r for s in shapes):
                 raise ValueError(f"reset options positions[{a!r}]={pos!r}: overlaps furniture")
             out[i] = (x, y)
         return out
@@ -314,8 +278,8 @@ class CatMouseEnv(ParallelEnv):
         cfg = self.config
         W, H = cfg.room.width, cfg.room.height
         out = []
-        for i, r in enumerate(self._radii):
-            is_toy = i == self._n
+        for i, r in enumerate(self.params.radius):
+            is_toy = i == cfg.n_cats
             for _ in range(10_000):
                 x = float(r + (W - 2 * r) * rng.random())
                 y = float(r + (H - 2 * r) * rng.random())
@@ -335,15 +299,20 @@ class CatMouseEnv(ParallelEnv):
     def _parse_actions(self, actions):
         """Validated actions in agent order (an index, or an (ax, ay) pair of floats); raises
         ``ValueError`` naming the agent before anything changes."""
+        if not self.agents:
+            if self.world is None:
+                raise ValueError("step() before reset(): call reset() first")
+            who = f"action for agent {next(iter(actions))!r}: that agent is not alive; " if actions else ""
+            raise ValueError(f"{who}step() called with no live agents: the episode has ended, call reset()")
         if type(actions) is dict and len(actions) == len(self.agents):
             # Fast paths, for exactly the live agents (all agents live until the end): plain ints,
             # or float arrays of shape (2,). Anything else is checked (and its error named) below.
             out = []
             try:
-                if self._discrete:
+                if self.params.discrete:
                     for a in self.agents:
                         act = actions[a]
-                        if type(act) is not int or not 0 <= act <= 8:
+                        if type(act) is not int or not 0 <= act < R.N_ACTIONS:
                             break
                         out.append(act)
                     else:
@@ -366,9 +335,6 @@ class CatMouseEnv(ParallelEnv):
     def _check_actions(self, actions):
         if not isinstance(actions, dict):
             raise ValueError(f"actions={actions!r}: must be a dict {{agent: action}}")
-        if not self.agents:
-            who = f"action for agent {next(iter(actions))!r}: that agent is not alive; " if actions else ""
-            raise ValueError(f"{who}step() called with no live agents: the episode has ended, call reset()")
         if len(actions) != len(self.agents) or any(a not in actions for a in self.agents):
             for a in actions:
                 if a not in self.agents:
@@ -377,9 +343,10 @@ class CatMouseEnv(ParallelEnv):
             missing = [a for a in self.agents if a not in actions]
             raise ValueError(f"no action for live agent {missing[0]!r}")
         out = []
+        last = R.N_ACTIONS - 1
         for a in self.possible_agents:
             act = actions[a]
-            if self._discrete:
+            if self.params.discrete:
                 if type(act) is not int:
                     try:
                         if isinstance(act, (bool, np.bool_)):
@@ -387,9 +354,9 @@ class CatMouseEnv(ParallelEnv):
                         act = operator.index(act)
                     except TypeError:
                         act = -1
-                if not 0 <= act <= 8:
-                    raise ValueError(f"action for agent {a!r}={actions[a]!r}: must be an integer in 0..8 "
-                                     "(Discrete(9))")
+                if not 0 <= act <= last:
+                    raise ValueError(f"action for agent {a!r}={actions[a]!r}: must be an integer in 0..{last} "
+                                     f"(Discrete({R.N_ACTIONS}))")
                 out.append(act)
             else:
                 try:
@@ -406,85 +373,89 @@ class CatMouseEnv(ParallelEnv):
 
     def step(self, actions):
         acts = self._parse_actions(actions)
-        st = self.world
-        p = self._p
+        st, p = self.world, self.params
         forces = R.commands(p, st, acts)
-        phys = self._physics
-        if self.config.turn_taking or self.on_substep is not None:
-            self._turns_or_hook(phys, forces)
-        else:
-            phys.period(forces, self._dt_physics, self._substeps, st.x, st.y, st.vx, st.vy)
+        self._physics_period(forces)
         st.step += 1
-        st.toy_contact = phys.toy_contact
-        st.bumps = phys.toy_bumps
+        st.toy_contact = self.physics.toy_contact
+        st.bumps = self.physics.toy_bumps
         self._rays = None
-        cat_terms, toy_terms, reason, truncated = R.advance(st, p, self._draw(), self._boxes, self._circles)
+        result = R.advance(st, p, self._draw(), self._boxes, self._circles)
         if self.render_mode is not None:
             st.trail.append(tuple(zip(st.x, st.y)))
             del st.trail[:-30]
         obs = self._observe()
-        rewards, terminations, truncations, infos = self._outputs(st, cat_terms, toy_terms, reason, truncated)
-        if reason is not None or truncated:
+        rewards, terminations, truncations, infos = self._outputs(result)
+        if result.reason is not None or result.truncated:
             self.agents = []
         if self.render_mode == "human":
             self.render()
         return obs, rewards, terminations, truncations, infos
 
-    def _turns_or_hook(self, phys, forces):
-        """The physics of a period with turn-taking (the cats move, then the toy) or an
-        ``on_substep`` hook."""
+    def _physics_period(self, forces):
+        """One control period of physics, read back into the world state: every body at once,
+        or with turn-taking the cats (the toy held still), then the toy (the cats held)."""
+        phys, p, st = self.physics, self.params, self.world
         phys.clear_events()
         hook = None if self.on_substep is None else self._substep
-        dt, substeps = self._dt_physics, self._substeps
-        st = self.world
         if self.config.turn_taking:
-            n = self._n
-            phys.step(forces, dt, substeps, moving=[True] * n + [False], on_substep=hook)
-            phys.step(forces, dt, substeps, moving=[False] * n + [True], on_substep=hook)
+            n = p.n_cats
+            phys.step(forces, p.dt_physics, p.substeps, moving=[True] * n + [False], on_substep=hook)
+            phys.step(forces, p.dt_physics, p.substeps, moving=[False] * n + [True], on_substep=hook)
         else:
-            phys.step(forces, dt, substeps, on_substep=hook)
+            phys.step(forces, p.dt_physics, p.substeps, on_substep=hook)
         phys.read_into(st.x, st.y, st.vx, st.vy)
 
     def _substep(self, world):
         self.on_substep(self, world.peek())
 
+    def _outputs(self, result):
+        """The step's rewards, terminations, truncations and infos (the docstring's Infos); a
+        reward is the sum of its terms."""
+        st = self.world
+        end = result.reason if result.reason is not None else ("time_limit" if result.truncated else None)
+        done = result.reason is not None
+        cats, toy = self.possible_agents[:-1], self.possible_agents[-1]
+        rewards, infos = {}, {}
+        for c, a in enumerate(cats):
+            terms = result.cat_terms[c]
+            rewards[a] = sum(terms.values())
+            infos[a] = {"reward_terms": terms, "end_reason": end, "tiredness": st.tiredness[c],
+                        "engaged": st.engaged[c], "interest": st.interest[c]}
+        rewards[toy] = sum(result.toy_terms.values())
+        infos[toy] = {"reward_terms": result.toy_terms, "end_reason": end, "bumps": st.bumps,
+                      "contact": st.toy_contact, "prohibited": st.prohibited}
+        terminations = dict.fromkeys(self.possible_agents, done)
+        truncations = dict.fromkeys(self.possible_agents, result.truncated)
+        return rewards, terminations, truncations, infos
+
     def _draw(self):
         """The next row of Gaussian reward samples (one per term, ``mean + std * z``), from the
         env's RNG, drawn a block at a time."""
-        zi = self._zi
-        if zi >= Z_BLOCK:
-            z = self.np_random.standard_normal((Z_BLOCK, self._p.n_draws))
+        if self._zi >= Z_BLOCK:
+            z = self.np_random.standard_normal((Z_BLOCK, self.params.n_draws))
             self._z = (self._draw_mean + self._draw_std * z).tolist()
-            zi = 0
-        self._zi = zi + 1
-        return self._z[zi]
+            self._zi = 0
+        self._zi += 1
+        return self._z[self._zi - 1]
 
     # ------------------------------------------------------------------ observations
     def rays(self) -> list:
         """Range-sensor distances (m) of every agent for the current state (cached per step)."""
         if self._rays is None:
-            st = self.world
-            W, H = self.config.room.width, self.config.room.height
-            self._rays = [ray_distances(st.x[i], st.y[i], self._boxes, self._circles, W, H)
-                          for i in range(self._n + 1)]
+            st, p = self.world, self.params
+            self._rays = [ray_distances(st.x[i], st.y[i], self._boxes, self._circles, p.width, p.height)
+                          for i in range(p.n_cats + 1)]
         return self._rays
 
     def _observe(self, reset=False):
-        cfg = self.config
-        st = self.world
-        if self._kinematic:
-            flat = O.kinematic_all(st, self.rays(), cfg, self._sx, self._sy, self._vmax, self._inv_diag2)
-        else:
-            flat = O.playmeow_all(st, cfg, self._vmax)
-        arr = np.fromiter(flat, np.float32, len(flat))  # every agent's vector; each agent gets its slice
-        if self._window == 1:
-            obs = {}
-            for a, i, j in self._slices:
-                obs[a] = arr[i:j]
-            return obs
+        st, p = self.world, self.params
+        flat = O.kinematic_all(st, self.rays(), p) if p.kinematic else O.playmeow_all(st, p)
+        arr = np.array(flat, np.float32)  # every agent's vector; each agent gets its slice
+        if p.window == 1:
+            return {a: arr[i:j] for a, i, j in self._slices}
         if reset:
-            k = self._window
-            self._history = [deque([arr[i:j]] * k, maxlen=k) for _, i, j in self._slices]
+            self._history = [deque([arr[i:j]] * p.window, maxlen=p.window) for _, i, j in self._slices]
         else:
             for h, (_, i, j) in zip(self._history, self._slices):
                 h.append(arr[i:j])
@@ -492,14 +463,14 @@ class CatMouseEnv(ParallelEnv):
 
     def state(self) -> np.ndarray:
         if self.world is None:
-            raise ValueError("state() before reset()")
-        return np.array(O.global_state(self.world, self.rays(), self.config, self._vmax), dtype=np.float32)
+            raise ValueError("state() before reset(): call reset() first")
+        return np.array(O.global_state(self.world, self.rays(), self.params), dtype=np.float32)
 
     # ------------------------------------------------------------------ hooks for cat models
     def set_interest(self, agent: str, interest: float) -> None:
         """Set a cat's interest (0…1), e.g. from a scripted cat's interest model. Used for
         engagement, PlayMeow's session completion and `abandoned` (interest < abandon_below)."""
-        if agent not in self.possible_agents[: self._n]:
+        if agent not in self.config.cats:
             raise ValueError(f"set_interest: agent={agent!r} is not a cat of this env")
         v = float(interest)
         if not 0.0 <= v <= 1.0:

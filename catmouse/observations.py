@@ -1,4 +1,8 @@
-"""Observation vectors, each feature scaled to [-1, 1], and their sizes from the config.
+"""Observation vectors, each feature scaled to [-1, 1], and the feature table that names them.
+
+:func:`features` lists, in order, the name of every feature of an agent's (unstacked)
+observation; its length is the observation's size (:func:`obs_size`), and the builders below
+write exactly those features in that order (a test checks both against each other).
 
 ``kinematic`` (agent i; cats are 0…n-1, the toy is n):
     own x, y (2·x/W − 1, 2·y/H − 1); own vx, vy (/ own v_max, clipped);
@@ -18,102 +22,117 @@ the window).
 
 from __future__ import annotations
 
+import math
 
-def _c(v: float) -> float:
-    return -1.0 if v < -1.0 else (1.0 if v > 1.0 else v)
+from catmouse.params import Params
+from catmouse.sensors import RAY_NAMES
 
 
-def obs_size(cfg, agent_index: int) -> int:
-    """Length of one (unstacked) observation of agent `agent_index`."""
-    n = cfg.n_cats
+def _clip(v: float) -> float:
+    return min(max(v, -1.0), 1.0)
+
+
+# --------------------------------------------------------------------------- the feature table
+def features(p: Params, agent_index: int) -> tuple:
+    """Names of the features of one (unstacked) observation of agent `agent_index`, in order."""
+    n = p.n_cats
     is_cat = agent_index < n
-    if cfg.obs.mode == "kinematic":
-        return 4 + (3 if is_cat else 0) + 4 * n + 8
-    return 9 if is_cat else 6 * n + 2
+    rays = tuple(f"ray_{d}" for d in RAY_NAMES)
+    if p.kinematic:
+        out = ("x", "y", "vx", "vy")
+        if is_cat:
+            out += ("heading_cos", "heading_sin", "tiredness")
+        for j, other in enumerate(p.agents):
+            if j != agent_index:
+                out += tuple(f"{other}.{f}" for f in ("x", "y", "vx", "vy"))
+        return out + rays
+    if is_cat:
+        return ("toy_dx", "toy_dy", "vx", "vy", "engaged", "since_engaged", "bound_x", "bound_y", "tiredness")
+    out = ()
+    for cat in p.agents[:n]:
+        out += tuple(f"{cat}.{f}" for f in ("dx", "dy", "vx", "vy", "engaged", "since_engaged"))
+    return out + ("bound_x", "bound_y")
 
 
-def state_size(cfg) -> int:
-    n = cfg.n_cats
-    return 4 * (n + 1) + 5 * n + 8 * (n + 1) + 1
+def obs_size(p: Params, agent_index: int) -> int:
+    """Length of one (unstacked) observation of agent `agent_index`."""
+    return len(features(p, agent_index))
 
 
-def kinematic_all(st, rays: list, cfg, sx: float, sy: float, vmax: tuple, inv_diag2: float) -> list:
+def state_features(p: Params) -> tuple:
+    """Names of the features of :func:`global_state`, in order."""
+    out = ()
+    for a in p.agents:
+        out += tuple(f"{a}.{f}" for f in ("x", "y", "vx", "vy"))
+    for cat in p.agents[:p.n_cats]:
+        out += tuple(f"{cat}.{f}" for f in ("heading_cos", "heading_sin", "tiredness", "interest", "engaged"))
+    for a in p.agents:
+        out += tuple(f"{a}.ray_{d}" for d in RAY_NAMES)
+    return out + ("time",)
+
+
+def state_size(p: Params) -> int:
+    return len(state_features(p))
+
+
+# --------------------------------------------------------------------------- the builders
+def kinematic_all(st, rays: list, p: Params) -> list:
     """Every agent's kinematic vector, one after the other in agent order, as one flat list.
-    `sx`, `sy` = 2/W, 2/H; `vmax` per agent; `inv_diag2` = 2/diagonal. The scaled position and
-    velocity of each agent are computed once and shared."""
-    n = cfg.n_cats
-    thr2 = 2.0 / cfg.energy.threshold
-    xs, ys, vxs, vys = st.x, st.y, st.vx, st.vy
+    The scaled position and velocity of each agent are computed once and shared."""
+    n = p.n_cats
     kin = []
     for j in range(n + 1):
-        vm = vmax[j]
-        vx, vy = vxs[j] / vm, vys[j] / vm
-        kin.append((xs[j] * sx - 1.0, ys[j] * sy - 1.0,
-                    -1.0 if vx < -1.0 else (1.0 if vx > 1.0 else vx),
-                    -1.0 if vy < -1.0 else (1.0 if vy > 1.0 else vy)))
+        vm = p.v_max[j]
+        kin.append((st.x[j] * p.sx - 1.0, st.y[j] * p.sy - 1.0, _clip(st.vx[j] / vm), _clip(st.vy[j] / vm)))
     out = []
     for i in range(n + 1):
         out += kin[i]
         if i < n:
             h = st.heading[i]
-            out += (_cos(h), _sin(h), _c(st.tiredness[i] * thr2 - 1.0))
+            out += (math.cos(h), math.sin(h), _clip(st.tiredness[i] * p.tired2 - 1.0))
         for j in range(n + 1):
             if j != i:
                 out += kin[j]
-        out += [d * inv_diag2 - 1.0 for d in rays[i]]
+        out += [d * p.inv_diag2 - 1.0 for d in rays[i]]
     return out
 
 
-def playmeow_all(st, cfg, vmax: tuple) -> list:
-    """Every agent's PlayMeow vector, cats first, then the toy, as one flat list; `vmax` per agent.
-    (Clips and minima are written out: this runs every step.)"""
-    n = cfg.n_cats
-    W, H = cfg.room.width, cfg.room.height
-    smax = cfg.obs.since_engaged_max
-    thr = cfg.energy.threshold
-    xs, ys, vxs, vys = st.x, st.y, st.vx, st.vy
-    tx, ty = xs[n], ys[n]
+def playmeow_all(st, p: Params) -> list:
+    """Every agent's PlayMeow vector, cats first, then the toy, as one flat list."""
+    n = p.n_cats
+    W, H = p.width, p.height
+    smax = p.since_engaged_max
+    tx, ty = st.x[n], st.y[n]
     out = []
     toy = []
     for c in range(n):
-        x, y, vm = xs[c], ys[c], vmax[c]
-        vx, vy = vxs[c] / vm, vys[c] / vm
-        vx = -1.0 if vx < -1.0 else (1.0 if vx > 1.0 else vx)
-        vy = -1.0 if vy < -1.0 else (1.0 if vy > 1.0 else vy)
-        s = st.since_engaged[c]
-        eng, since = 1.0 if st.engaged[c] else 0.0, 2.0 * (s if s < smax else smax) / smax - 1.0
-        bx, by = W - x, H - y  # the bounds: min(x, W - x), min(y, H - y)
-        bx = 4.0 * (bx if bx < x else x) / W - 1.0
-        by = 4.0 * (by if by < y else y) / H - 1.0
-        t = 2.0 * st.tiredness[c] / thr - 1.0
+        x, y, vm = st.x[c], st.y[c], p.v_max[c]
+        vx, vy = _clip(st.vx[c] / vm), _clip(st.vy[c] / vm)
+        eng = 1.0 if st.engaged[c] else 0.0
+        since = 2.0 * min(st.since_engaged[c], smax) / smax - 1.0
+        bx = _clip(4.0 * min(W - x, x) / W - 1.0)
+        by = _clip(4.0 * min(H - y, y) / H - 1.0)
+        tired = _clip(2.0 * st.tiredness[c] / p.threshold - 1.0)
         toy += ((x - tx) / W, (y - ty) / H, vx, vy, eng, since)
-        out += ((tx - x) / W, (ty - y) / H, vx, vy, eng, since,
-                -1.0 if bx < -1.0 else (1.0 if bx > 1.0 else bx), -1.0 if by < -1.0 else (1.0 if by > 1.0 else by),
-                -1.0 if t < -1.0 else (1.0 if t > 1.0 else t))
+        out += ((tx - x) / W, (ty - y) / H, vx, vy, eng, since, bx, by, tired)
     out += toy
-    bx, by = W - tx, H - ty
-    bx = 4.0 * (bx if bx < tx else tx) / W - 1.0
-    by = 4.0 * (by if by < ty else ty) / H - 1.0
-    out += (-1.0 if bx < -1.0 else (1.0 if bx > 1.0 else bx), -1.0 if by < -1.0 else (1.0 if by > 1.0 else by))
+    out += (_clip(4.0 * min(W - tx, tx) / W - 1.0), _clip(4.0 * min(H - ty, ty) / H - 1.0))
     return out
 
 
-def global_state(st, rays: list, cfg, vmax: tuple) -> list:
+def global_state(st, rays: list, p: Params) -> list:
     """For centralised critics: every agent's position and velocity, each cat's heading (cos,
     sin), tiredness, interest and engagement, every agent's range sensors, and time elapsed."""
-    n = cfg.n_cats
-    W, H = cfg.room.width, cfg.room.height
-    inv_diag2 = 2.0 / cfg.room.diagonal
+    n = p.n_cats
+    W, H = p.width, p.height
     out = []
     for j in range(n + 1):
-        out += [2.0 * st.x[j] / W - 1.0, 2.0 * st.y[j] / H - 1.0, _c(st.vx[j] / vmax[j]), _c(st.vy[j] / vmax[j])]
+        vm = p.v_max[j]
+        out += [2.0 * st.x[j] / W - 1.0, 2.0 * st.y[j] / H - 1.0, _clip(st.vx[j] / vm), _clip(st.vy[j] / vm)]
     for c in range(n):
-        out += [_cos(st.heading[c]), _sin(st.heading[c]), _c(2.0 * st.tiredness[c] / cfg.energy.threshold - 1.0),
+        out += [math.cos(st.heading[c]), math.sin(st.heading[c]), _clip(2.0 * st.tiredness[c] / p.threshold - 1.0),
                 2.0 * st.interest[c] - 1.0, 1.0 if st.engaged[c] else 0.0]
     for j in range(n + 1):
-        out += [d * inv_diag2 - 1.0 for d in rays[j]]
-    out.append(_c(2.0 * st.step / cfg.max_cycles - 1.0))
+        out += [d * p.inv_diag2 - 1.0 for d in rays[j]]
+    out.append(_clip(2.0 * st.step / p.max_cycles - 1.0))
     return out
-
-
-from math import cos as _cos, sin as _sin  # noqa: E402

@@ -13,6 +13,8 @@ import math
 
 SQRT2 = math.sqrt(2.0)
 INV_SQRT2 = 1.0 / SQRT2
+RAY_NAMES = ("E", "NE", "N", "NW", "W", "SW", "S", "SE")
+"""The rays in the order :func:`ray_distances` returns them."""
 DIRECTIONS = tuple((math.cos(k * math.pi / 4), math.sin(k * math.pi / 4)) for k in range(8))
 INF = math.inf
 

@@ -50,7 +50,7 @@ def test_bad_reward_config():
 
 def snapshot(env):
     st = env.world
-    phys = env._physics.peek()
+    phys = env.physics.peek()
     return copy.deepcopy(st.__dict__), phys, env.np_random.bit_generator.state, list(env.agents)
 
 

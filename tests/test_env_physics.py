@@ -1,4 +1,5 @@
-"""Physics stays in the room and finite; rays agree with pymunk; the fast path equals pymunk's API."""
+"""Physics stays in the room and finite; the World is a real pymunk Space whose queries work; rays agree
+with pymunk's own queries on it."""
 
 import math
 
@@ -10,7 +11,7 @@ from hypothesis import given, settings, strategies as st
 from catmouse.env import parallel_env
 from catmouse.layouts import Box, Circle, connected, living_room, occupancy
 from catmouse import physics as P
-from catmouse.physics import World, _cp
+from catmouse.physics import World
 from catmouse.rules import control_force
 from catmouse.sensors import DIRECTIONS, ray_distances
 
@@ -53,28 +54,18 @@ def test_any_continuous_actions_keep_bodies_in_the_room(seed, actions):
         in_room(e)
 
 
-def pymunk_rays(x, y, shapes, W, H, max_range):
-    """Reference: pymunk's segment_query_first against a space of the same shapes."""
-    space = pymunk.Space()
-    for s in shapes:
-        if isinstance(s, Box):
-            x0, y0, x1, y1 = s.bounds
-            space.add(pymunk.Poly(space.static_body, [(x0, y0), (x1, y0), (x1, y1), (x0, y1)]))
-        else:
-            space.add(pymunk.Circle(space.static_body, s.r, (s.x, s.y)))
+def pymunk_rays(space, x, y, max_range):
+    """Reference: pymunk's segment_query_first on the env's own space, against walls and furniture
+    (the walls' inner faces are the room's bounds)."""
+    only_room = pymunk.ShapeFilter(mask=P.WALL | P.FURNITURE)
     out = []
     for ux, uy in DIRECTIONS:
-        # walls by plane distance, furniture by pymunk
-        tw = min((W - x) / ux if ux > 1e-9 else math.inf, -x / ux if ux < -1e-9 else math.inf,
-                 (H - y) / uy if uy > 1e-9 else math.inf, -y / uy if uy < -1e-9 else math.inf)
-        hit = space.segment_query_first((x, y), (x + ux * max_range, y + uy * max_range), 0.0,
-                                        pymunk.ShapeFilter())
-        tf = hit.alpha * max_range if hit is not None else math.inf
-        out.append(min(tw, tf))
+        hit = space.segment_query_first((x, y), (x + ux * max_range, y + uy * max_range), 0.0, only_room)
+        out.append(hit.alpha * max_range)
     return out
 
 
-def test_rays_match_pymunk_queries():
+def test_rays_match_pymunk_queries_on_the_env_space():
     rng = np.random.default_rng(0)
     W, H = 4.0, 3.0
     checked = 0
@@ -89,10 +80,41 @@ def test_rays_match_pymunk_queries():
             if any(s.distance(x, y) < 0.01 for s in shapes):
                 continue
             ours = ray_distances(x, y, boxes, circles, W, H)
-            ref = pymunk_rays(x, y, shapes, W, H, 10.0)
+            ref = pymunk_rays(e.physics.space, x, y, 10.0)
             np.testing.assert_allclose(ours, ref, atol=1e-6)
             checked += 1
     assert checked > 800
+
+
+def test_the_episode_space_is_a_real_pymunk_space():
+    """``env.physics.space`` holds the room's shapes and the agents' bodies, and pymunk's queries
+    find them."""
+    e = parallel_env(layout="living_room", n_cats=2)
+    e.reset(seed=5)
+    space = e.physics.space
+    assert isinstance(space, pymunk.Space)
+    furniture = e.world.shapes
+    assert len(space.shapes) == 4 + len(furniture) + 3  # walls, furniture, one disc per agent
+    assert list(space.bodies) == e.physics.bodies and len(space.bodies) == 3
+    kinds = sorted(s.collision_type for s in space.shapes)
+    assert kinds == sorted([P.WALL] * 4 + [P.FURNITURE] * len(furniture) + [P.CAT, P.CAT, P.TOY])
+    # the cat's own disc, found where the cat is
+    cat = space.point_query_nearest((e.world.x[0], e.world.y[0]), 0.0, pymunk.ShapeFilter())
+    assert cat is not None and cat.shape.body is e.physics.bodies[0]
+    # a point inside a box finds that box
+    box = next(s for s in furniture if isinstance(s, Box))
+    cx, cy = (box.bounds[0] + box.bounds[2]) / 2, (box.bounds[1] + box.bounds[3]) / 2
+    hits = space.point_query((cx, cy), 0.0, pymunk.ShapeFilter(mask=P.FURNITURE))
+    assert [h.shape.collision_type for h in hits] == [P.FURNITURE]
+    assert hits[0].shape.bb.contains_vect((cx, cy))
+    # a segment across the room from the left wall's face hits the furniture or the right wall first
+    hit = space.segment_query_first((0.01, 0.3), (3.99, 0.3), 0.0, pymunk.ShapeFilter(mask=P.WALL | P.FURNITURE))
+    assert hit is not None and hit.shape.collision_type in (P.WALL, P.FURNITURE)
+    # the agents move their bodies, and their shapes follow
+    z = {a: 4 for a in e.agents}
+    for _ in range(3):
+        e.step({**z, "cat_0": 5})
+    assert e.physics.bodies[0].position == (e.world.x[0], e.world.y[0])
 
 
 def test_ray_from_inside_furniture_reads_zero():
@@ -145,10 +167,10 @@ def pymunk_world(width, height, shapes, radii, masses, positions, dot):
 
 @pytest.mark.parametrize("dot", [False, True])
 def test_world_equals_a_room_built_with_pymunks_api(dot):
-    """The World makes its walls and furniture through chipmunk directly and counts the toy's
-    contacts with one handler: bodies pushed around a furnished room, into the furniture and the
-    walls, move exactly as in the same room built with pymunk's public classes, and the toy's
-    contacts open and close as that room's handlers for walls and for furniture see them."""
+    """The World counts the toy's contacts with one handler for the toy and any shape: bodies
+    pushed around a furnished room, into the furniture and the walls, move exactly as in the same
+    room built step by step with pymunk's classes, and the toy's contacts open and close as that
+    room's separate handlers for walls and for furniture see them."""
     shapes = living_room() + (Circle(1.0, 2.0, 0.25),)
     args = (4.0, 3.0, shapes, (0.12, 0.12, 0.04), (4.0, 4.0, 0.2), [(0.5, 1.2), (2.8, 1.2), (3.0, 1.8)])
     fast = World(*args, toy_passes_furniture=dot)
@@ -162,12 +184,10 @@ def test_world_equals_a_room_built_with_pymunks_api(dot):
         # the env's control: a random target velocity reached within a period as a_max allows
         forces = [control_force(vx, vy, *rng.uniform(-vm, vm, 2), 0.1, am, m)
                   for (_, _, vx, vy), (vm, am, m) in zip(fast.peek(), limits)]
-        if t % 2:  # the env's one-call period, and the general step
-            fast.period(forces, 0.02, 5, xs, ys, vxs, vys)
-            assert list(zip(xs, ys, vxs, vys)) == fast.peek()
-        else:
-            fast.clear_events()
-            fast.step(forces, 0.02, 5)
+        fast.clear_events()
+        fast.step(forces, 0.02, 5)
+        fast.read_into(xs, ys, vxs, vys)
+        assert list(zip(xs, ys, vxs, vys)) == fast.peek()
         bumps += fast.toy_bumps
         for _ in range(5):
             for b, f in zip(bodies, forces):
@@ -184,15 +204,15 @@ def test_world_equals_a_room_built_with_pymunks_api(dot):
 
 def test_a_body_pushed_into_a_wall_is_put_back():
     """read() puts a disc that sinks more than PENETRATION into a wall back inside, stops it on
-    that axis, and moves the chipmunk body too (the next tick starts from there)."""
+    that axis, and moves the pymunk body too (the next tick starts from there)."""
     w = World(4.0, 3.0, (), (0.12, 0.04), (4.0, 0.2), [(1.0, 1.5), (3.0, 1.5)], False)
-    cat = w._cbodies[0]
-    _cp.cpBodySetPosition(cat, (0.12 - 0.05, 2.0))
-    _cp.cpBodySetVelocity(cat, (-1.0, 0.5))
+    cat = w.bodies[0]
+    cat.position = (0.12 - 0.05, 2.0)
+    cat.velocity = (-1.0, 0.5)
     assert w.read()[0] == (0.12, 2.0, 0.0, 0.5) and w.peek()[0] == (0.12, 2.0, 0.0, 0.5)
-    _cp.cpBodySetPosition(cat, (0.12 - 0.005, 2.0))  # within PENETRATION: left as it is
+    cat.position = (0.12 - 0.005, 2.0)  # within PENETRATION: left as it is
     assert w.read()[0][0] == 0.12 - 0.005
-    _cp.cpBodySetPosition(cat, (float("nan"), 2.0))
+    cat.position = (float("nan"), 2.0)
     with pytest.raises(FloatingPointError, match="NaN"):
         w.read()
 
@@ -208,7 +228,7 @@ def test_random_layouts_follow_their_rules():
         occ = occupancy(shapes, cfg.width, cfg.height, e.config.cat_body.radius + 0.02)
         assert connected(occ)
         for i in range(2):
-            assert all(s.distance(e.world.x[i], e.world.y[i]) > e._radii[i] for s in shapes)
+            assert all(s.distance(e.world.x[i], e.world.y[i]) > e.params.radius[i] for s in shapes)
     assert connected(occupancy(living_room(), 4.0, 3.0, 0.14))
 
 
@@ -220,4 +240,4 @@ def test_toy_contacts_open_and_close():
     assert info["mouse_0"]["contact"] and info["mouse_0"]["bumps"] == 1
     for _ in range(10):
         _, _, _, _, info = e.step({"cat_0": z, "mouse_0": np.array([1, 0], np.float32)})
-    assert not info["mouse_0"]["contact"] and e._physics._touching == 0
+    assert not info["mouse_0"]["contact"] and e.physics._touching == 0

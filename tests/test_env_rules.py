@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from catmouse import rules as R
-from catmouse.config import RewardConfig
+from catmouse.config import CAT_TERMS, RewardConfig
 from catmouse.env import parallel_env
 
 STILL = 4  # discrete index (0, 0): keep the velocity level
@@ -94,9 +94,9 @@ def test_end_on_bump_ends_the_session():
 @pytest.mark.parametrize("dx,dy,inside", [(0.39, 0.39, True), (0.4, -0.1, True), (-0.41, 0.0, False),
                                           (0.3, 0.45, False), (0.25, 0.25, True)])
 def test_proximity_is_one_chebyshev_cell(dx, dy, inside):
-    p = R.RuleParams.from_config(parallel_env().config)
+    p = parallel_env().params
     assert p.proximity_cell == 0.4
-    assert R.cat_rules(p, 0.0, 0.0, 0.0, 1.0, 2.0, 1.5, 0.0, 0.0, False, 2.0 + dx, 1.5 + dy)[4] == inside
+    assert R.cat_rules(p, 0.0, 0.0, 0.0, 1.0, 2.0, 1.5, 0.0, 0.0, False, 2.0 + dx, 1.5 + dy).near == inside
     e = parallel_env(layout="empty")
     e.reset(seed=0, options={"positions": {"cat_0": (2.0, 1.5), "mouse_0": (2.0 + dx, 1.5 + dy)}})
     _, _, _, _, info = e.step({"cat_0": STILL, "mouse_0": STILL})
@@ -133,7 +133,7 @@ def test_reward_term_statistics_match_the_table():
     e = parallel_env(layout="empty", max_cycles=100_000)
     e.reset(seed=0, options={"positions": {"cat_0": (2.0, 1.5), "mouse_0": (2.3, 1.5)}})
     # tiredness stays under 50 for 2500 steps with the toy near (1/6 per second)
-    samples = {a: {k: [] for k in R.CAT_TERMS} for a in ("cat_0", "mouse_0")}
+    samples = {a: {k: [] for k in CAT_TERMS} for a in ("cat_0", "mouse_0")}
     for _ in range(2500):
         _, rew, _, _, info = e.step({"cat_0": STILL, "mouse_0": STILL})
         for a in samples:
@@ -160,7 +160,7 @@ def test_playmeow_terms_for_the_toy():
     # 0.5 m away, not closing, beyond 0.3 m: not engaged; at an appropriate distance
     assert t["engaged"] == 0.0 and t["disengaged"] == pytest.approx(-0.2)
     assert t["distance"] == pytest.approx(0.01 * 0.1)
-    assert set(info["cat_0"]["reward_terms"]) == set(R.CAT_TERMS)
+    assert set(info["cat_0"]["reward_terms"]) == set(CAT_TERMS)
 
 
 def test_dot_over_furniture_is_prohibited():
@@ -226,54 +226,3 @@ def test_discrete_levels_are_clamped():
         e.step({"cat_0": 5, "mouse_0": STILL})  # +1 on x each step
     assert e.world.level_x[0] == 2 and e.world.level_y[0] == 0
     assert e.world.vx[0] == pytest.approx(3.0, abs=0.05)
-
-
-def test_scalar_twins_match_the_rules_bit_for_bit():
-    """The env steps with the scalar twins compiled from the rules' own source (ops.where, minimum
-    and maximum as conditional expressions): on floats they must give exactly what the rules give
-    with ops=PY, on both sides of every clamp (turn rate, tiredness cap, speed and force caps)."""
-    rng = np.random.default_rng(1)
-    for kw in ({}, {"toy": "dot", "action_mode": "continuous"}):
-        p = R.RuleParams.from_config(parallel_env(**kw).config)
-        for _ in range(2000):
-            h, x, y, tx, ty = rng.uniform(-3, 3, 5).tolist()
-            vx, vy = (float(rng.choice([0.0, 0.01, 1.0]) * rng.uniform(-3, 3)) for _ in range(2))
-            tired, since, interest = float(rng.uniform(0, 60)), float(rng.uniform(0, 3)), float(rng.uniform(0, 1))
-            args = (p, h, tired, since, interest, x, y, vx, vy, bool(rng.random() < 0.3), tx, ty)
-            assert repr(R._cat_rules(*args)) == repr(R.cat_rules(*args, ops=R.PY))
-            args = (vx, vy, tx, ty, 0.1, 4.0, 0.5)
-            assert repr(R._control_force(*args)) == repr(R.control_force(*args, ops=R.PY))
-            assert repr(R._target_velocity_continuous(x / 3, y / 3, 1.5)) == repr(
-                R.target_velocity_continuous(x / 3, y / 3, 1.5, ops=R.PY))
-    assert R._cat_rules.__code__ is not R.cat_rules.__code__
-    namespace = {}
-    exec("def no_source(x, ops=None):\n    return x\n", namespace)  # no file to read it back from
-    assert R.scalar_twins(namespace["no_source"]) == (namespace["no_source"],)
-
-
-def test_rule_primitives_vectorise_with_numpy():
-    """A batched stepper calls the same rule functions on arrays: they must agree with the scalars
-    (numpy's atan2, cos and sin may differ from math's in the last bit)."""
-    rng = np.random.default_rng(0)
-    n = 400
-    h, x, y, tx, ty = (rng.uniform(-3, 3, n) for _ in range(5))
-    vx, vy = (rng.choice([0.0, 0.01, 1.0], n) * rng.uniform(-3, 3, n) for _ in range(2))
-    tired, since, interest = rng.uniform(0, 5, n), rng.uniform(0, 3, n), rng.uniform(0, 1, n)
-    level_zero = rng.random(n) < 0.3
-    for kw in ({}, {"toy": "dot", "action_mode": "continuous"}):
-        p = R.RuleParams.from_config(parallel_env(**kw).config)
-        vec = R.cat_rules(p, h, tired, since, interest, x, y, vx, vy, level_zero, tx, ty, ops=R.NUMPY)
-        for k in range(n):
-            one = R.cat_rules(p, h[k], tired[k], since[k], interest[k], x[k], y[k], vx[k], vy[k], level_zero[k],
-                              tx[k], ty[k])
-            for v, w in zip(vec, one):
-                v = np.asarray(v)[k] if np.ndim(v) else v
-                assert v == (pytest.approx(w, rel=1e-12, abs=1e-12) if isinstance(w, float) else w)
-    clip = np.stack(R.clip_norm(vx, vy, 1.0, ops=R.NUMPY))
-    level = R.next_level(np.round(vx).astype(int), np.sign(vy).astype(int), ops=R.NUMPY)
-    for k in range(n):
-        assert tuple(clip[:, k]) == pytest.approx(R.clip_norm(vx[k], vy[k], 1.0), rel=1e-12)
-        assert level[k] == R.next_level(int(np.round(vx[k])), int(np.sign(vy[k])))
-    terms = R.gaussian_terms(("a", "b"), (np.array([0, 1]), np.array([1, 0])), (np.array([-1.5, 2.0]), np.array([3.0, -4.0])))
-    assert terms["a"].tolist() == [0.0, 2.0] and terms["b"].tolist() == [3.0, 0.0]
-    assert str(R.gaussian_terms(("a",), (0,), (-1.5,))["a"]) == "0.0"  # never -0.0

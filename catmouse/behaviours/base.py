@@ -31,6 +31,7 @@ import numpy as np
 from catmouse import observations as O
 from catmouse import rules as R
 from catmouse.config import EnvConfig
+from catmouse.params import Params
 from catmouse.layouts import living_room
 from catmouse.state import WorldState
 
@@ -127,7 +128,8 @@ class ScriptedPolicy:
         self.rng = None
         self._level = (0, 0)
         self._residual = (0.0, 0.0)
-        self._obs_dim = config.obs.window * O.obs_size(config, self.index)
+        self._features = O.features(Params.of(config), self.index)
+        self._obs_dim = config.obs.window * len(self._features)
         self._shapes = fixed_shapes(config)
 
     # ------------------------------------------------------------------ protocol
@@ -201,20 +203,19 @@ class ScriptedPolicy:
         tired = [0.0] * n
         i = self.index
 
+        at = {name: k for k, name in enumerate(self._features)}
+
         def put(j, k):
             x[j], y[j] = (o[k] + 1.0) * W / 2, (o[k + 1] + 1.0) * H / 2
             vx[j], vy[j] = o[k + 2] * vmax[j], o[k + 3] * vmax[j]
 
-        put(i, 0)
-        k = 4
+        put(i, at["x"])
         if i < n:
-            heading[i] = math.atan2(o[5], o[4])
-            tired[i] = (o[6] + 1.0) * cfg.energy.threshold / 2
-            k = 7
-        for j in range(n + 1):
+            heading[i] = math.atan2(o[at["heading_sin"]], o[at["heading_cos"]])
+            tired[i] = (o[at["tiredness"]] + 1.0) * cfg.energy.threshold / 2
+        for j, other in enumerate(cfg.agents):
             if j != i:
-                put(j, k)
-                k += 4
+                put(j, at[f"{other}.x"])
                 if j < n:  # another cat's heading is not observed: take its direction of motion
                     heading[j] = math.atan2(vy[j], vx[j])
         level_x = [0] * (n + 1)

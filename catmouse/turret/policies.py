@@ -300,15 +300,13 @@ class LearnedToy:
         ticks of `dt` s. :meth:`act` calls it on the first observation."""
         from agents.tabular import TablePolicy
         from catmouse.config import RoomConfig, make_config
+        from catmouse.params import Params
 
         base = self.task.config
         self.config = make_config(base, layout="empty", n_cats=int(n_cats),
                                   room=RoomConfig(width=float(arena[0]), height=float(arena[1])))
         cfg = self.config
-        n = cfg.n_cats
-        self._W, self._H = cfg.room.width, cfg.room.height
-        self._sx, self._sy, self._inv_diag2 = 2.0 / self._W, 2.0 / self._H, 2.0 / cfg.room.diagonal
-        self._vmax = tuple([cfg.cat_body.v_max] * n + [cfg.toy_body.v_max])
+        self.params = Params.of(cfg)
         self.toy_vmax = cfg.toy_body.v_max
         self.every = max(1, int(round(1.0 / (float(dt) * cfg.control_hz))))
         self.greedy = TablePolicy(_TaskView(cfg), {self.agent: self.table}, self.discretize_kwargs, eval_epsilon=0.0,
@@ -321,11 +319,10 @@ class LearnedToy:
         from catmouse.observations import kinematic_all, obs_size
         from catmouse.sensors import ray_distances
 
-        cfg = self.config
-        W, H = self._W, self._H
-        rays = [ray_distances(world.x[i], world.y[i], (), (), W, H) for i in range(cfg.n_cats + 1)]
-        flat = kinematic_all(world, rays, cfg, self._sx, self._sy, self._vmax, self._inv_diag2)
-        vec = np.array(flat[-obs_size(cfg, cfg.n_cats):], dtype=np.float32)  # the toy's comes last
+        cfg, p = self.config, self.params
+        rays = [ray_distances(world.x[i], world.y[i], (), (), p.width, p.height) for i in range(cfg.n_cats + 1)]
+        flat = kinematic_all(world, rays, p)
+        vec = np.array(flat[-obs_size(p, cfg.n_cats):], dtype=np.float32)  # the toy's comes last
         k = cfg.obs.window
         if k == 1:
             return vec

@@ -27,7 +27,14 @@ import math
 
 import numpy as np
 
-from catmouse.observations import obs_size
+from catmouse.observations import features
+from catmouse.params import Params
+from catmouse.rules import MAX_LEVEL
+
+LEVELS = (2 * MAX_LEVEL + 1) ** 2
+"""Velocity-level pairs of one agent."""
+OBSTACLES = 8 + 1
+"""Which range sensor is the nearest obstacle, or none near."""
 
 
 class Discretize:
@@ -50,7 +57,8 @@ class Discretize:
         self._n_cats = config.n_cats
         self._is_cat = self._i < config.n_cats
         self._mode = config.obs.mode
-        self._d = obs_size(config, self._i)
+        names = features(Params.of(config), self._i)
+        self._d = len(names)
         self._size = config.obs.window * self._d
         self._W, self._H = config.room.width, config.room.height
         self._diag = config.room.diagonal
@@ -60,12 +68,24 @@ class Discretize:
         self._kin = self._mode == "kinematic"
         self._nb = len(self.edges) + 1
         self._sector_scale = self.sectors / (2 * math.pi)
+        # where the features it reads sit in the observation (the env's feature table)
+        cats = config.cats
+        if self._kin:
+            self._own = names.index("x")
+            self._others = [names.index(f"{a}.x") for a in ((config.agents[-1],) if self._is_cat else cats)]
+            self._rays = names.index("ray_E")
+        elif self._is_cat:
+            self._others = [names.index("toy_dx")]
+        else:
+            self._others = [names.index(f"{c}.dx") for c in cats]
+        if not self._kin:
+            self._bounds = names.index("bound_x")
 
     @property
     def n(self) -> int:
         """Number of table rows."""
         if self._mode == "kinematic":
-            return self._other * 25 * 9
+            return self._other * LEVELS * OBSTACLES
         return self._other * 2 * 3 * 4
 
     def _relative(self, dx: float, dy: float) -> int:
@@ -91,40 +111,29 @@ class Discretize:
 
     def _kinematic(self, v: list) -> int:
         W2, H2 = self._W / 2, self._H / 2
-        x, y = v[0], v[1]
-        lx = min(max(int(round(2 * v[2])), -2), 2) + 2
-        ly = min(max(int(round(2 * v[3])), -2), 2) + 2
-        others = 4 + (3 if self._is_cat else 0)
-        if self._is_cat:  # the toy is the last of the others
-            j = others + 4 * (self._n_cats - 1)
-            dx, dy = (v[j] - x) * W2, (v[j + 1] - y) * H2
-        else:
-            best = math.inf
-            for c in range(self._n_cats):
-                j = others + 4 * c
-                ex, ey = (v[j] - x) * W2, (v[j + 1] - y) * H2
-                if ex * ex + ey * ey < best:
-                    best, dx, dy = ex * ex + ey * ey, ex, ey
-        rays = v[-8:]
+        i = self._own
+        x, y = v[i], v[i + 1]
+        lx = min(max(int(round(2 * v[i + 2])), -2), 2) + 2
+        ly = min(max(int(round(2 * v[i + 3])), -2), 2) + 2
+        best = math.inf
+        for j in self._others:  # the toy, for a cat; the nearest cat, for the toy
+            ex, ey = (v[j] - x) * W2, (v[j + 1] - y) * H2
+            if ex * ex + ey * ey < best:
+                best, dx, dy = ex * ex + ey * ey, ex, ey
+        rays = v[self._rays:self._rays + 8]
         r = min(rays)
         obstacle = rays.index(r) if (r + 1) * 0.5 * self._diag < self.obstacle_near else 8
-        return (self._relative(dx, dy) * 25 + lx * 5 + ly) * 9 + obstacle
+        return (self._relative(dx, dy) * LEVELS + lx * 5 + ly) * OBSTACLES + obstacle
 
     def _playmeow(self, v: list) -> int:
         W, H = self._W, self._H
-        if self._is_cat:  # from the cat to the toy; its own speed and nearness to the bounds
-            dx, dy, vx, vy, eng = v[0] * W, v[1] * H, v[2], v[3], v[4]
-            bx, by = v[6], v[7]
-            speed = math.hypot(vx, vy) * self._cat_vmax
-        else:
-            best = math.inf
-            for c in range(self._n_cats):
-                j = 6 * c
-                ex, ey = v[j] * W, v[j + 1] * H  # from the toy to cat c
-                if ex * ex + ey * ey < best:
-                    best, dx, dy, vx, vy, eng = ex * ex + ey * ey, ex, ey, v[j + 2], v[j + 3], v[j + 4]
-            bx, by = v[-2], v[-1]
-            speed = math.hypot(vx, vy) * self._cat_vmax
+        best = math.inf
+        for j in self._others:  # from the cat to the toy, for a cat; from the toy to the nearest cat
+            ex, ey = v[j] * W, v[j + 1] * H
+            if ex * ex + ey * ey < best:
+                best, dx, dy, vx, vy, eng = ex * ex + ey * ey, ex, ey, v[j + 2], v[j + 3], v[j + 4]
+        bx, by = v[self._bounds], v[self._bounds + 1]
+        speed = math.hypot(vx, vy) * self._cat_vmax
         sp = 0 if speed < 0.05 else (1 if speed < 1.0 else 2)
         # bounds are scaled 4 d / W - 1: nearness when d < bound_near
         near_x = (bx + 1) * W / 4 < self.bound_near
