@@ -19,7 +19,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from agents.tabular import N_ACTIONS, VECTORS, TabularConfig, TabularLearner, _check, epsilon_greedy, new_table
-from benchmarks.metrics import EpisodeTally
 
 
 @dataclass
@@ -57,17 +56,14 @@ class MCControl(TabularLearner):
         rnd = self.rng.random
         eps = self.cfg.epsilon
         values = VECTORS if self.continuous else range(N_ACTIONS)
-        everyone = session.env.possible_agents
         while not session.done:
             # --- play one episode with the epsilon-soft policy, recording (s, a, r) per learner
             obs, _ = stepper.reset(seed=session.env_seed(session.episodes))
             S = [index[i](obs[agents[i]]) for i in ks]
             A = [epsilon_greedy(tables[i][S[i]], eps, rnd) for i in ks]
             acts = {agents[i]: values[A[i]] for i in ks}
-            tally = EpisodeTally(everyone)
             while True:
-                obs, rew, term, trunc, infos = stepper.step(acts)
-                tally.add(rew, infos)
+                obs, rew, term, trunc, _ = stepper.step(acts)
                 over = term["mouse_0"] or trunc["mouse_0"]
                 for i in ks:
                     a = agents[i]
@@ -80,7 +76,7 @@ class MCControl(TabularLearner):
                     break
             # --- then every visit's return updates the running mean of its Q(s, a)
             self.end_of_episode()
-            session.end_episode(*tally.row(), (eps,))
+            session.end_episode((eps,))
 
     def end_of_episode(self):
         """Every-visit update from the recorded episode: Q(s, a) is the mean of the returns

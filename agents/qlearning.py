@@ -21,7 +21,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from agents.tabular import N_ACTIONS, VECTORS, TabularConfig, TabularLearner, _check, epsilon_greedy
-from benchmarks.metrics import EpisodeTally
 
 
 @dataclass
@@ -76,7 +75,6 @@ class QLearning(TabularLearner):
         rnd = self.rng.random
         alpha, gamma = self._alpha, self._gamma
         values = VECTORS if self.continuous else range(N_ACTIONS)
-        everyone = session.env.possible_agents
         while not session.done:
             # --- a new episode: its env seed, this episode's epsilon, the first actions
             eps = self.epsilon(session.steps, session.total_steps)
@@ -84,10 +82,8 @@ class QLearning(TabularLearner):
             S = [index[i](obs[agents[i]]) for i in ks]
             A = [epsilon_greedy(tables[i][S[i]], eps, rnd) for i in ks]
             acts = {agents[i]: values[A[i]] for i in ks}
-            tally = EpisodeTally(everyone)
             while True:
-                obs, rew, term, trunc, infos = stepper.step(acts)
-                tally.add(rew, infos)  # bookkeeping for episodes.csv
+                obs, rew, term, trunc, _ = stepper.step(acts)
                 terminal = term["mouse_0"]
                 over = terminal or trunc["mouse_0"]
                 # --- every learner: Q(s,a) += alpha [r + gamma max Q(s',.) - Q(s,a)], then its next action
@@ -116,4 +112,4 @@ class QLearning(TabularLearner):
                         acts[a] = values[x]
                 if over:
                     break
-            session.end_episode(*tally.row(), (eps,))
+            session.end_episode((eps,))

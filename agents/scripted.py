@@ -13,8 +13,7 @@ import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from benchmarks.io import write_json_atomic
-from benchmarks.metrics import EpisodeTally
+from catmouse.data.atomic import write_json_atomic
 
 POLICY_FILE = "scripted.json"
 
@@ -69,16 +68,13 @@ class Scripted:
 
     def train(self, session) -> None:
         stepper = session.stepper
-        everyone = session.env.possible_agents
         while not session.done:
             stepper.reset(seed=session.env_seed(session.episodes))
-            tally = EpisodeTally(everyone)
             while True:
-                _, rew, term, trunc, infos = stepper.step({})
-                tally.add(rew, infos)
+                _, _, term, trunc, _ = stepper.step({})
                 if term["mouse_0"] or trunc["mouse_0"]:
                     break
-            session.end_episode(*tally.row(), ())
+            session.end_episode()
 
     def state_dict(self) -> dict:
         return {}

@@ -12,20 +12,22 @@ movement vector (a_x, a_y) itself, at full speed (capped to v_max), index 4 stan
 
 from __future__ import annotations
 
-import json
 import random
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 
-from benchmarks.io import write_npz_atomic
-from catmouse.rules import DISCRETE_ACTIONS
+from catmouse.qtable import (ACTION_VECTORS, QTablePolicy, discretize_kwargs, epsilon_greedy, greedy,
+                             write_q_tables)
+from catmouse.rules import N_ACTIONS
 from catmouse.wrappers.discretize import Discretize
 
-N_ACTIONS = 9
+__all__ = ["TabularConfig", "TabularLearner", "QTablePolicy", "epsilon_greedy", "greedy", "N_ACTIONS", "VECTORS",
+           "TABLES_FILE"]
+
 TABLES_FILE = "tables.npz"
-VECTORS = tuple(np.array(a, dtype=np.float32) for a in DISCRETE_ACTIONS)
+VECTORS = ACTION_VECTORS
 """Continuous-action tasks: action index -> movement vector."""
 
 
@@ -37,13 +39,6 @@ def _check(owner, name, value, lo, hi, lo_open=False, hi_open=False):
                          f"{')' if hi_open else ']'}")
 
 
-def discretize_kwargs(cfg: dict) -> dict:
-    """The ``Discretize`` arguments in a tabular config's dict (its ``sectors``,
-    ``distance_edges`` and ``obstacle_near`` fields)."""
-    return {"sectors": int(cfg["sectors"]), "distance_edges": tuple(float(e) for e in cfg["distance_edges"]),
-            "obstacle_near": float(cfg["obstacle_near"])}
-
-
 def config_dict(cfg) -> dict:
     d = asdict(cfg)
     return {k: list(v) if isinstance(v, tuple) else v for k, v in d.items()}
@@ -51,21 +46,6 @@ def config_dict(cfg) -> dict:
 
 def new_table(n_states: int, init: float) -> list:
     return [[init] * N_ACTIONS for _ in range(n_states)]
-
-
-def greedy(row: list, rnd) -> int:
-    """argmax of a row, ties broken uniformly at random with ``rnd()`` (a float in [0, 1))."""
-    m = max(row)
-    if row.count(m) == 1:
-        return row.index(m)
-    ties = [i for i, v in enumerate(row) if v == m]
-    return ties[int(rnd() * len(ties))]
-
-
-def epsilon_greedy(row: list, eps: float, rnd) -> int:
-    if rnd() < eps:
-        return int(rnd() * N_ACTIONS)
-    return greedy(row, rnd)
 
 
 def rng_state(rng: random.Random) -> list:
@@ -142,55 +122,15 @@ class TabularLearner:
         return arr.tolist()
 
     def save(self, run_dir) -> Path:
-        """``tables.npz``: one (states × 9) float64 Q table per learning agent, and ``meta`` (JSON:
-        the algorithm, its config, the agents, the discretiser's arguments and table size)."""
-        meta = {"algo": type(self).__name__, "config": config_dict(self.cfg), "agents": list(self.agents),
-                "n_states": self.n_states, "n_actions": N_ACTIONS, "continuous": self.continuous}
-        arrays = {a: np.array(self.q[i], dtype=np.float64) for i, a in enumerate(self.agents)}
-        return write_npz_atomic(Path(run_dir) / TABLES_FILE, meta=np.array(json.dumps(meta)), **arrays)
+        """``tables.npz``: one (states × 9) float64 Q table per learning agent, self-describing
+        (:mod:`catmouse.qtable`: the algorithm, its config, the discretiser and the env config)."""
+        return write_q_tables(Path(run_dir) / TABLES_FILE, {a: self.q[i] for i, a in enumerate(self.agents)},
+                              self.task.config, config_dict(self.cfg), algo=type(self).__name__,
+                              task=self.task.name, seed=self.seed)
 
     @classmethod
-    def load_policy(cls, run_dir, task) -> "TablePolicy":
-        return TablePolicy.load(Path(run_dir) / TABLES_FILE, task)
-
-
-class TablePolicy:
-    """Greedy (or ``eval_epsilon``-greedy) play from saved Q tables: ``reset(seed)``, ``act(obs)``."""
-
-    def __init__(self, task, tables: dict, discretize_kwargs: dict, eval_epsilon: float = 0.0,
-                 continuous: bool = False):
-        env_cfg = task.config
-        self.agents = tuple(tables)
-        self.disc = {a: Discretize(env_cfg, a, **discretize_kwargs) for a in self.agents}
-        for a, t in tables.items():
-            if t.shape != (self.disc[a].n, N_ACTIONS):
-                raise ValueError(f"Q table for {a} has shape {t.shape}, expected {(self.disc[a].n, N_ACTIONS)}")
-        self.tables = {a: t.tolist() for a, t in tables.items()}
-        self.eps = eval_epsilon
-        self.values = VECTORS if continuous else range(N_ACTIONS)
-        self.rng = random.Random(0)
-
-    @classmethod
-    def load(cls, path, task) -> "TablePolicy":
-        path = Path(path)
-        if not path.exists():
-            raise FileNotFoundError(f"no Q tables at {path}")
-        with np.load(path, allow_pickle=False) as z:
-            meta = json.loads(str(z["meta"]))
-            tables = {a: z[a] for a in meta["agents"]}
-        cfg = meta["config"]
-        return cls(task, tables, discretize_kwargs(cfg), cfg.get("eval_epsilon", 0.0), meta["continuous"])
-
-    def scripted_agents(self) -> dict:
-        return {}
-
-    def reset(self, seed: int) -> None:
-        self.rng.seed(seed)
-
-    def act(self, obs: dict) -> dict:
-        rnd = self.rng.random
-        return {a: self.values[epsilon_greedy(self.tables[a][self.disc[a].index(obs[a])], self.eps, rnd)]
-                for a in self.agents}
+    def load_policy(cls, run_dir, task) -> QTablePolicy:
+        return QTablePolicy.load(Path(run_dir) / TABLES_FILE)
 
 
 @dataclass

@@ -9,14 +9,17 @@ every pair) in the env's default config unless overridden (toy mouse, discrete a
 furniture, 1000 steps at 10 Hz), and reports per pair, over the episodes:
 
 * duration: mean episode duration (s) with a 95 % confidence interval (Student's t);
-* catch rate: the fraction of episodes that ended ``caught``;
+* catch rate: the fraction of episodes that ended ``caught`` (a toy mouse; a laser dot cannot be
+  caught), and catches: the mean number of catch events per episode;
 * engaged fraction: the mean over episodes of the fraction of steps with the cat engaged;
 * bumps, prohibited: mean toy bumps and prohibited-zone events per episode;
 * the count of each end reason.
 
-(The per-episode metrics are defined in :mod:`catmouse.behaviours.driver`.) Writes, atomically,
+(The per-episode metrics are defined in :mod:`catmouse.metrics`.) Writes, atomically,
 ``<out>/scripted_<toy>_<action_mode>.json`` (every pair's summary and per-episode metrics, the
-command, the git commit, the config) and ``.md`` (the table and the command).
+command, the git commit, the config) and ``.md`` (the table and the command); ``<out>`` is
+``runs/scripted`` unless given, and the committed table (``results/scripted``) needs
+``--reference``.
 """
 
 from __future__ import annotations
@@ -35,7 +38,7 @@ from pathlib import Path
 import numpy as np
 from scipy import stats
 
-from benchmarks.io import write_json_atomic, write_text_atomic
+from benchmarks.io import SCRATCH, check_output, write_json_atomic, write_text_atomic
 
 ROOT = Path(__file__).resolve().parents[1]
 END_REASONS = ("caught", "cat_tired", "bump", "abandoned", "time_limit")
@@ -66,6 +69,7 @@ def summarise(episodes: list) -> dict:
         "episodes": n,
         "duration_s": mean, "duration_ci95": [mean - half, mean + half], "duration_ci95_half": half,
         "catch_rate": float(np.mean([e["caught"] for e in episodes])),
+        "catches": float(np.mean([e["catches"] for e in episodes])),
         "engaged_fraction": float(np.mean([e["engaged_fraction"] for e in episodes])),
         "bumps": float(np.mean([e["bumps"] for e in episodes])),
         "prohibited": float(np.mean([e["prohibited"] for e in episodes])),
@@ -87,17 +91,17 @@ def markdown(result: dict) -> str:
              f"Made by `{result['command']}` at commit `{result['git_commit']}`: {result['episodes']} seeded "
              f"episodes per pair (seeds {result['seeds'][0]}…{result['seeds'][-1]}), "
              f"env `{json.dumps(result['env_overrides'])}` over the defaults (max {result['max_cycles']} steps "
-             f"at {result['control_hz']:g} Hz). Metric definitions: `catmouse/behaviours/driver.py`.", "",
-             "| cat | toy | duration (s), mean [95 % CI] | catch rate | engaged fraction | bumps | prohibited "
+             f"at {result['control_hz']:g} Hz). Metric definitions: `catmouse/metrics.py`.", "",
+             "| cat | toy | duration (s), mean [95 % CI] | catch rate | catches | engaged fraction | bumps | prohibited "
              "| ends (caught/tired/bump/abandoned/time) |",
-             "|---|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|---|"]
     for row in result["pairs"]:
         s = row["summary"]
         lo, hi = s["duration_ci95"]
         e = s["end_reasons"]
         ends = "/".join(str(e[r]) for r in END_REASONS)
         lines.append(f"| {row['cat']} | {row['toy']} | {s['duration_s']:.1f} [{lo:.1f}, {hi:.1f}] | "
-                     f"{s['catch_rate']:.2f} | {s['engaged_fraction']:.2f} | {s['bumps']:.1f} | "
+                     f"{s['catch_rate']:.2f} | {s['catches']:.1f} | {s['engaged_fraction']:.2f} | {s['bumps']:.1f} | "
                      f"{s['prohibited']:.1f} | {ends} |")
     lines.append("")
     return "\n".join(lines)
@@ -115,10 +119,16 @@ def main(argv=None) -> dict:
     ap.add_argument("--max-cycles", type=int, default=None, help="override max_cycles (steps per episode)")
     ap.add_argument("--cats", nargs="*", default=None, help=f"subset of {sorted(SCRIPTED_CATS)}")
     ap.add_argument("--toys", nargs="*", default=None, help=f"subset of {sorted(SCRIPTED_TOYS)}")
-    ap.add_argument("--out", default=str(ROOT / "results" / "scripted"), help="output folder")
+    ap.add_argument("--out", default=str(SCRATCH / "scripted"), help="output folder (default: runs/scripted)")
+    ap.add_argument("--reference", action="store_true",
+                    help="allow --out inside results/ (the committed table: --out results/scripted)")
     args = ap.parse_args(argv)
     if args.episodes < 1 or args.workers < 1:
         ap.error("--episodes and --workers must be positive")
+    try:
+        check_output(args.out, args.reference)
+    except ValueError as e:
+        ap.error(str(e))
     cats = args.cats or list(SCRIPTED_CATS)
     toys = args.toys or list(SCRIPTED_TOYS)
     for c in cats:

@@ -14,8 +14,9 @@ import math
 import sys
 from pathlib import Path
 
-from benchmarks.metrics import EpisodeTracker, summarize_episodes
+from benchmarks.metrics import summarize_episodes
 from benchmarks.tasks import eval_env_seeds
+from catmouse.metrics import RecordEpisodeStatistics
 
 
 def clean(obj):
@@ -30,23 +31,16 @@ def clean(obj):
 
 
 def play(task, policy, env_seeds) -> list:
-    """One per-episode metrics row per env seed (see ``benchmarks.metrics``)."""
+    """One per-episode metrics row per env seed (see ``catmouse.metrics``)."""
     env = task.make_env()
-    stepper = task.make_stepper(env, policy.scripted_agents())
-    tracker = EpisodeTracker(env)
+    stepper = RecordEpisodeStatistics(task.make_stepper(env, policy.scripted_agents()), behaviour=True)
     rows = []
     for s in env_seeds:
         obs, _ = stepper.reset(seed=s)
         policy.reset(s)
-        tracker.reset(env)
-        while True:
-            obs, rew, term, trunc, infos = stepper.step(policy.act(obs))
-            tracker.step(env, rew, infos)
-            if term["mouse_0"] or trunc["mouse_0"]:
-                break
-        row = tracker.finish(infos["mouse_0"]["end_reason"])
-        row["env_seed"] = s
-        rows.append(row)
+        while env.agents:
+            obs, *_ = stepper.step(policy.act(obs))
+        rows.append(dict(stepper.episode, env_seed=s))
     env.close()
     return rows
 

@@ -10,8 +10,9 @@ The run folder ``<out>/<task>/<algo>/seed_<n>/`` (``<algo>`` is ``--name`` when 
     command line, the start time; ``resumed``: one entry per ``--resume``.
 ``episodes.csv``
     one row per training episode: ``episode, steps`` (env steps at its end), ``length,
-    duration_s, return_<agent>`` (every agent), ``end_reason, bumps, prohibited,
-    engaged_fraction`` and the learner's extras (``epsilon``). Definitions: ``benchmarks.metrics``.
+    duration_s, return_<agent>`` (every agent), ``end_reason, bumps, prohibited, catches,
+    engaged_fraction`` and the learner's extras (``epsilon``), as measured by the recorder
+    around the stepper. Definitions: ``catmouse.metrics``.
 ``checkpoints/step_<steps>.npz``
     the learner's state (tables, RNG state) and the counters, at episode boundaries every
     ``checkpoint_every`` steps, at the start, on Ctrl-C and at the end (the last two kept).
@@ -54,11 +55,12 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks.evaluate import clean, evaluate
-from catmouse.config import jsonable
 from benchmarks.io import write_json_atomic, write_npz_atomic, write_text_atomic
 from benchmarks.metrics import learning_curve
 from benchmarks.registry import get_algorithm
 from benchmarks.tasks import get_task, train_env_seed
+from catmouse.config import jsonable
+from catmouse.metrics import RecordEpisodeStatistics
 
 PACKAGES = ("catmouse", "numpy", "scipy", "pymunk", "gymnasium", "pettingzoo", "matplotlib", "tqdm", "torch",
             "torchrl", "ray")
@@ -81,7 +83,7 @@ class RunSpec:
     task: str
     algo: str
     seed: int
-    out: str = "results"
+    out: str = "runs"
     steps: int | None = None
     """Env steps of training (default: the algorithm's default for the task)."""
     overrides: dict = field(default_factory=dict)
@@ -257,9 +259,53 @@ def prepare(spec: RunSpec, task=None) -> Prepared:
     return Prepared(spec, task, cls, cfg, steps, n_eval, identity, state, ckpt)
 
 
+# --------------------------------------------------------------------------- episodes.csv
+def csv_columns(agents, extras) -> dict:
+    """The columns of ``episodes.csv`` in order, each with the format of its values."""
+    cols = {"episode": "d", "steps": "d", "length": "d", "duration_s": ".1f"}
+    cols.update({f"return_{a}": ".4f" for a in agents})
+    cols.update({"end_reason": "s", "bumps": "d", "prohibited": "d", "catches": "d", "engaged_fraction": ".4f"})
+    cols.update({x: ".4f" for x in extras})
+    return cols
+
+
+def format_rows(columns: dict, rows: list) -> str:
+    """The CSV text of `rows` (dicts of numbers and strings): the one place rows become text."""
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(columns)
+    for row in rows:
+        writer.writerow(["" if row[k] is None else format(row[k], f) for k, f in columns.items()])
+    return buf.getvalue()
+
+
+def parse_rows(columns: dict, text: str, where, limit: int) -> list:
+    """The first `limit` rows back from the CSV text of :func:`format_rows` (numbers as numbers)."""
+    reader = csv.reader(io.StringIO(text))
+    header = next(reader, None)
+    if header != list(columns):
+        raise RunError(f"{where}: columns {header} are not this run's {list(columns)}")
+    kinds = {"d": int, "s": str}
+    rows = []
+    for line, values in enumerate(reader, start=2):
+        if len(rows) == limit:
+            break
+        try:
+            if len(values) != len(columns):
+                raise ValueError(f"{len(values)} fields, expected {len(columns)}")
+            rows.append({k: (kinds.get(f, float)(v) if v != "" else None) for (k, f), v in zip(columns.items(), values)})
+        except ValueError as e:
+            raise RunError(f"{where}, line {line}: {e}") from None
+    return rows
+
+
 # --------------------------------------------------------------------------- the session
 class Session:
-    """What a learner's ``train`` sees: the stepper, the budget, and ``end_episode``."""
+    """What a learner's ``train`` sees: the stepper, the budget, and ``end_episode``.
+
+    ``stepper`` is wrapped in :class:`catmouse.metrics.RecordEpisodeStatistics`: the episode's
+    figures for ``episodes.csv`` come from it, so a learner keeps no books of its own.
+    """
 
     def __init__(self, run, stepper, env, steps=0, episodes=0):
         self.run = run
@@ -269,11 +315,10 @@ class Session:
         self.steps = steps
         self.episodes = episodes
         self.stop_requested = False
-        self._dt = env.config.dt
-        self._agents = list(env.possible_agents)
         self._learners = list(run.p.task.learners)
         self._recent = deque(maxlen=100)
         self._next_post = 0.0
+        self._recorded = stepper.episodes
 
     @property
     def done(self) -> bool:
@@ -282,35 +327,48 @@ class Session:
     def env_seed(self, episode: int) -> int:
         return train_env_seed(self.run.p.spec.seed, episode)
 
-    def end_episode(self, length, returns, end_reason, bumps, prohibited, engaged_steps, extras=()):
-        """Record a finished episode (see ``episodes.csv``); checkpoint when one is due."""
-        self.steps += length
-        ep = self.episodes
+    def end_episode(self, extras=()):
+        """Record the episode the stepper just finished (see ``episodes.csv``), with the learner's
+        `extras` (one value per ``csv_extras`` name); checkpoint when one is due."""
+        stats = self.stepper.episode
+        if self.stepper.episodes != self._recorded + 1:
+            raise RuntimeError("end_episode() must follow each episode the stepper finished, once")
+        self._recorded += 1
+        self.steps += stats["length"]
+        row = {"episode": self.episodes, "steps": self.steps}
+        row.update({k: stats[k] for k in ("length", "duration_s")})
+        row.update({f"return_{a}": stats[f"return_{a}"] for a in self.env.possible_agents})
+        row.update({k: stats[k] for k in ("end_reason", "bumps", "prohibited", "catches", "engaged_fraction")})
+        row.update(zip(self.run.p.learner_cls.csv_extras, extras))
+        self.run.rows.append(row)
         self.episodes += 1
-        rets = ",".join(f"{returns[a]:.4f}" for a in self._agents)
-        ext = "".join(f",{x:.4f}" for x in extras)
-        self.run.rows.append(f"{ep},{self.steps},{length},{length * self._dt:.1f},{rets},{end_reason},"
-                             f"{bumps},{prohibited},{engaged_steps / length:.4f}{ext}")
-        bar = self.run.bar
-        if bar is not None:
-            self._recent.append((length * self._dt, [returns[a] for a in self._learners]))
-            bar.update(length)
-            now = time.monotonic()
-            if now >= self._next_post:
-                self._next_post = now + 0.5
-                n = len(self._recent)
-                post = {"dur": f"{sum(d for d, _ in self._recent) / n:.1f}s"}
-                for j, a in enumerate(self._learners):
-                    post[f"R[{a}]"] = f"{sum(r[j] for _, r in self._recent) / n:.0f}"
-                bar.set_postfix(post, refresh=False)
+        self._progress(stats)
         if self.run.stop.is_set():
             self.stop_requested = True
         if self.steps >= self.run.next_checkpoint and not self.done:
             self.run.checkpoint(self)
 
+    def _progress(self, stats):
+        bar = self.run.bar
+        if bar is None:
+            return
+        self._recent.append((stats["duration_s"], [stats[f"return_{a}"] for a in self._learners]))
+        bar.update(stats["length"])
+        now = time.monotonic()
+        if now >= self._next_post:
+            self._next_post = now + 0.5
+            n = len(self._recent)
+            post = {"dur": f"{sum(d for d, _ in self._recent) / n:.1f}s"}
+            for j, a in enumerate(self._learners):
+                post[f"R[{a}]"] = f"{sum(r[j] for _, r in self._recent) / n:.0f}"
+            bar.set_postfix(post, refresh=False)
+
 
 # --------------------------------------------------------------------------- the run
 class Run:
+    """One run, in named stages: :meth:`build`, :meth:`restore`, :meth:`train`, then
+    :meth:`save_policy`, :meth:`evaluate`, :meth:`plot` and :meth:`write_results`."""
+
     def __init__(self, p: Prepared, stop=None):
         self.p = p
         self.dir = p.spec.run_dir
@@ -321,15 +379,11 @@ class Run:
         every = p.spec.checkpoint_every or max(1, p.steps // 10)
         self.every = every
         self.next_checkpoint = every
+        self.episodes0 = 0
 
     # ---------------------------------------------------------------- files
-    def header(self, env) -> str:
-        cols = ["episode", "steps", "length", "duration_s"] + [f"return_{a}" for a in env.possible_agents]
-        cols += ["end_reason", "bumps", "prohibited", "engaged_fraction"] + list(self.p.learner_cls.csv_extras)
-        return ",".join(cols)
-
     def flush_rows(self):
-        write_text_atomic(self.dir / "episodes.csv", "\n".join([self._header] + self.rows) + "\n")
+        write_text_atomic(self.dir / "episodes.csv", format_rows(self.columns, self.rows))
 
     def checkpoint(self, session):
         self.flush_rows()
@@ -353,11 +407,12 @@ class Run:
         except Exception as e:  # a damaged file: say which
             raise RunError(f"--resume: cannot read checkpoint {path}: {e}") from None
         self.learner.load_state_dict(state)
-        rows = (self.dir / "episodes.csv").read_text().splitlines()[1:] if (self.dir / "episodes.csv").exists() else []
-        if len(rows) < meta["episodes"]:
-            raise RunError(f"--resume: {self.dir / 'episodes.csv'} has {len(rows)} episodes, the checkpoint "
-                           f"{meta['episodes']}")
-        self.rows = rows[:meta["episodes"]]
+        csv_path = self.dir / "episodes.csv"
+        n = meta["episodes"]
+        rows = parse_rows(self.columns, csv_path.read_text(), csv_path, n) if csv_path.exists() else []
+        if len(rows) < n:
+            raise RunError(f"--resume: {csv_path} has {len(rows)} episodes, the checkpoint {n}")
+        self.rows = rows
         return meta["steps"], meta["episodes"]
 
     def write_config(self):
@@ -372,30 +427,61 @@ class Run:
                                                      if k in ("git_commit", "git_dirty", "command", "started")}})
         write_json_atomic(path, doc)
 
-    # ---------------------------------------------------------------- main
+    # ---------------------------------------------------------------- stages
     def execute(self) -> dict:
-        p = self.p
-        spec = p.spec
+        p, spec = self.p, self.p.spec
         if p.state == "complete":
             return {"run": spec.label, "dir": str(self.dir), "status": "complete (skipped)"}
-        task = p.task
-        self.learner = p.learner_cls(task, p.config, spec.seed)
-        env = task.make_env()
-        stepper = task.make_stepper(env, self.learner.scripted_agents())
-        self._header = self.header(env)
+        self.build()
+        session = self.restore()
+        seconds = self.train(session)
+        segment = {"start_steps": self.steps0, "end_steps": session.steps, "seconds": round(seconds, 3),
+                   "steps_per_s": round((session.steps - self.steps0) / max(seconds, 1e-9), 1)}
+        timing = self._timing(segment)
+        out = {"run": spec.label, "dir": str(self.dir), "steps": session.steps, "episodes": session.episodes,
+               "steps_per_s": segment["steps_per_s"]}
+        if session.steps < p.steps:
+            write_json_atomic(self.dir / "timing.json", timing)
+            return dict(out, status="interrupted")
+        self.save_policy()
+        t1 = time.perf_counter()
+        ev = self.evaluate(session)
+        timing["eval_seconds"] = round(time.perf_counter() - t1, 3)
+        self.plot(session)
+        self.write_results(ev, timing)
+        m = ev["metrics"]
+        return dict(out, status="done", eval_duration_s=m["duration_s"]["mean"],
+                    eval_duration_ci=m["duration_s"]["ci95"])
+
+    def build(self):
+        """The learner, the env and the stepper it trains on (recorded), and the run folder."""
+        p = self.p
+        self.learner = p.learner_cls(p.task, p.config, p.spec.seed)
+        self.env = p.task.make_env()
+        self.stepper = RecordEpisodeStatistics(p.task.make_stepper(self.env, self.learner.scripted_agents()))
+        self.columns = csv_columns(self.env.possible_agents, p.learner_cls.csv_extras)
         self.dir.mkdir(parents=True, exist_ok=True)
-        steps0 = episodes0 = 0
+
+    def restore(self) -> Session:
+        """A new run's first checkpoint, or the latest one of a run to resume; the config."""
+        p = self.p
+        self.steps0 = self.episodes0 = 0
         if p.state == "resume":
-            steps0, episodes0 = self.load_checkpoint(p.checkpoint)
-            self.next_checkpoint = (steps0 // self.every + 1) * self.every
+            self.steps0, self.episodes0 = self.load_checkpoint(p.checkpoint)
+            self.next_checkpoint = (self.steps0 // self.every + 1) * self.every
         self.write_config()
-        session = Session(self, stepper, env, steps0, episodes0)
+        session = Session(self, self.stepper, self.env, self.steps0, self.episodes0)
         if p.state == "new":
             self.checkpoint(session)
+        return session
+
+    def train(self, session) -> float:
+        """The learner's training, with a progress bar; its final checkpoint. Returns seconds."""
+        p, spec = self.p, self.p.spec
         if not spec.quiet:
             from tqdm import tqdm
             tty = sys.stderr.isatty()
-            self.bar = tqdm(total=p.steps, initial=steps0, desc=spec.label, unit="step", unit_scale=True,
+            self.bar = tqdm(total=p.steps, initial=self.steps0, desc=spec.label, unit="step", unit_scale=True,
                             position=spec.position, leave=True, dynamic_ncols=True,
                             mininterval=0.5 if tty else 30.0, smoothing=0.05)
         t0 = time.perf_counter()
@@ -409,44 +495,43 @@ class Run:
                 self.bar.close()
         seconds = time.perf_counter() - t0
         self.checkpoint(session)
-        segment = {"start_steps": steps0, "end_steps": session.steps, "seconds": round(seconds, 3),
-                   "steps_per_s": round((session.steps - steps0) / max(seconds, 1e-9), 1)}
-        timing = self._timing(segment)
-        out = {"run": spec.label, "dir": str(self.dir), "steps": session.steps, "episodes": session.episodes,
-               "steps_per_s": segment["steps_per_s"]}
-        if session.steps < p.steps:
-            write_json_atomic(self.dir / "timing.json", timing)
-            return dict(out, status="interrupted")
+        return seconds
+
+    def save_policy(self):
         self.learner.save(self.dir)
-        t1 = time.perf_counter()
-        policy = p.learner_cls.load_policy(self.dir, task)
-        ev = evaluate(task, policy, spec.seed, p.eval_episodes)
-        timing["eval_seconds"] = round(time.perf_counter() - t1, 3)
-        cols = self.columns(env)
+
+    def evaluate(self, session) -> dict:
+        """The saved policy, reloaded from the folder, on held-out seeds; the learning curve."""
+        p, spec = self.p, self.p.spec
+        policy = p.learner_cls.load_policy(self.dir, p.task)
+        ev = evaluate(p.task, policy, spec.seed, p.eval_episodes)
+        cols = self.curve_columns()
         ev["learning_curve"] = learning_curve(cols["steps"], {k: cols[k] for k in
-                                              ["duration_s"] + [f"return_{a}" for a in env.possible_agents]},
+                                              ["duration_s"] + [f"return_{a}" for a in self.env.possible_agents]},
                                               p.steps)
         ev.update({"task": spec.task, "algo": spec.algo, "name": spec.name or spec.algo, "seed": spec.seed,
                    "train_steps": session.steps, "train_episodes": session.episodes,
                    "policy": "greedy" if getattr(p.config, "eval_epsilon", 0.0) == 0 else "epsilon-greedy"})
-        from benchmarks.plots import curves
-        curves(self.dir / "curves.png", cols, task.learners,
-               f"{spec.task} · {spec.name or spec.algo} · seed {spec.seed} · {session.steps:,} steps",
-               env.config.max_cycles * env.config.dt)
-        write_json_atomic(self.dir / "timing.json", timing)
-        write_json_atomic(self.dir / "eval.json", clean(ev))
-        m = ev["metrics"]
-        return dict(out, status="done", eval_duration_s=m["duration_s"]["mean"],
-                    eval_duration_ci=m["duration_s"]["ci95"])
+        return ev
 
-    def columns(self, env) -> dict:
-        reader = csv.DictReader(io.StringIO("\n".join([self._header] + self.rows)))
-        cols = {k: [] for k in reader.fieldnames}
-        for row in reader:
-            for k, v in row.items():
-                cols[k].append(v)
-        out = {k: np.asarray(v, dtype=float) for k, v in cols.items() if k != "end_reason"}
-        out["agents"] = list(env.possible_agents)
+    def plot(self, session):
+        from benchmarks.plots import curves
+        spec = self.p.spec
+        cfg = self.env.config
+        curves(self.dir / "curves.png", self.curve_columns(), self.p.task.learners,
+               f"{spec.task} · {spec.name or spec.algo} · seed {spec.seed} · {session.steps:,} steps",
+               cfg.max_cycles * cfg.dt)
+
+    def write_results(self, ev, timing):
+        write_json_atomic(self.dir / "timing.json", timing)
+        write_json_atomic(self.dir / "eval.json", clean(ev))  # last: it marks a finished run
+
+    def curve_columns(self) -> dict:
+        """The numeric columns of the rows as episodes.csv holds them (so that a resumed run, whose
+        earlier rows come from the file, gives what an uninterrupted one gives), and the agents."""
+        rows = parse_rows(self.columns, format_rows(self.columns, self.rows), "episodes.csv", len(self.rows))
+        out = {k: np.asarray([r[k] for r in rows], dtype=float) for k in self.columns if k != "end_reason"}
+        out["agents"] = list(self.env.possible_agents)
         return out
 
     def _timing(self, segment) -> dict:

@@ -2,35 +2,45 @@
 
 Every writer goes through :func:`catmouse.data.atomic.write_bytes_atomic`: a temporary file in the
 target's folder, flushed, fsynced and renamed over the target, so a reader sees the old file or
-the new one, never a mix.
+the new one, never a mix. The text, JSON and npz writers are catmouse's; figures are written here.
 """
 
 from __future__ import annotations
 
 import io
-import json
 from pathlib import Path
 
-import numpy as np
+from catmouse.data.atomic import write_bytes_atomic, write_json_atomic, write_npz_atomic, write_text_atomic
 
-from catmouse.data.atomic import write_bytes_atomic
+__all__ = ["write_bytes_atomic", "write_text_atomic", "write_json_atomic", "write_npz_atomic", "write_figure_atomic",
+           "REFERENCE", "SCRATCH", "check_output"]
 
-__all__ = ["write_bytes_atomic", "write_text_atomic", "write_json_atomic", "write_npz_atomic", "write_figure_atomic"]
-
-
-def write_text_atomic(path, text: str) -> Path:
-    return write_bytes_atomic(path, text.encode("utf-8"))
-
-
-def write_json_atomic(path, obj) -> Path:
-    return write_text_atomic(path, json.dumps(obj, indent=2, sort_keys=True, default=str) + "\n")
+REFERENCE = Path(__file__).resolve().parents[1] / "results"
+"""The committed reference results. Only a command given ``--reference`` writes here."""
+SCRATCH = Path("runs")
+"""Where the benchmark commands write by default (ignored by git)."""
 
 
-def write_npz_atomic(path, **arrays) -> Path:
-    """``np.savez_compressed`` to `path`, atomically."""
-    buf = io.BytesIO()
-    np.savez_compressed(buf, **arrays)
-    return write_bytes_atomic(path, buf.getvalue())
+def check_output(path, reference: bool, option: str = "--out", folder: bool = True) -> Path:
+    """`path` as an output of a benchmark command, checked: inside ``results/`` only with
+    `reference` (``--reference``), and a folder (or a file, with ``folder=False``) where it
+    exists, under a folder. Raises ``ValueError`` naming the option and the path."""
+    path = Path(path)
+    full = path.resolve()
+    inside = full == REFERENCE or REFERENCE in full.parents
+    if inside and not reference:
+        raise ValueError(f"{option} {path}: that is inside results/, the committed reference results; "
+                         "pass --reference to rewrite them, or write elsewhere (the default is runs/)")
+    if folder and full.exists() and not full.is_dir():
+        raise ValueError(f"{option} {path}: is a file, not a folder")
+    if not folder and full.is_dir():
+        raise ValueError(f"{option} {path}: is a folder, not a file")
+    for parent in (full if folder else full.parent, *full.parents):
+        if parent.exists():
+            if not parent.is_dir():
+                raise ValueError(f"{option} {path}: {parent} is a file, not a folder")
+            break
+    return path
 
 
 def write_figure_atomic(path, fig, **savefig_kw) -> Path:

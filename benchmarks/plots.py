@@ -39,7 +39,12 @@ def curves(path, columns: dict, learners, title: str, max_duration_s: float):
     dur = np.asarray(columns["duration_s"], dtype=float)
     ax.plot(ep, dur, lw=0.3, alpha=0.35, color="C0")
     ax.plot(ep, moving_average(dur, w), lw=1.8, color="C0", label=f"moving average ({w} episodes)")
-    ax.axhline(max_duration_s, color="grey", ls=":", lw=1, label="time limit")
+    # the time limit only when the episodes come near it: a line at 100 s would squash 5-20 s curves
+    if dur.size and dur.max() >= 0.5 * max_duration_s:
+        ax.axhline(max_duration_s, color="grey", ls=":", lw=1, label="time limit")
+    else:
+        ax.plot([], [], " ", label=f"time limit {max_duration_s:g} s (off the scale)")
+    ax.set_ylim(bottom=0)
     ax.set_xlabel("episode")
     ax.set_ylabel("episode duration (s)")
     ax.set_title("Figure 2: duration of episodes")
@@ -65,7 +70,9 @@ def curves(path, columns: dict, learners, title: str, max_duration_s: float):
 
 def comparison(path, tasks: dict):
     """One row per task: final evaluation (duration, mean ± 95 % CI over seeds, per algorithm) and
-    the mean learning curve of the episode duration against env steps.
+    the mean learning curve of the episode duration against env steps. A duration is never
+    negative, so the intervals are drawn clipped at 0 (a t-interval over 2 seeds easily reaches
+    below it).
 
     `tasks`: task -> {algo: {"duration": (mean, lo, hi), "curve": (steps, mean, lo, hi)}}.
     """
@@ -78,10 +85,11 @@ def comparison(path, tasks: dict):
         xs = np.arange(len(algos))
         for i, (algo, d) in enumerate(algos.items()):
             m, lo, hi = d["duration"]
-            err = [[m - lo if np.isfinite(lo) else 0], [hi - m if np.isfinite(hi) else 0]]
+            err = [[m - max(lo, 0.0) if np.isfinite(lo) else 0], [hi - m if np.isfinite(hi) else 0]]
             ax.bar(i, m, color=f"C{i}", yerr=err, capsize=5)
         ax.set_xticks(xs, list(algos), rotation=15)
         ax.set_ylabel("evaluation episode duration (s)")
+        ax.set_ylim(bottom=0)
         ax.set_title(f"{task}: evaluation (mean, 95 % CI over seeds)", fontsize=10)
         ax = axes[r][1]
         top = max((max(d["curve"][0]) for d in algos.values() if len(d["curve"][0])), default=1.0)
@@ -91,9 +99,10 @@ def comparison(path, tasks: dict):
                 ax.hlines(np.nanmean(m), 0, top, color=f"C{i}", ls="--", lw=1.2, label=f"{algo} (no training)")
                 continue
             ax.plot(steps, m, color=f"C{i}", label=algo)
-            ax.fill_between(steps, lo, hi, color=f"C{i}", alpha=0.2)
+            ax.fill_between(steps, np.maximum(lo, 0.0), hi, color=f"C{i}", alpha=0.2)
         ax.set_xlabel("env steps")
         ax.set_ylabel("training episode duration (s)")
+        ax.set_ylim(bottom=0)
         ax.set_title(f"{task}: learning curve (mean, 95 % CI over seeds)", fontsize=10)
         ax.legend(fontsize=8)
     fig.tight_layout()

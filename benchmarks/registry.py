@@ -15,9 +15,11 @@ The learner protocol
 * ``scripted_agents()``: agent -> (behaviour, params) that the learner adds to the task's scripted
   agents (``scripted`` uses it for its toy; ``{}`` for learners).
 * ``train(session)``: run whole episodes until ``session.done``; after each episode call
-  ``session.end_episode(...)`` (it logs the row, draws the progress bar, writes checkpoints and
-  tells when to stop). ``session.stepper`` is what to step, ``session.env_seed(k)`` the seed of
-  episode k, ``session.steps`` the env steps so far.
+  ``session.end_episode(extras)`` with the values of ``csv_extras`` (it takes the episode's
+  figures from the recorder around the stepper, logs the row, draws the progress bar, writes
+  checkpoints and tells when to stop). ``session.stepper`` is what to step,
+  ``session.env_seed(k)`` the seed of episode k, ``session.steps`` the env steps so far. A
+  learner imports nothing from ``benchmarks``: the session is all it sees of the runner.
 * ``state_dict() -> dict`` / ``load_state_dict(d)``: everything needed to continue exactly
   (arrays as numpy, the rest JSON-able), for checkpoints and ``--resume``.
 * ``save(run_dir)``: the final policy artefacts; ``load_policy(run_dir, task)`` (classmethod):

@@ -1,11 +1,16 @@
-"""Aggregate finished runs into ``results/README.md``: ``python -m benchmarks.report``.
+"""Aggregate finished runs into a README: ``python -m benchmarks.report [--results DIR]``.
+
+``--results`` is the tree of runs to read (default ``runs/``, where ``benchmarks.run`` writes);
+the report goes to ``<results>/README.md`` (or ``--out``) and each task's comparison figure to
+``<task>/comparison.png`` beside it. The committed reference report is rewritten only when asked
+for: ``python -m benchmarks.report --results results --reference``.
 
 For every task folder under ``--results`` and every algorithm folder in it, the runs
 ``seed_*/eval.json`` contribute their evaluation means; the table gives, per metric, the mean over
 seeds ± the half-width of a 95 % Student-t interval over seeds (definitions:
 ``benchmarks.metrics``). The README also lists the commands that produced the runs (from each
 ``config.json``), the git commits, the comparison figure (``comparison.png``: final duration per
-algorithm and the mean learning curves, written to ``<task>/comparison.png``), a task's
+algorithm and the mean learning curves, written to ``<task>/comparison.png`` beside the README), a task's
 ``NOTES.md`` when there is one, and the speed
 figures of ``runner_speed.json`` when present. Unfinished runs (no ``eval.json``) are listed, not
 averaged.
@@ -21,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.io import write_text_atomic
+from benchmarks.io import check_output, write_text_atomic
 from benchmarks.metrics import mean_ci
 
 COLUMNS = (
@@ -198,16 +203,23 @@ def render(results: Path, data: dict, plots: dict, report_cmd: str) -> str:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m benchmarks.report", description=__doc__.splitlines()[0])
-    ap.add_argument("--results", default="results", help="results root (default: results)")
+    ap.add_argument("--results", default="runs", help="the runs to read (default: runs)")
     ap.add_argument("--out", help="Markdown file (default: <results>/README.md)")
     ap.add_argument("--no-plot", action="store_true", help="skip comparison.png")
+    ap.add_argument("--reference", action="store_true",
+                    help="allow writing inside results/ (the committed reference report and figures)")
     args = ap.parse_args(argv)
     results = Path(args.results)
+    out = Path(args.out) if args.out else results / "README.md"
+    try:
+        check_output(out, args.reference, "--out", folder=False)
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
     data = collect(results)
     if not data:
         print(f"error: no runs under {results} (expected <task>/<algo>/seed_<n>/config.json)", file=sys.stderr)
         return 2
-    out = Path(args.out) if args.out else results / "README.md"
     plots = {}
     if not args.no_plot:
         from benchmarks.plots import comparison
@@ -218,11 +230,11 @@ def main(argv=None) -> int:
                     d = aggregate(g, "duration_s")
                     fig[a] = {"duration": (d["mean"], *d["ci95"]), "curve": curve(g)}
             if fig:
-                path = (results / task / "comparison.png").resolve()
+                path = (out.parent / task / "comparison.png").resolve()
                 comparison(path, {task: fig})
                 base = out.parent.resolve()
                 plots[task] = str(path.relative_to(base)) if path.is_relative_to(base) else str(path)
-    cmd = "python -m benchmarks.report" + ("" if args.results == "results" else f" --results {args.results}")
+    cmd = f"python -m benchmarks.report --results {args.results}" + (" --reference" if args.reference else "")
     text = render(results, data, plots, cmd)
     write_text_atomic(out, text + "\n")
     print(f"wrote {out}")

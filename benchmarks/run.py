@@ -2,7 +2,9 @@
 
 Runs every (task, algorithm, seed) of the command line — in this process, in ``--workers K``
 local processes, or as Ray tasks (``--ray local`` or ``--ray ADDRESS``) — each into its own
-folder ``<out>/<task>/<algo>/seed_<n>/`` (layout: ``benchmarks.experiment``). Every run is checked
+folder ``<out>/<task>/<algo>/seed_<n>/`` (layout: ``benchmarks.experiment``); ``<out>`` is
+``runs/`` unless given, and ``results/`` (the committed reference results) needs ``--reference``.
+Every run is checked
 before any starts: an unknown algorithm or task, a bad ``--set``, a folder that holds another
 config, a finished run, or a ``--resume`` without a checkpoint is an error (exit status 2) and
 nothing is written.
@@ -22,6 +24,7 @@ import threading
 import time
 
 from benchmarks.experiment import RunError, RunSpec, parse_value, prepare, run_one
+from benchmarks.io import SCRATCH, check_output
 from benchmarks.registry import ALGORITHMS
 from benchmarks.tasks import TASKS
 
@@ -37,7 +40,7 @@ def _epilog() -> str:
         lines.append(f"  {n:18s} learners {', '.join(t.learners)}; default --steps {t.steps:,}")
         lines.append(f"  {'':18s} {t.description}")
     lines += ["", "example:", "  python -m benchmarks.run --algo qlearning --task toy_vs_stalker-v0 --seeds 0 1 2 3 4 "
-              "--workers 2", "  python -m benchmarks.report   # results/README.md"]
+              "--workers 2   # into runs/", "  python -m benchmarks.report   # runs/README.md"]
     return "\n".join(lines)
 
 
@@ -50,7 +53,10 @@ def parser() -> argparse.ArgumentParser:
                     help=f"one or more of: {', '.join(TASKS)} (default: cat_and_mouse-v0)")
     ap.add_argument("--seeds", nargs="+", type=int, default=[0], help="run seeds (default: 0)")
     ap.add_argument("--steps", type=int, help="training env steps per run (default: the task's; see below)")
-    ap.add_argument("--out", default="results", help="results root (default: results)")
+    ap.add_argument("--out", default=str(SCRATCH), help="results root (default: runs); results/ holds the committed "
+                    "reference results and needs --reference")
+    ap.add_argument("--reference", action="store_true",
+                    help="allow --out inside results/ (to make or extend the reference results)")
     ap.add_argument("--name", help="folder name under the task instead of the algorithm's (one --algo only)")
     ap.add_argument("--set", nargs="+", default=[], metavar="KEY=VALUE", dest="overrides",
                     help="algorithm arguments, e.g. --set alpha=0.2 eps_end=0.01 (values parsed as JSON)")
@@ -80,6 +86,10 @@ def specs_from(args, argv) -> list:
         raise RunError(f"--checkpoint-every={args.checkpoint_every}: must be at least 1")
     if len(set(args.seeds)) != len(args.seeds):
         raise RunError(f"--seeds {args.seeds}: repeated seed")
+    try:
+        check_output(args.out, args.reference)
+    except ValueError as e:
+        raise RunError(str(e)) from None
     command = ["python", "-m", "benchmarks.run"] + list(argv)
     parallel = args.workers > 1 or args.ray
     out = []

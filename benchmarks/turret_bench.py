@@ -218,12 +218,10 @@ def best_learned_run(task: str = LEARNED_TASK, results: Path | None = None) -> d
     ``results/<task>/{qlearning,mc_control}/seed_*``, with the scripted run-away toy's numbers on
     the same held-out env seeds (``scripted_run_away/seed_<same n>``) for comparison; ``None``
     when there is none."""
-    from catmouse.turret.policies import TABULAR_ALGOS
-
     base = (results or ROOT / "results") / task
     keys = ("duration_s", "engagement_s", "return_mouse_0")
     best = None
-    for algo in TABULAR_ALGOS:
+    for algo in ("qlearning", "mc_control"):
         for ev in sorted(base.glob(f"{algo}/seed_*/eval.json")):
             m = json.loads(ev.read_text())["metrics"]
             if best is None or m["duration_s"]["mean"] > best["eval"]["duration_s"]["mean"]:
@@ -264,7 +262,7 @@ def _hil_pair(seed: int, hz: float, max_seconds: float, cat: str, make_toy, sim_
         r = rollout(ScriptedDriver(env, policies), seed=seed)
     else:
         r = rollout(ScriptedDriver(env, policies), seed=seed, free_policy=lambda obs: {"mouse_0": sim_action(toy, env)})
-    sim = {"seed": seed, "duration_s": r["duration_s"], "engaged_s": r["engaged_s"], "end_reason": r["end_reason"]}
+    sim = {"seed": seed, "duration_s": r["duration_s"], "engaged_s": r["engagement_s"], "end_reason": r["end_reason"]}
 
     cal = simulated_calibration()
     clock = FakeClock()

@@ -183,8 +183,11 @@ PLAYMEOW_TOY = {"engaged": Gaussian(0.1), "disengaged": Gaussian(-0.2), "session
                 "early_end": Gaussian(-0.3), "distance": Gaussian(0.01), "prohibited": Gaussian(-0.1)}
 
 CAT_TERMS = ("alive", "proximity", "sedentary", "bump")
+"""The cat's reward terms (Game of Cat and Mouse), and the toy's with the ``cat_and_mouse`` preset."""
 TOY_TERMS_CAT_AND_MOUSE = CAT_TERMS
 TOY_TERMS_PLAYMEOW = ("engaged", "disengaged", "session_complete", "early_end", "distance", "prohibited")
+CATCH_TERM = "catch"
+"""An optional toy term, in either preset: per catch event (see ``EnvConfig.catch_distance``)."""
 
 
 @dataclass(frozen=True)
@@ -196,6 +199,9 @@ class RewardConfig:
     ``"playmeow"`` (``engaged``, ``disengaged``, ``session_complete``, ``early_end``, ``distance``,
     ``prohibited``; PlayMeow §IV-D, thresholds from its public simulator). ``distance`` is a rate
     per second of the toy at an appropriate distance; the others are per step or per event.
+    The toy's dict may also hold ``catch``: a term per catch event (a cat's paw newly on the toy;
+    for a laser dot the session goes on, for a toy mouse the catch ends it). No preset has it:
+    without it a catch is only counted (``infos["mouse_0"]["catches"]``) and draws no sample.
     """
 
     name: str = "cat_and_mouse"
@@ -218,10 +224,11 @@ class RewardConfig:
     def __post_init__(self):
         o = "RewardConfig"
         _check_choice(o, "toy_preset", self.toy_preset, ("cat_and_mouse", "playmeow"))
-        for role, keys in (("cat", CAT_TERMS), ("toy", self.toy_terms)):
+        for role, keys, optional in (("cat", CAT_TERMS, ()), ("toy", self.preset_toy_terms, (CATCH_TERM,))):
             terms = getattr(self, role)
-            if not isinstance(terms, dict) or set(terms) != set(keys):
-                _fail(o, role, terms, f"must be a dict with exactly the keys {keys}")
+            if not isinstance(terms, dict) or not set(keys) <= set(terms) <= set(keys + optional):
+                _fail(o, role, terms, f"must be a dict with exactly the keys {keys}"
+                      + (f" (and optionally {optional})" if optional else ""))
             for k, g in terms.items():
                 if not isinstance(g, Gaussian):
                     _fail(o, f"{role}[{k!r}]", g, "must be a Gaussian(mean, std)")
@@ -235,8 +242,14 @@ class RewardConfig:
         _check_real(o, "complete_interest", self.complete_interest, 0.0, 1.0)
 
     @property
-    def toy_terms(self) -> tuple:
+    def preset_toy_terms(self) -> tuple:
+        """The toy's terms that its preset requires."""
         return TOY_TERMS_PLAYMEOW if self.toy_preset == "playmeow" else TOY_TERMS_CAT_AND_MOUSE
+
+    @property
+    def toy_terms(self) -> tuple:
+        """The toy's terms, in order: the preset's, then ``catch`` when given."""
+        return self.preset_toy_terms + ((CATCH_TERM,) if CATCH_TERM in self.toy else ())
 
     @classmethod
     def preset(cls, name: str) -> "RewardConfig":
@@ -279,6 +292,12 @@ class ObsConfig:
 
 
 # --------------------------------------------------------------------------- the whole env
+HEAD_KEEP_OUT = 0.20
+"""Metres: the laser dot keeps this far from the centre of a cat's head — in the simulator a
+prohibited-zone event (``EnvConfig.head_keep_out``), on the turret a hard limit
+(``catmouse.turret.safety.SafetyConfig.keepout_radius``): one distance, so a dot policy trains
+with the margin it runs under."""
+
 @dataclass(frozen=True)
 class EnvConfig:
     """Everything that defines an episode. Build it with :func:`make_config`."""
@@ -300,7 +319,9 @@ class EnvConfig:
     rewards: RewardConfig = field(default_factory=RewardConfig)
     obs: ObsConfig = field(default_factory=ObsConfig)
     catch_distance: float = 0.2
-    """Centre distance (m) at which a cat's paw reaches the toy: cat radius + toy radius + reach."""
+    """Centre distance (m) at which a cat's paw reaches the toy: cat radius + toy radius + reach.
+    A toy mouse within it is caught (the episode ends); a laser dot cannot be caught, and a cat
+    whose paw newly reaches it is a catch event (``infos["mouse_0"]["catches"]``)."""
     turn_rate: float = 2 * math.pi
     """The cat's largest head turn rate, rad/s."""
     facing_angle: float = math.radians(45)
@@ -311,7 +332,7 @@ class EnvConfig:
     """A cat with interest above this counts as interested (PlayMeow's simulator)."""
     abandon_below: float = 0.2
     """A cat whose interest falls below this walks away: the episode ends `abandoned`."""
-    head_keep_out: float = 0.05
+    head_keep_out: float = HEAD_KEEP_OUT
     """Dot only: a dot within this distance (m) of the cat's head is a prohibited-zone event."""
     spawn_separation: float = 1.0
     """Cat and toy start at least this far apart (m)."""
@@ -398,6 +419,52 @@ def jsonable(obj):
     if isinstance(obj, float) and not math.isfinite(obj):
         return str(obj)
     return obj
+
+
+def config_from_jsonable(d: dict) -> EnvConfig:
+    """The :class:`EnvConfig` that :func:`jsonable` wrote as `d` (a run's ``config.json``, a
+    policy file): ``config_from_jsonable(jsonable(cfg)) == cfg``. A missing or unknown field is a
+    ``ValueError`` naming it."""
+    def build(cls, doc, where, **nested):
+        if not isinstance(doc, dict):
+            raise ValueError(f"{where}={doc!r}: must be a dict of {cls.__name__} fields")
+        names = {f.name for f in fields(cls)}
+        unknown = sorted(set(doc) - names)
+        if unknown:
+            raise ValueError(f"{where}: unknown field {unknown[0]!r} of {cls.__name__}")
+        kw = {}
+        for k, v in doc.items():
+            if k in nested:
+                v = nested[k](v, f"{where}.{k}")
+            elif isinstance(v, list):
+                v = _tuples(v)
+            kw[k] = v
+        return cls(**kw)
+
+    def gaussians(doc, where):
+        if not isinstance(doc, dict):
+            raise ValueError(f"{where}={doc!r}: must be a dict of reward terms")
+        return {k: build(Gaussian, g, f"{where}[{k!r}]") for k, g in doc.items()}
+
+    def layout(v, where):
+        if isinstance(v, str):
+            return v
+        try:
+            return tuple(("box", s["x"], s["y"], s["w"], s["h"]) if "w" in s else ("circle", s["x"], s["y"], s["r"])
+                         for s in v)
+        except (TypeError, KeyError):
+            raise ValueError(f"{where}={v!r}: must be a layout name or a list of box/circle dicts") from None
+
+    return build(EnvConfig, d, "env_config", layout=layout,
+                 room=lambda v, w: build(RoomConfig, v, w), energy=lambda v, w: build(EnergyConfig, v, w),
+                 obs=lambda v, w: build(ObsConfig, v, w), cat_body=lambda v, w: build(BodyConfig, v, w),
+                 toy_body=lambda v, w: build(BodyConfig, v, w),
+                 rewards=lambda v, w: build(RewardConfig, v, w, cat=gaussians, toy=gaussians))
+
+
+def _tuples(v):
+    """JSON lists back to the tuples they were."""
+    return tuple(_tuples(x) for x in v) if isinstance(v, list) else v
 
 
 OVERRIDES = ("action_mode", "toy", "obs_mode", "window", "rewards", "layout", "n_cats", "max_cycles",

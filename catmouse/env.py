@@ -111,16 +111,21 @@ class CatMouseEnv(ParallelEnv):
     Engagement (SPEC §5): the cat faces the toy within 45° and closes on it faster than 0.2 m/s,
     or is within 0.3 m of it while interested (interest > 0.3). Interest is 1 unless a cat model
     sets it with :meth:`set_interest`. A prohibited-zone event: the toy inside a keep-out polygon
-    (``RoomConfig.keep_out``), or — a dot — over furniture or within 0.05 m of a cat's head
-    (0.12 m ahead of its centre).
+    (``RoomConfig.keep_out``), or — a dot — over furniture or within 0.20 m of a cat's head
+    (0.12 m ahead of its centre; ``catmouse.config.HEAD_KEEP_OUT``, the turret's keep-out too).
+    A catch event: a cat's paw newly reaches the toy (centre distance within 0.2 m, not so at the
+    step before). The toy's reward may have a ``catch`` term per event (``RewardConfig``); no
+    preset has one.
 
     Tiredness grows every step by a rate per second: 5/3 while the cat is sedentary, 1/3 while
     it moves, 1/6 while the toy is within one cell (the authors' +5 / +1 / +0.5 a turn, scaled so
     an idle cat tires in 30 s; threshold 50). It is in ``infos["cat_i"]["tiredness"]``.
 
     ## Episode End
-    Termination, for all agents together: ``caught`` (a cat's centre within 0.2 m of the toy:
-    cat radius + toy radius + reach), ``bump`` (with ``end_on_bump=True``, the toy touched a wall
+    Termination, for all agents together: ``caught`` (a toy mouse only: a cat's centre within
+    0.2 m of it, cat radius + toy radius + reach; a laser dot cannot be caught, so for it a catch
+    is an event and the session goes on, as PlayMeow's sessions end on time or when the cat
+    disengages), ``bump`` (with ``end_on_bump=True``, the toy touched a wall
     or furniture), ``abandoned`` (a cat's interest fell below 0.2: it walked away), ``cat_tired``
     (a cat's tiredness reached the threshold). Truncation: ``time_limit`` after ``max_cycles``
     steps. When several hold, the first in that order is the reason, in
@@ -130,8 +135,8 @@ class CatMouseEnv(ParallelEnv):
     ## Infos
     Every agent: ``reward_terms`` (its terms, whose sum is its reward) and ``end_reason``. A cat:
     ``tiredness``, ``engaged`` (the engagement indicator) and ``interest``. The toy: ``bumps``
-    (new contacts with walls or furniture this step), ``contact`` (it touched one this step) and
-    ``prohibited`` (prohibited-zone events this step).
+    (new contacts with walls or furniture this step), ``contact`` (it touched one this step),
+    ``prohibited`` (prohibited-zone events this step) and ``catches`` (catch events this step).
 
     ## Arguments
     ``parallel_env(action_mode="discrete", toy="mouse", obs_mode="kinematic", window=1,
@@ -155,10 +160,13 @@ class CatMouseEnv(ParallelEnv):
     bit-identical observations, rewards and infos, in two fresh envs and across resets of one.
 
     ## Version History
+    * v1: a laser dot cannot be caught: a catch is an event (``infos["mouse_0"]["catches"]``,
+      an optional ``catch`` reward term) and the session goes on; the head keep-out of a dot is
+      0.20 m (was 0.05 m), the turret's. Toy-mouse episodes are unchanged, bit for bit.
     * v0: initial release.
     """
 
-    metadata = {"name": "catmouse_v0", "render_modes": ["rgb_array", "human"], "render_fps": 10,
+    metadata = {"name": "catmouse_v1", "render_modes": ["rgb_array", "human"], "render_fps": 10,
                 "is_parallelizable": True}
 
     def __init__(self, config: EnvConfig | None = None, **overrides):
@@ -237,7 +245,8 @@ class CatMouseEnv(ParallelEnv):
         self.world = WorldState(
             x=[q[0] for q in positions], y=[q[1] for q in positions], vx=[0.0] * (n + 1), vy=[0.0] * (n + 1),
             level_x=[0] * (n + 1), level_y=[0] * (n + 1), heading=heading, tiredness=[0.0] * n,
-            interest=[1.0] * n, engaged=[False] * n, since_engaged=[smax] * n, shapes=shapes)
+            interest=[1.0] * n, engaged=[False] * n, since_engaged=[smax] * n, shapes=shapes,
+            paw_on_toy=[math.dist(q, positions[n]) <= cfg.catch_distance for q in positions[:n]])
         self._z = None
         self._zi = Z_BLOCK
         self._rays = None
@@ -424,7 +433,7 @@ class CatMouseEnv(ParallelEnv):
                         "engaged": st.engaged[c], "interest": st.interest[c]}
         rewards[toy] = sum(result.toy_terms.values())
         infos[toy] = {"reward_terms": result.toy_terms, "end_reason": end, "bumps": st.bumps,
-                      "contact": st.toy_contact, "prohibited": st.prohibited}
+                      "contact": st.toy_contact, "prohibited": st.prohibited, "catches": st.catches}
         terminations = dict.fromkeys(self.possible_agents, done)
         truncations = dict.fromkeys(self.possible_agents, result.truncated)
         return rewards, terminations, truncations, infos

@@ -1,14 +1,10 @@
-"""Gymnasium ids of the single-agent views (:class:`catmouse.wrappers.SingleAgentEnv`).
+"""Gymnasium ids of the single-agent tasks (:mod:`catmouse.tasks`).
 
-``import catmouse`` registers them; ``gymnasium.make("catmouse/ToyVsStalker-v0")`` then builds
-one (keyword arguments override the env's, e.g. ``render_mode="rgb_array"``).
-
-| id | controlled | opponent | env |
-|---|---|---|---|
-| ``catmouse/ToyVsStalker-v0`` | ``mouse_0`` | :class:`~catmouse.behaviours.StalkingCat` | defaults (toy mouse, discrete, kinematic, random layout) |
-| ``catmouse/ToyVsChaser-v0`` | ``mouse_0`` | :class:`~catmouse.behaviours.ChaserCat` | defaults |
-| ``catmouse/DotVsPlayMeow-v0`` | ``mouse_0`` | :class:`~catmouse.behaviours.PlayMeowCat` | PlayMeow: laser dot, continuous, ``obs_mode="playmeow"``, window 10, ``rewards="playmeow"``, 5 Hz decisions |
-| ``catmouse/CatVsRandomToy-v0`` | ``cat_0`` | :class:`~catmouse.behaviours.RandomWalkToy` | defaults |
+``import catmouse`` registers ``catmouse/<task>`` for every task with one learner — the task's
+env config, its learner as the controlled agent and its scripted opponents, through
+:class:`catmouse.wrappers.SingleAgentEnv` — so ``gymnasium.make("catmouse/toy_vs_stalker-v0")``
+plays exactly the game the benchmark runner trains on (keyword arguments override the env's,
+e.g. ``render_mode="rgb_array"``). The tasks are documented in :mod:`catmouse.tasks`.
 
 Episodes end through the env (``max_cycles`` truncation), so no ``TimeLimit`` is added.
 """
@@ -17,24 +13,20 @@ from __future__ import annotations
 
 import gymnasium as gym
 
+from catmouse.tasks import TASKS
+
 ENTRY_POINT = "catmouse.wrappers.single_agent:SingleAgentEnv"
 
-ENV_IDS = {
-    "catmouse/ToyVsStalker-v0": dict(agent="mouse_0", opponents={"cat_0": "stalker"}),
-    "catmouse/ToyVsChaser-v0": dict(agent="mouse_0", opponents={"cat_0": "chaser"}),
-    "catmouse/DotVsPlayMeow-v0": dict(agent="mouse_0", opponents={"cat_0": "playmeow"}, toy="dot",
-                                      action_mode="continuous", obs_mode="playmeow", window=10,
-                                      rewards="playmeow", control_hz=5),
-    "catmouse/CatVsRandomToy-v0": dict(agent="cat_0", opponents={"mouse_0": "random_walk"}),
-}
-"""id -> the keyword arguments of :class:`~catmouse.wrappers.SingleAgentEnv`."""
+ENV_IDS = {t.gym_id: t.name for t in TASKS.values() if t.gym_id is not None}
+"""Gymnasium id -> task name."""
 
 
 def register_envs() -> None:
     """Register :data:`ENV_IDS` with Gymnasium (once; later calls do nothing)."""
-    for env_id, kwargs in ENV_IDS.items():
+    for env_id, task in ENV_IDS.items():
         if env_id not in gym.registry:
-            gym.register(id=env_id, entry_point=ENTRY_POINT, kwargs=kwargs, disable_env_checker=False)
+            gym.register(id=env_id, entry_point=ENTRY_POINT, kwargs=TASKS[task].gym_kwargs(),
+                         disable_env_checker=False)
 
 
 register_envs()

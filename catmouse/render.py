@@ -18,6 +18,8 @@ from catmouse.layouts import Box
 
 PX_PER_M = 160
 MARGIN = 12
+LEGEND = 22
+"""Pixels of the legend strip under the room."""
 FLOOR = (236, 229, 214)
 WALL = (90, 80, 70)
 FURNITURE = (150, 111, 80)
@@ -34,14 +36,15 @@ class Renderer:
         self.cfg = cfg
         self.k = px_per_m
         self.w = int(round(cfg.room.width * px_per_m)) + 2 * MARGIN
-        self.h = int(round(cfg.room.height * px_per_m)) + 2 * MARGIN
+        self.room_h = int(round(cfg.room.height * px_per_m))
+        self.h = self.room_h + 2 * MARGIN + LEGEND
         self.human = human
         self._screen = None
         self._clock = None
 
     def to_px(self, x: float, y: float) -> tuple:
         """Room metres -> pixel (column, row); y points up in the room, down in the image."""
-        return (MARGIN + x * self.k, self.h - MARGIN - y * self.k)
+        return (MARGIN + x * self.k, MARGIN + self.room_h - y * self.k)
 
     def frame(self, st) -> np.ndarray:
         """The state drawn as a uint8 (H, W, 3) array."""
@@ -81,7 +84,34 @@ class Renderer:
             d.rectangle([bx0, by - 3, bx1, by + 3], fill=(255, 255, 255))
             d.rectangle([bx0, by - 3, bx0 + (bx1 - bx0) * frac, by + 3],
                         fill=(int(255 * frac), int(200 * (1 - frac)), 40))
+        self._legend(d)
         return np.asarray(img, dtype=np.uint8)
+
+    def _legend(self, d):
+        """The strip under the room: what each mark means."""
+        y = self.room_h + 2 * MARGIN + LEGEND // 2
+        d.rectangle([0, y - LEGEND // 2, self.w, self.h], fill=(250, 248, 243))
+        x = 8
+        dot = self.cfg.toy == "dot"
+        items = [("disc", CAT, "cat (line: heading)"), ("bar", None, "tiredness (full: tired)"),
+                 ("disc", TOY_DOT if dot else TOY_MOUSE, "laser dot" if dot else "toy mouse"),
+                 ("box", FURNITURE, "furniture")]
+        if self.cfg.room.keep_out:
+            items.append(("box", KEEP_OUT, "keep-out"))
+        for kind, colour, text in items:
+            if kind == "disc":
+                d.ellipse([x, y - 5, x + 10, y + 5], fill=colour)
+                x += 14
+            elif kind == "bar":
+                for k in range(20):
+                    f = k / 19
+                    d.line([x + k, y - 3, x + k, y + 3], fill=(int(255 * f), int(200 * (1 - f)), 40))
+                x += 24
+            else:
+                d.rectangle([x, y - 5, x + 10, y + 5], fill=colour)
+                x += 14
+            d.text((x, y - 6), text, fill=(40, 40, 40))
+            x += int(d.textlength(text)) + 16
 
     def _disc(self, d, x, y, r, fill):
         x0, y0 = self.to_px(x - r, y + r)

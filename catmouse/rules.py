@@ -13,6 +13,7 @@ import functools
 import math
 from typing import NamedTuple
 
+from catmouse.config import CATCH_TERM
 from catmouse.params import Params
 
 # --------------------------------------------------------------------------- actions
@@ -236,13 +237,14 @@ class StepResult(NamedTuple):
 def advance(st, p: Params, samples, boxes: tuple, circles: tuple) -> StepResult:
     """Everything that follows the physics of one control period, on the plain state `st`.
 
-    Updates headings, tiredness, engagement (:func:`cat_rules`, per cat), PlayMeow's session
-    counters and the prohibited-zone count in place; `samples` holds the step's ``p.n_draws``
+    Updates headings, tiredness, engagement (:func:`cat_rules`, per cat), the catch events,
+    PlayMeow's session counters and the prohibited-zone count in place; `samples` holds the step's ``p.n_draws``
     Gaussian samples (each cat's terms, then the toy's; see :attr:`Params.draw_mean`).
     """
     n = p.n_cats
     tx, ty = st.x[n], st.y[n]
     any_near = any_caught = any_tired = any_abandoned = any_engaged = False
+    catches = 0
     nearest = math.inf
     head_hits = 0
     cat_terms = []
@@ -260,11 +262,15 @@ def advance(st, p: Params, samples, boxes: tuple, circles: tuple) -> StepResult:
         any_tired |= r.tired
         any_abandoned |= r.abandoned
         head_hits += r.head_hit
+        catches += r.caught and not st.paw_on_toy[c]  # a paw newly on the toy
+        st.paw_on_toy[c] = r.caught
         flags = {"alive": 1, "proximity": r.near, "sedentary": r.sedentary, "bump": 0}
         cat_terms.append(gaussian_terms(p.cat_terms, flags, samples[k * c: k * c + k]))
     zones = prohibited_count(tx, ty, p, boxes, circles) if p.dot or p.keep_out else 0
     st.prohibited = head_hits + zones
-    reason = end_reason(any_caught, p.end_on_bump and st.toy_contact, any_abandoned, any_tired)
+    st.catches = catches
+    # a laser dot cannot be caught: for it a catch is an event, and the session goes on
+    reason = end_reason(any_caught and not p.dot, p.end_on_bump and st.toy_contact, any_abandoned, any_tired)
     truncated = reason is None and st.step >= p.max_cycles
     if p.playmeow_rewards:
         if any_engaged and max(st.interest) > p.complete_interest:
@@ -279,5 +285,6 @@ def advance(st, p: Params, samples, boxes: tuple, circles: tuple) -> StepResult:
         toy_level_zero = p.discrete and st.level_x[n] == 0 and st.level_y[n] == 0
         toy_sed = sedentary(math.hypot(st.vx[n], st.vy[n]), toy_level_zero, p.sedentary_speed)
         flags = {"alive": 1, "proximity": any_near, "sedentary": toy_sed, "bump": st.toy_contact}
+    flags[CATCH_TERM] = catches
     toy_terms = gaussian_terms(p.toy_terms, flags, samples[k * n:])
     return StepResult(cat_terms, toy_terms, reason, truncated)

@@ -24,13 +24,19 @@ class WorldState:
     engaged: list      # (n,) bool, engagement indicator of the last step
     since_engaged: list  # (n,) seconds since each cat was last engaged
     shapes: tuple      # furniture: Box / Circle
+    paw_on_toy: list = field(default_factory=list)  # (n,) bool: each cat's paw reaches the toy (all False if not given)
     step: int = 0      # env steps taken this episode
     engaged_steps: int = 0      # PlayMeow: steps of play counted towards completing the session
     session_complete: bool = False
     toy_contact: bool = False   # the toy touched a wall or furniture during the last step
     bumps: int = 0              # new toy contacts during the last step
     prohibited: int = 0         # prohibited-zone events during the last step
+    catches: int = 0            # catch events during the last step: cats whose paw newly reached the toy
     trail: list = field(default_factory=list)  # recent positions for rendering: list of (n+1) tuples
+
+    def __post_init__(self):
+        if not self.paw_on_toy:
+            self.paw_on_toy = [False] * len(self.heading)
 
     @property
     def n_cats(self) -> int:

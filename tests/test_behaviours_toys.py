@@ -91,7 +91,7 @@ def test_run_away_toy_flees_a_chaser_longer_than_a_still_toy_lasts():
     def mean_steps(toy_cls):
         env = parallel_env(layout="empty")
         d = ScriptedDriver(env, {"cat_0": ChaserCat(env.config, speed=1.2), "mouse_0": toy_cls(env.config)})
-        return np.mean([rollout(d, seed=s)["steps"] for s in range(4)])
+        return np.mean([rollout(d, seed=s)["length"] for s in range(4)])
     assert mean_steps(RunAwayToy) > 2 * mean_steps(StillToy)
 
 

@@ -94,6 +94,23 @@ def test_action_for_a_dead_or_unknown_agent():
         e.step({"cat_0": 4, "mouse_0": 4})
 
 
+def test_stepping_after_the_end_or_before_reset_raises_and_changes_nothing():
+    e = parallel_env(max_cycles=2, layout="empty")
+    with pytest.raises(ValueError, match=r"before reset\(\): call reset\(\) first"):
+        e.step({"cat_0": 4, "mouse_0": 4})
+    with pytest.raises(ValueError, match=r"call reset\(\) first"):
+        e.state()
+    e.reset(seed=0)
+    e.step({"cat_0": 4, "mouse_0": 4})
+    _, _, _, trunc, _ = e.step({"cat_0": 4, "mouse_0": 4})
+    assert all(trunc.values()) and e.agents == []
+    before = snapshot(e)
+    for empty in ({}, {"cat_0": 4, "mouse_0": 4}):  # {} used to go on simulating with fresh rewards
+        with pytest.raises(ValueError, match="the episode has ended, call reset"):
+            e.step(empty)
+    assert repr(snapshot(e)) == repr(before) and e.world.step == 2
+
+
 def test_bad_reset_options():
     e = parallel_env(layout=[("box", 2, 1.5, 1, 1)])
     with pytest.raises(ValueError, match="cat_0"):
@@ -106,8 +123,11 @@ def test_bad_reset_options():
 
 def test_no_global_rng_in_the_library():
     pattern = re.compile(r"np\.random\.(seed|rand|randn|randint|random|normal|uniform|choice|shuffle|permutation)\b"
-                         r"|^\s*import random\b|^\s*from random import|torch\.manual_seed|random\.seed\(",
+                         r"|(?<![\w.])random\.(random|randint|randrange|choice|choices|shuffle|uniform|gauss|sample|"
+                         r"seed|getrandbits)\(|^\s*from random import|torch\.manual_seed",
                          re.M)
+    samples = "random.seed(1)\nx = random.random()\nself.rng.random()\nrng = random.Random(3)\nnp.random.rand(2)\n"
+    assert [m.group(0) for m in pattern.finditer(samples)] == ["random.seed(", "random.random(", "np.random.rand"]
     root = Path(__file__).resolve().parents[1] / "catmouse"
     hits = [f"{p}:{m.group(0)}" for p in root.rglob("*.py") for m in pattern.finditer(p.read_text())]
     assert hits == []

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from catmouse import rules as R
-from catmouse.config import CAT_TERMS, RewardConfig
+from catmouse.config import CAT_TERMS, PLAYMEOW_TOY, Gaussian, RewardConfig
 from catmouse.env import parallel_env
 
 STILL = 4  # discrete index (0, 0): keep the velocity level
@@ -32,6 +32,55 @@ def test_greedy_cat_catches_a_still_toy():
     assert 10 <= step <= 25
     d = math.hypot(e.world.x[0] - e.world.x[1], e.world.y[0] - e.world.y[1])
     assert d <= e.config.catch_distance
+
+
+def test_a_laser_dot_cannot_be_caught_a_catch_is_an_event():
+    """A greedy cat reaches a still dot: the episode goes on, each time its paw newly reaches the
+    dot is one catch in the infos, and a ``catch`` term of the toy's rewards pays it."""
+    toy = dict(PLAYMEOW_TOY, catch=Gaussian(-1.0))
+    e = parallel_env(action_mode="continuous", toy="dot", layout="empty", max_cycles=60, obs_mode="playmeow",
+                     rewards=RewardConfig(name="x", toy=toy, toy_preset="playmeow"))
+    e.reset(seed=0, options={"positions": {"cat_0": (0.5, 0.5), "mouse_0": (2.0, 1.5)}})
+    catches, on = [], []
+    while e.agents:
+        _, rew, term, trunc, info = e.step({"cat_0": greedy_continuous(e), "mouse_0": np.zeros(2, np.float32)})
+        catches.append(info["mouse_0"]["catches"])
+        on.append(e.world.paw_on_toy[0])
+        assert info["mouse_0"]["reward_terms"]["catch"] == -1.0 * catches[-1]
+        assert rew["mouse_0"] == sum(info["mouse_0"]["reward_terms"].values())
+    assert info["mouse_0"]["end_reason"] == "time_limit" and not any(term.values())
+    assert sum(catches) >= 1 and catches.index(1) == on.index(True)  # counted when the paw arrives
+    assert all(c == (o and not p) for c, o, p in zip(catches, on, [False] + on[:-1]))  # onsets only
+    assert "catch" not in parallel_env(toy="dot").config.rewards.toy_terms  # no preset pays it
+
+
+def test_a_toy_mouse_caught_ends_the_episode_with_one_catch():
+    e = parallel_env(action_mode="continuous", layout="empty")
+    e.reset(seed=0, options={"positions": {"cat_0": (0.5, 0.5), "mouse_0": (2.0, 1.5)}})
+    total = 0
+    while e.agents:
+        _, _, term, _, info = e.step({"cat_0": greedy_continuous(e), "mouse_0": np.zeros(2, np.float32)})
+        total += info["mouse_0"]["catches"]
+    assert info["mouse_0"]["end_reason"] == "caught" and total == 1 and all(term.values())
+
+
+def test_one_head_keep_out_for_the_simulator_and_the_turret():
+    from catmouse.config import HEAD_KEEP_OUT
+    from catmouse.turret.safety import SafetyConfig
+    assert parallel_env(toy="dot").config.head_keep_out == SafetyConfig().keepout_radius == HEAD_KEEP_OUT == 0.20
+    # a dot 0.15 m ahead of the head (0.27 m from the cat's centre, beyond the catch) is a head hit
+    e = parallel_env(toy="dot", action_mode="continuous", layout="empty")
+    e.reset(seed=0, options={"positions": {"cat_0": (1.0, 1.5), "mouse_0": (1.27, 1.5)}, "headings": {"cat_0": 0.0}})
+    _, _, _, _, info = e.step({a: np.zeros(2, np.float32) for a in e.agents})
+    assert info["mouse_0"]["prohibited"] == 1 and info["mouse_0"]["catches"] == 0
+
+
+def test_a_catch_term_must_be_a_gaussian_and_only_the_toy_may_have_it():
+    with pytest.raises(ValueError, match="toy"):
+        RewardConfig(toy=dict(PLAYMEOW_TOY, catch=0.5), toy_preset="playmeow")
+    with pytest.raises(ValueError, match="cat"):
+        RewardConfig(cat={"alive": Gaussian(1), "proximity": Gaussian(1), "sedentary": Gaussian(1),
+                          "bump": Gaussian(0), "catch": Gaussian(1)})
 
 
 def test_idle_cat_tires_in_30_seconds():

@@ -1,11 +1,13 @@
-"""Metric definitions (benchmarks.metrics): intervals, behaviour events, response latency, the tracker."""
+"""Metric definitions (catmouse.metrics, benchmarks.metrics): intervals, behaviour events, response
+latency, and the one recorder of episode statistics."""
 
 import math
 
 import pytest
 
-from benchmarks.metrics import (EpisodeTally, EpisodeTracker, behaviour_events, learning_curve, mean_ci,
-                                response_latency, summarize_episodes)
+from benchmarks.metrics import learning_curve, mean_ci, summarize_episodes
+from catmouse.config import make_config
+from catmouse.metrics import RecordEpisodeStatistics, behaviour_events, response_latency
 
 
 def test_mean_ci_student_t():
@@ -36,37 +38,69 @@ def test_response_latency_heading_turn_or_speed_change():
     assert response_latency([0, 2], [1.0] * 4 + [0.0] * 6, [0.0] * 10, dt) == pytest.approx((0.4 + 0.2) / 2)
 
 
-def test_tracker_on_a_real_episode():
+def test_recorder_on_a_real_episode():
     import catmouse.env
     env = catmouse.env.parallel_env(layout="empty", max_cycles=50)
-    obs, _ = env.reset(seed=0)
-    tr = EpisodeTracker(env)
-    tr.reset(env)
-    ret = 0.0
+    rec = RecordEpisodeStatistics(env, behaviour=True)
+    obs, _ = rec.reset(seed=0)
+    ret, bumps = 0.0, 0
     while env.agents:
-        obs, rew, term, trunc, infos = env.step({"cat_0": 5, "mouse_0": 3})
+        assert rec.episode is None
+        obs, rew, term, trunc, infos = rec.step({"cat_0": 5, "mouse_0": 3})
         ret += rew["mouse_0"]
-        tr.step(env, rew, infos)
-    row = tr.finish(infos["mouse_0"]["end_reason"])
+        bumps += infos["mouse_0"]["bumps"]
+    row = rec.episode
+    assert rec.episodes == 1 and row["end_reason"] == infos["mouse_0"]["end_reason"]
     assert row["length"] == row["duration_s"] * 10 and row["return_mouse_0"] == pytest.approx(ret)
+    assert row["bumps"] == bumps and row["avg_reward_mouse_0"] == pytest.approx(ret / row["length"])
     assert 0 <= row["engaged_fraction"] <= 1 and row["path_m"] > 0
     assert row["path_efficiency"] == pytest.approx(row["engagements"] / row["path_m"])
     s = summarize_episodes([row, row], env.possible_agents)
     assert s["duration_s"]["mean"] == row["duration_s"] and s["end_reasons"] == {row["end_reason"]: 2}
+    assert rec.config is env.config  # anything else is the stepper's
+
+
+class _Scripted:
+    """A stepper that replays given steps (rewards, infos), for the recorder's arithmetic."""
+
+    def __init__(self, steps):
+        self.config = make_config(n_cats=2)
+        self.steps = steps
+        self.agents = []
+
+    def reset(self, seed=None, options=None):
+        self.t = 0
+        self.agents = ["cat_0", "cat_1", "mouse_0"]
+        return {}, {}
+
+    def step(self, actions):
+        rew, infos = self.steps[self.t]
+        self.t += 1
+        if self.t == len(self.steps):
+            self.agents = []
+        return {}, rew, {}, {}, infos
+
+
+def test_recorder_adds_up_an_episode():
+    steps = [({"cat_0": 1.0, "cat_1": 2.0, "mouse_0": -1.0}, (True, True), 1, 0, 0, None),
+             ({"cat_0": 0.5, "cat_1": 0.0, "mouse_0": 3.0}, (False, False), 0, 2, 1, None),
+             ({"cat_0": 0.0, "cat_1": 1.0, "mouse_0": 1.0}, (False, True), 2, 1, 1, "cat_tired")]
+    rows = [(rew, {"cat_0": {"engaged": e[0]}, "cat_1": {"engaged": e[1]},
+                   "mouse_0": {"bumps": b, "prohibited": p, "catches": c, "end_reason": end}})
+            for rew, e, b, p, c, end in steps]
+    rec = RecordEpisodeStatistics(_Scripted(rows))
+    for _ in range(2):  # a second episode starts from zero
+        rec.reset()
+        for _ in rows:
+            rec.step({})
+    row = rec.episode
+    assert rec.episodes == 2
+    assert (row["length"], row["end_reason"], row["bumps"], row["prohibited"], row["catches"]) == (3, "cat_tired", 3, 3, 2)
+    assert (row["return_cat_0"], row["return_cat_1"], row["return_mouse_0"]) == (1.5, 3.0, 3.0)
+    assert row["engaged_fraction"] == 2 / 3 and row["engagements"] == 2 and row["caught"] == 0
+    assert row["duration_s"] == pytest.approx(0.3) and "path_m" not in row
 
 
 def test_learning_curve_bins_by_steps():
     c = learning_curve([10, 40, 60, 100], {"d": [1.0, 3.0, 5.0, 7.0]}, total_steps=100, bins=2)
     assert c["step_bin_edges"] == [0.0, 50.0, 100.0] and c["d"] == [2.0, 6.0]
-
-
-def test_episode_tally_adds_up_a_training_episode():
-    t = EpisodeTally(["cat_0", "cat_1", "mouse_0"])
-    steps = [({"cat_0": 1.0, "cat_1": 2.0, "mouse_0": -1.0}, (True, True), 1, 0, None),
-             ({"cat_0": 0.5, "cat_1": 0.0, "mouse_0": 3.0}, (False, False), 0, 2, None),
-             ({"cat_0": 0.0, "cat_1": 1.0, "mouse_0": 1.0}, (False, True), 2, 1, "caught")]
-    for rew, eng, bumps, prohibited, end in steps:
-        infos = {"cat_0": {"engaged": eng[0]}, "cat_1": {"engaged": eng[1]},
-                 "mouse_0": {"bumps": bumps, "prohibited": prohibited, "end_reason": end}}
-        t.add(rew, infos)
-    assert t.row() == (3, {"cat_0": 1.5, "cat_1": 3.0, "mouse_0": 3.0}, "caught", 3, 3, 2)

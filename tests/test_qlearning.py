@@ -9,7 +9,9 @@ import pytest
 
 from agents.mc_control import MCControl, MCControlConfig
 from agents.qlearning import QLearning, QLearningConfig
-from agents.tabular import TablePolicy, greedy
+from agents.tabular import QTablePolicy, greedy
+from catmouse.metrics import RecordEpisodeStatistics
+from catmouse.qtable import read_q_tables
 from benchmarks.tasks import get_task
 
 TASK = get_task("cat_and_mouse-v0")
@@ -51,7 +53,8 @@ def test_inline_training_loop_does_the_same_update():
         total_steps, steps, episodes = 300, 0, 0
 
         def __init__(self, env):
-            self.env, self.stepper = env, Rec(env)
+            self.env, self.rec = env, Rec(env)
+            self.stepper = RecordEpisodeStatistics(self.rec)
 
         @property
         def done(self):
@@ -60,8 +63,8 @@ def test_inline_training_loop_does_the_same_update():
         def env_seed(self, k):
             return 100 + k
 
-        def end_episode(self, length, *rest):
-            self.steps += length
+        def end_episode(self, extras=()):
+            self.steps += self.stepper.episode["length"]
             self.episodes += 1
 
     env = TASK.make_env()
@@ -70,7 +73,7 @@ def test_inline_training_loop_does_the_same_update():
     ql = QLearning(TASK, cfg, seed=1)
     ql.train(sess)
     ref = QLearning(TASK, cfg, seed=1)
-    for obs, acts, obs2, rew, terminal in sess.stepper.log:
+    for obs, acts, obs2, rew, terminal in sess.rec.log:
         for i, a in enumerate(ref.agents):
             s, s2 = ref.disc[i].index(obs[a]), ref.disc[i].index(obs2[a])
             ref.update(i, s, acts[a], rew[a], s2, terminal)
@@ -113,7 +116,10 @@ def test_tables_saved_and_loaded_for_evaluation(tmp_path):
     ql.q[0][5] = [float(i) for i in range(9)]
     ql.q[1][5] = [float(-i) for i in range(9)]
     ql.save(tmp_path)
-    pol = TablePolicy.load(tmp_path / "tables.npz", TASK)
+    pol = QTablePolicy.load(tmp_path / "tables.npz")
+    q = read_q_tables(tmp_path / "tables.npz")  # self-describing: the env config travels with the tables
+    assert q.env_config == TASK.config and q.meta["task"] == TASK.name and q.meta["algo"] == "QLearning"
+    assert q.discretize == {"sectors": 8, "distance_edges": (0.4, 1.0, 2.0), "obstacle_near": 0.3}
     assert pol.tables["cat_0"][5] == ql.q[0][5]
     assert pol.tables["mouse_0"][5] == ql.q[1][5]
     env = TASK.make_env()

@@ -27,12 +27,12 @@ def _record(tmp_path, mode="continuous", seed=3, name="s", turn_taking=False, to
 def test_a_recorded_episode_has_every_tick(tmp_path, mode):
     env, m, log = _record(tmp_path, mode)
     cfg = env.config
-    assert log.n_rows == 1 + m["steps"] * cfg.substeps
+    assert log.n_rows == 1 + m["length"] * cfg.substeps
     np.testing.assert_allclose(log.column("t"), np.arange(log.n_rows) / cfg.physics_hz, atol=1e-12)
     meta = log.meta
     assert meta["schema_version"] == SCHEMA_VERSION and meta["complete"]
     assert meta["rates"] == {"physics_hz": 50.0, "control_hz": 10.0}
-    assert meta["seed"] == 3 and meta["action_mode"] == mode and meta["steps"] == m["steps"]
+    assert meta["seed"] == 3 and meta["action_mode"] == mode and meta["steps"] == m["length"]
     assert meta["end_reason"] == m["end_reason"]
     assert len(meta["room"]["furniture"]) == len(env.world.shapes)
     assert meta["units"]["cat_0_x"] == "m" and meta["units"]["mouse_0_vx"] == "m/s"
@@ -71,7 +71,7 @@ def test_rows_match_the_env_step_by_step(tmp_path):
 @pytest.mark.parametrize("turn_taking", [False, True])
 def test_record_then_replay_reproduces_the_cat_path(tmp_path, mode, turn_taking):
     env, m, log = _record(tmp_path, mode, turn_taking=turn_taking)
-    assert m["steps"] > 10
+    assert m["length"] > 10
     env2 = parallel_env(action_mode=mode, turn_taking=turn_taking)
     cat = ReplayCat(env2.config, "cat_0", log=tmp_path / "s")
     assert cat.mode == "actions"
@@ -130,7 +130,7 @@ def test_tracking_replay_is_within_a_millimetre_in_continuous_mode(tmp_path):
 
 def test_replay_cat_stands_still_after_the_log_and_follows_its_interest(tmp_path):
     env, m, log = _record(tmp_path, "discrete")
-    env2 = parallel_env(action_mode="discrete", catch_distance=0.01, max_cycles=m["steps"] + 20)
+    env2 = parallel_env(action_mode="discrete", catch_distance=0.01, max_cycles=m["length"] + 20)
     cat = ReplayCat(env2.config, "cat_0", log=log)
     d = ScriptedDriver(env2, {"cat_0": cat, "mouse_0": RandomWalkToy(env2.config)})
     d.reset(**replay_reset(log))

@@ -108,7 +108,7 @@ def test_resume_equals_uninterrupted(tmp_path, algo):
     run_b = tmp_path / "b" / "cat_and_mouse-v0" / algo / "seed_3"
     assert not (run_b / "eval.json").exists()
     # a crash after the checkpoint: episodes.csv ahead of it must be cut back on resume
-    (run_b / "episodes.csv").write_text((run_b / "episodes.csv").read_text() + "999,1,1,0.1,0,0,caught,0,0,0,0\n")
+    (run_b / "episodes.csv").write_text((run_b / "episodes.csv").read_text() + "999,1,1,0.1,0,0,caught,0,0,0,0,0\n")
     again = run_one(RunSpec(out=str(tmp_path / "b"), resume=True, **kw))
     assert again["status"] == "done"
     a = files_of(tmp_path / "a" / "cat_and_mouse-v0" / algo / "seed_3")
@@ -154,7 +154,7 @@ def test_unknown_algorithm_and_task_exit_non_zero(tmp_path):
 def test_help_lists_algorithms_and_tasks():
     r = cli("--help")
     assert r.returncode == 0
-    for name in ("qlearning", "mc_control", "scripted", "cat_and_mouse-v0", "toy_vs_stalker-v0", "playmeow_dot-v0"):
+    for name in ("qlearning", "mc_control", "scripted", "cat_and_mouse-v0", "toy_vs_stalker-v0", "playmeow_dot-v1"):
         assert name in r.stdout
 
 

@@ -10,6 +10,7 @@ from gymnasium.utils.env_checker import check_env
 import catmouse  # noqa: F401  registers the ids
 from catmouse.behaviours import ChaserCat, StalkingCat
 from catmouse.registration import ENV_IDS
+from catmouse.tasks import TASKS
 from catmouse.wrappers import Discretize, SingleAgentEnv
 
 
@@ -19,7 +20,42 @@ def test_registered_ids_pass_check_env(env_id):
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # check_env's warnings count as failures
         check_env(env.unwrapped)
-    assert env.spec.id == env_id and env_id.endswith("-v0")
+    assert env.spec.id == env_id and env_id == f"catmouse/{ENV_IDS[env_id]}"
+
+
+def test_every_single_learner_task_has_its_gym_id():
+    assert sorted(ENV_IDS.values()) == sorted(t.name for t in TASKS.values() if len(t.learners) == 1)
+    assert "catmouse/toy_vs_stalker-v0" in ENV_IDS and "catmouse/playmeow_dot-v1" in ENV_IDS
+
+
+@pytest.mark.parametrize("env_id", sorted(ENV_IDS))
+def test_the_gym_env_plays_the_runners_task(env_id):
+    """Same seed and actions: the Gymnasium env and the runner's stepper of the task give the same
+    episode (observations, rewards, ends)."""
+    task = TASKS[ENV_IDS[env_id]]
+    (agent,) = task.learners
+    genv = gym.make(env_id)
+    env = task.make_env()
+    stepper = task.make_stepper(env)
+    rng = np.random.default_rng(0)
+    for seed in (5, 6):
+        gobs, _ = genv.reset(seed=seed)
+        obs, _ = stepper.reset(seed=seed)
+        assert np.array_equal(gobs, obs[agent])
+        for _ in range(150):
+            act = _action(genv.action_space, rng)
+            gobs, grew, gterm, gtrunc, ginfo = genv.step(act)
+            obs, rew, term, trunc, infos = stepper.step({agent: act})
+            assert np.array_equal(gobs, obs[agent]) and grew == rew[agent]
+            assert (gterm, gtrunc, ginfo["end_reason"]) == (term[agent], trunc[agent], infos[agent]["end_reason"])
+            if gterm or gtrunc:
+                break
+
+
+def _action(space, rng):
+    if hasattr(space, "n"):
+        return int(rng.integers(space.n))
+    return rng.uniform(-1, 1, space.shape).astype(np.float32)
 
 
 @pytest.mark.parametrize("env_id", sorted(ENV_IDS))
@@ -66,7 +102,7 @@ def test_a_cat_against_a_scripted_toy_and_a_ready_policy():
 
 
 def test_rgb_render():
-    env = gym.make("catmouse/ToyVsStalker-v0", render_mode="rgb_array")
+    env = gym.make("catmouse/toy_vs_stalker-v0", render_mode="rgb_array")
     env.reset(seed=0)
     frame = env.render()
     assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[2] == 3

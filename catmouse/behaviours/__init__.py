@@ -20,7 +20,7 @@ follows a recorded session. Toys (:data:`SCRIPTED_TOYS`): ``still``, ``random_wa
 from catmouse.behaviours.base import ScriptedPolicy
 from catmouse.behaviours.cats import (ChaserCat, Habituation, PlayMeowCat, ReplayCat, StalkingCat,
                                       StalkingParams)
-from catmouse.behaviours.driver import EPISODE_METRICS, ScriptedDriver, rollout
+from catmouse.behaviours.driver import ScriptedDriver, rollout
 from catmouse.behaviours.toys import CircleToy, Figure8Toy, RandomWalkToy, RunAwayToy, StillToy
 
 SCRIPTED_CATS: dict = {"chaser": ChaserCat, "stalker": StalkingCat, "playmeow": PlayMeowCat}
@@ -32,4 +32,4 @@ SCRIPTED_TOYS: dict = {"still": StillToy, "random_walk": RandomWalkToy, "circle"
 
 __all__ = ["ScriptedPolicy", "ChaserCat", "StalkingCat", "StalkingParams", "Habituation", "PlayMeowCat",
            "ReplayCat", "StillToy", "RandomWalkToy", "CircleToy", "Figure8Toy", "RunAwayToy",
-           "ScriptedDriver", "rollout", "EPISODE_METRICS", "SCRIPTED_CATS", "SCRIPTED_TOYS"]
+           "ScriptedDriver", "rollout", "SCRIPTED_CATS", "SCRIPTED_TOYS"]

@@ -1,30 +1,14 @@
-"""Run scripted policies in the env: :class:`ScriptedDriver`, and :func:`rollout` with the
-episode metrics used by ``benchmarks/eval_scripted.py``.
-
-Episode metrics (:data:`EPISODE_METRICS`; SPEC §5, the one place they are defined here):
-
-* ``duration_s``: steps played × the control period (s) — the engagement time of both papers.
-* ``steps``: env steps of the episode.
-* ``end_reason``: ``caught``, ``cat_tired``, ``bump``, ``abandoned``, ``time_limit``.
-* ``caught``: 1 when the episode ended ``caught`` (averaged: the catch rate).
-* ``engaged_fraction``: the fraction of the episode's steps after which a cat was engaged
-  (the env's indicator, ``infos[cat]["engaged"]``: the cat faces the toy within 45° and closes on
-  it faster than 0.2 m/s, or is within 0.3 m of it while interested).
-* ``engaged_s``: seconds engaged (steps engaged × the control period).
-* ``bumps``: new contacts of the toy with walls or furniture (``infos["mouse_0"]["bumps"]``, summed).
-* ``prohibited``: prohibited-zone events (``infos["mouse_0"]["prohibited"]``, summed over steps).
-* ``return_<agent>``: the sum of the agent's rewards.
+"""Run scripted policies in the env: :class:`ScriptedDriver`, and :func:`rollout`, which plays
+one episode and returns its metrics (defined, and measured, by :mod:`catmouse.metrics`).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["ScriptedDriver", "rollout", "EPISODE_METRICS", "policy_seeds"]
+from catmouse.metrics import RecordEpisodeStatistics
 
-EPISODE_METRICS = ("duration_s", "steps", "end_reason", "caught", "engaged_fraction", "engaged_s", "bumps",
-                   "prohibited")
-"""The per-episode metrics :func:`rollout` returns (plus ``return_<agent>`` per agent)."""
+__all__ = ["ScriptedDriver", "rollout", "policy_seeds"]
 
 
 def policy_seeds(seed_seq: np.random.SeedSequence, agents) -> dict:
@@ -112,30 +96,14 @@ class ScriptedDriver:
 
 
 def rollout(driver: ScriptedDriver, seed=None, options=None, free_policy=None) -> dict:
-    """Play one episode to its end and return its metrics (see the module docstring).
+    """Play one episode to its end and return its metrics (:mod:`catmouse.metrics`: duration,
+    length, end reason, catch rate, catches, bumps, prohibited-zone events, engagement, returns).
 
     `free_policy(obs) -> {agent: action}` acts for agents without a scripted policy (none needed
     when every agent is scripted).
     """
-    env = driver.env
-    obs, _ = driver.reset(seed=seed, options=options)
-    dt = env.config.dt
-    cats = env.possible_agents[: env.config.n_cats]
-    steps = engaged = bumps = prohibited = 0
-    returns = dict.fromkeys(env.possible_agents, 0.0)
-    reason = None
-    while env.agents:
-        acts = free_policy(obs) if free_policy is not None else None
-        obs, rewards, _, _, infos = driver.step(acts)
-        steps += 1
-        for a, r in rewards.items():
-            returns[a] += float(r)
-        engaged += any(infos[c]["engaged"] for c in cats)
-        bumps += infos["mouse_0"]["bumps"]
-        prohibited += infos["mouse_0"]["prohibited"]
-        reason = infos["mouse_0"]["end_reason"]
-    out = {"duration_s": steps * dt, "steps": steps, "end_reason": reason, "caught": int(reason == "caught"),
-           "engaged_fraction": engaged / steps if steps else 0.0, "engaged_s": engaged * dt,
-           "bumps": bumps, "prohibited": prohibited}
-    out.update({f"return_{a}": v for a, v in returns.items()})
-    return out
+    recorder = RecordEpisodeStatistics(driver)
+    obs, _ = recorder.reset(seed=seed, options=options)
+    while driver.env.agents:
+        obs, *_ = recorder.step(free_policy(obs) if free_policy is not None else None)
+    return recorder.episode

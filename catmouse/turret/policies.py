@@ -11,18 +11,20 @@ papers), run on a world state rebuilt from the turret's observation (:class:`Beh
 ``--policy builtin:NAME`` (and ``scripted:NAME`` for a name the behaviours do not have) is one of
 this module's minimal dots, which need nothing but numpy: ``still``, ``circle``, ``figure8``,
 ``runaway`` (keeps about 0.8 m from the nearest cat, sliding along a keep-away circle) and
-``wander`` (a seeded random walk). ``--policy run:PATH`` is a toy learned by the benchmark runner
+``wander`` (a seeded random walk). ``--policy run:PATH`` is a toy learned by a tabular learner
 (``python -m benchmarks.run --algo qlearning|mc_control``): ``PATH`` is its run directory, its
-``tables.npz`` or a ``checkpoints/step_*.npz``; the toy's env observation is rebuilt from the
-turret's and its greedy Q-table action becomes a dot velocity (:class:`LearnedToy`, which says how a
-discrete action maps to ``(ax, ay)``). ``--policy PATH`` loads ``PATH.py`` and calls its
+``tables.npz`` (the self-describing Q-table file of :mod:`catmouse.qtable`) or a
+``checkpoints/step_*.npz``; the toy's env observation is rebuilt from the turret's and its greedy
+Q-table action becomes a dot velocity (:class:`LearnedToy`, which says how a discrete action
+maps to ``(ax, ay)``). ``--policy PATH`` loads ``PATH.py`` and calls its
 ``make_policy(**kw)``; ``--policy pkg.module:factory`` does the same for an importable factory.
 Factories receive ``dot_speed`` and ``rng`` (a ``numpy.random.Generator``) keyword arguments when
 they accept them.
 
-Nothing here imports the env, pymunk or the learners at import time: :class:`BehaviourToy` and
-:class:`LearnedToy` import what they need when built (loading a run imports ``agents.tabular``
-and ``benchmarks.tasks``, but not the env or pymunk; a test checks it).
+Nothing here imports the env, pymunk, the learners or the runner: :class:`BehaviourToy` and
+:class:`LearnedToy` import what they need of ``catmouse`` when built (a learned toy loads its
+tables with :mod:`catmouse.qtable`, and neither ``agents`` nor ``benchmarks``, nor the env or
+pymunk; a test checks it).
 """
 
 from __future__ import annotations
@@ -223,20 +225,17 @@ class BehaviourToy:
         return unit_action(float(a[0]) * self.vmax, float(a[1]) * self.vmax, self.dot_speed)
 
 
-TABULAR_ALGOS = ("qlearning", "mc_control")
-"""The runner's algorithms whose runs ``--policy run:DIR`` loads (their greedy Q-table policy)."""
-
-
 class LearnedToy:
-    """A toy trained by the benchmark runner (``python -m benchmarks.run --algo qlearning|mc_control``)
+    """A toy learned by a tabular learner (``python -m benchmarks.run --algo qlearning|mc_control``)
     driving the dot: ``--policy run:PATH``.
 
-    ``PATH`` is a run directory (``results/<task>/<algo>/seed_<n>``: its ``tables.npz``), its
-    ``tables.npz``, or one of its ``checkpoints/step_*.npz`` (the Q table at that point of
-    training). The run's ``config.json`` names the algorithm, the task and the discretiser; the
-    toy's table (``mouse_0``) is checked against that task's discretiser when loading. Any problem
-    (no such path, not a run directory, another algorithm, a task the turret cannot observe, no
-    table for the toy, a table of the wrong shape) is a ``ValueError`` that says which.
+    ``PATH`` is a run directory (``runs/<task>/<algo>/seed_<n>``: its ``tables.npz``), a Q-table
+    file (``tables.npz``), or one of a run's ``checkpoints/step_*.npz`` (the Q table at that point
+    of training). The file is read through :mod:`catmouse.qtable`, the self-describing Q-table
+    format: it names its agents, its discretiser and the env config it was learned in, so
+    nothing of the learners or the runner is imported. Any problem (no such path, not a Q-table
+    file, no table for the toy, a table of the wrong shape, an env the turret cannot observe) is
+    a ``ValueError`` that says which.
 
     **What the toy sees.** At each decision the toy's observation of the task's env is rebuilt
     from the turret's observation: a :class:`catmouse.state.WorldState` (as :class:`BehaviourToy`
@@ -246,7 +245,7 @@ class LearnedToy:
     (:func:`catmouse.sensors.ray_distances`), for the task's config with the turret's room size,
     the tracked cats and no furniture (the turret knows none: the range sensors see the walls
     only). The observation is float32, as the env returns it, and the run's own greedy policy
-    (:class:`agents.tabular.TablePolicy`, ``eval_epsilon`` forced to 0; ties broken at random
+    (:class:`catmouse.qtable.QTablePolicy`, ``eval_epsilon`` forced to 0; ties broken at random
     from ``rng``) picks the action from it. Only ``kinematic`` tasks can be rebuilt
     (``playmeow`` observations need the cats' engagement, which the turret does not track).
 
@@ -273,11 +272,13 @@ class LearnedToy:
                  dot_speed: float = 4.0) -> None:
         self.path = Path(path)
         self.dot_speed = float(dot_speed)
-        loaded = _load_run(self.path, self.agent)
-        self.run_dir, self.algo, self.seed = loaded["run_dir"], loaded["algo"], loaded["seed"]
-        self.task = loaded["task"]
-        self.table, self.table_file, self.discretize_kwargs = loaded["table"], loaded["table_file"], loaded["kw"]
-        self.continuous = self.task.config.action_mode == "continuous"
+        q = _load_q_tables(self.path, self.agent)
+        self.table_file, self.table, self.discretize_kwargs = q.path, q.tables[self.agent], q.discretize
+        folder = q.path.parent
+        self.run_dir = self.path if self.path.is_dir() else (folder.parent if folder.name == "checkpoints" else folder)
+        self.task_config = q.env_config
+        self.algo, self.task_name, self.seed = q.meta.get("algo"), q.meta.get("task"), q.meta.get("seed")
+        self.continuous = self.task_config.action_mode == "continuous"
         self.config = None
         self._rebuild = None
         self.reset(int(rng.integers(2**32)) if isinstance(rng, np.random.Generator) else 0)
@@ -298,19 +299,16 @@ class LearnedToy:
         """The env config the toy's observation is rebuilt for: the task's, in a room of
         `arena` (m) with `n_cats` cats and no furniture, decided every ``round(1/(dt·control_hz))``
         ticks of `dt` s. :meth:`act` calls it on the first observation."""
-        from agents.tabular import TablePolicy
         from catmouse.config import RoomConfig, make_config
         from catmouse.params import Params
+        from catmouse.qtable import QTablePolicy
 
-        base = self.task.config
-        self.config = make_config(base, layout="empty", n_cats=int(n_cats),
-                                  room=RoomConfig(width=float(arena[0]), height=float(arena[1])))
-        cfg = self.config
+        self.config = cfg = make_config(self.task_config, layout="empty", n_cats=int(n_cats),
+                                        room=RoomConfig(width=float(arena[0]), height=float(arena[1])))
         self.params = Params.of(cfg)
         self.toy_vmax = cfg.toy_body.v_max
         self.every = max(1, int(round(1.0 / (float(dt) * cfg.control_hz))))
-        self.greedy = TablePolicy(_TaskView(cfg), {self.agent: self.table}, self.discretize_kwargs, eval_epsilon=0.0,
-                                  continuous=self.continuous)
+        self.greedy = QTablePolicy(cfg, {self.agent: self.table}, self.discretize_kwargs, eval_epsilon=0.0)
         self.greedy.reset(self._seed)
 
     # ------------------------------------------------------------------ acting
@@ -365,108 +363,40 @@ class LearnedToy:
 
     def describe(self) -> dict:
         return {"policy": f"run:{self.path}", "run_dir": str(self.run_dir), "algo": self.algo, "seed": self.seed,
-                "task": self.task.name, "table": str(self.table_file)}
+                "task": self.task_name, "table": str(self.table_file)}
 
 
-class _TaskView:
-    """What :class:`agents.tabular.TablePolicy` reads of a task: its env config."""
-
-    def __init__(self, config) -> None:
-        self.config = config
-
-
-def _load_run(path: Path, agent: str) -> dict:
-    """The toy's Q table of a runner's run (a directory, its tables.npz or a checkpoint), checked."""
-    import json
+def _load_q_tables(path: Path, agent: str):
+    """The Q tables of ``--policy run:PATH`` (a run directory, a Q-table file or a checkpoint),
+    checked for the toy and for an env the turret can observe."""
+    from catmouse.qtable import read_q_tables
 
     where = f"--policy run:{path}"
     if not path.exists():
         raise ValueError(f"{where}: {path} does not exist (give a run directory of `python -m benchmarks.run`, "
                          "e.g. results/toy_vs_stalker-v0/qlearning/seed_0, or a .npz inside one)")
-    from agents.tabular import N_ACTIONS, TABLES_FILE, discretize_kwargs
-
     if path.is_dir():
-        run_dir, table_file = path, path / TABLES_FILE
+        table_file = path / "tables.npz"
+        if not table_file.exists():
+            why = ("an unfinished run? give one of its checkpoints/step_*.npz, or a scripted toy's run: use "
+                   "--policy scripted:NAME" if (path / "config.json").exists() else "not a run directory")
+            raise ValueError(f"{where}: {path} has no tables.npz ({why})")
     elif path.suffix == ".npz":
         table_file = path
-        run_dir = path.parent.parent if path.parent.name == "checkpoints" else path.parent
     else:
-        raise ValueError(f"{where}: {path} is neither a run directory nor a .npz "
-                         "(tables.npz or checkpoints/step_*.npz)")
-    cfg_path = run_dir / "config.json"
-    if not cfg_path.exists():
-        raise ValueError(f"{where}: {run_dir} has no config.json: not a run directory of `python -m benchmarks.run`")
+        raise ValueError(f"{where}: {path} is neither a run directory nor a .npz (tables.npz or checkpoints/step_*.npz)")
     try:
-        run = json.loads(cfg_path.read_text())["run"]
-        algo, task_name, algo_cfg, seed = run["algo"], run["task"]["name"], run["algo_config"], run.get("seed")
-    except (ValueError, KeyError, TypeError) as e:
-        raise ValueError(f"{where}: {cfg_path} is not a runner's config.json (needs run.algo, run.task.name and "
-                         f"run.algo_config): {type(e).__name__}: {e}") from None
-    if algo not in TABULAR_ALGOS:
-        hint = " (a scripted toy: use --policy scripted:NAME)" if algo == "scripted" else ""
-        raise ValueError(f"{where}: the run was made with --algo {algo!r}; the turret loads the runs of the tabular "
-                         f"learners only ({', '.join(TABULAR_ALGOS)}){hint}")
-    from benchmarks.registry import get_algorithm
-    from benchmarks.tasks import get_task
-
-    try:
-        task = get_task(task_name)
+        q = read_q_tables(table_file)
     except ValueError as e:
-        raise ValueError(f"{where}: {cfg_path}: {e}") from None
-    cfg = task.config
-    if agent not in task.learners:
-        raise ValueError(f"{where}: in task {task.name} the toy {agent} is not a learner (learners: "
-                         f"{', '.join(task.learners)}): the run has no toy to play")
-    if cfg.obs.mode != "kinematic":
-        raise ValueError(f"{where}: task {task.name} uses obs_mode={cfg.obs.mode!r}; the turret rebuilds only "
-                         "kinematic observations (playmeow ones need the cats' engagement, which it does not track)")
-    if not table_file.exists():
-        raise ValueError(f"{where}: {run_dir} has no {TABLES_FILE} (an unfinished run? give one of its "
-                         "checkpoints/step_*.npz)")
-    cls_name = get_algorithm(algo).__name__
-    checkpoint = table_file.name != TABLES_FILE
-    try:
-        with np.load(table_file, allow_pickle=False) as z:
-            files = set(z.files)
-            meta = json.loads(str(z["meta"])) if "meta" in files else {}
-            prefix = "state__q_" if checkpoint else ""
-            key = prefix + agent
-            if checkpoint:
-                agents = sorted(k[len(prefix):] for k in files if k.startswith(prefix))
-            else:
-                agents = list(meta.get("agents", sorted(files - {"meta"})))
-            if key not in files:
-                raise ValueError(f"{where}: {table_file} has Q tables for {agents or 'no agent'} but none for the "
-                                 f"toy {agent}: a run of a different agent, or not a Q-table file")
-            table = np.asarray(z[key], dtype=np.float64)
-    except ValueError as e:
-        if str(e).startswith(where):
-            raise
-        raise ValueError(f"{where}: cannot read {table_file}: {e}") from None
-    except (OSError, KeyError) as e:
-        raise ValueError(f"{where}: cannot read {table_file}: {type(e).__name__}: {e}") from None
-    if not checkpoint and meta.get("algo", cls_name) != cls_name:
-        raise ValueError(f"{where}: {table_file} was written by {meta['algo']} but config.json says --algo {algo} "
-                         f"({cls_name})")
-    if not checkpoint and "continuous" in meta and bool(meta["continuous"]) != (cfg.action_mode == "continuous"):
-        raise ValueError(f"{where}: {table_file} is for {'continuous' if meta['continuous'] else 'discrete'} actions "
-                         f"but task {task.name} has action_mode={cfg.action_mode!r}")
-    try:
-        kw = discretize_kwargs(meta["config"] if "config" in meta else algo_cfg)
-    except (KeyError, TypeError, ValueError) as e:
-        raise ValueError(f"{where}: the run's discretiser arguments are incomplete: {type(e).__name__}: {e}") from None
-    from catmouse.wrappers.discretize import Discretize
-
-    n = Discretize(cfg, agent, **kw).n
-    if table.shape != (n, N_ACTIONS):
-        raise ValueError(f"{where}: the Q table for {agent} in {table_file} has shape {table.shape}, but task "
-                         f"{task.name}'s discretiser (sectors={kw['sectors']}, "
-                         f"distance_edges={list(kw['distance_edges'])}, obstacle_near={kw['obstacle_near']}) has "
-                         f"{n} states x {N_ACTIONS} actions")
-    if not np.isfinite(table).all():
-        raise ValueError(f"{where}: the Q table for {agent} in {table_file} has non-finite values")
-    return {"run_dir": run_dir, "algo": algo, "seed": seed, "task": task, "table": table, "table_file": table_file,
-            "kw": kw}
+        raise ValueError(f"{where}: {e}") from None
+    if agent not in q.tables:
+        raise ValueError(f"{where}: {table_file} has Q tables for {sorted(q.tables)} but none for the toy {agent}: "
+                         "a run of a different agent")
+    if q.env_config.obs.mode != "kinematic":
+        raise ValueError(f"{where}: the tables were learned with obs_mode={q.env_config.obs.mode!r}; the turret "
+                         "rebuilds only kinematic observations (playmeow ones need the cats' engagement, which it "
+                         "does not track)")
+    return q
 
 
 def _call_factory(factory: Callable, where: str, **kw) -> Policy:

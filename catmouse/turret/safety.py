@@ -46,6 +46,7 @@ from typing import Callable, Iterable, Sequence
 
 import numpy as np
 
+from catmouse.config import HEAD_KEEP_OUT
 from catmouse.turret.calibration import Calibration
 from catmouse.turret.geometry import beam, beam_origin_many
 
@@ -101,7 +102,8 @@ class SafetyConfig:
     """The safety layer's numbers (SI units, degrees for angles).
 
     Attributes:
-        keepout_radius: the dot stays this far (m, on the floor) from the centre of a cat's head.
+        keepout_radius: the dot stays this far (m, on the floor) from the centre of a cat's head
+            (``catmouse.config.HEAD_KEEP_OUT``, the simulator's ``head_keep_out`` too).
         head_offset: distance (m) from the tracked point to the head centre; added to the radii
             when the heading is unknown.
         head_height: height (m) of the head-sphere centre above the floor.
@@ -123,7 +125,7 @@ class SafetyConfig:
         sweep_step_deg: the commanded beam's sweep is checked every this many degrees.
     """
 
-    keepout_radius: float = 0.20
+    keepout_radius: float = HEAD_KEEP_OUT
     head_offset: float = 0.15
     head_height: float = 0.22
     head_radius: float = 0.12

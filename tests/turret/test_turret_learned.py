@@ -5,6 +5,7 @@ run's ``TablePolicy``) picks the action: checked for exact equality against the 
 the env's own observation, in the task's env with no furniture (the turret knows none).
 """
 
+import dataclasses
 import json
 import math
 import shutil
@@ -20,6 +21,7 @@ from benchmarks.io import write_npz_atomic  # noqa: E402
 from benchmarks.registry import get_algorithm  # noqa: E402
 from benchmarks.tasks import get_task  # noqa: E402
 from catmouse import rules as R  # noqa: E402
+from catmouse.config import jsonable, make_config  # noqa: E402
 from catmouse.turret.policies import (LearnedToy, TurretObservation, _WorldFromObs, load_policy,  # noqa: E402
                                       unit_action)
 
@@ -235,38 +237,64 @@ def test_errors_missing_and_not_a_run(tmp_path):
         _load(f"run:{tmp_path / 'nope'}")
     with pytest.raises(ValueError, match="needs a run directory"):
         _load("run:")
-    with pytest.raises(ValueError, match="has no config.json: not a run directory"):
+    with pytest.raises(ValueError, match="has no tables.npz \\(not a run directory\\)"):
         _load(f"run:{tmp_path}")
     (tmp_path / "x.txt").write_text("x")
     with pytest.raises(ValueError, match="neither a run directory nor a .npz"):
         _load(f"run:{tmp_path / 'x.txt'}")
-    (tmp_path / "config.json").write_text('{"something": 1}')
-    with pytest.raises(ValueError, match="not a runner's config.json"):
-        _load(f"run:{tmp_path}")
+    (tmp_path / "bad.npz").write_bytes(b"not a zip")
+    with pytest.raises(ValueError, match="bad.npz: not a Q-table file"):
+        _load(f"run:{tmp_path / 'bad.npz'}")
     d = _fake_run(tmp_path)
     (d / TABLES_FILE).unlink()
-    with pytest.raises(ValueError, match="has no tables.npz"):
+    with pytest.raises(ValueError, match="has no tables.npz \\(an unfinished run"):
         _load(f"run:{d}")
 
 
-def test_error_wrong_algorithm(tmp_path):
-    with pytest.raises(ValueError, match=r"--algo 'scripted'; the turret loads the runs of the tabular learners only "
-                                         r"\(qlearning, mc_control\)"):
+def test_error_an_old_table_file_without_its_run_config(tmp_path):
+    """An older tables.npz carries no env config: it is read from the run's config.json, and
+    without one the error says what is missing."""
+    d = _fake_run(tmp_path)
+    (d / "config.json").write_text('{"something": 1}')
+    with pytest.raises(ValueError, match="carries no env config, and .*config.json does not give one"):
+        _load(f"run:{d}")
+
+
+def test_error_a_scripted_run_has_no_tables():
+    with pytest.raises(ValueError, match="has no tables.npz .*scripted toy's run: use --policy scripted:NAME"):
         _load(f"run:{RESULTS / 'scripted_run_away' / 'seed_0'}")
-    d = _fake_run(tmp_path, edit=_set(["algo"], "mc_control"))  # config says mc_control, the tables are Q-learning's
-    with pytest.raises(ValueError, match="written by QLearning but config.json says --algo mc_control"):
-        _load(f"run:{d}")
+
+
+def test_a_self_describing_table_file_loads_without_its_run_folder(tmp_path):
+    """A tables.npz written by the learners today names its env config: copied anywhere, alone,
+    it is the same toy."""
+    from agents.qlearning import QLearning, QLearningConfig
+
+    ql = QLearning(TASK, QLearningConfig(), seed=0)
+    with np.load(RUNS[0] / TABLES_FILE) as z:
+        ql.q[0] = z["mouse_0"].tolist()
+    ql.save(tmp_path)
+    alone = tmp_path / "elsewhere.npz"
+    shutil.move(tmp_path / TABLES_FILE, alone)
+    toy, ref = LearnedToy(alone), LearnedToy(RUNS[0])
+    assert np.array_equal(toy.table, ref.table) and toy.task_config == TASK.config
+    # the committed run recorded env v0's head keep-out (it plays no part for a toy mouse)
+    assert ref.task_config == dataclasses.replace(TASK.config, head_keep_out=0.05)
+    assert toy.describe()["task"] == TASK.name and toy.describe()["algo"] == "QLearning"
 
 
 def test_error_table_shape_does_not_match_the_discretiser(tmp_path):
     d = _fake_run(tmp_path, tables={"mouse_0": np.zeros((100, 9))})
-    with pytest.raises(ValueError, match=r"shape \(100, 9\), but task toy_vs_stalker-v0's discretiser .* 7200 states"):
+    with pytest.raises(ValueError, match=r"mouse_0 has shape \(100, 9\), but its discretiser .* has 7200 states"):
         _load(f"run:{d}")
     with np.load(RUNS[0] / TABLES_FILE) as z:
-        real, cfg = z["mouse_0"], json.loads(str(z["meta"]))["config"]
-    d2 = _fake_run(tmp_path, tables={"mouse_0": real}, meta={"config": {**cfg, "sectors": 4}}, name="run2")
-    with pytest.raises(ValueError, match=r"sectors=4.* has 3600 states"):
+        real = z["mouse_0"]
+    d2 = _fake_run(tmp_path, tables={"mouse_0": real}, edit=_set(["algo_config", "sectors"], 4), name="run2")
+    with pytest.raises(ValueError, match=r"'sectors': 4.* has 3600 states"):
         _load(f"run:{d2}")
+    d3 = _fake_run(tmp_path, tables={"mouse_0": np.full(real.shape, np.nan)}, name="run3")
+    with pytest.raises(ValueError, match="non-finite values"):
+        _load(f"run:{d3}")
 
 
 def test_error_a_run_for_another_agent(tmp_path):
@@ -282,10 +310,8 @@ def test_error_a_run_for_another_agent(tmp_path):
         _load(f"run:{ck / 'step_000000000001.npz'}")
 
 
-def test_error_a_task_the_turret_cannot_observe_or_does_not_know(tmp_path):
-    d = _fake_run(tmp_path, edit=_set(["task", "name"], "playmeow_dot-v0"))
+def test_error_an_env_the_turret_cannot_observe(tmp_path):
+    playmeow = json.loads(json.dumps(jsonable(make_config(**{**TASK.env, "obs_mode": "playmeow"}))))
+    d = _fake_run(tmp_path, edit=_set(["task", "env_config"], playmeow), tables={"mouse_0": np.zeros((768, 9))})
     with pytest.raises(ValueError, match="obs_mode='playmeow'; the turret rebuilds only kinematic observations"):
-        _load(f"run:{d}")
-    d = _fake_run(tmp_path, edit=_set(["task", "name"], "nowhere-v9"), name="run2")
-    with pytest.raises(ValueError, match="unknown task 'nowhere-v9'"):
         _load(f"run:{d}")

@@ -289,11 +289,11 @@ def test_importing_the_turret_loads_no_physics_env_or_hardware():
     assert out.stdout.strip() == "[]"
 
 
-def test_loading_a_learned_toy_loads_no_physics_or_env():
+def test_loading_a_learned_toy_loads_no_physics_env_learners_or_runner():
     run = ROOT / "results" / "toy_vs_stalker-v0" / "qlearning" / "seed_0"
     code = ("import sys; from catmouse.turret.policies import LearnedToy; "
             f"toy = LearnedToy({str(run)!r}); toy.prepare((4.0, 3.0), 1, 0.1); "
-            "bad = [m for m in ('pymunk', 'catmouse.env', 'catmouse.physics', 'pettingzoo', 'torch') if m in sys.modules]; "
+            "bad = [m for m in ('pymunk', 'catmouse.env', 'catmouse.physics', 'pettingzoo', 'torch', 'agents', 'benchmarks') if m in sys.modules]; "
             "print(bad)")
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
                          env=dict(os.environ, PYTHONPATH=str(ROOT)), timeout=60)
@@ -310,6 +310,9 @@ def test_hardware_in_the_loop_with_the_simulator(tmp_path, cat):
     clock = FakeClock()
     src = make_sim_source(50.0, arena=(4.0, 3.0), seed=3, cat=cat, max_seconds=10.0)
     start = src.toy_start
+    env_dots = []  # where the env's dot is at each tick, after the source stepped the env
+    read = src.read
+    src.read = lambda now: (fixes := read(now), env_dots.append((src.env.world.x[-1], src.env.world.y[-1])))[0]
     backend = SimulatedServos(clock.now)
     policy = load_policy("scripted:run_away", rng=np.random.default_rng(3))
     rt = TurretRuntime(cal, backend, src, policy, SafetyLayer(cal), clock, duration=10.0, log_path=tmp_path / "hil")
@@ -322,9 +325,11 @@ def test_hardware_in_the_loop_with_the_simulator(tmp_path, cat):
     assert log.column("laser_on")[0] == 1
     assert "unobserved_columns" not in log.meta  # the simulator knows the cat's tiredness and interest
     assert (log.column("cat_0_interest") > 0).any()
-    # the env's dot follows the real beam: where the simulated servos put it
-    env_dot = np.array([src.env.world.x[-1], src.env.world.y[-1]])
-    assert np.hypot(*(env_dot - [log.column("mouse_0_x")[-1], log.column("mouse_0_y")[-1]])) < 0.3
+    # the env's dot follows the real beam (where the simulated servos put it, a tick before) while
+    # the laser is on; its acceleration limit lets it lag after the safety layer moves the beam
+    beam = np.stack([log.column("mouse_0_x"), log.column("mouse_0_y")], axis=1)
+    gap = np.hypot(*(np.array(env_dots[1:]) - beam[:-1]).T)[log.column("laser_on")[:-1] == 1]
+    assert len(gap) > 100 and np.median(gap) < 0.25 and np.quantile(gap, 0.9) < 0.5  # a dot left behind: metres
 
 
 def test_behaviour_toy_adapter_and_builtin_prefix():
