@@ -3,7 +3,11 @@
 
 The runner calls :func:`evaluate` after training, on the policy it reloads from the run folder
 (so the saved files are what gets evaluated). ``python -m benchmarks.evaluate RUN_DIR`` does the
-same for any finished run folder and prints (or ``--out`` writes) the JSON.
+same for any finished run folder and prints (or ``--out`` writes) the JSON;
+``python -m benchmarks.evaluate --check RUN_DIR ...`` evaluates each folder again and checks that
+every number of its ``eval.json`` comes out the same (metrics added since are listed, not
+compared): ``python -m benchmarks.evaluate --check results/*/*/seed_*`` checks that the committed
+reference results reproduce.
 """
 
 from __future__ import annotations
@@ -52,28 +56,67 @@ def evaluate(task, policy, seed: int, episodes: int) -> dict:
     return {"env_seeds": seeds, "metrics": summarize_episodes(rows, task.config.agents), "per_episode": rows}
 
 
-def main(argv=None):
+def mismatches(new: dict, old: dict, path: str = "") -> list:
+    """Where `new` differs from `old`: every value `old` holds must be in `new`, equal (keys that
+    only `new` has — metrics added later — are not differences)."""
+    if isinstance(old, dict) and isinstance(new, dict):
+        out = []
+        for k, v in old.items():
+            out += [f"{path}{k}: missing"] if k not in new else mismatches(new[k], v, f"{path}{k}.")
+        return out
+    if isinstance(old, list) and isinstance(new, list) and len(old) == len(new):
+        return [m for i, (a, b) in enumerate(zip(new, old)) for m in mismatches(a, b, f"{path}{i}.")]
+    return [] if new == old else [f"{path.rstrip('.')}: {old!r} -> {new!r}"]
+
+
+def evaluate_run(run_dir, episodes=None) -> dict:
+    """The evaluation of a finished run folder's saved policy, as the runner made it."""
     from benchmarks.registry import get_algorithm
     from benchmarks.tasks import get_task
-    ap = argparse.ArgumentParser(description="Evaluate the saved policy of a run folder on held-out seeds.")
-    ap.add_argument("run_dir", help="results/<task>/<algo>/seed_<n>")
-    ap.add_argument("--episodes", type=int, help="evaluation episodes (default: the run's)")
-    ap.add_argument("--out", help="write the JSON here instead of printing it")
-    args = ap.parse_args(argv)
-    cfg_path = Path(args.run_dir) / "config.json"
+    cfg_path = Path(run_dir) / "config.json"
     if not cfg_path.exists():
-        sys.exit(f"error: {cfg_path} not found: not a run folder")
+        raise ValueError(f"{cfg_path} not found: not a run folder")
     run = json.loads(cfg_path.read_text())["run"]
     task = get_task(run["task"]["name"])
-    policy = get_algorithm(run["algo"]).load_policy(args.run_dir, task)
-    res = clean(evaluate(task, policy, run["seed"], args.episodes or run["eval_episodes"]))
-    if args.out:
-        from benchmarks.io import write_json_atomic
-        write_json_atomic(args.out, res)
-    else:
-        json.dump(res["metrics"], sys.stdout, indent=2)
-        print()
+    policy = get_algorithm(run["algo"]).load_policy(run_dir, task)
+    return clean(evaluate(task, policy, run["seed"], episodes or run["eval_episodes"]))
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m benchmarks.evaluate",
+                                 description="Evaluate the saved policy of a run folder on held-out seeds.")
+    ap.add_argument("run_dir", nargs="+", help="runs/<task>/<algo>/seed_<n> (several with --check)")
+    ap.add_argument("--episodes", type=int, help="evaluation episodes (default: the run's)")
+    ap.add_argument("--out", help="write the JSON here instead of printing it")
+    ap.add_argument("--check", action="store_true",
+                    help="compare with each folder's eval.json: every number must come out the same (exit 1 if not)")
+    args = ap.parse_args(argv)
+    if len(args.run_dir) > 1 and not args.check:
+        ap.error("several run folders need --check")
+    bad = 0
+    for run_dir in args.run_dir:
+        try:
+            res = evaluate_run(run_dir, args.episodes)
+        except ValueError as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
+        if args.check:
+            old = json.loads((Path(run_dir) / "eval.json").read_text())
+            diff = mismatches(res, {k: old[k] for k in ("env_seeds", "metrics", "per_episode")})
+            added = sorted(set(res["metrics"]) - set(old["metrics"]))
+            bad += bool(diff)
+            print(f"{'DIFF' if diff else 'same'}  {run_dir}" + (f"  (new metrics: {', '.join(added)})" if added else "")
+                  + "".join(f"\n      {d}" for d in diff[:5]), flush=True)
+        elif args.out:
+            from benchmarks.io import write_json_atomic
+            write_json_atomic(args.out, res)
+        else:
+            json.dump(res["metrics"], sys.stdout, indent=2)
+            print()
+    if args.check:
+        print(f"{len(args.run_dir) - bad} of {len(args.run_dir)} run folders reproduce their eval.json")
+    return 1 if bad else 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -12,7 +12,7 @@ In one process, alternating, best of ``--repeats``:
 on two env configs: the env's default (``cat_and_mouse-v0`` without ``end_on_bump``: the config
 ``python -m benchmarks.speed`` measures) and ``cat_and_mouse-v0`` itself, where a bump ends the
 episode, so that a near-random toy's episodes last ~15 steps and the env's reset (~0.8 ms, as
-much as ~15 steps) dominates both figures.
+much as ~15 steps) dominates both figures. It prints a line as each measurement ends.
 """
 
 from __future__ import annotations
@@ -21,9 +21,11 @@ import argparse
 import platform
 import sys
 import tempfile
+import time
 from dataclasses import replace
 
 from benchmarks.experiment import RunSpec, run_one
+from benchmarks.io import check_output, write_json_atomic
 from benchmarks.speed import steps_per_second
 from benchmarks.tasks import get_task
 
@@ -40,7 +42,14 @@ def main(argv=None) -> int:
     ap.add_argument("--steps", type=int, default=200_000, help="env steps per measurement (default 200,000)")
     ap.add_argument("--repeats", type=int, default=2, help="measurements per figure; the best is reported")
     ap.add_argument("--json", help="also write the figures to this JSON file")
+    ap.add_argument("--reference", action="store_true",
+                    help="allow --json inside results/ (the committed figures: --json results/runner_speed.json)")
     args = ap.parse_args(argv)
+    if args.json:
+        try:
+            check_output(args.json, args.reference, "--json", folder=False)
+        except ValueError as e:
+            ap.error(str(e))
     task = get_task("cat_and_mouse-v0")
     default = replace(task, name="cat_and_mouse-v0/no-end-on-bump", env=dict(task.env, end_on_bump=False))
     rows = {}
@@ -48,9 +57,15 @@ def main(argv=None) -> int:
              (f"Q-learning, cat and toy learning, {default.name}", lambda: train_steps_per_second(default, args.steps)),
              (f"env alone, {task.name}", lambda: steps_per_second(task.make_env, args.steps)),
              (f"Q-learning, cat and toy learning, {task.name}", lambda: train_steps_per_second(task, args.steps))]
-    for _ in range(args.repeats):
+    print(f"{len(pairs) * args.repeats} measurements of {args.steps:,} env steps each; a line as each ends",
+          flush=True)
+    for r in range(args.repeats):
         for name, f in pairs:
-            rows[name] = max(rows.get(name, 0.0), f())
+            t0 = time.perf_counter()
+            v = f()
+            rows[name] = max(rows.get(name, 0.0), v)
+            print(f"  round {r + 1}/{args.repeats}: {name}: {v:,.0f} steps/s ({time.perf_counter() - t0:.0f} s)",
+                  flush=True)
     for name, v in rows.items():
         print(f"{name:62s} {v:10,.0f} steps/s", flush=True)
     names = list(rows)
@@ -58,7 +73,6 @@ def main(argv=None) -> int:
     for k, v in ratio.items():
         print(f"training / env alone on {k}: {v:.2f}")
     if args.json:
-        from benchmarks.io import write_json_atomic
         write_json_atomic(args.json, {"steps_per_second": [[k, round(v)] for k, v in rows.items()],
                                       "training_over_env": ratio, "steps": args.steps,
                                       "repeats": args.repeats, "python": platform.python_version(),

@@ -1,16 +1,19 @@
 """Env speed: ``python -m benchmarks.speed``.
 
 Steps per second of one env (every agent acts once per step, random valid actions drawn in
-advance, resets included), for the default config (random layout, kinematic observations with
-range sensors) and for ``obs_mode="playmeow"`` (no range sensors), each against its target, and
-the reset time. A reference row gives the floor under any env on this physics: two discs pushed by
-forces through the same 5 pymunk ticks a step, returning PettingZoo's dicts and nothing else
-(:class:`BarePymunk`); each env figure is also given as a fraction of it, which drifts less than
-the figures themselves on a shared VM. Where the ``mpe2`` package is installed, MPE2's
-``simple_tag_v3`` parallel env is measured in the same run, and every figure is also given as a
-multiple of it (this shared 2-core VM's speed drifts over hours: MPE2 has measured 1,500–2,700
-steps/s in this project's runs, and 2,800 when the environment issue was filed). The rows are
-measured round-robin, ``--repeats`` rounds of every row, and each figure is the best of its
+advance, resets included) for three configs — the default (random layout, kinematic observations
+with range sensors), ``obs_mode="playmeow"`` (no range sensors) and PlayMeow's continuous dot —
+and the reset time. Two reference rows put the figures in context, since a shared VM's speed
+drifts by up to a factor of two over hours:
+
+* the floor under any env on this physics: two discs pushed by forces through the same 5 pymunk
+  ticks a step, returning PettingZoo's dicts and nothing else (:class:`BarePymunk`);
+* MPE2's ``simple_tag`` parallel env (``simple_tag_v4`` in mpe2 1.2, ``v3`` before; the ``compare``
+  extra installs it), the field's usual multi-agent reference.
+
+Every env figure is given as a multiple of MPE2 measured in the same run, which holds across
+machines, and the one target is on it: the default config at ≥ 7× MPE2 ``simple_tag``. The rows
+are measured round-robin, ``--repeats`` rounds of every row, and each figure is the best of its
 rounds: a slow spell of the VM, which lasts seconds, then falls on all rows alike.
 """
 
@@ -22,7 +25,9 @@ import time
 
 import numpy as np
 
+from benchmarks.io import REFERENCE, check_output, write_json_atomic
 from catmouse.env import parallel_env
+from catmouse.rules import N_ACTIONS
 
 
 def _actions(env, n, rng):
@@ -70,7 +75,7 @@ class BarePymunk:
         import pymunk
         from gymnasium import spaces
 
-        self._action_space = spaces.Discrete(9)
+        self._action_space = spaces.Discrete(N_ACTIONS)
         self.space = space = pymunk.Space()
         space.damping = 1.0
         walls = [((0, 0), (4, 0)), ((4, 0), (4, 3)), ((4, 3), (0, 3)), ((0, 3), (0, 0))]
@@ -117,9 +122,12 @@ def _mpe_simple_tag():
     return None
 
 
-TARGETS = {"default (random layout, kinematic + rays)": 20_000, "obs_mode=playmeow": 40_000}
-"""Steps/s the environment issue asks of this 2-core machine."""
+DEFAULT = "default (random layout, kinematic + rays)"
+TARGET_TIMES_MPE2 = 7.0
+"""The default config's speed, as a multiple of MPE2's simple_tag in the same run."""
 FLOOR = "reference: bare pymunk, 2 discs, no rules"
+REFERENCE_JSON = REFERENCE / "speed" / "env.json"
+"""The committed figures (``--json results/speed/env.json --reference``)."""
 
 
 def main(argv=None):
@@ -129,47 +137,55 @@ def main(argv=None):
     ap.add_argument("--repeats", type=int, default=3,
                     help="rounds; each round measures every row once, and each figure is its best round")
     ap.add_argument("--json", help="also write the figures to this JSON file")
+    ap.add_argument("--reference", action="store_true",
+                    help="allow --json inside results/ (the committed figures: --json results/speed/env.json)")
     args = ap.parse_args(argv)
-    configs = {"default (random layout, kinematic + rays)": {},
+    if args.json:
+        try:
+            check_output(args.json, args.reference, "--json", folder=False)
+        except ValueError as e:
+            ap.error(str(e))
+    configs = {DEFAULT: {},
                "obs_mode=playmeow": {"obs_mode": "playmeow"},
                "continuous dot, playmeow obs and rewards": {"action_mode": "continuous", "toy": "dot",
                                                             "obs_mode": "playmeow", "rewards": "playmeow"}}
     makers = {name: (lambda kw=kw: parallel_env(**kw)) for name, kw in configs.items()}
     makers[FLOOR] = BarePymunk
-    simple_tag_v3 = _mpe_simple_tag()
-    # Round-robin: every round measures every row once, so that a slow spell of this shared VM
+    mpe_env = _mpe_simple_tag()
+    # Round-robin: every round measures every row once, so that a slow spell of a shared VM
     # (they last seconds) falls on all rows alike; each figure is the best of its rounds.
     rows, mpe = dict.fromkeys(makers, 0.0), 0.0
     for _ in range(args.repeats):
         for name, make in makers.items():
             rows[name] = max(rows[name], steps_per_second(make, args.steps))
-        if simple_tag_v3 is not None:
-            mpe = max(mpe, steps_per_second(lambda: simple_tag_v3.parallel_env(max_cycles=1000), args.steps // 4))
-    for name in configs:
-        target = TARGETS.get(name)
-        verdict = "" if target is None else f"   target {target:,}: {'met' if rows[name] >= target else 'NOT met'}"
-        print(f"{name:48s} {rows[name]:10,.0f} steps/s{verdict}")
-    print(f"{FLOOR:48s} {rows[FLOOR]:10,.0f} steps/s")
-    print("as fractions of the floor in this run (the targets are 0.20 and 0.40 of the ~100,000 steps/s the env issue "
-          "gives for a bare pymunk env here):")
+        if mpe_env is not None:
+            mpe = max(mpe, steps_per_second(lambda: mpe_env.parallel_env(max_cycles=1000), args.steps // 4))
+    for name in list(configs) + [FLOOR]:
+        print(f"{name:48s} {rows[name]:10,.0f} steps/s")
+    reset_ms = min(reset_seconds(parallel_env, 500) for _ in range(args.repeats)) * 1e3
+    print(f"{'reset, default config':48s} {reset_ms:10.3f} ms")
+    print("as fractions of the floor in this run:")
     for k in configs:
         print(f"  {k:46s} {rows[k] / rows[FLOOR]:8.2f}")
-    reset_ms = min(reset_seconds(parallel_env, 500) for _ in range(args.repeats)) * 1e3
-    print(f"{'reset, default config':48s} {reset_ms:10.3f} ms   target < 1 ms: {'met' if reset_ms < 1 else 'NOT met'}")
     out = {"steps_per_second": rows, "fraction_of_floor": {k: rows[k] / rows[FLOOR] for k in configs},
-           "targets": TARGETS, "reset_ms": reset_ms, "python": platform.python_version(),
-           "machine": platform.machine(), "command": "python -m benchmarks.speed" + (f" --json {args.json}" if args.json else "")}
-    if simple_tag_v3 is None:
-        print("mpe2 not installed: no MPE2 simple_tag_v3 comparison (pip install mpe2)")
+           "reset_ms": reset_ms, "python": platform.python_version(), "machine": platform.machine(),
+           "command": "python -m benchmarks.speed" + (f" --json {args.json}" if args.json else "")
+           + (" --reference" if args.reference else "")}
+    if mpe_env is None:
+        print("mpe2 is not installed: no MPE2 simple_tag comparison (pip install 'catmouse[compare]')")
     else:
-        print(f"{'MPE2 simple_tag_v3 (parallel)':48s} {mpe:10,.0f} steps/s")
-        out["mpe2_simple_tag_v3"] = mpe
+        name = f"MPE2 {mpe_env.__name__.split('.')[-1]} (parallel)"
+        print(f"{name:48s} {mpe:10,.0f} steps/s")
+        out["mpe2"] = {"env": mpe_env.__name__, "steps_per_second": mpe}
         out["times_mpe2"] = {k: v / mpe for k, v in rows.items()}
         print("as multiples of MPE2 in this run (a machine-independent figure):")
         for k, v in out["times_mpe2"].items():
             print(f"  {k:46s} {v:8.1f}x")
+        times = out["times_mpe2"][DEFAULT]
+        out["target"] = {"default_times_mpe2": TARGET_TIMES_MPE2, "met": times >= TARGET_TIMES_MPE2}
+        print(f"target: the default config at >= {TARGET_TIMES_MPE2:g}x MPE2: {times:.1f}x, "
+              f"{'met' if times >= TARGET_TIMES_MPE2 else 'NOT met'}")
     if args.json:
-        from benchmarks.io import write_json_atomic
         write_json_atomic(args.json, out)
 
 

@@ -1,4 +1,4 @@
-"""Turret benchmarks (issue 5): ``python -m benchmarks.turret_bench [speed|jitter|hil|all]``.
+"""Turret benchmarks: ``python -m benchmarks.turret_bench [speed|jitter|hil|all]``.
 
 * ``speed``: per-call cost of the safety + geometry path (``SafetyLayer.step``: input checks, keep-out,
   zones, reach, aim, the commanded beam's sweep check). Target: ≤ 50 µs a call on the nominal path.
@@ -20,8 +20,9 @@
   ``eval.json``; ``--learned none`` leaves it out. The run-away toy stays the headline: on the
   task's held-out seeds it outlasts every learned toy (see docs/turret.md).
 
-Results go to ``results/turret/<name>.json`` (with the command, the machine and the git commit);
-``hil`` also writes ``results/turret/hil.png`` (not with ``--no-write``).
+Results go to ``<out>/<name>.json`` (with the command, the machine and the git commit); ``hil``
+also writes ``<out>/hil.png`` (neither with ``--no-write``). ``<out>`` is ``runs/turret`` unless
+given; the committed figures (``--out results/turret``) need ``--reference``.
 """
 
 from __future__ import annotations
@@ -39,8 +40,12 @@ from pathlib import Path
 
 import numpy as np
 
+from benchmarks.io import check_output, write_json_atomic
+
 ROOT = Path(__file__).resolve().parents[1]
-OUT = ROOT / "results" / "turret"
+DEFAULT_OUT = Path("runs") / "turret"
+OUT = DEFAULT_OUT
+"""Where results are written (``--out``)."""
 
 
 def _machine() -> dict:
@@ -56,9 +61,7 @@ def _machine() -> dict:
 def _write(name: str, result: dict) -> Path:
     OUT.mkdir(parents=True, exist_ok=True)
     result = {"command": "python -m benchmarks.turret_bench " + " ".join(sys.argv[1:]), "machine": _machine(), **result}
-    path = OUT / f"{name}.json"
-    path.write_text(json.dumps(result, indent=2) + "\n")
-    return path
+    return write_json_atomic(OUT / f"{name}.json", result)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -397,8 +400,16 @@ def main(argv=None) -> int:
     p.add_argument("--learned", default="auto", help="hil: a learned toy too: a run directory (or a .npz in one) of "
                    "`python -m benchmarks.run --algo qlearning|mc_control`, 'auto' (the committed "
                    f"{LEARNED_TASK} run with the longest eval.json duration) or 'none'")
-    p.add_argument("--no-write", action="store_true", help="print only; write nothing under results/ (no hil.png)")
+    p.add_argument("--no-write", action="store_true", help="print only; write no file (no hil.png)")
+    p.add_argument("--out", default=str(DEFAULT_OUT), help="output folder (default: runs/turret)")
+    p.add_argument("--reference", action="store_true",
+                   help="allow --out inside results/ (the committed figures: --out results/turret)")
     a = p.parse_args(argv)
+    global OUT
+    try:
+        OUT = check_output(a.out, a.reference)
+    except ValueError as e:
+        p.error(str(e))
     todo = ["speed", "jitter", "hil"] if a.what == "all" else [a.what]
     for w in todo:
         if w == "speed":

@@ -31,6 +31,7 @@ from pathlib import Path
 from catmouse.config import jsonable
 from catmouse.data.sessionlog import SessionLogWriter, default_units, read_session, standard_columns
 from catmouse.layouts import Box
+from catmouse.rules import N_ACTIONS
 
 __all__ = ["SessionRecorder", "record_session", "replay_reset", "action_columns", "furniture_json"]
 
@@ -109,7 +110,7 @@ class SessionRecorder:
         meta.update(self._extra)
         units = default_units(self.columns)
         for c in self._act_cols:
-            units[c] = "index (Discrete(9))" if self._discrete else "1 (normalised, x v_max)"
+            units[c] = f"index (Discrete({N_ACTIONS}))" if self._discrete else "1 (normalised, x v_max)"
         meta["units"] = units
         self.writer = SessionLogWriter(self.path, self.columns, meta, overwrite=self._overwrite,
                                        flush_every=self._flush_every)
@@ -209,8 +210,10 @@ class SessionRecorder:
 def record_session(env, policies: dict, path, seed=None, options=None, free_policy=None, meta=None,
                    overwrite: bool = False) -> dict:
     """Play one episode with scripted `policies` (and `free_policy(obs) -> actions` for the other
-    agents), record it to `path`, and return its metrics (:func:`catmouse.behaviours.rollout`)."""
+    agents), record it to `path` (its folder is made if missing), and return its metrics
+    (:func:`catmouse.behaviours.rollout`)."""
     from catmouse.behaviours.driver import ScriptedDriver, rollout
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
     rec = SessionRecorder(env, path, meta=meta, overwrite=overwrite)
     try:
         return rollout(ScriptedDriver(rec, policies), seed=seed, options=options, free_policy=free_policy)

@@ -147,11 +147,13 @@ class Renderer:
 def save_episode(frames: Sequence[np.ndarray], path, fps: float = 10.0) -> Path:
     """Write uint8 frames to `path`: ``.gif`` with Pillow, ``.mp4`` with imageio-ffmpeg.
 
-    The file is written to a temporary name and renamed, so a crash never leaves half a file.
+    The file is written to a temporary name and renamed, so a crash never leaves half a file;
+    missing folders on the way are made.
     """
     path = Path(path)
     if not frames:
         raise ValueError(f"save_episode({path}): no frames")
+    path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp" + path.suffix)
     if path.suffix.lower() == ".gif":
         imgs = [Image.fromarray(np.asarray(f, dtype=np.uint8)) for f in frames]

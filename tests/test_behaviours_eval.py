@@ -23,3 +23,11 @@ def test_eval_scripted_writes_the_table(tmp_path):
     assert [e["seed"] for e in data["pairs"][0]["episodes"]] == [0, 1, 2]
     assert res["pairs"][0]["summary"] == data["pairs"][0]["summary"]
     assert "| chaser | still |" in md
+
+
+def test_eval_scripted_refuses_the_reference_folder_unasked(capsys):
+    import pytest
+    from benchmarks.io import REFERENCE
+    with pytest.raises(SystemExit):
+        main(["--episodes", "1", "--out", str(REFERENCE / "scripted")])
+    assert "--reference" in capsys.readouterr().err

@@ -5,6 +5,7 @@ agree with the float rules."""
 from __future__ import annotations
 
 import math
+import re
 import sys
 import traceback
 from pathlib import Path
@@ -78,6 +79,15 @@ def test_the_check_finds_what_it_looks_for(tmp_path):
     bad.write_text('"exec( in a string"  # eval( in a comment\nx = eval("1")\nfrom pymunk._chipmunk import lib\n'
                    'import ast\nc = space._space\nself._space = 1\nre.compile("x")\nexec(src)\n')
     assert _findings(bad) == ["2: eval(", "3: _chipmunk", "4: import ast", "5: _space", "8: exec("]
+
+
+@pytest.mark.parametrize("pkg,forbidden", [("catmouse", ("agents", "benchmarks")), ("agents", ("benchmarks",))])
+def test_packages_depend_one_way(pkg, forbidden):
+    """catmouse <- agents <- benchmarks: no import back up, not even inside a function."""
+    pattern = re.compile(rf"^\s*(from|import)\s+({'|'.join(forbidden)})\b", re.M)
+    hits = [f"{p.relative_to(ROOT)}: {m.group(0).strip()}" for p in sorted((ROOT / pkg).rglob("*.py"))
+            for m in pattern.finditer(p.read_text())]
+    assert hits == []
 
 
 def test_a_traceback_from_a_rule_inside_step_names_rules_py():

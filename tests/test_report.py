@@ -67,3 +67,16 @@ def test_two_seeds_aggregate(tmp_path):
 def test_no_runs_is_an_error(tmp_path, capsys):
     assert report.main(["--results", str(tmp_path)]) == 2
     assert "no runs" in capsys.readouterr().err
+
+
+def test_the_reference_report_is_rewritten_only_when_asked(tmp_path, capsys):
+    from pathlib import Path
+    results = Path(report.__file__).resolve().parents[1] / "results"
+    before = (results / "README.md").read_bytes()
+    assert report.main(["--results", str(results)]) == 2
+    assert "--reference" in capsys.readouterr().err
+    assert (results / "README.md").read_bytes() == before
+    # read from results/, written elsewhere: allowed, figures beside the written README
+    assert report.main(["--results", str(results), "--out", str(tmp_path / "r" / "README.md")]) == 0
+    assert (tmp_path / "r" / "toy_vs_stalker-v0" / "comparison.png").exists()
+    assert (results / "README.md").read_bytes() == before

@@ -67,6 +67,22 @@ def test_tabular_end_to_end_in_a_subprocess(tmp_path, algo):
     assert json.loads((tmp_path / "again.json").read_text())["per_episode"] == ev["per_episode"]
 
 
+def test_evaluate_check_reproduces_a_committed_run_and_flags_a_changed_one(tmp_path, capsys):
+    import shutil
+    from benchmarks.evaluate import main as evaluate_main
+    run = ROOT / "results" / "toy_vs_stalker-v0" / "scripted_still" / "seed_0"
+    assert evaluate_main(["--check", str(run)]) == 0
+    assert "same" in capsys.readouterr().out
+    copy = tmp_path / "toy_vs_stalker-v0" / "scripted_still" / "seed_0"
+    shutil.copytree(run, copy)
+    ev = json.loads((copy / "eval.json").read_text())
+    ev["per_episode"][3]["duration_s"] += 0.1
+    (copy / "eval.json").write_text(json.dumps(ev))
+    assert evaluate_main(["--check", str(run), str(copy)]) == 1
+    out = capsys.readouterr().out
+    assert "DIFF" in out and "per_episode.3.duration_s" in out and "1 of 2 run folders reproduce" in out
+
+
 def test_scripted_and_toy_learning_in_parallel_workers(tmp_path):
     """Two runs in --workers 2: the scripted random-walk toy and Q-learning of the toy alone,
     both against the stalking cat."""
@@ -188,6 +204,23 @@ def test_bad_input_refused_and_nothing_overwritten(tmp_path, capsys):
     # --resume of a finished run skips it
     assert runner.main(["--resume", *base]) == 0
     assert snapshot(tmp_path) == before
+
+
+def test_out_that_is_a_file_or_the_reference_results_is_refused(tmp_path, capsys):
+    base = ["--algo", "qlearning", "--steps", "300", "--eval-episodes", "1", "--quiet"]
+    f = tmp_path / "a_file"
+    f.write_text("x")
+    assert runner.main([*base, "--out", str(f)]) == 2
+    assert f"--out {f}: is a file, not a folder" in capsys.readouterr().err
+    assert runner.main([*base, "--out", str(f / "below")]) == 2
+    assert "is a file, not a folder" in capsys.readouterr().err
+    results = ROOT / "results"
+    before = snapshot(results)
+    assert runner.main([*base, "--out", str(results)]) == 2
+    err = capsys.readouterr().err
+    assert "committed reference results" in err and "--reference" in err
+    assert snapshot(results) == before
+    assert runner.parser().parse_args(["--algo", "qlearning"]).out == "runs"  # the scratch default
 
 
 def test_resume_without_checkpoint_is_an_error(tmp_path, capsys):

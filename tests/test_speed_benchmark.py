@@ -16,4 +16,19 @@ def test_speed_benchmark_writes_every_row(tmp_path, capsys):
     assert all(v > 0 for v in rows.values()) and got["reset_ms"] > 0
     assert got["fraction_of_floor"]["obs_mode=playmeow"] == rows["obs_mode=playmeow"] / rows[speed.FLOOR]
     printed = capsys.readouterr().out
-    assert "obs_mode=playmeow" in printed and "target 40,000" in printed
+    assert "obs_mode=playmeow" in printed
+    if speed._mpe_simple_tag() is None:  # the compare extra is not installed
+        assert "mpe2 is not installed" in printed and "times_mpe2" not in got
+        return
+    mpe = got["mpe2"]["steps_per_second"]
+    assert got["mpe2"]["env"] in ("mpe2.simple_tag_v4", "mpe2.simple_tag_v3") and mpe > 0
+    times = got["times_mpe2"][speed.DEFAULT]
+    assert times == rows[speed.DEFAULT] / mpe and got["target"]["met"] == (times >= 7.0)
+    assert f"{times:.1f}x, {'met' if times >= 7 else 'NOT met'}" in printed
+
+
+def test_speed_refuses_to_write_into_the_reference_results_unasked(capsys):
+    import pytest
+    with pytest.raises(SystemExit):
+        speed.main(["--steps", "10", "--repeats", "1", "--json", str(speed.REFERENCE_JSON)])
+    assert "--reference" in capsys.readouterr().err
