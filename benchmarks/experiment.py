@@ -269,6 +269,18 @@ def csv_columns(agents, extras) -> dict:
     return cols
 
 
+def _digits(fmt: str):
+    """Decimals of a float column's format (``".4f"`` -> 4), None for other columns."""
+    return int(fmt[1:-1]) if fmt.endswith("f") else None
+
+
+def csv_row(columns: dict, values: dict) -> dict:
+    """A row of `values` for these columns, floats rounded to the decimals the CSV keeps: the row
+    in memory is then exactly the row read back from episodes.csv (a resumed run's earlier rows)."""
+    return {k: round(values[k], d) if (d := _digits(f)) is not None and values[k] is not None else values[k]
+            for k, f in columns.items()}
+
+
 def format_rows(columns: dict, rows: list) -> str:
     """The CSV text of `rows` (dicts of numbers and strings): the one place rows become text."""
     buf = io.StringIO()
@@ -340,7 +352,7 @@ class Session:
         row.update({f"return_{a}": stats[f"return_{a}"] for a in self.env.possible_agents})
         row.update({k: stats[k] for k in ("end_reason", "bumps", "prohibited", "catches", "engaged_fraction")})
         row.update(zip(self.run.p.learner_cls.csv_extras, extras))
-        self.run.rows.append(row)
+        self.run.rows.append(csv_row(self.run.columns, row))
         self.episodes += 1
         self._progress(stats)
         if self.run.stop.is_set():
@@ -527,10 +539,8 @@ class Run:
         write_json_atomic(self.dir / "eval.json", clean(ev))  # last: it marks a finished run
 
     def curve_columns(self) -> dict:
-        """The numeric columns of the rows as episodes.csv holds them (so that a resumed run, whose
-        earlier rows come from the file, gives what an uninterrupted one gives), and the agents."""
-        rows = parse_rows(self.columns, format_rows(self.columns, self.rows), "episodes.csv", len(self.rows))
-        out = {k: np.asarray([r[k] for r in rows], dtype=float) for k in self.columns if k != "end_reason"}
+        """The numeric columns of the rows as arrays, and the agents."""
+        out = {k: np.asarray([r[k] for r in self.rows], dtype=float) for k in self.columns if k != "end_reason"}
         out["agents"] = list(self.env.possible_agents)
         return out
 

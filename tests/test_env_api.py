@@ -165,3 +165,44 @@ def test_window_stacks_oldest_first():
     assert np.array_equal(obs2["cat_0"][:d], first)
     assert np.array_equal(obs2["cat_0"][d:2 * d], first)
     assert not np.array_equal(obs2["cat_0"][2 * d:], first)
+
+
+@pytest.mark.parametrize("cfg", CONFIGS, ids=IDS)
+def test_the_feature_table_names_what_the_builders_write(cfg):
+    """Each agent's observation has exactly the features of its table, in that order: a feature
+    read by name holds what its name says (scaled as documented)."""
+    from catmouse.observations import features, state_features
+    e = parallel_env(**cfg)
+    obs, _ = e.reset(seed=4)
+    for _ in range(5):
+        obs, *_ = e.step(random_actions(e, np.random.default_rng(1)))
+    p, st = e.params, e.world
+    n = p.n_cats
+    W, H = p.width, p.height
+    for i, a in enumerate(e.possible_agents):
+        names = features(p, i)
+        assert len(obs[a]) == p.window * len(names) and len(set(names)) == len(names)
+        o = dict(zip(names, obs[a][-len(names):].tolist()))  # the newest frame
+        if p.kinematic:
+            assert o["x"] == pytest.approx(2 * st.x[i] / W - 1, abs=1e-6)
+            for j, b in enumerate(e.possible_agents):
+                if j != i:
+                    assert o[f"{b}.y"] == pytest.approx(2 * st.y[j] / H - 1, abs=1e-6)
+            if i < n:
+                assert o["tiredness"] == pytest.approx(2 * st.tiredness[i] / p.threshold - 1, abs=1e-6)
+            assert o["ray_N"] == pytest.approx(2 * e.rays()[i][2] / p.diagonal - 1, abs=1e-6)
+        elif i < n:
+            assert o["toy_dx"] == pytest.approx((st.x[n] - st.x[i]) / W, abs=1e-6)
+            assert o["engaged"] == float(st.engaged[i])
+        else:
+            for c in range(n):
+                assert o[f"cat_{c}.dy"] == pytest.approx((st.y[c] - st.y[n]) / H, abs=1e-6)
+            assert o["bound_x"] == pytest.approx(min(max(4 * min(st.x[n], W - st.x[n]) / W - 1, -1), 1), abs=1e-6)
+    names = state_features(p)
+    s = dict(zip(names, e.state().tolist()))
+    assert len(names) == e.state_space.shape[0] and s["mouse_0.x"] == pytest.approx(2 * st.x[n] / W - 1, abs=1e-6)
+
+
+def test_render_fps_follows_the_control_rate():
+    assert parallel_env(control_hz=5, physics_hz=50).metadata["render_fps"] == 5
+    assert parallel_env().metadata["render_fps"] == 10

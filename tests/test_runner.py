@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings, strategies as st
 
 from benchmarks import run as runner
 from benchmarks.experiment import RunSpec, run_one
@@ -252,3 +253,20 @@ def test_ray_local_writes_the_same_layout(tmp_path):
     ray_run = files_of(tmp_path / "cat_and_mouse-v0" / "qlearning" / "seed_1")
     loc_run = files_of(local / "cat_and_mouse-v0" / "qlearning" / "seed_1")
     assert ray_run[0] == loc_run[0] and ray_run[2] == loc_run[2]
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.tuples(st.integers(1, 10_000), st.floats(-1e6, 1e6), st.floats(0, 1),
+                          st.sampled_from(["caught", "bump", "time_limit"])), min_size=1, max_size=20))
+def test_rows_in_memory_are_the_rows_episodes_csv_gives_back(episodes):
+    """The runner keeps rows as dicts and formats them only at the CSV edge; their floats are
+    rounded to the CSV's decimals, so a resumed run's rows (read back) equal an uninterrupted one's."""
+    from benchmarks.experiment import csv_columns, csv_row, format_rows, parse_rows
+    cols = csv_columns(["cat_0", "mouse_0"], ("epsilon",))
+    rows = [csv_row(cols, {"episode": i, "steps": 10 * i, "length": n, "duration_s": n * 0.1, "return_cat_0": r,
+                           "return_mouse_0": -r / 3, "end_reason": e, "bumps": 1, "prohibited": 0, "catches": 2,
+                           "engaged_fraction": f, "epsilon": f / 2})
+            for i, (n, r, f, e) in enumerate(episodes)]
+    text = format_rows(cols, rows)
+    assert text.splitlines()[0].split(",") == list(cols)
+    assert parse_rows(cols, text, "episodes.csv", len(rows)) == rows
