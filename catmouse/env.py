@@ -20,8 +20,8 @@ from pettingzoo.utils.conversions import parallel_to_aec, parallel_to_aec_wrappe
 from catmouse import observations as O
 from catmouse import rules as R
 from catmouse.config import EnvConfig, make_config
-from catmouse.params import Params
 from catmouse.layouts import Box, Circle, check_inside, living_room, random_layout
+from catmouse.params import Params
 from catmouse.physics import World
 from catmouse.sensors import ray_distances
 from catmouse.state import WorldState
@@ -86,7 +86,10 @@ class CatMouseEnv(ParallelEnv):
     itself, its own velocity, engagement, time since engagement, distances to the bounds and
     tiredness: d = 9.
 
-    ``state()`` is the global state for centralised critics (see ``catmouse.observations``).
+    ``catmouse.observations.features(env.params, i)`` names every feature of agent i's vector in
+    order (``"x"``, ``"mouse_0.vx"``, ``"ray_NE"``, ``"toy_dx"``, …); the spaces are computed from it.
+    ``state()`` is the global state for centralised critics (its features:
+    ``catmouse.observations.state_features``).
 
     ## Rewards
     Each term is drawn from a Gaussian N(mean, std) with the env's RNG, and every step's terms are
@@ -148,13 +151,17 @@ class CatMouseEnv(ParallelEnv):
     for the cat, ≤ 30 % covered) or a list of ``Box(x, y, w, h)`` / ``Circle(x, y, r)`` (or
     ``("box", x, y, w, h)`` / ``("circle", x, y, r)``). ``turn_taking=True`` moves the cats for a
     whole control period with the toy held still, then the toy with the cats held (Game of Cat and
-    Mouse's turns). A bad value raises ``ValueError`` naming the field and the value.
+    Mouse's turns); the rules (catches, rewards, ends) are applied once both have moved, as in the
+    authors' code (its ``Environment.run``: the cat's turn, the mouse's turn, then the checks). A bad value raises ``ValueError`` naming the field and the value.
 
     ``reset(seed=None, options=None)``: ``options={"positions": {agent: (x, y)}, "headings":
     {cat: radians}}`` places agents (checked against the room and the furniture; a random layout
     is then drawn around them); other keys are ignored. Hooks: :meth:`set_interest` (a cat
     model's interest), ``env.on_substep = f(env, [(x, y, vx, vy)])`` (called after every physics
-    tick, for 50 Hz session logs), ``env.world`` (the live :class:`catmouse.state.WorldState`).
+    tick, for 50 Hz session logs), ``env.world`` (the live :class:`catmouse.state.WorldState`),
+    ``env.physics`` (the episode's :class:`catmouse.physics.World`; its ``space`` is a real
+    ``pymunk.Space`` whose queries work) and ``env.params`` (the values derived from the config,
+    :class:`catmouse.params.Params`).
 
     Determinism: one RNG, seeded by ``reset(seed=...)``; the same seed and actions give
     bit-identical observations, rewards and infos, in two fresh envs and across resets of one.

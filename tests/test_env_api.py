@@ -206,3 +206,19 @@ def test_the_feature_table_names_what_the_builders_write(cfg):
 def test_render_fps_follows_the_control_rate():
     assert parallel_env(control_hz=5, physics_hz=50).metadata["render_fps"] == 5
     assert parallel_env().metadata["render_fps"] == 10
+
+
+def test_one_frozen_params_object_derived_from_the_config():
+    import dataclasses
+    from catmouse.params import Params
+    e = parallel_env(n_cats=2, control_hz=5, physics_hz=50, toy="dot", rewards="playmeow")
+    p = e.params
+    assert p == Params.of(e.config) and p.config is e.config
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        p.dt = 1.0
+    assert (p.dt, p.substeps, p.dot, p.n_cats) == (0.2, 10, True, 2)
+    assert p.v_max == (3.0, 3.0, 4.0) and p.radius == (0.12, 0.12, 0.01)
+    # one step's Gaussian draws: each cat's terms, then the toy's, in term order
+    cat = [e.config.rewards.cat[k].mean for k in p.cat_terms]
+    toy = [e.config.rewards.toy[k].mean for k in p.toy_terms]
+    assert list(p.draw_mean) == cat + cat + toy and p.n_draws == 2 * 4 + 6

@@ -32,3 +32,14 @@ def test_speed_refuses_to_write_into_the_reference_results_unasked(capsys):
     with pytest.raises(SystemExit):
         speed.main(["--steps", "10", "--repeats", "1", "--json", str(speed.REFERENCE_JSON)])
     assert "--reference" in capsys.readouterr().err
+
+
+def test_runner_speed_says_what_it_does_as_it_goes(tmp_path, capsys):
+    from benchmarks import runner_speed
+    out = tmp_path / "runner.json"
+    assert runner_speed.main(["--steps", "300", "--repeats", "1", "--json", str(out)]) == 0
+    printed = capsys.readouterr().out.splitlines()
+    assert printed[0].startswith("4 measurements of 300 env steps each")
+    assert sum(line.startswith("  round 1/1:") for line in printed) == 4
+    got = json.loads(out.read_text())
+    assert len(got["steps_per_second"]) == 4 and all(v > 0 for _, v in got["steps_per_second"])

@@ -127,9 +127,11 @@ def test_turret_action_equals_the_greedy_pick_on_the_same_env_observation(spec):
 def test_discrete_index_to_dot_action_mapping():
     """An index changes the velocity level by DISCRETE_ACTIONS[i]; the dot moves at the level's
     velocity (v_max/2 a level, capped at v_max) in m/s, so the action is that over dot_speed."""
+    from catmouse.params import Params
     toy = LearnedToy(RUNS[0])
     toy.prepare((4.0, 3.0), 1, 0.02)
     assert toy.every == 5  # 10 Hz decisions on a 50 Hz loop
+    assert toy.params == Params.of(toy.config)  # the env's derived values, for the turret's room
     vmax = toy.toy_vmax
     assert vmax == 1.5
     cases = [((0, 0), 8, (1, 1)), ((1, 1), 8, (2, 2)), ((2, 2), 8, (2, 2)), ((2, 0), 3, (1, 0)), ((-2, 1), 0, (-2, 0))]
