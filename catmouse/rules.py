@@ -234,12 +234,18 @@ class StepResult(NamedTuple):
     truncated: bool
 
 
+def _level_zero(p: Params, st, i: int) -> bool:
+    """Discrete mode: agent i's velocity level is (0, 0)."""
+    return p.discrete and st.level_x[i] == 0 and st.level_y[i] == 0
+
+
 def advance(st, p: Params, samples, boxes: tuple, circles: tuple) -> StepResult:
     """Everything that follows the physics of one control period, on the plain state `st`.
 
     Updates headings, tiredness, engagement (:func:`cat_rules`, per cat), the catch events,
-    PlayMeow's session counters and the prohibited-zone count in place; `samples` holds the step's ``p.n_draws``
-    Gaussian samples (each cat's terms, then the toy's; see :attr:`Params.draw_mean`).
+    PlayMeow's session counters and the prohibited-zone count in place; `samples` holds the
+    step's ``p.n_draws`` Gaussian samples (each cat's terms, then the toy's; see
+    :attr:`Params.draw_mean`).
     """
     n = p.n_cats
     tx, ty = st.x[n], st.y[n]
@@ -250,9 +256,8 @@ def advance(st, p: Params, samples, boxes: tuple, circles: tuple) -> StepResult:
     cat_terms = []
     k = len(p.cat_terms)
     for c in range(n):
-        level_zero = p.discrete and st.level_x[c] == 0 and st.level_y[c] == 0
         r = cat_rules(p, st.heading[c], st.tiredness[c], st.since_engaged[c], st.interest[c], st.x[c], st.y[c],
-                      st.vx[c], st.vy[c], level_zero, tx, ty)
+                      st.vx[c], st.vy[c], _level_zero(p, st, c), tx, ty)
         st.heading[c], st.tiredness[c], st.since_engaged[c], st.engaged[c] = (r.heading, r.tiredness,
                                                                               r.since_engaged, r.engaged)
         nearest = min(nearest, r.distance)
@@ -282,8 +287,7 @@ def advance(st, p: Params, samples, boxes: tuple, circles: tuple) -> StepResult:
                  "early_end": early, "distance": p.dt * appropriate_distance(nearest, *p.appropriate),
                  "prohibited": st.prohibited}
     else:
-        toy_level_zero = p.discrete and st.level_x[n] == 0 and st.level_y[n] == 0
-        toy_sed = sedentary(math.hypot(st.vx[n], st.vy[n]), toy_level_zero, p.sedentary_speed)
+        toy_sed = sedentary(math.hypot(st.vx[n], st.vy[n]), _level_zero(p, st, n), p.sedentary_speed)
         flags = {"alive": 1, "proximity": any_near, "sedentary": toy_sed, "bump": st.toy_contact}
     flags[CATCH_TERM] = catches
     toy_terms = gaussian_terms(p.toy_terms, flags, samples[k * n:])

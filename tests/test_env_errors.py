@@ -1,14 +1,13 @@
 """Bad input: a ValueError that names the field or the agent, and nothing half-applied."""
 
 import copy
-import math
 import re
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from catmouse.config import BodyConfig, RewardConfig, make_config
+from catmouse.config import BodyConfig, RewardConfig
 from catmouse.env import parallel_env
 
 

@@ -312,7 +312,13 @@ def test_hardware_in_the_loop_with_the_simulator(tmp_path, cat):
     start = src.toy_start
     env_dots = []  # where the env's dot is at each tick, after the source stepped the env
     read = src.read
-    src.read = lambda now: (fixes := read(now), env_dots.append((src.env.world.x[-1], src.env.world.y[-1])))[0]
+
+    def read_and_note(now):
+        fixes = read(now)
+        env_dots.append((src.env.world.x[-1], src.env.world.y[-1]))
+        return fixes
+
+    src.read = read_and_note
     backend = SimulatedServos(clock.now)
     policy = load_policy("scripted:run_away", rng=np.random.default_rng(3))
     rt = TurretRuntime(cal, backend, src, policy, SafetyLayer(cal), clock, duration=10.0, log_path=tmp_path / "hil")
