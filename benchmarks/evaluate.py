@@ -1,5 +1,5 @@
 """The final evaluation: a saved policy plays held-out env seeds; every metric of
-``benchmarks.metrics`` with its 95 % interval.
+``catmouse.metrics`` with its 95 % interval (``benchmarks.metrics``).
 
 The runner calls :func:`evaluate` after training, on the policy it reloads from the run folder
 (so the saved files are what gets evaluated). ``python -m benchmarks.evaluate RUN_DIR`` does the
@@ -18,6 +18,7 @@ import math
 import sys
 from pathlib import Path
 
+from benchmarks.io import check_output, write_json_atomic
 from benchmarks.metrics import summarize_episodes
 from benchmarks.tasks import eval_env_seeds
 from catmouse.metrics import RecordEpisodeStatistics
@@ -88,11 +89,17 @@ def main(argv=None) -> int:
     ap.add_argument("run_dir", nargs="+", help="runs/<task>/<algo>/seed_<n> (several with --check)")
     ap.add_argument("--episodes", type=int, help="evaluation episodes (default: the run's)")
     ap.add_argument("--out", help="write the JSON here instead of printing it")
+    ap.add_argument("--reference", action="store_true", help="allow --out inside results/")
     ap.add_argument("--check", action="store_true",
                     help="compare with each folder's eval.json: every number must come out the same (exit 1 if not)")
     args = ap.parse_args(argv)
     if len(args.run_dir) > 1 and not args.check:
         ap.error("several run folders need --check")
+    if args.out:
+        try:
+            check_output(args.out, args.reference, "--out", folder=False)
+        except ValueError as e:
+            ap.error(str(e))
     bad = 0
     for run_dir in args.run_dir:
         try:
@@ -108,7 +115,6 @@ def main(argv=None) -> int:
             print(f"{'DIFF' if diff else 'same'}  {run_dir}" + (f"  (new metrics: {', '.join(added)})" if added else "")
                   + "".join(f"\n      {d}" for d in diff[:5]), flush=True)
         elif args.out:
-            from benchmarks.io import write_json_atomic
             write_json_atomic(args.out, res)
         else:
             json.dump(res["metrics"], sys.stdout, indent=2)

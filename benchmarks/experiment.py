@@ -145,6 +145,21 @@ def normalise(obj):
     return json.loads(json.dumps(clean(jsonable(obj)), sort_keys=True, default=str))
 
 
+DOT_ONLY = ("head_keep_out",)
+"""Env config fields that play no part with a toy mouse: left out when a mouse run's recorded
+config is compared with the command line's (runs recorded under env v0, whose default head
+keep-out was 0.05 m, still match their tasks)."""
+
+
+def comparable(identity: dict) -> dict:
+    """A run's identity as it is compared: without the env fields its toy does not use."""
+    env = identity.get("task", {}).get("env_config", {})
+    if env.get("toy") != "mouse":
+        return identity
+    env = {k: v for k, v in env.items() if k not in DOT_ONLY}
+    return {**identity, "task": {**identity["task"], "env_config": env}}
+
+
 def differences(a, b, path="") -> list:
     if isinstance(a, dict) and isinstance(b, dict):
         out = []
@@ -232,7 +247,7 @@ def prepare(spec: RunSpec, task=None) -> Prepared:
             existing = json.loads(cfg_path.read_text())["run"]
         except (json.JSONDecodeError, KeyError, OSError) as e:
             raise RunError(f"{cfg_path} is not a run's config ({e}); not touching {run_dir}") from None
-        diff = differences(existing, identity)
+        diff = differences(comparable(existing), comparable(identity))
         if diff:
             raise RunError(f"{run_dir} holds a run with another config; not overwriting it. Differences: "
                            + "; ".join(diff[:6]) + (" ..." if len(diff) > 6 else "")

@@ -34,12 +34,12 @@ import math
 
 import numpy as np
 
-from catmouse.metrics import BEHAVIOUR_METRICS, EPISODE_METRICS as BASE_METRICS
+from catmouse.metrics import BEHAVIOUR_METRICS, EPISODE_METRICS
 
 CURVE_BINS = 20
 
-EPISODE_METRICS = BASE_METRICS + BEHAVIOUR_METRICS
-"""Per-episode evaluation metrics (with ``return_<agent>`` and ``avg_reward_<agent>``)."""
+EVAL_METRICS = EPISODE_METRICS + BEHAVIOUR_METRICS
+"""The per-episode metrics an evaluation summarises (with ``return_<agent>`` and ``avg_reward_<agent>``)."""
 
 
 def mean_ci(values, confidence: float = 0.95) -> dict:
@@ -59,7 +59,7 @@ def mean_ci(values, confidence: float = 0.95) -> dict:
 
 def summarize_episodes(rows: list, agents) -> dict:
     """Per-metric ``mean_ci`` over evaluation episodes, plus ``end_reasons`` counts."""
-    keys = list(EPISODE_METRICS) + [f"{p}_{a}" for a in agents for p in ("return", "avg_reward")]
+    keys = list(EVAL_METRICS) + [f"{p}_{a}" for a in agents for p in ("return", "avg_reward")]
     out = {k: mean_ci([r[k] for r in rows]) for k in keys}
     reasons = {}
     for r in rows:

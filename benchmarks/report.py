@@ -8,12 +8,12 @@ for: ``python -m benchmarks.report --results results --reference``.
 For every task folder under ``--results`` and every algorithm folder in it, the runs
 ``seed_*/eval.json`` contribute their evaluation means; the table gives, per metric, the mean over
 seeds ± the half-width of a 95 % Student-t interval over seeds (definitions:
-``benchmarks.metrics``). The README also lists the commands that produced the runs (from each
-``config.json``), the git commits, the comparison figure (``comparison.png``: final duration per
-algorithm and the mean learning curves, written to ``<task>/comparison.png`` beside the README), a task's
-``NOTES.md`` when there is one, and the speed
-figures of ``runner_speed.json`` when present. Unfinished runs (no ``eval.json``) are listed, not
-averaged.
+``catmouse.metrics``; the summaries: ``benchmarks.metrics``). The README also lists the commands
+that produced the runs (from each ``config.json``), the git commits, the comparison figure
+(``comparison.png``: final duration per algorithm and the mean learning curves, written to
+``<task>/comparison.png`` beside the README), a task's ``NOTES.md`` when there is one, and the
+speed figures of ``runner_speed.json`` when present. Unfinished runs (no ``eval.json``) are
+listed, not averaged.
 """
 
 from __future__ import annotations
@@ -164,7 +164,7 @@ def render(results: Path, data: dict, plots: dict, report_cmd: str) -> str:
              "(`<task>/<algorithm>/seed_<n>/`: config.json, episodes.csv, eval.json, curves.png, checkpoints). "
              "Each cell is the mean over seeds of the runs' final evaluation means (held-out env seeds, "
              "greedy policies) ± the half-width of a 95 % Student-t interval over seeds. Metric definitions: "
-             "`benchmarks/metrics.py`.", "", "## How they were produced", "", "```bash"]
+             "`catmouse/metrics.py`.", "", "## How they were produced", "", "```bash"]
     lines += commands(data) + [report_cmd, "```", ""]
     cs = commits(data)
     if cs:

@@ -295,8 +295,11 @@ class ObsConfig:
 HEAD_KEEP_OUT = 0.20
 """Metres: the laser dot keeps this far from the centre of a cat's head — in the simulator a
 prohibited-zone event (``EnvConfig.head_keep_out``), on the turret a hard limit
-(``catmouse.turret.safety.SafetyConfig.keepout_radius``): one distance, so a dot policy trains
-with the margin it runs under."""
+(``catmouse.turret.safety.SafetyConfig.keepout_radius``): one radius, so a dot policy trains
+with the margin it runs under. Where the head is differs with what is known of the cat: the
+simulator puts it ``cat_body.radius`` (0.12 m) ahead of the body's centre; the turret
+``head_offset`` (0.15 m) ahead of the tracked point, and widens the zone when the heading is
+unknown."""
 
 @dataclass(frozen=True)
 class EnvConfig:
@@ -429,9 +432,11 @@ def config_from_jsonable(d: dict) -> EnvConfig:
         if not isinstance(doc, dict):
             raise ValueError(f"{where}={doc!r}: must be a dict of {cls.__name__} fields")
         names = {f.name for f in fields(cls)}
-        unknown = sorted(set(doc) - names)
+        unknown, missing = sorted(set(doc) - names), sorted(names - set(doc))
         if unknown:
             raise ValueError(f"{where}: unknown field {unknown[0]!r} of {cls.__name__}")
+        if missing:  # never today's default in place of what was recorded
+            raise ValueError(f"{where}: no field {missing[0]!r} of {cls.__name__}")
         kw = {}
         for k, v in doc.items():
             if k in nested:

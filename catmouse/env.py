@@ -252,8 +252,7 @@ class CatMouseEnv(ParallelEnv):
         self.world = WorldState(
             x=[q[0] for q in positions], y=[q[1] for q in positions], vx=[0.0] * (n + 1), vy=[0.0] * (n + 1),
             level_x=[0] * (n + 1), level_y=[0] * (n + 1), heading=heading, tiredness=[0.0] * n,
-            interest=[1.0] * n, engaged=[False] * n, since_engaged=[smax] * n, shapes=shapes,
-            paw_on_toy=[math.dist(q, positions[n]) <= cfg.catch_distance for q in positions[:n]])
+            interest=[1.0] * n, engaged=[False] * n, since_engaged=[smax] * n, shapes=shapes)
         self._z = None
         self._zi = Z_BLOCK
         self._rays = None
@@ -318,7 +317,8 @@ class CatMouseEnv(ParallelEnv):
         if not self.agents:
             if self.world is None:
                 raise ValueError("step() before reset(): call reset() first")
-            who = f"action for agent {next(iter(actions))!r}: that agent is not alive; " if actions else ""
+            who = (f"action for agent {next(iter(actions))!r}: that agent is not alive; "
+                   if isinstance(actions, dict) and actions else "")
             raise ValueError(f"{who}step() called with no live agents: the episode has ended, call reset()")
         if type(actions) is dict and len(actions) == len(self.agents):
             # Fast paths, for exactly the live agents (all agents live until the end): plain ints,

@@ -98,7 +98,10 @@ def kinematic_all(st, rays: list, p: Params) -> list:
 
 
 def playmeow_all(st, p: Params) -> list:
-    """Every agent's PlayMeow vector, cats first, then the toy, as one flat list."""
+    """Every agent's PlayMeow vector, cats first, then the toy, as one flat list. (It and
+    :func:`global_state` scale as ``2·t/threshold − 1`` where :func:`kinematic_all` multiplies by
+    ``p.tired2``: the same value up to the last bit, kept as each was written so that recorded
+    episodes stay bit for bit.)"""
     n = p.n_cats
     W, H = p.width, p.height
     smax = p.since_engaged_max

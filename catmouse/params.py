@@ -1,9 +1,9 @@
-"""The numbers the rules, the observations and the sensors read, derived once from an EnvConfig.
+"""The numbers the rules and the observations read, derived once from an EnvConfig.
 
 :class:`Params` is built once per env (``Params.of(config)``) and passed to every rule and
-observation function; the turret's learned toy builds one for its room. Each derived fact is
-computed here and nowhere else: per-agent body values in agent order (the cats, then the toy),
-the scalings of the observations, the reward terms of each role and the order of the step's
+observation function; the turret's learned toy builds one for its room. The derived facts are
+computed here: per-agent body values in agent order (the cats, then the toy), the scale factors
+of the kinematic observations, the reward terms of each role and the order of the step's
 Gaussian draws.
 """
 

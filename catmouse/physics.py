@@ -1,4 +1,4 @@
-"""The one module that touches pymunk.
+"""The physics: the one module of the env that touches pymunk (with :mod:`catmouse.pymunk_shim`).
 
 A :class:`World` is one ``pymunk.Space``, rebuilt from scratch at every reset with its shapes
 added in a fixed order (a reused space diverges through cached contact impulses, pymunk #181).

@@ -124,7 +124,8 @@ def read_q_tables(path) -> QTables:
         except (OSError, ValueError, KeyError, TypeError) as e:
             raise ValueError(f"{path} carries no env config, and {cfg_path} does not give one "
                              f"(run.task.env_config, run.algo_config): {type(e).__name__}: {e}") from None
-        meta = dict(meta, config=cfg, algo=run.get("algo"))
+        meta = dict(meta, config=cfg, task=run["task"].get("name"), seed=run.get("seed"))
+        meta.setdefault("algo", run.get("algo"))  # older files name the learner's class; checkpoints nothing
     try:
         kw = discretize_kwargs(cfg)
     except (KeyError, TypeError, ValueError) as e:

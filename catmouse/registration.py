@@ -7,6 +7,11 @@ plays exactly the game the benchmark runner trains on (keyword arguments overrid
 e.g. ``render_mode="rgb_array"``). The tasks are documented in :mod:`catmouse.tasks`.
 
 Episodes end through the env (``max_cycles`` truncation), so no ``TimeLimit`` is added.
+
+Before env v1 the ids were ``catmouse/ToyVsStalker-v0``, ``ToyVsChaser-v0``, ``DotVsPlayMeow-v0``
+and ``CatVsRandomToy-v0``; they played the env's default rewards, not the runner's tasks, and are
+gone. Their games are now the tasks ``toy_vs_stalker-v0`` (with that task's rewards),
+``toy_vs_chaser-v0``, ``dot_vs_playmeow_cat-v0`` and ``cat_vs_random_toy-v0``.
 """
 
 from __future__ import annotations

@@ -104,7 +104,7 @@ def test_stepping_after_the_end_or_before_reset_raises_and_changes_nothing():
     _, _, _, trunc, _ = e.step({"cat_0": 4, "mouse_0": 4})
     assert all(trunc.values()) and e.agents == []
     before = snapshot(e)
-    for empty in ({}, {"cat_0": 4, "mouse_0": 4}):  # {} used to go on simulating with fresh rewards
+    for empty in ({}, {"cat_0": 4, "mouse_0": 4}, 5):  # {} used to go on simulating with fresh rewards
         with pytest.raises(ValueError, match="the episode has ended, call reset"):
             e.step(empty)
     assert repr(snapshot(e)) == repr(before) and e.world.step == 2

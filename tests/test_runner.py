@@ -16,7 +16,7 @@ from hypothesis import given, settings, strategies as st
 
 from benchmarks import run as runner
 from benchmarks.experiment import RunSpec, run_one
-from benchmarks.metrics import EPISODE_METRICS
+from benchmarks.metrics import EVAL_METRICS
 
 ROOT = Path(__file__).resolve().parent.parent
 ENV = dict(os.environ, PYTHONPATH=str(ROOT))
@@ -39,7 +39,7 @@ def check_run_folder(run_dir: Path, learners, agents=("cat_0", "mouse_0"), table
     for k in ("steps", "length", "duration_s", "end_reason", "bumps", "prohibited", "engaged_fraction"):
         assert k in rows[0]
     ev = json.loads((run_dir / "eval.json").read_text())
-    for k in EPISODE_METRICS + tuple(f"return_{a}" for a in agents):
+    for k in EVAL_METRICS + tuple(f"return_{a}" for a in agents):
         m = ev["metrics"][k]
         assert set(m) == {"mean", "ci95", "n"}, k
     assert all(s >= 2_000_000_000 for s in ev["env_seeds"])  # held out
@@ -222,6 +222,20 @@ def test_out_that_is_a_file_or_the_reference_results_is_refused(tmp_path, capsys
     assert "committed reference results" in err and "--reference" in err
     assert snapshot(results) == before
     assert runner.parser().parse_args(["--algo", "qlearning"]).out == "runs"  # the scratch default
+
+
+def test_committed_runs_of_env_v0_still_match_their_tasks(capsys):
+    """Recorded with env v0's head keep-out (0.05 m, a dot-only field), a toy-mouse run is still its
+    task's run: --resume skips it, and nothing is written."""
+    results = ROOT / "results"
+    before = snapshot(results / "toy_vs_stalker-v0" / "qlearning")
+    args = ["--algo", "qlearning", "--task", "toy_vs_stalker-v0", "--seeds", "0", "--out", str(results), "--reference",
+            "--resume", "--quiet"]
+    assert runner.main(args) == 0
+    assert "complete (skipped)" in capsys.readouterr().out
+    assert snapshot(results / "toy_vs_stalker-v0" / "qlearning") == before
+    cfg = json.loads((results / "toy_vs_stalker-v0" / "qlearning" / "seed_0" / "config.json").read_text())
+    assert cfg["run"]["task"]["env_config"]["head_keep_out"] == 0.05  # what it was recorded with
 
 
 def test_resume_without_checkpoint_is_an_error(tmp_path, capsys):

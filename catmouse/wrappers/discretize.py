@@ -54,7 +54,6 @@ class Discretize:
         self.obstacle_near = float(obstacle_near)
         self.bound_near = float(bound_near)
         self._i = config.agents.index(agent)
-        self._n_cats = config.n_cats
         self._is_cat = self._i < config.n_cats
         self._mode = config.obs.mode
         names = features(Params.of(config), self._i)

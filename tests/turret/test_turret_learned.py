@@ -188,6 +188,13 @@ def test_cli_session_with_a_learned_toy(capsys):
     assert summary["end_reason"] == "duration" or summary["end_reason"].startswith("source_finished:")
 
 
+def test_an_older_table_file_and_a_checkpoint_describe_their_run():
+    for path in (RUNS[0], next((RUNS[0] / "checkpoints").glob("step_*.npz"))):
+        d = LearnedToy(path).describe()
+        assert (d["task"], d["seed"], d["run_dir"]) == ("toy_vs_stalker-v0", 0, str(RUNS[0]))
+        assert d["algo"] in ("QLearning", "qlearning")
+
+
 def test_a_run_with_the_cat_and_the_toy_learning_uses_the_toys_table():
     run = ROOT / "results" / "cat_and_mouse-v0" / "qlearning" / "seed_0"
     toy = LearnedToy(run)
