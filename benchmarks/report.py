@@ -34,6 +34,7 @@ COLUMNS = (
     ("engaged_fraction", "engaged fraction", 3),
     ("engagement_s", "engaged (s)", 1),
     ("caught", "catch rate", 2),
+    ("catches", "catches", 1),
     ("bumps", "bumps", 2),
     ("prohibited", "prohibited", 2),
     ("response_latency_s", "response latency (s)", 2),

@@ -116,12 +116,12 @@ class World:
         given back after the last) — used for turn-taking. ``on_substep(world)`` is called after
         every tick (session recording).
         """
-        space = self.space
+        space, set_force = self.space, shim.set_force
         if moving is None:
             pairs = list(zip(self._handles, forces))
             for _ in range(substeps):
                 for h, force in pairs:
-                    shim.set_force(h, force)
+                    set_force(h, force)
                 space.step(dt)
                 if on_substep is not None:
                     on_substep(self)
@@ -130,7 +130,7 @@ class World:
         for _ in range(substeps):
             for body, h, force, m in zip(self.bodies, self._handles, forces, moving):
                 if m:
-                    shim.set_force(h, force)
+                    set_force(h, force)
                 else:
                     body.velocity = (0.0, 0.0)
             space.step(dt)

@@ -41,9 +41,9 @@ def handle(body: pymunk.Body):
     return body._body
 
 
-def set_force(h, force: tuple) -> None:
-    """``body.force = force`` for the body of handle `h`."""
-    _set_force(h, force)
+set_force = _set_force
+"""``set_force(h, force)``: ``body.force = force`` for the body of handle `h` (chipmunk's
+``cpBodySetForce`` itself, called in the tick loop: no Python frame in between)."""
 
 
 def state(h) -> tuple:
