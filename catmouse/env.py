@@ -467,7 +467,7 @@ class CatMouseEnv(ParallelEnv):
     def _observe(self, reset=False):
         st, p = self.world, self.params
         flat = O.kinematic_all(st, self.rays(), p) if p.kinematic else O.playmeow_all(st, p)
-        arr = np.array(flat, np.float32)  # every agent's vector; each agent gets its slice
+        arr = O.as_array(flat)  # every agent's vector; each agent gets its slice
         if p.window == 1:
             return {a: arr[i:j] for a, i, j in self._slices}
         if reset:
@@ -480,7 +480,7 @@ class CatMouseEnv(ParallelEnv):
     def state(self) -> np.ndarray:
         if self.world is None:
             raise ValueError("state() before reset(): call reset() first")
-        return np.array(O.global_state(self.world, self.rays(), self.params), dtype=np.float32)
+        return O.as_array(O.global_state(self.world, self.rays(), self.params))
 
     # ------------------------------------------------------------------ hooks for cat models
     def set_interest(self, agent: str, interest: float) -> None:

@@ -18,18 +18,26 @@ write exactly those features in that order (a test checks both against each othe
     since own last engagement, own distances to the bounds, tiredness.
 A window of k stacks the last k vectors, oldest first (the first observation of an episode fills
 the window).
+
+The builders scale; :func:`as_array` makes the float32 vector and clips it to [−1, 1] once
+(only the velocities, the tiredness and the distances to the bounds can leave it; clipping the
+float32 value gives exactly what clipping the float before the cast would).
 """
 
 from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from catmouse.params import Params
 from catmouse.sensors import RAY_NAMES
 
 
-def _clip(v: float) -> float:
-    return min(max(v, -1.0), 1.0)
+def as_array(values: list) -> np.ndarray:
+    """The builders' values as a float32 array, clipped to [−1, 1]."""
+    arr = np.array(values, dtype=np.float32)
+    return np.clip(arr, -1.0, 1.0, out=arr)
 
 
 # --------------------------------------------------------------------------- the feature table
@@ -83,13 +91,13 @@ def kinematic_all(st, rays: list, p: Params) -> list:
     kin = []
     for j in range(n + 1):
         vm = p.v_max[j]
-        kin.append((st.x[j] * p.sx - 1.0, st.y[j] * p.sy - 1.0, _clip(st.vx[j] / vm), _clip(st.vy[j] / vm)))
+        kin.append((st.x[j] * p.sx - 1.0, st.y[j] * p.sy - 1.0, st.vx[j] / vm, st.vy[j] / vm))
     out = []
     for i in range(n + 1):
         out += kin[i]
         if i < n:
             h = st.heading[i]
-            out += (math.cos(h), math.sin(h), _clip(st.tiredness[i] * p.tired2 - 1.0))
+            out += (math.cos(h), math.sin(h), st.tiredness[i] * p.tired2 - 1.0)
         for j in range(n + 1):
             if j != i:
                 out += kin[j]
@@ -110,16 +118,16 @@ def playmeow_all(st, p: Params) -> list:
     toy = []
     for c in range(n):
         x, y, vm = st.x[c], st.y[c], p.v_max[c]
-        vx, vy = _clip(st.vx[c] / vm), _clip(st.vy[c] / vm)
+        vx, vy = st.vx[c] / vm, st.vy[c] / vm
         eng = 1.0 if st.engaged[c] else 0.0
         since = 2.0 * min(st.since_engaged[c], smax) / smax - 1.0
-        bx = _clip(4.0 * min(W - x, x) / W - 1.0)
-        by = _clip(4.0 * min(H - y, y) / H - 1.0)
-        tired = _clip(2.0 * st.tiredness[c] / p.threshold - 1.0)
+        bx = 4.0 * min(W - x, x) / W - 1.0
+        by = 4.0 * min(H - y, y) / H - 1.0
+        tired = 2.0 * st.tiredness[c] / p.threshold - 1.0
         toy += ((x - tx) / W, (y - ty) / H, vx, vy, eng, since)
         out += ((tx - x) / W, (ty - y) / H, vx, vy, eng, since, bx, by, tired)
     out += toy
-    out += (_clip(4.0 * min(W - tx, tx) / W - 1.0), _clip(4.0 * min(H - ty, ty) / H - 1.0))
+    out += (4.0 * min(W - tx, tx) / W - 1.0, 4.0 * min(H - ty, ty) / H - 1.0)
     return out
 
 
@@ -131,11 +139,11 @@ def global_state(st, rays: list, p: Params) -> list:
     out = []
     for j in range(n + 1):
         vm = p.v_max[j]
-        out += [2.0 * st.x[j] / W - 1.0, 2.0 * st.y[j] / H - 1.0, _clip(st.vx[j] / vm), _clip(st.vy[j] / vm)]
+        out += [2.0 * st.x[j] / W - 1.0, 2.0 * st.y[j] / H - 1.0, st.vx[j] / vm, st.vy[j] / vm]
     for c in range(n):
-        out += [math.cos(st.heading[c]), math.sin(st.heading[c]), _clip(2.0 * st.tiredness[c] / p.threshold - 1.0),
+        out += [math.cos(st.heading[c]), math.sin(st.heading[c]), 2.0 * st.tiredness[c] / p.threshold - 1.0,
                 2.0 * st.interest[c] - 1.0, 1.0 if st.engaged[c] else 0.0]
     for j in range(n + 1):
         out += [d * p.inv_diag2 - 1.0 for d in rays[j]]
-    out.append(_clip(2.0 * st.step / p.max_cycles - 1.0))
+    out.append(2.0 * st.step / p.max_cycles - 1.0)
     return out

@@ -10,9 +10,9 @@ constant over a control period (see :func:`catmouse.rules.control_force`); colli
 The world is built and stepped with pymunk's public API, so ``World.space`` is an ordinary
 ``pymunk.Space``: its ``shapes`` and ``bodies`` are the room's, and its queries
 (``point_query``, ``segment_query_first``, ...) work on it. ``World.bodies`` are the agents'
-bodies in agent order. Only the tick loop's force writes and the reads of positions and
-velocities go through :mod:`catmouse.pymunk_shim` (the chipmunk calls behind ``Body.force``,
-``Body.position`` and ``Body.velocity``, several times cheaper than those properties).
+bodies in agent order. Only the tick loop — the force writes, ``Space.step`` and the reads of
+positions and velocities — goes through :mod:`catmouse.pymunk_shim`, which makes the chipmunk
+calls behind them (several times cheaper than pymunk's wrappers).
 
 Collision categories: cats collide with walls, furniture and other cats; a `mouse` toy with walls
 and furniture; a `dot` toy with walls only (it passes over furniture). Cats and the toy never
@@ -116,13 +116,13 @@ class World:
         given back after the last) — used for turn-taking. ``on_substep(world)`` is called after
         every tick (session recording).
         """
-        space, set_force = self.space, shim.set_force
+        space, set_force, space_step = self.space, shim.set_force, shim.step
         if moving is None:
             pairs = list(zip(self._handles, forces))
             for _ in range(substeps):
                 for h, force in pairs:
                     set_force(h, force)
-                space.step(dt)
+                space_step(space, dt)
                 if on_substep is not None:
                     on_substep(self)
             return
@@ -133,7 +133,7 @@ class World:
                     set_force(h, force)
                 else:
                     body.velocity = (0.0, 0.0)
-            space.step(dt)
+            space_step(space, dt)
             if on_substep is not None:
                 on_substep(self)
         for body, v in held:

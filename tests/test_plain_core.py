@@ -21,7 +21,8 @@ from catmouse.env import parallel_env
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("catmouse", "agents", "benchmarks")
 SHIM = ROOT / "catmouse" / "pymunk_shim.py"
-PRIVATE = ("_space", "_locked", "_body", "_bodies", "_shapes", "_handlers")
+PRIVATE = ("_space", "_locked", "_body", "_bodies", "_shapes", "_handlers", "_bodies_to_check", "_removed_shapes",
+           "_add_later", "_remove_later", "_post_step_callbacks")
 """Private attributes of pymunk's Space and Body (read as ``obj._name`` of another object)."""
 
 
@@ -66,10 +67,68 @@ def test_no_code_generated_at_runtime_and_no_private_pymunk(pkg):
     assert found == []
 
 
-def test_the_shim_is_small_and_uses_only_what_it_checks():
+def test_the_shim_is_small_and_uses_only_what_it_documents():
     text = SHIM.read_text()
-    assert len(text.splitlines()) < 70
-    assert [f.split(": ")[1] for f in _findings(SHIM)] == ["_chipmunk"] + ["_body"] * 4
+    assert len(text.splitlines()) < 100
+    used = {f.split(": ")[1] for f in _findings(SHIM)}
+    assert used == {"_chipmunk", "_body", "_space", "_locked", "_bodies_to_check", "_removed_shapes", "_add_later",
+                    "_remove_later", "_post_step_callbacks"}
+
+
+def _twin_spaces():
+    """Two identical spaces, a disc pushed into a wall of each, stepped once by pymunk."""
+    import pymunk
+    out = []
+    for _ in range(2):
+        space = pymunk.Space()
+        wall = pymunk.Segment(space.static_body, (1, -1), (1, 1), 0.05)
+        body = pymunk.Body(1.0, float("inf"))
+        body.position = (0.7, 0.0)
+        disc = pymunk.Circle(body, 0.2)
+        space.add(wall, body, disc)
+        space.step(0.01)
+        out.append((space, body))
+    return out
+
+
+def test_the_shim_step_is_pymunks_step_even_when_a_callback_changes_the_space():
+    """A collision callback removes the wall and adds a ball during a tick: pymunk defers both
+    to the end of its step, and so does the shim's step (through Space.step(0.0), which chipmunk
+    does not step); before and after, both spaces move bit for bit alike."""
+    import pymunk
+    from catmouse import pymunk_shim as shim
+    states = []
+    for stepper, (space, body) in zip((shim.step, pymunk.Space.step), _twin_spaces()):
+        wall = next(s for s in space.shapes if isinstance(s, pymunk.Segment))
+        added = []
+
+        def begin(arbiter, sp, data):
+            if wall in sp.shapes:
+                sp.remove(wall)
+                ball = pymunk.Circle(sp.static_body, 0.1, (-2.0, 0.0))
+                sp.add(ball)
+                added.append(ball)
+
+        space.on_collision(None, None, begin=begin)
+        trace = []
+        for _ in range(40):
+            body.force = (30.0, 0.0)
+            stepper(space, 0.01)
+            trace.append((*body.position, *body.velocity, len(space.shapes)))
+        assert added and wall not in space.shapes and added[0] in space.shapes
+        states.append(trace)
+    assert states[0] == states[1]
+
+
+def test_the_shim_step_leaves_pymunk_its_own_bookkeeping():
+    """A body added since the last step is pymunk's to check: the shim calls Space.step."""
+    import pymunk
+    from catmouse import pymunk_shim as shim
+    space = pymunk.Space()
+    bad = pymunk.Body(0.0, 1.0)  # a dynamic body without mass: pymunk's step refuses it
+    space.add(bad, pymunk.Circle(bad, 0.1))
+    with pytest.raises(AssertionError, match="mass"):
+        shim.step(space, 0.01)
 
 
 def test_the_check_finds_what_it_looks_for(tmp_path):

@@ -314,13 +314,13 @@ class LearnedToy:
     # ------------------------------------------------------------------ acting
     def env_observation(self, world) -> np.ndarray:
         """The toy's observation of the env (``obs["mouse_0"]``, float32, window-stacked) in `world`."""
-        from catmouse.observations import kinematic_all, obs_size
+        from catmouse.observations import as_array, kinematic_all, obs_size
         from catmouse.sensors import ray_distances
 
         cfg, p = self.config, self.params
         rays = [ray_distances(world.x[i], world.y[i], (), (), p.width, p.height) for i in range(cfg.n_cats + 1)]
         flat = kinematic_all(world, rays, p)
-        vec = np.array(flat[-obs_size(p, cfg.n_cats):], dtype=np.float32)  # the toy's comes last
+        vec = as_array(flat[-obs_size(p, cfg.n_cats):])  # the toy's comes last
         k = cfg.obs.window
         if k == 1:
             return vec
