@@ -17,8 +17,8 @@
   With ``--learned`` (default ``auto``) the same comparison for a learned toy as well
   (``--policy run:DIR``, :class:`catmouse.turret.policies.LearnedToy`): ``auto`` picks the committed
   ``toy_vs_stalker-v0`` Q-learning or MC-control run with the longest mean episode in its
-  ``eval.json``; ``--learned none`` leaves it out. The run-away toy stays the headline: on the
-  task's held-out seeds it outlasts every learned toy (see docs/turret.md).
+  ``eval.json``; ``--learned none`` leaves it out. The run-away toy stays the headline (it needs
+  no run folder); docs/turret.md compares the two.
 
 Results go to ``<out>/<name>.json`` (with the command, the machine and the git commit); ``hil``
 also writes ``<out>/hil.png`` (neither with ``--no-write``). ``<out>`` is ``runs/turret`` unless
