@@ -164,7 +164,7 @@ def main(argv=None):
         print(f"{name:48s} {rows[name]:10,.0f} steps/s")
     reset_ms = min(reset_seconds(parallel_env, 500) for _ in range(args.repeats)) * 1e3
     print(f"{'reset, default config':48s} {reset_ms:10.3f} ms")
-    print("as fractions of the floor in this run:")
+    print("as fractions of the bare-pymunk reference row (the floor) in this run:")
     for k in configs:
         print(f"  {k:46s} {rows[k] / rows[FLOOR]:8.2f}")
     out = {"steps_per_second": rows, "fraction_of_floor": {k: rows[k] / rows[FLOOR] for k in configs},
