@@ -166,7 +166,10 @@ def render(results: Path, data: dict, plots: dict, report_cmd: str, reference: b
              "Each cell is the mean over seeds of the runs' final evaluation means (held-out env seeds, "
              "greedy policies) ± the half-width of a 95 % Student-t interval over seeds. Metric definitions: "
              "`catmouse/metrics.py`.", "", "## How they were produced", "", "```bash"]
-    lines += commands(data) + [report_cmd, "```", ""]
+    lines += commands(data) + [report_cmd, "```", "",
+              "The commands are as each run recorded them. The runner writes into `results/` only with "
+              "`--out results --reference` (before that became so, `results/` was its default folder); without "
+              "them the same command writes into `runs/`.", ""]
     cs = commits(data)
     if cs:
         lines += ["Git commit(s) of the runs: " + ", ".join(f"`{c}`" for c in cs) + ".", ""]
