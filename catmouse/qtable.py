@@ -160,10 +160,10 @@ class QTablePolicy:
         self.rng = random.Random(0)
 
     @classmethod
-    def load(cls, path, env_config: EnvConfig | None = None) -> "QTablePolicy":
-        """The policy of a Q-table file; `env_config` (e.g. another room) replaces the file's."""
+    def load(cls, path) -> "QTablePolicy":
+        """The policy of a Q-table file, in the env config it names."""
         q = read_q_tables(path)
-        return cls(env_config or q.env_config, q.tables, q.discretize, q.eval_epsilon)
+        return cls(q.env_config, q.tables, q.discretize, q.eval_epsilon)
 
     def scripted_agents(self) -> dict:
         return {}

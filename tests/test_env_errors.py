@@ -130,3 +130,21 @@ def test_no_global_rng_in_the_library():
     root = Path(__file__).resolve().parents[1] / "catmouse"
     hits = [f"{p}:{m.group(0)}" for p in root.rglob("*.py") for m in pattern.finditer(p.read_text())]
     assert hits == []
+
+
+def test_a_config_comes_back_from_its_json_and_a_damaged_one_is_refused():
+    import json
+    from catmouse.config import RoomConfig, config_from_jsonable, jsonable, make_config
+    from catmouse.tasks import TASKS
+    configs = [t.config for t in TASKS.values()] + [
+        make_config(layout=[("box", 1, 1, 0.5, 0.5), ("circle", 2, 2, 0.3)], n_cats=2,
+                    room=RoomConfig(keep_out=(((1, 1), (2, 1), (1.5, 2)),)))]
+    for cfg in configs:
+        assert config_from_jsonable(json.loads(json.dumps(jsonable(cfg)))) == cfg
+    d = jsonable(make_config())
+    with pytest.raises(ValueError, match="no field 'head_keep_out' of EnvConfig"):
+        config_from_jsonable({k: v for k, v in d.items() if k != "head_keep_out"})
+    with pytest.raises(ValueError, match=r"env_config.rewards: unknown field 'colour'"):
+        config_from_jsonable({**d, "rewards": {**d["rewards"], "colour": 1}})
+    with pytest.raises(ValueError, match="max_cycles"):  # the config's own checks still apply
+        config_from_jsonable({**d, "max_cycles": 0})
