@@ -23,7 +23,8 @@ def test_indices_cover_the_declared_range_and_are_deterministic(kw):
         if not env.agents:
             obs, _ = env.reset()
             continue
-        obs, *_ = env.step({a: env.action_space(a).sample() for a in env.agents})
+        obs, *_ = env.step({a: (int(rng.integers(9)) if env.config.action_mode == "discrete"
+                                else rng.uniform(-1, 1, 2).astype(np.float32)) for a in env.agents})
     for a in seen:
         assert len(seen[a]) > 30
 
