@@ -57,17 +57,17 @@ def evaluate(task, policy, seed: int, episodes: int) -> dict:
     return {"env_seeds": seeds, "metrics": summarize_episodes(rows, task.config.agents), "per_episode": rows}
 
 
-def mismatches(new: dict, old: dict, path: str = "") -> list:
-    """Where `new` differs from `old`: every value `old` holds must be in `new`, equal (keys that
-    only `new` has — metrics added later — are not differences)."""
-    if isinstance(old, dict) and isinstance(new, dict):
-        out = []
-        for k, v in old.items():
-            out += [f"{path}{k}: missing"] if k not in new else mismatches(new[k], v, f"{path}{k}.")
-        return out
-    if isinstance(old, list) and isinstance(new, list) and len(old) == len(new):
-        return [m for i, (a, b) in enumerate(zip(new, old)) for m in mismatches(a, b, f"{path}{i}.")]
-    return [] if new == old else [f"{path.rstrip('.')}: {old!r} -> {new!r}"]
+def differences(recorded, now, path: str = "", added_ok: bool = False) -> list:
+    """Where `now` differs from `recorded`, two JSON-like values: dicts key by key, lists of the
+    same length item by item, anything else by ``==``. With `added_ok`, keys that only `now` has
+    (metrics added since) are not differences. Each entry names the path: ``"a.b.3.c: x there, y here"``."""
+    if isinstance(recorded, dict) and isinstance(now, dict):
+        keys = list(recorded) if added_ok else sorted(set(recorded) | set(now))
+        return [d for k in keys for d in differences(recorded.get(k, "<absent>"), now.get(k, "<absent>"),
+                                                     f"{path}.{k}" if path else str(k), added_ok)]
+    if isinstance(recorded, list) and isinstance(now, list) and len(recorded) == len(now):
+        return [d for i, (r, n) in enumerate(zip(recorded, now)) for d in differences(r, n, f"{path}.{i}", added_ok)]
+    return [] if recorded == now else [f"{path}: {recorded!r} there, {now!r} here"]
 
 
 def evaluate_run(run_dir, episodes=None) -> dict:
@@ -109,7 +109,7 @@ def main(argv=None) -> int:
             return 2
         if args.check:
             old = json.loads((Path(run_dir) / "eval.json").read_text())
-            diff = mismatches(res, {k: old[k] for k in ("env_seeds", "metrics", "per_episode")})
+            diff = differences({k: old[k] for k in ("env_seeds", "metrics", "per_episode")}, res, added_ok=True)
             added = sorted(set(res["metrics"]) - set(old["metrics"]))
             bad += bool(diff)
             print(f"{'DIFF' if diff else 'same'}  {run_dir}" + (f"  (new metrics: {', '.join(added)})" if added else "")

@@ -54,7 +54,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.evaluate import clean, evaluate
+from benchmarks.evaluate import clean, differences, evaluate
 from benchmarks.io import write_json_atomic, write_npz_atomic, write_text_atomic
 from benchmarks.metrics import learning_curve
 from benchmarks.registry import get_algorithm
@@ -158,15 +158,6 @@ def comparable(identity: dict) -> dict:
         return identity
     env = {k: v for k, v in env.items() if k not in DOT_ONLY}
     return {**identity, "task": {**identity["task"], "env_config": env}}
-
-
-def differences(a, b, path="") -> list:
-    if isinstance(a, dict) and isinstance(b, dict):
-        out = []
-        for k in sorted(set(a) | set(b)):
-            out += differences(a.get(k, "<absent>"), b.get(k, "<absent>"), f"{path}.{k}" if path else k)
-        return out
-    return [] if a == b else [f"{path}: {a!r} there, {b!r} here"]
 
 
 def provenance(command) -> dict:

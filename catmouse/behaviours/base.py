@@ -128,7 +128,8 @@ class ScriptedPolicy:
         self.rng = None
         self._level = (0, 0)
         self._residual = (0.0, 0.0)
-        self._features = O.features(Params.of(config), self.index)
+        self._params = Params.of(config)
+        self._features = O.features(self._params, self.index)
         self._obs_dim = config.obs.window * len(self._features)
         self._shapes = fixed_shapes(config)
 
@@ -194,7 +195,7 @@ class ScriptedPolicy:
         o = a[-d:].tolist()  # the newest vector of the window
         n = cfg.n_cats
         W, H = cfg.room.width, cfg.room.height
-        vmax = [cfg.cat_body.v_max] * n + [cfg.toy_body.v_max]
+        vmax = self._params.v_max
         x = [0.0] * (n + 1)
         y = [0.0] * (n + 1)
         vx = [0.0] * (n + 1)
