@@ -43,7 +43,6 @@ from catmouse.wrappers.discretize import Discretize
 FORMAT, VERSION = "catmouse.qtable", 1
 ACTION_VECTORS = tuple(np.array(a, dtype=np.float32) for a in DISCRETE_ACTIONS)
 """Continuous-action envs: action index -> movement vector."""
-DISCRETIZE_FIELDS = ("sectors", "distance_edges", "obstacle_near")
 
 
 def discretize_kwargs(cfg: dict) -> dict:
