@@ -147,3 +147,69 @@ def global_state(st, rays: list, p: Params) -> list:
         out += [d * p.inv_diag2 - 1.0 for d in rays[j]]
     out.append(2.0 * st.step / p.max_cycles - 1.0)
     return out
+
+
+# --------------------------------------------------------------------------- the same builders on arrays
+# For the batched env (catmouse.batch): `st` holds (N, n+1) / (N, n) arrays, `rays` is (N, n+1, 8);
+# each returns (N, total) float64 with the same features in the same order as its float twin above,
+# by the same arithmetic (a test checks them value for value).
+def kinematic_batch(st, rays, p: Params) -> np.ndarray:
+    """:func:`kinematic_all` for N worlds."""
+    n = p.n_cats
+    vm = np.asarray(p.v_max)
+    kin = np.stack([st.x * p.sx - 1.0, st.y * p.sy - 1.0, st.vx / vm, st.vy / vm], axis=2)  # (N, n+1, 4)
+    ray = rays * p.inv_diag2 - 1.0
+    out = []
+    for i in range(n + 1):
+        out.append(kin[:, i])
+        if i < n:
+            h = st.heading[:, i]
+            out.append(np.stack([np.cos(h), np.sin(h), st.tiredness[:, i] * p.tired2 - 1.0], axis=1))
+        out += [kin[:, j] for j in range(n + 1) if j != i]
+        out.append(ray[:, i])
+    return np.concatenate(out, axis=1)
+
+
+def playmeow_batch(st, p: Params) -> np.ndarray:
+    """:func:`playmeow_all` for N worlds."""
+    n = p.n_cats
+    W, H = p.width, p.height
+    smax = p.since_engaged_max
+    tx, ty = st.x[:, n], st.y[:, n]
+    out, toy = [], []
+    for c in range(n):
+        x, y, vm = st.x[:, c], st.y[:, c], p.v_max[c]
+        vx, vy = st.vx[:, c] / vm, st.vy[:, c] / vm
+        eng = st.engaged[:, c].astype(np.float64)
+        since = 2.0 * np.minimum(st.since_engaged[:, c], smax) / smax - 1.0
+        bx = 4.0 * np.minimum(W - x, x) / W - 1.0
+        by = 4.0 * np.minimum(H - y, y) / H - 1.0
+        tired = 2.0 * st.tiredness[:, c] / p.threshold - 1.0
+        toy += [(x - tx) / W, (y - ty) / H, vx, vy, eng, since]
+        out += [(tx - x) / W, (ty - y) / H, vx, vy, eng, since, bx, by, tired]
+    out += toy
+    out += [4.0 * np.minimum(W - tx, tx) / W - 1.0, 4.0 * np.minimum(H - ty, ty) / H - 1.0]
+    return np.stack(out, axis=1)
+
+
+def global_state_batch(st, rays, p: Params) -> np.ndarray:
+    """:func:`global_state` for N worlds."""
+    n = p.n_cats
+    W, H = p.width, p.height
+    out = []
+    for j in range(n + 1):
+        vm = p.v_max[j]
+        out += [2.0 * st.x[:, j] / W - 1.0, 2.0 * st.y[:, j] / H - 1.0, st.vx[:, j] / vm, st.vy[:, j] / vm]
+    for c in range(n):
+        h = st.heading[:, c]
+        out += [np.cos(h), np.sin(h), 2.0 * st.tiredness[:, c] / p.threshold - 1.0, 2.0 * st.interest[:, c] - 1.0,
+                st.engaged[:, c].astype(np.float64)]
+    cols = np.stack(out, axis=1)
+    return np.concatenate([cols, (rays * p.inv_diag2 - 1.0).reshape(len(cols), -1),
+                           (2.0 * st.step / p.max_cycles - 1.0)[:, None]], axis=1)
+
+
+def as_array_batch(values: np.ndarray) -> np.ndarray:
+    """:func:`as_array` for (N, total) values: float32, clipped to [−1, 1]."""
+    arr = values.astype(np.float32)
+    return np.clip(arr, -1.0, 1.0, out=arr)

@@ -173,3 +173,214 @@ class World:
                 self.space.reindex_shapes_for_body(body)
                 x, y = cx, cy
             xs[i], ys[i], vxs[i], vys[i] = x, y, vx, vy
+
+
+# --------------------------------------------------------------------------- many worlds in one space
+TILE_GAP = 2.0
+"""Metres of empty space between two tiles of a :class:`TiledWorlds` (walls are 0.25 m thick)."""
+
+
+class TiledWorlds:
+    """Physics of N worlds at once: rooms tiled far apart in **one** ``pymunk.Space``.
+
+    Tile t is a room with its walls and the furniture ``layouts[t]``, built once; the shapes
+    never change after construction. World k has its ``n_agents`` bodies in one tile at a time;
+    :meth:`place` moves a world's bodies into a tile (a new episode, perhaps in another room).
+    The bodies collide with walls and furniture as in :class:`World` (the same categories,
+    masks, radii, masses and solver settings) and never with another world's: cats and the toy
+    never collide anyway, and with one cat (``cats_collide=False``) a cat's mask leaves out other
+    cats, so several worlds may share a tile. With several cats (``cats_collide=True``) the caller
+    keeps each world in tiles of its own. Tiles are :data:`TILE_GAP` apart. Forces are written
+    and positions and velocities read for every body in one call each through pymunk's public
+    ``pymunk.batch`` module. Positions in and out are room-local (origin at the room's
+    lower-left corner); arrays are (N, n_agents).
+
+    A shared space is not rebuilt at every episode (:class:`World` is): an episode that starts in
+    a tile that another episode used meets pymunk's cached state there, so a batch is
+    deterministic as a whole for its construction and its inputs, and agrees with the single env
+    in distribution, not bit for bit.
+    """
+
+    def __init__(self, width: float, height: float, layouts: Sequence, n_worlds: int, radii: Sequence[float],
+                 masses: Sequence[float], toy_passes_furniture: bool, cats_collide: bool):
+        import numpy as np
+        import pymunk.batch as pb
+
+        self._np, self._pb = np, pb
+        space = pymunk.Space()
+        space.gravity = (0.0, 0.0)
+        space.damping = 1.0
+        space.collision_slop = SLOP
+        space.collision_bias = BIAS
+        cols = max(1, math.ceil(math.sqrt(len(layouts))))
+        pitch_x, pitch_y = width + TILE_GAP, height + TILE_GAP
+        self.origins = np.array([((t % cols) * pitch_x, (t // cols) * pitch_y) for t in range(len(layouts))])
+        r = WALL_RADIUS
+        statics = []
+        wall_filter = pymunk.ShapeFilter(categories=WALL)
+        furniture_filter = pymunk.ShapeFilter(categories=FURNITURE)
+        for (ox, oy), layout in zip(self.origins.tolist(), layouts):
+            corners = [(ox - r, oy - r), (ox + width + r, oy - r), (ox + width + r, oy + height + r),
+                       (ox - r, oy + height + r)]
+            for a, b in zip(corners, corners[1:] + corners[:1]):
+                seg = pymunk.Segment(space.static_body, a, b, r)
+                seg.filter, seg.collision_type = wall_filter, WALL
+                statics.append(seg)
+            for s in layout:
+                if isinstance(s, Box):
+                    x0, y0, x1, y1 = s.bounds
+                    shape = pymunk.Poly(space.static_body, [(ox + x0, oy + y0), (ox + x1, oy + y0),
+                                                            (ox + x1, oy + y1), (ox + x0, oy + y1)])
+                else:
+                    shape = pymunk.Circle(space.static_body, s.r, (ox + s.x, oy + s.y))
+                shape.filter, shape.collision_type = furniture_filter, FURNITURE
+                statics.append(shape)
+        space.add(*statics)
+        n_agents = len(radii)
+        self.tile = np.zeros(n_worlds, dtype=np.int64)
+        """(N,) the tile each world's bodies are in."""
+        cat_filter = pymunk.ShapeFilter(categories=CAT, mask=WALL | FURNITURE | (CAT if cats_collide else 0))
+        toy_filter = pymunk.ShapeFilter(categories=TOY, mask=WALL if toy_passes_furniture else WALL | FURNITURE)
+        self.bodies = []
+        self._world_of_toy = {}
+        for k in range(n_worlds):
+            ox, oy = self.origins[0]
+            for i, (rad, m) in enumerate(zip(radii, masses)):
+                toy = i == n_agents - 1
+                body = pymunk.Body(m, math.inf)
+                body.position = (ox + width * (i + 1) / (n_agents + 1), oy + height / 2)
+                disc = pymunk.Circle(body, rad)
+                disc.filter, disc.collision_type = (toy_filter, TOY) if toy else (cat_filter, CAT)
+                space.add(body, disc)
+                self.bodies.append(body)
+                if toy:
+                    self._world_of_toy[disc] = k
+        space.on_collision(TOY, None, begin=self._toy_begin, separate=self._toy_separate)
+        self.space = space
+        self.width, self.height = width, height
+        self.n_worlds, self.n_agents = n_worlds, n_agents
+        self.radii = np.array(radii, dtype=np.float64)
+        self.toy_contact = np.zeros(n_worlds, dtype=bool)
+        """(N,) the toy touched a wall or furniture since the flags were cleared."""
+        self.toy_bumps = np.zeros(n_worlds, dtype=np.int64)
+        """(N,) new toy contacts since the counters were cleared."""
+        self._touching = np.zeros(n_worlds, dtype=np.int64)
+        self._episode = np.zeros(n_worlds, dtype=np.int64)
+        self._open = {}  # (toy shape, other shape) -> the episode of its world when the contact began
+        self._state_fields = pb.BodyFields.POSITION | pb.BodyFields.VELOCITY
+        layout = pb.get_body_layout(self._state_fields)
+        self._pos = layout[pb.BodyFields.POSITION][0]
+        self._vel = layout[pb.BodyFields.VELOCITY][0]
+        self._stride = layout.float_stride
+        self._buf = pb.Buffer()
+        # pymunk.batch lists the agents' bodies in the order they were added, then the static body;
+        # a set call must give a record for every one of them (it reads that many).
+        ids = pb.Buffer()
+        pb.get_space_bodies(space, pb.BodyFields.BODY_ID, ids)
+        listed = list(memoryview(ids.int_buf()).cast("P"))
+        if listed[:len(self.bodies)] != [b.id for b in self.bodies]:
+            raise RuntimeError("pymunk.batch lists the bodies in another order than they were added")
+        self._forces = np.zeros((len(listed), 2))
+
+    # ---------------------------------------------------------------- contacts
+    def _contact(self, arbiter):
+        """(toy shape, other shape, world) of a contact of a toy."""
+        a, b = arbiter.shapes
+        if a in self._world_of_toy:
+            return a, b, self._world_of_toy[a]
+        return b, a, self._world_of_toy.get(b)
+
+    def _toy_begin(self, arbiter, space, data):
+        toy, other, k = self._contact(arbiter)
+        self._open[toy, other] = self._episode[k]
+        self._touching[k] += 1
+        self.toy_contact[k] = True
+        self.toy_bumps[k] += 1
+
+    def _toy_separate(self, arbiter, space, data):
+        toy, other, k = self._contact(arbiter)
+        if k is not None and self._open.pop((toy, other), None) == self._episode[k]:  # not a contact of an earlier episode
+            self._touching[k] -= 1
+
+    def clear_events(self) -> None:
+        """Start a new control period: a world's contact flag holds if its toy is still touching."""
+        self.toy_contact[:] = self._touching > 0
+        self.toy_bumps[:] = 0
+
+    # ---------------------------------------------------------------- state
+    def _records(self):
+        """Every body's [x, y, vx, vy] in space coordinates, (N * n_agents + 1, stride) (a copy;
+        the last row is the static body's)."""
+        self._buf.clear()
+        self._pb.get_space_bodies(self.space, self._state_fields, self._buf)
+        return self._np.frombuffer(self._buf.float_buf(), dtype=self._np.float64).reshape(-1, self._stride).copy()
+
+    def _write(self, rec) -> None:
+        buf = self._pb.Buffer()
+        buf.set_float_buf(self._np.ascontiguousarray(rec).tobytes())
+        self._pb.set_space_bodies(self.space, self._state_fields, buf)
+
+    def place(self, worlds, tiles, x, y) -> None:
+        """Start episodes: the bodies of `worlds` (K,) go to `tiles` (K,) at room-local `x`, `y`
+        (K, n_agents), at rest; their worlds' contacts of earlier episodes stop counting."""
+        np = self._np
+        worlds = np.asarray(worlds, dtype=np.int64)
+        if not len(worlds):
+            return
+        self.tile[worlds] = tiles
+        rec = self._records()
+        o = self.origins[tiles]
+        rows = (worlds[:, None] * self.n_agents + np.arange(self.n_agents)).ravel()
+        rec[rows, self._pos] = (x + o[:, :1]).ravel()
+        rec[rows, self._pos + 1] = (y + o[:, 1:]).ravel()
+        rec[rows, self._vel] = 0.0
+        rec[rows, self._vel + 1] = 0.0
+        self._write(rec)
+        self._episode[worlds] += 1
+        self._touching[worlds] = 0
+        self.toy_contact[worlds] = False
+        self.toy_bumps[worlds] = 0
+
+    def step(self, fx, fy, dt: float, substeps: int) -> None:
+        """Advance `substeps` ticks of `dt`, every body pushed by its force (`fx`, `fy`: (N,
+        n_agents)), held constant over the ticks (pymunk clears forces after each)."""
+        pb = self._pb
+        f = self._forces
+        n = self.n_worlds * self.n_agents
+        f[:n, 0], f[:n, 1] = fx.ravel(), fy.ravel()
+        forces = pb.Buffer()
+        forces.set_float_buf(f.tobytes())
+        space = self.space
+        for _ in range(substeps):
+            pb.set_space_bodies(space, pb.BodyFields.FORCE, forces)
+            space.step(dt)
+
+    def read(self) -> tuple:
+        """Room-local ``(x, y, vx, vy)`` arrays (N, n_agents). A disc that pushes more than
+        ``PENETRATION`` into a wall is put back inside, as :meth:`World.read_into` does."""
+        np = self._np
+        N, A = self.n_worlds, self.n_agents
+        rec = self._records()[:N * A]
+        o = self.origins[self.tile]
+        x = rec[:, self._pos].reshape(N, A) - o[:, :1]
+        y = rec[:, self._pos + 1].reshape(N, A) - o[:, 1:]
+        vx = rec[:, self._vel].reshape(N, A)
+        vy = rec[:, self._vel + 1].reshape(N, A)
+        lo = self.radii - PENETRATION
+        out = ~((lo <= x) & (x <= self.width - lo) & (lo <= y) & (y <= self.height - lo))
+        if out.any():
+            if np.isnan(x[out]).any() or np.isnan(y[out]).any():
+                raise FloatingPointError("physics produced a NaN position")
+            for k, i in zip(*np.nonzero(out)):
+                r = self.radii[i]
+                cx, cy = min(max(x[k, i], r), self.width - r), min(max(y[k, i], r), self.height - r)
+                if cx != x[k, i]:
+                    vx[k, i] = 0.0
+                if cy != y[k, i]:
+                    vy[k, i] = 0.0
+                body = self.bodies[k * A + i]
+                body.position = (cx + o[k, 0], cy + o[k, 1])
+                body.velocity = (vx[k, i], vy[k, i])
+                self.space.reindex_shapes_for_body(body)
+                x[k, i], y[k, i] = cx, cy
+        return x, y, vx, vy

@@ -182,6 +182,11 @@ def appropriate_distance(dist, lo, hi):
     return lo <= dist <= hi
 
 
+END_REASONS = (None, "caught", "bump", "abandoned", "cat_tired", "time_limit")
+"""Every ``end_reason``, in :func:`end_reason`'s order of precedence (then the truncation); its
+index is the reason's integer code where one is needed (0: the episode goes on)."""
+
+
 def end_reason(any_caught, bump_end, any_abandoned, any_tired):
     """The termination reason of a step, or None. Order of precedence: caught, bump, abandoned,
     cat_tired. (`time_limit` is a truncation, decided by the caller.)"""

@@ -13,9 +13,11 @@ and the reward terms — the per-world pieces a batched stepper needs; the step'
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
+from catmouse.config import CATCH_TERM
 from catmouse.params import Params
 from catmouse.rules import DISCRETE_ACTIONS, MAX_LEVEL, TWO_PI, CatStep
 
@@ -95,3 +97,86 @@ def gaussian_terms(keys: tuple, flags: dict, samples) -> dict:
 
 def appropriate_distance(dist, lo, hi):
     return (dist >= lo) & (dist <= hi)
+
+
+def in_polygon(x, y, poly):
+    """Even-odd point-in-polygon test for arrays of points."""
+    inside = np.zeros(np.shape(x), dtype=bool)
+    j = len(poly) - 1
+    for i in range(len(poly)):
+        (xi, yi), (xj, yj) = poly[i], poly[j]
+        if yi != yj:
+            inside ^= ((yi > y) != (yj > y)) & (x < (xj - xi) * (y - yi) / (yj - yi) + xi)
+        j = i
+    return inside
+
+
+def prohibited_count(x, y, p: Params, boxes, circles):
+    """:func:`catmouse.rules.prohibited_count` for N toys at (x, y) (N,), each in its own room:
+    `boxes` (N, B, 4) bounds and `circles` (N, C, 3), padded with NaN rows."""
+    count = np.zeros(np.shape(x), dtype=np.int64)
+    for poly in p.keep_out:
+        count += in_polygon(x, y, poly)
+    if p.dot:
+        xb, yb = x[:, None], y[:, None]
+        count += ((boxes[..., 0] <= xb) & (xb <= boxes[..., 2]) & (boxes[..., 1] <= yb) & (yb <= boxes[..., 3])).sum(1)
+        count += ((xb - circles[..., 0]) ** 2 + (yb - circles[..., 1]) ** 2 <= circles[..., 2] ** 2).sum(1)
+    return count
+
+
+class BatchStep(NamedTuple):
+    """What :func:`advance` decides for N worlds in one step."""
+
+    cat_terms: dict
+    """Term name -> (N, n) reward terms of the cats."""
+    toy_terms: dict
+    """Term name -> (N,) reward terms of the toy."""
+    reason: np.ndarray
+    """(N,) int: the index in :data:`catmouse.rules.END_REASONS` of the termination reason, 0
+    while the episode goes on (``time_limit`` is the truncation, not set here)."""
+    truncated: np.ndarray
+    """(N,) bool."""
+
+
+def advance(st, p: Params, samples, boxes, circles) -> BatchStep:
+    """:func:`catmouse.rules.advance` for N worlds: everything that follows the physics of one
+    control period, on the arrays of a :class:`catmouse.batch.BatchState`, updated in place.
+    `samples` is (N, ``p.n_draws``) Gaussian samples in draw order; `boxes` and `circles` each
+    world's furniture (see :func:`prohibited_count`)."""
+    n = p.n_cats
+    tx, ty = st.x[:, n:], st.y[:, n:]
+    level_zero = (st.level_x[:, :n] == 0) & (st.level_y[:, :n] == 0) if p.discrete else np.zeros(st.heading.shape, bool)
+    r = cat_rules(p, st.heading, st.tiredness, st.since_engaged, st.interest, st.x[:, :n], st.y[:, :n],
+                  st.vx[:, :n], st.vy[:, :n], level_zero, tx, ty)
+    st.heading, st.tiredness, st.since_engaged, st.engaged = r.heading, r.tiredness, r.since_engaged, r.engaged
+    catches = (r.caught & ~st.paw_on_toy).sum(1)
+    st.paw_on_toy = r.caught
+    k = len(p.cat_terms)
+    cat_samples = samples[:, :k * n].reshape(len(samples), n, k)
+    flags = {"alive": 1, "proximity": r.near, "sedentary": r.sedentary, "bump": 0}
+    cat_terms = gaussian_terms(p.cat_terms, flags, cat_samples)
+    zones = prohibited_count(st.x[:, n], st.y[:, n], p, boxes, circles) if p.dot or p.keep_out else 0
+    st.prohibited = r.head_hit.sum(1) + zones
+    st.catches = catches
+    caught = r.caught.any(1) & (not p.dot)
+    bump = st.toy_contact & p.end_on_bump
+    abandoned, tired = r.abandoned.any(1), r.tired.any(1)
+    reason = np.select([caught, bump, abandoned, tired], [1, 2, 3, 4], 0)
+    truncated = (reason == 0) & (st.step >= p.max_cycles)
+    any_engaged = r.engaged.any(1)
+    if p.playmeow_rewards:
+        st.engaged_steps = st.engaged_steps + (any_engaged & (st.interest.max(1) > p.complete_interest))
+        completes = ~st.session_complete & (st.engaged_steps >= p.session_target_steps)
+        st.session_complete = st.session_complete | completes
+        early = ((reason == 3) | (reason == 4)) & ~st.session_complete
+        flags = {"engaged": any_engaged, "disengaged": ~any_engaged, "session_complete": completes,
+                 "early_end": early, "distance": p.dt * appropriate_distance(r.distance.min(1), *p.appropriate),
+                 "prohibited": st.prohibited}
+    else:
+        speed = np.hypot(st.vx[:, n], st.vy[:, n])
+        toy_zero = (st.level_x[:, n] == 0) & (st.level_y[:, n] == 0) if p.discrete else False
+        flags = {"alive": 1, "proximity": r.near.any(1), "sedentary": sedentary(speed, toy_zero, p.sedentary_speed),
+                 "bump": st.toy_contact}
+    flags[CATCH_TERM] = catches
+    toy_terms = gaussian_terms(p.toy_terms, flags, samples[:, k * n:])
+    return BatchStep(cat_terms, toy_terms, reason, truncated)

@@ -11,8 +11,7 @@ from __future__ import annotations
 from pettingzoo.utils.wrappers import BaseParallelWrapper
 
 from catmouse.env import parallel_env
-
-END_REASONS = (None, "caught", "bump", "abandoned", "cat_tired", "time_limit")
+from catmouse.rules import END_REASONS
 
 
 def numeric_info(info: dict) -> dict:
