@@ -1,0 +1,223 @@
+"""What the deep learners (``agents.ppo``, ``agents.dqn``) share: the network, the task's shapes,
+numerical health checks, and checkpoints as numpy arrays.
+
+The default network is PlayMeow's: hidden layers 128, 256, 128 with ReLU (``mlp``). The learners
+see the batched TorchRL env (``catmouse.torchrl.make_env``): for each learning group ``g`` (``cat``
+holds ``cat_0``, ``mouse`` holds ``mouse_0``) an observation ``(g, "observation")`` of shape
+``[num_envs, 1, d_g]``, an action ``(g, "action")`` (``[num_envs, 1]`` int64 on discrete tasks,
+``[num_envs, 1, 2]`` float32 in [-1, 1] on continuous ones), and the root ``"state"``
+``[num_envs, s]``. The shapes come from the task's single env (:func:`task_shapes`), so a learner
+builds its networks before it sees an env.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+ACTIVATIONS = {"relu": nn.ReLU, "tanh": nn.Tanh, "elu": nn.ELU}
+N_DISCRETE = 9
+"""Actions of a discrete task (``catmouse.rules.N_ACTIONS``)."""
+CONTINUOUS_DIM = 2
+"""Action size of a continuous task: the movement vector (a_x, a_y) in [-1, 1]²."""
+
+
+def group_of(agent: str) -> str:
+    """``cat_0`` -> ``cat``, ``mouse_0`` -> ``mouse`` (TorchRL's PettingZoo grouping)."""
+    return agent.rsplit("_", 1)[0]
+
+
+@dataclass(frozen=True)
+class TaskShapes:
+    """What a learner needs to know of a task before it sees an env."""
+
+    groups: tuple
+    """Learning groups, in the task's learner order (e.g. ``("cat", "mouse")``)."""
+    agents: dict
+    """Group -> its agent (``"mouse"`` -> ``"mouse_0"``); every group holds one agent."""
+    obs_dim: dict
+    """Group -> size of its observation."""
+    state_dim: int
+    """Size of the global state (the root ``"state"``, for centralised critics)."""
+    continuous: bool
+    """True: actions are 2 floats in [-1, 1]; False: one of 9 discrete actions."""
+
+
+def task_shapes(task) -> TaskShapes:
+    """The shapes of `task`'s learners, read off its single pymunk env's spaces."""
+    env = task.make_env()
+    try:
+        agents = {group_of(a): a for a in task.learners}
+        if len(agents) != len(task.learners):
+            raise ValueError(f"task {task.name}: one learner per group is supported, got {task.learners}")
+        return TaskShapes(groups=tuple(agents), agents=agents,
+                          obs_dim={g: int(env.observation_space(a).shape[0]) for g, a in agents.items()},
+                          state_dim=int(env.state_space.shape[0]),
+                          continuous=task.config.action_mode == "continuous")
+    finally:
+        env.close()
+
+
+def mlp(in_dim: int, out_dim: int, hidden=(128, 256, 128), activation: str = "relu") -> nn.Sequential:
+    """Linear layers ``in_dim -> hidden... -> out_dim``, `activation` after each hidden one (none
+    after the output: the learners put their own head on it)."""
+    layers, last = [], in_dim
+    for h in hidden:
+        layers += [nn.Linear(last, int(h)), ACTIVATIONS[activation]()]
+        last = int(h)
+    layers.append(nn.Linear(last, out_dim))
+    return nn.Sequential(*layers)
+
+
+def linear_shapes(module: nn.Module) -> list:
+    """``(in_features, out_features)`` of every ``nn.Linear`` in `module`, in order."""
+    return [(m.in_features, m.out_features) for m in module.modules() if isinstance(m, nn.Linear)]
+
+
+def seeded_init(seed: int, build):
+    """``build()`` with the global torch RNG seeded by `seed` and restored afterwards: ``nn.Linear``
+    draws its initial weights from the global RNG, and a learner leaves that RNG alone."""
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(seed)
+        return build()
+
+
+# ---------------------------------------------------------------------- numerical health
+def check_losses(losses: dict, where: str) -> None:
+    """Raise ``FloatingPointError`` naming the first non-finite loss term (name -> scalar tensor)."""
+    values = torch.stack([v.detach().reshape(()) for v in losses.values()])
+    if not bool(torch.isfinite(values).all()):
+        for name, v in losses.items():
+            if not bool(torch.isfinite(v).all()):
+                raise FloatingPointError(f"loss term {name} is {float(v.detach())} {where}")
+
+
+def clip_and_check_grads(named_params: list, max_norm: float, where: str) -> float:
+    """Clip the gradients of `named_params` ((name, parameter) pairs) to `max_norm` (0: no clip)
+    and raise ``FloatingPointError`` naming the first parameter with a non-finite gradient,
+    before any optimiser step uses it. Returns the norm before clipping."""
+    params = [p for _, p in named_params if p.grad is not None]
+    if max_norm > 0:
+        norm = nn.utils.clip_grad_norm_(params, max_norm)
+    else:
+        norm = nn.utils.get_total_norm([p.grad for p in params])
+    if not bool(torch.isfinite(norm)):
+        for name, p in named_params:
+            if p.grad is not None and not bool(torch.isfinite(p.grad).all()):
+                raise FloatingPointError(f"gradient of parameter {name} is not finite {where}")
+        raise FloatingPointError(f"gradient norm is {float(norm)} {where}")
+    return float(norm)
+
+
+def check_params(named_params: list, where: str) -> None:
+    """Raise ``FloatingPointError`` naming the first non-finite parameter."""
+    norm = nn.utils.get_total_norm([p.detach() for _, p in named_params])
+    if not bool(torch.isfinite(norm)):
+        for name, p in named_params:
+            if not bool(torch.isfinite(p).all()):
+                raise FloatingPointError(f"parameter {name} is not finite {where}")
+
+
+# ---------------------------------------------------------------------- checkpoints
+def to_numpy_tree(obj, path: str, arrays: dict):
+    """A JSON-able skeleton of `obj` (nested dicts, lists, tuples, tensors, numbers, strings), its
+    tensors moved into `arrays` as numpy arrays under dotted keys starting with `path`."""
+    if isinstance(obj, torch.Tensor):
+        arrays[path] = obj.detach().cpu().numpy().copy()
+        return {"tensor": path}
+    if isinstance(obj, np.ndarray):
+        arrays[path] = obj.copy()
+        return {"array": path}
+    if isinstance(obj, dict):
+        return {"dict": [[k, to_numpy_tree(v, f"{path}.{k}", arrays)] for k, v in obj.items()]}
+    if isinstance(obj, (list, tuple)):
+        return {"list" if isinstance(obj, list) else "tuple":
+                [to_numpy_tree(v, f"{path}.{i}", arrays) for i, v in enumerate(obj)]}
+    if obj is None or isinstance(obj, (bool, int, float, str)):
+        return {"value": obj}
+    raise TypeError(f"cannot checkpoint {path}: a {type(obj).__name__}")
+
+
+def from_numpy_tree(skeleton, arrays: dict):
+    """Undo :func:`to_numpy_tree` (dict keys keep their type: optimiser states use int keys)."""
+    (kind, v), = skeleton.items()
+    if kind == "tensor":
+        return torch.from_numpy(np.array(arrays[v]))
+    if kind == "array":
+        return np.array(arrays[v])
+    if kind == "dict":
+        return {k: from_numpy_tree(s, arrays) for k, s in v}
+    if kind == "list":
+        return [from_numpy_tree(s, arrays) for s in v]
+    if kind == "tuple":
+        return tuple(from_numpy_tree(s, arrays) for s in v)
+    return v
+
+
+def pack_state(torch_state: dict, extra: dict) -> dict:
+    """A learner's checkpoint: `torch_state` (module and optimiser state dicts, RNG states) as
+    numpy arrays under ``torch.…`` keys plus its skeleton under ``"torch"``, and `extra`
+    (JSON-able counters, the numpy RNG state)."""
+    arrays = {}
+    skeleton = to_numpy_tree(torch_state, "torch", arrays)
+    return {**extra, "torch": skeleton, **arrays}
+
+
+def unpack_state(state: dict) -> dict:
+    """The torch part of a :func:`pack_state` checkpoint."""
+    return from_numpy_tree(state["torch"], {k: v for k, v in state.items() if k.startswith("torch.")})
+
+
+def numpy_rng_state(rng: np.random.Generator) -> dict:
+    return json.loads(json.dumps(rng.bit_generator.state))
+
+
+# ---------------------------------------------------------------------- policy files
+POLICY_FILE = "policy.pt"
+POLICY_CONFIG = "policy.json"
+
+
+def write_policy(run_dir, modules: dict, config: dict) -> Path:
+    """``policy.pt`` (``torch.save`` of name -> state dict) and ``policy.json`` (how to rebuild
+    the networks)."""
+    run_dir = Path(run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    torch.save({k: m.state_dict() for k, m in modules.items()}, run_dir / POLICY_FILE)
+    (run_dir / POLICY_CONFIG).write_text(json.dumps(config, indent=1, sort_keys=True) + "\n")
+    return run_dir / POLICY_FILE
+
+
+def read_policy(run_dir) -> tuple:
+    """(state dicts, config) as written by :func:`write_policy`."""
+    run_dir = Path(run_dir)
+    config = json.loads((run_dir / POLICY_CONFIG).read_text())
+    states = torch.load(run_dir / POLICY_FILE, map_location="cpu", weights_only=True)
+    return states, config
+
+
+def lr_at(lr: float, lr_end: float, steps: int, total: int) -> float:
+    """The learning rate after `steps` of a `total` budget: linear from `lr` to `lr_end`."""
+    frac = min(1.0, steps / max(1, total))
+    return lr + (lr_end - lr) * frac
+
+
+def check_number(owner, name, value, lo, hi, lo_open=False, integer=False):
+    """``ValueError`` naming ``owner.name`` and the value unless lo <= value <= hi (lo < value
+    when `lo_open`), an int when `integer`."""
+    if isinstance(value, bool) or not isinstance(value, int if integer else (int, float)) or value != value:
+        raise ValueError(f"{owner}.{name}={value!r}: must be {'an integer' if integer else 'a number'}")
+    if value < lo or (lo_open and value == lo) or value > hi:
+        raise ValueError(f"{owner}.{name}={value!r}: must be in {'(' if lo_open else '['}{lo}, {hi}]")
+
+
+def check_hidden(owner, hidden, activation) -> None:
+    if (not isinstance(hidden, (tuple, list)) or not hidden
+            or not all(isinstance(h, int) and not isinstance(h, bool) and h >= 1 for h in hidden)):
+        raise ValueError(f"{owner}.hidden={hidden!r}: must be a non-empty sequence of integers >= 1")
+    if activation not in ACTIVATIONS:
+        raise ValueError(f"{owner}.activation={activation!r}: must be one of {sorted(ACTIVATIONS)}")
