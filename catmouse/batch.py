@@ -185,6 +185,8 @@ class BatchEnv:
                 raise ValueError(f"scripted[{a!r}]: not an agent of this env {self.agents}")
             if not (isinstance(spec, tuple) and len(spec) == 2 and isinstance(spec[1], dict)):
                 raise ValueError(f"scripted[{a!r}]={spec!r}: must be (behaviour name, params dict)")
+            if a not in cfg.cats:
+                raise ValueError(f"scripted[{a!r}]: the batched env scripts cats only")
         self.free_agents = [a for a in self.agents if a not in self._scripted_spec]
         """The agents whose actions ``step`` takes (the others follow their scripts)."""
         self._draw_mean, self._draw_std = np.array(p.draw_mean), np.array(p.draw_std)
@@ -231,8 +233,6 @@ class BatchEnv:
         self.scripted = {}
         for a, (name, params) in self._scripted_spec.items():
             from catmouse.behaviours.batched import BATCHED_CATS
-            if a not in cfg.cats:
-                raise ValueError(f"scripted[{a!r}]: the batched env scripts cats only")
             if name not in BATCHED_CATS:
                 raise ValueError(f"scripted[{a!r}]={name!r}: not one of the batched cats {sorted(BATCHED_CATS)}")
             self.scripted[a] = BATCHED_CATS[name](cfg, N, self.layouts, agent=a, **params)
@@ -357,7 +357,7 @@ class BatchEnv:
                 bad = ~((act >= -1.0) & (act <= 1.0)).all(axis=1)  # NaN fails both
             if bad.any():
                 k = int(np.flatnonzero(bad)[0])
-                raise ValueError(f"action for agent {a!r} in world {k}: {act[k]!r} is outside its space "
+                raise ValueError(f"action for agent {a!r} in world {k}: {act[k].tolist()!r} is outside its space "
                                  f"({'Discrete(9)' if self.params.discrete else 'Box(-1, 1, (2,))'}) or not finite")
             out.append(act)
         return out
@@ -411,8 +411,9 @@ class BatchEnv:
         self._record(rewards, reason)
         self._done = terminated | truncated
         info = {"end_reason": reason, "reward_terms": {"cats": res.cat_terms, "toy": res.toy_terms},
-                "tiredness": st.tiredness, "engaged": st.engaged, "interest": st.interest, "bumps": st.bumps,
-                "contact": st.toy_contact, "prohibited": st.prohibited, "catches": st.catches}
+                "tiredness": st.tiredness.copy(), "engaged": st.engaged.copy(), "interest": st.interest.copy(),
+                "bumps": st.bumps.copy(), "contact": st.toy_contact.copy(), "prohibited": st.prohibited.copy(),
+                "catches": st.catches.copy()}
         return self._obs(), rewards, terminated, truncated, info
 
     def _record(self, rewards, reason) -> None:
@@ -470,7 +471,7 @@ class BatchEnv:
 
     def _obs(self) -> dict:
         N = self.num_envs
-        return {a: self._hist[:, :, i:j].reshape(N, -1) for a, (i, j) in zip(self.agents, self._slices)}
+        return {a: self._hist[:, :, i:j].reshape(N, -1).copy() for a, (i, j) in zip(self.agents, self._slices)}
 
     def state(self) -> np.ndarray:
         """(N, s) float32: every world's global state (``catmouse.observations.state_features``)."""
