@@ -353,6 +353,15 @@ class Session:
             raise RuntimeError("end_episode() must follow each episode the stepper finished, once")
         self._recorded += 1
         self.steps += stats["length"]
+        self._log(stats, extras)
+        self._progress(stats)
+        if self.run.stop.is_set():
+            self.stop_requested = True
+        if self.steps >= self.run.next_checkpoint and not self.done:
+            self.run.checkpoint(self)
+
+    def _log(self, stats: dict, extras) -> None:
+        """One row of ``episodes.csv`` (``steps``: the session's env steps when it was logged)."""
         row = {"episode": self.episodes, "steps": self.steps}
         row.update({k: stats[k] for k in ("length", "duration_s")})
         row.update({f"return_{a}": stats[f"return_{a}"] for a in self.env.possible_agents})
@@ -360,11 +369,40 @@ class Session:
         row.update(zip(self.run.p.learner_cls.csv_extras, extras))
         self.run.rows.append(csv_row(self.run.columns, row))
         self.episodes += 1
-        self._progress(stats)
+
+    # ---------------------------------------------------------------- batched learners
+    def make_env(self, num_envs: int, segment: int):
+        """The task's native TorchRL env (``catmouse.torchrl.make_env``) on `num_envs` worlds, a
+        fresh batch seeded for training segment `segment`; :meth:`end_batch` reads its episodes."""
+        from catmouse.torchrl import make_env
+        if getattr(self, "_batch_env", None) is not None:
+            self._batch_env.pop_episodes()  # the unfinished episodes of the last segment are dropped
+        self._batch_env = make_env(self.run.p.task, num_envs, seed=self.env_seed(segment))
+        return self._batch_env
+
+    def end_batch(self, frames: int, extras=()) -> bool:
+        """After a batched learner's batch of `frames` env steps (all worlds together): log the
+        episodes that ended in it (with the learner's `extras`), count the frames, draw progress.
+        Returns True when a checkpoint is due: the learner then starts its next segment (a fresh
+        :meth:`make_env`) and calls :meth:`checkpoint`, so that every checkpoint sits at the start
+        of a segment and a resumed run equals an uninterrupted one."""
+        self.steps += int(frames)
+        rows = self._batch_env.pop_episodes()
+        for stats in rows:
+            self._log(stats, extras)
+        bar = self.run.bar
+        if bar is not None:
+            for stats in rows:
+                self._recent.append((stats["duration_s"], [stats[f"return_{a}"] for a in self._learners]))
+            bar.update(int(frames))
+            self._post()
         if self.run.stop.is_set():
             self.stop_requested = True
-        if self.steps >= self.run.next_checkpoint and not self.done:
-            self.run.checkpoint(self)
+        return self.steps >= self.run.next_checkpoint and not self.done
+
+    def checkpoint(self) -> None:
+        """Write a checkpoint now (batched learners, at the start of a segment)."""
+        self.run.checkpoint(self)
 
     def _progress(self, stats):
         bar = self.run.bar
@@ -372,8 +410,13 @@ class Session:
             return
         self._recent.append((stats["duration_s"], [stats[f"return_{a}"] for a in self._learners]))
         bar.update(stats["length"])
+        self._post()
+
+    def _post(self):
+        """The progress bar's figures: the mean duration and returns of the last 100 episodes."""
+        bar = self.run.bar
         now = time.monotonic()
-        if now >= self._next_post:
+        if now >= self._next_post and self._recent:
             self._next_post = now + 0.5
             n = len(self._recent)
             post = {"dur": f"{sum(d for d, _ in self._recent) / n:.1f}s"}

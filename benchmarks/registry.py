@@ -28,6 +28,18 @@ The learner protocol
 * ``csv_extras``: names of extra per-episode columns the learner passes to ``end_episode``.
 * ``run_name(config)`` (optional, static): the run folder's name when ``--name`` is not given
   (default: the algorithm's name; ``scripted`` gives ``scripted_<toy>``).
+
+Batched learners (``batched = True``: the deep-RL baselines) train on many worlds at once
+instead of the stepper. ``env = session.make_env(num_envs, segment)`` gives the task's native
+TorchRL env (:mod:`catmouse.torchrl`), a fresh batch seeded for training segment ``segment``
+(counted by the learner, from 0). After each batch of ``frames`` env steps (all worlds together)
+the learner calls ``due = session.end_batch(frames, extras)``: the session logs the episodes that
+ended in the batch (``episodes.csv``; ``extras`` as above, once per batch), counts the frames and
+draws the progress bar. When ``due`` is True the learner starts its next segment (``segment += 1``,
+a fresh ``session.make_env``) and then calls ``session.checkpoint()``: a checkpoint always sits
+at the start of a segment, so a run resumed from it equals an uninterrupted one. Episodes still
+running at the end of a segment are dropped. The final evaluation is the same as for every
+learner: ``load_policy`` on the single pymunk env, on held-out seeds.
 """
 
 from __future__ import annotations
@@ -52,6 +64,14 @@ ALGORITHMS = {e.name: e for e in (
               "tabular Q-learning, Game of Cat and Mouse §3.3, epsilon-greedy with a decay, every learner independent"),
     AlgoEntry("mc_control", "agents.mc_control", "MCControl",
               "every-visit Monte Carlo control, epsilon-soft (0.1), gamma 0.99: the authors' code (main.py)"),
+    AlgoEntry("ppo", "agents.ppo", "PPO",
+              "PPO (clip, GAE) with PlayMeow's network on the batched env: the toy against the task's scripted cat"),
+    AlgoEntry("ippo", "agents.ppo", "IPPO",
+              "independent PPO: cat and toy each learn with their own actor and critic (cat_and_mouse-v0)"),
+    AlgoEntry("mappo", "agents.ppo", "MAPPO",
+              "PPO with centralised critics on the global state: cat and toy both learn (cat_and_mouse-v0)"),
+    AlgoEntry("dqn", "agents.dqn", "DQN",
+              "DQN (replay, target network) on the discrete tasks: the paper's neural net on top of Q-learning"),
     AlgoEntry("scripted", "agents.scripted", "Scripted",
               "a scripted toy from catmouse.behaviours (--set toy=random_walk|still|circle|figure8|run_away)"),
 )}
