@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from tensordict.nn import NormalParamExtractor
 from torch import nn
 
 ACTIVATIONS = {"relu": nn.ReLU, "tanh": nn.Tanh, "elu": nn.ELU}
@@ -221,3 +222,50 @@ def check_hidden(owner, hidden, activation) -> None:
         raise ValueError(f"{owner}.hidden={hidden!r}: must be a non-empty sequence of integers >= 1")
     if activation not in ACTIVATIONS:
         raise ValueError(f"{owner}.activation={activation!r}: must be one of {sorted(ACTIVATIONS)}")
+
+
+def build_actor(obs_dim: int, continuous: bool, hidden, activation) -> nn.Module:
+    """The actor network of one group: observation -> logits (9) or (loc, scale) (2 + 2)."""
+    if continuous:
+        return nn.Sequential(mlp(obs_dim, 2 * CONTINUOUS_DIM, hidden, activation), NormalParamExtractor())
+    return mlp(obs_dim, N_DISCRETE, hidden, activation)
+
+
+class ActorPolicy:
+    """The deterministic evaluation policy of saved actors (PPO's, or DQN's Q-nets: the most likely
+    action is then the greedy one) on the single pymunk env: ``act(obs)``
+    maps {agent: observation} to {agent: action}, the most likely discrete action (a Python int)
+    or the tanh'd mean of the continuous one (float32, shape (2,), in [-1, 1]). Runs on CPU."""
+
+    def __init__(self, nets: dict, agents: dict, continuous: bool):
+        self.nets = nets
+        self.agents = agents
+        self.continuous = continuous
+
+    @classmethod
+    def load(cls, run_dir) -> "ActorPolicy":
+        states, cfg = read_policy(run_dir)
+        nets = {}
+        for g, agent in cfg["agents"].items():
+            net = build_actor(cfg["obs_dim"][g], cfg["continuous"], tuple(cfg["hidden"]), cfg["activation"])
+            net.load_state_dict(states[g])
+            nets[g] = net.eval()
+        return cls(nets, cfg["agents"], cfg["continuous"])
+
+    def scripted_agents(self) -> dict:
+        return {}
+
+    def reset(self, seed: int) -> None:
+        """Nothing to reseed: the policy is deterministic."""
+
+    @torch.no_grad()
+    def act(self, obs: dict) -> dict:
+        out = {}
+        for g, agent in self.agents.items():
+            x = torch.as_tensor(np.asarray(obs[agent], dtype=np.float32)).reshape(1, -1)
+            if self.continuous:
+                loc, _ = self.nets[g](x)
+                out[agent] = torch.tanh(loc[0]).numpy().astype(np.float32)
+            else:
+                out[agent] = int(self.nets[g](x)[0].argmax())
+        return out

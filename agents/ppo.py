@@ -44,15 +44,15 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 import torch
-from tensordict.nn import NormalParamExtractor, TensorDictModule
+from tensordict.nn import TensorDictModule
 from torch import nn
 from torchrl.modules import ProbabilisticActor, TanhNormal, ValueOperator
 from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value import GAE
 
-from agents.nets import (CONTINUOUS_DIM, N_DISCRETE, check_hidden, check_losses, check_number, check_params,
-                         clip_and_check_grads, lr_at, mlp, numpy_rng_state, pack_state, read_policy, seeded_init,
-                         task_shapes, unpack_state, write_policy)
+from agents.nets import (ActorPolicy, build_actor, check_hidden, check_losses, check_number, check_params,
+                         clip_and_check_grads, lr_at, mlp, numpy_rng_state, pack_state, seeded_init, task_shapes,
+                         unpack_state, write_policy)
 
 
 @dataclass
@@ -126,13 +126,6 @@ class TanhNormalGaussianEntropy(TanhNormal):
 
     def entropy(self):
         return self.root_dist.entropy()
-
-
-def build_actor(obs_dim: int, continuous: bool, hidden, activation) -> nn.Module:
-    """The actor network of one group: observation -> logits (9) or (loc, scale) (2 + 2)."""
-    if continuous:
-        return nn.Sequential(mlp(obs_dim, 2 * CONTINUOUS_DIM, hidden, activation), NormalParamExtractor())
-    return mlp(obs_dim, N_DISCRETE, hidden, activation)
 
 
 def build_critic(in_dim: int, hidden, activation, on_state: bool) -> nn.Module:
@@ -373,42 +366,3 @@ class MAPPO(PPO):
 
     min_learners = 2
     centralised_critic = True
-
-
-class ActorPolicy:
-    """The deterministic evaluation policy of saved actors on the single pymunk env: ``act(obs)``
-    maps {agent: observation} to {agent: action}, the most likely discrete action (a Python int)
-    or the tanh'd mean of the continuous one (float32, shape (2,), in [-1, 1]). Runs on CPU."""
-
-    def __init__(self, nets: dict, agents: dict, continuous: bool):
-        self.nets = nets
-        self.agents = agents
-        self.continuous = continuous
-
-    @classmethod
-    def load(cls, run_dir) -> "ActorPolicy":
-        states, cfg = read_policy(run_dir)
-        nets = {}
-        for g, agent in cfg["agents"].items():
-            net = build_actor(cfg["obs_dim"][g], cfg["continuous"], tuple(cfg["hidden"]), cfg["activation"])
-            net.load_state_dict(states[g])
-            nets[g] = net.eval()
-        return cls(nets, cfg["agents"], cfg["continuous"])
-
-    def scripted_agents(self) -> dict:
-        return {}
-
-    def reset(self, seed: int) -> None:
-        """Nothing to reseed: the policy is deterministic."""
-
-    @torch.no_grad()
-    def act(self, obs: dict) -> dict:
-        out = {}
-        for g, agent in self.agents.items():
-            x = torch.as_tensor(np.asarray(obs[agent], dtype=np.float32)).reshape(1, -1)
-            if self.continuous:
-                loc, _ = self.nets[g](x)
-                out[agent] = torch.tanh(loc[0]).numpy().astype(np.float32)
-            else:
-                out[agent] = int(self.nets[g](x)[0].argmax())
-        return out

@@ -327,3 +327,81 @@ def test_ppo_on_the_pettingzoo_wrapper():
                 out, td = env.step_and_maybe_reset(td)
                 batch.append(out)
     learner.update(torch.stack(batch, 0), 0, 100)
+
+
+# ---------------------------------------------------------------------- DQN
+SMALL_DQN = dict(num_envs=16, rollout_len=8, batch_size=32, updates_per_batch=4, learning_starts=200,
+                 target_update=5, buffer_size=300, hidden=(32, 32))
+
+
+def test_dqn_default_network_is_playmeows_and_refuses_continuous_tasks():
+    from agents.dqn import DQN
+    learner = DQN(get_task("cat_and_mouse-v0"), DQN.Config(), 0)
+    d = task_shapes(get_task("cat_and_mouse-v0")).obs_dim
+    for g in ("cat", "mouse"):
+        assert linear_shapes(learner.qnets[g]) == [(d[g], 128), (128, 256), (256, 128), (128, 9)]
+    with pytest.raises(ValueError, match="discrete"):
+        DQN.check_task(get_task("playmeow_dot-v1"))
+
+
+@pytest.mark.parametrize("field,value", [("buffer_size", 0), ("eps_decay", 0.0), ("double_dqn", "yes"),
+                                         ("hidden", (0,)), ("lr", float("nan"))])
+def test_dqn_config_errors_name_the_field(field, value):
+    from agents.dqn import DQNConfig
+    with pytest.raises(ValueError, match=f"DQNConfig.{field}="):
+        DQNConfig(**{field: value}).validate()
+
+
+@pytest.mark.parametrize("task", ["toy_vs_stalker-v0", "cat_and_mouse-v0"])
+def test_dqn_training_is_deterministic_and_resumes_exactly(task):
+    from agents.dqn import DQN
+    torch.manual_seed(1)
+    full, s = train(DQN, task, 6 * 128, seed=3, every=256, **SMALL_DQN)
+    assert len(s.checkpoints) == 2 and len(s.rows) == 6 and np.isnan(s.rows[0][0]) and np.isfinite(s.rows[-1][0])
+    torch.manual_seed(2)
+    again, _ = train(DQN, task, 6 * 128, seed=3, every=256, **SMALL_DQN)
+    assert same(params(full), params(again))
+    resumed, s2 = train(DQN, task, 6 * 128, seed=8, every=256, state=s.checkpoints[0], **SMALL_DQN)
+    assert s2.rows == s.rows[2:]
+    assert same(params(full), params(resumed))
+    other, _ = train(DQN, task, 6 * 128, seed=4, every=256, **SMALL_DQN)
+    assert not same(params(full), params(other))
+
+
+def test_dqn_loss_goes_down_on_the_point_chase():
+    from agents.dqn import DQN
+    t = get_task("toy_vs_stalker-v0")
+    learner = DQN(t, DQN.Config(**dict(SMALL_DQN, buffer_size=2000, target_update=1000, updates_per_batch=20,
+                                              learning_starts=0)), 0)
+    env = PointChase(t, 16, seed=7)
+    batch, _ = learner.collect(env, env.reset(), 1.0)
+    losses = [learner.update(batch, 0, 1000) for _ in range(15)]  # one batch, fixed targets: a regression
+    assert losses[-1] < 0.5 * losses[0], losses
+
+
+def test_dqn_nan_in_the_loss_raises(monkeypatch):
+    from agents.dqn import DQN
+    learner = DQN(get_task("toy_vs_stalker-v0"), DQN.Config(**dict(SMALL_DQN, learning_starts=0)), 0)
+    before = params(learner)
+    monkeypatch.setattr(DQN, "td_loss", lambda self, g, mb: torch.tensor(float("inf"), requires_grad=True))
+    env = PointChase(learner.task, 16)
+    batch, _ = learner.collect(env, env.reset(), 0.5)
+    with pytest.raises(FloatingPointError, match=r"mouse\.loss is inf at gradient step 0"):
+        learner.update(batch, 0, 1000)
+    after = params(learner)
+    assert all(np.array_equal(before[k], after[k]) for k in before if ".q." in k)
+
+
+def test_dqn_saved_policy_acts_greedily(tmp_path):
+    from agents.dqn import DQN
+    t = get_task("cat_and_mouse-v0")
+    learner = DQN(t, DQN.Config(**SMALL_DQN), 0)
+    learner.save(tmp_path)
+    policy = DQN.load_policy(tmp_path, t)
+    env = t.make_env()
+    obs, _ = env.reset(seed=1)
+    acts = policy.act(obs)
+    assert set(acts) == {"cat_0", "mouse_0"} and all(isinstance(a, int) and 0 <= a < 9 for a in acts.values())
+    for a, g in (("cat_0", "cat"), ("mouse_0", "mouse")):
+        q = learner.qnets[g](torch.as_tensor(obs[a]).reshape(1, -1))
+        assert acts[a] == int(q.argmax())
