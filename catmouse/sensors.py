@@ -109,40 +109,41 @@ def ray_distances(x: float, y: float, boxes: tuple, circles: tuple, width: float
 def ray_distances_batch(x, y, boxes, circles, width: float, height: float):
     """:func:`ray_distances` for M points at once: `x`, `y` of shape (M,), `boxes` (M, B, 4)
     bounds and `circles` (M, C, 3) of each point's room, padded with NaN rows (a NaN piece is no
-    piece: every comparison with it is False). Returns (M, 8) distances in :data:`RAY_NAMES` order."""
+    piece: every comparison with it is False). Returns (M, 8) distances in :data:`RAY_NAMES`
+    order, the same numbers as :func:`ray_distances`. (The pieces are laid out (B, M) so that
+    every operation runs over contiguous rows.)"""
     import numpy as np
 
-    x = np.asarray(x, dtype=np.float64)[:, None]
-    y = np.asarray(y, dtype=np.float64)[:, None]
-    de, dn, dw, ds = width - x[:, 0], height - y[:, 0], x[:, 0], y[:, 0]
-    out = np.stack([de, np.minimum(de, dn) * SQRT2, dn, np.minimum(dw, dn) * SQRT2,
-                    dw, np.minimum(dw, ds) * SQRT2, ds, np.minimum(de, ds) * SQRT2], axis=1)
+    x = np.asarray(x, dtype=np.float64)
+    y = np.asarray(y, dtype=np.float64)
+    de, dn, dw, ds = width - x, height - y, x, y
+    out = [de, np.minimum(de, dn) * SQRT2, dn, np.minimum(dw, dn) * SQRT2,
+           dw, np.minimum(dw, ds) * SQRT2, ds, np.minimum(de, ds) * SQRT2]
+    inf = np.inf
     if boxes.shape[1]:
-        a0, b0 = boxes[..., 0] - x, boxes[..., 1] - y
-        a1, b1 = boxes[..., 2] - x, boxes[..., 3] - y
-        inf = np.inf
+        bx = np.ascontiguousarray(boxes.transpose(2, 1, 0))  # (4, B, M)
+        a0, b0, a1, b1 = bx[0] - x, bx[1] - y, bx[2] - x, bx[3] - y
         horiz, vert = (b0 <= 0.0) & (b1 >= 0.0), (a0 <= 0.0) & (a1 >= 0.0)
-        cand = np.full(a0.shape + (8,), inf)
-        cand[..., 0] = np.where(horiz & (a1 >= 0.0), np.maximum(a0, 0.0), inf)   # E
-        cand[..., 4] = np.where(horiz & (a0 <= 0.0), np.maximum(-a1, 0.0), inf)  # W
-        cand[..., 2] = np.where(vert & (b1 >= 0.0), np.maximum(b0, 0.0), inf)    # N
-        cand[..., 6] = np.where(vert & (b0 <= 0.0), np.maximum(-b1, 0.0), inf)   # S
+        for k, ok, d in ((0, horiz & (a1 >= 0.0), a0), (4, horiz & (a0 <= 0.0), -a1),
+                         (2, vert & (b1 >= 0.0), b0), (6, vert & (b0 <= 0.0), -b1)):
+            out[k] = np.minimum(out[k], np.where(ok, np.maximum(d, 0.0), inf).min(axis=0))
         for k, (sx, sy) in ((1, (1, 1)), (3, (-1, 1)), (5, (-1, -1)), (7, (1, -1))):
             # along (sx, sy) the parameter t covers the box's x and y ranges, mirrored by the signs
             xl, xh = (a0, a1) if sx > 0 else (-a1, -a0)
             yl, yh = (b0, b1) if sy > 0 else (-b1, -b0)
             lo, hi = np.maximum(xl, yl), np.minimum(xh, yh)
             ok = (xh >= 0.0) & (yh >= 0.0) & (lo <= hi)
-            cand[..., k] = np.where(ok, np.maximum(lo, 0.0) * SQRT2, inf)
-        out = np.minimum(out, cand.min(axis=1))
+            out[k] = np.minimum(out[k], np.where(ok, np.maximum(lo, 0.0) * SQRT2, inf).min(axis=0))
+    out = np.stack(out, axis=1)
     if circles.shape[1]:
-        px, py = circles[..., 0] - x, circles[..., 1] - y
-        c = px * px + py * py - circles[..., 2] ** 2
-        dirs = np.array(DIRECTIONS)
-        b = px[..., None] * dirs[:, 0] + py[..., None] * dirs[:, 1]          # (M, C, 8)
-        disc = b * b - c[..., None]
-        with np.errstate(invalid="ignore"):
-            d = np.where((b > 0.0) & (disc >= 0.0), b - np.sqrt(np.maximum(disc, 0.0)), np.inf)
-        out = np.minimum(out, d.min(axis=1))
-        out[(c <= 0.0).any(axis=1)] = 0.0
+        cc = np.ascontiguousarray(circles.transpose(2, 1, 0))  # (3, C, M)
+        px, py = cc[0] - x, cc[1] - y
+        c = px * px + py * py - cc[2] * cc[2]
+        for k, (ux, uy) in enumerate(DIRECTIONS):
+            b = px * ux + py * uy
+            disc = b * b - c
+            ok = (b > 0.0) & (disc >= 0.0)  # False for the NaN rows
+            d = np.where(ok, b - np.sqrt(np.where(ok, disc, 0.0)), inf)
+            out[:, k] = np.minimum(out[:, k], d.min(axis=0))
+        out[(c <= 0.0).any(axis=0)] = 0.0
     return out

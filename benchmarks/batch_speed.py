@@ -1,0 +1,120 @@
+"""Batched env speed: ``python -m benchmarks.batch_speed``.
+
+Env steps per second of :class:`catmouse.batch.BatchEnv` (``N`` worlds a call; one env step of
+one world counts one) on the runner's tasks, with everything a training step needs: the task's
+scripted cat (batched), the rules, the observations and the restart of every world that ended
+(``reset_worlds``, random rooms and spawn points included). Actions are random and drawn in
+advance. Beside it, in the same run, the single env (``catmouse.env`` with the task's scripted
+driver, :meth:`catmouse.tasks.Task.make_stepper`), so the ratio holds across machines. Rows are
+measured round-robin, ``--repeats`` rounds, each figure the best of its rounds (as
+``benchmarks.speed``).
+
+Targets (issue 12): >= 150,000 env-steps/s at N = 256 on ``playmeow_dot-v1`` and >= 100,000 on
+``cat_and_mouse-v0``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import time
+
+import numpy as np
+
+from benchmarks.io import REFERENCE, check_output, write_json_atomic
+from catmouse.batch import BatchEnv
+from catmouse.tasks import get_task
+
+TASKS = ("playmeow_dot-v1", "cat_and_mouse-v0", "toy_vs_stalker-v0")
+TARGETS = {"playmeow_dot-v1": 150_000, "cat_and_mouse-v0": 100_000}
+"""env-steps/s at N = 256."""
+REFERENCE_JSON = REFERENCE / "speed" / "batch.json"
+
+
+def batched_steps_per_second(task, num_envs: int, steps: int, seed: int = 0) -> float:
+    """Env steps per second (worlds x batched steps) of `task` on `num_envs` worlds."""
+    env = BatchEnv(num_envs, seed=seed, scripted=dict(task.scripted), **task.env)
+    env.reset()
+    rng = np.random.default_rng(seed)
+    pool = 64
+    if env.params.discrete:
+        acts = [{a: rng.integers(9, size=num_envs) for a in env.free_agents} for _ in range(pool)]
+    else:
+        acts = [{a: rng.uniform(-1, 1, (num_envs, 2)) for a in env.free_agents} for _ in range(pool)]
+    calls = max(1, steps // num_envs)
+    t0 = time.perf_counter()
+    for k in range(calls):
+        _, _, term, trunc, _ = env.step(acts[k % pool])
+        done = term | trunc
+        if done.any():
+            env.reset_worlds(done)
+    return calls * num_envs / (time.perf_counter() - t0)
+
+
+def single_steps_per_second(task, steps: int, seed: int = 0) -> float:
+    """Env steps per second of the single env with the task's scripted agents."""
+    env = task.make_env()
+    stepper = task.make_stepper(env)
+    free = [a for a in env.possible_agents if a not in task.scripted]
+    rng = np.random.default_rng(seed)
+    spaces = {a: env.action_space(a) for a in free}
+    acts = [{a: (int(rng.integers(9)) if hasattr(sp, "n") else rng.uniform(-1, 1, 2).astype(np.float32))
+             for a, sp in spaces.items()} for _ in range(1000)]
+    stepper.reset(seed=seed)
+    t0 = time.perf_counter()
+    for k in range(steps):
+        if not env.agents:
+            stepper.reset()
+        stepper.step(acts[k % 1000])
+    return steps / (time.perf_counter() - t0)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(prog="python -m benchmarks.batch_speed", description=__doc__.splitlines()[0],
+                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    ap.add_argument("--tasks", nargs="+", default=list(TASKS), help="tasks to measure")
+    ap.add_argument("--num-envs", nargs="+", type=int, default=[256], help="batch sizes N")
+    ap.add_argument("--steps", type=int, default=256_000, help="env steps per batched measurement")
+    ap.add_argument("--single-steps", type=int, default=5_000, help="env steps per single-env measurement")
+    ap.add_argument("--repeats", type=int, default=3, help="rounds; each figure is its best round")
+    ap.add_argument("--json", help="also write the figures to this JSON file")
+    ap.add_argument("--reference", action="store_true",
+                    help=f"allow --json inside results/ (the committed figures: --json {REFERENCE_JSON})")
+    args = ap.parse_args(argv)
+    if args.json:
+        try:
+            check_output(args.json, args.reference, "--json", folder=False)
+        except ValueError as e:
+            ap.error(str(e))
+    tasks = [get_task(t) for t in args.tasks]
+    rows = {}
+    for _ in range(args.repeats):
+        for task in tasks:
+            key = (task.name, "single")
+            rows[key] = max(rows.get(key, 0.0), single_steps_per_second(task, args.single_steps))
+            for n in args.num_envs:
+                key = (task.name, n)
+                rows[key] = max(rows.get(key, 0.0), batched_steps_per_second(task, n, args.steps))
+    out = {"tasks": {}, "python": platform.python_version(), "machine": platform.machine(),
+           "command": "python -m benchmarks.batch_speed" + (f" --json {args.json}" if args.json else "")
+           + (" --reference" if args.reference else "")}
+    for task in tasks:
+        single = rows[task.name, "single"]
+        entry = {"single_env": single, "batched": {}}
+        print(f"{task.name:20s} single env {single:10,.0f} steps/s")
+        for n in args.num_envs:
+            v = rows[task.name, n]
+            entry["batched"][str(n)] = {"steps_per_second": v, "times_single": v / single}
+            print(f"{'':20s} N = {n:<6d}  {v:10,.0f} steps/s  ({v / single:5.1f}x the single env)")
+        target = TARGETS.get(task.name)
+        if target is not None and 256 in args.num_envs:
+            met = rows[task.name, 256] >= target
+            entry["target"] = {"num_envs": 256, "steps_per_second": target, "met": met}
+            print(f"{'':20s} target at N = 256: >= {target:,} steps/s: {'met' if met else 'NOT met'}")
+        out["tasks"][task.name] = entry
+    if args.json:
+        write_json_atomic(args.json, out)
+
+
+if __name__ == "__main__":
+    main()
