@@ -1,0 +1,917 @@
+"""The scripted cats on numpy arrays: one call acts for N worlds at once (for a batched env).
+
+Each class here is the array form of the single-world cat of the same name in
+:mod:`catmouse.behaviours.cats` — the same parameters (:class:`BatchStalkingCat` takes
+:class:`~catmouse.behaviours.cats.StalkingParams`), the same phases and the same rules, written
+out with numpy's element-wise operations and ``np.where`` masks (no Python loop over worlds; the
+loops left run over the four slab directions of a shape, the steps of a prediction, or the 25
+velocity levels)::
+
+    cat = BatchStalkingCat(config, n_worlds, layouts)   # layouts: tuple of layouts (tuples of Box/Circle)
+    cat.reset(mask, rng)                                # (N,) bool: the worlds that start an episode
+    actions = cat.act(st, rng)                          # st: the batched state (catmouse.batch.BatchState)
+    cat.interest                                        # (N,) float64, 0..1
+
+``st`` has the attributes of :class:`catmouse.state.WorldState` as arrays over worlds (``x, y, vx,
+vy, level_x, level_y``: (N, n+1); ``heading, tiredness, since_engaged, interest, engaged``: (N, n);
+``step``: (N,)), room-local metres, and ``layout`` (N,): each world's index into ``layouts``.
+Actions: (N,) int64 in 0..8 in discrete mode, (N, 2) float32 in [-1, 1] in continuous mode, made by
+:func:`velocity_to_action` (the array form of :func:`catmouse.behaviours.base.velocity_to_action`;
+a test checks they agree element by element). Only one cat (``cat_0``) is supported.
+
+Where the batched cats differ from the single ones, and why:
+
+* **Random numbers.** Every draw comes from the ``rng`` passed to ``reset``/``act``, on arrays
+  (PlayMeow's cat draws a fixed block per world and step; the stalker draws the pounce errors of
+  the worlds that launch), so the stream differs from the single cats', which draw scalars in
+  branch order. The rules are the same; a seed gives the same actions for a batched cat again.
+* **Path planning** (the one deliberate change). The single cats plan on a 5 cm occupancy grid with
+  a Dijkstra search per goal (:class:`catmouse.behaviours.control.Planner`), too costly per world
+  and step. :class:`BatchPlanner` keeps the grid only to move a goal the cat cannot reach to the
+  nearest free cell (exactly as the single cats do) and plans on a **visibility graph**: each piece
+  of furniture, inflated by the cat's radius + 1 cm (the Planner's margin), is a convex octagon
+  (boxes: the rounded box's circumscribed octagon; circles: the disc's), whose vertices, 1 cm
+  further out, are the graph's nodes (those inside the room and outside every other piece); edges
+  join the nodes that see each other, with all-pairs shortest paths precomputed per layout
+  (Floyd–Warshall). Per step the cat heads straight for the goal when the straight line keeps its
+  disc off every octagon, else for the first node of the shortest start → node … node → goal path
+  (among the nodes visible from the start and from the goal). Where the straight line is clear both
+  planners head for the goal itself, so there the batched cats match the single ones (tests check
+  it); elsewhere the routes may differ (the octagon is at most 8 % of the inflation wider than the
+  grid's rounded shape at a corner), both going around the furniture. With no route (a goal in a
+  pocket the octagons close), the cat heads for the goal, as the single cat does without a path.
+* **Habituation** is not batched (``habituation=`` raises ``ValueError``).
+* Floats: numpy's ``hypot`` and ``arctan2`` may differ from ``math``'s in the last bit, so interest
+  and velocities agree with the single cats to float rounding, decisions away from their thresholds.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import fields
+
+import numpy as np
+from scipy import ndimage
+
+from catmouse import rules as R
+from catmouse.behaviours.cats import StalkingParams
+from catmouse.config import EnvConfig
+from catmouse.layouts import GRID, Box, Circle, coerce_shapes, occupancy
+
+__all__ = ["velocity_to_action", "Sight", "BatchPlanner", "BatchChaserCat", "BatchStalkingCat",
+           "BatchPlayMeowCat", "BATCHED_CATS", "PHASES"]
+
+# --------------------------------------------------------------------------- actions
+_LEVELS = np.array([(lx, ly) for ly in range(-R.MAX_LEVEL, R.MAX_LEVEL + 1)
+                    for lx in range(-R.MAX_LEVEL, R.MAX_LEVEL + 1)], dtype=np.int64)
+"""(25, 2): every velocity level, in the order the scalar choice scans them."""
+_WIDTH = 2 * R.MAX_LEVEL + 1
+
+
+def _level_targets(v_max: float) -> np.ndarray:
+    """(25, 2): the commanded velocity of each level of `_LEVELS`, by the scalar rule itself."""
+    return np.array([R.target_velocity_discrete(int(lx), int(ly), v_max) for lx, ly in _LEVELS])
+
+
+def velocity_to_action(discrete: bool, v_max: float, level_x, level_y, vx, vy, residual):
+    """:func:`catmouse.behaviours.base.velocity_to_action` for arrays of worlds.
+
+    `level_x`, `level_y`: (N,) int velocity levels; `vx`, `vy`: (N,) desired velocities (m/s);
+    `residual`: ``(rx, ry)``, two (N,) arrays, the error the earlier steps left. Returns
+    ``(action, (level_x, level_y), (rx, ry))``: action (N,) int64 in discrete mode, (N, 2) float32
+    in continuous mode (levels and residual then come back unchanged).
+    """
+    vx = np.asarray(vx, dtype=np.float64)
+    vy = np.asarray(vy, dtype=np.float64)
+    if not (np.isfinite(vx).all() and np.isfinite(vy).all()):
+        raise ValueError("velocity_to_action: a desired velocity is not finite")
+    rx, ry = residual
+    if not discrete:
+        ax, ay = vx / v_max, vy / v_max
+        n = np.hypot(ax, ay)
+        s = np.where(n > 1.0, n, 1.0)
+        a = np.stack([ax / s, ay / s], axis=-1).astype(np.float32)
+        np.clip(a, -1.0, 1.0, out=a)
+        return a, (level_x, level_y), (rx, ry)
+    zero = (vx == 0.0) & (vy == 0.0)
+    wx = vx + np.where(zero, 0.0, rx)
+    wy = vy + np.where(zero, 0.0, ry)
+    t = _level_targets(v_max)
+    ex, ey = t[:, 0] - wx[:, None], t[:, 1] - wy[:, None]
+    d = ex * ex + ey * ey                                   # (N, 25)
+    best = np.argmin(d, axis=1)
+    # The scalar scan keeps the first level unless a later one is nearer by more than 1e-12: the
+    # same as argmin unless two levels are within 1e-12 of the least; scan those rows as it does.
+    amb = np.nonzero(np.count_nonzero(d <= d.min(axis=1, keepdims=True) + 1e-12, axis=1) > 1)[0]
+    if amb.size:
+        sub = d[amb]
+        b = np.zeros(amb.size, dtype=np.int64)
+        bd = np.full(amb.size, np.inf)
+        for k in range(sub.shape[1]):
+            better = sub[:, k] < bd - 1e-12
+            b = np.where(better, k, b)
+            bd = np.where(better, sub[:, k], bd)
+        best[amb] = b
+    lx, ly = np.asarray(level_x, dtype=np.int64), np.asarray(level_y, dtype=np.int64)
+    dx = np.sign(_LEVELS[best, 0] - lx)
+    dy = np.sign(_LEVELS[best, 1] - ly)
+    nx, ny = lx + dx, ly + dy
+    tn = t[(ny + R.MAX_LEVEL) * _WIDTH + (nx + R.MAX_LEVEL)]
+    h = v_max / R.MAX_LEVEL
+    rx = np.minimum(np.maximum(wx - tn[:, 0], -h), h)
+    ry = np.minimum(np.maximum(wy - tn[:, 1], -h), h)
+    return (dx + 1) + 3 * (dy + 1), (nx, ny), (rx, ry)
+
+
+# --------------------------------------------------------------------------- layouts on arrays
+def _padded(rows: list, width: int, fill: float = 0.0) -> tuple:
+    """Per-layout lists of rows -> an (L, max rows, width) array and its (L, max rows) mask."""
+    n = max([len(r) for r in rows] + [1])
+    out = np.full((len(rows), n, width), fill)
+    ok = np.zeros((len(rows), n), dtype=bool)
+    for i, r in enumerate(rows):
+        if r:
+            out[i, :len(r)] = r
+            ok[i, :len(r)] = True
+    return out, ok
+
+
+def _layouts(layouts) -> tuple:
+    if isinstance(layouts, (str, bytes)) or not hasattr(layouts, "__iter__"):
+        raise ValueError(f"layouts={layouts!r}: must be a tuple of layouts (tuples of Box/Circle)")
+    out = []
+    for i, lay in enumerate(layouts):
+        try:
+            out.append(coerce_shapes(lay))
+        except ValueError as e:
+            raise ValueError(f"layouts[{i}]: {e}") from None
+    if not out:
+        raise ValueError("layouts=(): needs at least one layout (() is the empty room)")
+    return tuple(out)
+
+
+class Sight:
+    """The furniture of every layout as padded arrays, for sight lines over many worlds.
+
+    :meth:`visible` is :func:`catmouse.behaviours.control.visible` (the same float operations, so
+    the same answers) and :meth:`inside` is :func:`catmouse.behaviours.control.inside_furniture`,
+    each for (N,) points in worlds of (N,) layout indices.
+    """
+
+    def __init__(self, layouts):
+        self.layouts = _layouts(layouts)
+        self.boxes, self.box_ok = _padded([[s.bounds for s in lay if isinstance(s, Box)] for lay in self.layouts], 4)
+        self.circles, self.circle_ok = _padded([[(s.x, s.y, s.r) for s in lay if isinstance(s, Circle)]
+                                                for lay in self.layouts], 3)
+
+    def inside(self, layout, x, y):
+        """(N,) bool: the point lies in (or on) a piece of furniture."""
+        return self._in_box(layout, x, y).any(axis=1) | self._in_circle(layout, x, y).any(axis=1)
+
+    def _in_box(self, layout, x, y):
+        b = self.boxes[layout]
+        x, y = x[:, None], y[:, None]
+        return (b[..., 0] <= x) & (x <= b[..., 2]) & (b[..., 1] <= y) & (y <= b[..., 3]) & self.box_ok[layout]
+
+    def _in_circle(self, layout, x, y):
+        c = self.circles[layout]
+        ex, ey = x[:, None] - c[..., 0], y[:, None] - c[..., 1]
+        return (ex * ex + ey * ey <= c[..., 2] * c[..., 2]) & self.circle_ok[layout]
+
+    def visible(self, layout, x0, y0, x1, y1):
+        """(N,) bool: no piece of furniture stands between (x0, y0) and (x1, y1); a piece that
+        contains either end does not hide it."""
+        skip_b = self._in_box(layout, x0, y0) | self._in_box(layout, x1, y1)
+        skip_c = self._in_circle(layout, x0, y0) | self._in_circle(layout, x1, y1)
+        b = self.boxes[layout]
+        ax, ay = x0[:, None], y0[:, None]
+        dx, dy = (x1 - x0)[:, None], (y1 - y0)[:, None]
+        # Liang–Barsky, as segment_hits_box: a side parallel to the segment and outside misses
+        t0 = np.zeros(b.shape[:2])
+        t1 = np.ones(b.shape[:2])
+        miss = np.zeros(b.shape[:2], dtype=bool)
+        for p, q in ((-dx, ax - b[..., 0]), (dx, b[..., 2] - ax), (-dy, ay - b[..., 1]), (dy, b[..., 3] - ay)):
+            flat = p == 0.0
+            miss |= flat & (q < 0.0)
+            t = q / np.where(flat, 1.0, p)
+            t0 = np.where(~flat & (p < 0.0), np.maximum(t0, t), t0)
+            t1 = np.where(~flat & (p > 0.0), np.minimum(t1, t), t1)
+        hit_b = ~miss & (t0 <= t1) & self.box_ok[layout] & ~skip_b
+        c = self.circles[layout]
+        L2 = dx * dx + dy * dy
+        t = np.where(L2 == 0.0, 0.0, np.maximum(0.0, np.minimum(1.0, ((c[..., 0] - ax) * dx + (c[..., 1] - ay) * dy)
+                                                           / np.where(L2 == 0.0, 1.0, L2))))
+        px, py = ax + t * dx - c[..., 0], ay + t * dy - c[..., 1]
+        hit_c = (px * px + py * py <= c[..., 2] * c[..., 2]) & self.circle_ok[layout] & ~skip_c
+        return ~(hit_b.any(axis=1) | hit_c.any(axis=1))
+
+
+# --------------------------------------------------------------------------- planning
+_SQRT2 = math.sqrt(2.0)
+_DIRS = ((1.0, 0.0), (0.0, 1.0), (1.0, 1.0), (1.0, -1.0))
+"""The slab directions of an octagon: x, y, x + y, x - y."""
+_NORMS = np.array([1.0, 1.0, _SQRT2, _SQRT2])
+_UNIT = np.array([(-ex, -ey) for ex, ey in _DIRS] + list(_DIRS)) / np.concatenate([_NORMS, _NORMS])[:, None]
+"""(8, 2): the outward unit normal of each face: the four low faces, then the four high ones."""
+
+
+def _project(x, y):
+    """The coordinates along the slab directions: (..., 4)."""
+    return np.stack([x, y, x + y, x - y], axis=-1)
+
+
+def _segment_hits(ax, ay, bx, by, lo, hi, ok):
+    """Whether the segments a-b meet any of the convex shapes ``lo <= proj <= hi`` (closed).
+
+    `ax` … `by` broadcast to a shape X; `lo`, `hi`: X + (S, 4) (broadcastable), `ok`: X + (S,).
+    Liang–Barsky over the four slab directions. Returns X bool.
+    """
+    pa = _project(ax, ay)
+    dp = _project(bx, by) - pa
+    inv = 1.0 / np.where(dp == 0.0, 1e-300, dp)  # a parallel slab: t is ±huge (or 0 on its side)
+    t0 = t1 = None
+    with np.errstate(over="ignore"):
+        for k in range(4):
+            p, v = pa[..., k, None], inv[..., k, None]
+            ta, tb = (lo[..., k] - p) * v, (hi[..., k] - p) * v
+            lo_t, hi_t = np.minimum(ta, tb), np.maximum(ta, tb)
+            t0 = np.maximum(lo_t, 0.0) if t0 is None else np.maximum(t0, lo_t)
+            t1 = np.minimum(hi_t, 1.0) if t1 is None else np.minimum(t1, hi_t)
+    return ((t0 <= t1) & ok).any(axis=-1)
+
+
+def _octagons(shapes, inflate: float) -> list:
+    """Each piece inflated by `inflate` as octagon slabs: a row (lo x, y, x+y, x-y, hi x, y, x+y, x-y)."""
+    rows = []
+    for s in shapes:
+        if isinstance(s, Box):
+            x0, y0, x1, y1 = s.bounds
+            rho = inflate
+        else:
+            x0 = x1 = s.x
+            y0 = y1 = s.y
+            rho = s.r + inflate
+        d = rho * _SQRT2
+        rows.append((x0 - rho, y0 - rho, x0 + y0 - d, x0 - y1 - d, x1 + rho, y1 + rho, x1 + y1 + d, x1 - y0 + d))
+    return rows
+
+
+def _octagon_vertices(shapes, inflate: float) -> list:
+    """The eight vertices of each piece's octagon inflated by `inflate`, around each piece."""
+    out = []
+    for s in shapes:
+        if isinstance(s, Box):
+            x0, y0, x1, y1 = s.bounds
+            rho = inflate
+        else:
+            x0 = x1 = s.x
+            y0 = y1 = s.y
+            rho = s.r + inflate
+        c = rho * (_SQRT2 - 1.0)
+        out += [(x0 - rho, y0 - c), (x0 - c, y0 - rho), (x1 + c, y0 - rho), (x1 + rho, y0 - c),
+                (x1 + rho, y1 + c), (x1 + c, y1 + rho), (x0 - c, y1 + rho), (x0 - rho, y1 + c)]
+    return out
+
+
+class BatchPlanner:
+    """Paths around the furniture for a disc of `radius`, for many worlds at once.
+
+    Built once per set of layouts (see the module docstring): the 5 cm occupancy grid of
+    :class:`catmouse.behaviours.control.Planner` (the same cells and nearest free cells), and per
+    layout a visibility graph over the vertices of the furniture's octagons with all-pairs shortest
+    paths. ``free_goal`` moves goals the disc cannot reach to the nearest free cell; ``waypoint``
+    is where to head next.
+    """
+
+    def __init__(self, layouts, width: float, height: float, radius: float, margin: float = 0.01,
+                 node_gap: float = 0.01):
+        self.layouts = _layouts(layouts)
+        self.width, self.height = float(width), float(height)
+        inflate = radius + margin
+        self.inflate = inflate
+        # the grid, exactly as Planner builds it (same occupancy, same nearest free cells)
+        occ = np.array([occupancy(lay, width, height, inflate) for lay in self.layouts])
+        self.ny, self.nx = occ.shape[1:]
+        idx = np.arange(self.ny * self.nx)
+        near = []
+        for o in occ:
+            if (~o).any():
+                n = ndimage.distance_transform_edt(o, return_distances=False, return_indices=True)
+                near.append((n[0] * self.nx + n[1]).ravel())
+            else:
+                near.append(idx)
+        self.occ = occ.reshape(len(occ), -1)
+        self.near = np.array(near, dtype=np.int64)
+        # octagons (L, S, 4) and graph nodes (L, K, 2)
+        octs, self.shape_ok = _padded([_octagons(lay, inflate) for lay in self.layouts], 8, fill=np.inf)
+        self.lo, self.hi = octs[..., :4], octs[..., 4:]
+        self.lo[~self.shape_ok], self.hi[~self.shape_ok] = np.inf, -np.inf
+        nodes = []
+        for i, lay in enumerate(self.layouts):
+            v = np.array(_octagon_vertices(lay, inflate + node_gap)).reshape(-1, 2)
+            if len(v):
+                keep = (self._in_room(v[:, 0], v[:, 1], 0.0)
+                        & ~self._inside(self.lo[i], self.hi[i], self.shape_ok[i], v[:, 0], v[:, 1]).any(axis=-1))
+                v = v[keep]
+            nodes.append([tuple(p) for p in v])
+        self.nodes, self.node_ok = _padded(nodes, 2)
+        L, K = self.node_ok.shape
+        self.dist = np.full((L, K, K), np.inf)
+        self.next = np.tile(np.arange(K), (L, K, 1))
+        for i in range(L):
+            self.dist[i], self.next[i] = self._shortest_paths(i)
+
+    # ------------------------------------------------------------------ geometry
+    def _in_room(self, x, y, eps):
+        a = self.inflate + eps
+        return (x >= a) & (x <= self.width - a) & (y >= a) & (y <= self.height - a)
+
+    @staticmethod
+    def _inside(lo, hi, ok, x, y):
+        """(..., S) bool: the points (...) inside (or on) each octagon."""
+        p = _project(x, y)[..., None, :]
+        return ((p >= lo) & (p <= hi)).all(axis=-1) & ok
+
+    def _shortest_paths(self, i: int) -> tuple:
+        """Floyd–Warshall over the nodes of layout `i` that see each other: (distances, next node)."""
+        K = self.node_ok.shape[1]
+        p, ok = self.nodes[i], self.node_ok[i]
+        hits = _segment_hits(p[:, None, 0], p[:, None, 1], p[None, :, 0], p[None, :, 1], self.lo[i], self.hi[i],
+                             self.shape_ok[i])
+        edge = ~hits & ok[:, None] & ok[None, :]
+        d = np.where(edge, np.hypot(p[:, None, 0] - p[None, :, 0], p[:, None, 1] - p[None, :, 1]), np.inf)
+        np.fill_diagonal(d, np.where(ok, 0.0, np.inf))
+        nxt = np.tile(np.arange(K), (K, 1))
+        for k in range(K):
+            alt = d[:, k, None] + d[None, k, :]
+            better = alt < d
+            d = np.where(better, alt, d)
+            nxt = np.where(better, nxt[:, k, None], nxt)
+        return d, nxt
+
+    def _push_out(self, lo, hi, ok, x, y):
+        """Points moved out of the octagons that contain them, to the nearest face that keeps them
+        in the room (twice, for overlapping pieces), then clamped to the room."""
+        x, y = self._clamp(x, y)
+        for _ in range(2):
+            inside = self._inside(lo, hi, ok, x, y)
+            rows = np.nonzero(inside.any(axis=-1))[0]
+            if rows.size == 0:
+                break
+            s = np.argmax(inside[rows], axis=-1)
+            l, h = lo[rows, s], hi[rows, s]                  # (m, 4): the first octagon containing each
+            p = _project(x[rows], y[rows])
+            depth = np.concatenate([(p - l) / _NORMS, (h - p) / _NORMS], axis=-1) + 1e-3   # (m, 8)
+            cx = x[rows, None] + depth * _UNIT[:, 0]
+            cy = y[rows, None] + depth * _UNIT[:, 1]
+            f = np.argmin(np.where(self._in_room(cx, cy, -1e-9), depth, np.inf), axis=-1)
+            m = np.arange(rows.size)
+            x[rows], y[rows] = cx[m, f], cy[m, f]
+        return self._clamp(x, y)
+
+    def _clamp(self, x, y):
+        a = self.inflate
+        return np.minimum(np.maximum(x, a), self.width - a), np.minimum(np.maximum(y, a), self.height - a)
+
+    # ------------------------------------------------------------------ queries
+    def occupied(self, layout, x, y):
+        """(N,) bool: the disc's centre cannot be at (x, y) (the Planner's cell test)."""
+        inside = (x >= 0.0) & (x < self.width) & (y >= 0.0) & (y < self.height)
+        return ~inside | self.occ[layout, self._cell(x, y)]
+
+    def _cell(self, x, y):
+        c = np.minimum(np.maximum((x / GRID).astype(np.int64), 0), self.nx - 1)
+        r = np.minimum(np.maximum((y / GRID).astype(np.int64), 0), self.ny - 1)
+        return r * self.nx + c
+
+    def free_goal(self, layout, gx, gy):
+        """Goals the disc cannot reach moved to the centre of the nearest free cell."""
+        occ = self.occupied(layout, gx, gy)
+        if not occ.any():
+            return gx, gy
+        cell = self.near[layout, self._cell(gx, gy)]
+        r, c = np.divmod(cell, self.nx)
+        return np.where(occ, (c + 0.5) * GRID, gx), np.where(occ, (r + 0.5) * GRID, gy)
+
+    def waypoint(self, layout, sx, sy, gx, gy, arrived: float = 0.02):
+        """(N,) points to head for from (sx, sy) to reach the free goal (gx, gy) around the
+        furniture: the goal itself when the straight line is clear (or no route exists)."""
+        lo, hi, ok = self.lo[layout], self.hi[layout], self.shape_ok[layout]
+        s_x, s_y = self._push_out(lo, hi, ok, sx, sy)
+        g_x, g_y = self._push_out(lo, hi, ok, gx, gy)
+        # a piece still containing an end (overlapping pieces, a tight corner) does not block it
+        ok = ok & ~self._inside(lo, hi, ok, s_x, s_y) & ~self._inside(lo, hi, ok, g_x, g_y)
+        blocked = _segment_hits(s_x, s_y, g_x, g_y, lo, hi, ok)
+        wx, wy = np.array(gx, dtype=np.float64), np.array(gy, dtype=np.float64)
+        rows = np.nonzero(blocked)[0]
+        if rows.size == 0 or self.node_ok.shape[1] == 0:
+            return wx, wy
+        lb = layout[rows]
+        nodes, nok = self.nodes[lb], self.node_ok[lb]           # (m, K, 2), (m, K)
+        lo_b, hi_b, ok_b = lo[rows, None], hi[rows, None], ok[rows, None]
+        ends_x = np.concatenate([s_x[rows], g_x[rows]])[:, None]
+        ends_y = np.concatenate([s_y[rows], g_y[rows]])[:, None]
+        both = lambda a: np.concatenate([a, a])  # noqa: E731  (start and goal rows share the layout)
+        hidden = _segment_hits(ends_x, ends_y, both(nodes[..., 0]), both(nodes[..., 1]),
+                               both(lo_b), both(hi_b), both(ok_b))
+        m = rows.size
+        seen_s, seen_g = nok & ~hidden[:m], nok & ~hidden[m:]
+        ds = np.hypot(nodes[..., 0] - ends_x[:m], nodes[..., 1] - ends_y[:m])
+        dg = np.hypot(nodes[..., 0] - ends_x[m:], nodes[..., 1] - ends_y[m:])
+        cg = np.where(seen_g, dg, np.inf)
+        via = self.dist[lb] + cg[:, None, :]                    # (m, K first, K last)
+        last = np.argmin(via, axis=-1)
+        cost = np.where(seen_s, ds, np.inf) + np.take_along_axis(via, last[..., None], axis=-1)[..., 0]
+        first = np.argmin(cost, axis=-1)
+        r = np.arange(m)
+        found = np.isfinite(cost[r, first])
+        # at the first node already: head for the one after it (or the goal, when it is the last)
+        j = last[r, first]
+        step = np.where((ds[r, first] < arrived) & (first != j), self.next[lb, first, j], first)
+        at_last = (ds[r, first] < arrived) & (first == j)
+        pick = found & ~at_last
+        wx[rows[pick]] = nodes[r, step, 0][pick]
+        wy[rows[pick]] = nodes[r, step, 1][pick]
+        return wx, wy
+
+
+# --------------------------------------------------------------------------- cats
+PHASES = ("watch", "stalk", "crouch", "sprint", "pounce", "recover", "leave")
+"""The stalker's phases: ``BatchStalkingCat.phase`` holds indices into this tuple."""
+WATCH, STALK, CROUCH, SPRINT, POUNCE, RECOVER, LEAVE = range(len(PHASES))
+
+
+class _BatchCat:
+    """What every batched cat shares: checks, the worlds' residuals, actions from velocities."""
+
+    def __init__(self, config: EnvConfig, n_worlds: int, layouts: tuple, agent: str = "cat_0"):
+        name = type(self).__name__
+        if not isinstance(config, EnvConfig):
+            raise ValueError(f"{name}: config={config!r} must be the env's EnvConfig")
+        if config.n_cats != 1:
+            raise ValueError(f"{name}: EnvConfig.n_cats={config.n_cats}: the batched cats support one cat only")
+        if agent != "cat_0":
+            raise ValueError(f"{name}: agent={agent!r}: the batched cats act for 'cat_0' only")
+        if isinstance(n_worlds, bool) or not isinstance(n_worlds, (int, np.integer)) or n_worlds < 1:
+            raise ValueError(f"{name}: n_worlds={n_worlds!r} must be a positive integer")
+        self.config = config
+        self.agent = agent
+        self.n_worlds = int(n_worlds)
+        self.layouts = _layouts(layouts)
+        self.index, self.toy_index = 0, config.n_cats
+        self.width, self.height = config.room.width, config.room.height
+        self.radius = config.cat_body.radius
+        self.v_max = config.cat_body.v_max
+        self.dt = config.dt
+        self.discrete = config.action_mode == "discrete"
+        N = self.n_worlds
+        self.interest = np.ones(N)
+        self._residual = (np.zeros(N), np.zeros(N))
+        self._started = np.zeros(N, dtype=bool)
+
+    # ------------------------------------------------------------------ protocol
+    def reset(self, mask, rng: np.random.Generator) -> None:
+        """Start a new episode in the worlds where `mask` (N,) is True."""
+        if not isinstance(rng, np.random.Generator):
+            raise ValueError(f"{type(self).__name__}.reset(rng={rng!r}): rng must be a numpy Generator")
+        mask = np.asarray(mask)
+        if mask.shape != (self.n_worlds,) or mask.dtype != bool:
+            raise ValueError(f"{type(self).__name__}.reset: mask must be a ({self.n_worlds},) bool array, "
+                             f"got {mask.dtype} {mask.shape}")
+        self._started |= mask
+        for r in self._residual:
+            r[mask] = 0.0
+        self.interest[mask] = 1.0  # the cats without an interest model stay at 1
+        self._reset(mask)
+
+    def act(self, st, rng: np.random.Generator) -> np.ndarray:
+        """The action of every world for the batched state `st` (and ``interest`` updated)."""
+        if not isinstance(rng, np.random.Generator):
+            raise ValueError(f"{type(self).__name__}.act(rng={rng!r}): rng must be a numpy Generator")
+        if not self._started.all():
+            raise ValueError(f"{type(self).__name__}: call reset(mask, rng) for every world before act()")
+        n = self.config.n_cats + 1
+        if np.shape(st.x) != (self.n_worlds, n):
+            raise ValueError(f"{type(self).__name__}.act: st.x has shape {np.shape(st.x)}, expected "
+                             f"({self.n_worlds}, {n})")
+        vx, vy = self.desired_velocity(st, rng)
+        i = self.index
+        action, _, self._residual = velocity_to_action(self.discrete, self.v_max, st.level_x[:, i],
+                                                       st.level_y[:, i], vx, vy, self._residual)
+        return action
+
+    def desired_velocity(self, st, rng) -> tuple:
+        raise NotImplementedError
+
+    def _reset(self, mask) -> None:
+        pass
+
+
+class _PlanningCat(_BatchCat):
+    def __init__(self, config, n_worlds, layouts, agent="cat_0"):
+        super().__init__(config, n_worlds, layouts, agent)
+        self.planner = BatchPlanner(self.layouts, self.width, self.height, self.radius)
+
+    def head_for(self, layout, x, y, gx, gy, speed, arrive):
+        """:meth:`catmouse.behaviours.cats._Cat.head_for` for arrays: velocities toward the goals
+        around the furniture at `speed`, slowing to stop on the goal where `arrive`."""
+        gx, gy = self.planner.free_goal(layout, gx, gy)
+        wx, wy = self.planner.waypoint(layout, x, y, gx, gy)
+        dx, dy = wx - x, wy - y
+        d = np.hypot(dx, dy)
+        speed = np.where(arrive, np.minimum(speed, np.hypot(gx - x, gy - y) / self.dt), speed)
+        moving = d >= 1e-9
+        d = np.where(moving, d, 1.0)
+        return np.where(moving, speed * dx / d, 0.0), np.where(moving, speed * dy / d, 0.0)
+
+
+class BatchChaserCat(_PlanningCat):
+    """:class:`catmouse.behaviours.cats.ChaserCat` on arrays: runs at `speed` (default v_max)
+    toward where the toy will be in `lead` s, around the furniture. Interest stays 1."""
+
+    def __init__(self, config, n_worlds, layouts, agent="cat_0", speed=None, lead=0.1):
+        super().__init__(config, n_worlds, layouts, agent)
+        self.speed = self.v_max if speed is None else float(speed)
+        if not (math.isfinite(self.speed) and self.speed > 0):
+            raise ValueError(f"BatchChaserCat.speed={speed!r}: must be a positive number")
+        self.lead = float(lead)
+        if not (math.isfinite(self.lead) and self.lead >= 0):
+            raise ValueError(f"BatchChaserCat.lead={lead!r}: must be a non-negative number of seconds")
+
+    def desired_velocity(self, st, rng):
+        t, i = self.toy_index, self.index
+        gx = np.minimum(np.maximum(st.x[:, t] + self.lead * st.vx[:, t], 0.0), self.width)
+        gy = np.minimum(np.maximum(st.y[:, t] + self.lead * st.vy[:, t], 0.0), self.height)
+        return self.head_for(np.asarray(st.layout), st.x[:, i], st.y[:, i], gx, gy, self.speed, True)
+
+
+class BatchPlayMeowCat(_BatchCat):
+    """:class:`catmouse.behaviours.cats.PlayMeowCat` (PlayMeow's simulated cat) on arrays: the
+    same interest rule, steering, wandering and impulses; each step draws one block of uniforms
+    and normals per world from the `rng` given to :meth:`act`. ``engaged`` is the simulator's test."""
+
+    def __init__(self, config, n_worlds, layouts, agent="cat_0", speed_range=(0.1, 0.8), step_seconds=0.2,
+                 engagement_threshold=0.3):
+        super().__init__(config, n_worlds, layouts, agent)
+        lo, hi = (float(v) for v in speed_range)
+        if not (0 <= lo <= hi and math.isfinite(hi)):
+            raise ValueError(f"BatchPlayMeowCat.speed_range={speed_range!r}: must be (min, max) with 0 <= min <= max")
+        step_seconds = float(step_seconds)
+        if not (math.isfinite(step_seconds) and step_seconds > 0):
+            raise ValueError(f"BatchPlayMeowCat.step_seconds={step_seconds!r}: must be a positive number of seconds")
+        self.step_seconds = step_seconds
+        self.speed_range = (lo / step_seconds, hi / step_seconds)
+        self.engagement_threshold = float(engagement_threshold)
+        N = self.n_worlds
+        self.engaged = np.zeros(N, dtype=bool)
+        self._vx, self._vy = np.zeros(N), np.zeros(N)
+
+    def _reset(self, mask):
+        self.engaged[mask] = False
+        self._vx[mask] = 0.0
+        self._vy[mask] = 0.0
+
+    def desired_velocity(self, st, rng):
+        i, t = self.index, self.toy_index
+        N, r, W, H = self.n_worlds, self.radius, self.width, self.height
+        x, y = st.x[:, i], st.y[:, i]
+        dx, dy = st.x[:, t] - x, st.y[:, t] - y
+        dist = np.hypot(dx, dy)
+        self.engaged = (dist < self.engagement_threshold) & (self.interest > 0.3)
+        self.interest = np.where(self.engaged, np.minimum(1.0, self.interest + 0.05),
+                                 np.maximum(0.0, self.interest - 0.01))
+        interest = self.interest
+        pos = dist > 0
+        ux, uy = np.where(pos, dx / np.where(pos, dist, 1.0), 0.0), np.where(pos, dy / np.where(pos, dist, 1.0), 0.0)
+        m = 0.25 + r
+        near_x = (x < m) | (x > W - m)
+        near_y = (y < m) | (y > H - m)
+        near, corner = near_x | near_y, near_x & near_y
+        lo, hi = self.speed_range
+        u = rng.random((N, 8))
+        z = rng.standard_normal((N, 5))
+        vx, vy = self._vx, self._vy
+        chase = (interest > 0.3) & (dist < 1.5)
+        # caught: off in a random direction
+        a = 2 * math.pi * u[:, 0]
+        s = lo + (hi - lo) * u[:, 1]
+        caught_vx, caught_vy = np.cos(a) * s, np.sin(a) * s
+        # steer at the dot, with noise, off the walls
+        rx = (np.where(x - r < 0.25, 1.0 - (x - r) / 0.25, 0.0) - np.where(W - x - r < 0.25, 1.0 - (W - x - r) / 0.25, 0.0))
+        ry = (np.where(y - r < 0.25, 1.0 - (y - r) / 0.25, 0.0) - np.where(H - y - r < 0.25, 1.0 - (H - y - r) / 0.25, 0.0))
+        rf = np.where(interest > 0.7, 0.7 + 0.3 * u[:, 2], 0.3 + 0.4 * u[:, 2])
+        wr = np.where(corner, 1.5, np.where(near, 1.0, 0.0))
+        wd = np.where(corner, 0.5, np.where(near, 0.7, rf))
+        wn = np.where(corner, 0.5, np.where(near, 0.3, 1 - rf))
+        rn = np.hypot(rx, ry)
+        rs = np.where(rn > 0, rn, 1.0)
+        ddx = ux * wd + 0.3 * z[:, 0] * wn + rx / rs * wr
+        ddy = uy * wd + 0.3 * z[:, 1] * wn + ry / rs * wr
+        dn = np.hypot(ddx, ddy)
+        dn = np.where(dn > 0, dn, 1.0)
+        s = (lo + (hi - lo) * u[:, 3]) * interest * np.where(corner, 0.7, np.where(near, 0.8, 1.0))
+        steer_vx, steer_vy = ddx / dn * s, ddy / dn * s
+        # wander: now and then a slow move (toward the centre near a wall), else slow down
+        move = u[:, 4] < 0.1
+        a = np.where(near, np.arctan2(H / 2 - y, W / 2 - x) + (math.pi / 4) * z[:, 2], 2 * math.pi * u[:, 5])
+        s = lo * u[:, 6]
+        wander_vx = np.where(move, np.cos(a) * s, vx * 0.9)
+        wander_vy = np.where(move, np.sin(a) * s, vy * 0.9)
+        caught = dist < 0.1
+        vx = np.where(chase, np.where(caught, caught_vx, steer_vx), wander_vx)
+        vy = np.where(chase, np.where(caught, caught_vy, steer_vy), wander_vy)
+        kick = (u[:, 7] < 0.01) & ~near
+        vx = np.where(kick, vx + 0.5 * z[:, 3] / self.step_seconds, vx)
+        vy = np.where(kick, vy + 0.5 * z[:, 4] / self.step_seconds, vy)
+        n = np.hypot(vx, vy)
+        cap = n > self.v_max
+        n = np.where(cap, n, 1.0)
+        vx, vy = np.where(cap, vx * self.v_max / n, vx), np.where(cap, vy * self.v_max / n, vy)
+        self._vx, self._vy = vx, vy
+        return vx, vy
+
+
+class BatchStalkingCat(_PlanningCat):
+    """:class:`catmouse.behaviours.cats.StalkingCat` on arrays: the same phases (``phase``, (N,)
+    indices into :data:`PHASES`), perception (``reaction_time`` late, only while no furniture
+    stands between cat and toy), interest rules and both predictors of predictability, for every
+    world at once. Per-world histories live in ring buffers indexed by the act count (all worlds
+    step together; a world's entries older than its reset are masked by its step count).
+
+    Args: ``params`` (a :class:`StalkingParams`) or its fields as keyword arguments; habituation
+    is not batched (``habituation=`` raises ``ValueError``). ``pounces`` counts pounces this episode.
+    """
+
+    def __init__(self, config, n_worlds, layouts, agent="cat_0", params: StalkingParams | None = None,
+                 habituation=None, **param_fields):
+        super().__init__(config, n_worlds, layouts, agent)
+        if habituation is not None:
+            raise ValueError(f"BatchStalkingCat.habituation={habituation!r}: habituation is not batched; "
+                             "use the single StalkingCat")
+        if params is None:
+            known = {f.name for f in fields(StalkingParams)}
+            for k in param_fields:
+                if k not in known:
+                    raise ValueError(f"BatchStalkingCat: {k}={param_fields[k]!r} is not a StalkingParams field")
+            params = StalkingParams(**param_fields)
+        elif param_fields:
+            raise ValueError("BatchStalkingCat: give either params or its fields, not both")
+        if not isinstance(params, StalkingParams):
+            raise ValueError(f"BatchStalkingCat.params={params!r}: must be a StalkingParams")
+        self.params = params
+        self.sight = Sight(self.layouts)
+        dt = self.dt
+        self.sprint_speed = min(params.sprint_speed, self.v_max)
+        self.delay_steps = int(round(params.reaction_time / dt))
+        self.horizon_steps = max(1, int(round(params.predict_horizon / dt)))
+        self._half_window = max(1, int(round(0.5 / dt)))
+        self._hist_len = max(self.delay_steps + 1, 2)
+        self._path_len = int(round(15.0 / dt))
+        N = self.n_worlds
+        self.interest = np.full(N, params.initial_interest)
+        self.phase = np.full(N, STALK, dtype=np.int64)
+        self.predictable = np.zeros(N, dtype=bool)
+        self.pounces = np.zeros(N, dtype=np.int64)
+        self._timer = np.zeros(N)
+        self._sprint_for = np.zeros(N)
+        self._seen = np.zeros((N, 4))
+        self._has_seen = np.zeros(N, dtype=bool)
+        self._since_moved = np.full(N, np.inf)
+        self._still_for = np.zeros(N)
+        self._aim = np.zeros((N, 2))
+        self._step = np.zeros(N, dtype=np.int64)      # acts since each world's reset
+        self._err = np.full((N, 2), np.nan)           # smoothed errors of the two predictors
+        self._hist = np.zeros((self._hist_len, N, 4))  # the toy's recent states (reaction delay)
+        self._path = np.zeros((self._path_len, N, 2))  # the toy's path, 15 s (predictability)
+        self._preds = np.full((self.horizon_steps, N, 2, 2), np.nan)  # predictions falling due
+        self._clock = 0                               # acts so far, all worlds: the rings' slot
+
+    @property
+    def phase_names(self) -> list:
+        return [PHASES[k] for k in self.phase]
+
+    def _reset(self, mask):
+        p = self.params
+        self.interest[mask] = p.initial_interest
+        self.phase[mask] = STALK
+        self.predictable[mask] = False
+        self.pounces[mask] = 0
+        for a in (self._timer, self._sprint_for, self._still_for):
+            a[mask] = 0.0
+        self._since_moved[mask] = np.inf
+        self._has_seen[mask] = False
+        self._step[mask] = 0
+        self._err[mask] = np.nan
+
+    # ------------------------------------------------------------------ perception
+    def _perceive(self, layout, cx, cy, toy):
+        """The toy as the cat sees it (reaction_time late); returns whether it is in sight."""
+        M, g = self._hist_len, self._clock
+        self._hist[g % M] = toy
+        count = np.minimum(self._step + 1, M)
+        lag = np.where(count > self.delay_steps, count - 1, 0)
+        seen = self._hist[(g - lag) % M, np.arange(self.n_worlds)]
+        vis = self.sight.visible(layout, cx, cy, seen[:, 0], seen[:, 1])
+        first = ~vis & ~self._has_seen
+        self._seen = np.where(vis[:, None], seen, self._seen)
+        self._seen[first] = np.column_stack([seen[first, :2], np.zeros((int(first.sum()), 2))])
+        self._has_seen[:] = True
+        return vis
+
+    def _prediction_error(self, x, y):
+        """The smoothed error (m) of the better predictor, NaN until one has fallen due."""
+        h, m, P = self.horizon_steps, self._half_window, self._path_len
+        k, g = self._step, self._clock
+        a = min(1.0, self.dt / 2.0)
+        made = lambda s: np.minimum(s, P) >= 2 * m  # noqa: E731  (a prediction is made at step s)
+        due = (k >= h) & made(k - h)
+        pr = self._preds[g % h]                                    # made h acts ago: (N, 2, 2)
+        e = np.where(np.isnan(pr[..., 0]), 1.0, np.hypot(x[:, None] - pr[..., 0], y[:, None] - pr[..., 1]))
+        old = self._err
+        self._err = np.where(due[:, None], np.where(np.isnan(old), e, (1 - a) * old + a * e), old)
+        # new predictions, where the path is long enough
+        n_path = np.minimum(k, P)
+        ring = self._path
+        x0, y0 = ring[(g - 2 * m) % P, :, 0], ring[(g - 2 * m) % P, :, 1]
+        x1, y1 = ring[(g - m) % P, :, 0], ring[(g - m) % P, :, 1]
+        h1, h2 = np.arctan2(y1 - y0, x1 - x0), np.arctan2(y - y1, x - x1)
+        v = np.hypot(x - x1, y - y1) / m
+        w = np.arctan2(np.sin(h2 - h1), np.cos(h2 - h1)) / m
+        px, py, hh = x.copy(), y.copy(), h2 + w * m / 2
+        for _ in range(h):
+            hh = hh + w
+            px = px + v * np.cos(hh)
+            py = py + v * np.sin(hh)
+        preds = np.full((self.n_worlds, 2, 2), np.nan)
+        ok = made(k)
+        preds[ok, 0, 0], preds[ok, 0, 1] = px[ok], py[ok]
+        # the repeated route: the nearest earlier point heading the same way, in time order
+        # (chrono[c] is the toy's position P - c acts ago ... the newest last)
+        old_n = n_path - h - 5
+        route = ok & (old_n > h + m)
+        if route.any():
+            s = g % P
+            chrono = np.concatenate([ring[s:], ring[:s]])          # (P, N, 2), oldest first
+            end = P - h - 5                                        # = P - n_path + old_n, all worlds
+            c = np.arange(m, end)
+            pts, dis = chrono[m:end], chrono[m:end] - chrono[:end - m]
+            cvx, cvy = x - x1, y - y1
+            cn = np.hypot(cvx, cvy)
+            d2 = (pts[..., 0] - x) ** 2 + (pts[..., 1] - y) ** 2
+            same = dis[..., 0] * cvx + dis[..., 1] * cvy > 0.7 * np.hypot(dis[..., 0], dis[..., 1]) * cn
+            d2 = np.where(same & (c[:, None] >= P - n_path + m), d2, np.inf)
+            j = np.argmin(d2, axis=0)
+            cols = np.arange(self.n_worlds)
+            hit = route & (cn > 0) & (d2[j, cols] < 0.1 ** 2)
+            cj = c[j]                                              # the single cat's j (+ m)
+            preds[hit, 1, 0] = (x + chrono[cj + h, cols, 0] - chrono[cj, cols, 0])[hit]
+            preds[hit, 1, 1] = (y + chrono[cj + h, cols, 1] - chrono[cj, cols, 1])[hit]
+        self._preds[g % h] = preds
+        ring[g % P, :, 0], ring[g % P, :, 1] = x, y
+        return np.fmin(self._err[:, 0], self._err[:, 1])
+
+    def _update_interest(self, layout, cx, cy, x, y, vx, vy, vis):
+        p, dt = self.params, self.dt
+        speed = np.hypot(vx, vy)
+        err = self._prediction_error(x, y)
+        with np.errstate(invalid="ignore"):
+            self.predictable = err < p.predict_tolerance            # NaN (no error yet): False
+        dx, dy = x - cx, y - cy
+        d = np.maximum(np.hypot(dx, dy), 1e-9)
+        moving = speed >= p.prey_speed[0]
+        toward = moving & (-(vx * dx + vy * dy) / d > 0.5 * speed)
+        # hidden
+        since_h = self._since_moved + dt
+        remembered = since_h <= p.hide_memory
+        # in view
+        bonus = np.where(moving & (self._still_for >= p.min_pause), p.gain_stop_and_go, 0.0)
+        if self.config.toy == "dot":
+            out_of_reach = self.sight.inside(layout, x, y)
+        else:
+            out_of_reach = np.zeros(self.n_worlds, dtype=bool)
+        loss_v = np.select([out_of_reach, ~moving, speed > p.prey_speed[1], toward, self.predictable],
+                           [p.loss_out_of_reach, p.loss_still, p.loss_too_fast, p.loss_toward, p.loss_predictable],
+                           0.0)
+        gain_v = np.where(out_of_reach | ~moving | (speed > p.prey_speed[1]) | toward | self.predictable,
+                          0.0, p.gain_prey_motion)
+        gain = np.where(vis, gain_v, np.where(remembered, p.gain_hiding, 0.0))
+        loss = np.where(vis, loss_v, np.where(remembered, 0.0, p.loss_still))
+        bonus = np.where(vis, bonus, 0.0)
+        self._since_moved = np.where(vis & moving, 0.0, since_h)
+        self._still_for = np.where(vis, np.where(moving, 0.0, self._still_for + dt), self._still_for)
+        self.interest = np.minimum(1.0, np.maximum(0.0, self.interest + (gain * dt + bonus) * 1.0 - loss * dt))
+
+    # ------------------------------------------------------------------ behaviour
+    def desired_velocity(self, st, rng):
+        p, dt = self.params, self.dt
+        i, t = self.index, self.toy_index
+        N = self.n_worlds
+        layout = np.asarray(st.layout)
+        x, y = st.x[:, i], st.y[:, i]
+        toy = np.column_stack([st.x[:, t], st.y[:, t], st.vx[:, t], st.vy[:, t]])
+        vis = self._perceive(layout, x, y, toy)
+        self._update_interest(layout, x, y, toy[:, 0], toy[:, 1], toy[:, 2], toy[:, 3], vis)
+        self._step += 1
+        self._clock += 1
+        sx, sy, svx, svy = self._seen.T
+        dist = np.hypot(sx - x, sy - y)
+        ph = self.phase
+        ph = np.where(self.interest < p.walk_away_below, LEAVE, np.where(ph == LEAVE, STALK, ph))
+        hunting = self._since_moved <= p.attention_span
+        ph = np.where((ph == STALK) | (ph == WATCH), np.where(hunting, STALK, WATCH), ph)
+        start = ph.copy()
+        timer, sprint_for = self._timer.copy(), self._sprint_for.copy()
+        vx, vy = np.zeros(N), np.zeros(N)
+        # the head_for requests of this step: goal, speed, arrive
+        need = np.zeros(N, dtype=bool)
+        gx, gy, speed = np.zeros(N), np.zeros(N), np.zeros(N)
+        arrive = np.zeros(N, dtype=bool)
+
+        def head(mask, to_x, to_y, v, stop):
+            nonlocal gx, gy, speed, arrive
+            need[mask] = True
+            gx, gy = np.where(mask, to_x, gx), np.where(mask, to_y, gy)
+            speed = np.where(mask, v, speed)
+            arrive = np.where(mask, stop, arrive)
+
+        # leave: walk away from the toy
+        m = start == LEAVE
+        r = self.radius
+        far = np.maximum(dist, 1e-9)
+        head(m, np.minimum(np.maximum(x + (x - sx) / far, r), self.width - r),
+             np.minimum(np.maximum(y + (y - sy) / far, r), self.height - r), p.walk_speed, False)
+        # pounce: the leap goes on to its aim, then recover
+        m = start == POUNCE
+        timer = np.where(m, timer - dt, timer)
+        ax, ay = self._aim[:, 0], self._aim[:, 1]
+        rest = np.hypot(ax - x, ay - y)
+        end = m & ((timer <= 0.0) | (rest < 0.02))
+        ph = np.where(end, RECOVER, ph)
+        timer = np.where(end, p.recover_time, timer)
+        leap = m & ~end
+        rs = np.where(leap, rest, 1.0)
+        v = np.minimum(self.sprint_speed, rs / dt)
+        vx = np.where(leap, v * (ax - x) / rs, vx)
+        vy = np.where(leap, v * (ay - y) / rs, vy)
+        # recover: a pause
+        m = start == RECOVER
+        timer = np.where(m, timer - dt, timer)
+        ph = np.where(m & (timer <= 0.0), STALK, ph)
+        # crouch: tread, then launch (a pounce within reach, else a sprint); the toy gone: stalk
+        m = start == CROUCH
+        timer = np.where(m, timer - dt, timer)
+        broke = m & ((dist > 1.5 * p.crouch_distance) | ~vis)
+        ph = np.where(broke, STALK, ph)
+        launch = m & ~broke & (timer <= 0.0)
+        pounce = launch & (dist <= p.pounce_reach)
+        to_sprint = launch & ~pounce
+        ph = np.where(to_sprint, SPRINT, ph)
+        sprint_for = np.where(to_sprint, 0.0, sprint_for)
+        # sprint: at the toy for at most sprint_time, a pounce once within reach
+        m = (start == SPRINT) | to_sprint
+        sprint_for = np.where(m, sprint_for + dt, sprint_for)
+        close = m & (dist <= p.pounce_reach) & vis
+        pounce |= close
+        timeout = m & ~close & (sprint_for > p.sprint_time)
+        ph = np.where(timeout, STALK, ph)
+        head(m & ~close & ~timeout, sx + svx * 0.2, sy + svy * 0.2, self.sprint_speed, False)
+        # stalk: toward the toy; crouch when close, sprint after a toy getting away
+        m = (start == STALK) | broke | timeout
+        crouch = m & vis & (dist <= p.crouch_distance)
+        ph = np.where(crouch, CROUCH, ph)
+        timer = np.where(crouch, p.crouch_time + p.launch_time, timer)
+        away = (svx * (sx - x) + svy * (sy - y)) / np.maximum(dist, 1e-9)
+        chase = m & ~crouch & vis & (self.interest > 0.5) & (dist <= p.stalk_distance) & (away > 0.3)
+        ph = np.where(chase, SPRINT, ph)
+        sprint_for = np.where(chase, 0.0, sprint_for)
+        head(chase, sx, sy, self.sprint_speed, False)
+        head(m & ~crouch & ~chase, sx, sy, np.where(dist > p.stalk_distance, p.walk_speed, p.stalk_speed), True)
+        # launch the pounces: a leap at the toy's predicted place, give or take pounce_error
+        k = np.nonzero(pounce)[0]
+        if k.size:
+            z = rng.standard_normal((k.size, 2))
+            lead = p.pounce_lead * (dist[k] / max(self.sprint_speed, 1e-9) + p.reaction_time)
+            aim_x = sx[k] + svx[k] * lead + p.pounce_error * z[:, 0]
+            aim_y = sy[k] + svy[k] * lead + p.pounce_error * z[:, 1]
+            self._aim[k, 0] = np.minimum(np.maximum(aim_x, r), self.width - r)
+            self._aim[k, 1] = np.minimum(np.maximum(aim_y, r), self.height - r)
+            self.pounces[k] += 1
+            ph[k] = POUNCE
+            timer[k] = p.pounce_time
+            ex, ey = self._aim[k, 0] - x[k], self._aim[k, 1] - y[k]
+            rest = np.hypot(ex, ey)
+            ok = rest >= 1e-9
+            rs = np.where(ok, rest, 1.0)
+            v = np.minimum(self.sprint_speed, rs / dt)
+            vx[k] = np.where(ok, v * ex / rs, 0.0)
+            vy[k] = np.where(ok, v * ey / rs, 0.0)
+        rows = np.nonzero(need)[0]
+        if rows.size:
+            vx[rows], vy[rows] = self.head_for(layout[rows], x[rows], y[rows], gx[rows], gy[rows], speed[rows],
+                                               arrive[rows])
+        self.phase, self._timer, self._sprint_for = ph, timer, sprint_for
+        return vx, vy
+
+
+BATCHED_CATS: dict = {"stalker": BatchStalkingCat, "playmeow": BatchPlayMeowCat, "chaser": BatchChaserCat}
+"""The batched scripted cats, keyed as :data:`catmouse.behaviours.SCRIPTED_CATS`."""
