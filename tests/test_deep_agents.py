@@ -405,3 +405,21 @@ def test_dqn_saved_policy_acts_greedily(tmp_path):
     for a, g in (("cat_0", "cat"), ("mouse_0", "mouse")):
         q = learner.qnets[g](torch.as_tensor(obs[a]).reshape(1, -1))
         assert acts[a] == int(q.argmax())
+
+
+# ---------------------------------------------------------------------- the real batched env
+@pytest.mark.parametrize("algo,task", [("ppo.PPO", "playmeow_dot-v1"), ("ppo.MAPPO", "cat_and_mouse-v0"),
+                                       ("dqn.DQN", "toy_vs_stalker-v0")])
+def test_learners_run_on_the_batched_env(algo, task):
+    import importlib
+    make_env = pytest.importorskip("catmouse.torchrl").make_env
+    module, name = algo.split(".")
+    cls = getattr(importlib.import_module(f"agents.{module}"), name)
+    small = SMALL_DQN if name == "DQN" else SMALL_PPO
+    learner = cls(get_task(task), cls.Config(**dict(small, learning_starts=0) if name == "DQN" else small), 0)
+    session = FakeSession(get_task(task), 2 * 128, every=128)
+    session.make_env = lambda n, segment: make_env(task, n, seed=segment)
+    session.learner = learner
+    learner.train(session)
+    assert len(session.rows) == 2 and all(np.isfinite(r[0]) for r in session.rows)
+    assert learner.segment == 1 and len(session.checkpoints) == 1
