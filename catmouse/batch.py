@@ -37,13 +37,16 @@ The API, for arrays of N worlds (agents in the env's order, cats then ``mouse_0`
 Where it differs from N single envs, and why:
 
 * One RNG for the batch, seeded by ``reset(seed=...)``: the whole batch is deterministic for a
-  seed, each world is not on its own. (Spawned per world from the seed: the random layouts.)
-* Random furniture: each world owns ``rooms_per_world`` rooms (default 4), each a random layout
-  drawn once per batch from the world's own seed (``catmouse.layouts.random_layout``); every
-  episode starts in one of them, at random, and the agents are then placed on its free floor
-  (at least the cat's clearance from the furniture, as the single env lays its furniture around
-  the spawn points). Redrawing furniture at every reset would cost 0.2 ms per reset in the layout
-  draw alone, more than 20 steps of a world.
+  seed, each world is not on its own.
+* Random furniture: the batch draws a pool of rooms once (``layout_pool``, default max(N, 64);
+  ``rooms_per_world`` rooms of its own per world with several cats, whose discs collide), each
+  room one draw of the single env's reset from its own seed spawned from the batch's: the spawn
+  points on the bare floor, then the furniture around them (``catmouse.layouts.spawn_points``,
+  ``random_layout``). An episode starts in a room of the pool, drawn at random, from its spawn
+  points (the cat's heading is drawn afresh), so every episode's start is distributed as the
+  single env's, from a finite pool. Drawing new furniture at every reset would cost 0.2 ms in the
+  layout draw alone, more than 20 steps of a world. Fixed layouts spawn at every reset as the
+  single env does.
 * The Space is shared and not rebuilt between episodes (the single env builds a fresh one at
   every reset): so the batch agrees with the single env in distribution (a test plays the same
   scripted toy and cat on both), and its rules give identical values on identical states.
@@ -60,7 +63,7 @@ import numpy as np
 from catmouse import observations as O
 from catmouse import rules_numpy as RN
 from catmouse.config import EnvConfig, make_config
-from catmouse.layouts import Box, Circle, check_inside, living_room, random_layout
+from catmouse.layouts import Box, Circle, check_inside, living_room, random_layout, spawn_points
 from catmouse.params import Params
 from catmouse.physics import TiledWorlds
 from catmouse.rules import END_REASONS, N_ACTIONS
@@ -185,8 +188,6 @@ class BatchEnv:
                 raise ValueError(f"scripted[{a!r}]: not an agent of this env {self.agents}")
             if not (isinstance(spec, tuple) and len(spec) == 2 and isinstance(spec[1], dict)):
                 raise ValueError(f"scripted[{a!r}]={spec!r}: must be (behaviour name, params dict)")
-            if a not in cfg.cats:
-                raise ValueError(f"scripted[{a!r}]: the batched env scripts cats only")
         self.free_agents = [a for a in self.agents if a not in self._scripted_spec]
         """The agents whose actions ``step`` takes (the others follow their scripts)."""
         self._draw_mean, self._draw_std = np.array(p.draw_mean), np.array(p.draw_std)
@@ -198,25 +199,28 @@ class BatchEnv:
     def _build(self, seed) -> None:
         cfg, p, N = self.config, self.params, self.num_envs
         root = np.random.SeedSequence(seed)
-        batch_seq, *world_seqs = root.spawn(N + 1)
-        self.rng = np.random.default_rng(batch_seq)
+        self.rng = np.random.default_rng(root.spawn(1)[0])
         W, H = p.width, p.height
+        self._spawns = None
         if cfg.layout == "random":
+            # Each room is one draw of the single env's reset: spawn points on the bare floor,
+            # then the furniture around them (catmouse.env.CatMouseEnv.reset); an episode in the
+            # room starts from those points.
             room = cfg.room
             count = N * self.rooms_per_world if self.exclusive else self.layout_pool
-            seqs = world_seqs if self.exclusive else root.spawn(count)
-            layouts = []
-            for seq in seqs:
+            layouts, spawns = [], []
+            for seq in root.spawn(count):
                 g = np.random.default_rng(seq)
-                layouts += [random_layout(g, W, H, (), room.random_count, room.random_size, room.max_coverage,
-                                          clearance=cfg.cat_body.radius + 0.02)
-                            for _ in range(self.rooms_per_world if self.exclusive else 1)]
-            self._clearance = cfg.cat_body.radius + 0.02
+                pos = spawn_points(g, W, H, p.radius, p.n_cats, cfg.spawn_separation, (), cfg.layout)
+                layouts.append(random_layout(g, W, H, [(x, y, r) for (x, y), r in zip(pos, p.radius)],
+                                             room.random_count, room.random_size, room.max_coverage,
+                                             clearance=cfg.cat_body.radius + 0.02))
+                spawns.append(pos)
+            self._spawns = np.array(spawns)  # (rooms, n+1, 2)
         else:
             fixed = () if cfg.layout == "empty" else (living_room(W, H) if cfg.layout == "living_room"
                                                       else tuple(cfg.layout))
             layouts = [fixed] * (N if self.exclusive else 1)
-            self._clearance = 0.02
         self.layouts = tuple(layouts)
         """The rooms' furniture, one tuple of shapes per tile (``BatchState.layout`` indexes it)."""
         self.physics = TiledWorlds(W, H, self.layouts, N, p.radius, p.mass, toy_passes_furniture=p.dot,
@@ -232,10 +236,13 @@ class BatchEnv:
         self._rays = None
         self.scripted = {}
         for a, (name, params) in self._scripted_spec.items():
-            from catmouse.behaviours.batched import BATCHED_CATS
-            if name not in BATCHED_CATS:
-                raise ValueError(f"scripted[{a!r}]={name!r}: not one of the batched cats {sorted(BATCHED_CATS)}")
-            self.scripted[a] = BATCHED_CATS[name](cfg, N, self.layouts, agent=a, **params)
+            if a in cfg.cats:
+                from catmouse.behaviours.batched import BATCHED_CATS as table
+            else:
+                from catmouse.behaviours.batched_toys import BATCHED_TOYS as table
+            if name not in table:
+                raise ValueError(f"scripted[{a!r}]={name!r}: not one of the batched behaviours {sorted(table)}")
+            self.scripted[a] = table[name](cfg, N, self.layouts, agent=a, **params)
 
     # ------------------------------------------------------------------ episodes
     def reset(self, seed=None):
@@ -259,12 +266,18 @@ class BatchEnv:
         worlds = np.flatnonzero(mask)
         if len(worlds):
             self._start(worlds)
-            for a, cat in self.scripted.items():
-                cat.reset(mask, self.rng)
-                self.st.interest[worlds, self.agents.index(a)] = cat.interest[worlds]
+            for a, policy in self.scripted.items():
+                policy.reset(mask, self.rng)
+            self._push_interest()
             self._rays = None
             self._hist[worlds] = self._observe_flat(self.st.rows(worlds))[:, None, :]
         return self._obs()
+
+    def _push_interest(self) -> None:
+        """The scripted cats' interest into the state (``ScriptedDriver`` does it for the single env)."""
+        for c, cat in enumerate(self.agents[:self.n_cats]):
+            if cat in self.scripted:
+                self.st.interest[:, c] = self.scripted[cat].interest
 
     def _start(self, worlds) -> None:
         """New episodes in `worlds`: a room, spawn points, headings; the state and the episode's
@@ -277,7 +290,10 @@ class BatchEnv:
         else:
             lay = rng.integers(len(self.layouts), size=K)
         tiles = lay
-        x, y = self._spawn(lay)
+        if self._spawns is not None:
+            x, y = self._spawns[lay, :, 0], self._spawns[lay, :, 1]
+        else:
+            x, y = self._spawn(lay)
         self.physics.place(worlds, tiles, x, y)
         st.layout[worlds] = lay
         st.x[worlds], st.y[worlds] = x, y
@@ -310,7 +326,7 @@ class BatchEnv:
             for _ in range(1000):
                 cx = r + (p.width - 2 * r) * rng.random((len(todo), tries))
                 cy = r + (p.height - 2 * r) * rng.random((len(todo), tries))
-                ok = _distance_to_furniture(cx, cy, boxes[todo], circles[todo]) >= r + self._clearance
+                ok = _distance_to_furniture(cx, cy, boxes[todo], circles[todo]) >= r + 0.02
                 for j in range(i):
                     d = np.hypot(cx - x[todo, j:j + 1], cy - y[todo, j:j + 1])
                     ok &= d >= (cfg.spawn_separation if i == n else 2 * r + 0.05)
@@ -385,8 +401,7 @@ class BatchEnv:
             raise ValueError(f"world {k} has ended: call reset_worlds(mask) for the ended worlds before step()")
         p, st = self.params, self.st
         acts = self._actions(actions)
-        for a, cat in self.scripted.items():
-            st.interest[:, self.agents.index(a)] = cat.interest
+        self._push_interest()
         fx, fy = self._forces(acts)
         phys = self.physics
         phys.clear_events()

@@ -20,7 +20,7 @@ from pettingzoo.utils.conversions import parallel_to_aec, parallel_to_aec_wrappe
 from catmouse import observations as O
 from catmouse import rules as R
 from catmouse.config import EnvConfig, make_config
-from catmouse.layouts import Box, Circle, check_inside, living_room, random_layout
+from catmouse.layouts import Box, Circle, check_inside, living_room, random_layout, spawn_points
 from catmouse.params import Params
 from catmouse.physics import World
 from catmouse.sensors import ray_distances
@@ -227,7 +227,7 @@ class CatMouseEnv(ParallelEnv):
             living_room(W, H) if cfg.layout == "living_room" else
             None if cfg.layout == "random" else cfg.layout)
         opts = options or {}  # other keys are ignored, as Gymnasium's envs do (PettingZoo's API test passes some)
-        positions = self._spawn(rng, fixed or ())
+        positions = spawn_points(rng, W, H, p.radius, n, cfg.spawn_separation, fixed or (), cfg.layout)
         if "positions" in opts:
             positions = self._placed(opts["positions"], positions, fixed or ())
         heading = [float(rng.uniform(-math.pi, math.pi)) for _ in range(n)]
@@ -285,29 +285,6 @@ class CatMouseEnv(ParallelEnv):
             if not (self.params.dot and i == cfg.n_cats) and any(s.distance(x, y) < r for s in shapes):
                 raise ValueError(f"reset options positions[{a!r}]={pos!r}: overlaps furniture")
             out[i] = (x, y)
-        return out
-
-    def _spawn(self, rng, shapes):
-        """Spawn points on free floor: cats first, then the toy, at least `spawn_separation` from
-        every cat; redrawn until they fit (the fixed layouts leave plenty of room)."""
-        cfg = self.config
-        W, H = cfg.room.width, cfg.room.height
-        out = []
-        for i, r in enumerate(self.params.radius):
-            is_toy = i == cfg.n_cats
-            for _ in range(10_000):
-                x = float(r + (W - 2 * r) * rng.random())
-                y = float(r + (H - 2 * r) * rng.random())
-                if any(s.distance(x, y) < r + 0.02 for s in shapes):
-                    continue
-                if is_toy and any(math.hypot(x - px, y - py) < cfg.spawn_separation for px, py in out):
-                    continue
-                if not is_toy and any(math.hypot(x - px, y - py) < 2 * r + 0.05 for px, py in out):
-                    continue
-                out.append((x, y))
-                break
-            else:
-                raise ValueError(f"layout={cfg.layout!r}: no free floor to spawn {self.possible_agents[i]}")
         return out
 
     # ------------------------------------------------------------------ step

@@ -234,3 +234,27 @@ def random_layout(rng: np.random.Generator, width: float, height: float, spawns:
             occ = trial
             kept.append(s)
     return tuple(kept)
+
+
+def spawn_points(rng: np.random.Generator, width: float, height: float, radii: Sequence[float], n_cats: int,
+                 separation: float, shapes: Sequence[Shape] = (), layout_name="layout") -> list:
+    """Spawn points ``[(x, y)]`` of the agents (radii in agent order: the cats, then the toy) on
+    the free floor among `shapes`: every disc at least 0.02 m from the furniture, the cats apart,
+    the toy at least `separation` from every cat; each drawn uniformly, again until it fits."""
+    out = []
+    for i, r in enumerate(radii):
+        is_toy = i == n_cats
+        for _ in range(10_000):
+            x = float(r + (width - 2 * r) * rng.random())
+            y = float(r + (height - 2 * r) * rng.random())
+            if any(s.distance(x, y) < r + 0.02 for s in shapes):
+                continue
+            if is_toy and any(math.hypot(x - px, y - py) < separation for px, py in out):
+                continue
+            if not is_toy and any(math.hypot(x - px, y - py) < 2 * r + 0.05 for px, py in out):
+                continue
+            out.append((x, y))
+            break
+        else:
+            raise ValueError(f"layout={layout_name!r}: no free floor to spawn {'mouse_0' if is_toy else f'cat_{i}'}")
+    return out

@@ -209,7 +209,7 @@ def test_worlds_stay_in_their_rooms_and_start_on_free_floor():
     from catmouse.batch import _distance_to_furniture
     for i, r in enumerate(p.radius):
         d = _distance_to_furniture(st.x[:, i:i + 1], st.y[:, i:i + 1], boxes, circles)[:, 0]
-        assert (d >= r + env._clearance).all()
+        assert (d >= r + env.config.cat_body.radius + 0.02).all()  # random_layout's clearance
     assert (np.hypot(st.x[:, 0] - st.x[:, 1], st.y[:, 0] - st.y[:, 1]) >= env.config.spawn_separation).all()
     rng = np.random.default_rng(0)
     for _ in range(100):
@@ -262,7 +262,8 @@ def test_bad_actions_name_the_agent_and_the_world():
         disc.step({"cat_0": np.array([0, 9, 0]), "mouse_0": np.zeros(3, dtype=np.int64)})
     for kwargs, field in ((dict(num_envs=0), "num_envs"), (dict(num_envs=2, layout_pool=0), "layout_pool"),
                           (dict(num_envs=2, turn_taking=True), "turn_taking"),
-                          (dict(num_envs=2, scripted={"mouse_0": ("run_away", {})}), "scripts cats only")):
+                          (dict(num_envs=2, scripted={"mouse_0": ("run_away", {})}), "not one of the batched"),
+                          (dict(num_envs=2, scripted={"dog_0": ("still", {})}), "not an agent")):
         with pytest.raises(ValueError, match=field):
             BatchEnv(**kwargs).reset()
 
@@ -287,3 +288,44 @@ def test_many_worlds_can_share_a_room_without_touching():
         if a[2][0] or a[3][0]:
             break
     assert b[2].tolist() == [a[2][0]] * 8
+
+
+def mean_ci(values):
+    x = np.asarray(values, dtype=float)
+    return x.mean(), 1.96 * x.std(ddof=1) / math.sqrt(len(x))
+
+
+def first_episodes(env: BatchEnv, per_world: int, act) -> list:
+    """The first `per_world` episodes of every world (not the first to finish, which would favour
+    short episodes)."""
+    env.reset()
+    per = {k: [] for k in range(env.num_envs)}
+    while min(len(v) for v in per.values()) < per_world:
+        _, _, term, trunc, _ = env.step(act())
+        if (term | trunc).any():
+            env.reset_worlds(term | trunc)
+        for row in env.pop_episodes():
+            per[row["world"]].append(row)
+    return [r for rows in per.values() for r in rows[:per_world]]
+
+
+def test_random_play_lasts_as_long_on_the_batch_as_on_the_single_env():
+    """Statistical parity on cat_and_mouse-v0 with uniformly random actions for both agents: the
+    episode duration and the catch rate agree within their 95 % intervals over 640 episodes."""
+    from catmouse.metrics import RecordEpisodeStatistics
+    task = get_task("cat_and_mouse-v0")
+    rng = np.random.default_rng(0)
+    env = task.make_env()
+    rec = RecordEpisodeStatistics(env)
+    single = []
+    for k in range(640):
+        rec.reset(seed=10_000 + k)
+        while env.agents:
+            rec.step({a: int(rng.integers(9)) for a in env.agents})
+        single.append(rec.episode)
+    batch = first_episodes(BatchEnv(64, seed=0, **task.env), 10,
+                           lambda: {a: rng.integers(9, size=64) for a in ("cat_0", "mouse_0")})
+    assert len(batch) == len(single) == 640
+    for key in ("duration_s", "caught", "bumps"):
+        (m1, c1), (m2, c2) = mean_ci([r[key] for r in single]), mean_ci([r[key] for r in batch])
+        assert abs(m1 - m2) <= c1 + c2, (key, m1, c1, m2, c2)
