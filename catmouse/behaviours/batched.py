@@ -316,6 +316,7 @@ class BatchPlanner:
             nodes.append([tuple(p) for p in v])
         self.nodes, self.node_ok = _padded(nodes, 2)
         L, K = self.node_ok.shape
+        self.shadows = np.array([self._shadows(i) for i in range(L)])   # (L, K * S * 3, 3)
         self.dist = np.full((L, K, K), np.inf)
         self.next = np.tile(np.arange(K), (L, K, 1))
         for i in range(L):
@@ -331,6 +332,47 @@ class BatchPlanner:
         """(..., S) bool: the points (...) inside (or on) each octagon."""
         p = _project(x, y)[..., None, :]
         return ((p >= lo) & (p <= hi)).all(axis=-1) & ok
+
+    def _shadows(self, i: int) -> np.ndarray:
+        """The shadow each octagon of layout `i` casts seen from each node, as three half-planes
+        ``a x + b y + c >= 0`` (rows (K * S * 3, 3)): a point outside the octagon is hidden from the
+        node iff it is in all three — inside the cone of the two tangents from the node, and beyond
+        the chord between the tangent vertices (the octagon is convex and the node outside it)."""
+        K, S = self.node_ok.shape[1], self.shape_ok.shape[1]
+        out = np.zeros((K, S, 3, 3))
+        out[..., 2] = -1.0  # padding: never hidden
+        verts = np.array(_octagon_vertices(self.layouts[i], self.inflate)).reshape(-1, 8, 2)
+        for j in range(K):
+            if not self.node_ok[i, j]:
+                continue
+            n = self.nodes[i, j]
+            for k, v in enumerate(verts):
+                d = v - n
+                c = v.mean(axis=0) - n
+                ang = np.arctan2(d[:, 1], d[:, 0]) - math.atan2(c[1], c[0])
+                ang = (ang + math.pi) % (2 * math.pi) - math.pi
+                d1, d2 = d[np.argmin(ang)], d[np.argmax(ang)]   # clockwise-most, counter-clockwise-most
+                t1 = v[np.argmin(ang)]
+                chord = v[np.argmax(ang)] - t1
+                u = np.array([chord[1], -chord[0]])
+                if u @ (n - t1) > 0:
+                    u = -u
+                out[j, k, 0] = (-d1[1], d1[0], d1[1] * n[0] - d1[0] * n[1])
+                out[j, k, 1] = (d2[1], -d2[0], -d2[1] * n[0] + d2[0] * n[1])
+                out[j, k, 2] = (u[0], u[1], -(u @ t1))
+        return out.reshape(K * S * 3, 3)
+
+    def hidden(self, layout, x, y, ok):
+        """(m, K) bool: node k of each world's layout is hidden from (x, y) by an octagon that
+        `ok` (m, S) lets count; (x, y) outside the counted octagons."""
+        K, S = self.node_ok.shape[1], self.shape_ok.shape[1]
+        if len(self.layouts) == 1:  # one layout: one matrix product
+            f = (self.shadows[0] @ np.stack([x, y, np.ones_like(x)])).T
+        else:
+            a = self.shadows[layout]
+            f = a[..., 0] * x[:, None] + a[..., 1] * y[:, None] + a[..., 2]
+        inside = f.reshape(len(x), K, S, 3).min(axis=-1) >= 0.0
+        return (inside & ok[:, None, :]).any(axis=-1)
 
     def _shortest_paths(self, i: int) -> tuple:
         """Floyd–Warshall over the nodes of layout `i` that see each other: (distances, next node)."""
@@ -408,12 +450,10 @@ class BatchPlanner:
             return wx, wy
         lb = layout[rows]
         nodes, nok = self.nodes[lb], self.node_ok[lb]           # (m, K, 2), (m, K)
-        lo_b, hi_b, ok_b = lo[rows, None], hi[rows, None], ok[rows, None]
-        ends_x = np.concatenate([s_x[rows], g_x[rows]])[:, None]
-        ends_y = np.concatenate([s_y[rows], g_y[rows]])[:, None]
-        both = lambda a: np.concatenate([a, a])  # noqa: E731  (start and goal rows share the layout)
-        hidden = _segment_hits(ends_x, ends_y, both(nodes[..., 0]), both(nodes[..., 1]),
-                               both(lo_b), both(hi_b), both(ok_b))
+        ends_x = np.concatenate([s_x[rows], g_x[rows]])
+        ends_y = np.concatenate([s_y[rows], g_y[rows]])
+        hidden = self.hidden(np.concatenate([lb, lb]), ends_x, ends_y, np.concatenate([ok[rows], ok[rows]]))
+        ends_x, ends_y = ends_x[:, None], ends_y[:, None]
         m = rows.size
         seen_s, seen_g = nok & ~hidden[:m], nok & ~hidden[m:]
         ds = np.hypot(nodes[..., 0] - ends_x[:m], nodes[..., 1] - ends_y[:m])
@@ -682,7 +722,10 @@ class BatchStalkingCat(_PlanningCat):
         self._step = np.zeros(N, dtype=np.int64)      # acts since each world's reset
         self._err = np.full((N, 2), np.nan)           # smoothed errors of the two predictors
         self._hist = np.zeros((self._hist_len, N, 4))  # the toy's recent states (reaction delay)
-        self._path = np.zeros((self._path_len, N, 2))  # the toy's path, 15 s (predictability)
+        # the toy's path over 15 s (predictability): per act its position, the chord over the last
+        # half-window and 0.7 x the chord's length, written twice (slots s and s + P) so that the
+        # last P acts in time order are one view, self._path[:, s:s + P]
+        self._path = np.zeros((5, 2 * self._path_len, N))
         self._preds = np.full((self.horizon_steps, N, 2, 2), np.nan)  # predictions falling due
         self._clock = 0                               # acts so far, all worlds: the rings' slot
 
@@ -731,43 +774,43 @@ class BatchStalkingCat(_PlanningCat):
         self._err = np.where(due[:, None], np.where(np.isnan(old), e, (1 - a) * old + a * e), old)
         # new predictions, where the path is long enough
         n_path = np.minimum(k, P)
-        ring = self._path
-        x0, y0 = ring[(g - 2 * m) % P, :, 0], ring[(g - 2 * m) % P, :, 1]
-        x1, y1 = ring[(g - m) % P, :, 0], ring[(g - m) % P, :, 1]
+        chrono = self._path[:, g % P:g % P + P]              # (5, P, N): the last P acts, oldest first
+        x0, y0 = chrono[0, P - 2 * m], chrono[1, P - 2 * m]
+        x1, y1 = chrono[0, P - m], chrono[1, P - m]
         h1, h2 = np.arctan2(y1 - y0, x1 - x0), np.arctan2(y - y1, x - x1)
-        v = np.hypot(x - x1, y - y1) / m
+        cvx, cvy = x - x1, y - y1                             # the last half-window's chord
+        cn = np.hypot(cvx, cvy)
+        v = cn / m
         w = np.arctan2(np.sin(h2 - h1), np.cos(h2 - h1)) / m
-        px, py, hh = x.copy(), y.copy(), h2 + w * m / 2
-        for _ in range(h):
-            hh = hh + w
-            px = px + v * np.cos(hh)
-            py = py + v * np.sin(hh)
+        # h steps at constant speed and turn rate; cumulative sums add in the single cat's order
+        hh = np.cumsum(np.vstack([h2 + w * m / 2, np.broadcast_to(w, (h, len(w)))]), axis=0)[1:]
+        px = np.cumsum(np.vstack([x, v * np.cos(hh)]), axis=0)[-1]
+        py = np.cumsum(np.vstack([y, v * np.sin(hh)]), axis=0)[-1]
         preds = np.full((self.n_worlds, 2, 2), np.nan)
         ok = made(k)
         preds[ok, 0, 0], preds[ok, 0, 1] = px[ok], py[ok]
-        # the repeated route: the nearest earlier point heading the same way, in time order
-        # (chrono[c] is the toy's position P - c acts ago ... the newest last)
-        old_n = n_path - h - 5
-        route = ok & (old_n > h + m)
+        # the repeated route: the nearest earlier point heading the same way (first in time order)
+        route = ok & (n_path - h - 5 > h + m)
         if route.any():
-            s = g % P
-            chrono = np.concatenate([ring[s:], ring[:s]])          # (P, N, 2), oldest first
-            end = P - h - 5                                        # = P - n_path + old_n, all worlds
-            c = np.arange(m, end)
-            pts, dis = chrono[m:end], chrono[m:end] - chrono[:end - m]
-            cvx, cvy = x - x1, y - y1
-            cn = np.hypot(cvx, cvy)
-            d2 = (pts[..., 0] - x) ** 2 + (pts[..., 1] - y) ** 2
-            same = dis[..., 0] * cvx + dis[..., 1] * cvy > 0.7 * np.hypot(dis[..., 0], dis[..., 1]) * cn
-            d2 = np.where(same & (c[:, None] >= P - n_path + m), d2, np.inf)
+            end = P - h - 5                                   # the single cat's `old`, in the window
+            ex, ey = chrono[0, m:end] - x, chrono[1, m:end] - y
+            d2 = ex * ex + ey * ey                            # (candidates, N)
+            bad = chrono[2, m:end] * cvx + chrono[3, m:end] * cvy <= chrono[4, m:end] * cn  # not the same way
+            short = n_path < P                                # candidates from before the episode
+            if short.any():
+                bad |= np.arange(m, end)[:, None] < P - n_path + m
+            d2 = d2 + bad * 1e300                             # (a mask by arithmetic: np.where is slow here)
             j = np.argmin(d2, axis=0)
             cols = np.arange(self.n_worlds)
-            hit = route & (cn > 0) & (d2[j, cols] < 0.1 ** 2)
-            cj = c[j]                                              # the single cat's j (+ m)
-            preds[hit, 1, 0] = (x + chrono[cj + h, cols, 0] - chrono[cj, cols, 0])[hit]
-            preds[hit, 1, 1] = (y + chrono[cj + h, cols, 1] - chrono[cj, cols, 1])[hit]
+            hit = route & (cn > 0) & ~bad[j, cols] & (d2[j, cols] < 0.1 ** 2)
+            cj = m + j                                        # the single cat's j (after its += m)
+            preds[hit, 1, 0] = (x + chrono[0, cj + h, cols] - chrono[0, cj, cols])[hit]
+            preds[hit, 1, 1] = (y + chrono[1, cj + h, cols] - chrono[1, cj, cols])[hit]
         self._preds[g % h] = preds
-        ring[g % P, :, 0], ring[g % P, :, 1] = x, y
+        # append: the position, its chord over the last half-window and 0.7 x the chord's length
+        sample = np.stack([x, y, cvx, cvy, 0.7 * cn])
+        self._path[:, g % P] = sample
+        self._path[:, g % P + P] = sample
         return np.fmin(self._err[:, 0], self._err[:, 1])
 
     def _update_interest(self, layout, cx, cy, x, y, vx, vy, vis):
