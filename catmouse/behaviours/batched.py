@@ -34,8 +34,10 @@ Where the batched cats differ from the single ones, and why:
   further out, are the graph's nodes (those inside the room and outside every other piece); edges
   join the nodes that see each other, with all-pairs shortest paths precomputed per layout
   (Floyd–Warshall). Per step the cat heads straight for the goal when the straight line keeps its
-  disc off every octagon, else for the first node of the shortest start → node … node → goal path
-  (among the nodes visible from the start and from the goal). Where the straight line is clear both
+  disc off every octagon (Liang–Barsky over the octagon's four slabs), else for the first node of
+  the shortest start → node … node → goal path (among the nodes visible from the start and from
+  the goal; a node's visibility is read from precomputed shadow half-planes, one matrix product
+  per step for a single layout). Where the straight line is clear both
   planners head for the goal itself, so there the batched cats match the single ones (tests check
   it); elsewhere the routes may differ (the octagon is at most 8 % of the inflation wider than the
   grid's rounded shape at a corner), both going around the furniture. With no route (a goal in a
@@ -459,7 +461,8 @@ class BatchPlanner:
         ds = np.hypot(nodes[..., 0] - ends_x[:m], nodes[..., 1] - ends_y[:m])
         dg = np.hypot(nodes[..., 0] - ends_x[m:], nodes[..., 1] - ends_y[m:])
         cg = np.where(seen_g, dg, np.inf)
-        via = self.dist[lb] + cg[:, None, :]                    # (m, K first, K last)
+        dist = self.dist[0][None] if len(self.layouts) == 1 else self.dist[lb]
+        via = dist + cg[:, None, :]                             # (m, K first, K last)
         last = np.argmin(via, axis=-1)
         cost = np.where(seen_s, ds, np.inf) + np.take_along_axis(via, last[..., None], axis=-1)[..., 0]
         first = np.argmin(cost, axis=-1)
