@@ -135,7 +135,6 @@ class DQN:
         self.groups = self.shapes.groups
         self.gen = torch.Generator().manual_seed(seed)
         self.rng = np.random.default_rng(seed)  # the protocol's numpy RNG; DQN draws from self.gen only
-        self.segment = 0
         self.grad_steps = 0
         c = config
         self.qnets = seeded_init(seed, lambda: {g: mlp(self.shapes.obs_dim[g], N_DISCRETE, c.hidden, c.activation)
@@ -221,26 +220,19 @@ class DQN:
         return total_loss / (c.updates_per_batch * len(self.groups))
 
     def train(self, session) -> None:
-        """Batches of `num_envs * rollout_len` frames until ``session.done``; a new env (a fresh
-        batch of seeds) at every checkpoint, so a checkpoint sits at a segment's start."""
+        """Batches of `num_envs * rollout_len` frames until ``session.done`` (the session
+        checkpoints the learner and the env between batches, and restores both on resume)."""
         c = self.cfg
         torch.set_num_threads(c.threads)
-        env = session.make_env(c.num_envs, self.segment)
+        env = session.make_env(c.num_envs)
         td = env.reset()
         try:
             while not session.done:
                 eps = self.epsilon(session.steps, session.total_steps)
                 batch, td = self.collect(env, td, eps)
-                if session.done:
-                    break
                 loss = self.update(batch, session.steps, session.total_steps)
                 lr = self.optim.param_groups[0]["lr"]
-                if session.end_batch(batch.numel(), (loss, eps, lr)):
-                    self.segment += 1
-                    env.close()
-                    env = session.make_env(c.num_envs, self.segment)
-                    td = env.reset()
-                    session.checkpoint()
+                session.end_batch(batch.numel(), (loss, eps, lr))
         finally:
             env.close()
 
@@ -251,7 +243,7 @@ class DQN:
         torch_state["optim"] = self.optim.state_dict()
         torch_state["generator"] = self.gen.get_state()
         torch_state["buffer"] = self.buffer.state_dict()
-        return pack_state(torch_state, {"segment": self.segment, "grad_steps": self.grad_steps,
+        return pack_state(torch_state, {"grad_steps": self.grad_steps,
                                         "numpy_rng": numpy_rng_state(self.rng)})
 
     def load_state_dict(self, state: dict) -> None:
@@ -268,7 +260,6 @@ class DQN:
         self.buffer.load_state_dict(buffer)
         self.buffer.set_rng(generator=self.gen)  # its load made a copy; the buffer draws from self.gen
         self.rng.bit_generator.state = state["numpy_rng"]
-        self.segment = int(state["segment"])
         self.grad_steps = int(state["grad_steps"])
 
     def save(self, run_dir):

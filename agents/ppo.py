@@ -171,7 +171,6 @@ class PPO:
         self.groups = self.shapes.groups
         self.gen = torch.Generator().manual_seed(seed)
         self.rng = np.random.default_rng(seed)
-        self.segment = 0
         self.updates = 0
         c = config
         nets = seeded_init(seed, lambda: {g: (build_actor(self.shapes.obs_dim[g], self.shapes.continuous, c.hidden,
@@ -294,24 +293,17 @@ class PPO:
         return (float(means[0]), float(means[1]), float(means[2]), lr)
 
     def train(self, session) -> None:
-        """Batches of `num_envs * rollout_len` frames until ``session.done``; a new env (a fresh
-        batch of seeds) at every checkpoint, so a checkpoint sits at a segment's start."""
+        """Batches of `num_envs * rollout_len` frames until ``session.done`` (the session
+        checkpoints the learner and the env between batches, and restores both on resume)."""
         c = self.cfg
         torch.set_num_threads(c.threads)
-        env = session.make_env(c.num_envs, self.segment)
+        env = session.make_env(c.num_envs)
         td = env.reset()
         try:
             while not session.done:
                 batch, td = self.collect(env, td)
-                if session.done:
-                    break
                 extras = self.update(batch, session.steps, session.total_steps)
-                if session.end_batch(batch.numel(), extras):
-                    self.segment += 1
-                    env.close()
-                    env = session.make_env(c.num_envs, self.segment)
-                    td = env.reset()
-                    session.checkpoint()
+                session.end_batch(batch.numel(), extras)
         finally:
             env.close()
 
@@ -327,7 +319,7 @@ class PPO:
         torch_state = {name: m.state_dict() for name, m in self._modules().items()}
         torch_state["optim"] = self.optim.state_dict()
         torch_state["generator"] = self.gen.get_state()
-        return pack_state(torch_state, {"segment": self.segment, "updates": self.updates,
+        return pack_state(torch_state, {"updates": self.updates,
                                         "numpy_rng": numpy_rng_state(self.rng)})
 
     def load_state_dict(self, state: dict) -> None:
@@ -337,7 +329,6 @@ class PPO:
         self.optim.load_state_dict(torch_state["optim"])
         self.gen.set_state(torch_state["generator"])
         self.rng.bit_generator.state = state["numpy_rng"]
-        self.segment = int(state["segment"])
         self.updates = int(state["updates"])
 
     def save(self, run_dir):

@@ -15,7 +15,9 @@ The run folder ``<out>/<task>/<algo>/seed_<n>/`` (``<algo>`` is ``--name`` when 
     around the stepper. Definitions: ``catmouse.metrics``.
 ``checkpoints/step_<steps>.npz``
     the learner's state (tables, RNG state) and the counters, at episode boundaries every
-    ``checkpoint_every`` steps, at the start, on Ctrl-C and at the end (the last two kept).
+    ``checkpoint_every`` steps, at the start, on Ctrl-C and at the end (the last two kept); a
+    batched learner's between its batches, with the state of its env's worlds (``env_state``,
+    ``catmouse.batch.BatchEnv.snapshot``).
 ``tables.npz`` (tabular) / the learner's policy files
     the final policy, which the evaluation reloads.
 ``eval.json``
@@ -337,6 +339,8 @@ class Session:
         self._recent = deque(maxlen=100)
         self._next_post = 0.0
         self._recorded = stepper.episodes
+        self.batch_env = None
+        """The env of a batched learner (:meth:`make_env`)."""
 
     @property
     def done(self) -> bool:
@@ -371,23 +375,23 @@ class Session:
         self.episodes += 1
 
     # ---------------------------------------------------------------- batched learners
-    def make_env(self, num_envs: int, segment: int):
-        """The task's native TorchRL env (``catmouse.torchrl.make_env``) on `num_envs` worlds, a
-        fresh batch seeded for training segment `segment`; :meth:`end_batch` reads its episodes."""
+    def make_env(self, num_envs: int):
+        """The task's native TorchRL env (``catmouse.torchrl.make_env``) on `num_envs` worlds,
+        seeded by the run's seed, or, on resume, restored from the checkpoint; :meth:`end_batch`
+        reads its episodes and checkpoints it."""
         from catmouse.torchrl import make_env
-        if getattr(self, "_batch_env", None) is not None:
-            self._batch_env.pop_episodes()  # the unfinished episodes of the last segment are dropped
-        self._batch_env = make_env(self.run.p.task, num_envs, seed=self.env_seed(segment))
-        return self._batch_env
+        env = make_env(self.run.p.task, num_envs, seed=self.env_seed(0))
+        if self.run.env_state is not None:
+            env.restore(self.run.env_state)
+        self.batch_env = env
+        return env
 
-    def end_batch(self, frames: int, extras=()) -> bool:
-        """After a batched learner's batch of `frames` env steps (all worlds together): log the
-        episodes that ended in it (with the learner's `extras`), count the frames, draw progress.
-        Returns True when a checkpoint is due: the learner then starts its next segment (a fresh
-        :meth:`make_env`) and calls :meth:`checkpoint`, so that every checkpoint sits at the start
-        of a segment and a resumed run equals an uninterrupted one."""
+    def end_batch(self, frames: int, extras=()) -> None:
+        """After a batched learner's batch of `frames` env steps (all worlds together) and its
+        update: log the episodes that ended in it (with the learner's `extras`), count the frames,
+        draw progress, and checkpoint the learner and the env when one is due."""
         self.steps += int(frames)
-        rows = self._batch_env.pop_episodes()
+        rows = self.batch_env.pop_episodes()
         for stats in rows:
             self._log(stats, extras)
         bar = self.run.bar
@@ -398,11 +402,8 @@ class Session:
             self._post()
         if self.run.stop.is_set():
             self.stop_requested = True
-        return self.steps >= self.run.next_checkpoint and not self.done
-
-    def checkpoint(self) -> None:
-        """Write a checkpoint now (batched learners, at the start of a segment)."""
-        self.run.checkpoint(self)
+        if self.steps >= self.run.next_checkpoint and not self.done:
+            self.run.checkpoint(self)
 
     def _progress(self, stats):
         bar = self.run.bar
@@ -441,6 +442,7 @@ class Run:
         self.every = every
         self.next_checkpoint = every
         self.episodes0 = 0
+        self.env_state = None  # a batched learner's worlds, from the checkpoint resumed
 
     # ---------------------------------------------------------------- files
     def flush_rows(self):
@@ -451,6 +453,10 @@ class Run:
         state = self.learner.state_dict()
         arrays = {f"state__{k}": v for k, v in state.items() if isinstance(v, np.ndarray)}
         rest = {k: v for k, v in state.items() if not isinstance(v, np.ndarray)}
+        env = session.batch_env
+        if env is not None:  # a batched learner's worlds, and a fresh Space as a resumed run has
+            arrays["env_state"] = np.frombuffer(env.snapshot(), dtype=np.uint8)
+            env.refresh()
         meta = {"format": 1, "steps": session.steps, "episodes": session.episodes, "state": rest}
         path = self.dir / CKPT_DIR / f"step_{session.steps:012d}.npz"
         write_npz_atomic(path, meta=np.array(json.dumps(meta)), **arrays)
@@ -465,6 +471,7 @@ class Run:
                 meta = json.loads(str(z["meta"]))
                 state = dict(meta["state"])
                 state.update({k[len("state__"):]: z[k] for k in z.files if k.startswith("state__")})
+                self.env_state = z["env_state"].tobytes() if "env_state" in z.files else None
         except Exception as e:  # a damaged file: say which
             raise RunError(f"--resume: cannot read checkpoint {path}: {e}") from None
         self.learner.load_state_dict(state)

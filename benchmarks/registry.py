@@ -30,16 +30,16 @@ The learner protocol
   (default: the algorithm's name; ``scripted`` gives ``scripted_<toy>``).
 
 Batched learners (``batched = True``: the deep-RL baselines) train on many worlds at once
-instead of the stepper. ``env = session.make_env(num_envs, segment)`` gives the task's native
-TorchRL env (:mod:`catmouse.torchrl`), a fresh batch seeded for training segment ``segment``
-(counted by the learner, from 0). After each batch of ``frames`` env steps (all worlds together)
-the learner calls ``due = session.end_batch(frames, extras)``: the session logs the episodes that
-ended in the batch (``episodes.csv``; ``extras`` as above, once per batch), counts the frames and
-draws the progress bar. When ``due`` is True the learner starts its next segment (``segment += 1``,
-a fresh ``session.make_env``) and then calls ``session.checkpoint()``: a checkpoint always sits
-at the start of a segment, so a run resumed from it equals an uninterrupted one. Episodes still
-running at the end of a segment are dropped. The final evaluation is the same as for every
-learner: ``load_policy`` on the single pymunk env, on held-out seeds.
+instead of the stepper. ``env = session.make_env(num_envs)`` gives the task's native TorchRL env
+(:mod:`catmouse.torchrl`), seeded by the run's seed, or on ``--resume`` restored from the
+checkpoint mid-episode (its ``reset()`` then returns the restored observations). After each batch
+of ``frames`` env steps (all worlds together) and its update the learner calls
+``session.end_batch(frames, extras)``: the session logs the episodes that ended in the batch
+(``episodes.csv``; ``extras`` as above, the batch's values), counts the frames, draws the
+progress bar and, when one is due, checkpoints the learner's ``state_dict`` and the env's worlds
+(``env.snapshot()``), then gives the env a fresh Space (``env.refresh()``), which is what a
+resumed run starts from: so a resumed run equals an uninterrupted one. The final evaluation is
+the same as for every learner: ``load_policy`` on the single pymunk env, on held-out seeds.
 """
 
 from __future__ import annotations

@@ -56,6 +56,7 @@ Where it differs from N single envs, and why:
 from __future__ import annotations
 
 import math
+import pickle
 from dataclasses import dataclass, fields
 
 import numpy as np
@@ -149,6 +150,17 @@ def _distance_to_furniture(x, y, boxes, circles):
     return np.fmin.reduce(d, axis=-1, initial=np.inf)  # fmin: NaN rows (no piece) are skipped
 
 
+def _episode_state(policy) -> dict:
+    """The attributes of a batched policy that change while it plays: its arrays (and tuples of
+    arrays) and plain numbers; its configuration objects (config, rooms, planners) are rebuilt."""
+    out = {}
+    for k, v in vars(policy).items():
+        if isinstance(v, (np.ndarray, int, float, np.generic)) or (
+                isinstance(v, tuple) and v and all(isinstance(x, np.ndarray) for x in v)):
+            out[k] = v
+    return out
+
+
 class BatchEnv:
     """N worlds of one env config, stepped at once (see the module's docstring)."""
 
@@ -223,11 +235,18 @@ class BatchEnv:
             layouts = [fixed] * (N if self.exclusive else 1)
         self.layouts = tuple(layouts)
         """The rooms' furniture, one tuple of shapes per tile (``BatchState.layout`` indexes it)."""
+        self._make_worlds()
+
+    def _make_worlds(self) -> None:
+        """The physics, the per-room arrays, a zero state and the scripted policies of the rooms
+        in ``self.layouts``."""
+        cfg, p, N = self.config, self.params, self.num_envs
+        W, H = p.width, p.height
         self.physics = TiledWorlds(W, H, self.layouts, N, p.radius, p.mass, toy_passes_furniture=p.dot,
                                    cats_collide=self.exclusive)
         self._boxes_of, self._circles_of = furniture_arrays(self.layouts)
         self.st = BatchState.zeros(N, p.n_cats)
-        self._hist = np.zeros((N, p.window, sum(self._sizes)), dtype=np.float32)
+        self._hist = np.zeros((N,) + self._hist_shape(), dtype=np.float32)
         self._done = np.zeros(N, dtype=bool)
         self._returns = np.zeros((N, len(self.agents)))
         self._ep = {k: np.zeros(N, dtype=np.int64) for k in ("bumps", "prohibited", "catches", "engaged", "onsets")}
@@ -243,6 +262,66 @@ class BatchEnv:
             if name not in table:
                 raise ValueError(f"scripted[{a!r}]={name!r}: not one of the batched behaviours {sorted(table)}")
             self.scripted[a] = table[name](cfg, N, self.layouts, agent=a, **params)
+
+    # ------------------------------------------------------------------ snapshots
+    def snapshot(self) -> bytes:
+        """Everything that decides how the batch goes on from here, as bytes (a pickle): the
+        rooms, the RNG, the state, the episodes' figures so far and the scripted policies' episode
+        state. :meth:`restore` of it continues exactly as :meth:`refresh` does (not as the batch
+        would have without either: their Space is a fresh one)."""
+        if self.st is None:
+            raise ValueError("snapshot() before reset(): call reset() first")
+        phys = self.physics
+        state = {"format": 1, "seed": self._seed, "layouts": self.layouts, "spawns": self._spawns,
+                 "rng": self.rng.bit_generator.state, "st": {f.name: getattr(self.st, f.name) for f in fields(BatchState)},
+                 "hist": self._hist, "done": self._done, "returns": self._returns, "ep": self._ep,
+                 "prev_engaged": self._prev_engaged, "finished": self._finished,
+                 "bodies": phys.read(), "tile": phys.tile, "touching": phys.touching,
+                 "policies": {a: _episode_state(pol) for a, pol in self.scripted.items()}}
+        return pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL)
+
+    def restore(self, blob: bytes) -> None:
+        """Continue from a :meth:`snapshot` (of a batch of the same config and size)."""
+        try:
+            s = pickle.loads(blob)
+            if s.get("format") != 1 or s["hist"].shape != (self.num_envs,) + self._hist_shape():
+                raise ValueError("another batch size or config")
+        except Exception as e:
+            raise ValueError(f"BatchEnv.restore: not a snapshot of this batch ({e})") from None
+        self._seed, self.layouts, self._spawns = s["seed"], s["layouts"], s["spawns"]
+        self._make_worlds()
+        self.rng = np.random.default_rng()
+        self.rng.bit_generator.state = s["rng"]
+        self.st = BatchState(**s["st"])
+        self._hist, self._done, self._returns, self._ep = s["hist"], s["done"], s["returns"], s["ep"]
+        self._prev_engaged, self._finished = s["prev_engaged"], s["finished"]
+        for a, pol in self.scripted.items():
+            vars(pol).update(s["policies"][a])
+        self._place_bodies(s["tile"], s["bodies"], s["touching"])
+
+    def refresh(self) -> None:
+        """Rebuild the Space and put every body back where it is, moving as it moves: what
+        :meth:`restore` does, so that a run that snapshots at a checkpoint and refreshes goes on
+        exactly as one resumed from that snapshot."""
+        phys = self.physics
+        bodies, tile, touching = phys.read(), phys.tile.copy(), phys.touching
+        self.physics = TiledWorlds(self.params.width, self.params.height, self.layouts, self.num_envs,
+                                   self.params.radius, self.params.mass, toy_passes_furniture=self.params.dot,
+                                   cats_collide=self.exclusive)
+        self._place_bodies(tile, bodies, touching)
+
+    def _place_bodies(self, tile, bodies, touching) -> None:
+        x, y, vx, vy = bodies
+        worlds = np.arange(self.num_envs)
+        self.physics.place(worlds, tile, x, y, vx, vy, carried_contacts=touching)
+        self._rays = None
+
+    def _hist_shape(self) -> tuple:
+        return (self.params.window, sum(self._sizes))
+
+    def observations(self) -> dict:
+        """Every agent's current observations (what the last step or reset returned)."""
+        return self._obs()
 
     # ------------------------------------------------------------------ episodes
     def reset(self, seed=None):

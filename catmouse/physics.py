@@ -265,6 +265,7 @@ class TiledWorlds:
         self.toy_bumps = np.zeros(n_worlds, dtype=np.int64)
         """(N,) new toy contacts since the counters were cleared."""
         self._touching = np.zeros(n_worlds, dtype=np.int64)
+        self._carried = np.zeros(n_worlds, dtype=np.int64)  # contacts met again after a rebuild: no bumps
         self._episode = np.zeros(n_worlds, dtype=np.int64)
         self._open = {}  # (toy shape, other shape) -> the episode of its world when the contact began
         self._state_fields = pb.BodyFields.POSITION | pb.BodyFields.VELOCITY
@@ -295,7 +296,10 @@ class TiledWorlds:
         self._open[toy, other] = self._episode[k]
         self._touching[k] += 1
         self.toy_contact[k] = True
-        self.toy_bumps[k] += 1
+        if self._carried[k] > 0:
+            self._carried[k] -= 1
+        else:
+            self.toy_bumps[k] += 1
 
     def _toy_separate(self, arbiter, space, data):
         toy, other, k = self._contact(arbiter)
@@ -303,8 +307,9 @@ class TiledWorlds:
             self._touching[k] -= 1
 
     def clear_events(self) -> None:
-        """Start a new control period: a world's contact flag holds if its toy is still touching."""
-        self.toy_contact[:] = self._touching > 0
+        """Start a new control period: a world's contact flag holds if its toy is still touching
+        (or touched before a rebuild: the contacts carried over are met again in the next tick)."""
+        self.toy_contact[:] = (self._touching > 0) | (self._carried > 0)
         self.toy_bumps[:] = 0
 
     # ---------------------------------------------------------------- state
@@ -320,9 +325,11 @@ class TiledWorlds:
         buf.set_float_buf(self._np.ascontiguousarray(rec).tobytes())
         self._pb.set_space_bodies(self.space, self._state_fields, buf)
 
-    def place(self, worlds, tiles, x, y) -> None:
-        """Start episodes: the bodies of `worlds` (K,) go to `tiles` (K,) at room-local `x`, `y`
-        (K, n_agents), at rest; their worlds' contacts of earlier episodes stop counting."""
+    def place(self, worlds, tiles, x, y, vx=0.0, vy=0.0, carried_contacts=None) -> None:
+        """Put the bodies of `worlds` (K,) in `tiles` (K,) at room-local `x`, `y` (K, n_agents),
+        moving at `vx`, `vy` (default at rest): new episodes, whose worlds' contacts of earlier
+        episodes stop counting. `carried_contacts` (K,), for a rebuilt space: how many contacts
+        each world's toy had open, so that meeting them again is no new bump."""
         np = self._np
         worlds = np.asarray(worlds, dtype=np.int64)
         if not len(worlds):
@@ -333,13 +340,19 @@ class TiledWorlds:
         rows = (worlds[:, None] * self.n_agents + np.arange(self.n_agents)).ravel()
         rec[rows, self._pos] = (x + o[:, :1]).ravel()
         rec[rows, self._pos + 1] = (y + o[:, 1:]).ravel()
-        rec[rows, self._vel] = 0.0
-        rec[rows, self._vel + 1] = 0.0
+        rec[rows, self._vel] = np.broadcast_to(vx, np.shape(x)).ravel()
+        rec[rows, self._vel + 1] = np.broadcast_to(vy, np.shape(x)).ravel()
         self._write(rec)
         self._episode[worlds] += 1
         self._touching[worlds] = 0
         self.toy_contact[worlds] = False
         self.toy_bumps[worlds] = 0
+        self._carried[worlds] = 0 if carried_contacts is None else carried_contacts
+
+    @property
+    def touching(self):
+        """(N,) contacts of each world's toy open now (a copy)."""
+        return self._touching.copy()
 
     def step(self, fx, fy, dt: float, substeps: int) -> None:
         """Advance `substeps` ticks of `dt`, every body pushed by its force (`fx`, `fy`: (N,
@@ -354,6 +367,7 @@ class TiledWorlds:
         for _ in range(substeps):
             pb.set_space_bodies(space, pb.BodyFields.FORCE, forces)
             space.step(dt)
+        self._carried[:] = 0
 
     def read(self) -> tuple:
         """Room-local ``(x, y, vx, vy)`` arrays (N, n_agents). A disc that pushes more than

@@ -22,6 +22,8 @@ collectors, ``rollout``) starts new ones in the ended worlds. :meth:`CatMouseTor
 gives the figures of the episodes that ended since the last call (``catmouse.batch.BatchEnv.pop_episodes``).
 Seeding: ``set_seed(s)`` (or ``seed=``) rebuilds the batch at the next reset from that seed; the
 run of a seed is deterministic (see ``catmouse.batch`` for how it relates to the single env).
+:meth:`CatMouseTorchEnv.snapshot` and :meth:`~CatMouseTorchEnv.restore` save and restore the
+worlds mid-episode (the runner's checkpoints).
 """
 
 from __future__ import annotations
@@ -65,6 +67,7 @@ class CatMouseTorchEnv(EnvBase):
         self.with_state = len(self.learners) > 1 if state is None else bool(state)
         self._seed = seed
         self._built = False
+        self._restored = False
         N = num_envs
         obs, act, rew, done = {}, {}, {}, {}
         for g, agents in self.groups.items():
@@ -120,7 +123,10 @@ class CatMouseTorchEnv(EnvBase):
             for g in self.groups:
                 if (g, "_reset") in tensordict.keys(True):
                     mask = tensordict[g, "_reset"].reshape(N, -1).any(-1).cpu().numpy()
-        if not self._built or mask is None:
+        if self._restored and mask is None:
+            obs = self.batch.observations()
+            self._restored = False
+        elif not self._built or mask is None:
             obs = self.batch.reset(seed=self._seed if not self._built else None)
             self._built = True
         else:
@@ -149,6 +155,21 @@ class CatMouseTorchEnv(EnvBase):
         return TensorDict(out, batch_size=self.batch_size, device=self.device)
 
     # ------------------------------------------------------------------ the runner's view
+    def snapshot(self) -> bytes:
+        """The worlds' state (``catmouse.batch.BatchEnv.snapshot``), for checkpoints."""
+        return self.batch.snapshot()
+
+    def restore(self, blob: bytes) -> None:
+        """Continue from a :meth:`snapshot`; the next ``reset()`` returns the restored worlds'
+        observations instead of starting new episodes."""
+        self.batch.restore(blob)
+        self._built = True
+        self._restored = True
+
+    def refresh(self) -> None:
+        """A fresh Space under the same worlds (``catmouse.batch.BatchEnv.refresh``)."""
+        self.batch.refresh()
+
     def pop_episodes(self) -> list:
         """The figures of the episodes that ended since the last call (one dict each)."""
         return self.batch.pop_episodes()

@@ -329,3 +329,35 @@ def test_random_play_lasts_as_long_on_the_batch_as_on_the_single_env():
     for key in ("duration_s", "caught", "bumps"):
         (m1, c1), (m2, c2) = mean_ci([r[key] for r in single]), mean_ci([r[key] for r in batch])
         assert abs(m1 - m2) <= c1 + c2, (key, m1, c1, m2, c2)
+
+
+@pytest.mark.parametrize("task", ["toy_vs_stalker-v0", "playmeow_dot-v1"])
+def test_a_restored_snapshot_goes_on_as_the_refreshed_batch(task):
+    """A run that snapshots, refreshes its Space and goes on equals one restored from the
+    snapshot in a new BatchEnv: the resume of the deep-RL runs."""
+    t = get_task(task)
+
+    def play(env, steps, rng):
+        out = []
+        for _ in range(steps):
+            if env.params.discrete:
+                acts = {a: rng.integers(9, size=env.num_envs) for a in env.free_agents}
+            else:
+                acts = {a: rng.uniform(-1, 1, (env.num_envs, 2)) for a in env.free_agents}
+            obs, rew, term, trunc, info = env.step(acts)
+            out.append((obs, rew, term, trunc, info["bumps"]))
+            if (term | trunc).any():
+                env.reset_worlds(term | trunc)
+        return out + [env.pop_episodes()]
+
+    a = BatchEnv(8, seed=5, scripted=dict(t.scripted), **t.env)
+    a.reset()
+    play(a, 60, np.random.default_rng(0))
+    blob = a.snapshot()
+    a.refresh()
+    b = BatchEnv(8, seed=99, scripted=dict(t.scripted), **t.env)
+    b.restore(blob)
+    assert same(b.observations(), a.observations())
+    assert same(play(a, 80, np.random.default_rng(1)), play(b, 80, np.random.default_rng(1)))
+    with pytest.raises(ValueError, match="not a snapshot of this batch"):
+        BatchEnv(4, seed=0, scripted=dict(t.scripted), **t.env).restore(blob)

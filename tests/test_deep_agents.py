@@ -10,6 +10,8 @@ real task, so a learner built for that task trains on it.
 
 from __future__ import annotations
 
+import pickle
+
 import numpy as np
 import pytest
 import torch
@@ -104,35 +106,63 @@ class PointChase(EnvBase):
     def _set_seed(self, seed):
         self.gen.manual_seed(int(seed if seed is not None else 0))
 
+    # the checkpoint side of catmouse.torchrl's env
+    def snapshot(self):
+        return pickle.dumps((self.pos.clone(), self.target.clone(), self.t.clone(), self.gen.get_state()))
+
+    def restore(self, blob):
+        self.pos, self.target, self.t, g = pickle.loads(blob)
+        self.gen.set_state(g)
+        self._restored = True
+
+    def refresh(self):
+        pass
+
+    def reset(self, *args, **kwargs):
+        if getattr(self, "_restored", False):  # the restored state, as catmouse.torchrl's env does
+            self._restored = False
+            out = self._observe()
+            zeros = torch.zeros(self.batch_size[0], 1, 1, dtype=torch.bool)
+            for g in self.groups:
+                out[g].update(done=zeros, terminated=zeros, truncated=zeros)
+            out.update(done=zeros[:, 0], terminated=zeros[:, 0], truncated=zeros[:, 0])
+            return TensorDict(out, self.batch_size)
+        return super().reset(*args, **kwargs)
+
 
 class FakeSession:
-    """The runner's side of a batched learner's train(): envs per segment, a checkpoint every
-    `every` frames (a state_dict kept in `checkpoints`), done after `total_steps`."""
+    """The runner's side of a batched learner's train(): the env (restored from a checkpoint's
+    snapshot), a checkpoint (steps, state_dict, env snapshot) every `every` frames, done after
+    `total_steps`."""
 
-    def __init__(self, task, total_steps, every=None, max_steps=40):
+    def __init__(self, task, total_steps, every=None, max_steps=40, make=None, env_state=None):
         self.task, self.total_steps, self.every, self.max_steps = task, total_steps, every, max_steps
+        self.make = make or (lambda n: PointChase(self.task, n, seed=1000, max_steps=self.max_steps))
+        self.env_state = env_state
         self.steps = 0
         self.learner = None
+        self.env = None
         self.checkpoints = []
         self.rows = []
-        self.segments = []
 
     @property
     def done(self):
         return self.steps >= self.total_steps
 
-    def make_env(self, num_envs, segment):
-        self.segments.append(segment)
-        return PointChase(self.task, num_envs, seed=1000 + segment, max_steps=self.max_steps)
+    def make_env(self, num_envs):
+        self.env = self.make(num_envs)
+        if self.env_state is not None:
+            self.env.restore(self.env_state)
+        return self.env
 
     def end_batch(self, frames, extras):
         before = self.steps
         self.steps += frames
         self.rows.append(extras)
-        return bool(self.every) and self.steps // self.every > before // self.every and not self.done
-
-    def checkpoint(self):
-        self.checkpoints.append((self.steps, self.learner.state_dict()))
+        if bool(self.every) and self.steps // self.every > before // self.every and not self.done:
+            snap = self.env.snapshot()
+            self.env.refresh()
+            self.checkpoints.append((self.steps, self.learner.state_dict(), snap))
 
 
 def train(cls, task_name, total_steps, seed=0, every=None, state=None, **cfg):
@@ -140,7 +170,7 @@ def train(cls, task_name, total_steps, seed=0, every=None, state=None, **cfg):
     learner = cls(task, cls.Config(**cfg), seed)
     if state is not None:
         learner.load_state_dict(state[1])
-    session = FakeSession(task, total_steps, every)
+    session = FakeSession(task, total_steps, every, env_state=None if state is None else state[2])
     session.steps = 0 if state is None else state[0]
     session.learner = learner
     learner.train(session)
@@ -237,10 +267,10 @@ def test_ppo_learns_the_point_chase(task):
 def test_ppo_checkpoint_round_trip_continues_exactly():
     from agents.ppo import MAPPO
     full, s = train(MAPPO, "cat_and_mouse-v0", 6 * 128, seed=5, every=256, **SMALL_PPO)
-    assert [c[0] for c in s.checkpoints] == [256, 512] and s.segments == [0, 1, 2]
+    assert [c[0] for c in s.checkpoints] == [256, 512]
     resumed, s2 = train(MAPPO, "cat_and_mouse-v0", 6 * 128, seed=99, every=256, state=s.checkpoints[0],
                         **SMALL_PPO)
-    assert s2.segments == [1, 2] and s2.rows == s.rows[2:]
+    assert s2.rows == s.rows[2:]
     assert same(params(full), params(resumed))
 
 
@@ -417,9 +447,8 @@ def test_learners_run_on_the_batched_env(algo, task):
     cls = getattr(importlib.import_module(f"agents.{module}"), name)
     small = SMALL_DQN if name == "DQN" else SMALL_PPO
     learner = cls(get_task(task), cls.Config(**dict(small, learning_starts=0) if name == "DQN" else small), 0)
-    session = FakeSession(get_task(task), 2 * 128, every=128)
-    session.make_env = lambda n, segment: make_env(task, n, seed=segment)
+    session = FakeSession(get_task(task), 2 * 128, every=128, make=lambda n: make_env(task, n, seed=0))
     session.learner = learner
     learner.train(session)
     assert len(session.rows) == 2 and all(np.isfinite(r[0]) for r in session.rows)
-    assert learner.segment == 1 and len(session.checkpoints) == 1
+    assert len(session.checkpoints) == 1
