@@ -1,0 +1,142 @@
+"""Deep-RL training speed: ``python -m benchmarks.train_speed``.
+
+Frames (env steps) per second of PPO training, collection and optimisation together, with the
+default network (PlayMeow's 128-256-128), on one task, three ways measured in the same run:
+
+* ``agents.ppo.PPO`` on the native batched env (:mod:`catmouse.torchrl`, its default 256 worlds);
+* the same PPO through TorchRL's ``PettingZooWrapper`` over the single env
+  (:func:`catmouse.wrappers.torchrl_env.task_torchrl_env`, a ``SerialEnv`` of ``--wrapper-envs``);
+* Stable-Baselines3's PPO (the ``compare`` extra) on the task's Gymnasium id with
+  ``--sb3-envs`` envs in a ``DummyVecEnv``, the same hidden layers: what a user would pick instead.
+
+Each learner trains from scratch for its frame budget (the first batch's set-up excluded: the
+clock starts after it); nothing is written but the figures. Target (issue 12): >= 10,000
+frames/s for the batched PPO on ``playmeow_dot-v1``, about 5x SB3's.
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import time
+import warnings
+
+from benchmarks.io import REFERENCE, check_output, write_json_atomic
+from catmouse.tasks import get_task
+
+TARGET = 10_000
+REFERENCE_JSON = REFERENCE / "speed" / "train.json"
+
+
+class TimingSession:
+    """The runner's side of a batched learner's ``train`` (:mod:`benchmarks.registry`), without
+    files: an env from `make`, a frame budget, and the wall time after the first batch."""
+
+    def __init__(self, make, total_steps: int):
+        self.make, self.total_steps = make, total_steps
+        self.steps, self.batches, self.t0, self.steps0 = 0, 0, None, 0
+
+    @property
+    def done(self) -> bool:
+        return self.steps >= self.total_steps
+
+    def make_env(self, num_envs: int):
+        self.env = self.make(num_envs)
+        return self.env
+
+    def end_batch(self, frames: int, extras=()) -> None:
+        self.steps += int(frames)
+        self.batches += 1
+        if self.batches == 1:
+            self.t0, self.steps0 = time.perf_counter(), self.steps
+
+    def frames_per_second(self) -> float:
+        return (self.steps - self.steps0) / (time.perf_counter() - self.t0)
+
+
+def ppo_frames_per_second(task, frames: int, make, seed: int = 0, **config) -> float:
+    from agents.ppo import PPO
+    learner = PPO(task, PPO.Config(**config), seed)
+    session = TimingSession(make, frames)
+    learner.train(session)
+    return session.frames_per_second()
+
+
+def sb3_frames_per_second(task, frames: int, n_envs: int, seed: int = 0) -> float | None:
+    try:
+        from stable_baselines3 import PPO as SB3PPO
+        from stable_baselines3.common.env_util import make_vec_env
+    except ImportError:
+        return None
+    import gymnasium as gym
+
+    import catmouse  # noqa: F401  (registers the Gymnasium ids)
+    vec = make_vec_env(lambda: gym.make(task.gym_id), n_envs=n_envs, seed=seed)
+    model = SB3PPO("MlpPolicy", vec, n_steps=512, batch_size=256, n_epochs=4, learning_rate=1e-3, seed=seed,
+                   policy_kwargs=dict(net_arch=[128, 256, 128]), device="cpu", verbose=0)
+    model.learn(total_timesteps=n_envs * 512)  # the set-up and a first batch, untimed
+    before = model.num_timesteps
+    t0 = time.perf_counter()
+    model.learn(total_timesteps=frames, reset_num_timesteps=False)
+    return (model.num_timesteps - before) / (time.perf_counter() - t0)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(prog="python -m benchmarks.train_speed", description=__doc__.splitlines()[0],
+                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    ap.add_argument("--task", default="playmeow_dot-v1", help="a task with one learner (SB3 trains one agent)")
+    ap.add_argument("--frames", type=int, default=300_000, help="frames of the batched PPO")
+    ap.add_argument("--wrapper-frames", type=int, default=8_192, help="frames of PPO through PettingZooWrapper")
+    ap.add_argument("--wrapper-envs", type=int, default=8, help="single envs in the PettingZooWrapper SerialEnv")
+    ap.add_argument("--sb3-frames", type=int, default=40_960, help="frames of SB3's PPO")
+    ap.add_argument("--sb3-envs", type=int, default=4, help="envs of SB3's DummyVecEnv")
+    ap.add_argument("--json", help="also write the figures to this JSON file")
+    ap.add_argument("--reference", action="store_true",
+                    help=f"allow --json inside results/ (the committed figures: --json {REFERENCE_JSON})")
+    args = ap.parse_args(argv)
+    if args.json:
+        try:
+            check_output(args.json, args.reference, "--json", folder=False)
+        except ValueError as e:
+            ap.error(str(e))
+    task = get_task(args.task)
+    if task.gym_id is None:
+        ap.error(f"--task {args.task}: has {len(task.learners)} learners; pick a task where one agent learns")
+    from catmouse.torchrl import make_env
+    from catmouse.wrappers.torchrl_env import task_torchrl_env
+    from torchrl.envs import SerialEnv
+
+    rows = {}
+    rows["ppo_batched"] = ppo_frames_per_second(task, args.frames, lambda n: make_env(task, n, seed=0))
+    print(f"{'PPO, native batched env (256 worlds)':52s} {rows['ppo_batched']:10,.0f} frames/s", flush=True)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        k = args.wrapper_envs
+        rows["ppo_pettingzoo_wrapper"] = ppo_frames_per_second(
+            task, args.wrapper_frames, lambda n: SerialEnv(n, lambda: task_torchrl_env(task, seed=0)),
+            num_envs=k, rollout_len=64, minibatch_size=256)
+    print(f"{f'PPO, PettingZooWrapper over the single env ({k} envs)':52s} "
+          f"{rows['ppo_pettingzoo_wrapper']:10,.0f} frames/s", flush=True)
+    sb3 = sb3_frames_per_second(task, args.sb3_frames, args.sb3_envs)
+    if sb3 is None:
+        print("stable-baselines3 is not installed: no SB3 comparison (pip install 'catmouse[compare]')")
+    else:
+        rows["sb3_ppo"] = sb3
+        print(f"{f'Stable-Baselines3 PPO ({args.sb3_envs} envs, DummyVecEnv)':52s} {sb3:10,.0f} frames/s")
+    out = {"task": task.name, "frames_per_second": rows, "python": platform.python_version(),
+           "machine": platform.machine(),
+           "command": "python -m benchmarks.train_speed" + (f" --json {args.json}" if args.json else "")
+           + (" --reference" if args.reference else "")}
+    for k, v in rows.items():
+        if k != "ppo_batched":
+            out.setdefault("batched_times", {})[k] = rows["ppo_batched"] / v
+            print(f"  batched PPO = {rows['ppo_batched'] / v:6.1f}x {k}")
+    met = rows["ppo_batched"] >= TARGET
+    out["target"] = {"frames_per_second": TARGET, "met": met}
+    print(f"target: batched PPO >= {TARGET:,} frames/s: {'met' if met else 'NOT met'}")
+    if args.json:
+        write_json_atomic(args.json, out)
+
+
+if __name__ == "__main__":
+    main()
