@@ -17,7 +17,8 @@ The run folder ``<out>/<task>/<algo>/seed_<n>/`` (``<algo>`` is ``--name`` when 
     the learner's state (tables, RNG state) and the counters, at episode boundaries every
     ``checkpoint_every`` steps, at the start, on Ctrl-C and at the end (the last two kept); a
     batched learner's between its batches, with the state of its env's worlds (``env_state``,
-    ``catmouse.batch.BatchEnv.snapshot``).
+    ``catmouse.batch.BatchEnv.snapshot``), and not when it is stopped (it resumes from its last
+    regular checkpoint, where an uninterrupted run gave its worlds a fresh Space too).
 ``tables.npz`` (tabular) / the learner's policy files
     the final policy, which the evaluation reloads.
 ``eval.json``
@@ -558,11 +559,18 @@ class Run:
         except KeyboardInterrupt:
             self.flush_rows()  # what is done; the latest checkpoint stays the resume point
             raise
+        except FloatingPointError as e:  # a NaN or inf in a loss or a parameter: nothing more is written
+            last = latest_checkpoint(self.dir)
+            raise RunError(f"{spec.label}: training stopped at {session.steps:,} env steps: {e}. The last good "
+                           f"checkpoint is kept: {last}") from e
         finally:
             if self.bar is not None:
                 self.bar.close()
         seconds = time.perf_counter() - t0
-        self.checkpoint(session)
+        if session.batch_env is None or session.steps >= p.steps:
+            self.checkpoint(session)
+        else:  # a batched run resumes from its last regular checkpoint, where a full run refreshed too
+            self.flush_rows()
         return seconds
 
     def save_policy(self):
