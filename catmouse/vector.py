@@ -1,0 +1,76 @@
+"""A Gymnasium vector env over the batched simulator, for the tasks where one agent learns:
+``catmouse.vector.make_vector_env(task, num_envs, seed=0)``.
+
+For CleanRL-style training without TorchRL: a ``gymnasium.vector.VectorEnv`` whose
+``num_envs`` sub-envs are the worlds of one :class:`catmouse.batch.BatchEnv` of the task (the
+task's scripted agents act inside it), seen by its one learner. Spaces: the learner's single-env
+spaces (:class:`catmouse.wrappers.SingleAgentEnv`) batched. Rewards are the learner's;
+``terminated``/``truncated`` are the world's; an ended world restarts in the same step
+(``metadata["autoreset_mode"]`` is ``AutoresetMode.SAME_STEP``): the observation returned for it
+is the new episode's first, the last one of the ended episode is in ``infos["final_obs"]``
+(with ``infos["_final_obs"]`` marking those worlds) and its figures in ``infos["episode"]``
+(:meth:`catmouse.batch.BatchEnv.pop_episodes`, one dict per ended episode).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from catmouse.batch import BatchEnv
+from catmouse.rules import N_ACTIONS
+from catmouse.tasks import Task, get_task
+
+__all__ = ["CatMouseVectorEnv", "make_vector_env"]
+
+
+class CatMouseVectorEnv(VectorEnv):
+    """The learner of a one-learner task on ``num_envs`` batched worlds (see the module docstring)."""
+
+    metadata = {"autoreset_mode": AutoresetMode.SAME_STEP}
+
+    def __init__(self, task: Task | str, num_envs: int, seed: int | None = 0, **batch_kwargs):
+        task = get_task(task) if isinstance(task, str) else task
+        if len(task.learners) != 1:
+            raise ValueError(f"task {task.name}: {len(task.learners)} agents learn; a Gymnasium vector env has one "
+                             "(use catmouse.torchrl.make_env for several)")
+        self.task = task
+        self.batch = BatchEnv(num_envs, seed=seed, scripted=dict(task.scripted), **task.env, **batch_kwargs)
+        (self.agent,) = task.learners
+        self.num_envs = num_envs
+        d = self.batch.obs_sizes[self.agent]
+        self.single_observation_space = spaces.Box(-1.0, 1.0, (d,), np.float32)
+        if self.batch.params.discrete:
+            self.single_action_space = spaces.Discrete(N_ACTIONS)
+        else:
+            self.single_action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
+        self.observation_space = batch_space(self.single_observation_space, num_envs)
+        self.action_space = batch_space(self.single_action_space, num_envs)
+        self._seed = seed
+
+    def reset(self, *, seed=None, options=None):
+        """A fresh batch (seeded when `seed` is given: an int; a list takes its first entry);
+        returns ``(obs, infos)``."""
+        if isinstance(seed, (list, tuple)):
+            seed = seed[0]
+        obs = self.batch.reset(seed=seed if seed is not None else (self._seed if self.batch.st is None else None))
+        return obs[self.agent], {}
+
+    def step(self, actions):
+        obs, rewards, terminated, truncated, _ = self.batch.step({self.agent: np.asarray(actions)})
+        infos = {}
+        done = terminated | truncated
+        out = obs[self.agent]
+        if done.any():
+            infos["final_obs"] = out.copy()
+            infos["_final_obs"] = done.copy()
+            out = self.batch.reset_worlds(done)[self.agent]
+            infos["episode"] = self.batch.pop_episodes()
+        return out, rewards[self.agent].astype(np.float32), terminated, truncated, infos
+
+
+def make_vector_env(task: Task | str, num_envs: int, seed: int | None = 0, **batch_kwargs) -> CatMouseVectorEnv:
+    """A Gymnasium vector env of a one-learner task on `num_envs` batched worlds."""
+    return CatMouseVectorEnv(task, num_envs, seed=seed, **batch_kwargs)
