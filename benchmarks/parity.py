@@ -1,0 +1,102 @@
+"""Parity of the batched env with the single env: ``python -m benchmarks.parity``.
+
+The same scripted toy against the same scripted cat — the task's cat (the stalker) and the
+random-walk toy — on :class:`catmouse.batch.BatchEnv` and on the single env
+(:mod:`catmouse.env` with :class:`catmouse.behaviours.ScriptedDriver`), ``--episodes`` each, on
+the runner's tasks with a scripted cat. Prints every episode figure with its 95 % interval on
+both and whether the intervals overlap; the ones issue 12 names are the episode duration and the
+catch rate (for a laser dot, which cannot be caught, the catch events per episode). The batch's
+episodes are the first ``--episodes / N`` of each of its N worlds (the first episodes to end
+would favour short ones). The rules themselves give identical values on identical states:
+``tests/test_batch.py`` checks that.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import platform
+
+import numpy as np
+
+from benchmarks.io import REFERENCE, check_output, write_json_atomic
+from catmouse.batch import BatchEnv
+from catmouse.metrics import RecordEpisodeStatistics
+from catmouse.tasks import get_task
+
+TASKS = ("playmeow_dot-v1", "toy_vs_stalker-v0")
+FIGURES = ("duration_s", "caught", "catches", "bumps", "engaged_fraction", "length")
+REFERENCE_JSON = REFERENCE / "speed" / "parity.json"
+
+
+def mean_ci(values) -> tuple:
+    x = np.asarray(values, dtype=float)
+    return float(x.mean()), float(1.96 * x.std(ddof=1) / math.sqrt(len(x)))
+
+
+def single_episodes(task, n: int, seed: int = 0) -> list:
+    env = task.make_env()
+    stepper = RecordEpisodeStatistics(task.make_stepper(env, {"mouse_0": ("random_walk", {})}))
+    rows = []
+    for k in range(n):
+        stepper.reset(seed=seed * 1_000_003 + k)
+        while env.agents:
+            stepper.step({})
+        rows.append(stepper.episode)
+    return rows
+
+
+def batched_episodes(task, n: int, num_envs: int, seed: int = 0) -> list:
+    per_world = math.ceil(n / num_envs)
+    scripted = dict(task.scripted, mouse_0=("random_walk", {}))
+    env = BatchEnv(num_envs, seed=seed, scripted=scripted, **task.env)
+    env.reset()
+    per = {k: [] for k in range(num_envs)}
+    while min(len(v) for v in per.values()) < per_world:
+        _, _, term, trunc, _ = env.step({})
+        if (term | trunc).any():
+            env.reset_worlds(term | trunc)
+        for row in env.pop_episodes():
+            per[row["world"]].append(row)
+    return [r for rows in per.values() for r in rows[:per_world]]
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(prog="python -m benchmarks.parity", description=__doc__.splitlines()[0],
+                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    ap.add_argument("--tasks", nargs="+", default=list(TASKS))
+    ap.add_argument("--episodes", type=int, default=512, help="episodes on each env")
+    ap.add_argument("--num-envs", type=int, default=64, help="worlds of the batch")
+    ap.add_argument("--json", help="also write the figures to this JSON file")
+    ap.add_argument("--reference", action="store_true",
+                    help=f"allow --json inside results/ (the committed figures: --json {REFERENCE_JSON})")
+    args = ap.parse_args(argv)
+    if args.json:
+        try:
+            check_output(args.json, args.reference, "--json", folder=False)
+        except ValueError as e:
+            ap.error(str(e))
+    out = {"episodes": args.episodes, "num_envs": args.num_envs, "toy": "random_walk", "tasks": {},
+           "python": platform.python_version(), "machine": platform.machine(),
+           "command": "python -m benchmarks.parity" + (f" --json {args.json}" if args.json else "")
+           + (" --reference" if args.reference else "")}
+    for name in args.tasks:
+        task = get_task(name)
+        single = single_episodes(task, args.episodes)
+        batch = batched_episodes(task, args.episodes, args.num_envs)
+        entry = {"cat": task.scripted["cat_0"][0], "single_episodes": len(single), "batched_episodes": len(batch)}
+        print(f"{name}: {task.scripted['cat_0'][0]} cat against the random-walk toy, {len(single)} episodes on "
+              f"the single env, {len(batch)} on the batch")
+        for key in FIGURES:
+            (m1, c1), (m2, c2) = mean_ci([r[key] for r in single]), mean_ci([r[key] for r in batch])
+            overlap = abs(m1 - m2) <= c1 + c2
+            entry[key] = {"single": [m1, c1], "batched": [m2, c2], "intervals_overlap": overlap}
+            print(f"  {key:18s} single {m1:9.3f} ± {c1:7.3f}   batched {m2:9.3f} ± {c2:7.3f}   "
+                  f"{'agree' if overlap else 'DIFFER'}")
+        out["tasks"][name] = entry
+    if args.json:
+        write_json_atomic(args.json, out)
+
+
+if __name__ == "__main__":
+    main()
