@@ -136,6 +136,32 @@ def test_planner_paths_go_around_furniture_and_reach_the_goal(which):
     assert detours > 0  # some lines were blocked: the paths went round
 
 
+def test_planner_cell_tables_give_the_exact_answers():
+    """The per-cell tables (touch, seen_all, hidden_all) only ever skip geometry whose answer they
+    know: node visibility by the tables equals the shadows evaluated at the point, and a point in
+    an untouched cell is in no octagon."""
+    r = make_config().cat_body.radius
+    layouts = (living_room(W, H),) + tuple(random_layouts(6, seed=11))
+    planner = BatchPlanner(layouts, W, H, r)
+    rng = np.random.default_rng(12)
+    N = 20000
+    lay = rng.integers(0, len(layouts), N)
+    x, y = planner._clamp(rng.uniform(0, W, N), rng.uniform(0, H, N))
+    lo, hi, ok = planner.lo[lay], planner.hi[lay], planner.shape_ok[lay]
+    inside = planner._inside(lo, hi, ok, x, y)
+    cell = planner._cell(x, y)
+    assert not inside[~planner.touch[lay, cell]].any()
+    ok = ok & ~inside  # as waypoint: a piece containing the end does not count
+    exact = (ok != planner.shape_ok[lay]).any(axis=-1)
+    assert exact.any() and (~exact).any()
+    want = planner.hidden(lay, x, y, ok)
+    got = planner._hidden(lay, cell, x, y, ok, exact)
+    assert np.array_equal(got, want)
+    known = np.unpackbits(planner.seen_all[lay, cell] | planner.hidden_all[lay, cell], axis=-1,
+                          count=planner.node_ok.shape[1]).astype(bool)
+    assert known[~exact].mean() > 0.5  # the tables answer most of it
+
+
 def test_planner_heads_straight_where_the_line_is_clear_and_matches_the_single_cat():
     cfg = make_config(layout="living_room", action_mode="continuous")
     shapes = living_room(W, H)

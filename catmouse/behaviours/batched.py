@@ -36,8 +36,10 @@ Where the batched cats differ from the single ones, and why:
   (Floyd–Warshall). Per step the cat heads straight for the goal when the straight line keeps its
   disc off every octagon (Liang–Barsky over the octagon's four slabs), else for the first node of
   the shortest start → node … node → goal path (among the nodes visible from the start and from
-  the goal; a node's visibility is read from precomputed shadow half-planes, one matrix product
-  per step for a single layout). Where the straight line is clear both
+  the goal; a node's visibility is read from per-cell tables of the nodes seen from / hidden
+  from the whole cell, and from precomputed shadow half-planes where a shadow's edge crosses the
+  cell; only ends in cells near an octagon are pushed out of it: the same answers as doing the
+  geometry everywhere, see ``BatchPlanner.__init__``). Where the straight line is clear both
   planners head for the goal itself, so there the batched cats match the single ones (tests check
   it); elsewhere the routes may differ (the octagon is at most 8 % of the inflation wider than the
   grid's rounded shape at a corner), both going around the furniture. With no route (a goal in a
@@ -323,6 +325,22 @@ class BatchPlanner:
         self.next = np.tile(np.arange(K), (L, K, 1))
         for i in range(L):
             self.dist[i], self.next[i] = self._shortest_paths(i)
+        # Per-cell tables (the 5 cm grid above), so that a step looks up what it can instead of
+        # doing geometry; both are conservative, and a step does the exact test where they cannot
+        # answer, so the answers are those of the geometry itself:
+        # * ``touch`` (L, cells) bool, 1 byte a cell (4.8 kB a layout in a 4 x 3 m room): the cell
+        #   comes within 2 mm of an octagon. A point in a cell without it is in no octagon, so
+        #   pushing it out leaves it where it is and it blocks no piece of the route's ends.
+        # * ``seen_all``, ``hidden_all`` (L, cells, ceil(K / 8)) uint8, node bits packed (np.packbits,
+        #   big-endian bits; 2 x 4800 x 3 B = 29 kB a layout with K = 24 nodes, 48 kB with K = 40):
+        #   node k is visible from every point of the cell / hidden from every point of it (the cell
+        #   entirely outside every shadow of node k, or entirely inside one, by 1e-6 of the
+        #   half-planes' values). Neither bit: a shadow's edge crosses the cell, and :meth:`_hidden`
+        #   evaluates that node's shadows at the point.
+        tables = [self._cell_tables(i) for i in range(L)]
+        self.touch = np.array([t[0] for t in tables]).reshape(L, -1)
+        self.seen_all = np.array([t[1] for t in tables]).reshape(L, self.ny * self.nx, -1)
+        self.hidden_all = np.array([t[2] for t in tables]).reshape(L, self.ny * self.nx, -1)
 
     # ------------------------------------------------------------------ geometry
     def _in_room(self, x, y, eps):
@@ -375,6 +393,74 @@ class BatchPlanner:
             f = a[..., 0] * x[:, None] + a[..., 1] * y[:, None] + a[..., 2]
         inside = f.reshape(len(x), K, S, 3).min(axis=-1) >= 0.0
         return (inside & ok[:, None, :]).any(axis=-1)
+
+    def _cell_tables(self, i: int) -> tuple:
+        """Layout `i`'s rows of ``touch`` (ny, nx), ``seen_all`` and ``hidden_all`` (ny, nx, bytes)."""
+        K, S = self.node_ok.shape[1], self.shape_ok.shape[1]
+        nx, ny, e = self.nx, self.ny, 1e-9      # cells a hair wider: x / GRID rounds either way
+        x0, y0 = np.arange(nx) * GRID - e, np.arange(ny) * GRID - e
+        x1, y1 = x0 + GRID + 2 * e, y0 + GRID + 2 * e
+        # touch: the cell and an octagon (2 mm larger) overlap on all four slab directions
+        # (separating axes: the octagon's faces lie across them, the cell's across x and y)
+        lo, hi = self.lo[i][:, None, None, :] - 2e-3, self.hi[i][:, None, None, :] + 2e-3   # (S, 1, 1, 4)
+        cell_lo = np.stack(np.broadcast_arrays(x0[None, :], y0[:, None], x0[None, :] + y0[:, None],
+                                               x0[None, :] - y1[:, None]), axis=-1)
+        cell_hi = np.stack(np.broadcast_arrays(x1[None, :], y1[:, None], x1[None, :] + y1[:, None],
+                                               x1[None, :] - y0[:, None]), axis=-1)
+        touch = ((lo <= cell_hi) & (cell_lo <= hi)).all(axis=-1).any(axis=0)           # (ny, nx)
+        # shadows: per half-plane a x + b y + c and row of cells, its least and greatest value over
+        # a cell is linear in the column j, C + a GRID j; solve for the columns where it is >= eps
+        # (the whole cell inside) and where it is <= -eps (the whole cell outside), intervals.
+        hp = self.shadows[i].reshape(K, S, 3, 3)
+        a, b, c = hp[..., 0, None], hp[..., 1, None], hp[..., 2, None]                # (K, S, 3, 1)
+        eps = 1e-6
+        c_in = c + np.minimum(b * y0, b * y1) + np.where(a >= 0, -a * e, a * (GRID + e))   # (K, S, 3, ny)
+        c_out = c + np.maximum(b * y0, b * y1) + np.where(a >= 0, a * (GRID + e), -a * e)
+        slope = np.where(a == 0, 1.0, a * GRID)
+        with np.errstate(invalid="ignore"):
+            t_in = np.clip((eps - c_in) / slope, -2, nx + 2)       # inside from/up to this column
+            t_out = np.clip((-eps - c_out) / slope, -2, nx + 2)    # outside up to/from this column
+        pos, neg = a > 0, a < 0
+        flat_in, flat_out = (a == 0) & (c_in >= eps), (a == 0) & (c_out <= -eps)
+        # the whole cell inside the half-plane: columns [in_lo, in_hi)
+        in_lo = np.where(pos, np.ceil(t_in), np.where(neg | flat_in, 0, nx))
+        in_hi = np.where(neg, np.floor(t_in) + 1, np.where(pos | flat_in, nx, 0))
+        # not the whole cell outside it: columns [nd_lo, nd_hi)
+        nd_lo = np.where(pos, np.floor(t_out) + 1, np.where(neg | ~flat_out, 0, nx))
+        nd_hi = np.where(neg, np.ceil(t_out), np.where(pos | ~flat_out, nx, 0))
+        # a shadow is the meet of its three half-planes: the meet of the three intervals; a node's
+        # cells are the union of its S shadows' intervals per row (counted: +1 at the start, -1 at the end)
+        rows = (np.arange(K)[:, None, None] * ny + np.arange(ny)) * (nx + 1)             # (K, 1, ny)
+
+        def union(lo, hi):
+            lo = np.clip(lo.max(axis=2), 0, nx).astype(np.int64)
+            hi = np.clip(hi.min(axis=2), 0, nx).astype(np.int64)
+            empty = lo >= hi
+            lo[empty] = hi[empty] = 0
+            n = np.bincount((rows + lo).ravel(), minlength=K * ny * (nx + 1)) \
+                - np.bincount((rows + hi).ravel(), minlength=K * ny * (nx + 1))
+            return np.cumsum(n.reshape(K, ny, nx + 1), axis=-1)[..., :nx] > 0           # (K, ny, nx)
+
+        inside, meets = union(in_lo, in_hi), union(nd_lo, nd_hi)
+        pack = lambda m: np.packbits(m.transpose(1, 2, 0), axis=-1)  # noqa: E731  (K, ny, nx) -> (ny, nx, bytes)
+        return touch, pack(~meets), pack(inside)
+
+    def _hidden(self, layout, cell, x, y, ok, exact):
+        """:meth:`hidden` by the cell tables: (m, K) bool. Rows where `exact` (an octagon left out
+        of `ok`) and the nodes whose shadow edges cross the cell are evaluated at the point."""
+        K = self.node_ok.shape[1]
+        seen = np.unpackbits(self.seen_all[layout, cell], axis=-1, count=K).view(bool)
+        out = np.unpackbits(self.hidden_all[layout, cell], axis=-1, count=K).view(bool)
+        out[exact] = False
+        mixed = ~(seen | out)
+        mixed[exact] = True
+        r, k = np.nonzero(mixed)
+        if r.size:
+            S = self.shape_ok.shape[1]
+            a = self.shadows.reshape(len(self.layouts), K, S * 3, 3)[layout[r], k]      # (pairs, S * 3, 3)
+            f = a[..., 0] * x[r, None] + a[..., 1] * y[r, None] + a[..., 2]
+            out[r, k] = ((f.reshape(r.size, S, 3).min(axis=-1) >= 0.0) & ok[r]).any(axis=-1)
+        return out
 
     def _shortest_paths(self, i: int) -> tuple:
         """Floyd–Warshall over the nodes of layout `i` that see each other: (distances, next node)."""
@@ -441,10 +527,20 @@ class BatchPlanner:
         """(N,) points to head for from (sx, sy) to reach the free goal (gx, gy) around the
         furniture: the goal itself when the straight line is clear (or no route exists)."""
         lo, hi, ok = self.lo[layout], self.hi[layout], self.shape_ok[layout]
-        s_x, s_y = self._push_out(lo, hi, ok, sx, sy)
-        g_x, g_y = self._push_out(lo, hi, ok, gx, gy)
-        # a piece still containing an end (overlapping pieces, a tight corner) does not block it
-        ok = ok & ~self._inside(lo, hi, ok, s_x, s_y) & ~self._inside(lo, hi, ok, g_x, g_y)
+        s_x, s_y = self._clamp(sx, sy)
+        g_x, g_y = self._clamp(gx, gy)
+        cs, cg = self._cell(s_x, s_y), self._cell(g_x, g_y)
+        # only the ends in cells near an octagon can be in one: push those out (exactly as all)
+        n = np.nonzero(self.touch[layout, cs] | self.touch[layout, cg])[0]
+        exact = np.zeros(len(layout), dtype=bool)
+        if n.size:
+            ln, hn, on = lo[n], hi[n], ok[n]
+            s_x[n], s_y[n] = self._push_out(ln, hn, on, s_x[n], s_y[n])
+            g_x[n], g_y[n] = self._push_out(ln, hn, on, g_x[n], g_y[n])
+            cs[n], cg[n] = self._cell(s_x[n], s_y[n]), self._cell(g_x[n], g_y[n])
+            # a piece still containing an end (overlapping pieces, a tight corner) does not block it
+            ok[n] = on & ~self._inside(ln, hn, on, s_x[n], s_y[n]) & ~self._inside(ln, hn, on, g_x[n], g_y[n])
+            exact[n] = (ok[n] != on).any(axis=-1)
         blocked = _segment_hits(s_x, s_y, g_x, g_y, lo, hi, ok)
         wx, wy = np.array(gx, dtype=np.float64), np.array(gy, dtype=np.float64)
         rows = np.nonzero(blocked)[0]
@@ -454,7 +550,8 @@ class BatchPlanner:
         nodes, nok = self.nodes[lb], self.node_ok[lb]           # (m, K, 2), (m, K)
         ends_x = np.concatenate([s_x[rows], g_x[rows]])
         ends_y = np.concatenate([s_y[rows], g_y[rows]])
-        hidden = self.hidden(np.concatenate([lb, lb]), ends_x, ends_y, np.concatenate([ok[rows], ok[rows]]))
+        hidden = self._hidden(np.concatenate([lb, lb]), np.concatenate([cs[rows], cg[rows]]), ends_x, ends_y,
+                              np.concatenate([ok[rows], ok[rows]]), np.concatenate([exact[rows], exact[rows]]))
         ends_x, ends_y = ends_x[:, None], ends_y[:, None]
         m = rows.size
         seen_s, seen_g = nok & ~hidden[:m], nok & ~hidden[m:]
@@ -731,6 +828,7 @@ class BatchStalkingCat(_PlanningCat):
         self._path = np.zeros((5, 2 * self._path_len, N))
         self._preds = np.full((self.horizon_steps, N, 2, 2), np.nan)  # predictions falling due
         self._clock = 0                               # acts so far, all worlds: the rings' slot
+        self._scratch = {}                            # reused work arrays (a dict: no episode state)
 
     @property
     def phase_names(self) -> list:
@@ -796,19 +894,34 @@ class BatchStalkingCat(_PlanningCat):
         route = ok & (n_path - h - 5 > h + m)
         if route.any():
             end = P - h - 5                                   # the single cat's `old`, in the window
-            ex, ey = chrono[0, m:end] - x, chrono[1, m:end] - y
-            d2 = ex * ex + ey * ey                            # (candidates, N)
-            bad = chrono[2, m:end] * cvx + chrono[3, m:end] * cvy <= chrono[4, m:end] * cn  # not the same way
+            n = end - m
+            if self._scratch.get("route", np.empty(0)).shape != (3, n, self.n_worlds):
+                self._scratch["route"] = np.empty((3, n, self.n_worlds))
+                self._scratch["bad"] = np.empty((n, self.n_worlds), dtype=bool)
+            d2, a, b = self._scratch["route"]                 # (candidates, N) scratch, no allocations
+            bad = self._scratch["bad"]
+            np.subtract(chrono[0, m:end], x, out=d2)          # d2 = ex * ex + ey * ey, as the single cat
+            np.multiply(d2, d2, out=d2)
+            np.subtract(chrono[1, m:end], y, out=a)
+            np.multiply(a, a, out=a)
+            np.add(d2, a, out=d2)
+            np.multiply(chrono[2, m:end], cvx, out=a)        # not the same way
+            np.multiply(chrono[3, m:end], cvy, out=b)
+            np.add(a, b, out=a)
+            np.multiply(chrono[4, m:end], cn, out=b)
+            np.less_equal(a, b, out=bad)
             short = n_path < P                                # candidates from before the episode
             if short.any():
                 bad |= np.arange(m, end)[:, None] < P - n_path + m
-            d2 = d2 + bad * 1e300                             # (a mask by arithmetic: np.where is slow here)
-            j = np.argmin(d2, axis=0)
-            cols = np.arange(self.n_worlds)
-            hit = route & (cn > 0) & ~bad[j, cols] & (d2[j, cols] < 0.1 ** 2)
-            cj = m + j                                        # the single cat's j (after its += m)
-            preds[hit, 1, 0] = (x + chrono[0, cj + h, cols] - chrono[0, cj, cols])[hit]
-            preds[hit, 1, 1] = (y + chrono[1, cj + h, cols] - chrono[1, cj, cols])[hit]
+            np.copyto(d2, np.inf, where=bad)
+            # a hit: the least d2 of the same-way candidates is within 0.1 m (then it is no inf);
+            # its first index is looked up in the worlds that hit only (argmin over axis 0 is slow)
+            hit = route & (cn > 0) & (d2.min(axis=0) < 0.1 ** 2)
+            cols = np.nonzero(hit)[0]
+            if cols.size:
+                cj = m + np.argmin(d2[:, cols], axis=0)       # the single cat's j (after its += m)
+                preds[cols, 1, 0] = x[cols] + chrono[0, cj + h, cols] - chrono[0, cj, cols]
+                preds[cols, 1, 1] = y[cols] + chrono[1, cj + h, cols] - chrono[1, cj, cols]
         self._preds[g % h] = preds
         # append: the position, its chord over the last half-window and 0.7 x the chord's length
         sample = np.stack([x, y, cvx, cvy, 0.7 * cn])
