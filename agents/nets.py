@@ -232,15 +232,24 @@ def build_actor(obs_dim: int, continuous: bool, hidden, activation) -> nn.Module
 
 
 class ActorPolicy:
-    """The deterministic evaluation policy of saved actors (PPO's, or DQN's Q-nets: the most likely
-    action is then the greedy one) on the single pymunk env: ``act(obs)``
-    maps {agent: observation} to {agent: action}, the most likely discrete action (a Python int)
-    or the tanh'd mean of the continuous one (float32, shape (2,), in [-1, 1]). Runs on CPU."""
+    """The evaluation policy of saved actors (PPO's, or DQN's Q-nets) on the single pymunk env:
+    ``act(obs)`` maps {agent: observation} to {agent: action}, a Python int or a float32 array
+    of shape (2,) in [-1, 1]. Deterministic by default: the most likely discrete action (DQN's
+    greedy one) or the tanh'd mean of the continuous one. With ``stochastic`` it samples the
+    policy's distribution (tanh of the Gaussian; the categorical) from a generator seeded by
+    ``reset(seed)``, so an evaluation episode is a function of its seed. Runs on CPU."""
 
-    def __init__(self, nets: dict, agents: dict, continuous: bool):
+    def __init__(self, nets: dict, agents: dict, continuous: bool, stochastic: bool = False):
         self.nets = nets
         self.agents = agents
         self.continuous = continuous
+        self.stochastic = stochastic
+        self.gen = torch.Generator().manual_seed(0)
+
+    @property
+    def kind(self) -> str:
+        """How it acts, for the evaluation's record: ``stochastic`` or ``deterministic``."""
+        return "stochastic" if self.stochastic else "deterministic"
 
     @classmethod
     def load(cls, run_dir) -> "ActorPolicy":
@@ -256,7 +265,8 @@ class ActorPolicy:
         return {}
 
     def reset(self, seed: int) -> None:
-        """Nothing to reseed: the policy is deterministic."""
+        """Seed the sampling of the episode (the deterministic policy draws nothing)."""
+        self.gen.manual_seed(int(seed))
 
     @torch.no_grad()
     def act(self, obs: dict) -> dict:
@@ -264,8 +274,12 @@ class ActorPolicy:
         for g, agent in self.agents.items():
             x = torch.as_tensor(np.asarray(obs[agent], dtype=np.float32)).reshape(1, -1)
             if self.continuous:
-                loc, _ = self.nets[g](x)
-                out[agent] = torch.tanh(loc[0]).numpy().astype(np.float32)
+                loc, scale = self.nets[g](x)
+                z = loc[0] + scale[0] * torch.randn(2, generator=self.gen) if self.stochastic else loc[0]
+                out[agent] = torch.tanh(z).numpy().astype(np.float32)
+            elif self.stochastic:
+                probs = torch.softmax(self.nets[g](x)[0], dim=-1)
+                out[agent] = int(torch.multinomial(probs, 1, generator=self.gen))
             else:
                 out[agent] = int(self.nets[g](x)[0].argmax())
         return out

@@ -50,9 +50,14 @@ from torchrl.modules import ProbabilisticActor, TanhNormal, ValueOperator
 from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value import GAE
 
-from agents.nets import (ActorPolicy, build_actor, check_hidden, check_losses, check_number, check_params,
+from agents.nets import (ActorPolicy, build_actor, read_policy, check_hidden, check_losses, check_number, check_params,
                          clip_and_check_grads, lr_at, mlp, numpy_rng_state, pack_state, seeded_init, task_shapes,
                          unpack_state, write_policy)
+
+
+DEFAULT_STEPS = {"playmeow_dot-v1": 2_000_000, "toy_vs_stalker-v0": 5_000_000}
+"""PPO's training budgets (env steps) where the task's own (sized for the tabular learners) is
+too short; about 5 and 15 minutes here."""
 
 
 @dataclass
@@ -63,9 +68,10 @@ class PPOConfig:
     """Envs stepped at once (the batch of ``catmouse.torchrl.make_env``)."""
     rollout_len: int = 32
     """Steps of every env per batch: a batch is ``num_envs * rollout_len`` frames (8192)."""
-    epochs: int = 4
-    """Passes over each batch."""
-    minibatch_size: int = 2048
+    epochs: int = 10
+    """Passes over each batch (10 x 8 minibatches: 80 gradient steps a batch; with 4 x 4 some
+    seeds of playmeow_dot-v1 stayed at 30-40 s sessions through 3M steps)."""
+    minibatch_size: int = 1024
     """Frames per gradient step (a divisor of the batch is best; the last minibatch may be short)."""
     hidden: tuple = (128, 256, 128)
     """Hidden layer sizes of every actor and critic (PlayMeow's network)."""
@@ -77,8 +83,8 @@ class PPOConfig:
     """λ of generalised advantage estimation."""
     clip_epsilon: float = 0.2
     """PPO's ratio clip ε."""
-    lr: float = 1e-3
-    """Adam's learning rate at the start."""
+    lr: float = 3e-4
+    """Adam's learning rate at the start (PlayMeow's 1e-3 with these epochs is less stable)."""
     lr_end: float = 1e-4
     """Learning rate at the end of the budget (linear decay from lr; lr_end = lr: none)."""
     entropy_coef: float = 0.01
@@ -93,6 +99,10 @@ class PPOConfig:
     """Rewards are multiplied by this before GAE (the critic sees scaled returns)."""
     threads: int = 2
     """``torch.set_num_threads`` for training."""
+    eval_deterministic: bool = False
+    """Evaluate the mean action (tanh of the Gaussian's mean; the most likely discrete action)
+    instead of sampling the policy (seeded per evaluation episode). Sampling is the default: it is
+    the policy PPO optimises, and a stalking cat loses interest in a predictable toy."""
 
     @property
     def frames_per_batch(self) -> int:
@@ -118,6 +128,8 @@ class PPOConfig:
             raise ValueError(f"{o}.normalize_advantage={self.normalize_advantage!r}: must be true or false")
         check_number(o, "reward_scale", self.reward_scale, 0.0, 1e6, lo_open=True)
         check_number(o, "threads", self.threads, 1, 1024, integer=True)
+        if not isinstance(self.eval_deterministic, bool):
+            raise ValueError(f"{o}.eval_deterministic={self.eval_deterministic!r}: must be true or false")
 
 
 class TanhNormalGaussianEntropy(TanhNormal):
@@ -157,7 +169,8 @@ class PPO:
 
     @classmethod
     def default_steps(cls, task) -> int:
-        return task.steps
+        """:data:`DEFAULT_STEPS` for the task, else the task's budget."""
+        return DEFAULT_STEPS.get(task.name, task.steps)
 
     def scripted_agents(self) -> dict:
         return {}
@@ -343,7 +356,10 @@ class PPO:
 
     @classmethod
     def load_policy(cls, run_dir, task) -> "ActorPolicy":
-        return ActorPolicy.load(run_dir)
+        """The saved actors; they sample their actions unless the run's ``eval_deterministic``."""
+        policy = ActorPolicy.load(run_dir)
+        policy.stochastic = not read_policy(run_dir)[1]["config"].get("eval_deterministic", False)
+        return policy
 
 
 class IPPO(PPO):

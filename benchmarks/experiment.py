@@ -587,7 +587,8 @@ class Run:
                                               p.steps)
         ev.update({"task": spec.task, "algo": spec.algo, "name": spec.name or spec.algo, "seed": spec.seed,
                    "train_steps": session.steps, "train_episodes": session.episodes,
-                   "policy": "greedy" if getattr(p.config, "eval_epsilon", 0.0) == 0 else "epsilon-greedy"})
+                   "policy": getattr(policy, "kind", None)
+                   or ("greedy" if getattr(p.config, "eval_epsilon", 0.0) == 0 else "epsilon-greedy")})
         return ev
 
     def plot(self, session):

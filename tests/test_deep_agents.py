@@ -312,7 +312,7 @@ def train_one(learner):
 def test_ppo_saved_policy_acts_on_the_single_env(task, tmp_path):
     from agents.ppo import PPO
     t = get_task(task)
-    learner = PPO(t, PPO.Config(**SMALL_PPO), 0)
+    learner = PPO(t, PPO.Config(**SMALL_PPO, eval_deterministic=True), 0)
     learner.save(tmp_path)
     assert sum(f.stat().st_size for f in tmp_path.iterdir()) < 500_000
     policy = PPO.load_policy(tmp_path, t)
@@ -452,3 +452,32 @@ def test_learners_run_on_the_batched_env(algo, task):
     learner.train(session)
     assert len(session.rows) == 2 and all(np.isfinite(r[0]) for r in session.rows)
     assert len(session.checkpoints) == 1
+
+
+def test_the_evaluation_policy_samples_reproducibly_unless_told_not_to(tmp_path):
+    """PPO's saved policy samples its actions (seeded per episode by reset) by default; with
+    eval_deterministic it plays the mean action, as DQN plays its greedy one."""
+    from agents.ppo import PPO
+    task = get_task("playmeow_dot-v1")
+    learner = PPO(task, PPO.Config(hidden=(16,)), 0)
+    learner.save(tmp_path)
+    policy = PPO.load_policy(tmp_path, task)
+    assert policy.kind == "stochastic"
+    obs = {"mouse_0": np.zeros(80, dtype=np.float32)}
+
+    def actions(seed):
+        policy.reset(seed)
+        return [policy.act(obs)["mouse_0"] for _ in range(5)]
+    a, b, c = actions(3), actions(3), actions(4)
+    assert all(np.array_equal(x, y) for x, y in zip(a, b)) and not np.array_equal(a[0], c[0])
+    assert all(x.dtype == np.float32 and x.shape == (2,) and np.all(np.abs(x) <= 1) for x in a)
+    det = PPO(task, PPO.Config(hidden=(16,), eval_deterministic=True), 0)
+    det.save(tmp_path / "det")
+    policy = PPO.load_policy(tmp_path / "det", task)
+    assert policy.kind == "deterministic"
+    policy.reset(1)
+    first = policy.act(obs)["mouse_0"]
+    policy.reset(2)
+    assert np.array_equal(policy.act(obs)["mouse_0"], first)
+    with pytest.raises(ValueError, match="eval_deterministic"):
+        PPO.Config(eval_deterministic="yes").validate()
