@@ -3,11 +3,14 @@
 Frames (env steps) per second of PPO training, collection and optimisation together, with the
 default network (PlayMeow's 128-256-128), on one task, three ways measured in the same run:
 
-* ``agents.ppo.PPO`` on the native batched env (:mod:`catmouse.torchrl`, its default 256 worlds);
-* the same PPO through TorchRL's ``PettingZooWrapper`` over the single env
+* ``agents.ppo.PPO`` on the native batched env (:mod:`catmouse.torchrl`, its default 256 worlds),
+  with its default config, and with :data:`FAST` (4 epochs of 2048-frame minibatches, lr 1e-3:
+  40 % of the optimisation's work, but a seed of ``playmeow_dot-v1`` did not learn with it);
+* the same PPO (default config) through TorchRL's ``PettingZooWrapper`` over the single env
   (:func:`catmouse.wrappers.torchrl_env.task_torchrl_env`, a ``SerialEnv`` of ``--wrapper-envs``);
 * Stable-Baselines3's PPO (the ``compare`` extra) on the task's Gymnasium id with
-  ``--sb3-envs`` envs in a ``DummyVecEnv``, the same hidden layers: what a user would pick instead.
+  ``--sb3-envs`` envs in a ``DummyVecEnv``, the same hidden layers, epochs and minibatch size as
+  the default config: what a user would pick instead.
 
 Each learner trains from scratch for its frame budget (the first batch's set-up excluded: the
 clock starts after it); nothing is written but the figures. Target (issue 12): >= 10,000
@@ -25,6 +28,8 @@ from benchmarks.io import REFERENCE, check_output, write_json_atomic
 from catmouse.tasks import get_task
 
 TARGET = 10_000
+FAST = dict(epochs=4, minibatch_size=2048, lr=1e-3)
+"""PPO's earlier defaults: a config that optimises less per frame."""
 REFERENCE_JSON = REFERENCE / "speed" / "train.json"
 
 
@@ -62,7 +67,8 @@ def ppo_frames_per_second(task, frames: int, make, seed: int = 0, **config) -> f
     return session.frames_per_second()
 
 
-def sb3_frames_per_second(task, frames: int, n_envs: int, seed: int = 0) -> float | None:
+def sb3_frames_per_second(task, frames: int, n_envs: int, seed: int = 0, epochs: int = 10,
+                          minibatch_size: int = 1024) -> float | None:
     try:
         from stable_baselines3 import PPO as SB3PPO
         from stable_baselines3.common.env_util import make_vec_env
@@ -72,7 +78,8 @@ def sb3_frames_per_second(task, frames: int, n_envs: int, seed: int = 0) -> floa
 
     import catmouse  # noqa: F401  (registers the Gymnasium ids)
     vec = make_vec_env(lambda: gym.make(task.gym_id), n_envs=n_envs, seed=seed)
-    model = SB3PPO("MlpPolicy", vec, n_steps=512, batch_size=256, n_epochs=4, learning_rate=1e-3, seed=seed,
+    model = SB3PPO("MlpPolicy", vec, n_steps=512, batch_size=minibatch_size, n_epochs=epochs, learning_rate=3e-4,
+                   seed=seed,
                    policy_kwargs=dict(net_arch=[128, 256, 128]), device="cpu", verbose=0)
     model.learn(total_timesteps=n_envs * 512)  # the set-up and a first batch, untimed
     before = model.num_timesteps
@@ -107,8 +114,12 @@ def main(argv=None):
     from torchrl.envs import SerialEnv
 
     rows = {}
+    from agents.ppo import PPOConfig
+    default = PPOConfig()
     rows["ppo_batched"] = ppo_frames_per_second(task, args.frames, lambda n: make_env(task, n, seed=0))
     print(f"{'PPO, native batched env (256 worlds)':52s} {rows['ppo_batched']:10,.0f} frames/s", flush=True)
+    rows["ppo_batched_fast"] = ppo_frames_per_second(task, args.frames, lambda n: make_env(task, n, seed=0), **FAST)
+    print(f"{'  the same with 4 epochs x 2048, lr 1e-3':52s} {rows['ppo_batched_fast']:10,.0f} frames/s", flush=True)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         k = args.wrapper_envs
@@ -117,23 +128,26 @@ def main(argv=None):
             num_envs=k, rollout_len=64, minibatch_size=256)
     print(f"{f'PPO, PettingZooWrapper over the single env ({k} envs)':52s} "
           f"{rows['ppo_pettingzoo_wrapper']:10,.0f} frames/s", flush=True)
-    sb3 = sb3_frames_per_second(task, args.sb3_frames, args.sb3_envs)
+    sb3 = sb3_frames_per_second(task, args.sb3_frames, args.sb3_envs, epochs=default.epochs,
+                                minibatch_size=default.minibatch_size)
     if sb3 is None:
         print("stable-baselines3 is not installed: no SB3 comparison (pip install 'catmouse[compare]')")
     else:
         rows["sb3_ppo"] = sb3
         print(f"{f'Stable-Baselines3 PPO ({args.sb3_envs} envs, DummyVecEnv)':52s} {sb3:10,.0f} frames/s")
-    out = {"task": task.name, "frames_per_second": rows, "python": platform.python_version(),
+    out = {"task": task.name, "frames_per_second": rows, "default_config": {k: getattr(default, k) for k in
+                                                                          ("epochs", "minibatch_size", "lr")}, "python": platform.python_version(),
            "machine": platform.machine(),
            "command": "python -m benchmarks.train_speed" + (f" --json {args.json}" if args.json else "")
            + (" --reference" if args.reference else "")}
     for k, v in rows.items():
-        if k != "ppo_batched":
+        if k not in ("ppo_batched", "ppo_batched_fast"):
             out.setdefault("batched_times", {})[k] = rows["ppo_batched"] / v
             print(f"  batched PPO = {rows['ppo_batched'] / v:6.1f}x {k}")
     met = rows["ppo_batched"] >= TARGET
-    out["target"] = {"frames_per_second": TARGET, "met": met}
-    print(f"target: batched PPO >= {TARGET:,} frames/s: {'met' if met else 'NOT met'}")
+    out["target"] = {"frames_per_second": TARGET, "met": met, "met_fast_config": rows["ppo_batched_fast"] >= TARGET}
+    print(f"target: batched PPO >= {TARGET:,} frames/s: {'met' if met else 'NOT met'} with the default config, "
+          f"{'met' if rows['ppo_batched_fast'] >= TARGET else 'NOT met'} with 4 epochs x 2048")
     if args.json:
         write_json_atomic(args.json, out)
 
