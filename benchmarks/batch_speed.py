@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import platform
+import sys
 import time
 
 import numpy as np
@@ -96,8 +97,7 @@ def main(argv=None):
                 key = (task.name, n)
                 rows[key] = max(rows.get(key, 0.0), batched_steps_per_second(task, n, args.steps))
     out = {"tasks": {}, "python": platform.python_version(), "machine": platform.machine(),
-           "command": "python -m benchmarks.batch_speed" + (f" --json {args.json}" if args.json else "")
-           + (" --reference" if args.reference else "")}
+           "command": " ".join(["python", "-m", "benchmarks.batch_speed"] + list(sys.argv[1:] if argv is None else argv))}
     for task in tasks:
         single = rows[task.name, "single"]
         entry = {"single_env": single, "batched": {}}

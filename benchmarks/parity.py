@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import math
 import platform
+import sys
 
 import numpy as np
 
@@ -78,8 +79,7 @@ def main(argv=None):
             ap.error(str(e))
     out = {"episodes": args.episodes, "num_envs": args.num_envs, "toy": "random_walk", "tasks": {},
            "python": platform.python_version(), "machine": platform.machine(),
-           "command": "python -m benchmarks.parity" + (f" --json {args.json}" if args.json else "")
-           + (" --reference" if args.reference else "")}
+           "command": " ".join(["python", "-m", "benchmarks.parity"] + list(sys.argv[1:] if argv is None else argv))}
     for name in args.tasks:
         task = get_task(name)
         single = single_episodes(task, args.episodes)

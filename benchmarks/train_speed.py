@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import platform
+import sys
 import time
 import warnings
 
@@ -138,8 +139,7 @@ def main(argv=None):
     out = {"task": task.name, "frames_per_second": rows, "default_config": {k: getattr(default, k) for k in
                                                                           ("epochs", "minibatch_size", "lr")}, "python": platform.python_version(),
            "machine": platform.machine(),
-           "command": "python -m benchmarks.train_speed" + (f" --json {args.json}" if args.json else "")
-           + (" --reference" if args.reference else "")}
+           "command": " ".join(["python", "-m", "benchmarks.train_speed"] + list(sys.argv[1:] if argv is None else argv))}
     for k, v in rows.items():
         if k not in ("ppo_batched", "ppo_batched_fast"):
             out.setdefault("batched_times", {})[k] = rows["ppo_batched"] / v

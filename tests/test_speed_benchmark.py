@@ -43,3 +43,26 @@ def test_runner_speed_says_what_it_does_as_it_goes(tmp_path, capsys):
     assert sum(line.startswith("  round 1/1:") for line in printed) == 4
     got = json.loads(out.read_text())
     assert len(got["steps_per_second"]) == 4 and all(v > 0 for _, v in got["steps_per_second"])
+
+
+def test_batch_speed_and_parity_benchmarks_write_their_figures(tmp_path, capsys):
+    from benchmarks import batch_speed, parity
+    out = tmp_path / "batch.json"
+    batch_speed.main(["--tasks", "cat_and_mouse-v0", "--num-envs", "8", "256", "--steps", "2048",
+                      "--single-steps", "200", "--repeats", "1", "--json", str(out)])
+    got = json.loads(out.read_text())["tasks"]["cat_and_mouse-v0"]
+    assert got["single_env"] > 0 and set(got["batched"]) == {"8", "256"}
+    b = got["batched"]["256"]
+    assert b["times_single"] == b["steps_per_second"] / got["single_env"]
+    assert got["target"]["met"] == (b["steps_per_second"] >= 100_000)
+    out = tmp_path / "parity.json"
+    parity.main(["--tasks", "toy_vs_stalker-v0", "--episodes", "8", "--num-envs", "2", "--json", str(out)])
+    got = json.loads(out.read_text())
+    entry = got["tasks"]["toy_vs_stalker-v0"]
+    assert entry["single_episodes"] == entry["batched_episodes"] == 8
+    for key in parity.FIGURES:
+        (m1, c1), (m2, c2) = entry[key]["single"], entry[key]["batched"]
+        assert entry[key]["intervals_overlap"] == (abs(m1 - m2) <= c1 + c2)
+    assert got["command"].startswith("python -m benchmarks.parity --tasks toy_vs_stalker-v0")
+    printed = capsys.readouterr().out
+    assert "target at N = 256" in printed and "duration_s" in printed
