@@ -22,7 +22,7 @@ import time
 
 import numpy as np
 
-from benchmarks.io import REFERENCE, check_output, write_json_atomic
+from benchmarks.io import REFERENCE, add_json_output, checked_json_output, write_json_atomic
 from catmouse.batch import BatchEnv
 from catmouse.tasks import get_task
 
@@ -78,15 +78,9 @@ def main(argv=None):
     ap.add_argument("--steps", type=int, default=256_000, help="env steps per batched measurement")
     ap.add_argument("--single-steps", type=int, default=5_000, help="env steps per single-env measurement")
     ap.add_argument("--repeats", type=int, default=3, help="rounds; each figure is its best round")
-    ap.add_argument("--json", help="also write the figures to this JSON file")
-    ap.add_argument("--reference", action="store_true",
-                    help=f"allow --json inside results/ (the committed figures: --json {REFERENCE_JSON})")
+    add_json_output(ap, REFERENCE_JSON)
     args = ap.parse_args(argv)
-    if args.json:
-        try:
-            check_output(args.json, args.reference, "--json", folder=False)
-        except ValueError as e:
-            ap.error(str(e))
+    checked_json_output(ap, args)
     tasks = [get_task(t) for t in args.tasks]
     rows = {}
     for _ in range(args.repeats):

@@ -43,6 +43,27 @@ def check_output(path, reference: bool, option: str = "--out", folder: bool = Tr
     return path
 
 
+def add_json_output(ap, reference_json) -> None:
+    """A benchmark's ``--json`` (where to write its figures) and ``--reference`` options;
+    `reference_json` is the committed file, inside ``results/``."""
+    path = Path(reference_json)
+    if path.is_absolute() and REFERENCE in path.parents:
+        reference_json = path.relative_to(REFERENCE.parent)
+    ap.add_argument("--json", help="also write the figures to this JSON file")
+    ap.add_argument("--reference", action="store_true",
+                    help=f"allow --json inside results/ (the committed figures: --json {reference_json})")
+
+
+def checked_json_output(ap, args):
+    """``args.json`` checked by :func:`check_output` (``ap.error`` names what is wrong)."""
+    if args.json:
+        try:
+            check_output(args.json, args.reference, "--json", folder=False)
+        except ValueError as e:
+            ap.error(str(e))
+    return args.json
+
+
 def write_figure_atomic(path, fig, **savefig_kw) -> Path:
     """A matplotlib figure saved (format from the suffix) to `path`, atomically."""
     path = Path(path)

@@ -20,7 +20,7 @@ import sys
 
 import numpy as np
 
-from benchmarks.io import REFERENCE, check_output, write_json_atomic
+from benchmarks.io import REFERENCE, add_json_output, checked_json_output, write_json_atomic
 from catmouse.batch import BatchEnv
 from catmouse.metrics import RecordEpisodeStatistics
 from catmouse.tasks import get_task
@@ -68,15 +68,9 @@ def main(argv=None):
     ap.add_argument("--tasks", nargs="+", default=list(TASKS))
     ap.add_argument("--episodes", type=int, default=512, help="episodes on each env")
     ap.add_argument("--num-envs", type=int, default=64, help="worlds of the batch")
-    ap.add_argument("--json", help="also write the figures to this JSON file")
-    ap.add_argument("--reference", action="store_true",
-                    help=f"allow --json inside results/ (the committed figures: --json {REFERENCE_JSON})")
+    add_json_output(ap, REFERENCE_JSON)
     args = ap.parse_args(argv)
-    if args.json:
-        try:
-            check_output(args.json, args.reference, "--json", folder=False)
-        except ValueError as e:
-            ap.error(str(e))
+    checked_json_output(ap, args)
     out = {"episodes": args.episodes, "num_envs": args.num_envs, "toy": "random_walk", "tasks": {},
            "python": platform.python_version(), "machine": platform.machine(),
            "command": " ".join(["python", "-m", "benchmarks.parity"] + list(sys.argv[1:] if argv is None else argv))}

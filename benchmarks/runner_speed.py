@@ -25,7 +25,7 @@ import time
 from dataclasses import replace
 
 from benchmarks.experiment import RunSpec, run_one
-from benchmarks.io import check_output, write_json_atomic
+from benchmarks.io import add_json_output, checked_json_output, write_json_atomic
 from benchmarks.speed import steps_per_second
 from benchmarks.tasks import get_task
 
@@ -41,15 +41,9 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m benchmarks.runner_speed", description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=200_000, help="env steps per measurement (default 200,000)")
     ap.add_argument("--repeats", type=int, default=2, help="measurements per figure; the best is reported")
-    ap.add_argument("--json", help="also write the figures to this JSON file")
-    ap.add_argument("--reference", action="store_true",
-                    help="allow --json inside results/ (the committed figures: --json results/runner_speed.json)")
+    add_json_output(ap, "results/runner_speed.json")
     args = ap.parse_args(argv)
-    if args.json:
-        try:
-            check_output(args.json, args.reference, "--json", folder=False)
-        except ValueError as e:
-            ap.error(str(e))
+    checked_json_output(ap, args)
     task = get_task("cat_and_mouse-v0")
     default = replace(task, name="cat_and_mouse-v0/no-end-on-bump", env=dict(task.env, end_on_bump=False))
     rows = {}

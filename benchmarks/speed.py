@@ -25,7 +25,7 @@ import time
 
 import numpy as np
 
-from benchmarks.io import REFERENCE, check_output, write_json_atomic
+from benchmarks.io import REFERENCE, add_json_output, checked_json_output, write_json_atomic
 from catmouse.env import parallel_env
 from catmouse.rules import N_ACTIONS
 
@@ -136,15 +136,9 @@ def main(argv=None):
     ap.add_argument("--steps", type=int, default=20_000, help="env steps per measurement")
     ap.add_argument("--repeats", type=int, default=3,
                     help="rounds; each round measures every row once, and each figure is its best round")
-    ap.add_argument("--json", help="also write the figures to this JSON file")
-    ap.add_argument("--reference", action="store_true",
-                    help="allow --json inside results/ (the committed figures: --json results/speed/env.json)")
+    add_json_output(ap, REFERENCE_JSON)
     args = ap.parse_args(argv)
-    if args.json:
-        try:
-            check_output(args.json, args.reference, "--json", folder=False)
-        except ValueError as e:
-            ap.error(str(e))
+    checked_json_output(ap, args)
     configs = {DEFAULT: {},
                "obs_mode=playmeow": {"obs_mode": "playmeow"},
                "continuous dot, playmeow obs and rewards": {"action_mode": "continuous", "toy": "dot",

@@ -25,7 +25,7 @@ import sys
 import time
 import warnings
 
-from benchmarks.io import REFERENCE, check_output, write_json_atomic
+from benchmarks.io import REFERENCE, add_json_output, checked_json_output, write_json_atomic
 from catmouse.tasks import get_task
 
 TARGET = 10_000
@@ -98,15 +98,9 @@ def main(argv=None):
     ap.add_argument("--wrapper-envs", type=int, default=8, help="single envs in the PettingZooWrapper SerialEnv")
     ap.add_argument("--sb3-frames", type=int, default=40_960, help="frames of SB3's PPO")
     ap.add_argument("--sb3-envs", type=int, default=4, help="envs of SB3's DummyVecEnv")
-    ap.add_argument("--json", help="also write the figures to this JSON file")
-    ap.add_argument("--reference", action="store_true",
-                    help=f"allow --json inside results/ (the committed figures: --json {REFERENCE_JSON})")
+    add_json_output(ap, REFERENCE_JSON)
     args = ap.parse_args(argv)
-    if args.json:
-        try:
-            check_output(args.json, args.reference, "--json", folder=False)
-        except ValueError as e:
-            ap.error(str(e))
+    checked_json_output(ap, args)
     task = get_task(args.task)
     if task.gym_id is None:
         ap.error(f"--task {args.task}: has {len(task.learners)} learners; pick a task where one agent learns")
