@@ -9,7 +9,9 @@ dict). It is the same game as :class:`catmouse.env.CatMouseEnv`, with one home f
   twins of :mod:`catmouse.rules`; tests check them against each other);
 * observations and the global state: the array builders of :mod:`catmouse.observations`, range
   sensors :func:`catmouse.sensors.ray_distances_batch`;
-* scripted agents (a task's cat): the batched cats of :mod:`catmouse.behaviours.batched`.
+* scripted agents (a task's cat, or a toy): the batched cats of
+  :mod:`catmouse.behaviours.batched` and toys of :mod:`catmouse.behaviours.batched_toys`,
+  ``scripted={agent: (name, params)}`` as in :attr:`catmouse.tasks.Task.scripted`.
 
 The API, for arrays of N worlds (agents in the env's order, cats then ``mouse_0``):
 
@@ -33,6 +35,10 @@ The API, for arrays of N worlds (agents in the env's order, cats then ``mouse_0`
     One dict per episode that finished since the last call, with the figures of
     :class:`catmouse.metrics.RecordEpisodeStatistics` (``length``, ``duration_s``,
     ``end_reason``, ``return_<agent>``, ``engaged_fraction``, ...) and the ``world``.
+``snapshot() -> bytes``, ``restore(bytes)``, ``refresh()``
+    Checkpoints mid-episode: everything the batch needs to go on, back, and a fresh Space
+    under the same worlds (what a restore starts from, so that a run that refreshes where it
+    snapshots goes on exactly as one restored from the snapshot).
 
 Where it differs from N single envs, and why:
 
@@ -50,7 +56,8 @@ Where it differs from N single envs, and why:
 * The Space is shared and not rebuilt between episodes (the single env builds a fresh one at
   every reset): so the batch agrees with the single env in distribution (a test plays the same
   scripted toy and cat on both), and its rules give identical values on identical states.
-* Not supported: ``turn_taking=True`` and the per-tick hook ``on_substep`` (``ValueError``).
+* Not supported: ``turn_taking=True`` (``ValueError``), a per-tick hook (the single env's
+  ``on_substep``), reset options (placed agents), rendering; the batched cats script one cat.
 """
 
 from __future__ import annotations
