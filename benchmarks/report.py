@@ -202,7 +202,48 @@ def render(results: Path, data: dict, plots: dict, report_cmd: str, reference: b
         for k, v in (rows.items() if isinstance(rows, dict) else rows):
             lines.append(f"| {k} | {v:,.0f} |")
         lines.append("")
+    lines += batched_sections(results)
     return "\n".join(lines)
+
+
+def batched_sections(results: Path) -> list:
+    """The batched env's speed, the deep-RL training speed and the parity of the batch with the
+    single env, from ``speed/batch.json``, ``speed/train.json`` and ``speed/parity.json``."""
+    lines = []
+    path = results / "speed" / "batch.json"
+    if path.exists():
+        b = json.loads(path.read_text())
+        lines += ["## Batched env speed", "", f"`{b['command']}`", "",
+                  "| task | single env (steps/s) | N | batched (env steps/s) | × single | target |", "|---|---|---|---|---|---|"]
+        for task, e in b["tasks"].items():
+            for n, r in e["batched"].items():
+                t = e.get("target")
+                target = "" if t is None or str(t["num_envs"]) != n else \
+                    f"≥ {t['steps_per_second']:,}: {'met' if t['met'] else 'not met'}"
+                lines.append(f"| {task} | {e['single_env']:,.0f} | {n} | {r['steps_per_second']:,.0f} | "
+                             f"{r['times_single']:.1f} | {target} |")
+        lines.append("")
+    path = results / "speed" / "train.json"
+    if path.exists():
+        t = json.loads(path.read_text())
+        lines += ["## Deep-RL training speed", "", f"`{t['command']}` (task {t['task']})", "",
+                  "| learner | frames/s |", "|---|---|"]
+        lines += [f"| {k} | {v:,.0f} |" for k, v in t["frames_per_second"].items()]
+        lines.append("")
+    path = results / "speed" / "parity.json"
+    if path.exists():
+        q = json.loads(path.read_text())
+        lines += ["## The batched env against the single env", "", f"`{q['command']}`: the scripted cat against "
+                  f"the {q['toy']} toy, {q['episodes']} episodes on each env", "",
+                  "| task | figure | single env | batched | intervals overlap |", "|---|---|---|---|---|"]
+        for task, e in q["tasks"].items():
+            for key, v in e.items():
+                if isinstance(v, dict):
+                    (m1, c1), (m2, c2) = v["single"], v["batched"]
+                    lines.append(f"| {task} | {key} | {m1:.3f} ± {c1:.3f} | {m2:.3f} ± {c2:.3f} | "
+                                 f"{'yes' if v['intervals_overlap'] else 'no'} |")
+        lines.append("")
+    return lines
 
 
 def main(argv=None) -> int:

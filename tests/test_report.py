@@ -80,3 +80,25 @@ def test_the_reference_report_is_rewritten_only_when_asked(tmp_path, capsys):
     assert report.main(["--results", str(results), "--out", str(tmp_path / "r" / "README.md")]) == 0
     assert (tmp_path / "r" / "toy_vs_stalker-v0" / "comparison.png").exists()
     assert (results / "README.md").read_bytes() == before
+
+
+def test_report_renders_the_batched_speed_training_speed_and_parity(tmp_path):
+    import json as _json
+
+    from benchmarks.report import batched_sections
+    (tmp_path / "speed").mkdir()
+    (tmp_path / "speed" / "batch.json").write_text(_json.dumps({"command": "python -m benchmarks.batch_speed", "tasks": {
+        "playmeow_dot-v1": {"single_env": 3000.0, "batched": {"256": {"steps_per_second": 42000.0, "times_single": 14.0}},
+                            "target": {"num_envs": 256, "steps_per_second": 150000, "met": False}}}}))
+    (tmp_path / "speed" / "train.json").write_text(_json.dumps({"command": "python -m benchmarks.train_speed",
+                                                               "task": "playmeow_dot-v1",
+                                                               "frames_per_second": {"ppo_batched": 4467.0}}))
+    (tmp_path / "speed" / "parity.json").write_text(_json.dumps({"command": "python -m benchmarks.parity",
+                                                                "toy": "random_walk", "episodes": 512, "tasks": {
+        "toy_vs_stalker-v0": {"cat": "stalker", "duration_s": {"single": [7.5, 0.5], "batched": [7.2, 0.5],
+                                                               "intervals_overlap": True}}}}))
+    text = "\n".join(batched_sections(tmp_path))
+    assert "| playmeow_dot-v1 | 3,000 | 256 | 42,000 | 14.0 | ≥ 150,000: not met |" in text
+    assert "| ppo_batched | 4,467 |" in text
+    assert "| toy_vs_stalker-v0 | duration_s | 7.500 ± 0.500 | 7.200 ± 0.500 | yes |" in text
+    assert batched_sections(tmp_path / "none") == []
