@@ -5,9 +5,9 @@ written out with numpy's element-wise operations: arguments are arrays of any on
 scalars, which broadcast), and so are the results. The float rules stay the definition; a
 property test checks that these agree with them element by element (numpy's ``hypot``, ``atan2``,
 ``cos`` and ``sin`` may differ from ``math``'s in the last bit, so floats agree to 1e-12 and
-decisions agree away from their thresholds). What is here: actions to forces, one cat's rules
-and the reward terms — the per-world pieces a batched stepper needs; the step's orchestration
-(:func:`catmouse.rules.advance`) and its episode ends come with that stepper.
+decisions agree away from their thresholds). What is here: actions to forces, one cat's rules,
+the reward terms, the prohibited zones and :func:`advance`, the step after the physics for N
+worlds (:func:`catmouse.rules.advance`'s array twin, under :class:`catmouse.batch.BatchEnv`).
 """
 
 from __future__ import annotations
