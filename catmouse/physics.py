@@ -37,6 +37,59 @@ BIAS = 0.5 ** 60
 PENETRATION = 0.01  # metres a disc may sink into a wall before read() clamps it
 
 
+def _new_space() -> pymunk.Space:
+    """An empty space with the solver settings of every room."""
+    space = pymunk.Space()
+    space.gravity = (0.0, 0.0)
+    space.damping = 1.0
+    space.collision_slop = SLOP
+    # Correct half of an overlap every 1/60 s (pymunk's default is 10 %): a cat slamming into
+    # a table at 3 m/s then sinks in ~3 mm instead of ~14 mm.
+    space.collision_bias = BIAS
+    return space
+
+
+def _room(space, width: float, height: float, shapes, ox: float = 0.0, oy: float = 0.0) -> list:
+    """The static shapes of a room with its lower-left corner at (ox, oy): four thick walls whose
+    inner faces are its bounds, then its furniture, in that order (not yet added to `space`)."""
+    r = WALL_RADIUS
+    corners = [(ox - r, oy - r), (ox + width + r, oy - r), (ox + width + r, oy + height + r),
+               (ox - r, oy + height + r)]
+    out = []
+    for a, b in zip(corners, corners[1:] + corners[:1]):
+        seg = pymunk.Segment(space.static_body, a, b, r)
+        seg.filter, seg.collision_type = pymunk.ShapeFilter(categories=WALL), WALL
+        out.append(seg)
+    for s in shapes:
+        if isinstance(s, Box):
+            x0, y0, x1, y1 = s.bounds
+            shape = pymunk.Poly(space.static_body, [(ox + x0, oy + y0), (ox + x1, oy + y0), (ox + x1, oy + y1),
+                                                    (ox + x0, oy + y1)])
+        else:
+            shape = pymunk.Circle(space.static_body, s.r, (ox + s.x, oy + s.y))
+        shape.filter, shape.collision_type = pymunk.ShapeFilter(categories=FURNITURE), FURNITURE
+        out.append(shape)
+    return out
+
+
+def _filters(toy_passes_furniture: bool, cats_collide: bool) -> tuple:
+    """The shape filters of a cat's disc and of the toy's (the categories of the module docstring)."""
+    cat = pymunk.ShapeFilter(categories=CAT, mask=WALL | FURNITURE | (CAT if cats_collide else 0))
+    toy = pymunk.ShapeFilter(categories=TOY, mask=WALL if toy_passes_furniture else WALL | FURNITURE)
+    return cat, toy
+
+
+def _disc(space, radius: float, mass: float, position, kind: tuple) -> pymunk.Body:
+    """An agent's body (a disc that does not spin) at `position`, added to `space`; `kind` is its
+    (shape filter, collision type)."""
+    body = pymunk.Body(mass, math.inf)
+    body.position = position
+    disc = pymunk.Circle(body, radius)
+    disc.filter, disc.collision_type = kind
+    space.add(body, disc)
+    return body
+
+
 class World:
     """Physics of one room. Positions in metres, origin at the room's lower-left corner.
 
@@ -46,42 +99,13 @@ class World:
 
     def __init__(self, width: float, height: float, shapes: Sequence, radii: Sequence[float],
                  masses: Sequence[float], positions: Sequence[tuple], toy_passes_furniture: bool):
-        space = pymunk.Space()
-        space.gravity = (0.0, 0.0)
-        space.damping = 1.0
-        space.collision_slop = SLOP
-        # Correct half of an overlap every 1/60 s (pymunk's default is 10 %): a cat slamming into
-        # a table at 3 m/s then sinks in ~3 mm instead of ~14 mm.
-        space.collision_bias = BIAS
-        r = WALL_RADIUS
-        walls = [((-r, -r), (width + r, -r)), ((width + r, -r), (width + r, height + r)),
-                 ((width + r, height + r), (-r, height + r)), ((-r, height + r), (-r, -r))]
-        statics = []
-        for a, b in walls:
-            seg = pymunk.Segment(space.static_body, a, b, r)
-            seg.filter, seg.collision_type = pymunk.ShapeFilter(categories=WALL), WALL
-            statics.append(seg)
-        for s in shapes:
-            if isinstance(s, Box):
-                x0, y0, x1, y1 = s.bounds
-                shape = pymunk.Poly(space.static_body, [(x0, y0), (x1, y0), (x1, y1), (x0, y1)])
-            else:
-                shape = pymunk.Circle(space.static_body, s.r, (s.x, s.y))
-            shape.filter, shape.collision_type = pymunk.ShapeFilter(categories=FURNITURE), FURNITURE
-            statics.append(shape)
-        space.add(*statics)
-        cat_filter = pymunk.ShapeFilter(categories=CAT, mask=WALL | FURNITURE | CAT)
-        toy_filter = pymunk.ShapeFilter(categories=TOY, mask=WALL if toy_passes_furniture else WALL | FURNITURE)
+        space = _new_space()
+        space.add(*_room(space, width, height, shapes))
+        cat_filter, toy_filter = _filters(toy_passes_furniture, cats_collide=True)
         n = len(radii)
         self.bodies = []
         for i, (rad, m, pos) in enumerate(zip(radii, masses, positions)):
-            toy = i == n - 1
-            body = pymunk.Body(m, math.inf)
-            body.position = pos
-            disc = pymunk.Circle(body, rad)
-            disc.filter, disc.collision_type = (toy_filter, TOY) if toy else (cat_filter, CAT)
-            space.add(body, disc)
-            self.bodies.append(body)
+            self.bodies.append(_disc(space, rad, m, pos, (toy_filter, TOY) if i == n - 1 else (cat_filter, CAT)))
         self._handles = [shim.handle(b) for b in self.bodies]
         self.toy_contact = False  # the toy touched a wall or furniture since the flag was cleared
         self.toy_bumps = 0        # new toy contacts since the counter was cleared
@@ -207,54 +231,27 @@ class TiledWorlds:
         import pymunk.batch as pb
 
         self._np, self._pb = np, pb
-        space = pymunk.Space()
-        space.gravity = (0.0, 0.0)
-        space.damping = 1.0
-        space.collision_slop = SLOP
-        space.collision_bias = BIAS
+        space = _new_space()
         cols = max(1, math.ceil(math.sqrt(len(layouts))))
         pitch_x, pitch_y = width + TILE_GAP, height + TILE_GAP
         self.origins = np.array([((t % cols) * pitch_x, (t // cols) * pitch_y) for t in range(len(layouts))])
-        r = WALL_RADIUS
-        statics = []
-        wall_filter = pymunk.ShapeFilter(categories=WALL)
-        furniture_filter = pymunk.ShapeFilter(categories=FURNITURE)
-        for (ox, oy), layout in zip(self.origins.tolist(), layouts):
-            corners = [(ox - r, oy - r), (ox + width + r, oy - r), (ox + width + r, oy + height + r),
-                       (ox - r, oy + height + r)]
-            for a, b in zip(corners, corners[1:] + corners[:1]):
-                seg = pymunk.Segment(space.static_body, a, b, r)
-                seg.filter, seg.collision_type = wall_filter, WALL
-                statics.append(seg)
-            for s in layout:
-                if isinstance(s, Box):
-                    x0, y0, x1, y1 = s.bounds
-                    shape = pymunk.Poly(space.static_body, [(ox + x0, oy + y0), (ox + x1, oy + y0),
-                                                            (ox + x1, oy + y1), (ox + x0, oy + y1)])
-                else:
-                    shape = pymunk.Circle(space.static_body, s.r, (ox + s.x, oy + s.y))
-                shape.filter, shape.collision_type = furniture_filter, FURNITURE
-                statics.append(shape)
-        space.add(*statics)
+        space.add(*[shape for (ox, oy), layout in zip(self.origins.tolist(), layouts)
+                    for shape in _room(space, width, height, layout, ox, oy)])
         n_agents = len(radii)
         self.tile = np.zeros(n_worlds, dtype=np.int64)
         """(N,) the tile each world's bodies are in."""
-        cat_filter = pymunk.ShapeFilter(categories=CAT, mask=WALL | FURNITURE | (CAT if cats_collide else 0))
-        toy_filter = pymunk.ShapeFilter(categories=TOY, mask=WALL if toy_passes_furniture else WALL | FURNITURE)
+        cat_filter, toy_filter = _filters(toy_passes_furniture, cats_collide)
         self.bodies = []
         self._world_of_toy = {}
+        ox, oy = self.origins[0]
         for k in range(n_worlds):
-            ox, oy = self.origins[0]
             for i, (rad, m) in enumerate(zip(radii, masses)):
                 toy = i == n_agents - 1
-                body = pymunk.Body(m, math.inf)
-                body.position = (ox + width * (i + 1) / (n_agents + 1), oy + height / 2)
-                disc = pymunk.Circle(body, rad)
-                disc.filter, disc.collision_type = (toy_filter, TOY) if toy else (cat_filter, CAT)
-                space.add(body, disc)
+                body = _disc(space, rad, m, (ox + width * (i + 1) / (n_agents + 1), oy + height / 2),
+                             (toy_filter, TOY) if toy else (cat_filter, CAT))
                 self.bodies.append(body)
                 if toy:
-                    self._world_of_toy[disc] = k
+                    self._world_of_toy[next(iter(body.shapes))] = k
         space.on_collision(TOY, None, begin=self._toy_begin, separate=self._toy_separate)
         self.space = space
         self.width, self.height = width, height
