@@ -244,17 +244,19 @@ def _segment_hits(ax, ay, bx, by, lo, hi, ok):
     return ((t0 <= t1) & ok).any(axis=-1)
 
 
+def _inflated(s, inflate: float) -> tuple:
+    """``(x0, y0, x1, y1, rho)``: a box's bounds grown by rho = `inflate`, or a circle's centre as a
+    point grown by rho = r + `inflate` (the octagons below are built around these)."""
+    if isinstance(s, Box):
+        return s.bounds + (inflate,)
+    return s.x, s.y, s.x, s.y, s.r + inflate
+
+
 def _octagons(shapes, inflate: float) -> list:
     """Each piece inflated by `inflate` as octagon slabs: a row (lo x, y, x+y, x-y, hi x, y, x+y, x-y)."""
     rows = []
     for s in shapes:
-        if isinstance(s, Box):
-            x0, y0, x1, y1 = s.bounds
-            rho = inflate
-        else:
-            x0 = x1 = s.x
-            y0 = y1 = s.y
-            rho = s.r + inflate
+        x0, y0, x1, y1, rho = _inflated(s, inflate)
         d = rho * _SQRT2
         rows.append((x0 - rho, y0 - rho, x0 + y0 - d, x0 - y1 - d, x1 + rho, y1 + rho, x1 + y1 + d, x1 - y0 + d))
     return rows
@@ -264,13 +266,7 @@ def _octagon_vertices(shapes, inflate: float) -> list:
     """The eight vertices of each piece's octagon inflated by `inflate`, around each piece."""
     out = []
     for s in shapes:
-        if isinstance(s, Box):
-            x0, y0, x1, y1 = s.bounds
-            rho = inflate
-        else:
-            x0 = x1 = s.x
-            y0 = y1 = s.y
-            rho = s.r + inflate
+        x0, y0, x1, y1, rho = _inflated(s, inflate)
         c = rho * (_SQRT2 - 1.0)
         out += [(x0 - rho, y0 - c), (x0 - c, y0 - rho), (x1 + c, y0 - rho), (x1 + rho, y0 - c),
                 (x1 + rho, y1 + c), (x1 + c, y1 + rho), (x0 - c, y1 + rho), (x0 - rho, y1 + c)]
