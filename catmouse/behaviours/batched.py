@@ -62,7 +62,7 @@ from catmouse.behaviours.cats import StalkingParams
 from catmouse.config import EnvConfig
 from catmouse.layouts import GRID, Box, Circle, coerce_shapes, occupancy
 
-__all__ = ["velocity_to_action", "Sight", "BatchPlanner", "BatchChaserCat", "BatchStalkingCat",
+__all__ = ["velocity_to_action", "Sight", "OccupancyGrids", "BatchPlanner", "BatchChaserCat", "BatchStalkingCat",
            "BatchPlayMeowCat", "BATCHED_CATS", "PHASES"]
 
 # --------------------------------------------------------------------------- actions
@@ -273,7 +273,31 @@ def _octagon_vertices(shapes, inflate: float) -> list:
     return out
 
 
-class BatchPlanner:
+class OccupancyGrids:
+    """The 5 cm occupancy grids of :func:`catmouse.layouts.occupancy` for a disc of radius
+    `inflate`, one per layout, and the cell test of :meth:`catmouse.behaviours.control.Planner.occupied`
+    on arrays: ``occupied(layout, x, y)``."""
+
+    def __init__(self, layouts, width: float, height: float, inflate: float):
+        self.width, self.height = float(width), float(height)
+        occ = np.array([occupancy(lay, width, height, inflate) for lay in layouts])
+        self.ny, self.nx = occ.shape[1:]
+        self.occ = occ.reshape(len(occ), -1)
+        """(L, ny * nx) bool: the disc's centre cannot be in the cell."""
+
+    def occupied(self, layout, x, y):
+        """Bool arrays: the disc's centre cannot be at (x, y) in the rooms `layout` (the Planner's
+        cell test; outside the room counts as occupied)."""
+        inside = (x >= 0.0) & (x < self.width) & (y >= 0.0) & (y < self.height)
+        return ~inside | self.occ[layout, self._cell(x, y)]
+
+    def _cell(self, x, y):
+        c = np.minimum(np.maximum((x / GRID).astype(np.int64), 0), self.nx - 1)
+        r = np.minimum(np.maximum((y / GRID).astype(np.int64), 0), self.ny - 1)
+        return r * self.nx + c
+
+
+class BatchPlanner(OccupancyGrids):
     """Paths around the furniture for a disc of `radius`, for many worlds at once.
 
     Built once per set of layouts (see the module docstring): the 5 cm occupancy grid of
@@ -286,21 +310,18 @@ class BatchPlanner:
     def __init__(self, layouts, width: float, height: float, radius: float, margin: float = 0.01,
                  node_gap: float = 0.01):
         self.layouts = _layouts(layouts)
-        self.width, self.height = float(width), float(height)
         inflate = radius + margin
         self.inflate = inflate
         # the grid, exactly as Planner builds it (same occupancy, same nearest free cells)
-        occ = np.array([occupancy(lay, width, height, inflate) for lay in self.layouts])
-        self.ny, self.nx = occ.shape[1:]
+        super().__init__(self.layouts, width, height, inflate)
         idx = np.arange(self.ny * self.nx)
         near = []
-        for o in occ:
+        for o in self.occ.reshape(-1, self.ny, self.nx):
             if (~o).any():
                 n = ndimage.distance_transform_edt(o, return_distances=False, return_indices=True)
                 near.append((n[0] * self.nx + n[1]).ravel())
             else:
                 near.append(idx)
-        self.occ = occ.reshape(len(occ), -1)
         self.near = np.array(near, dtype=np.int64)
         # octagons (L, S, 4) and graph nodes (L, K, 2)
         octs, self.shape_ok = _padded([_octagons(lay, inflate) for lay in self.layouts], 8, fill=np.inf)
@@ -500,16 +521,6 @@ class BatchPlanner:
         return np.minimum(np.maximum(x, a), self.width - a), np.minimum(np.maximum(y, a), self.height - a)
 
     # ------------------------------------------------------------------ queries
-    def occupied(self, layout, x, y):
-        """(N,) bool: the disc's centre cannot be at (x, y) (the Planner's cell test)."""
-        inside = (x >= 0.0) & (x < self.width) & (y >= 0.0) & (y < self.height)
-        return ~inside | self.occ[layout, self._cell(x, y)]
-
-    def _cell(self, x, y):
-        c = np.minimum(np.maximum((x / GRID).astype(np.int64), 0), self.nx - 1)
-        r = np.minimum(np.maximum((y / GRID).astype(np.int64), 0), self.ny - 1)
-        return r * self.nx + c
-
     def free_goal(self, layout, gx, gy):
         """Goals the disc cannot reach moved to the centre of the nearest free cell."""
         occ = self.occupied(layout, gx, gy)

@@ -17,9 +17,8 @@ import math
 
 import numpy as np
 
-from catmouse.behaviours.batched import velocity_to_action
+from catmouse.behaviours.batched import OccupancyGrids, velocity_to_action
 from catmouse.config import EnvConfig
-from catmouse.layouts import GRID, occupancy
 
 __all__ = ["BatchStillToy", "BatchRandomWalkToy", "BATCHED_TOYS"]
 
@@ -41,23 +40,17 @@ class _BatchToy:
         self.layouts = tuple(layouts)
         N = self.n_worlds
         self._residual = (np.zeros(N), np.zeros(N))
-        self._occ = None
+        self._grids = None
 
     def occupied(self, layout, x, y) -> np.ndarray:
         """The toy's disc cannot be at (x, y) in the rooms `layout` (indices into the layouts):
         walls, and furniture for a toy mouse (``Planner.occupied`` of the single toys, with their
         0.02 m margin)."""
-        if self._occ is None:
-            W, H = self.config.room.width, self.config.room.height
+        if self._grids is None:
             dot = self.config.toy == "dot"
-            self._occ = np.stack([occupancy(() if dot else lay, W, H, self.radius + 0.02) for lay in self.layouts])
-        occ = self._occ
-        ny, nx = occ.shape[1:]
-        W, H = self.config.room.width, self.config.room.height
-        outside = ~((x >= 0.0) & (x < W) & (y >= 0.0) & (y < H))
-        c = np.clip((x / GRID).astype(np.int64), 0, nx - 1)
-        r = np.clip((y / GRID).astype(np.int64), 0, ny - 1)
-        return outside | occ[layout, r, c]
+            self._grids = OccupancyGrids([() if dot else lay for lay in self.layouts], self.config.room.width,
+                                         self.config.room.height, self.radius + 0.02)
+        return self._grids.occupied(layout, x, y)
 
     def reset(self, mask, rng: np.random.Generator) -> None:
         mask = np.asarray(mask, dtype=bool)
