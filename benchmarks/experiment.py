@@ -395,11 +395,10 @@ class Session:
         rows = self.batch_env.pop_episodes()
         for stats in rows:
             self._log(stats, extras)
-        bar = self.run.bar
-        if bar is not None:
+        if self.run.bar is not None:
             for stats in rows:
-                self._recent.append((stats["duration_s"], [stats[f"return_{a}"] for a in self._learners]))
-            bar.update(int(frames))
+                self._remember(stats)
+            self.run.bar.update(int(frames))
             self._post()
         if self.run.stop.is_set():
             self.stop_requested = True
@@ -407,12 +406,15 @@ class Session:
             self.run.checkpoint(self)
 
     def _progress(self, stats):
-        bar = self.run.bar
-        if bar is None:
+        if self.run.bar is None:
             return
-        self._recent.append((stats["duration_s"], [stats[f"return_{a}"] for a in self._learners]))
-        bar.update(stats["length"])
+        self._remember(stats)
+        self.run.bar.update(stats["length"])
         self._post()
+
+    def _remember(self, stats):
+        """An episode's duration and learners' returns, for the progress bar's means."""
+        self._recent.append((stats["duration_s"], [stats[f"return_{a}"] for a in self._learners]))
 
     def _post(self):
         """The progress bar's figures: the mean duration and returns of the last 100 episodes."""

@@ -68,6 +68,12 @@ def world_state(st: BatchState, k: int, layouts) -> WorldState:
     return w
 
 
+def pieces(layout) -> tuple:
+    """The single env's furniture arguments: box bounds and (x, y, r) circles."""
+    return (tuple(s.bounds for s in layout if isinstance(s, Box)),
+            tuple((s.x, s.y, s.r) for s in layout if isinstance(s, Circle)))
+
+
 def layouts_for(cfg, rng, count=6):
     W, H = cfg.room.width, cfg.room.height
     return [living_room(W, H), ()] + [random_layout(rng, W, H, (), (3, 6), (0.3, 1.0), 0.3, 0.14)
@@ -89,8 +95,7 @@ def test_observations_and_state_equal_the_single_builders(overrides):
     for k in range(len(st.x)):
         w = world_state(st, k, layouts)
         lay = layouts[st.layout[k]]
-        b = tuple(s.bounds for s in lay if isinstance(s, Box))
-        c = tuple((s.x, s.y, s.r) for s in lay if isinstance(s, Circle))
+        b, c = pieces(lay)
         r1 = [ray_distances(w.x[i], w.y[i], b, c, p.width, p.height) for i in range(A)]
         assert rays[k].tolist() == r1
         assert kin[k].tolist() == pytest.approx(O.kinematic_all(w, r1, p), abs=1e-15)
@@ -115,8 +120,7 @@ def test_step_rules_equal_the_single_rules(overrides):
     n = p.n_cats
     for k, w in enumerate(singles):
         lay = layouts[st.layout[k]]
-        b = tuple(s.bounds for s in lay if isinstance(s, Box))
-        c = tuple((s.x, s.y, s.r) for s in lay if isinstance(s, Circle))
+        b, c = pieces(lay)
         one = R.advance(w, p, samples[k].tolist(), b, c)
         assert R.END_REASONS[res.reason[k]] == one.reason
         assert bool(res.truncated[k]) == one.truncated
