@@ -42,6 +42,11 @@ from agents.nets import (N_DISCRETE, ActorPolicy, check_hidden, check_losses, ch
                          unpack_state, write_policy)
 
 
+DEFAULT_STEPS = {"cat_and_mouse-v0": 1_000_000}
+"""DQN's training budgets (env steps) where the task's own (2M, sized for the tabular learners) runs
+past 15 minutes a seed here: two Q-networks train at about 1,900 frames/s (two runs at once)."""
+
+
 @dataclass
 class DQNConfig:
     """Arguments of DQN (``--set name=value``)."""
@@ -121,7 +126,8 @@ class DQN:
 
     @classmethod
     def default_steps(cls, task) -> int:
-        return task.steps
+        """:data:`DEFAULT_STEPS` for the task, else the task's budget."""
+        return DEFAULT_STEPS.get(task.name, task.steps)
 
     def scripted_agents(self) -> dict:
         return {}

@@ -55,9 +55,10 @@ from agents.nets import (ActorPolicy, build_actor, read_policy, check_hidden, ch
                          unpack_state, write_policy)
 
 
-DEFAULT_STEPS = {"playmeow_dot-v1": 2_000_000, "toy_vs_stalker-v0": 5_000_000}
-"""PPO's training budgets (env steps) where the task's own (sized for the tabular learners) is
-too short; about 5 and 15 minutes here."""
+DEFAULT_STEPS = {"playmeow_dot-v1": 2_000_000, "toy_vs_stalker-v0": 5_000_000, "cat_and_mouse-v0": 1_000_000}
+"""PPO's training budgets (env steps) where the task's own (sized for the tabular learners) does not
+fit: longer on the two toy tasks (about 5 and 15 minutes here), shorter on ``cat_and_mouse-v0``,
+where two networks learn at about 2,600 frames/s (1M steps: about 6 minutes, two runs at once)."""
 
 
 @dataclass
