@@ -6,6 +6,7 @@ filter, features, scaling, windows, splits by session).
 Only light modules are imported here; nothing pulls in pymunk or the env.
 """
 
+from catmouse.data.playmeow import PlayMeowImportError, import_playmeow
 from catmouse.data.processing import (
     ProcessingConfig,
     Scaler,
@@ -25,7 +26,6 @@ from catmouse.data.processing import (
     velocity_acceleration,
     window_starts,
 )
-from catmouse.data.playmeow import PlayMeowImportError, import_playmeow
 from catmouse.data.sessionlog import (
     SCHEMA_VERSION,
     TURRET_COLUMNS,
