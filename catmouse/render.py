@@ -46,6 +46,10 @@ class Renderer:
         """Room metres -> pixel (column, row); y points up in the room, down in the image."""
         return (MARGIN + x * self.k, MARGIN + self.room_h - y * self.k)
 
+    def to_m(self, px: float, py: float) -> tuple:
+        """Pixel (column, row) -> room metres: the inverse of :meth:`to_px` (not clipped to the room)."""
+        return ((px - MARGIN) / self.k, (MARGIN + self.room_h - py) / self.k)
+
     def frame(self, st) -> np.ndarray:
         """The state drawn as a uint8 (H, W, 3) array."""
         cfg = self.cfg
