@@ -263,9 +263,10 @@ class PPO:
                      (g, "value_target")]
         return keys
 
-    def update(self, batch, steps: int, total: int) -> tuple:
+    def update(self, batch, steps: int, total: int, critic_only: bool = False) -> tuple:
         """GAE on `batch`, then `epochs` passes of minibatch PPO steps; returns the batch's
-        csv_extras."""
+        csv_extras. With `critic_only` the step follows the critics' loss alone: the actors
+        stay as they are (``bc_ppo``'s warm-up of the value heads)."""
         c = self.cfg
         lr = lr_at(c.lr, c.lr_end, steps, total)
         for group in self.optim.param_groups:
@@ -290,7 +291,7 @@ class PPO:
                     for k in ("loss_objective", "loss_critic", "loss_entropy"):
                         terms[f"{g}.{k}"] = out[k]
                 check_losses(terms, where)
-                total_loss = sum(terms.values())
+                total_loss = sum(v for k, v in terms.items() if not critic_only or k.endswith(".loss_critic"))
                 self.optim.zero_grad(set_to_none=True)
                 total_loss.backward()
                 for name, params in self._named.items():

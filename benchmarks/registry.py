@@ -72,6 +72,10 @@ ALGORITHMS = {e.name: e for e in (
               "PPO with centralised critics on the global state: cat and toy both learn (cat_and_mouse-v0)"),
     AlgoEntry("dqn", "agents.dqn", "DQN",
               "DQN (replay, target network) on the discrete tasks: the paper's neural net on top of Q-learning"),
+    AlgoEntry("bc", "agents.bc", "BC",
+              "behavioural cloning of the toy from demonstrations (--set demos=DIR), PlayMeow's phase 1"),
+    AlgoEntry("bc_ppo", "agents.bc_ppo", "BCPPO",
+              "behavioural cloning (--set demos=DIR), then PPO fine-tuning from the cloned actor, critic warmed up"),
     AlgoEntry("scripted", "agents.scripted", "Scripted",
               "a scripted toy from catmouse.behaviours (--set toy=random_walk|still|circle|figure8|run_away)"),
 )}

@@ -58,7 +58,7 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--reference", action="store_true",
                     help="allow --out inside results/ (to make or extend the reference results)")
     ap.add_argument("--name", help="folder name under the task instead of the algorithm's (one --algo only)")
-    ap.add_argument("--set", nargs="+", default=[], metavar="KEY=VALUE", dest="overrides",
+    ap.add_argument("--set", nargs="+", action="extend", default=[], metavar="KEY=VALUE", dest="overrides",
                     help="algorithm arguments, e.g. --set alpha=0.2 eps_end=0.01 (values parsed as JSON)")
     ap.add_argument("--workers", type=int, default=1, help="runs in parallel local processes (default: 1)")
     ap.add_argument("--ray", metavar="ADDRESS", help="run as Ray tasks: 'local' starts a local Ray instance, "

@@ -284,3 +284,9 @@ def test_rows_in_memory_are_the_rows_episodes_csv_gives_back(episodes):
     text = format_rows(cols, rows)
     assert text.splitlines()[0].split(",") == list(cols)
     assert parse_rows(cols, text, "episodes.csv", len(rows)) == rows
+
+
+def test_repeated_set_options_add_up_instead_of_replacing_each_other():
+    args = runner.parser().parse_args(["--algo", "bc", "--set", "demos=runs/d", "threads=1", "--set", "lr=0.01"])
+    assert args.overrides == ["demos=runs/d", "threads=1", "lr=0.01"]
+    assert runner.parser().parse_args(["--algo", "bc"]).overrides == []  # the default list is not shared

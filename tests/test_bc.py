@@ -1,0 +1,127 @@
+"""Behavioural cloning (agents.bc) and BC then PPO (agents.bc_ppo): demonstrations replayed into
+(observation, action) pairs, the cloning loss going down, both algorithms end to end in a subprocess."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from agents.bc import BCConfig, clone, load_demonstrations, replay_session
+from agents.bc_ppo import BCPPO, BCPPOConfig, set_scale
+from agents.nets import task_shapes
+from catmouse.data import SessionLogWriter, read_session
+from catmouse.demo import record_demonstrations
+from catmouse.tasks import get_task
+from tests.test_deep_runner import TINY_PPO
+from tests.test_runner import check_run_folder, cli
+
+TASK = get_task("playmeow_dot-v1")
+OBS = task_shapes(TASK).obs_dim["mouse"]
+
+
+@pytest.fixture(scope="module")
+def demos(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("demos")
+    record_demonstrations(folder, task=TASK.name, expert="circle", seeds=[0, 1, 2, 3, 4], max_seconds=6.0,
+                          realtime=False)
+    return folder
+
+
+def test_a_session_replays_into_the_toys_observations_and_actions(demos):
+    log = read_session(demos / "demo_seed0.csv")
+    obs, acts = replay_session(TASK, log)
+    assert obs.shape == (log.meta["steps"], OBS) and acts.shape == (log.meta["steps"], 2)
+    m = TASK.config.substeps
+    np.testing.assert_array_equal(acts[:, 0], log.column("mouse_0_ax")[1::m][:len(acts)])
+    assert np.abs(acts).max() <= 1.0 and np.isfinite(obs).all()
+
+
+def test_a_session_that_does_not_replay_is_refused_naming_the_step(demos, tmp_path):
+    log = read_session(demos / "demo_seed1.csv")
+    cols = dict(log.columns)
+    cols["mouse_0_x"] = cols["mouse_0_x"].copy()
+    cols["mouse_0_x"][3 * TASK.config.substeps:] += 0.01  # from step 3 on the log is not what the env does
+    with SessionLogWriter(tmp_path / "bent", log.column_names, {k: v for k, v in log.meta.items()
+                                                                   if k not in ("n_rows", "complete")}) as w:
+        for row in zip(*(cols[c] for c in log.column_names)):
+            w.write(list(row))
+    with pytest.raises(ValueError, match="bent.csv: the replay leaves the recorded path at step 3"):
+        replay_session(TASK, read_session(tmp_path / "bent"))
+
+
+def test_sessions_of_another_env_config_are_refused_naming_the_field(tmp_path):
+    record_demonstrations(tmp_path, task="toy_vs_stalker-v0", expert="circle", seeds=[0], max_seconds=1.0,
+                          realtime=False)
+    with pytest.raises(ValueError, match="recorded with another env config .*action_mode"):
+        replay_session(TASK, read_session(tmp_path / "demo_seed0.csv"))
+
+
+def test_cloning_drives_its_loss_down_and_is_deterministic(demos):
+    d = load_demonstrations(TASK, demos)
+    assert len(d.names) == 5 and len(d.obs) == len(d.actions) == len(d.session)
+    cfg = BCConfig(demos=str(demos), max_epochs=15, hidden=(64, 64))
+
+    def fit():
+        torch.manual_seed(0)
+        from agents.nets import build_actor
+        net = build_actor(OBS, True, cfg.hidden, cfg.activation)
+        return net, clone(net, d, [0, 1, 2, 3], [4], cfg, True, seed=1)
+
+    net, hist = fit()
+    assert hist[-1]["train_loss"] < 0.5 * hist[0]["train_loss"]
+    net2, hist2 = fit()
+    assert hist == hist2
+    assert all(torch.equal(a, b) for a, b in zip(net.state_dict().values(), net2.state_dict().values()))
+
+
+def test_bc_needs_its_demonstrations(tmp_path):
+    r = cli("--algo", "bc", "--task", TASK.name, "--out", str(tmp_path), "--quiet")
+    assert r.returncode == 2 and "demos=''" in r.stderr and "python -m catmouse.demo" in r.stderr
+    r = cli("--algo", "bc", "--task", TASK.name, "--out", str(tmp_path), "--quiet", "--set", "demos=nowhere")
+    assert r.returncode != 0 and "demos='nowhere': no such folder" in r.stderr
+
+
+@pytest.mark.parametrize("algo,steps,extra", [("bc", 600, ["max_epochs=3", "hidden=[32,32]"]),
+                                              ("bc_ppo", 4800, TINY_PPO + ["bc_max_epochs=3", "warmup_batches=1"])])
+def test_bc_and_bc_ppo_end_to_end_in_a_subprocess(tmp_path, demos, algo, steps, extra):
+    r = cli("--algo", algo, "--task", TASK.name, "--steps", str(steps), "--eval-episodes", "2", "--out", str(tmp_path),
+            "--quiet", "--set", f"demos={demos}", *extra, timeout=300)
+    assert r.returncode == 0, r.stderr
+    run_dir = tmp_path / TASK.name / algo / "seed_0"
+    cfg, rows, ev = check_run_folder(run_dir, ["mouse_0"], tables=False)
+    assert cfg["run"]["algo_config"]["demos"] == str(demos)
+    hist = json.loads((run_dir / "bc_history.json").read_text())
+    assert 1 <= len(hist["epochs"]) <= 3 and len(hist["sessions"]["val"]) == 1
+    assert int(rows[-1]["steps"]) >= (600 if algo == "bc" else 256)
+
+
+def test_bc_ppo_starts_from_the_clone_with_its_scale_and_warms_the_critic_up_alone(demos):
+    cfg = BCPPOConfig(demos=str(demos), bc_max_epochs=3, initial_scale=0.3, **{
+        k: json.loads(v) if not v.startswith("[") else tuple(json.loads(v))
+        for k, v in (s.split("=") for s in TINY_PPO)})
+    cfg.validate()
+    learner = BCPPO(TASK, cfg, seed=0)
+    learner.clone_demonstrations()
+    net = learner.actor_nets["mouse"]
+    loc, scale = net(torch.zeros(5, OBS))
+    torch.testing.assert_close(scale, torch.full((5, 2), 0.3), atol=1e-4, rtol=0)
+    from catmouse.torchrl import make_env
+    env = make_env(TASK, 16, seed=0)
+    batch, _ = learner.collect(env, env.reset())
+    actor = {k: v.clone() for k, v in net.state_dict().items()}
+    critic = {k: v.clone() for k, v in learner.critic_nets["mouse"].state_dict().items()}
+    learner.update(batch, 0, 1000, critic_only=True)
+    assert all(torch.equal(actor[k], v) for k, v in net.state_dict().items())  # the clone untouched
+    assert not all(torch.equal(critic[k], v) for k, v in learner.critic_nets["mouse"].state_dict().items())
+    learner.update(batch, 0, 1000)
+    assert not all(torch.equal(actor[k], v) for k, v in net.state_dict().items())
+    env.close()
+
+
+def test_set_scale_makes_the_scale_a_constant():
+    from agents.nets import build_actor
+    net = build_actor(7, True, (8,), "relu")
+    set_scale(net, 0.05)
+    _, scale = net(torch.randn(4, 7))
+    torch.testing.assert_close(scale, torch.full((4, 2), 0.05), atol=1e-5, rtol=0)
