@@ -15,14 +15,24 @@ squared error between ``tanh(loc)`` and the demonstrated action (the policy's sc
 starts); discrete: cross-entropy on the logits. PlayMeow's settings: minibatches of 32, Adam lr
 1e-3, ×0.1 when the validation loss has not improved for ``plateau_patience`` epochs, early
 stopping after ``patience`` (10) epochs without improvement, keeping the best epoch's weights.
-The validation sessions are ``val_fraction`` of the sessions (``catmouse.data.holdout_split``,
-by session, never by step). Every random draw comes from generators seeded by the run's seed.
+
+Splits by session, never by step (``catmouse.data``): ``holdout_fraction`` (20 %) of the sessions
+are held out of all cloning; the rest are cut into ``folds`` (5) for cross-validation, and one
+clone is trained per fold, early-stopped on its fold. The policy is the **ensemble** of the fold
+clones (:class:`BCPolicy`: the mean of their actions; the most voted discrete one), and their
+disagreement is its confidence. ``bc_history.json`` holds every fold's epochs, the
+cross-validation losses and the held-out loss of each clone and of the ensemble. Every random
+draw comes from generators seeded by the run's seed.
 
 Env steps: cloning uses none. The runner's budget (``default_steps``: 10,000) is spent afterwards
-playing the cloned policy on the task's env (seeded training episodes, no learning), so that
-``episodes.csv`` and the curves show what the clone does; ``bc_history.json`` holds the epochs.
-The evaluation is the runner's, on held-out seeds, with the deterministic policy (the tanh'd
-mean action; the most likely discrete one).
+playing the policy on the task's env (seeded training episodes, no learning), so that
+``episodes.csv`` and the curves show what the clone does. With ``--set expert=NAME`` those
+episodes follow **PlayMeow's progressive responsibility protocol** (§IV-E) with that scripted toy
+as the human (:class:`Responsibility`): the expert plays at first while the clone only watches,
+then the clone takes the steps where its fold clones agree, more of them as the budget goes on,
+and at last it plays on its own, the expert stepping in when the cat's engagement declines. The
+share of steps the clone played is the ``autonomous`` column of ``episodes.csv`` and is plotted in
+``responsibility.png``. The evaluation is the runner's, on held-out seeds, with the ensemble alone.
 """
 
 from __future__ import annotations
@@ -35,8 +45,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from agents.nets import (ActorPolicy, build_actor, check_hidden, check_number, pack_state, seeded_init, task_shapes,
-                         unpack_state, write_policy)
+from agents.nets import (N_DISCRETE, build_actor, check_hidden, check_number, pack_state, read_policy, seeded_init,
+                         task_shapes, unpack_state, write_policy)
 
 DEMO_STEPS = 10_000
 """Env steps the runner spends playing the cloned policy after cloning (see the module docstring)."""
@@ -48,8 +58,10 @@ class BCConfig:
 
     demos: str = ""
     """Folder of demonstration session logs (required): ``python -m catmouse.demo --record DIR``."""
-    val_fraction: float = 0.2
-    """Fraction of the sessions kept for validation (early stopping), by session."""
+    holdout_fraction: float = 0.2
+    """Fraction of the sessions held out of all cloning (their loss is reported), by session."""
+    folds: int = 5
+    """Cross-validation folds of the other sessions: one clone per fold, early-stopped on it."""
     batch_size: int = 32
     lr: float = 1e-3
     """Adam's learning rate at the start."""
@@ -65,13 +77,34 @@ class BCConfig:
     activation: str = "relu"
     threads: int = 2
     """``torch.set_num_threads`` for cloning."""
+    expert: str = ""
+    """A scripted toy (``catmouse.behaviours.SCRIPTED_TOYS``) standing in for the human of the
+    progressive responsibility protocol during the runner's episodes; empty: the clone plays alone."""
+    observe_fraction: float = 0.2
+    """Protocol phase 1: the first this fraction of the budget, the expert plays every step."""
+    autonomy_fraction: float = 0.7
+    """Protocol phase 2 ends here: until then the clone takes the steps where its disagreement is
+    below a threshold rising from 0 to the 90th percentile of the held-out steps' disagreement."""
+    disengaged_s: float = 3.0
+    """Protocol phase 3: the expert steps in when the cat has not been engaged for this long..."""
+    intervention_s: float = 2.0
+    """... and plays for this long."""
 
     def validate(self) -> None:
         o = type(self).__name__
         if not isinstance(self.demos, str) or not self.demos:
             raise ValueError(f"{o}.demos={self.demos!r}: give the folder of demonstrations, --set demos=DIR "
                              "(python -m catmouse.demo --record DIR --expert NAME --seeds ... records them)")
-        check_number(o, "val_fraction", self.val_fraction, 0.0, 0.9, lo_open=True)
+        check_number(o, "holdout_fraction", self.holdout_fraction, 0.0, 0.9, lo_open=True)
+        check_number(o, "folds", self.folds, 2, 100, integer=True)
+        if self.expert:
+            from catmouse.behaviours import SCRIPTED_TOYS
+            if self.expert not in SCRIPTED_TOYS:
+                raise ValueError(f"{o}.expert={self.expert!r}: not a scripted toy; one of {sorted(SCRIPTED_TOYS)}")
+        check_number(o, "observe_fraction", self.observe_fraction, 0.0, 1.0)
+        check_number(o, "autonomy_fraction", self.autonomy_fraction, self.observe_fraction, 1.0)
+        check_number(o, "disengaged_s", self.disengaged_s, 0.0, 1e6, lo_open=True)
+        check_number(o, "intervention_s", self.intervention_s, 0.0, 1e6)
         check_number(o, "batch_size", self.batch_size, 1, 1 << 20, integer=True)
         check_number(o, "lr", self.lr, 0.0, 1.0, lo_open=True)
         check_number(o, "lr_factor", self.lr_factor, 0.0, 1.0, lo_open=True)
@@ -221,11 +254,101 @@ def clone(net, demos: Demonstrations, train_sessions, val_sessions, cfg: BCConfi
     return history
 
 
+class BCPolicy:
+    """The fold clones as one policy: ``act(obs)`` gives the mean of their actions (continuous) or
+    the action most of them pick (discrete); :meth:`disagreement` how much they differ."""
+
+    kind = "deterministic"
+
+    def __init__(self, nets: list, agent: str, continuous: bool):
+        self.nets, self.agent, self.continuous = nets, agent, continuous
+
+    @classmethod
+    def load(cls, run_dir) -> "BCPolicy":
+        states, cfg = read_policy(run_dir)
+        ((group, agent),) = cfg["agents"].items()
+        nets = []
+        for k in range(cfg["ensemble"]):
+            net = build_actor(cfg["obs_dim"][group], cfg["continuous"], tuple(cfg["hidden"]), cfg["activation"])
+            net.load_state_dict(states[f"{group}.{k}"])
+            nets.append(net.eval())
+        return cls(nets, agent, cfg["continuous"])
+
+    def scripted_agents(self) -> dict:
+        return {}
+
+    def reset(self, seed: int) -> None:
+        pass
+
+    @torch.no_grad()
+    def proposals(self, obs) -> np.ndarray:
+        """Every clone's action for one observation: (K, 2) in [-1, 1], or (K,) indices."""
+        x = torch.as_tensor(np.asarray(obs, dtype=np.float32)).reshape(1, -1)
+        if self.continuous:
+            return np.stack([torch.tanh(net(x)[0][0]).numpy() for net in self.nets])
+        return np.array([int(net(x)[0].argmax()) for net in self.nets])
+
+    def decide(self, obs) -> tuple:
+        """(the ensemble's action, the clones' disagreement): the mean over axes of the standard
+        deviation of their actions, or the share of clones not voting for the action."""
+        p = self.proposals(obs)
+        if self.continuous:
+            return p.mean(axis=0).astype(np.float32), float(p.std(axis=0).mean())
+        votes = np.bincount(p, minlength=N_DISCRETE)
+        a = int(votes.argmax())
+        return a, 1.0 - votes[a] / len(p)
+
+    def act(self, obs: dict) -> dict:
+        return {self.agent: self.decide(obs[self.agent])[0]}
+
+
+class Responsibility:
+    """PlayMeow's progressive responsibility protocol (§IV-E) over the runner's budget of `total`
+    env steps, with a scripted `expert` standing in for the human (see :class:`BCConfig`'s
+    ``observe_fraction`` … ``intervention_s``): :meth:`choose` says who plays a step."""
+
+    def __init__(self, cfg: BCConfig, total: int, reference: float, control_hz: float):
+        self.cfg, self.total, self.reference = cfg, total, reference
+        self.quiet_steps = int(round(cfg.disengaged_s * control_hz))
+        self.help_steps = int(round(cfg.intervention_s * control_hz))
+        self.reset()
+
+    def reset(self) -> None:
+        self.disengaged = 0
+        self.helping = 0
+
+    def threshold(self, steps: int) -> float:
+        """The disagreement below which the clone plays, at `steps` of the budget (phase 2)."""
+        c = self.cfg
+        f = steps / max(1, self.total)
+        if f < c.observe_fraction:
+            return -1.0
+        if f >= c.autonomy_fraction:
+            return float("inf")
+        return self.reference * (f - c.observe_fraction) / max(1e-12, c.autonomy_fraction - c.observe_fraction)
+
+    def choose(self, steps: int, disagreement: float, engaged: bool) -> bool:
+        """True: the clone plays this step; False: the expert does."""
+        self.disengaged = 0 if engaged else self.disengaged + 1
+        tau = self.threshold(steps)
+        if tau == float("inf"):  # phase 3: the expert steps in when the engagement declines
+            if self.helping > 0:
+                self.helping -= 1
+                return False
+            if self.disengaged >= self.quiet_steps and self.help_steps > 0:
+                self.helping = self.help_steps - 1
+                self.disengaged = 0
+                return False
+            return True
+        return disagreement <= tau
+
+
 class BC:
     """Behavioural cloning through the runner (see the module docstring)."""
 
     Config = BCConfig
-    csv_extras = ("bc_val_loss",)
+    csv_extras = ("bc_val_loss", "autonomous")
+    """Per episode: the cross-validation loss of the clones, and the share of steps they played."""
 
     @classmethod
     def check_task(cls, task) -> None:
@@ -245,62 +368,150 @@ class BC:
         self.shapes = task_shapes(task)
         (self.group,) = self.shapes.groups
         self.agent = self.shapes.agents[self.group]
-        self.net = seeded_init(seed, lambda: build_actor(self.shapes.obs_dim[self.group], self.shapes.continuous,
-                                                         config.hidden, config.activation))
-        self.history = []
-        self.sessions = {}
-        self.policy = None
+        self.nets = [seeded_init(seed * 1000 + k, lambda: build_actor(
+            self.shapes.obs_dim[self.group], self.shapes.continuous, config.hidden, config.activation))
+            for k in range(config.folds)]
+        self.report = {}
 
-    def fit(self) -> list:
-        """Load the demonstrations and clone them (no env steps); returns the epochs' history."""
-        from catmouse.data import holdout_split
+    def fit(self) -> dict:
+        """Load the demonstrations and clone them, one clone per fold (no env steps); returns the
+        report written to ``bc_history.json``."""
+        from catmouse.data import holdout_split, kfold_by_session
 
-        demos = load_demonstrations(self.task, self.cfg.demos)
-        ids = list(range(len(demos.names)))
-        train, val = holdout_split(ids, self.cfg.val_fraction, self.seed)
-        torch.set_num_threads(self.cfg.threads)
-        self.history = clone(self.net, demos, train, val, self.cfg, self.shapes.continuous, self.seed)
-        self.sessions = {"train": [demos.names[i] for i in train], "val": [demos.names[i] for i in val],
-                         "steps": int(len(demos.obs))}
-        return self.history
+        cfg = self.cfg
+        torch.set_num_threads(cfg.threads)
+        demos = load_demonstrations(self.task, cfg.demos)
+        names = demos.names
+        pool, held = holdout_split(list(range(len(names))), cfg.holdout_fraction, self.seed)
+        if len(pool) < cfg.folds:
+            raise ValueError(f"demos={cfg.demos!r}: {len(pool)} sessions left after the hold-out, fewer than "
+                             f"folds={cfg.folds}")
+        folds = []
+        for k, (tr, va) in enumerate(kfold_by_session(pool, cfg.folds, self.seed)):
+            hist = clone(self.nets[k], demos, tr, va, cfg, self.shapes.continuous, self.seed * 1000 + k)
+            folds.append({"fold": k, "train": [names[i] for i in tr], "val": [names[i] for i in va],
+                          "val_loss": min(h["val_loss"] for h in hist), "epochs": hist})
+        mask = np.isin(demos.session, held)
+        policy = self.policy()
+        dis = [policy.decide(o)[1] for o in demos.obs[mask]]
+        with torch.no_grad():
+            X = torch.as_tensor(demos.obs[mask])
+            y = torch.as_tensor(demos.actions[mask], dtype=torch.float32 if self.shapes.continuous else torch.int64)
+            held_loss = [cloning_loss(net, X, y, self.shapes.continuous).item() for net in self.nets]
+            if self.shapes.continuous:
+                mean = np.stack([policy.decide(o)[0] for o in demos.obs[mask]])
+                ensemble = float(((mean - demos.actions[mask]) ** 2).mean())
+            else:
+                ensemble = float(np.mean([policy.decide(o)[0] != a for o, a in zip(demos.obs[mask],
+                                                                                   demos.actions[mask])]))
+        self.report = {"sessions": len(names), "steps": int(len(demos.obs)), "holdout": [names[i] for i in held],
+                       "cv_val_loss": float(np.mean([f["val_loss"] for f in folds])),
+                       "holdout_loss": held_loss, "holdout_loss_ensemble": ensemble,
+                       "ensemble_metric": "mse" if self.shapes.continuous else "error rate",
+                       "disagreement_p90": float(np.quantile(dis, 0.9)), "folds": folds}
+        return self.report
+
+    def policy(self) -> BCPolicy:
+        return BCPolicy(self.nets, self.agent, self.shapes.continuous)
 
     def train(self, session) -> None:
-        if not self.history:
+        if not self.report:
             self.fit()
-        self.policy = ActorPolicy({self.group: self.net}, {self.group: self.agent}, self.shapes.continuous)
-        val = min(h["val_loss"] for h in self.history)
+        cfg = self.cfg
+        policy = self.policy()
+        env = session.env
+        self.budget = session.total_steps
+        protocol = expert = None
+        if cfg.expert:
+            from catmouse.behaviours import SCRIPTED_TOYS
+            protocol = Responsibility(cfg, session.total_steps, self.report["disagreement_p90"], env.config.control_hz)
+            expert = SCRIPTED_TOYS[cfg.expert](env.config, self.agent)
         while not session.done:
             seed = session.env_seed(session.episodes)
-            self.policy.reset(seed)
             obs, _ = session.stepper.reset(seed=seed)
+            if protocol is not None:
+                protocol.reset()
+                expert.reset(np.random.default_rng(seed))
+            mine = steps = 0
             while True:
-                obs, _, term, trunc, _ = session.stepper.step(self.policy.act(obs))
+                action, dis = policy.decide(obs[self.agent])
+                if protocol is not None:
+                    expert_action = expert.act(env.world)  # the expert follows every step, played or not
+                    if not protocol.choose(session.steps + steps, dis, any(env.world.engaged)):
+                        action = expert_action
+                    else:
+                        mine += 1
+                else:
+                    mine += 1
+                steps += 1
+                obs, _, term, trunc, _ = session.stepper.step({self.agent: action})
                 if term[self.agent] or trunc[self.agent]:
                     break
-            session.end_episode((val,))
+            session.end_episode((self.report["cv_val_loss"], mine / steps))
 
     def state_dict(self) -> dict:
-        return pack_state({"net": self.net.state_dict()},
-                          {"history": json.loads(json.dumps(self.history)), "sessions": self.sessions})
+        return pack_state({f"net{k}": net.state_dict() for k, net in enumerate(self.nets)},
+                          {"report": json.loads(json.dumps(self.report))})
 
     def load_state_dict(self, state: dict) -> None:
-        self.net.load_state_dict(unpack_state(state)["net"])
-        self.history = list(state["history"])
-        self.sessions = dict(state["sessions"])
+        nets = unpack_state(state)
+        for k, net in enumerate(self.nets):
+            net.load_state_dict(nets[f"net{k}"])
+        self.report = dict(state["report"])
 
     def save(self, run_dir):
-        """``policy.pt``/``policy.json`` (as PPO's: :class:`agents.nets.ActorPolicy` loads them) and
-        ``bc_history.json`` (the epochs and the sessions)."""
-        s = self.shapes
+        """``policy.pt``/``policy.json`` (the fold clones: :class:`BCPolicy` loads them) and
+        ``bc_history.json`` (the report of :meth:`fit`); ``responsibility.png`` with an expert."""
         from catmouse.data.atomic import write_json_atomic
-        write_json_atomic(Path(run_dir) / "bc_history.json", {"epochs": self.history, "sessions": self.sessions})
-        return write_policy(run_dir, {self.group: self.net},
+
+        s = self.shapes
+        write_json_atomic(Path(run_dir) / "bc_history.json", self.report)
+        if self.cfg.expert:
+            plot_responsibility(Path(run_dir), self.cfg, getattr(self, "budget", None))
+        return write_policy(run_dir, {f"{self.group}.{k}": net for k, net in enumerate(self.nets)},
                             {"algo": type(self).__name__, "task": self.task.name, "seed": self.seed,
                              "continuous": s.continuous, "agents": s.agents, "obs_dim": s.obs_dim,
-                             "hidden": list(self.cfg.hidden), "activation": self.cfg.activation,
+                             "ensemble": len(self.nets), "hidden": list(self.cfg.hidden),
+                             "activation": self.cfg.activation,
                              "config": {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self.cfg).items()}})
 
     @classmethod
-    def load_policy(cls, run_dir, task) -> ActorPolicy:
-        """The cloned actor, deterministic (the tanh'd mean action; the most likely discrete one)."""
-        return ActorPolicy.load(run_dir)
+    def load_policy(cls, run_dir, task) -> BCPolicy:
+        """The fold clones as one deterministic policy (:class:`BCPolicy`)."""
+        return BCPolicy.load(run_dir)
+
+
+def plot_responsibility(run_dir: Path, cfg: BCConfig, budget: int | None = None) -> None:
+    """``responsibility.png``: the share of steps the clone played in each episode of the run,
+    against env steps (at the episode's end), with the protocol's phases over the `budget`."""
+    import csv
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from catmouse.data.atomic import write_bytes_atomic
+
+    rows = list(csv.DictReader((run_dir / "episodes.csv").open()))
+    if not rows:
+        return
+    steps = np.array([float(r["steps"]) for r in rows])
+    share = np.array([float(r["autonomous"]) for r in rows])
+    total = budget or max(steps.max(), 1.0)
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    ax.plot(steps, share, ".-", color="#d95f02")
+    for f, label, y in ((0.0, "expert plays", 1.04), (cfg.observe_fraction, "clone takes its confident steps", 0.96),
+                        (cfg.autonomy_fraction, "clone plays, expert steps in", 1.04)):
+        ax.axvline(f * total, color="grey", ls="--")
+        ax.text(f * total, y, " " + label, fontsize=8)
+    ax.set_ylim(-0.02, 1.1)
+    ax.set_xlabel("env steps")
+    ax.set_ylabel("share of steps the clone played")
+    ax.set_title(f"progressive responsibility, expert {cfg.expert}")
+    fig.tight_layout()
+    import io
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    plt.close(fig)
+    write_bytes_atomic(run_dir / "responsibility.png", buf.getvalue())

@@ -39,7 +39,8 @@ class BCPPOConfig(PPOConfig):
     demos: str = ""
     """Folder of demonstration session logs (required): ``python -m catmouse.demo --record DIR``."""
     bc_val_fraction: float = 0.2
-    """Fraction of the demonstration sessions kept to early-stop the cloning."""
+    """Fraction of the demonstration sessions kept to early-stop the cloning (one clone: PPO
+    fine-tunes one actor)."""
     bc_batch_size: int = 32
     bc_lr: float = 1e-3
     bc_patience: int = 10
@@ -57,7 +58,7 @@ class BCPPOConfig(PPOConfig):
         check_number(o, "warmup_batches", self.warmup_batches, 0, 1 << 20, integer=True)
 
     def bc_config(self) -> BCConfig:
-        return BCConfig(demos=self.demos, val_fraction=self.bc_val_fraction, batch_size=self.bc_batch_size,
+        return BCConfig(demos=self.demos, batch_size=self.bc_batch_size,
                         lr=self.bc_lr, patience=self.bc_patience, max_epochs=self.bc_max_epochs,
                         hidden=self.hidden, activation=self.activation, threads=self.threads)
 
@@ -107,7 +108,7 @@ class BCPPO(PPO):
         (g,) = self.groups
         bc = self.cfg.bc_config()
         demos = load_demonstrations(self.task, bc.demos)
-        train, val = holdout_split(list(range(len(demos.names))), bc.val_fraction, self.seed)
+        train, val = holdout_split(list(range(len(demos.names))), self.cfg.bc_val_fraction, self.seed)
         self.bc_history = clone(self.actor_nets[g], demos, train, val, bc, self.shapes.continuous, self.seed)
         self.bc_sessions = {"train": [demos.names[i] for i in train], "val": [demos.names[i] for i in val],
                             "steps": int(len(demos.obs))}

@@ -1,13 +1,14 @@
 """Behavioural cloning (agents.bc) and BC then PPO (agents.bc_ppo): demonstrations replayed into
 (observation, action) pairs, the cloning loss going down, both algorithms end to end in a subprocess."""
 
+import csv
 import json
 
 import numpy as np
 import pytest
 import torch
 
-from agents.bc import BCConfig, clone, load_demonstrations, replay_session
+from agents.bc import BC, BCConfig, BCPolicy, Responsibility, clone, load_demonstrations, replay_session
 from agents.bc_ppo import BCPPO, BCPPOConfig, set_scale
 from agents.nets import task_shapes
 from catmouse.data import SessionLogWriter, read_session
@@ -82,7 +83,7 @@ def test_bc_needs_its_demonstrations(tmp_path):
     assert r.returncode != 0 and "demos='nowhere': no such folder" in r.stderr
 
 
-@pytest.mark.parametrize("algo,steps,extra", [("bc", 600, ["max_epochs=3", "hidden=[32,32]"]),
+@pytest.mark.parametrize("algo,steps,extra", [("bc", 600, ["max_epochs=3", "hidden=[32,32]", "folds=2"]),
                                               ("bc_ppo", 4800, TINY_PPO + ["bc_max_epochs=3", "warmup_batches=1"])])
 def test_bc_and_bc_ppo_end_to_end_in_a_subprocess(tmp_path, demos, algo, steps, extra):
     r = cli("--algo", algo, "--task", TASK.name, "--steps", str(steps), "--eval-episodes", "2", "--out", str(tmp_path),
@@ -92,7 +93,13 @@ def test_bc_and_bc_ppo_end_to_end_in_a_subprocess(tmp_path, demos, algo, steps, 
     cfg, rows, ev = check_run_folder(run_dir, ["mouse_0"], tables=False)
     assert cfg["run"]["algo_config"]["demos"] == str(demos)
     hist = json.loads((run_dir / "bc_history.json").read_text())
-    assert 1 <= len(hist["epochs"]) <= 3 and len(hist["sessions"]["val"]) == 1
+    if algo == "bc":
+        assert len(hist["holdout"]) == 1 and [len(f["val"]) for f in hist["folds"]] == [2, 2]
+        assert all(1 <= len(f["epochs"]) <= 3 for f in hist["folds"]) and len(hist["holdout_loss"]) == 2
+        assert {r["autonomous"] for r in rows} == {"1.0000"}  # no expert: the clones play every step
+        assert json.loads((run_dir / "policy.json").read_text())["ensemble"] == 2
+    else:
+        assert 1 <= len(hist["epochs"]) <= 3 and len(hist["sessions"]["val"]) == 1
     assert int(rows[-1]["steps"]) >= (600 if algo == "bc" else 256)
 
 
@@ -125,3 +132,31 @@ def test_set_scale_makes_the_scale_a_constant():
     set_scale(net, 0.05)
     _, scale = net(torch.randn(4, 7))
     torch.testing.assert_close(scale, torch.full((4, 2), 0.05), atol=1e-5, rtol=0)
+
+
+def test_the_responsibility_protocol_hands_over_step_by_step():
+    cfg = BCConfig(demos="x", expert="circle", observe_fraction=0.2, autonomy_fraction=0.6, disengaged_s=0.3,
+                   intervention_s=0.2)
+    p = Responsibility(cfg, total=1000, reference=0.5, control_hz=10)
+    assert not p.choose(100, 0.0, True)  # phase 1: the expert plays, however sure the clone is
+    assert p.threshold(200) == 0.0 and p.threshold(400) == pytest.approx(0.25) and p.threshold(599) < 0.5
+    assert p.choose(400, 0.2, True) and not p.choose(400, 0.3, True)  # phase 2: confident steps only
+    # phase 3: the clone plays, until the cat has been disengaged for 3 steps; then the expert plays 2
+    assert [p.choose(700, 9.9, e) for e in (True, False, False, False, False, False, True)] == \
+        [True, True, True, False, False, True, True]
+
+
+def test_bc_with_an_expert_follows_the_protocol_and_plots_it(tmp_path, demos):
+    r = cli("--algo", "bc", "--task", TASK.name, "--steps", "3000", "--eval-episodes", "2", "--out", str(tmp_path),
+            "--quiet", "--set", f"demos={demos}", "max_epochs=3", "hidden=[32,32]", "folds=2", "expert=circle",
+            "observe_fraction=0.4", "autonomy_fraction=0.6", timeout=300)
+    assert r.returncode == 0, r.stderr
+    run_dir = tmp_path / TASK.name / "bc" / "seed_0"
+    rows = list(csv.DictReader((run_dir / "episodes.csv").open()))
+    share = [float(r["autonomous"]) for r in rows]
+    phase1 = [a for r, a in zip(rows, share) if int(r["steps"]) <= 0.4 * 3000]  # episodes that end in phase 1
+    assert phase1 and set(phase1) == {0.0}  # the expert played every step of them
+    assert share[-1] > 0.5  # and the clone most steps of the last
+    assert (run_dir / "responsibility.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    policy = BC.load_policy(run_dir, TASK)
+    assert isinstance(policy, BCPolicy) and len(policy.nets) == 2
