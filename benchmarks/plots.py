@@ -95,7 +95,7 @@ def comparison(path, tasks: dict):
         top = max((max(d["curve"][0]) for d in algos.values() if len(d["curve"][0])), default=1.0)
         for i, (algo, d) in enumerate(algos.items()):
             steps, m, lo, hi = (np.asarray(v, dtype=float) for v in d["curve"])
-            if algo.startswith("scripted"):  # nothing learns: its mean level as a reference line
+            if algo.startswith("scripted") or algo == "bc":  # nothing learns from env steps: its mean level
                 ax.hlines(np.nanmean(m), 0, top, color=f"C{i}", ls="--", lw=1.2, label=f"{algo} (no training)")
                 continue
             ax.plot(steps, m, color=f"C{i}", label=algo)
@@ -105,6 +105,31 @@ def comparison(path, tasks: dict):
         ax.set_ylim(bottom=0)
         ax.set_title(f"{task}: learning curve (mean, 95 % CI over seeds)", fontsize=10)
         ax.legend(fontsize=8)
+    fig.tight_layout()
+    write_figure_atomic(path, fig, dpi=100)
+    plt.close(fig)
+
+
+def sample_efficiency(path, task: str, se: dict, bin_steps: int, reach: float):
+    """Mean engaged seconds of the training episodes against env steps (95 % CI over seeds) of
+    each algorithm of ``se["curves"]``, with the level to reach."""
+    from benchmarks.metrics import mean_ci
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(8, 4))
+    for i, (algo, c) in enumerate(se["curves"].items()):
+        x = (np.arange(c.shape[1]) + 0.5) * bin_steps
+        stats = [mean_ci(list(col)) for col in c.T]
+        m = np.array([s["mean"] for s in stats])
+        lo = np.array([s["ci95"][0] if np.isfinite(s["ci95"][0]) else s["mean"] for s in stats])
+        hi = np.array([s["ci95"][1] if np.isfinite(s["ci95"][1]) else s["mean"] for s in stats])
+        ax.plot(x, m, color=f"C{i}", label=f"{algo} ({c.shape[0]} seeds)")
+        ax.fill_between(x, lo, hi, color=f"C{i}", alpha=0.2)
+    ax.axhline(reach * se["final"], color="grey", ls="--", lw=1, label=f"{100 * reach:.0f} % of ppo's final level")
+    ax.set_xlabel("env steps")
+    ax.set_ylabel("engaged seconds per training episode")
+    ax.set_ylim(bottom=0)
+    ax.set_title(f"{task}: sample efficiency (mean, 95 % CI over seeds)", fontsize=10)
+    ax.legend(fontsize=8)
     fig.tight_layout()
     write_figure_atomic(path, fig, dpi=100)
     plt.close(fig)

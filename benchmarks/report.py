@@ -136,6 +136,62 @@ def curve(group) -> tuple:
     return centres.tolist(), m, lo, hi
 
 
+SAMPLE_EFFICIENCY = ("ppo", "bc_ppo")
+"""Where a task has both, the report compares how fast their training episodes' engagement grows."""
+BIN_STEPS = 50_000
+REACH = 0.95
+
+
+def engaged_curves(results: Path, task: str, algo: str, seeds) -> np.ndarray:
+    """(seeds, bins) mean engaged seconds (duration x engaged fraction) of the training episodes
+    that ended in each bin of :data:`BIN_STEPS` env steps (NaN where none did)."""
+    import csv
+    runs = []
+    for seed in seeds:
+        rows = list(csv.DictReader((results / task / algo / f"seed_{seed}" / "episodes.csv").open()))
+        steps = np.array([float(r["steps"]) for r in rows])
+        eng = np.array([float(r["duration_s"]) * float(r["engaged_fraction"]) for r in rows])
+        b = (np.maximum(steps - 1, 0) // BIN_STEPS).astype(int)
+        runs.append([eng[b == k].mean() if (b == k).any() else math.nan for k in range(b.max() + 1)])
+    width = max(len(r) for r in runs)
+    return np.array([r + [math.nan] * (width - len(r)) for r in runs])
+
+
+def sample_efficiency(results: Path, groups: dict, task: str) -> dict | None:
+    """PPO's final engaged seconds (the mean of its seeds' last bin) and, per algorithm and seed,
+    the env steps until a bin's mean first reaches :data:`REACH` of it."""
+    base, other = SAMPLE_EFFICIENCY
+    if not all(groups.get(a, {}).get("seeds") for a in SAMPLE_EFFICIENCY):
+        return None
+    curves = {a: engaged_curves(results, task, a, groups[a]["seeds"]) for a in SAMPLE_EFFICIENCY}
+    final = float(np.nanmean([c[~np.isnan(c)][-1] for c in curves[base]]))
+    reach = {}
+    for a, c in curves.items():
+        reach[a] = []
+        for row in c:
+            hit = np.flatnonzero(row >= REACH * final)
+            reach[a].append(int((hit[0] + 1) * BIN_STEPS) if len(hit) else None)
+    return {"final": final, "curves": curves, "reach": reach}
+
+
+def sample_efficiency_lines(se: dict, groups: dict) -> list:
+    base, other = SAMPLE_EFFICIENCY
+    lines = [f"### Sample efficiency: {other} against {base}", "",
+             f"Training episodes' engaged seconds (duration × engaged fraction), binned by {BIN_STEPS:,} env steps; "
+             f"{base}'s final level is the mean of its seeds' last bin, {se['final']:.1f} s. Env steps until a "
+             f"bin first reaches {100 * REACH:.0f} % of it ({REACH * se['final']:.1f} s), per seed:", "",
+             "| algorithm | budget (env steps) | steps to reach, per seed | mean of the seeds that reach it |",
+             "|---|---|---|---|"]
+    for a in SAMPLE_EFFICIENCY:
+        r = se["reach"][a]
+        got = [v for v in r if v is not None]
+        budget = max(e["train_steps"] for e in groups[a]["evals"])
+        per = ", ".join(f"{v:,}" if v is not None else "not reached" for v in r)
+        mean = f"{np.mean(got):,.0f} ({len(got)} of {len(r)})" if got else "–"
+        lines.append(f"| {a} | {budget:,} | {per} | {mean} |")
+    return lines + ["", "![sample efficiency](sample_efficiency.png)", ""]
+
+
 def commands(data: dict) -> list:
     seen = []
     for groups in data.values():
@@ -181,6 +237,10 @@ def render(results: Path, data: dict, plots: dict, report_cmd: str, reference: b
         lines += table(groups) + [""]
         if task in plots:
             lines += [f"![{task}: final duration and learning curves]({plots[task]})", ""]
+        se = sample_efficiency(results, groups, task)
+        if se is not None:
+            lines += [line.replace("(sample_efficiency.png)", f"({task}/sample_efficiency.png)")
+                      for line in sample_efficiency_lines(se, groups)]
         for algo, g in groups.items():
             c = curve(g)
             if c[0]:
@@ -280,6 +340,10 @@ def main(argv=None) -> int:
                 comparison(path, {task: fig})
                 base = out.parent.resolve()
                 plots[task] = str(path.relative_to(base)) if path.is_relative_to(base) else str(path)
+            se = sample_efficiency(results, groups, task)
+            if se is not None:
+                from benchmarks.plots import sample_efficiency as plot_se
+                plot_se(out.parent / task / "sample_efficiency.png", task, se, BIN_STEPS, REACH)
     cmd = f"python -m benchmarks.report --results {args.results}" + (" --reference" if args.reference else "")
     text = render(results, data, plots, cmd, reference=args.reference)
     write_text_atomic(out, text + "\n")

@@ -102,3 +102,29 @@ def test_report_renders_the_batched_speed_training_speed_and_parity(tmp_path):
     assert "| ppo_batched | 4,467 |" in text
     assert "| toy_vs_stalker-v0 | duration_s | 7.500 ± 0.500 | 7.200 ± 0.500 | yes |" in text
     assert batched_sections(tmp_path / "none") == []
+
+
+def test_sample_efficiency_counts_the_steps_until_ppos_final_engagement(tmp_path):
+    def episodes(task, algo, seed, engaged_by_bin):
+        write_run(tmp_path, task, algo, seed, 50.0, 1.0)
+        lines = ["episode,steps,duration_s,engaged_fraction"]
+        for k, e in enumerate(engaged_by_bin):  # two episodes in each 50k-step bin, both engaged e seconds
+            for j, steps in enumerate((k * 50_000 + 20_000, k * 50_000 + 50_000)):
+                lines.append(f"{2 * k + j},{steps},100.0,{e / 100.0}")
+        (tmp_path / task / algo / f"seed_{seed}" / "episodes.csv").write_text("\n".join(lines) + "\n")
+
+    task = "playmeow_dot-v1"
+    episodes(task, "ppo", 0, [10, 40, 70, 80, 90])
+    episodes(task, "ppo", 1, [10, 30, 60, 86, 90])
+    episodes(task, "bc_ppo", 0, [50, 86, 88])
+    episodes(task, "bc_ppo", 1, [40, 60, 70])
+    groups = report.collect(tmp_path)[task]
+    se = report.sample_efficiency(tmp_path, groups, task)
+    assert se["final"] == 90.0  # the mean of ppo's last bins; 95 % of it is 85.5 s
+    assert se["reach"] == {"ppo": [250_000, 200_000], "bc_ppo": [100_000, None]}
+    text = "\n".join(report.sample_efficiency_lines(se, groups))
+    assert "| ppo | 1,000 | 250,000, 200,000 | 225,000 (2 of 2) |" in text
+    assert "| bc_ppo | 1,000 | 100,000, not reached | 100,000 (1 of 2) |" in text
+    assert report.main(["--results", str(tmp_path)]) == 0
+    assert (tmp_path / task / "sample_efficiency.png").read_bytes()[:4] == b"\x89PNG"
+    assert "### Sample efficiency: bc_ppo against ppo" in (tmp_path / "README.md").read_text()
