@@ -473,7 +473,8 @@ class BC:
                              "continuous": s.continuous, "agents": s.agents, "obs_dim": s.obs_dim,
                              "ensemble": len(self.nets), "hidden": list(self.cfg.hidden),
                              "activation": self.cfg.activation,
-                             "config": {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self.cfg).items()}})
+                             "config": {k: list(v) if isinstance(v, tuple) else v
+                                        for k, v in asdict(self.cfg).items()}})
 
     @classmethod
     def load_policy(cls, run_dir, task) -> BCPolicy:
