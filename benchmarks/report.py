@@ -263,7 +263,29 @@ def render(results: Path, data: dict, plots: dict, report_cmd: str, reference: b
             lines.append(f"| {k} | {v:,.0f} |")
         lines.append("")
     lines += batched_sections(results)
+    lines += predictor_section(results)
     return "\n".join(lines)
+
+
+def predictor_section(results: Path) -> list:
+    """The cat-motion predictor against the two guesses, from ``predictor/metrics.json``."""
+    path = results / "predictor" / "metrics.json"
+    if not path.exists():
+        return []
+    m = json.loads(path.read_text())
+    e = m["holdout_error_m"]
+    lines = ["## Cat-motion predictor", "", f"`{' '.join(m['command'])}`: {m['sessions']} sessions, "
+             f"{len(m['holdout_sessions'])} held out; the error (m) of the cat's position {m['horizon_s']:g} s ahead, "
+             "the mean over held-out sessions ± the half-width of its 95 % interval across them "
+             f"(the model of fold {m['best_fold']}, the best on its validation sessions).", "",
+             "| predictor | error (m) |", "|---|---|"]
+    for name in ("predictor", "constant_velocity", "last_position"):
+        v = e[name]
+        lines.append(f"| {name.replace('_', ' ')} | {v['mean']:.3f} ± {(v['ci95'][1] - v['ci95'][0]) / 2:.3f} |")
+    v = e["predictor_over_folds"]
+    lines += ["", f"Over the {len(m['folds'])} folds' models the predictor's error is {v['mean']:.3f} m "
+              f"[{v['ci95'][0]:.3f}, {v['ci95'][1]:.3f}].", "", "![predictor](predictor/predictor.png)", ""]
+    return lines
 
 
 def batched_sections(results: Path) -> list:

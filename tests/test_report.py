@@ -128,3 +128,17 @@ def test_sample_efficiency_counts_the_steps_until_ppos_final_engagement(tmp_path
     assert report.main(["--results", str(tmp_path)]) == 0
     assert (tmp_path / task / "sample_efficiency.png").read_bytes()[:4] == b"\x89PNG"
     assert "### Sample efficiency: bc_ppo against ppo" in (tmp_path / "README.md").read_text()
+
+
+def test_report_renders_the_predictor_against_its_guesses(tmp_path):
+    write_run(tmp_path, "toy_vs_stalker-v0", "qlearning", 0, 10.0, 100.0)
+    (tmp_path / "predictor").mkdir()
+    err = {n: {"mean": m, "ci95": [m - 0.02, m + 0.02], "n": 16} for n, m in
+           (("predictor", 0.3), ("constant_velocity", 0.4), ("last_position", 0.25), ("predictor_over_folds", 0.31))}
+    (tmp_path / "predictor" / "metrics.json").write_text(json.dumps(
+        {"command": ["python", "-m", "benchmarks.predict"], "sessions": 80, "holdout_sessions": ["a"] * 16,
+         "horizon_s": 1.0, "best_fold": 2, "folds": [{}] * 5, "holdout_error_m": err}))
+    assert report.main(["--results", str(tmp_path), "--no-plot"]) == 0
+    text = (tmp_path / "README.md").read_text()
+    assert "| predictor | 0.300 ± 0.020 |" in text and "| constant velocity | 0.400 ± 0.020 |" in text
+    assert "80 sessions, 16 held out" in text and "Over the 5 folds' models the predictor's error is 0.310 m" in text
