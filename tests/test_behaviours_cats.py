@@ -14,6 +14,9 @@ from catmouse.state import WorldState
 
 MODES = ["discrete", "continuous"]
 
+PLAIN_CATS = sorted(set(SCRIPTED_CATS) - {"predicted"})
+"""The cats that need no parameters (``predicted`` needs a trained model: tests/test_predictor.py)."""
+
 
 def rng(seed=0):
     return np.random.default_rng(seed)
@@ -300,7 +303,7 @@ def test_playmeow_cat_heads_for_a_near_dot_and_the_session_is_abandoned_without_
 
 
 # --------------------------------------------------------------------------- all cats
-@pytest.mark.parametrize("name", sorted(SCRIPTED_CATS))
+@pytest.mark.parametrize("name", PLAIN_CATS)
 @pytest.mark.parametrize("mode", MODES)
 def test_seeded_episodes_are_identical(name, mode):
     def run():
@@ -315,7 +318,7 @@ def test_seeded_episodes_are_identical(name, mode):
     assert run() == run()
 
 
-@pytest.mark.parametrize("name", sorted(SCRIPTED_CATS))
+@pytest.mark.parametrize("name", PLAIN_CATS)
 def test_cats_act_on_their_kinematic_observation(name):
     env = parallel_env(action_mode="continuous", layout="living_room")
     obs, _ = env.reset(seed=0)
@@ -333,7 +336,7 @@ def test_cats_act_on_their_kinematic_observation(name):
             break
 
 
-@pytest.mark.parametrize("name", sorted(SCRIPTED_CATS))
+@pytest.mark.parametrize("name", PLAIN_CATS)
 def test_bad_input_raises(name):
     env = parallel_env()
     cat = SCRIPTED_CATS[name](env.config)

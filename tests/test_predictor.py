@@ -130,3 +130,41 @@ def test_benchmark_writes_its_files_and_guards_results(tmp_path, capsys):
     with pytest.raises(SystemExit):
         predict.main(["--out", "results/predictor"])
     assert "pass --reference" in capsys.readouterr().err
+
+
+def test_the_batched_predicted_cat_moves_as_the_single_one(tmp_path, trained):
+    from types import SimpleNamespace
+
+    from catmouse.batch import BatchEnv
+    from catmouse.behaviours.batched import BatchPredictedCat
+    _, ds, model, _ = trained
+    save_predictor(tmp_path / "p.pt", model, ds)
+    cfg = parallel_env(action_mode="continuous", layout="empty").config
+    N, K = 6, 40
+    rng = np.random.default_rng(5)
+    t = np.arange(K)[:, None] * cfg.dt
+    cx, cy = 2 + 0.8 * np.cos(0.7 * t + np.arange(N)), 1.5 + 0.6 * np.sin(0.9 * t + np.arange(N))
+    tx, ty = 2 + rng.uniform(-1, 1, N) + 0.1 * t, 1.5 + rng.uniform(-1, 1, N) + 0 * t
+    batched = BatchPredictedCat(cfg, N, ((),), model=tmp_path / "p.pt")
+    batched.reset(np.ones(N, dtype=bool), np.random.default_rng(0))
+    singles = [PredictedCat(cfg, model=tmp_path / "p.pt") for _ in range(N)]
+    for c in singles:
+        c.reset(np.random.default_rng(0))
+    moved = 0
+    for k in range(K):
+        if k == 30:  # world 2 starts a new episode: it watches again
+            batched.reset(np.arange(N) == 2, np.random.default_rng(0))
+            singles[2].reset(np.random.default_rng(0))
+        st = SimpleNamespace(x=np.column_stack([cx[k], tx[k]]), y=np.column_stack([cy[k], ty[k]]))
+        vx, vy = batched.desired_velocity(st, None)
+        for w, c in enumerate(singles):
+            want = c.desired_velocity(SimpleNamespace(x=[cx[k, w], tx[k, w]], y=[cy[k, w], ty[k, w]]))
+            np.testing.assert_allclose((vx[w], vy[w]), want, atol=1e-5)
+        moved += int(np.hypot(vx, vy).max() > 0)
+    assert moved == K - 23  # from the 24th step on (a window of 10 samples and 2 more, 2 steps each)
+    env = BatchEnv(8, seed=0, scripted={"cat_0": ("predicted", {"model": str(tmp_path / "p.pt")})},
+                   layout="empty", action_mode="continuous", toy="dot")
+    env.reset()
+    for _ in range(30):
+        env.step({"mouse_0": np.zeros((8, 2))})
+    assert np.isfinite(env.state()).all()

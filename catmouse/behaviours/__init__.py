@@ -12,8 +12,8 @@ with an interest model exposes ``policy.interest`` (0…1); :class:`ScriptedDriv
 env with ``env.set_interest`` before every step.
 
 Cats (:data:`SCRIPTED_CATS`): ``chaser`` (:class:`ChaserCat`), ``stalker`` (:class:`StalkingCat`,
-parameters :class:`StalkingParams`), ``playmeow`` (:class:`PlayMeowCat`); :class:`ReplayCat`
-follows a recorded session. Toys (:data:`SCRIPTED_TOYS`): ``still``, ``random_walk``, ``circle``,
+parameters :class:`StalkingParams`), ``playmeow`` (:class:`PlayMeowCat`), ``predicted`` (:class:`PredictedCat`: moved by a
+trained cat-motion predictor); :class:`ReplayCat` follows a recorded session. Toys (:data:`SCRIPTED_TOYS`): ``still``, ``random_walk``, ``circle``,
 ``figure8``, ``run_away``.
 """
 
@@ -21,15 +21,18 @@ from catmouse.behaviours.base import ScriptedPolicy
 from catmouse.behaviours.cats import (ChaserCat, Habituation, PlayMeowCat, ReplayCat, StalkingCat,
                                       StalkingParams)
 from catmouse.behaviours.driver import ScriptedDriver, rollout
+from catmouse.behaviours.predicted import PredictedCat
 from catmouse.behaviours.toys import CircleToy, Figure8Toy, RandomWalkToy, RunAwayToy, StillToy
 
-SCRIPTED_CATS: dict = {"chaser": ChaserCat, "stalker": StalkingCat, "playmeow": PlayMeowCat}
-"""Scripted cats by name (``ReplayCat`` needs a log, so it is not listed)."""
+SCRIPTED_CATS: dict = {"chaser": ChaserCat, "stalker": StalkingCat, "playmeow": PlayMeowCat,
+                       "predicted": PredictedCat}
+"""Scripted cats by name (``ReplayCat`` needs a log, so it is not listed; ``predicted`` needs its
+``model``, a trained predictor: ``{"model": "runs/predictor/predictor.pt"}``)."""
 
 SCRIPTED_TOYS: dict = {"still": StillToy, "random_walk": RandomWalkToy, "circle": CircleToy,
                        "figure8": Figure8Toy, "run_away": RunAwayToy}
 """Scripted toys by name: the "programmed behaviours" both papers compare against."""
 
 __all__ = ["ScriptedPolicy", "ChaserCat", "StalkingCat", "StalkingParams", "Habituation", "PlayMeowCat",
-           "ReplayCat", "StillToy", "RandomWalkToy", "CircleToy", "Figure8Toy", "RunAwayToy",
+           "ReplayCat", "PredictedCat", "StillToy", "RandomWalkToy", "CircleToy", "Figure8Toy", "RunAwayToy",
            "ScriptedDriver", "rollout", "SCRIPTED_CATS", "SCRIPTED_TOYS"]

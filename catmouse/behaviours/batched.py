@@ -1079,5 +1079,61 @@ class BatchStalkingCat(_PlanningCat):
         return vx, vy
 
 
-BATCHED_CATS: dict = {"stalker": BatchStalkingCat, "playmeow": BatchPlayMeowCat, "chaser": BatchChaserCat}
-"""The batched scripted cats, keyed as :data:`catmouse.behaviours.SCRIPTED_CATS`."""
+class BatchPredictedCat(_BatchCat):
+    """:class:`catmouse.behaviours.predicted.PredictedCat` on arrays: every world keeps its own
+    history of the cat's and the toy's positions, and one call of the predictor serves all the
+    worlds whose history holds a whole window (the others stand still). The features are
+    :mod:`catmouse.data.processing`'s, by the same formulas on all worlds at once."""
+
+    def __init__(self, config, n_worlds, layouts, agent="cat_0", model=None):
+        super().__init__(config, n_worlds, layouts, agent)
+        from catmouse.behaviours.predicted import PredictedCat
+
+        single = PredictedCat(config, agent, model=model)  # the checks, the loaded predictor, the sizes
+        self.predictor = single.predictor
+        self.per_sample, self.samples, self.horizon_s = single.per_sample, single.samples, single.horizon_s
+        self.history = np.zeros((self.n_worlds, self.samples * self.per_sample, 4))
+        self.count = np.zeros(self.n_worlds, dtype=np.int64)
+
+    def _reset(self, mask):
+        self.count[mask] = 0
+
+    def desired_velocity(self, st, rng):
+        i, t = self.index, self.toy_index
+        h = self.history
+        h[:, :-1] = h[:, 1:]
+        h[:, -1] = np.stack([st.x[:, i], st.y[:, i], st.x[:, t], st.y[:, t]], axis=1)
+        self.count = np.minimum(self.count + 1, h.shape[1])
+        vx, vy = np.zeros(self.n_worlds), np.zeros(self.n_worlds)
+        ready = np.flatnonzero(self.count == h.shape[1])
+        if not len(ready):
+            return vx, vy
+        cfg = self.predictor.config
+        samples = h[ready].reshape(len(ready), self.samples, self.per_sample, 4).mean(axis=2)
+        feats = []
+        for k in ((0, 2) if cfg.toy else (0,)):  # the cat's columns, then the toy's: x, y, vx, vy, ax, ay
+            x, y = samples[:, :, k], samples[:, :, k + 1]
+            (vxs, axs), (vys, ays) = _differences(x, cfg.rate_hz), _differences(y, cfg.rate_hz)
+            feats += [x, y, vxs, vys, axs, ays]
+        gx, gy = self.predictor.predict_m(np.stack(feats, axis=2)[:, -cfg.window:]).T
+        ux, uy = (gx - st.x[ready, i]) / self.horizon_s, (gy - st.y[ready, i]) / self.horizon_s
+        n = np.hypot(ux, uy)
+        scale = np.where(n > self.v_max, self.v_max / np.where(n > 0, n, 1.0), 1.0)
+        vx[ready], vy[ready] = ux * scale, uy * scale
+        return vx, vy
+
+
+def _differences(p, rate):
+    """:func:`catmouse.data.processing.velocity_acceleration` along axis 1 of (worlds, samples)."""
+    v, a = np.empty_like(p), np.empty_like(p)
+    v[:, 1:] = np.diff(p, axis=1) * rate
+    v[:, 0] = v[:, 1]
+    a[:, 2:] = np.diff(p, n=2, axis=1) * rate**2
+    a[:, :2] = a[:, 2:3]
+    return v, a
+
+
+BATCHED_CATS: dict = {"stalker": BatchStalkingCat, "playmeow": BatchPlayMeowCat, "chaser": BatchChaserCat,
+                      "predicted": BatchPredictedCat}
+"""The batched scripted cats, keyed as :data:`catmouse.behaviours.SCRIPTED_CATS` (``predicted``
+needs ``model``, a trained predictor)."""
