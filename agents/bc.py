@@ -38,7 +38,6 @@ share of steps the clone played is the ``autonomous`` column of ``episodes.csv``
 from __future__ import annotations
 
 import json
-import math
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
@@ -47,6 +46,7 @@ import torch
 
 from agents.nets import (N_DISCRETE, build_actor, check_hidden, check_number, pack_state, read_policy, seeded_init,
                          task_shapes, unpack_state, write_policy)
+from catmouse.supervised import train_early_stopping
 
 DEMO_STEPS = 10_000
 """Env steps the runner spends playing the cloned policy after cloning (see the module docstring)."""
@@ -219,39 +219,8 @@ def clone(net, demos: Demonstrations, train_sessions, val_sessions, cfg: BCConfi
     dtype = torch.float32 if continuous else torch.int64
     X, y = torch.as_tensor(demos.obs[tr]), torch.as_tensor(demos.actions[tr], dtype=dtype)
     Xv, yv = torch.as_tensor(demos.obs[va]), torch.as_tensor(demos.actions[va], dtype=dtype)
-    opt = torch.optim.Adam(net.parameters(), lr=cfg.lr)
-    sched = torch.optim.lr_scheduler.ReduceLROnPlateau(opt, factor=cfg.lr_factor, patience=cfg.plateau_patience)
-    g = torch.Generator().manual_seed(seed)
-    best, best_state, since, history = math.inf, None, 0, []
-    for epoch in range(1, cfg.max_epochs + 1):
-        net.train()
-        order = torch.randperm(len(X), generator=g)
-        total = 0.0
-        for i in range(0, len(X), cfg.batch_size):
-            idx = order[i:i + cfg.batch_size]
-            loss = cloning_loss(net, X[idx], y[idx], continuous)
-            if not torch.isfinite(loss):
-                raise FloatingPointError(f"behavioural cloning: loss {loss.item()} at epoch {epoch}")
-            opt.zero_grad()
-            loss.backward()
-            opt.step()
-            total += loss.item() * len(idx)
-        net.eval()
-        with torch.no_grad():
-            val = cloning_loss(net, Xv, yv, continuous).item()
-        sched.step(val)
-        history.append({"epoch": epoch, "train_loss": total / len(X), "val_loss": val,
-                        "lr": opt.param_groups[0]["lr"]})
-        if val < best:
-            best, since = val, 0
-            best_state = {k: v.clone() for k, v in net.state_dict().items()}
-        else:
-            since += 1
-            if since >= cfg.patience:
-                break
-    net.load_state_dict(best_state)
-    net.eval()
-    return history
+    return train_early_stopping(net, lambda m, xb, yb: cloning_loss(m, xb, yb, continuous), X, y,
+                                lambda m: cloning_loss(m, Xv, yv, continuous).item(), cfg, seed, "behavioural cloning")
 
 
 class BCPolicy:

@@ -12,12 +12,12 @@ Two guesses to beat, computed from the same windows (:func:`guesses`): the **las
 (the cat stays where it is) and **constant velocity** (it keeps the velocity of the last step,
 ``p + v * horizon / rate``).
 
-Training (:func:`train_predictor`, PlayMeow's settings): minibatches of 32, Adam lr 1e-3, the
-learning rate ×0.1 when the validation loss has not improved for ``plateau_patience`` epochs,
-early stopping after ``patience`` epochs without improvement (the best epoch's weights are kept);
-loss: mean squared error in scaled units. Every random draw (initial weights, minibatch order)
-comes from a ``torch.Generator`` seeded by ``seed``: a run is deterministic for its seed and the
-global RNGs are left alone.
+Training (:func:`train_predictor`, PlayMeow's settings, :mod:`catmouse.supervised`): minibatches
+of 32, Adam lr 1e-3, the learning rate ×0.1 when the validation loss has not improved for
+``plateau_patience`` epochs, early stopping after ``patience`` epochs without improvement (the
+best epoch's weights are kept); loss: mean squared error in scaled units. Every random draw
+(initial weights, minibatch order) comes from a ``torch.Generator`` seeded by ``seed``: a run is
+deterministic for its seed and the global RNGs are left alone.
 
 A trained predictor is one file (:func:`save_predictor`, :func:`load_predictor`): the weights,
 the layer sizes, the processing config and the scaler, so that :class:`~catmouse.behaviours.
@@ -36,6 +36,7 @@ from torch import nn
 
 from catmouse.data.atomic import write_bytes_atomic
 from catmouse.data.processing import ProcessingConfig, Scaler, WindowedDataset
+from catmouse.supervised import train_early_stopping
 
 __all__ = ["PredictorTraining", "CatMotionPredictor", "Predictor", "train_predictor", "guesses", "errors_m",
            "save_predictor", "load_predictor"]
@@ -131,39 +132,8 @@ def train_predictor(ds: WindowedDataset, training: PredictorTraining | None = No
     if len(X) == 0 or len(Xv) == 0:
         raise ValueError(f"train_predictor: {len(X)} training and {len(Xv)} validation windows; both need some")
     model = CatMotionPredictor(X.shape[1], X.shape[2], tr.hidden, tr.seed)
-    opt = torch.optim.Adam(model.parameters(), lr=tr.lr)
-    sched = torch.optim.lr_scheduler.ReduceLROnPlateau(opt, factor=tr.lr_factor, patience=tr.plateau_patience)
-    g = torch.Generator().manual_seed(tr.seed + 1)
-    best, best_state, since, history = math.inf, None, 0, []
-    for epoch in range(1, tr.max_epochs + 1):
-        model.train()
-        order = torch.randperm(len(X), generator=g)
-        total = 0.0
-        for i in range(0, len(X), tr.batch_size):
-            idx = order[i:i + tr.batch_size]
-            loss = ((model(X[idx]) - y[idx]) ** 2).mean()
-            if not torch.isfinite(loss):
-                raise FloatingPointError(f"train_predictor: loss {loss.item()} at epoch {epoch}")
-            opt.zero_grad()
-            loss.backward()
-            opt.step()
-            total += loss.item() * len(idx)
-        model.eval()
-        val = _loss(model, Xv, yv)
-        sched.step(val)
-        row = {"epoch": epoch, "train_loss": total / len(X), "val_loss": val, "lr": opt.param_groups[0]["lr"]}
-        history.append(row)
-        if log is not None:
-            log(row)
-        if val < best:
-            best, since = val, 0
-            best_state = {k: v.clone() for k, v in model.state_dict().items()}
-        else:
-            since += 1
-            if since >= tr.patience:
-                break
-    model.load_state_dict(best_state)
-    model.eval()
+    history = train_early_stopping(model, lambda m, xb, yb: ((m(xb) - yb) ** 2).mean(), X, y,
+                                   lambda m: _loss(m, Xv, yv), tr, tr.seed + 1, "train_predictor", log)
     return model, history
 
 
