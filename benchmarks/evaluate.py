@@ -70,17 +70,42 @@ def differences(recorded, now, path: str = "", added_ok: bool = False) -> list:
     return [] if recorded == now else [f"{path}: {recorded!r} there, {now!r} here"]
 
 
-def evaluate_run(run_dir, episodes=None) -> dict:
-    """The evaluation of a finished run folder's saved policy, as the runner made it."""
+def evaluate_run(run_dir, episodes=None, task_name=None) -> dict:
+    """The evaluation of a finished run folder's saved policy, as the runner made it; with
+    `task_name`, on that task instead of the run's (its learners and their spaces must be the
+    run's: a toy trained against one cat, played against another)."""
     from benchmarks.registry import get_algorithm
     from benchmarks.tasks import get_task
     cfg_path = Path(run_dir) / "config.json"
     if not cfg_path.exists():
         raise ValueError(f"{cfg_path} not found: not a run folder")
     run = json.loads(cfg_path.read_text())["run"]
-    task = get_task(run["task"]["name"])
+    task = get_task(task_name or run["task"]["name"])
+    if task_name is not None:
+        _check_same_spaces(run["task"], task)
     policy = get_algorithm(run["algo"]).load_policy(run_dir, task)
     return clean(evaluate(task, policy, run["seed"], episodes or run["eval_episodes"]))
+
+
+def _check_same_spaces(trained: dict, task) -> None:
+    """``ValueError`` unless `task`'s learners, and their observation and action spaces, are
+    those of the task a run trained on (`trained`: its ``config.json`` task entry)."""
+    from catmouse.config import config_from_jsonable
+    from catmouse.env import parallel_env
+    if list(trained["learners"]) != list(task.learners):
+        raise ValueError(f"--task {task.name}: its learners {list(task.learners)} are not the run's "
+                         f"{list(trained['learners'])}")
+    a, b = parallel_env(config_from_jsonable(trained["env_config"])), task.make_env()
+    try:
+        for agent in task.learners:
+            for kind in ("observation_space", "action_space"):
+                sa, sb = getattr(a, kind)(agent), getattr(b, kind)(agent)
+                if sa != sb:
+                    raise ValueError(f"--task {task.name}: {agent}'s {kind.replace('_', ' ')} {sb} is not the "
+                                     f"run's {sa}")
+    finally:
+        a.close()
+        b.close()
 
 
 def main(argv=None) -> int:
@@ -88,6 +113,8 @@ def main(argv=None) -> int:
                                  description="Evaluate the saved policy of a run folder on held-out seeds.")
     ap.add_argument("run_dir", nargs="+", help="runs/<task>/<algo>/seed_<n> (several with --check)")
     ap.add_argument("--episodes", type=int, help="evaluation episodes (default: the run's)")
+    ap.add_argument("--task", help="evaluate on this task instead of the run's (same learners and spaces; e.g. a toy "
+                    "trained against a PredictedCat, against playmeow_dot-v1's stalking cat)")
     ap.add_argument("--out", help="write the JSON here instead of printing it")
     ap.add_argument("--reference", action="store_true", help="allow --out inside results/")
     ap.add_argument("--check", action="store_true",
@@ -95,6 +122,8 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if len(args.run_dir) > 1 and not args.check:
         ap.error("several run folders need --check")
+    if args.task and args.check:
+        ap.error("--check compares with the run's own evaluation: it takes no --task")
     if args.out:
         try:
             check_output(args.out, args.reference, "--out", folder=False)
@@ -103,7 +132,7 @@ def main(argv=None) -> int:
     bad = 0
     for run_dir in args.run_dir:
         try:
-            res = evaluate_run(run_dir, args.episodes)
+            res = evaluate_run(run_dir, args.episodes, args.task)
         except ValueError as e:
             print(f"error: {e}", file=sys.stderr)
             return 2

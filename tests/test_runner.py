@@ -290,3 +290,15 @@ def test_repeated_set_options_add_up_instead_of_replacing_each_other():
     args = runner.parser().parse_args(["--algo", "bc", "--set", "demos=runs/d", "threads=1", "--set", "lr=0.01"])
     assert args.overrides == ["demos=runs/d", "threads=1", "lr=0.01"]
     assert runner.parser().parse_args(["--algo", "bc"]).overrides == []  # the default list is not shared
+
+
+def test_evaluate_on_another_task_with_the_same_spaces_and_refuses_other_spaces(tmp_path, capsys):
+    from benchmarks.evaluate import main as evaluate_main
+    ppo = ROOT / "results" / "playmeow_dot-v1" / "ppo" / "seed_0"
+    out = tmp_path / "vs_playmeow_cat.json"
+    assert evaluate_main([str(ppo), "--task", "dot_vs_playmeow_cat-v0", "--episodes", "2", "--out", str(out)]) == 0
+    ev = json.loads(out.read_text())
+    assert len(ev["per_episode"]) == 2 and ev["metrics"]["duration_s"]["n"] == 2
+    still = ROOT / "results" / "toy_vs_stalker-v0" / "scripted_still" / "seed_0"
+    assert evaluate_main([str(still), "--task", "playmeow_dot-v1", "--episodes", "2"]) == 2
+    assert "--task playmeow_dot-v1: mouse_0's observation space" in capsys.readouterr().err
