@@ -117,7 +117,10 @@ def plot(path: Path, figures: dict, histories: list) -> None:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m benchmarks.predict", description=__doc__.splitlines()[0],
+    ap = argparse.ArgumentParser(prog="python -m benchmarks.predict",
+                                 description="Train PlayMeow's cat-motion predictor (1 s ahead) by session-level "
+                                 "cross-validation and measure it on held-out sessions against the last-position "
+                                 "and constant-velocity guesses.",
                                  epilog="Steps and outputs: see the module docstring (benchmarks/predict.py).")
     ap.add_argument("--sessions", type=Path, help="session logs to learn from (default: record the task's cat)")
     ap.add_argument("--task", default="playmeow_dot-v1", help="task whose scripted cat is recorded")
@@ -158,7 +161,11 @@ def main(argv=None) -> int:
     training = PredictorTraining(max_epochs=args.max_epochs, seed=args.seed)
     folds, histories, best = [], [], None
     for k, (tr, va) in enumerate(kfold_by_session(train_ids, args.folds, args.seed)):
-        ds = build_dataset(logs, tr, va, hold_ids, cfg)
+        try:
+            ds = build_dataset(logs, tr, va, hold_ids, cfg)
+        except ValueError as e:  # a session too short for a window, a gap, a non-finite value
+            print(f"error: {e}", file=sys.stderr)
+            return 2
         model, hist = train_predictor(ds, training)
         histories.append(hist)
         val = min(r["val_loss"] for r in hist)

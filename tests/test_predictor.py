@@ -168,3 +168,12 @@ def test_the_batched_predicted_cat_moves_as_the_single_one(tmp_path, trained):
     for _ in range(30):
         env.step({"mouse_0": np.zeros((8, 2))})
     assert np.isfinite(env.state()).all()
+
+
+def test_benchmark_names_a_session_too_short_for_a_window(tmp_path, capsys):
+    from catmouse.demo import record_demonstrations
+    record_demonstrations(tmp_path / "short", expert="circle", seeds=[0, 1, 2, 3], max_seconds=1.0, realtime=False)
+    assert predict.main(["--sessions", str(tmp_path / "short"), "--folds", "2", "--out", str(tmp_path / "o")]) == 2
+    assert "demo_seed" in capsys.readouterr().err  # the file, its length and what a window needs
+    assert predict.main(["--sessions", str(tmp_path / "nowhere"), "--out", str(tmp_path / "o")]) == 2
+    assert "no session logs" in capsys.readouterr().err
