@@ -33,6 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
+from benchmarks.experiment import provenance
 from benchmarks.io import SCRATCH, check_output, write_figure_atomic, write_json_atomic
 from benchmarks.metrics import mean_ci
 from catmouse.behaviours import SCRIPTED_CATS, SCRIPTED_TOYS
@@ -143,6 +144,8 @@ def main(argv=None) -> int:
     except ValueError as e:
         ap.error(str(e))
     t0 = time.perf_counter()
+    command = ["python", "-m", "benchmarks.predict", *(argv if argv is not None else sys.argv[1:])]
+    made_by = provenance(command)  # the commit, at the start
     try:
         if args.sessions:
             logs = read_sessions(args.sessions)
@@ -181,12 +184,11 @@ def main(argv=None) -> int:
     figures = {n: mean_ci(v) for n, v in errs.items()}
     figures["predictor_over_folds"] = mean_ci([f["holdout_error_m"]["predictor"] for f in folds])
     Path(out).mkdir(parents=True, exist_ok=True)
-    info = {"command": ["python", "-m", "benchmarks.predict", *(argv if argv is not None else sys.argv[1:])],
-            "fold": k_best, "task": args.task}
+    info = {"command": command, "fold": k_best, "task": args.task, "git_commit": made_by["git_commit"]}
     save_predictor(Path(out) / "predictor.pt", model, ds, info)
     sessions = [str(log.path.name) if log.path else str(i) for i, log in enumerate(logs)]
     write_json_atomic(Path(out) / "metrics.json", {
-        "command": info["command"], "horizon_s": cfg.horizon / cfg.rate_hz, "processing": asdict(cfg),
+        "command": info["command"], "provenance": made_by, "horizon_s": cfg.horizon / cfg.rate_hz, "processing": asdict(cfg),
         "sessions": len(logs), "holdout_sessions": [sessions[i] for i in hold_ids],
         "holdout_error_m": figures, "best_fold": k_best, "folds": folds,
         "seconds": round(time.perf_counter() - t0, 1)})

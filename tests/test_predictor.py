@@ -121,7 +121,7 @@ def test_benchmark_writes_its_files_and_guards_results(tmp_path, capsys):
                          "--out", str(out)]) == 0
     m = json.loads((out / "metrics.json").read_text())
     assert m["sessions"] == 6 and len(m["holdout_sessions"]) == 1 and len(m["folds"]) == 2
-    assert m["horizon_s"] == 1.0
+    assert m["horizon_s"] == 1.0 and m["provenance"]["git_commit"]
     for name in ("predictor", "constant_velocity", "last_position"):
         assert math.isfinite(m["holdout_error_m"][name]["mean"])
     assert (out / "predictor.png").stat().st_size > 10_000
