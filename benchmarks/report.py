@@ -142,13 +142,25 @@ BIN_STEPS = 50_000
 REACH = 0.95
 
 
+def read_episodes(run_dir: Path) -> list:
+    """The rows of a run's ``episodes.csv``, or of ``episodes.csv.gz`` (the committed reference
+    folders of long runs keep it gzipped, byte for byte the runner's file inside)."""
+    import csv
+    import gzip
+    path = run_dir / "episodes.csv"
+    if path.exists():
+        with path.open(newline="") as f:
+            return list(csv.DictReader(f))
+    with gzip.open(run_dir / "episodes.csv.gz", "rt", newline="") as f:
+        return list(csv.DictReader(f))
+
+
 def engaged_curves(results: Path, task: str, algo: str, seeds) -> np.ndarray:
     """(seeds, bins) mean engaged seconds (duration x engaged fraction) of the training episodes
     that ended in each bin of :data:`BIN_STEPS` env steps (NaN where none did)."""
-    import csv
     runs = []
     for seed in seeds:
-        rows = list(csv.DictReader((results / task / algo / f"seed_{seed}" / "episodes.csv").open()))
+        rows = read_episodes(results / task / algo / f"seed_{seed}")
         steps = np.array([float(r["steps"]) for r in rows])
         eng = np.array([float(r["duration_s"]) * float(r["engaged_fraction"]) for r in rows])
         b = (np.maximum(steps - 1, 0) // BIN_STEPS).astype(int)
@@ -285,6 +297,9 @@ def predictor_section(results: Path) -> list:
     v = e["predictor_over_folds"]
     lines += ["", f"Over the {len(m['folds'])} folds' models the predictor's error is {v['mean']:.3f} m "
               f"[{v['ci95'][0]:.3f}, {v['ci95'][1]:.3f}].", "", "![predictor](predictor/predictor.png)", ""]
+    notes = results / "predictor" / "NOTES.md"
+    if notes.exists():
+        lines += [notes.read_text().strip(), ""]
     return lines
 
 

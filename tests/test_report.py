@@ -120,6 +120,11 @@ def test_sample_efficiency_counts_the_steps_until_ppos_final_engagement(tmp_path
     episodes(task, "bc_ppo", 1, [40, 60, 70])
     groups = report.collect(tmp_path)[task]
     se = report.sample_efficiency(tmp_path, groups, task)
+    import gzip
+    bc_ppo1 = tmp_path / task / "bc_ppo" / "seed_1"
+    (bc_ppo1 / "episodes.csv.gz").write_bytes(gzip.compress((bc_ppo1 / "episodes.csv").read_bytes()))
+    (bc_ppo1 / "episodes.csv").unlink()  # a committed reference folder keeps it gzipped
+    se = report.sample_efficiency(tmp_path, groups, task)
     assert se["final"] == 90.0  # the mean of ppo's last bins; 95 % of it is 85.5 s
     assert se["reach"] == {"ppo": [250_000, 200_000], "bc_ppo": [100_000, None]}
     text = "\n".join(report.sample_efficiency_lines(se, groups))
