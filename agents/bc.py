@@ -46,15 +46,17 @@ import torch
 
 from agents.nets import (N_DISCRETE, build_actor, check_hidden, check_number, pack_state, read_policy, seeded_init,
                          task_shapes, unpack_state, write_policy)
-from catmouse.supervised import train_early_stopping
+from catmouse.supervised import EarlyStopping, train_early_stopping
 
 DEMO_STEPS = 10_000
 """Env steps the runner spends playing the cloned policy after cloning (see the module docstring)."""
 
 
 @dataclass
-class BCConfig:
-    """Arguments of behavioural cloning (``--set name=value``)."""
+class BCConfig(EarlyStopping):
+    """Arguments of behavioural cloning (``--set name=value``): PlayMeow's training settings
+    (:class:`catmouse.supervised.EarlyStopping`: ``batch_size``, ``lr``, ``lr_factor``,
+    ``plateau_patience``, ``patience``, ``max_epochs``) and these."""
 
     demos: str = ""
     """Folder of demonstration session logs (required): ``python -m catmouse.demo --record DIR``."""
@@ -62,16 +64,6 @@ class BCConfig:
     """Fraction of the sessions held out of all cloning (their loss is reported), by session."""
     folds: int = 5
     """Cross-validation folds of the other sessions: one clone per fold, early-stopped on it."""
-    batch_size: int = 32
-    lr: float = 1e-3
-    """Adam's learning rate at the start."""
-    lr_factor: float = 0.1
-    """The learning rate is multiplied by this on a validation plateau."""
-    plateau_patience: int = 5
-    """Epochs without a better validation loss before the learning rate drops."""
-    patience: int = 10
-    """Epochs without a better validation loss before cloning stops (the best epoch is kept)."""
-    max_epochs: int = 200
     hidden: tuple = (128, 256, 128)
     """Hidden layer sizes of the actor (PlayMeow's network)."""
     activation: str = "relu"
@@ -105,12 +97,7 @@ class BCConfig:
         check_number(o, "autonomy_fraction", self.autonomy_fraction, self.observe_fraction, 1.0)
         check_number(o, "disengaged_s", self.disengaged_s, 0.0, 1e6, lo_open=True)
         check_number(o, "intervention_s", self.intervention_s, 0.0, 1e6)
-        check_number(o, "batch_size", self.batch_size, 1, 1 << 20, integer=True)
-        check_number(o, "lr", self.lr, 0.0, 1.0, lo_open=True)
-        check_number(o, "lr_factor", self.lr_factor, 0.0, 1.0, lo_open=True)
-        check_number(o, "plateau_patience", self.plateau_patience, 1, 10_000, integer=True)
-        check_number(o, "patience", self.patience, 1, 10_000, integer=True)
-        check_number(o, "max_epochs", self.max_epochs, 1, 100_000, integer=True)
+        self.check(o)
         check_hidden(o, self.hidden, self.activation)
         check_number(o, "threads", self.threads, 1, 1024, integer=True)
 

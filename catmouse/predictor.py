@@ -36,7 +36,7 @@ from torch import nn
 
 from catmouse.data.atomic import write_bytes_atomic
 from catmouse.data.processing import ProcessingConfig, Scaler, WindowedDataset
-from catmouse.supervised import train_early_stopping
+from catmouse.supervised import EarlyStopping, train_early_stopping
 
 __all__ = ["PredictorTraining", "CatMotionPredictor", "Predictor", "train_predictor", "guesses", "errors_m",
            "save_predictor", "load_predictor"]
@@ -45,33 +45,19 @@ FORMAT = "catmouse-cat-motion-predictor"
 VERSION = 1
 
 
-@dataclass(frozen=True)
-class PredictorTraining:
-    """How the predictor is trained (PlayMeow's settings as defaults)."""
+@dataclass
+class PredictorTraining(EarlyStopping):
+    """How the predictor is trained: PlayMeow's settings (:class:`catmouse.supervised.EarlyStopping`),
+    the network and the seed."""
 
     hidden: tuple = (128, 256, 128)
     """Hidden layer sizes (ReLU after each)."""
-    batch_size: int = 32
-    lr: float = 1e-3
-    """Adam's learning rate at the start."""
-    lr_factor: float = 0.1
-    """The learning rate is multiplied by this on a validation plateau."""
-    plateau_patience: int = 5
-    """Epochs without a better validation loss before the learning rate drops."""
-    patience: int = 10
-    """Epochs without a better validation loss before training stops."""
-    max_epochs: int = 200
     seed: int = 0
 
     def __post_init__(self):
-        for name in ("batch_size", "plateau_patience", "patience", "max_epochs"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                raise ValueError(f"PredictorTraining.{name}={v!r}: must be a positive integer")
+        self.check("PredictorTraining")
         if not all(isinstance(h, int) and h > 0 for h in self.hidden):
             raise ValueError(f"PredictorTraining.hidden={self.hidden!r}: must be positive integers")
-        if not (0 < self.lr < 1 and 0 < self.lr_factor < 1):
-            raise ValueError(f"PredictorTraining: lr={self.lr!r} and lr_factor={self.lr_factor!r} must be in (0, 1)")
 
 
 class CatMotionPredictor(nn.Module):

@@ -12,10 +12,38 @@ epoch's weights are kept. A non-finite loss raises ``FloatingPointError`` naming
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import torch
 
-__all__ = ["train_early_stopping"]
+__all__ = ["EarlyStopping", "train_early_stopping"]
+
+
+@dataclass
+class EarlyStopping:
+    """PlayMeow's training settings (the defaults), shared by the predictor's and cloning's configs."""
+
+    batch_size: int = 32
+    lr: float = 1e-3
+    """Adam's learning rate at the start."""
+    lr_factor: float = 0.1
+    """The learning rate is multiplied by this on a validation plateau."""
+    plateau_patience: int = 5
+    """Epochs without a better validation loss before the learning rate drops."""
+    patience: int = 10
+    """Epochs without a better validation loss before training stops (the best epoch is kept)."""
+    max_epochs: int = 200
+
+    def check(self, owner: str) -> None:
+        """``ValueError`` naming ``owner.field`` and the value for a setting out of range."""
+        for name in ("batch_size", "plateau_patience", "patience", "max_epochs"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ValueError(f"{owner}.{name}={v!r}: must be a positive integer")
+        for name in ("lr", "lr_factor"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 < v < 1:
+                raise ValueError(f"{owner}.{name}={v!r}: must be in (0, 1)")
 
 
 def train_early_stopping(model, step_loss, X, y, val_loss, settings, seed: int, what: str, log=None) -> list:
@@ -23,8 +51,8 @@ def train_early_stopping(model, step_loss, X, y, val_loss, settings, seed: int, 
     ``val_loss``, ``lr``).
 
     `step_loss(model, X, y)` is a minibatch's mean loss (a tensor); `val_loss(model)` the
-    validation loss (a float, without gradients); `settings` has ``batch_size``, ``lr``,
-    ``lr_factor``, ``plateau_patience``, ``patience`` and ``max_epochs``; `what` names the
+    validation loss (a float, without gradients); `settings` an :class:`EarlyStopping` (or a
+    config that extends it); `what` names the
     training in errors; `log`, if given, is called with each epoch's dict."""
     s = settings
     opt = torch.optim.Adam(model.parameters(), lr=s.lr)
