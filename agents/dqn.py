@@ -43,8 +43,9 @@ from agents.nets import (N_DISCRETE, ActorPolicy, check_hidden, check_losses, ch
 
 
 DEFAULT_STEPS = {"cat_and_mouse-v0": 1_000_000}
-"""DQN's training budgets (env steps) where the task's own (2M, sized for the tabular learners) runs
-past 15 minutes a seed here: two Q-networks train at about 1,900 frames/s (two runs at once)."""
+"""DQN's training budgets (env steps) where they differ from the task's (2M on ``cat_and_mouse-v0``,
+sized for the tabular learners): 1M, about 3.5 minutes a seed here (4,600–5,700 frames/s with two
+runs at once), the budget of the deep-RL reference runs of that task."""
 
 
 @dataclass
