@@ -87,7 +87,7 @@ def comparison(path, tasks: dict):
             m, lo, hi = d["duration"]
             err = [[m - max(lo, 0.0) if np.isfinite(lo) else 0], [hi - m if np.isfinite(hi) else 0]]
             ax.bar(i, m, color=f"C{i}", yerr=err, capsize=5)
-        ax.set_xticks(xs, list(algos), rotation=15)
+        ax.set_xticks(xs, list(algos), rotation=25, ha="right")
         ax.set_ylabel("evaluation episode duration (s)")
         ax.set_ylim(bottom=0)
         ax.set_title(f"{task}: evaluation (mean, 95 % CI over seeds)", fontsize=10)
@@ -96,7 +96,8 @@ def comparison(path, tasks: dict):
         for i, (algo, d) in enumerate(algos.items()):
             steps, m, lo, hi = (np.asarray(v, dtype=float) for v in d["curve"])
             if algo.startswith("scripted") or algo == "bc":  # nothing learns from env steps: its mean level
-                ax.hlines(np.nanmean(m), 0, top, color=f"C{i}", ls="--", lw=1.2, label=f"{algo} (no training)")
+                what = "no training" if algo.startswith("scripted") else "learns from demonstrations, not env steps"
+                ax.hlines(np.nanmean(m), 0, top, color=f"C{i}", ls="--", lw=1.2, label=f"{algo} ({what})")
                 continue
             ax.plot(steps, m, color=f"C{i}", label=algo)
             ax.fill_between(steps, np.maximum(lo, 0.0), hi, color=f"C{i}", alpha=0.2)
