@@ -17,6 +17,7 @@ Gymnasium versions its envs.
 | ``playmeow_dot-v1`` | continuous actions, toy ``dot``, ``playmeow`` observations (window 10) and rewards, ``living_room`` | ``mouse_0`` | ``cat_0``: ``stalker`` | PlayMeow's laser dot against a simulated cat; a catch is an event, not the end |
 | ``toy_vs_chaser-v0`` | the env's defaults (discrete, toy mouse, kinematic, ``cat_and_mouse`` rewards, random furniture) | ``mouse_0`` | ``cat_0``: ``chaser`` | a toy against a greedy chaser |
 | ``cat_vs_random_toy-v0`` | the env's defaults | ``cat_0`` | ``mouse_0``: ``random_walk`` | a cat learning to hunt a Cheerble-like toy |
+| ``dot_vs_predicted_cat-v0`` | as ``playmeow_dot-v1`` | ``mouse_0`` | ``cat_0``: ``predicted`` (:data:`PREDICTOR`) | PlayMeow's phase 2: a toy trained against a cat model learned from recordings |
 | ``dot_vs_playmeow_cat-v0`` | continuous, toy ``dot``, ``playmeow`` observations (window 10) and rewards, 5 Hz decisions, random furniture | ``mouse_0`` | ``cat_0``: ``playmeow`` | PlayMeow's training setup: its own simulated cat, at its 5 Hz |
 
 All keep the env's defaults otherwise: a 4 × 3 m room, 10 Hz decisions on 50 Hz physics,
@@ -103,6 +104,11 @@ step the session lasts is worth more than those penalties, so the return tracks 
 
 _GAME = dict(action_mode="discrete", toy="mouse", obs_mode="kinematic", rewards="cat_and_mouse",
              layout="random")
+PREDICTOR = "results/predictor/predictor.pt"
+"""The cat model of ``dot_vs_predicted_cat-v0``: ``python -m benchmarks.predict --out results/predictor
+--reference`` made it; the path is relative to the repository's folder (run from there)."""
+PREDICTOR_SHA256 = "534484a517b68232752d6cb856c56ac7a04fd9e886548647de909ac5f634132d"
+
 _PLAYMEOW_DOT = dict(action_mode="continuous", toy="dot", obs_mode="playmeow", rewards="playmeow", window=10)
 
 TASKS = {t.name: t for t in (
@@ -132,6 +138,12 @@ TASKS = {t.name: t for t in (
     Task("cat_vs_random_toy-v0",
          "The cat learns to hunt a random-walk toy (the Cheerble kind), with the env's defaults.",
          env=dict(_GAME), learners=("cat_0",), scripted={"mouse_0": ("random_walk", {})}, steps=600_000),
+    Task("dot_vs_predicted_cat-v0",
+         "PlayMeow's phase 2: playmeow_dot-v1 with the stalking cat replaced by a cat model learned from "
+         "its recordings (PredictedCat, the predictor of results/predictor, pinned by its SHA-256): a toy "
+         "trained here is then evaluated against the stalking cat (benchmarks.evaluate --task).",
+         env=dict(_PLAYMEOW_DOT, layout="living_room"), learners=("mouse_0",),
+         scripted={"cat_0": ("predicted", {"model": PREDICTOR, "sha256": PREDICTOR_SHA256})}),
     Task("dot_vs_playmeow_cat-v0",
          "PlayMeow's training setup: a laser dot with PlayMeow's observations (window 10) and rewards "
          "against PlayMeow's own simulated cat, decisions at 5 Hz, random furniture.",

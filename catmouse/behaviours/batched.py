@@ -1085,11 +1085,11 @@ class BatchPredictedCat(_BatchCat):
     worlds whose history holds a whole window (the others stand still). The features are
     :mod:`catmouse.data.processing`'s, by the same formulas on all worlds at once."""
 
-    def __init__(self, config, n_worlds, layouts, agent="cat_0", model=None):
+    def __init__(self, config, n_worlds, layouts, agent="cat_0", model=None, sha256=None):
         super().__init__(config, n_worlds, layouts, agent)
         from catmouse.behaviours.predicted import PredictedCat
 
-        single = PredictedCat(config, agent, model=model)  # the checks, the loaded predictor, the sizes
+        single = PredictedCat(config, agent, model=model, sha256=sha256)  # the checks, the loaded predictor, the sizes
         self.predictor = single.predictor
         self.per_sample, self.samples, self.horizon_s = single.per_sample, single.samples, single.horizon_s
         self.history = np.zeros((self.n_worlds, self.samples * self.per_sample, 4))

@@ -30,18 +30,32 @@ __all__ = ["PredictedCat"]
 
 
 class PredictedCat(_Cat):
-    """Moves by the predictor `model` (a :class:`catmouse.predictor.Predictor` or the path of one)."""
+    """Moves by the predictor `model` (a :class:`catmouse.predictor.Predictor` or the path of one,
+    relative to the working folder); `sha256`, if given, is the file's digest, checked, so that a
+    task naming the file cannot change under its name when the file is retrained."""
 
     interest = 1.0
 
-    def __init__(self, config, agent="cat_0", model=None):
+    def __init__(self, config, agent="cat_0", model=None, sha256=None):
         super().__init__(config, agent)
         from catmouse.predictor import Predictor, load_predictor
 
         if model is None:
             raise ValueError("PredictedCat: needs model= (a trained predictor or the path of its file; "
                              "python -m benchmarks.predict writes one)")
-        self.predictor = load_predictor(model) if isinstance(model, (str, Path)) else model
+        if isinstance(model, (str, Path)):
+            if sha256 is not None:
+                import hashlib
+                try:
+                    digest = hashlib.sha256(Path(model).read_bytes()).hexdigest()
+                except FileNotFoundError:
+                    raise ValueError(f"PredictedCat: no predictor file {model} (from {Path.cwd()}); run from the "
+                                     "repository's folder, or make it with python -m benchmarks.predict") from None
+                if digest != sha256:
+                    raise ValueError(f"PredictedCat: {model} has SHA-256 {digest}, not the {sha256} asked for: "
+                                     "the predictor was retrained; a task on it needs a new version")
+            model = load_predictor(model)
+        self.predictor = model
         if not isinstance(self.predictor, Predictor):
             raise ValueError(f"PredictedCat.model={model!r}: must be a Predictor or a path")
         p = self.predictor.config
