@@ -177,3 +177,16 @@ def test_benchmark_names_a_session_too_short_for_a_window(tmp_path, capsys):
     assert "demo_seed" in capsys.readouterr().err  # the file, its length and what a window needs
     assert predict.main(["--sessions", str(tmp_path / "nowhere"), "--out", str(tmp_path / "o")]) == 2
     assert "no session logs" in capsys.readouterr().err
+
+
+def test_a_pinned_predictor_file_is_checked(tmp_path, trained):
+    import hashlib
+    _, ds, model, _ = trained
+    save_predictor(tmp_path / "p.pt", model, ds)
+    digest = hashlib.sha256((tmp_path / "p.pt").read_bytes()).hexdigest()
+    cfg = parallel_env(action_mode="continuous").config
+    assert PredictedCat(cfg, model=tmp_path / "p.pt", sha256=digest).predictor.config == CFG
+    with pytest.raises(ValueError, match="has SHA-256 .* not the 0{64} asked for"):
+        PredictedCat(cfg, model=tmp_path / "p.pt", sha256="0" * 64)
+    with pytest.raises(ValueError, match="no predictor file"):
+        PredictedCat(cfg, model=tmp_path / "none.pt", sha256=digest)
