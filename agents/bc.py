@@ -38,14 +38,14 @@ share of steps the clone played is the ``autonomous`` column of ``episodes.csv``
 from __future__ import annotations
 
 import json
-from dataclasses import asdict, dataclass, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from agents.nets import (N_DISCRETE, build_actor, check_hidden, check_number, pack_state, read_policy, seeded_init,
-                         task_shapes, unpack_state, write_policy)
+from agents.nets import (N_DISCRETE, build_actor, check_hidden, check_number, pack_state, policy_config, read_policy,
+                         seeded_init, task_shapes, unpack_state, write_policy)
 from catmouse.supervised import EarlyStopping, train_early_stopping
 
 DEMO_STEPS = 10_000
@@ -420,17 +420,11 @@ class BC:
         ``bc_history.json`` (the report of :meth:`fit`); ``responsibility.png`` with an expert."""
         from catmouse.data.atomic import write_json_atomic
 
-        s = self.shapes
         write_json_atomic(Path(run_dir) / "bc_history.json", self.report)
         if self.cfg.expert:
             plot_responsibility(Path(run_dir), self.cfg, getattr(self, "budget", None))
         return write_policy(run_dir, {f"{self.group}.{k}": net for k, net in enumerate(self.nets)},
-                            {"algo": type(self).__name__, "task": self.task.name, "seed": self.seed,
-                             "continuous": s.continuous, "agents": s.agents, "obs_dim": s.obs_dim,
-                             "ensemble": len(self.nets), "hidden": list(self.cfg.hidden),
-                             "activation": self.cfg.activation,
-                             "config": {k: list(v) if isinstance(v, tuple) else v
-                                        for k, v in asdict(self.cfg).items()}})
+                            policy_config(self, ensemble=len(self.nets)))
 
     @classmethod
     def load_policy(cls, run_dir, task) -> BCPolicy:

@@ -29,7 +29,7 @@ for NaN/inf as in ``agents.ppo``.
 from __future__ import annotations
 
 import copy
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import numpy as np
 import torch
@@ -38,8 +38,8 @@ from torchrl.data import LazyTensorStorage, ReplayBuffer
 from torchrl.data.replay_buffers.samplers import RandomSampler
 
 from agents.nets import (N_DISCRETE, ActorPolicy, check_hidden, check_losses, check_number, check_params,
-                         clip_and_check_grads, lr_at, mlp, numpy_rng_state, pack_state, seeded_init, task_shapes,
-                         unpack_state, write_policy)
+                         clip_and_check_grads, lr_at, mlp, numpy_rng_state, pack_state, policy_config, seeded_init,
+                         task_shapes, unpack_state, write_policy)
 
 
 DEFAULT_STEPS = {"cat_and_mouse-v0": 1_000_000}
@@ -272,13 +272,7 @@ class DQN:
     def save(self, run_dir):
         """``policy.pt``: the online Q-networks' state dicts; ``policy.json``: how to rebuild them
         (the evaluation plays them greedily)."""
-        s = self.shapes
-        return write_policy(run_dir, {g: self.qnets[g] for g in self.groups},
-                            {"algo": "DQN", "task": self.task.name, "seed": self.seed, "continuous": False,
-                             "agents": s.agents, "obs_dim": s.obs_dim, "hidden": list(self.cfg.hidden),
-                             "activation": self.cfg.activation,
-                             "config": {k: list(v) if isinstance(v, tuple) else v
-                                        for k, v in asdict(self.cfg).items()}})
+        return write_policy(run_dir, {g: self.qnets[g] for g in self.groups}, policy_config(self))
 
     @classmethod
     def load_policy(cls, run_dir, task) -> ActorPolicy:

@@ -13,7 +13,7 @@ builds its networks before it sees an env.
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
@@ -191,6 +191,17 @@ def write_policy(run_dir, modules: dict, config: dict) -> Path:
     torch.save({k: m.state_dict() for k, m in modules.items()}, run_dir / POLICY_FILE)
     (run_dir / POLICY_CONFIG).write_text(json.dumps(config, indent=1, sort_keys=True) + "\n")
     return run_dir / POLICY_FILE
+
+
+def policy_config(learner, **extra) -> dict:
+    """What ``policy.json`` says of a deep learner (its ``task``, ``seed``, ``shapes`` and ``cfg``):
+    the algorithm, the task, the agents and observation sizes, the layers, the whole config; and
+    `extra`."""
+    s, cfg = learner.shapes, learner.cfg
+    return {"algo": type(learner).__name__, "task": learner.task.name, "seed": learner.seed,
+            "continuous": s.continuous, "agents": s.agents, "obs_dim": s.obs_dim, "hidden": list(cfg.hidden),
+            "activation": cfg.activation,
+            "config": {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(cfg).items()}, **extra}
 
 
 def read_policy(run_dir) -> tuple:

@@ -40,7 +40,7 @@ naming it and the update, so the last checkpoint written stays good.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import numpy as np
 import torch
@@ -51,8 +51,8 @@ from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value import GAE
 
 from agents.nets import (ActorPolicy, build_actor, read_policy, check_hidden, check_losses, check_number, check_params,
-                         clip_and_check_grads, lr_at, mlp, numpy_rng_state, pack_state, seeded_init, task_shapes,
-                         unpack_state, write_policy)
+                         clip_and_check_grads, lr_at, mlp, numpy_rng_state, pack_state, policy_config, seeded_init,
+                         task_shapes, unpack_state, write_policy)
 
 
 DEFAULT_STEPS = {"playmeow_dot-v1": 2_000_000, "toy_vs_stalker-v0": 5_000_000, "cat_and_mouse-v0": 1_000_000}
@@ -348,13 +348,7 @@ class PPO:
 
     def save(self, run_dir):
         """``policy.pt``: the actors' state dicts; ``policy.json``: how to rebuild them."""
-        s = self.shapes
-        return write_policy(run_dir, {g: self.actor_nets[g] for g in self.groups},
-                            {"algo": type(self).__name__, "task": self.task.name, "seed": self.seed,
-                             "continuous": s.continuous, "agents": s.agents, "obs_dim": s.obs_dim,
-                             "hidden": list(self.cfg.hidden), "activation": self.cfg.activation,
-                             "config": {k: list(v) if isinstance(v, tuple) else v
-                                        for k, v in asdict(self.cfg).items()}})
+        return write_policy(run_dir, {g: self.actor_nets[g] for g in self.groups}, policy_config(self))
 
     @classmethod
     def load_policy(cls, run_dir, task) -> "ActorPolicy":
