@@ -212,7 +212,7 @@ def clone(net, demos: Demonstrations, train_sessions, val_sessions, cfg: BCConfi
 
 class BCPolicy:
     """The fold clones as one policy: ``act(obs)`` gives the mean of their actions (continuous) or
-    the action most of them pick (discrete); :meth:`disagreement` how much they differ."""
+    the action most of them pick (discrete); :meth:`decide` also says how much they differ."""
 
     kind = "deterministic"
 
@@ -328,6 +328,8 @@ class BC:
             self.shapes.obs_dim[self.group], self.shapes.continuous, config.hidden, config.activation))
             for k in range(config.folds)]
         self.report = {}
+        self.budget = None
+        """The runner's env steps, for the protocol's figure (set by :meth:`train`)."""
 
     def fit(self) -> dict:
         """Load the demonstrations and clone them, one clone per fold (no env steps); returns the
@@ -348,18 +350,15 @@ class BC:
             folds.append({"fold": k, "train": [names[i] for i in tr], "val": [names[i] for i in va],
                           "val_loss": min(h["val_loss"] for h in hist), "epochs": hist})
         mask = np.isin(demos.session, held)
-        policy = self.policy()
-        dis = [policy.decide(o)[1] for o in demos.obs[mask]]
+        acts, dis = zip(*(self.policy().decide(o) for o in demos.obs[mask]))  # the ensemble's, step by step
         with torch.no_grad():
             X = torch.as_tensor(demos.obs[mask])
             y = torch.as_tensor(demos.actions[mask], dtype=torch.float32 if self.shapes.continuous else torch.int64)
             held_loss = [cloning_loss(net, X, y, self.shapes.continuous).item() for net in self.nets]
-            if self.shapes.continuous:
-                mean = np.stack([policy.decide(o)[0] for o in demos.obs[mask]])
-                ensemble = float(((mean - demos.actions[mask]) ** 2).mean())
-            else:
-                ensemble = float(np.mean([policy.decide(o)[0] != a for o, a in zip(demos.obs[mask],
-                                                                                   demos.actions[mask])]))
+        if self.shapes.continuous:
+            ensemble = float(((np.stack(acts) - demos.actions[mask]) ** 2).mean())
+        else:
+            ensemble = float(np.mean(np.array(acts) != demos.actions[mask]))
         self.report = {"sessions": len(names), "steps": int(len(demos.obs)), "holdout": [names[i] for i in held],
                        "cv_val_loss": float(np.mean([f["val_loss"] for f in folds])),
                        "holdout_loss": held_loss, "holdout_loss_ensemble": ensemble,
@@ -380,7 +379,7 @@ class BC:
         protocol = expert = None
         if cfg.expert:
             from catmouse.behaviours import SCRIPTED_TOYS
-            protocol = Responsibility(cfg, session.total_steps, self.report["disagreement_p90"], env.config.control_hz)
+            protocol = Responsibility(cfg, self.budget, self.report["disagreement_p90"], env.config.control_hz)
             expert = SCRIPTED_TOYS[cfg.expert](env.config, self.agent)
         while not session.done:
             seed = session.env_seed(session.episodes)
@@ -391,14 +390,13 @@ class BC:
             mine = steps = 0
             while True:
                 action, dis = policy.decide(obs[self.agent])
+                clone_plays = True
                 if protocol is not None:
                     expert_action = expert.act(env.world)  # the expert follows every step, played or not
-                    if not protocol.choose(session.steps + steps, dis, any(env.world.engaged)):
+                    clone_plays = protocol.choose(session.steps + steps, dis, any(env.world.engaged))
+                    if not clone_plays:
                         action = expert_action
-                    else:
-                        mine += 1
-                else:
-                    mine += 1
+                mine += clone_plays
                 steps += 1
                 obs, _, term, trunc, _ = session.stepper.step({self.agent: action})
                 if term[self.agent] or trunc[self.agent]:
@@ -422,7 +420,7 @@ class BC:
 
         write_json_atomic(Path(run_dir) / "bc_history.json", self.report)
         if self.cfg.expert:
-            plot_responsibility(Path(run_dir), self.cfg, getattr(self, "budget", None))
+            plot_responsibility(Path(run_dir), self.cfg, self.budget)
         return write_policy(run_dir, {f"{self.group}.{k}": net for k, net in enumerate(self.nets)},
                             policy_config(self, ensemble=len(self.nets)))
 
