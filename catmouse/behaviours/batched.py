@@ -60,6 +60,7 @@ from scipy import ndimage
 from catmouse import rules as R
 from catmouse.behaviours.cats import StalkingParams
 from catmouse.config import EnvConfig
+from catmouse.data.processing import Track, feature_matrix
 from catmouse.layouts import GRID, Box, Circle, coerce_shapes, occupancy
 
 __all__ = ["velocity_to_action", "Sight", "OccupancyGrids", "BatchPlanner", "BatchChaserCat", "BatchStalkingCat",
@@ -1083,13 +1084,13 @@ class BatchPredictedCat(_BatchCat):
     """:class:`catmouse.behaviours.predicted.PredictedCat` on arrays: every world keeps its own
     history of the cat's and the toy's positions, and one call of the predictor serves all the
     worlds whose history holds a whole window (the others stand still). The features are
-    :mod:`catmouse.data.processing`'s, by the same formulas on all worlds at once."""
+    :func:`catmouse.data.processing.feature_matrix`'s, on all worlds at once."""
 
     def __init__(self, config, n_worlds, layouts, agent="cat_0", model=None, sha256=None):
         super().__init__(config, n_worlds, layouts, agent)
         from catmouse.behaviours.predicted import PredictedCat
 
-        single = PredictedCat(config, agent, model=model, sha256=sha256)  # the checks, the loaded predictor, the sizes
+        single = PredictedCat(config, agent, model=model, sha256=sha256)  # the checks, the predictor, the sizes
         self.predictor = single.predictor
         self.per_sample, self.samples, self.horizon_s = single.per_sample, single.samples, single.horizon_s
         self.history = np.zeros((self.n_worlds, self.samples * self.per_sample, 4))
@@ -1110,27 +1111,17 @@ class BatchPredictedCat(_BatchCat):
             return vx, vy
         cfg = self.predictor.config
         samples = h[ready].reshape(len(ready), self.samples, self.per_sample, 4).mean(axis=2)
-        feats = []
-        for k in ((0, 2) if cfg.toy else (0,)):  # the cat's columns, then the toy's: x, y, vx, vy, ax, ay
-            x, y = samples[:, :, k], samples[:, :, k + 1]
-            (vxs, axs), (vys, ays) = _differences(x, cfg.rate_hz), _differences(y, cfg.rate_hz)
-            feats += [x, y, vxs, vys, axs, ays]
-        gx, gy = self.predictor.predict_m(np.stack(feats, axis=2)[:, -cfg.window:]).T
+        cols = {"cat_0_x": samples[:, :, 0], "cat_0_y": samples[:, :, 1]}
+        if cfg.toy:
+            cols[f"{cfg.toy}_x"], cols[f"{cfg.toy}_y"] = samples[:, :, 2], samples[:, :, 3]
+        feats = feature_matrix(Track(cols, cfg.rate_hz, "BatchPredictedCat"), cfg)[:, -cfg.window:]
+        gx, gy = self.predictor.predict_m(feats).T
         ux, uy = (gx - st.x[ready, i]) / self.horizon_s, (gy - st.y[ready, i]) / self.horizon_s
         n = np.hypot(ux, uy)
         scale = np.where(n > self.v_max, self.v_max / np.where(n > 0, n, 1.0), 1.0)
         vx[ready], vy[ready] = ux * scale, uy * scale
         return vx, vy
 
-
-def _differences(p, rate):
-    """:func:`catmouse.data.processing.velocity_acceleration` along axis 1 of (worlds, samples)."""
-    v, a = np.empty_like(p), np.empty_like(p)
-    v[:, 1:] = np.diff(p, axis=1) * rate
-    v[:, 0] = v[:, 1]
-    a[:, 2:] = np.diff(p, n=2, axis=1) * rate**2
-    a[:, :2] = a[:, 2:3]
-    return v, a
 
 
 BATCHED_CATS: dict = {"stalker": BatchStalkingCat, "playmeow": BatchPlayMeowCat, "chaser": BatchChaserCat,

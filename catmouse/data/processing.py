@@ -221,7 +221,8 @@ def resample(session: SessionLog | Track, rate_hz: float = 5.0) -> Track:
 
 
 def velocity_acceleration(pos: np.ndarray, rate_hz: float) -> tuple[np.ndarray, np.ndarray]:
-    """Backward (causal) differences of a 1-D position array sampled at ``rate_hz``; ``dt = 1 / rate_hz``.
+    """Backward (causal) differences of positions sampled at ``rate_hz`` along the last axis (a 1-D
+    array, or one row per world); ``dt = 1 / rate_hz``.
 
     ``v[i] = (p[i] - p[i-1]) / dt`` for ``i >= 1`` and ``v[0] = v[1]``;
     ``a[i] = (p[i] - 2 p[i-1] + p[i-2]) / dt**2`` for ``i >= 2`` and ``a[0] = a[1] = a[2]``.
@@ -230,19 +231,21 @@ def velocity_acceleration(pos: np.ndarray, rate_hz: float) -> tuple[np.ndarray, 
     ``a`` is exact. Needs at least 3 samples.
     """
     p = np.asarray(pos, dtype=np.float64)
-    if p.ndim != 1 or p.size < 3:
-        raise ValueError(f"velocity_acceleration needs a 1-D array of >= 3 positions, got shape {p.shape}")
+    if p.ndim < 1 or p.shape[-1] < 3:
+        raise ValueError(f"velocity_acceleration needs >= 3 positions along the last axis, got shape {p.shape}")
     v = np.empty_like(p)
     a = np.empty_like(p)
-    v[1:] = np.diff(p) * rate_hz
-    v[0] = v[1]
-    a[2:] = np.diff(p, n=2) * rate_hz**2
-    a[:2] = a[2]
+    v[..., 1:] = np.diff(p) * rate_hz
+    v[..., 0] = v[..., 1]
+    a[..., 2:] = np.diff(p, n=2) * rate_hz**2
+    a[..., :2] = a[..., 2:3]
     return v, a
 
 
 def feature_matrix(track: Track, config: ProcessingConfig) -> np.ndarray:
-    """The ``(n_rows, len(config.feature_names))`` matrix of a resampled track: x, y, vx, vy, ax, ay per agent."""
+    """The ``(n_rows, len(config.feature_names))`` matrix of a resampled track: x, y, vx, vy, ax, ay per agent.
+
+    Columns of shape ``(worlds, n_rows)`` (the batched predicted cat's) give ``(worlds, n_rows, features)``."""
     cols: list[np.ndarray] = []
     for agent in [config.agent] + ([config.toy] if config.toy else []):
         for col in (f"{agent}_x", f"{agent}_y"):
@@ -251,7 +254,7 @@ def feature_matrix(track: Track, config: ProcessingConfig) -> np.ndarray:
         x, y = track.columns[f"{agent}_x"], track.columns[f"{agent}_y"]
         (vx, ax), (vy, ay) = velocity_acceleration(x, track.rate_hz), velocity_acceleration(y, track.rate_hz)
         cols += [x, y, vx, vy, ax, ay]
-    return np.stack(cols, axis=1)
+    return np.stack(cols, axis=-1)
 
 
 def session_features(session: SessionLog | Track, config: ProcessingConfig | None = None,
