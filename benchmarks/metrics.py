@@ -57,6 +57,16 @@ def mean_ci(values, confidence: float = 0.95) -> dict:
     return {"mean": m, "ci95": [m - half, m + half], "n": n}
 
 
+def mean_band(rows) -> tuple:
+    """``(mean, lo, hi)`` lists, one entry per column of `rows` (seeds x bins): :func:`mean_ci`
+    over the seeds, the bounds falling back to the mean where the interval is undefined."""
+    stats = [mean_ci(list(col)) for col in np.asarray(rows, dtype=float).T]
+    m = [s["mean"] for s in stats]
+    lo = [s["ci95"][0] if math.isfinite(s["ci95"][0]) else s["mean"] for s in stats]
+    hi = [s["ci95"][1] if math.isfinite(s["ci95"][1]) else s["mean"] for s in stats]
+    return m, lo, hi
+
+
 def summarize_episodes(rows: list, agents) -> dict:
     """Per-metric ``mean_ci`` over evaluation episodes, plus ``end_reasons`` counts."""
     keys = list(EVAL_METRICS) + [f"{p}_{a}" for a in agents for p in ("return", "avg_reward")]

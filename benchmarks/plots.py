@@ -114,15 +114,12 @@ def comparison(path, tasks: dict):
 def sample_efficiency(path, task: str, se: dict, bin_steps: int, reach: float):
     """Mean engaged seconds of the training episodes against env steps (95 % CI over seeds) of
     each algorithm of ``se["curves"]``, with the level to reach."""
-    from benchmarks.metrics import mean_ci
+    from benchmarks.metrics import mean_band
     plt = _plt()
     fig, ax = plt.subplots(figsize=(8, 4))
     for i, (algo, c) in enumerate(se["curves"].items()):
         x = (np.arange(c.shape[1]) + 0.5) * bin_steps
-        stats = [mean_ci(list(col)) for col in c.T]
-        m = np.array([s["mean"] for s in stats])
-        lo = np.array([s["ci95"][0] if np.isfinite(s["ci95"][0]) else s["mean"] for s in stats])
-        hi = np.array([s["ci95"][1] if np.isfinite(s["ci95"][1]) else s["mean"] for s in stats])
+        m, lo, hi = mean_band(c)
         ax.plot(x, m, color=f"C{i}", label=f"{algo} ({c.shape[0]} seeds)")
         ax.fill_between(x, lo, hi, color=f"C{i}", alpha=0.2)
     ax.axhline(reach * se["final"], color="grey", ls="--", lw=1, label=f"{100 * reach:.0f} % of ppo's final level")
