@@ -68,18 +68,22 @@ def read_sessions(folder: Path) -> list:
     return [read_session(p) for p in paths]
 
 
-def per_session_errors(model, ds, logs, ids, cfg) -> dict:
-    """Mean error (m) of the model and of each guess on each session of `ids`."""
+def session_windows(logs, ids, cfg) -> list:
+    """``(X, y)`` windows and targets (metres, unscaled) of each session of `ids`."""
+    out = []
+    for sid in ids:
+        pairs = [make_windows(f, cfg.window, cfg.stride, cfg.horizon)
+                 for f in session_features(logs[sid], cfg, str(sid))]
+        out.append((np.concatenate([X for X, _ in pairs]), np.concatenate([y for _, y in pairs])))
+    return out
+
+
+def per_session_errors(model, ds, windows, cfg) -> dict:
+    """Mean error (m) of the model and of each guess on each session's `windows`."""
     import torch
 
     out = {"predictor": [], "constant_velocity": [], "last_position": []}
-    for sid in ids:
-        Xs, ys = [], []
-        for f in session_features(logs[sid], cfg, name=str(sid)):
-            X, y = make_windows(f, cfg.window, cfg.stride, cfg.horizon)
-            Xs.append(X)
-            ys.append(y)
-        X, y = np.concatenate(Xs), np.concatenate(ys)
+    for X, y in windows:
         Xz = ds.scaler.transform(X)
         with torch.no_grad():
             z = model(torch.as_tensor(Xz, dtype=torch.float32)).double().numpy()
@@ -163,16 +167,18 @@ def main(argv=None) -> int:
         return 2
     training = PredictorTraining(max_epochs=args.max_epochs, seed=args.seed)
     folds, histories, best = [], [], None
-    for k, (tr, va) in enumerate(kfold_by_session(train_ids, args.folds, args.seed)):
-        try:
-            ds = build_dataset(logs, tr, va, hold_ids, cfg)
-        except ValueError as e:  # a session too short for a window, a gap, a non-finite value
-            print(f"error: {e}", file=sys.stderr)
-            return 2
+    try:
+        held_windows = session_windows(logs, hold_ids, cfg)  # the same for every fold: only the scaler differs
+        datasets = [(tr, va, build_dataset(logs, tr, va, hold_ids, cfg))
+                    for tr, va in kfold_by_session(train_ids, args.folds, args.seed)]
+    except ValueError as e:  # a session too short for a window, a gap, a non-finite value
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    for k, (tr, va, ds) in enumerate(datasets):
         model, hist = train_predictor(ds, training)
         histories.append(hist)
         val = min(r["val_loss"] for r in hist)
-        errs = per_session_errors(model, ds, logs, hold_ids, cfg)
+        errs = per_session_errors(model, ds, held_windows, cfg)
         folds.append({"fold": k, "train_sessions": len(tr), "val_sessions": len(va), "epochs": len(hist),
                       "val_loss": val, "windows": {"train": len(ds.train[0]), "val": len(ds.val[0])},
                       "holdout_error_m": {n: float(np.mean(v)) for n, v in errs.items()}})
@@ -188,7 +194,8 @@ def main(argv=None) -> int:
     save_predictor(Path(out) / "predictor.pt", model, ds, info)
     sessions = [str(log.path.name) if log.path else str(i) for i, log in enumerate(logs)]
     write_json_atomic(Path(out) / "metrics.json", {
-        "command": info["command"], "provenance": made_by, "horizon_s": cfg.horizon / cfg.rate_hz, "processing": asdict(cfg),
+        "command": info["command"], "provenance": made_by, "horizon_s": cfg.horizon / cfg.rate_hz,
+        "processing": asdict(cfg),
         "sessions": len(logs), "holdout_sessions": [sessions[i] for i in hold_ids],
         "holdout_error_m": figures, "best_fold": k_best, "folds": folds,
         "seconds": round(time.perf_counter() - t0, 1)})
