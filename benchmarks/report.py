@@ -14,6 +14,9 @@ that produced the runs (from each ``config.json``), the git commits, the compari
 ``<task>/comparison.png`` beside the README), a task's ``NOTES.md`` when there is one, and the
 speed figures of ``runner_speed.json`` when present. Unfinished runs (no ``eval.json``) are
 listed, not averaged.
+
+``--serve`` serves the same tables, every run's curves, config and evaluation, and episode
+replays as a web page instead (:mod:`benchmarks.browse`).
 """
 
 from __future__ import annotations
@@ -348,8 +351,22 @@ def main(argv=None) -> int:
     ap.add_argument("--no-plot", action="store_true", help="skip comparison.png")
     ap.add_argument("--reference", action="store_true",
                     help="allow writing inside results/ (the committed reference report and figures)")
+    ap.add_argument("--serve", action="store_true", help="serve the results browser (benchmarks.browse) over "
+                    "--results instead of writing the report: tables, curves, configs, evals, episode replays")
+    ap.add_argument("--host", default="127.0.0.1", help="--serve: address to bind (default loopback)")
+    ap.add_argument("--port", type=int, default=8766, help="--serve: TCP port (0: a free one, printed)")
     args = ap.parse_args(argv)
     results = Path(args.results)
+    if args.serve:
+        from benchmarks.browse import serve
+        try:
+            serve(results, args.host, args.port)
+        except ValueError as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
+        except KeyboardInterrupt:
+            pass
+        return 0
     out = Path(args.out) if args.out else results / "README.md"
     try:
         check_output(out, args.reference, "--out" if args.out else f"--out (default for --results {args.results})",

@@ -20,6 +20,12 @@ Run a session::
 ``--fast``        simulated time, as fast as the CPU allows (``sim`` backend with a ``sim`` or
                   ``replay:`` source only).
 
+Serve the web console (live map, start/stop, emergency stop, calibration by clicks; see
+catmouse.turret.console) with the same options as ``run``, plus ``--host``, ``--port``, ``--token``
+and ``--calibration-out``::
+
+    python -m catmouse.turret console --policy scripted:run_away --backend sim --cat-source sim --log runs/turret
+
 Fit a calibration from measured pairs (a CSV with columns ``pan,tilt,x,y``: the servo angles at
 which the dot sat on a floor mark, and the mark's room coordinates)::
 
@@ -107,30 +113,38 @@ def _make_source(spec: str, args, cal, cat_ids):
     raise ValueError(f"--cat-source must be sim, replay:FILE, udp:PORT or vive:PORT, got {spec!r}")
 
 
-def cmd_run(args) -> int:
-    from catmouse.turret.policies import load_policy
-    from catmouse.turret.runtime import FakeClock, RealClock, TurretRuntime
-    from catmouse.turret.safety import SafetyConfig, SafetyLayer, SessionBudget
-
+def _calibration(args):
     if args.calibration:
-        cal = load_calibration(args.calibration)
-    elif args.backend == "sim":
-        cal = simulated_calibration()
-    else:
-        raise CalibrationError(f"--backend {args.backend}: refusing to run uncalibrated; pass --calibration FILE "
-                               "(fit one with `python -m catmouse.turret calibrate`)")
-    cal.require_fitted(args.max_residual)
-    if args.fast:
-        if args.backend != "sim" or not (args.cat_source == "sim" or args.cat_source.startswith("replay:")):
-            raise ValueError("--fast runs in simulated time: it needs --backend sim and a sim or replay: cat source")
-        if args.duration is None:
-            raise ValueError("--fast needs --duration")
+        return load_calibration(args.calibration)
+    if args.backend == "sim":
+        return simulated_calibration()
+    raise CalibrationError(f"--backend {args.backend}: refusing to run uncalibrated; pass --calibration FILE "
+                           "(fit one with `python -m catmouse.turret calibrate`)")
+
+
+def _session_parts(args):
+    """What every session of a command shares: the safety config, the cat ids, the clock and the
+    session budget (one budget, so that rest is enforced across the console's sessions too)."""
+    from catmouse.turret.runtime import FakeClock, RealClock
+    from catmouse.turret.safety import SafetyConfig, SessionBudget
+
     cfg = SafetyConfig.from_dict(json.loads(Path(args.safety).read_text())) if args.safety else SafetyConfig()
     cat_ids = tuple(f"cat_{i}" for i in range(args.cats))
-    clock = FakeClock() if args.fast else RealClock()
-    rng = np.random.default_rng(args.seed)
-    policy = load_policy(args.policy, rng=rng, dot_speed=args.dot_speed)
+    clock = FakeClock() if getattr(args, "fast", False) else RealClock()
     budget = SessionBudget(cfg.session_limit_s, cfg.rest_s, state_path=_state_path(args))
+    return cfg, cat_ids, clock, budget
+
+
+def _build_runtime(args, cal, parts, policy=None, *, log_name=None, keys=False, duration="args", **kw):
+    """One session's runtime: a fresh safety layer (sharing ``parts``' budget), backend, cat source
+    and policy (``args.policy`` unless ``policy`` is given), and the session log."""
+    from catmouse.turret.policies import load_policy
+    from catmouse.turret.runtime import TurretRuntime
+    from catmouse.turret.safety import SafetyLayer
+
+    cfg, cat_ids, clock, budget = parts
+    if policy is None:
+        policy = load_policy(args.policy, rng=np.random.default_rng(args.seed), dot_speed=args.dot_speed)
     safety = SafetyLayer(cal, cfg, cat_ids, budget)
     backend = _make_backend(args, cal, clock)
     try:
@@ -142,14 +156,82 @@ def cmd_run(args) -> int:
     if args.log:
         d = Path(args.log)
         d.mkdir(parents=True, exist_ok=True)
-        log_path = d / (args.name or time.strftime("turret_%Y%m%d-%H%M%S"))
-    rt = TurretRuntime(cal, backend, source, policy, safety, clock, hz=args.hz, duration=args.duration,
-                       dot_speed=args.dot_speed, log_path=log_path, keys=not args.fast,
-                       max_residual_m=args.max_residual, rt_priority=args.rt_priority,
-                       meta={"seed": args.seed, "policy": args.policy, "cat_source": args.cat_source,
-                             "command": " ".join(sys.argv)})
+        log_path = d / (log_name or time.strftime("turret_%Y%m%d-%H%M%S"))
+    return TurretRuntime(cal, backend, source, policy, safety, clock, hz=args.hz,
+                         duration=args.duration if duration == "args" else duration,
+                         dot_speed=args.dot_speed, log_path=log_path, keys=keys,
+                         max_residual_m=args.max_residual, rt_priority=args.rt_priority,
+                         meta={"seed": args.seed, "policy": args.policy, "cat_source": args.cat_source,
+                               "command": " ".join(sys.argv)}, **kw)
+
+
+def cmd_run(args) -> int:
+    cal = _calibration(args)
+    cal.require_fitted(args.max_residual)
+    if args.fast:
+        if args.backend != "sim" or not (args.cat_source == "sim" or args.cat_source.startswith("replay:")):
+            raise ValueError("--fast runs in simulated time: it needs --backend sim and a sim or replay: cat source")
+        if args.duration is None:
+            raise ValueError("--fast needs --duration")
+    rt = _build_runtime(args, cal, _session_parts(args), log_name=args.name, keys=not args.fast)
     summary = rt.run()
     print(json.dumps(summary.to_dict(), indent=2))
+    return 0
+
+
+def cmd_console(args) -> int:
+    """Serve the web console (catmouse.turret.console) until Ctrl-C."""
+    import threading
+
+    from catmouse.turret.console import AIM_HOLD_S, Console, ConsoleServer, is_loopback, make_app, new_token
+
+    import signal
+
+    cal = initial = _calibration(args)
+    parts = _session_parts(args)
+    _, cat_ids, clock, _ = parts
+    token = args.token
+    if token is None and not is_loopback(args.host):
+        token = new_token()
+    name = args.name or time.strftime("console_%Y%m%d-%H%M%S")
+    count = {"play": 0, "aim": 0}
+
+    def make_runtime(mode, policy, calibration, on_tick):
+        count[mode] += 1
+        return _build_runtime(args, calibration, parts, policy, log_name=f"{name}_{mode}{count[mode]}",
+                              duration=None if mode == "aim" else args.duration, on_tick=on_tick,
+                              require_fit=mode == "play")
+
+    w, h = cal.arena.width, cal.arena.height
+    static = {"arena": [w, h], "prohibited": [[list(p) for p in poly] for poly in cal.arena.prohibited],
+              "turret": [cal.pose.x, cal.pose.y], "hz": args.hz, "cats": list(cat_ids), "policy": args.policy,
+              "backend": args.backend, "cat_source": args.cat_source, "duration": args.duration,
+              "calibration_out": args.calibration_out, "aim_hold_s": AIM_HOLD_S}
+    console = Console(make_runtime, cal, initial, args.calibration_out, max_residual_m=args.max_residual,
+                      clock=clock.now, static=static)
+    server = ConsoleServer(make_app(console, token), args.host, args.port)
+    server.start()
+    url = server.url + (f"?token={token}" if token else "")
+    print(f"turret console on {url}", flush=True)
+    if token:
+        print(f"token: {token}  (every state-changing request needs it; the URL above carries it)", flush=True)
+    stop = threading.Event()
+
+    def interrupted(signum, frame):  # between sessions; during one the runtime's LaserGuard handles it
+        raise KeyboardInterrupt
+
+    old = signal.signal(signal.SIGTERM, interrupted)
+    try:
+        console.serve_sessions(stop)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        stop.set()
+        if console.runtime is not None:
+            console.runtime.request_stop("console_exit")
+        server.stop()
+        signal.signal(signal.SIGTERM, old)
+    print("console stopped: laser off, servos home", file=sys.stderr)
     return 0
 
 
@@ -250,32 +332,49 @@ def _backend_args(r: argparse.ArgumentParser) -> None:
     g.add_argument("--baud", type=int, default=115200)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m catmouse.turret", description=__doc__.split("\n\n")[0])
-    sub = p.add_subparsers(dest="cmd", required=True)
-    r = sub.add_parser("run", help="run a turret session")
+def _session_args(r: argparse.ArgumentParser, console: bool) -> None:
+    """The options of a session, shared by ``run`` and ``console``."""
     r.add_argument("--policy", required=True, help="scripted:NAME, builtin:NAME, run:DIR (a learned toy of "
                    "benchmarks.run), a .py file with make_policy(), or module:factory")
     r.add_argument("--backend", required=True, choices=sorted(BACKENDS))
     r.add_argument("--cat-source", required=True)
     r.add_argument("--hz", type=float, default=50.0)
     r.add_argument("--duration", type=float, default=None, help="seconds (default: until stopped)")
-    r.add_argument("--log", default=None, help="directory for the session log")
-    r.add_argument("--name", default=None, help="session log name (default turret_<date-time>)")
-    r.add_argument("--calibration", default=None)
+    r.add_argument("--log", default=None, help="directory for the session logs")
+    r.add_argument("--name", default=None, help="session log name (default turret_<date-time>; the console's "
+                   "sessions are <name>_play1, <name>_aim1, ...)")
+    r.add_argument("--calibration", default=None, help="the calibration JSON (the console's fits start from it)")
     r.add_argument("--max-residual", type=float, default=0.05, help="refuse a calibration worse than this (m)")
     r.add_argument("--safety", default=None, help="JSON file overriding SafetyConfig fields")
     r.add_argument("--state", default=None, help="session-budget state file (rest enforcement across runs)")
     r.add_argument("--cats", type=int, default=1)
     r.add_argument("--seed", type=int, default=0)
     r.add_argument("--dot-speed", type=float, default=4.0, help="m/s at action magnitude 1")
-    r.add_argument("--fast", action="store_true", help="simulated time (sim backend, sim/replay source)")
+    if not console:
+        r.add_argument("--fast", action="store_true", help="simulated time (sim backend, sim/replay source)")
     r.add_argument("--rt-priority", type=int, default=None, help="run the loop under SCHED_FIFO at this priority "
                    "(1-99, needs root/CAP_SYS_NICE) for less jitter")
     r.add_argument("--sim-cat", default="stalker", help="the scripted cat of --cat-source sim (stalker, chaser, "
                    "playmeow, greedy)")
     _backend_args(r)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m catmouse.turret", description=__doc__.split("\n\n")[0])
+    sub = p.add_subparsers(dest="cmd", required=True)
+    r = sub.add_parser("run", help="run a turret session")
+    _session_args(r, console=False)
     r.set_defaults(func=cmd_run)
+    w = sub.add_parser("console", help="serve the web console: live map, start/stop, e-stop, calibration by clicks")
+    _session_args(w, console=True)
+    w.add_argument("--host", default="127.0.0.1", help="address to bind (default loopback; any other needs the "
+                   "token)")
+    w.add_argument("--port", type=int, default=8765, help="TCP port (0: a free one, printed)")
+    w.add_argument("--token", default=None, help="the access token (default: a random one when --host is not "
+                   "loopback, none on loopback)")
+    w.add_argument("--calibration-out", default="turret_calibration.json",
+                   help="where the page's Save writes the fitted calibration (and <stem>_pairs.csv)")
+    w.set_defaults(func=cmd_console)
     c = sub.add_parser("calibrate", help="fit a calibration to measured (angles, floor point) pairs")
     c.add_argument("pairs")
     c.add_argument("--initial", default=None, help="calibration JSON with the tape-measured pose")

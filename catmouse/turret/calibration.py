@@ -303,6 +303,8 @@ def simulated_calibration() -> Calibration:
 def _as_pairs(angles: Any, points: Any, need: int) -> tuple[np.ndarray, np.ndarray]:
     a = np.asarray(angles, dtype=np.float64)
     p = np.asarray(points, dtype=np.float64)
+    if a.size == 0 and p.size == 0:
+        raise CalibrationError(f"this fit needs at least {need} measured pairs, got 0")
     if a.ndim != 2 or a.shape[1] != 2:
         raise CalibrationError(f"angles must have shape (N, 2) (servo pan, tilt in degrees), got {a.shape}")
     if p.shape != a.shape:

@@ -40,8 +40,8 @@ from typing import Any, Callable, Protocol
 
 import numpy as np
 
-__all__ = ["TurretObservation", "Policy", "ScriptedDot", "BehaviourToy", "LearnedToy", "SCRIPTED", "load_policy",
-           "unit_action"]
+__all__ = ["TurretObservation", "Policy", "ScriptedDot", "AimPolicy", "BehaviourToy", "LearnedToy", "SCRIPTED",
+           "load_policy", "unit_action"]
 
 
 @dataclass(frozen=True)
@@ -129,6 +129,18 @@ class ScriptedDot:
 
 
 SCRIPTED = frozenset({"still", "circle", "figure8", "runaway", "wander"})
+
+
+class AimPolicy:
+    """Calibration aiming (the web console): the dot goes to :attr:`point` at full speed and
+    stays there; it holds still while :attr:`point` is ``None``. Another thread sets the point."""
+
+    def __init__(self) -> None:
+        self.point: tuple[float, float] | None = None
+
+    def act(self, obs: TurretObservation) -> tuple[float, float]:
+        p = self.point
+        return (0.0, 0.0) if p is None else _toward(obs, *p)
 
 
 def _behaviour_toys() -> dict:

@@ -43,8 +43,8 @@ from catmouse.turret.calibration import Calibration
 from catmouse.turret.policies import Policy, TurretObservation
 from catmouse.turret.safety import CatFix, SafetyLayer
 
-__all__ = ["RealClock", "FakeClock", "LoopStats", "HostWatchdog", "LaserGuard", "RunSummary", "TurretRuntime",
-           "turret_columns", "realtime_on", "realtime_off"]
+__all__ = ["RealClock", "FakeClock", "LoopStats", "HostWatchdog", "LaserGuard", "RunSummary", "TickView",
+           "TurretRuntime", "turret_columns", "realtime_on", "realtime_off"]
 
 log = logging.getLogger("catmouse.turret.runtime")
 
@@ -250,6 +250,42 @@ class RunSummary:
         return dict(self.__dict__)
 
 
+@dataclass(frozen=True)
+class TickView:
+    """What one tick did, handed to ``on_tick`` (the web console's live map reads it).
+
+    Attributes:
+        t: seconds since the session started (the log's ``t``).
+        duration: the session's planned length (s), ``None`` when it runs until stopped.
+        cats: per cat ``(id, x, y, tracked)``: its last accepted position (``None`` before the first
+            fix) and whether a fresh fix was in hand this tick.
+        keepout: the safety layer's head keep-out circles ``(x, y, radius)``.
+        dot: where the dot is (m), from the servos' angles.
+        target: the floor target after the safety layer.
+        laser_on: the laser state sent this tick.
+        reasons: the interventions in force this tick.
+        latched: the latched stop in force (``SafetyLayer.latched``), or ``None``.
+        pan, tilt: the commanded servo angles (deg); ``settled`` when the servos sit on them.
+        session_s, session_limit_s, rest_left_s: the session budget.
+    """
+
+    t: float
+    duration: float | None
+    cats: tuple
+    keepout: tuple
+    dot: tuple[float, float] | None
+    target: tuple[float, float]
+    laser_on: bool
+    reasons: tuple[str, ...]
+    latched: str | None
+    pan: float
+    tilt: float
+    settled: bool
+    session_s: float
+    session_limit_s: float
+    rest_left_s: float
+
+
 def turret_columns(cat_ids: Sequence[str]) -> list[str]:
     """The runtime's log columns: the standard ones for the cats and ``mouse_0`` (the dot), the
     turret columns, and ``<cat>_tracked`` (1 when a fresh fix of that cat was in hand)."""
@@ -278,7 +314,9 @@ class TurretRuntime:
     """One turret session (see the module docstring).
 
     Args:
-        calibration: the installation; must be fitted (:meth:`Calibration.require_fitted`).
+        calibration: the installation; must be fitted (:meth:`Calibration.require_fitted`) unless
+            ``require_fit`` is False (the console's calibration aiming, on a tape-measured guess:
+            the safety layer still applies, with that guess).
         backend: the servos and the laser.
         source: the cat positions (``read(now) -> list[CatFix]``).
         policy: the dot policy (``act(obs) -> (ax, ay)``).
@@ -298,14 +336,18 @@ class TurretRuntime:
         rt_priority: run the loop under ``SCHED_FIFO`` at this priority (1–99; needs root or
             CAP_SYS_NICE, Linux only) and freeze the garbage collector's older generations, for
             less jitter on a busy machine. Refused permissions are logged, not fatal.
+        on_tick: called at the end of every tick with a :class:`TickView` (on the loop's thread:
+            it must be quick; the console only stores it).
     """
 
     def __init__(self, calibration: Calibration, backend: ServoBackend, source: Any, policy: Policy,
                  safety: SafetyLayer, clock: Any, *, hz: float = 50.0, duration: float | None = None,
                  dot_speed: float = 4.0, log_path: str | os.PathLike | None = None, meta: dict | None = None,
                  keys: bool = False, max_residual_m: float = 0.05, host_watchdog: bool | None = None,
-                 preposition_s: float = 1.0, rt_priority: int | None = None) -> None:
-        calibration.require_fitted(max_residual_m)
+                 preposition_s: float = 1.0, rt_priority: int | None = None, on_tick=None,
+                 require_fit: bool = True) -> None:
+        if require_fit:
+            calibration.require_fitted(max_residual_m)
         if not (isinstance(hz, (int, float)) and 1 <= hz <= 500):
             raise ValueError(f"hz must be within 1..500, got {hz!r}")
         if duration is not None and not (isinstance(duration, (int, float)) and duration > 0 and math.isfinite(duration)):
@@ -326,6 +368,7 @@ class TurretRuntime:
         self.lock = threading.Lock()
         self._stop_reason: str | None = None
         self.host_watchdog = clock.realtime if host_watchdog is None else host_watchdog
+        self.on_tick = on_tick
         self.cat_ids = safety.cat_ids
         self.columns = turret_columns(self.cat_ids)
 
@@ -333,6 +376,19 @@ class TurretRuntime:
     def request_stop(self, reason: str = "stopped") -> None:
         if self._stop_reason is None:
             self._stop_reason = reason
+
+    def estop(self, reason: str = "api") -> None:
+        """Latch the emergency stop from another thread: the next tick has the laser off (and every
+        tick until :meth:`SafetyLayer.reset`), and the laser goes off at once if the loop is not
+        talking to the backend right now."""
+        self.safety.estop(reason)
+        if self.lock.acquire(blocking=False):
+            try:
+                self.backend.laser(False)
+            except Exception:  # the next tick sends it again
+                pass
+            finally:
+                self.lock.release()
 
     def _keys_thread(self) -> None:
         for line in sys.stdin:
@@ -474,6 +530,8 @@ class TurretRuntime:
                 # 5. log
                 if writer is not None:
                     writer.write(self._row(t, cats, tracked, last_dot, dot_vel, d, actual, new))
+                if self.on_tick is not None:
+                    self.on_tick(self._view(t, start, cats, tracked, last_dot, target, d, actual))
                 stats.work.append(time.perf_counter() - work0)
 
                 if "session_limit" in reasons:
@@ -555,6 +613,17 @@ class TurretRuntime:
             clock.sleep_until(t)
             t = clock.now()
         return target
+
+    def _view(self, t, now, cats, tracked, dot, target, d, actual) -> TickView:
+        budget = self.safety.budget
+        return TickView(
+            t=t, duration=self.duration,
+            cats=tuple((c, None if cats.last[c] is None else (cats.last[c][1], cats.last[c][2]), c in tracked)
+                       for c in self.cat_ids),
+            keepout=self.safety.keepout_circles(), dot=dot, target=target, laser_on=d.laser_on,
+            reasons=tuple(d.reasons), latched=self.safety.latched, pan=d.pan, tilt=d.tilt,
+            settled=max(abs(actual[0] - d.pan), abs(actual[1] - d.tilt)) < 0.5,
+            session_s=budget.active_s, session_limit_s=budget.limit_s, rest_left_s=budget.rest_left(now))
 
     def _session_meta(self) -> dict:
         cal = self.cal

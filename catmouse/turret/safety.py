@@ -294,6 +294,10 @@ class SessionBudget:
     def resting(self) -> bool:
         return self._rest_until is not None
 
+    def rest_left(self, now: float) -> float:
+        """Seconds of the rest in force still to go at ``now`` (0 when not resting)."""
+        return 0.0 if self._rest_until is None else max(0.0, self._rest_until - now)
+
     def tick(self, now: float) -> str | None:
         """Advance to ``now``; the reason the laser must be off, or ``None``."""
         if self._last_now is None:
@@ -417,6 +421,23 @@ class SafetyLayer:
             if 0.0 <= now - tr.received <= self.cfg.fix_fresh_s:
                 out[cid] = (tr.x, tr.y)
         return out
+
+    def keepout_circles(self) -> tuple[tuple[float, float, float], ...]:
+        """The head keep-out circles ``(x, y, radius)`` of the tracked cats, as :meth:`step` places
+        them at the time of each cat's last fix (the head ahead of the body along its heading; a
+        cat without a heading gets the circle around the body, widened by the head offset)."""
+        cfg = self.cfg
+        out = []
+        for cid in self.cat_ids:
+            tr = self._tracks.get(cid)
+            if tr is None:
+                continue
+            if tr.heading is None:
+                out.append((tr.x, tr.y, cfg.keepout_radius + cfg.head_offset))
+            else:
+                out.append((tr.x + cfg.head_offset * math.cos(tr.heading),
+                            tr.y + cfg.head_offset * math.sin(tr.heading), cfg.keepout_radius))
+        return tuple(out)
 
     def ingest(self, now: float, fixes: Sequence[CatFix]) -> None:
         """Take in cat fixes before the next :meth:`step` (which also accepts them directly); the
