@@ -278,14 +278,16 @@ class Console:
         return {"calibration": str(out), "pairs": str(pairs_csv_path(out)), "in_use": used}
 
     # -- the session loop ---------------------------------------------------------------------
-    def serve_sessions(self, stop: threading.Event) -> None:
-        """Run the sessions the page asks for, one at a time, until ``stop`` is set or a session
-        ends on a signal (Ctrl-C, SIGTERM)."""
-        while not stop.is_set():
+    def serve_sessions(self, stop: threading.Event, max_sessions: int | None = None) -> None:
+        """Run the sessions the page asks for, one at a time, until ``stop`` is set, a session
+        ends on a signal (Ctrl-C, SIGTERM), or ``max_sessions`` have run."""
+        n = 0
+        while not stop.is_set() and (max_sessions is None or n < max_sessions):
             try:
                 mode = self._queue.get(timeout=0.1)
             except queue.Empty:
                 continue
+            n += 1
             if self._run_one(mode).startswith("signal_"):
                 return
 
