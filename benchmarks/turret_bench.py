@@ -168,8 +168,48 @@ def bare_loop(seconds: float, rt_priority: int | None = None, hz: float = 50.0) 
             "steal_jiffies": None if steal0 is None else steal1 - steal0}
 
 
-def bench_jitter(seconds: float, rt_priority: int | None = None, baseline: bool = True) -> dict:
-    import logging
+def _page_client(url: str, ready, stop) -> str:
+    """Keep a page on the console until ``stop``: headless Chromium (Playwright) when there is one,
+    else a plain server-sent-events reader. Returns what was connected."""
+    import shutil
+    import threading
+    import urllib.request
+
+    exe = next((shutil.which(n) for n in ("chromium", "chromium-browser", "google-chrome") if shutil.which(n)), None)
+    kind = []
+
+    def chromium():
+        from playwright.sync_api import sync_playwright
+        with sync_playwright() as pw:
+            b = pw.chromium.launch(executable_path=exe, headless=True)
+            page = b.new_page()
+            page.goto(url)
+            page.wait_for_function("() => document.getElementById('conn').textContent === 'live'")
+            kind.append("chromium")
+            ready.set()
+            while not stop.wait(0.5):
+                pass
+            b.close()
+
+    def sse():
+        with urllib.request.urlopen(url + "api/events", timeout=30) as r:
+            kind.append("sse-reader")
+            ready.set()
+            while not stop.is_set():
+                r.readline()
+
+    import importlib.util
+
+    target = chromium if exe and importlib.util.find_spec("playwright") else sse
+    threading.Thread(target=target, name="bench-page", daemon=True).start()
+    if not ready.wait(60):
+        raise RuntimeError("no page connected to the console within 60 s")
+    return kind[0]
+
+
+def _jitter_run(seconds: float, rt_priority: int | None, console: bool) -> tuple:
+    """One real-time run of the loop; with ``console``, under the web console with a page connected."""
+    import threading
 
     from catmouse.turret.backends import SimulatedServos
     from catmouse.turret.calibration import simulated_calibration
@@ -177,15 +217,45 @@ def bench_jitter(seconds: float, rt_priority: int | None = None, baseline: bool 
     from catmouse.turret.runtime import RealClock, TurretRuntime
     from catmouse.turret.safety import SafetyLayer
 
-    logging.getLogger("catmouse.turret.safety").setLevel(logging.ERROR)
     cal = simulated_calibration()
     clock = RealClock()
-    steal0 = _steal_jiffies()
     with tempfile.TemporaryDirectory() as d:
-        rt = TurretRuntime(cal, SimulatedServos(clock.now), _SyntheticCat(clock), ScriptedDot("runaway"),
-                           SafetyLayer(cal), clock, hz=50.0, duration=seconds, log_path=Path(d) / "jitter",
-                           rt_priority=rt_priority)
-        s = rt.run()
+        def make(mode="play", policy=None, calibration=cal, on_tick=None):
+            return TurretRuntime(cal, SimulatedServos(clock.now), _SyntheticCat(clock), ScriptedDot("runaway"),
+                                 SafetyLayer(cal), clock, hz=50.0, duration=seconds, log_path=Path(d) / "jitter",
+                                 rt_priority=rt_priority, on_tick=on_tick)
+
+        if not console:
+            return make().run(), None
+        from catmouse.turret.console import Console, ConsoleServer, make_app
+        con = Console(make, cal, cal, Path(d) / "cal.json", clock=clock.now,
+                      static={"arena": [cal.arena.width, cal.arena.height], "prohibited": [], "turret": [2.0, 0.0],
+                              "hz": 50.0, "cats": ["cat_0"], "policy": "builtin:runaway", "backend": "sim",
+                              "cat_source": "synthetic", "duration": seconds})
+        server = ConsoleServer(make_app(con), "127.0.0.1", 0)
+        server.start()
+        ready, stop = threading.Event(), threading.Event()
+        try:
+            client = _page_client(server.url, ready, stop)
+            con.start()
+            con.serve_sessions(threading.Event(), max_sessions=1)
+        finally:
+            stop.set()
+            server.stop()
+        s = con.sessions[0]
+        if s["end_reason"] != "duration":
+            raise RuntimeError(f"the console's session ended by {s['end_reason']}")
+        return con.last_summary, client
+
+
+def bench_jitter(seconds: float, rt_priority: int | None = None, baseline: bool = True,
+                 console: bool = False) -> dict:
+    import logging
+
+    logging.getLogger("catmouse.turret.safety").setLevel(logging.ERROR)
+    logging.getLogger("catmouse.turret.console").setLevel(logging.ERROR)
+    steal0 = _steal_jiffies()
+    s, client = _jitter_run(seconds, rt_priority, console)
     steal1 = _steal_jiffies()
     t = s.loop_timing
     try:
@@ -196,6 +266,14 @@ def bench_jitter(seconds: float, rt_priority: int | None = None, baseline: bool 
            "steal_jiffies": None if steal0 is None else steal1 - steal0,
            "laser_on_fraction": s.laser_on_fraction, "interventions": s.interventions,
            "target_max_period_s": 0.025, "pass": t["max_period_s"] <= 0.025 and s.host_watchdog_trips == 0}
+    if console:
+        # the same loop without the console, right after: the console's cost is the difference
+        plain, _ = _jitter_run(seconds, rt_priority, False)
+        p = plain.loop_timing
+        extra = t["mean_work_s"] - p["mean_work_s"]
+        out.update({"console": True, "page": client, "without_console": p,
+                    "console_extra_work_per_tick_s": extra, "target_console_extra_work_s": 0.001,
+                    "console_pass": extra < 0.001})
     if baseline:
         out["platform_bare_loop"] = bare_loop(seconds, rt_priority)
     return out
@@ -389,6 +467,8 @@ def main(argv=None) -> int:
     p.add_argument("what", nargs="?", default="all", choices=["speed", "jitter", "hil", "all"])
     p.add_argument("--seconds", type=float, default=300.0, help="jitter: seconds of real-time running")
     p.add_argument("--rt-priority", type=int, default=None, help="jitter: SCHED_FIFO priority for the loop")
+    p.add_argument("--console", action="store_true", help="jitter: under the web console with a page connected "
+                   "(headless Chromium if found, else an event-stream reader), then the same run without it")
     p.add_argument("--no-baseline", action="store_true",
                    help="jitter: skip the platform's bare loop (same clock, rate, priority and duration, no work)")
     p.add_argument("--name", default=None, help="result file name (default: the benchmark's name)")
@@ -415,7 +495,7 @@ def main(argv=None) -> int:
         if w == "speed":
             res = bench_speed(a.calls)
         elif w == "jitter":
-            res = bench_jitter(a.seconds, a.rt_priority, baseline=not a.no_baseline)
+            res = bench_jitter(a.seconds, a.rt_priority, baseline=not a.no_baseline, console=a.console)
         else:
             res = bench_hil(a.episodes, a.max_seconds, a.cat, a.toy,
                             learned=None if a.learned == "none" else a.learned, plot=not a.no_write)

@@ -133,6 +133,7 @@ class Console:
         self.fitted: Calibration | None = None
         self.saved: str | None = None
         self.sessions: list[dict] = []
+        self.last_summary = None  # the RunSummary of the last session that ran to its end
         self.events: deque = deque(maxlen=30)
 
     # -- bookkeeping --------------------------------------------------------------------------
@@ -313,6 +314,7 @@ class Console:
             summary = rt.run()
         except Exception as e:  # the runtime has turned the laser off and closed the backend
             error = f"{type(e).__name__}: {e}"
+        self.last_summary = summary
         with self._lock:
             latched = rt.safety.latched
             if latched and latched.startswith("estop:"):

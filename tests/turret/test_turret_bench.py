@@ -44,3 +44,13 @@ def test_hil_tiny_with_the_best_learned_toy(tmp_path, monkeypatch):
     assert (tmp_path / "hil.png").exists()
     res = turret_bench.bench_hil(episodes=1, max_seconds=1.0, cat="stalker", toy="run_away", plot=False)
     assert "learned" not in res
+
+
+def test_jitter_with_the_console_and_a_page_connected():
+    pytest.importorskip("fastapi")
+    res = turret_bench.bench_jitter(1.0, baseline=False, console=True)
+    assert res["console"] is True and res["page"] in ("chromium", "sse-reader")
+    assert abs(res["loop_timing"]["ticks"] - 50) <= 2 and abs(res["without_console"]["ticks"] - 50) <= 2
+    extra = res["console_extra_work_per_tick_s"]
+    assert extra == res["loop_timing"]["mean_work_s"] - res["without_console"]["mean_work_s"]
+    assert res["console_pass"] == (extra < 0.001)
