@@ -181,11 +181,10 @@ def cmd_run(args) -> int:
 
 def cmd_console(args) -> int:
     """Serve the web console (catmouse.turret.console) until Ctrl-C."""
+    import signal
     import threading
 
     from catmouse.turret.console import AIM_HOLD_S, Console, ConsoleServer, is_loopback, make_app, new_token
-
-    import signal
 
     cal = initial = _calibration(args)
     parts = _session_parts(args)

@@ -15,7 +15,8 @@ Guards around the loop, none of which the policy can reach:
 * :class:`HostWatchdog`: a thread that turns the laser off and homes the servos when the loop has
   not fed it for 500 ms (a stalled host), and latches the emergency stop.
 * Keys (when stdin is a terminal): ``e`` + Enter latches the emergency stop, ``r`` resets it,
-  ``q`` ends the session.
+  ``q`` ends the session. Another thread (the web console) latches it with
+  :meth:`TurretRuntime.estop` and watches the session through ``on_tick``.
 
 Time comes from a clock object: :class:`RealClock` for real time, :class:`FakeClock` to run a
 simulated backend and source faster than real time (tests, benchmarks).
@@ -257,8 +258,8 @@ class TickView:
     Attributes:
         t: seconds since the session started (the log's ``t``).
         duration: the session's planned length (s), ``None`` when it runs until stopped.
-        cats: per cat ``(id, x, y, tracked)``: its last accepted position (``None`` before the first
-            fix) and whether a fresh fix was in hand this tick.
+        cats: per cat ``(id, (x, y), tracked)``: its last accepted position (``None`` before the
+            first fix) and whether a fresh fix was in hand this tick.
         keepout: the safety layer's head keep-out circles ``(x, y, radius)``.
         dot: where the dot is (m), from the servos' angles.
         target: the floor target after the safety layer.
