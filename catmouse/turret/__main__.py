@@ -219,7 +219,9 @@ def cmd_console(args) -> int:
     def interrupted(signum, frame):  # between sessions; during one the runtime's LaserGuard handles it
         raise KeyboardInterrupt
 
-    old = signal.signal(signal.SIGTERM, interrupted)
+    # Installed explicitly, SIGINT too: a process started in the background by a shell inherits
+    # SIGINT ignored, and the console must still stop on it.
+    old = {s: signal.signal(s, interrupted) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
         console.serve_sessions(stop)
     except KeyboardInterrupt:
@@ -229,7 +231,8 @@ def cmd_console(args) -> int:
         if console.runtime is not None:
             console.runtime.request_stop("console_exit")
         server.stop()
-        signal.signal(signal.SIGTERM, old)
+        for s, h in old.items():
+            signal.signal(s, h)
     print("console stopped: laser off, servos home", file=sys.stderr)
     return 0
 

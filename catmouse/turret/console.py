@@ -378,6 +378,7 @@ def make_app(console: Console, token: str | None = None, push_hz: float = 10.0):
     from pydantic import BaseModel, ConfigDict, Field
 
     app = FastAPI(title="catmouse turret console", docs_url=None, redoc_url=None)
+    app.state.closing = threading.Event()  # set by ConsoleServer.stop: the event streams end
     w, h = console.calibration.arena.width, console.calibration.arena.height
 
     class Body(BaseModel):
@@ -447,7 +448,7 @@ def make_app(console: Console, token: str | None = None, push_hz: float = 10.0):
     async def events(request: Request):
         async def stream():
             last = -1
-            while not await request.is_disconnected():
+            while not app.state.closing.is_set() and not await request.is_disconnected():
                 seq, text = console.snapshot_json()
                 if seq != last:
                     last = seq
@@ -525,6 +526,7 @@ class ConsoleServer:
             self.sock.close()
             raise ValueError(f"cannot listen on {host}:{port}: {e}") from None
         self.host, self.port = host, self.sock.getsockname()[1]
+        self.app = app
         self.server = uvicorn.Server(uvicorn.Config(app, log_level="warning", timeout_graceful_shutdown=1,
                                                     access_log=False))
         self.thread = threading.Thread(target=self.server.run, kwargs={"sockets": [self.sock]},
@@ -544,6 +546,9 @@ class ConsoleServer:
             time.sleep(0.02)
 
     def stop(self) -> None:
+        closing = getattr(self.app.state, "closing", None)
+        if closing is not None:
+            closing.set()
         self.server.should_exit = True
         self.thread.join(timeout=5.0)
         self.sock.close()

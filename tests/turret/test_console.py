@@ -213,3 +213,41 @@ def test_tick_view_matches_the_log(tmp_path):
     assert [v.cats[0][1] for v in views[:1]] == [(3.6, 2.6)]
     assert views[-1].keepout and views[-1].keepout[0][2] == pytest.approx(0.2 + 0.15)  # no heading: widened
     assert views[-1].duration == 2.0 and views[-1].session_limit_s == 1200.0 and views[-1].rest_left_s == 0.0
+
+
+def test_the_console_command_stops_on_sigint_even_when_started_with_it_ignored(tmp_path):
+    """A shell starts background jobs with SIGINT ignored; the console still stops on it between
+    sessions, and says so (during a session the runtime's LaserGuard handles it, as in `run`)."""
+    import os
+    import re
+    import signal
+    import subprocess
+    import sys
+    import urllib.request
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    out = tmp_path / "out.txt"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "catmouse.turret", "console", "--policy", "builtin:runaway", "--backend", "sim",
+         "--cat-source", "sim", "--port", "0", "--log", str(tmp_path), "--name", "c",
+         "--calibration-out", str(tmp_path / "cal.json")],
+        cwd=root, stdout=out.open("w"), stderr=subprocess.STDOUT, env={**os.environ, "PYTHONUNBUFFERED": "1"},
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
+    try:
+        _wait(lambda: "http://" in out.read_text(), timeout=60)
+        url = re.search(r"(http://\S+)", out.read_text()).group(1)
+        urllib.request.urlopen(urllib.request.Request(url + "api/start", method="POST", data=b""), timeout=10)
+        _wait(lambda: b'"mode": "play"' in urllib.request.urlopen(url + "api/state", timeout=10).read(), timeout=30)
+        urllib.request.urlopen(urllib.request.Request(url + "api/stop", method="POST", data=b""), timeout=10)
+        _wait(lambda: b'"mode": "idle"' in urllib.request.urlopen(url + "api/state", timeout=10).read(), timeout=30)
+        proc.send_signal(signal.SIGINT)  # between sessions: the console's own handler
+        assert proc.wait(30) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    from catmouse.data.sessionlog import read_session
+
+    assert read_session(tmp_path / "c_play1").meta["end_reason"] == "console_stop"
+    assert "console stopped: laser off, servos home" in out.read_text()
