@@ -184,7 +184,7 @@ def test_console_calibration_by_clicks_round_trips_to_the_cli_file(browser, tmp_
         page.goto(srv.url)
         _text_is(page, "#conn", "live")
         for x, y in points:
-            px, py = page.evaluate("([x, y]) => consoleMap.toCanvas(x, y)", [x, y])
+            px, py = page.evaluate("([x, y]) => consoleMap.toClient(x, y)", [x, y])
             page.click("#map", position={"x": px, "y": py})
             mark = [float(page.input_value("#mark-x")), float(page.input_value("#mark-y"))]  # the click, in m
             page.wait_for_function(  # the pushed state: aiming at this click, servos there, laser on
