@@ -274,6 +274,7 @@ def test_results_page_shows_every_run_and_plays_a_replay(browser, tmp_path):
         assert cells[0] == want["algos"][0]["name"] and cells[2] == want["algos"][0]["cells"]["duration (s)"]
         assert "±" in cells[2]
         page.wait_for_function("() => [...document.querySelectorAll('#view img')].every(i => i.complete && i.naturalWidth > 0)")
+        page.screenshot(path=str(_shots(tmp_path) / "results_task.png"))
         # a run: curves, config, eval, and a replay
         page.click("details.task:has-text('cat_and_mouse-v0') details.algo:has-text('qlearning') > summary")
         page.click("a[data-run='cat_and_mouse-v0/qlearning/seed_0']")
