@@ -102,12 +102,14 @@ class Console:
         make_runtime: ``make_runtime(mode, policy, calibration, on_tick) -> TurretRuntime`` builds
             one session: ``mode`` is ``"play"`` (``policy`` None: the command line's policy) or
             ``"aim"`` (``policy`` the console's :class:`AimPolicy`).
-        calibration: the calibration sessions run with.
-        initial: the guess a calibration fit starts from (``--calibration``, or the simulated
-            turret's); also what aim sessions use until a fitted calibration is saved.
+        calibration: the calibration sessions run with (play and aim; aim sessions also run on
+            an unfitted guess).
+        initial: the guess every calibration fit starts from (``--calibration``, or the simulated
+            turret's), so that ``calibrate PAIRS --initial`` that file writes what "save" wrote.
         calibration_out: where "save" writes the fitted calibration (and its pairs CSV).
         max_residual_m: a saved fit at most this good becomes the sessions' calibration.
         clock: the runtime's clock function (for the times of commands).
+        static: what the page shows of the setup (arena, zones, turret, options), as given.
     """
 
     def __init__(self, make_runtime: Callable, calibration: Calibration, initial: Calibration,
@@ -272,7 +274,7 @@ class Console:
             self.saved = str(out)
             used = cal.fit.rms_m <= self.max_residual_m
             if used:
-                self.calibration = self.initial = cal
+                self.calibration = cal
             self._changed()
         self.event(f"saved {out} and {pairs_csv_path(out).name}"
                    + ("; sessions now use it" if used else "; residual too large to run with"))
@@ -296,8 +298,8 @@ class Console:
         """Run one session; its end reason."""
         try:
             with self._lock:
-                rt = self._make_runtime(mode, self.aim_policy if mode == "aim" else None,
-                                        self.calibration if mode == "play" else self.initial, self.on_tick)
+                rt = self._make_runtime(mode, self.aim_policy if mode == "aim" else None, self.calibration,
+                                        self.on_tick)
                 if self.latched:
                     rt.safety.estop(self.latched.split(":", 1)[-1])
                 self.runtime, self.mode, self._view = rt, mode, None
