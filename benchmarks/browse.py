@@ -159,7 +159,7 @@ def serve(results: Path, host: str = "127.0.0.1", port: int = 8766, cache: Path 
     sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
     try:
         sock.bind((host, port))
-    except OSError as e:
+    except (OSError, OverflowError) as e:
         sock.close()
         raise ValueError(f"cannot listen on {host}:{port}: {e}") from None
     with tempfile.TemporaryDirectory(prefix="catmouse-replays-") as tmp:

@@ -186,7 +186,10 @@ def cmd_console(args) -> int:
 
     from catmouse.turret.console import AIM_HOLD_S, Console, ConsoleServer, is_loopback, make_app, new_token
 
+    from catmouse.turret.policies import load_policy
+
     cal = initial = _calibration(args)
+    load_policy(args.policy, rng=np.random.default_rng(args.seed), dot_speed=args.dot_speed)  # fail now, not at Start
     parts = _session_parts(args)
     _, cat_ids, clock, _ = parts
     token = args.token

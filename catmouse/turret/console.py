@@ -524,7 +524,7 @@ class ConsoleServer:
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         try:
             self.sock.bind((host, port))
-        except OSError as e:
+        except (OSError, OverflowError) as e:
             self.sock.close()
             raise ValueError(f"cannot listen on {host}:{port}: {e}") from None
         self.host, self.port = host, self.sock.getsockname()[1]

@@ -251,3 +251,11 @@ def test_the_console_command_stops_on_sigint_even_when_started_with_it_ignored(t
 
     assert read_session(tmp_path / "c_play1").meta["end_reason"] == "console_stop"
     assert "console stopped: laser off, servos home" in out.read_text()
+
+
+def test_console_command_refuses_bad_options_before_serving(tmp_path, capsys):
+    base = ["console", "--backend", "sim", "--cat-source", "sim", "--calibration-out", str(tmp_path / "c.json")]
+    assert cli.main([*base, "--policy", "builtin:runaway", "--port", "99999"]) == 2
+    assert "cannot listen on 127.0.0.1:99999" in capsys.readouterr().err
+    assert cli.main([*base, "--policy", "nope:x", "--port", "0"]) == 2
+    assert "policy nope:x" in capsys.readouterr().err
