@@ -48,10 +48,11 @@ def tree(results: Path) -> dict:
             runs = []
             for seed in sorted(g["seeds"] + g["unfinished"]):
                 rdir = tdir / algo / f"seed_{seed}"
+                entries = sorted(rdir.iterdir())
                 runs.append({
                     "id": _rel(results, rdir), "seed": seed, "finished": seed in g["seeds"],
-                    "figures": [_rel(results, f) for f in sorted(rdir.iterdir()) if f.suffix in FIGURES],
-                    "files": [f.name for f in sorted(rdir.iterdir()) if f.is_file()],
+                    "figures": [_rel(results, f) for f in entries if f.suffix in FIGURES],
+                    "files": [f.name for f in entries if f.is_file()],
                 })
             algos.append({"name": algo, "seeds": len(g["evals"]), "cells": cells, "runs": runs})
         tasks.append({

@@ -44,7 +44,6 @@ import io
 import ipaddress
 import json
 import logging
-import math
 import os
 import queue
 import secrets
@@ -52,10 +51,11 @@ import socket
 import threading
 import time
 from collections import deque
-from dataclasses import asdict
 from pathlib import Path
 from typing import Callable
 
+from catmouse.config import jsonable
+from catmouse.data.atomic import write_text_atomic
 from catmouse.turret.calibration import Calibration, CalibrationError, fit_calibration, save_calibration
 from catmouse.turret.policies import AimPolicy
 from catmouse.turret.runtime import TickView
@@ -87,12 +87,6 @@ def pairs_csv_path(calibration_out: str | os.PathLike) -> Path:
     """Where the console writes the recorded pairs next to the calibration file it saves."""
     p = Path(calibration_out)
     return p.with_name(p.stem + "_pairs.csv")
-
-
-def _write_atomic(path: Path, text: str) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)
 
 
 class Console:
@@ -269,7 +263,7 @@ class Console:
             w = csv.writer(buf, lineterminator="\n")
             w.writerow(["pan", "tilt", "x", "y"])
             w.writerows([[repr(v) for v in p] for p in pairs])
-            _write_atomic(pairs_csv_path(out), buf.getvalue())
+            write_text_atomic(pairs_csv_path(out), buf.getvalue())
             save_calibration(cal, out)
             self.saved = str(out)
             used = cal.fit.rms_m <= self.max_residual_m
@@ -336,7 +330,7 @@ class Console:
             v = self._view
             tick = None
             if v is not None:
-                tick = asdict(v)
+                tick = jsonable(v)
                 tick["cats"] = [{"id": c, "pos": p, "tracked": tr} for c, p, tr in v.cats]
                 tick["time_left"] = None if v.duration is None else max(0.0, v.duration - v.t)
             fit = None if self.fitted is None else self.fitted.fit.to_dict()
@@ -357,14 +351,10 @@ class Console:
         seq = self._seq
         with self._lock:
             if seq != self._snap_seq:
-                self._snap_seq, self._snap = seq, json.dumps(self.snapshot(), allow_nan=False, default=_jsonable)
+                # jsonable: an infinite fit residual (a pair whose beam misses the floor) is "inf",
+                # not a value that strict JSON refuses
+                self._snap_seq, self._snap = seq, json.dumps(jsonable(self.snapshot()), allow_nan=False)
             return self._snap_seq, self._snap
-
-
-def _jsonable(o):
-    if isinstance(o, float) and not math.isfinite(o):
-        return None
-    raise TypeError(f"{type(o).__name__} is not JSON serialisable")
 
 
 # ------------------------------------------------------------------------------------------------

@@ -259,3 +259,19 @@ def test_console_command_refuses_bad_options_before_serving(tmp_path, capsys):
     assert "cannot listen on 127.0.0.1:99999" in capsys.readouterr().err
     assert cli.main([*base, "--policy", "nope:x", "--port", "0"]) == 2
     assert "policy nope:x" in capsys.readouterr().err
+
+
+def test_snapshot_is_strict_json_with_an_infinite_residual(tmp_path):
+    """A fit whose residual is infinite (a pair's beam misses the floor) must not break the pushes."""
+    import json
+    from dataclasses import replace
+
+    from catmouse.turret.calibration import FitReport
+
+    console, _ = _console(tmp_path)
+    cal = simulated_calibration()
+    console.fitted = replace(cal, fit=FitReport("full", 6, math.inf, math.inf, 1.0, 2.0))
+    console._changed()
+    _, text = console.snapshot_json()
+    fit = json.loads(text)["calibration"]["fit"]
+    assert fit["rms_m"] == "inf" and fit["n_points"] == 6
