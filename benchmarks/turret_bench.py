@@ -171,6 +171,7 @@ def bare_loop(seconds: float, rt_priority: int | None = None, hz: float = 50.0) 
 def _page_client(url: str, ready, stop) -> str:
     """Keep a page on the console until ``stop``: headless Chromium (Playwright) when there is one,
     else a plain server-sent-events reader. Returns what was connected."""
+    import importlib.util
     import shutil
     import threading
     import urllib.request
@@ -197,8 +198,6 @@ def _page_client(url: str, ready, stop) -> str:
             ready.set()
             while not stop.is_set():
                 r.readline()
-
-    import importlib.util
 
     target = chromium if exe and importlib.util.find_spec("playwright") else sse
     threading.Thread(target=target, name="bench-page", daemon=True).start()
