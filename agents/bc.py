@@ -6,7 +6,10 @@ observations, so each session is **replayed** on the task's env: the recorded st
 (:func:`catmouse.record.replay_reset`), the recorded cat (``ReplayCat``, actions mode) and the
 toy's recorded actions. The env is deterministic, so the replay is the session; it is checked
 step by step (the toy where the log has it, else a ``ValueError`` naming the session and the
-step), and each step gives one pair (the toy's observation, its action). A session recorded with
+step), and each step gives one pair (the toy's observation, its action). Where the log has the
+actions the demonstrator *meant* to play (``mouse_0_intended_*``: an expert recorded with
+injected noise, ``python -m catmouse.demo --expert NAME --noise SIGMA``, DART), those are the
+targets, and the played ones only drive the replay. A session recorded with
 another env config (beyond its length, ``max_cycles``) is an error naming the field.
 
 The toy's network is PlayMeow's actor (:func:`agents.nets.build_actor`: hidden 128, 256, 128,
@@ -130,7 +133,7 @@ def replay_session(task, log) -> tuple:
     from catmouse.behaviours import ReplayCat, ScriptedDriver
     from catmouse.config import config_from_jsonable
     from catmouse.env import parallel_env
-    from catmouse.record import action_columns, replay_reset
+    from catmouse.record import action_columns, intended_columns, replay_reset
 
     where = str(log.path)
     if "env_config" not in log.meta:
@@ -148,16 +151,18 @@ def replay_session(task, log) -> tuple:
     obs, _ = driver.reset(**replay_reset(log))
     cols = action_columns([toy], cfg.action_mode)
     acts = np.stack([log.column(c) for c in cols], axis=1)
+    wanted = intended_columns([toy], cfg.action_mode)
+    labels = np.stack([log.column(c) for c in wanted], axis=1) if all(c in log.columns for c in wanted) else acts
     xs, ys = log.column(f"{toy}_x"), log.column(f"{toy}_y")
     m = cfg.substeps
     n_steps = int(log.meta.get("steps", (log.n_rows - 1) // m))
     ti = env.possible_agents.index(toy)
     O, A = [], []
     for k in range(n_steps):
-        a = acts[k * m + 1]
+        a, label = acts[k * m + 1], labels[k * m + 1]
         action = int(a[0]) if cfg.action_mode == "discrete" else a.astype(np.float32)
         O.append(np.asarray(obs[toy], dtype=np.float32))
-        A.append(a[0] if cfg.action_mode == "discrete" else a)
+        A.append(label[0] if cfg.action_mode == "discrete" else label)
         obs, *_ = driver.step({toy: action})
         end = (k + 1) * m
         if (env.world.x[ti], env.world.y[ti]) != (xs[end], ys[end]):

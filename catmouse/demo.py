@@ -12,7 +12,11 @@ window unless ``--show``. ``--seeds S …`` plays one session per seed (``reset(
 policies' generators come from the same seed), so ``--expert NAME --seeds …`` remakes a
 demonstration set byte for byte: its sidecars hold nothing time-dependent. Without ``--seeds`` a
 person plays seeds 0, 1, 2, … until the window is closed (``--episodes N`` stops after N); an
-expert needs ``--seeds`` or ``--episodes``.
+expert needs ``--seeds`` or ``--episodes``. ``--noise SIGMA`` (an expert only) injects noise into
+the expert's actions as it plays (DART: :class:`~catmouse.behaviours.base.NoisyPolicy`), so the
+sessions show it recovering from where its own path would not go; the log keeps the actions it
+meant to play as ``mouse_0_intended_*`` columns, which behavioural cloning learns, and the
+sidecar the ``noise``.
 
 Files are ``DIR/<PREFIX>_seed<S>.csv`` and ``.json`` (``--name PREFIX``, default ``demo``). The
 sidecar adds ``demonstrator`` (``"human"`` or ``"expert:<name>"``), ``task``, ``scripted`` (the
@@ -45,6 +49,7 @@ import numpy as np
 from PIL import Image, ImageDraw
 
 from catmouse.behaviours import SCRIPTED_CATS, SCRIPTED_TOYS, ScriptedDriver, ScriptedPolicy
+from catmouse.behaviours.base import NoisyPolicy
 from catmouse.config import EnvConfig
 from catmouse.record import SessionRecorder
 from catmouse.render import Renderer
@@ -276,7 +281,8 @@ def _play(env, policies: dict, toy: ScriptedPolicy, path: Path, seed: int, meta:
           before_step: Callable | None) -> SessionResult:
     """Play and record one session; the window (if any) is drawn and read every step."""
     cfg = env.config
-    rec = SessionRecorder(env, path, meta=meta, overwrite=overwrite)
+    labels = {toy.agent: lambda: toy.intended} if isinstance(toy, NoisyPolicy) else None
+    rec = SessionRecorder(env, path, meta=meta, overwrite=overwrite, labels=labels)
     driver = ScriptedDriver(rec, {**policies, toy.agent: toy})
     end = "quit"
     try:
@@ -308,7 +314,7 @@ def record_demonstrations(folder, *, task: str = DEFAULT_TASK, expert: str | Non
                           expert_params: dict | None = None, seeds: Iterable[int] | None = None,
                           episodes: int | None = None, name: str = "demo", overwrite: bool = False,
                           show: bool | None = None, realtime: bool = True, max_seconds: float | None = None,
-                          pointer_gain: float = 5.0, before_step: Callable | None = None,
+                          pointer_gain: float = 5.0, noise: float = 0.0, before_step: Callable | None = None,
                           on_session: Callable | None = None) -> list:
     """Record demonstration sessions into `folder` (made if missing) and return their
     :class:`SessionResult` list.
@@ -324,6 +330,8 @@ def record_demonstrations(folder, *, task: str = DEFAULT_TASK, expert: str | Non
         show: open the window; default: for a person yes, for an expert no (a person always needs it).
         realtime: pace the window at the control rate (False: as fast as it draws; tests).
         max_seconds: cap a session at this many seconds (the env's ``max_cycles``; default the task's).
+        noise: with an expert: the noise injected into its actions (:class:`NoisyPolicy`: the standard
+            deviation per axis of a continuous action, the chance of a random discrete one); 0: none.
         before_step: ``f(window, env)`` called before the events are read at every step (tests post
             events with it).
         on_session: ``f(result)`` called after each session is written.
@@ -343,6 +351,10 @@ def record_demonstrations(folder, *, task: str = DEFAULT_TASK, expert: str | Non
         show = expert is None
     if expert is None and not show:
         raise DemoError("a person needs the window: show=False works with an expert only")
+    if not (isinstance(noise, (int, float)) and math.isfinite(noise) and noise >= 0):
+        raise DemoError(f"noise={noise!r}: must be a number >= 0")
+    if noise and expert is None:
+        raise DemoError("noise is injected into an expert's actions: give an expert (--expert NAME)")
     overrides = {"render_mode": "rgb_array"}
     if max_seconds is not None:
         s = float(max_seconds)
@@ -354,6 +366,11 @@ def record_demonstrations(folder, *, task: str = DEFAULT_TASK, expert: str | Non
     toy_agent = cfg.agents[-1]
     if expert is not None:
         toy = SCRIPTED_TOYS[expert](cfg, toy_agent, **dict(expert_params or {}))
+        if noise:
+            try:
+                toy = NoisyPolicy(toy, noise)
+            except ValueError as e:
+                raise DemoError(str(e)) from None
         demonstrator = f"expert:{expert}"
     else:
         toy = PointerToy(cfg, toy_agent, gain=pointer_gain)
@@ -367,6 +384,8 @@ def record_demonstrations(folder, *, task: str = DEFAULT_TASK, expert: str | Non
             "scripted": {a: {"behaviour": n, "params": p} for a, (n, p) in t.scripted.items()}}
     if expert is not None:
         meta["expert_params"] = dict(expert_params or {})
+        if noise:
+            meta["noise"] = float(noise)
     else:
         meta["pointer_gain"] = toy.gain
         meta["realtime"] = bool(realtime)
@@ -438,6 +457,7 @@ def build_parser() -> argparse.ArgumentParser:
                "  python -m catmouse.demo --record demos/                  # a person, seeds 0, 1, 2, ...\n"
                "  python -m catmouse.demo --record demos/ --seeds 0 1 2    # a person, three sessions\n"
                "  python -m catmouse.demo --record demos/ --expert run_away --seeds 0 1 2 3  # reproducible\n"
+               "  python -m catmouse.demo --record demos/ --expert circle --episodes 50 --noise 0.3  # DART\n"
                f"\ntasks: {', '.join(demo_tasks())}\nexperts: {', '.join(SCRIPTED_TOYS)}")
     p.add_argument("--record", type=Path, required=True, metavar="DIR",
                    help="folder for the session logs (created if missing)")
@@ -446,6 +466,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--expert", metavar="NAME",
                    help="a scripted toy plays instead of a person (no window unless --show)")
     p.add_argument("--show", action="store_true", help="with --expert: watch it in the window")
+    p.add_argument("--noise", type=_positive_float, default=0.0, metavar="SIGMA",
+                   help="with --expert: noise injected into its actions, the intended ones logged (DART): "
+                        "the standard deviation of a continuous action, the chance of a random discrete one")
     p.add_argument("--seeds", type=_seed, nargs="+", metavar="S",
                    help="one session per seed (default: 0, 1, 2, ... until the window is closed)")
     p.add_argument("--episodes", type=_positive_int, metavar="N", help="at most N sessions")
@@ -464,7 +487,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         record_demonstrations(args.record, task=args.task, expert=args.expert, seeds=args.seeds,
                               episodes=args.episodes, name=args.name, overwrite=args.overwrite,
                               show=True if args.show else None, realtime=not args.no_realtime,
-                              max_seconds=args.max_seconds, on_session=lambda r: print(r.line(), flush=True))
+                              max_seconds=args.max_seconds, noise=args.noise, on_session=lambda r: print(r.line(), flush=True))
     except (DemoError, FileExistsError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

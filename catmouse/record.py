@@ -6,6 +6,9 @@ default; with ``turn_taking`` a step has two phases of ticks). Columns are
 :func:`~catmouse.data.sessionlog.standard_columns` — ``t``; every agent's ``x, y, vx, vy``; each
 cat's ``tiredness``, ``interest``, ``engaged``; ``events`` — followed by the actions: per agent
 ``<agent>_action`` (discrete index) or ``<agent>_ax``, ``<agent>_ay`` (continuous, normalised).
+With ``labels=`` (a demonstrator played with injected noise, :class:`~catmouse.behaviours.base.NoisyPolicy`)
+the actions it meant to play follow, in the same form: ``<agent>_intended_action`` or
+``<agent>_intended_ax``, ``<agent>_intended_ay``; behavioural cloning learns those.
 
 * Positions and velocities are the physics bodies' after that tick (full float64 precision).
 * Cat tiredness, interest and engagement, and the events, change once per control step: a tick's
@@ -33,7 +36,8 @@ from catmouse.data.sessionlog import SessionLogWriter, default_units, read_sessi
 from catmouse.layouts import Box
 from catmouse.rules import N_ACTIONS
 
-__all__ = ["SessionRecorder", "record_session", "replay_reset", "action_columns", "furniture_json"]
+__all__ = ["SessionRecorder", "record_session", "replay_reset", "action_columns", "intended_columns",
+           "furniture_json"]
 
 
 def action_columns(agents, action_mode: str) -> list:
@@ -41,6 +45,11 @@ def action_columns(agents, action_mode: str) -> list:
     if action_mode == "discrete":
         return [f"{a}_action" for a in agents]
     return [c for a in agents for c in (f"{a}_ax", f"{a}_ay")]
+
+
+def intended_columns(agents, action_mode: str) -> list:
+    """The columns of the actions `agents` meant to play (``labels=`` of :class:`SessionRecorder`)."""
+    return [c.replace(f"{a}_", f"{a}_intended_", 1) for a in agents for c in action_columns([a], action_mode)]
 
 
 def furniture_json(shapes) -> list:
@@ -60,10 +69,12 @@ class SessionRecorder:
 
     Call :meth:`reset` (opens the log), then :meth:`step` until the episode ends (the log is
     closed then), or leave early with :meth:`close`. Every other attribute is the env's.
-    `meta` adds keys to the sidecar.
+    `meta` adds keys to the sidecar. `labels` maps agents to a function of no arguments that
+    gives the action the agent meant to play on the step being taken (its ``intended`` columns).
     """
 
-    def __init__(self, env, path, *, meta: dict | None = None, overwrite: bool = False, flush_every: int = 50):
+    def __init__(self, env, path, *, meta: dict | None = None, overwrite: bool = False, flush_every: int = 50,
+                 labels: dict | None = None):
         self.env = env
         self.path = Path(path)
         self._extra = dict(meta or {})
@@ -72,8 +83,14 @@ class SessionRecorder:
         cfg = env.config
         self._agents = list(env.possible_agents)
         self._cats = list(cfg.cats)
+        self._labels = dict(labels or {})
+        unknown = [a for a in self._labels if a not in self._agents]
+        if unknown:
+            raise ValueError(f"labels: {unknown[0]!r} is not an agent of the env {self._agents}")
+        self._label_agents = [a for a in self._agents if a in self._labels]
         self._act_cols = action_columns(self._agents, cfg.action_mode)
-        self.columns = standard_columns(self._agents) + self._act_cols
+        self._label_cols = intended_columns(self._label_agents, cfg.action_mode)
+        self.columns = standard_columns(self._agents) + self._act_cols + self._label_cols
         self._discrete = cfg.action_mode == "discrete"
         self.writer = None
         self._ticks = []
@@ -109,7 +126,7 @@ class SessionRecorder:
         }
         meta.update(self._extra)
         units = default_units(self.columns)
-        for c in self._act_cols:
+        for c in self._act_cols + self._label_cols:
             units[c] = f"index (Discrete({N_ACTIONS}))" if self._discrete else "1 (normalised, x v_max)"
         meta["units"] = units
         self.writer = SessionLogWriter(self.path, self.columns, meta, overwrite=self._overwrite,
@@ -134,6 +151,9 @@ class SessionRecorder:
             raise ValueError(f"{self.path}: step() before reset() or after the episode ended")
         env = self.env
         self._ticks = []
+        acts = self._action_values(actions)
+        for a in self._label_agents:
+            acts += self._action_values({a: self._labels[a]()}, [a])
         try:
             out = env.step(actions)
         except BaseException:
@@ -141,7 +161,6 @@ class SessionRecorder:
             raise
         _, _, _, _, infos = out
         self._steps += 1
-        acts = self._action_values(actions)
         w = env.world
         cat_vals = []
         events = []
@@ -178,9 +197,9 @@ class SessionRecorder:
         row += acts
         self.writer.write(row)
 
-    def _action_values(self, actions):
+    def _action_values(self, actions, agents=None):
         vals = []
-        for a in self._agents:
+        for a in (self._agents if agents is None else agents):
             act = actions[a]
             if self._discrete:
                 vals.append(int(act))
@@ -193,7 +212,8 @@ class SessionRecorder:
         if self.writer is None or self.writer.closed:
             return
         if self._pending0 is not None:  # reset, but no step: row 0 alone, with neutral actions
-            neutral = [4] * len(self._agents) if self._discrete else [0.0] * (2 * len(self._agents))
+            n = len(self._agents) + len(self._label_agents)
+            neutral = [4] * n if self._discrete else [0.0] * (2 * n)
             self._write(0.0, self._pending0, self._cat0, "", neutral)
             self._pending0 = None
         self.writer.meta.setdefault("steps", self._steps)

@@ -35,7 +35,7 @@ from catmouse.params import Params
 from catmouse.layouts import living_room
 from catmouse.state import WorldState
 
-__all__ = ["ScriptedPolicy", "fixed_shapes", "velocity_to_action"]
+__all__ = ["ScriptedPolicy", "NoisyPolicy", "fixed_shapes", "velocity_to_action"]
 
 
 def fixed_shapes(config: EnvConfig) -> tuple:
@@ -225,3 +225,52 @@ class ScriptedPolicy:
         return WorldState(x=x, y=y, vx=vx, vy=vy, level_x=level_x, level_y=level_y, heading=heading,
                           tiredness=tired, interest=[1.0] * n, engaged=[False] * n,
                           since_engaged=[0.0] * n, shapes=self._shapes)
+
+
+class NoisyPolicy:
+    """`policy` with noise injected into the actions it plays (DART, Laskey et al. 2017: the
+    demonstrator is pushed off its own path, so its demonstrations show how it recovers).
+
+    :meth:`act` returns the played action: in ``continuous`` mode the policy's action plus
+    Gaussian noise of standard deviation `noise` per axis, clipped to [-1, 1]; in ``discrete``
+    mode, with probability `noise`, a uniformly drawn action instead of the policy's.
+    ``intended`` is the action the policy itself chose on that step (what a clone should learn;
+    :class:`catmouse.record.SessionRecorder` logs it with ``labels=``). :meth:`reset` splits the
+    episode's generator in two, one for the policy and one for the noise, so the policy draws
+    what it would draw without noise and the same seed gives the same session.
+    """
+
+    def __init__(self, policy: ScriptedPolicy, noise: float):
+        n = float(noise)
+        discrete = policy.config.action_mode == "discrete"
+        if not (math.isfinite(n) and n >= 0 and (n <= 1 or not discrete)):
+            raise ValueError(f"NoisyPolicy(noise={noise!r}): must be a number >= 0 "
+                             f"({'a probability, at most 1, in discrete mode' if discrete else 'a standard deviation'})")
+        self.policy, self.noise, self.discrete = policy, n, discrete
+        self.agent, self.config = policy.agent, policy.config
+        self.intended = None
+        self._rng = None
+
+    def __getattr__(self, name):  # interest, role, ... of the wrapped policy
+        if name == "policy":
+            raise AttributeError(name)
+        return getattr(self.policy, name)
+
+    def reset(self, rng: np.random.Generator) -> None:
+        if not isinstance(rng, np.random.Generator):
+            raise ValueError(f"NoisyPolicy.reset(rng={rng!r}): rng must be a numpy Generator")
+        own, self._rng = rng.spawn(2)
+        self.policy.reset(own)
+        self.intended = None
+
+    def act(self, x):
+        a = self.policy.act(x)
+        self.intended = a
+        if self._rng is None:
+            raise ValueError("NoisyPolicy: call reset(rng) before act()")
+        if self.discrete:
+            if self._rng.random() < self.noise:
+                return int(self._rng.integers(R.N_ACTIONS))
+            return a
+        noisy = np.asarray(a, dtype=np.float64) + self._rng.normal(0.0, self.noise, 2)
+        return np.clip(noisy, -1.0, 1.0).astype(np.float32)
