@@ -38,6 +38,17 @@ def test_a_session_replays_into_the_toys_observations_and_actions(demos):
     assert np.abs(acts).max() <= 1.0 and np.isfinite(obs).all()
 
 
+def test_a_noisy_experts_session_replays_what_it_played_and_teaches_what_it_meant(tmp_path):
+    record_demonstrations(tmp_path, task=TASK.name, expert="circle", seeds=[2], max_seconds=4.0, noise=0.3)
+    log = read_session(tmp_path / "demo_seed2.csv")
+    obs, acts = replay_session(TASK, log)  # the replay follows the played (noisy) actions, step by step
+    m = TASK.config.substeps
+    assert obs.shape == (40, OBS)
+    np.testing.assert_array_equal(acts[:, 0], log.column("mouse_0_intended_ax")[1::m])
+    np.testing.assert_array_equal(acts[:, 1], log.column("mouse_0_intended_ay")[1::m])
+    assert np.abs(acts - np.stack([log.column("mouse_0_ax"), log.column("mouse_0_ay")], 1)[1::m]).mean() > 0.1
+
+
 def test_a_session_that_does_not_replay_is_refused_naming_the_step(demos, tmp_path):
     log = read_session(demos / "demo_seed1.csv")
     cols = dict(log.columns)

@@ -8,6 +8,7 @@ import pytest
 from catmouse.behaviours import (SCRIPTED_TOYS, ChaserCat, CircleToy, Figure8Toy, RandomWalkToy, RunAwayToy,
                                  ScriptedDriver, StillToy, rollout)
 from catmouse.behaviours.base import ScriptedPolicy, velocity_to_action
+from catmouse.config import EnvConfig
 from catmouse.env import parallel_env
 
 MODES = ["discrete", "continuous"]
@@ -211,3 +212,34 @@ def test_driver_feeds_interest_and_checks_its_input():
     with pytest.raises(ValueError, match="mouse_0"):
         d.step({})
     d.step({"mouse_0": 4})
+
+
+@pytest.mark.parametrize("mode", ["continuous", "discrete"])
+def test_noisy_policy_plays_noise_keeps_the_intended_action_and_the_policys_own_draws(mode):
+    from catmouse.behaviours.base import NoisyPolicy
+    from catmouse.rules import N_ACTIONS
+    cfg = EnvConfig(action_mode=mode)
+    env = parallel_env(cfg)
+    env.reset(seed=1)
+    plain = RandomWalkToy(cfg)
+    noisy = NoisyPolicy(RandomWalkToy(cfg), 0.5)
+    plain.reset(np.random.default_rng(7).spawn(2)[0])  # the generator NoisyPolicy.reset gives its policy
+    noisy.reset(np.random.default_rng(7))
+    played, meant = [], []
+    for _ in range(200):
+        meant_by_plain = plain.act(env.world)
+        a = noisy.act(env.world)
+        assert np.array_equal(np.asarray(noisy.intended), np.asarray(meant_by_plain))  # same draws as without noise
+        played.append(a)
+        meant.append(noisy.intended)
+    played, meant = np.asarray(played), np.asarray(meant)
+    if mode == "continuous":
+        assert played.dtype == np.float32 and played.shape == (200, 2) and np.abs(played).max() <= 1.0
+        d = played - meant
+        assert 0.3 < d.std() < 0.55 and abs(d.mean()) < 0.1
+    else:
+        changed = np.mean(played != meant)
+        assert 0.3 < changed < 0.6 and set(played.tolist()) <= set(range(N_ACTIONS))
+    assert noisy.agent == "mouse_0" and noisy.role == "toy"  # the wrapped policy's attributes
+    with pytest.raises(ValueError, match="noise=-0.1"):
+        NoisyPolicy(plain, -0.1)

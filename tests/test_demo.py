@@ -48,6 +48,38 @@ def test_episodes_alone_gives_seeds_from_zero(tmp_path):
     assert all(r.steps == 3 and r.end_reason == "time_limit" for r in res)
 
 
+def test_noise_pushes_the_expert_off_its_path_and_logs_what_it_meant(tmp_path, capsys):
+    args = ["--expert", "circle", "--seeds", "3", "--max-seconds", "3", "--name", "c"]
+    assert main(["--record", str(tmp_path / "clean"), *args]) == 0
+    for d in ("a", "b"):
+        assert main(["--record", str(tmp_path / d), *args, "--noise", "0.3"]) == 0
+    for n in ("c_seed3.csv", "c_seed3.json"):  # remade byte for byte with noise too
+        assert (tmp_path / "a" / n).read_bytes() == (tmp_path / "b" / n).read_bytes(), n
+    clean, noisy = read_session(tmp_path / "clean" / "c_seed3"), read_session(tmp_path / "a" / "c_seed3")
+    assert "mouse_0_intended_ax" not in clean.columns and "noise" not in clean.meta
+    assert noisy.meta["noise"] == 0.3 and noisy.meta["units"]["mouse_0_intended_ay"] == "1 (normalised, x v_max)"
+    played = np.stack([noisy.column("mouse_0_ax"), noisy.column("mouse_0_ay")], axis=1)
+    meant = np.stack([noisy.column("mouse_0_intended_ax"), noisy.column("mouse_0_intended_ay")], axis=1)
+    assert np.abs(played).max() <= 1.0
+    noise = (played - meant)[1::get_task("playmeow_dot-v1").config.substeps]  # one row per step
+    assert 0.2 < noise.std() < 0.4 and abs(noise.mean()) < 0.1  # clipping at +-1 trims it a little
+    # the expert answered the noisy path: what it meant differs from its clean session after step 0
+    assert noisy.column("mouse_0_intended_ax")[0] == clean.column("mouse_0_ax")[0]
+    assert not np.allclose(noisy.column("mouse_0_intended_ax")[-1], clean.column("mouse_0_ax")[-1])
+
+
+def test_noise_needs_an_expert_and_a_number(tmp_path, capsys):
+    assert main(["--record", str(tmp_path), "--noise", "0.3", "--seeds", "0"]) == 2
+    assert "noise is injected into an expert's actions" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["--record", str(tmp_path), "--expert", "circle", "--seeds", "0", "--noise", "-1"])
+    with pytest.raises(DemoError, match="noise=nan"):
+        record_demonstrations(tmp_path, expert="circle", seeds=[0], noise=float("nan"))
+    with pytest.raises(DemoError, match="at most 1, in discrete mode"):
+        record_demonstrations(tmp_path, task="toy_vs_stalker-v0", expert="circle", seeds=[0], noise=2.0)
+    assert list(tmp_path.iterdir()) == []
+
+
 # ---------------------------------------------------------------------------------------- the window
 @pytest.fixture
 def dummy_video(monkeypatch):

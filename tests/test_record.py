@@ -219,3 +219,35 @@ def test_recorder_is_one_episode_and_checks_its_use(tmp_path):
         rec.reset(seed=1)
     with pytest.raises(FileExistsError):
         SessionRecorder(env, tmp_path / "one").reset(seed=0)
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_labels_add_the_intended_actions_after_the_played_ones(tmp_path, mode):
+    from catmouse.behaviours.base import NoisyPolicy
+    from catmouse.record import intended_columns
+    env = parallel_env(action_mode=mode)
+    toy = NoisyPolicy(RandomWalkToy(env.config), 0.5)
+    rec = SessionRecorder(env, tmp_path / "n", labels={"mouse_0": lambda: toy.intended})
+    assert rec.columns[-len(intended_columns(["mouse_0"], mode)):] == intended_columns(["mouse_0"], mode)
+    driver = ScriptedDriver(rec, {"cat_0": StalkingCat(env.config), "mouse_0": toy})
+    driver.reset(seed=4)
+    meant, played = [], []
+    while env.agents and len(meant) < 15:
+        acts = driver.actions()
+        meant.append(toy.intended)
+        played.append(acts["mouse_0"])
+        rec.step(acts)
+    rec.close()
+    log = read_session(tmp_path / "n")
+    step_rows = slice(1, None, env.config.substeps)
+    if mode == "discrete":
+        assert intended_columns(["mouse_0"], mode) == ["mouse_0_intended_action"]
+        np.testing.assert_array_equal(log.column("mouse_0_intended_action")[step_rows], meant)
+        np.testing.assert_array_equal(log.column("mouse_0_action")[step_rows], played)
+        assert log.meta["units"]["mouse_0_intended_action"].startswith("index")
+    else:
+        np.testing.assert_allclose(log.column("mouse_0_intended_ax")[step_rows], np.asarray(meant)[:, 0], rtol=1e-6)
+        np.testing.assert_allclose(log.column("mouse_0_ax")[step_rows], np.asarray(played)[:, 0], rtol=1e-6)
+    assert not np.array_equal(np.asarray(meant), np.asarray(played))
+    with pytest.raises(ValueError, match="labels: 'mouse_9' is not an agent"):
+        SessionRecorder(env, tmp_path / "x", labels={"mouse_9": lambda: 0})
