@@ -135,6 +135,21 @@ def curve(group) -> tuple:
     return (centres.tolist(), *mean_band(ys))
 
 
+def curve_line(algo: str, c) -> str:
+    """The report's line on a learning curve: the mean training duration in the first and last
+    bins of the steps where a training episode ended (none may end early in a long session)."""
+    centres, mean = c[0], c[1]
+    ended = [i for i, v in enumerate(mean) if np.isfinite(v)]
+    if not ended:
+        return ""
+    pct = 100 // len(centres)
+    i, j = ended[0], ended[-1]
+    start = (f"in the first {pct} % of the steps" if i == 0 else f"in the {i * pct}–{(i + 1) * pct} % bin of the "
+             "steps (the first in which a training episode of every seed ended)")
+    end = "in the last" if j == len(centres) - 1 else f"in the {j * pct}–{(j + 1) * pct} % bin"
+    return f"- {algo}: training episode duration {mean[i]:.1f} s {start} → {mean[j]:.1f} s {end} (mean over seeds)."
+
+
 SAMPLE_EFFICIENCY = ("ppo", "bc_ppo")
 """Where a task has both, the report compares how fast their training episodes' engagement grows."""
 BIN_STEPS = 50_000
@@ -255,11 +270,9 @@ def render(results: Path, data: dict, plots: dict, report_cmd: str, reference: b
             lines += [line.replace("(sample_efficiency.png)", f"({task}/sample_efficiency.png)")
                       for line in sample_efficiency_lines(se, groups)]
         for algo, g in groups.items():
-            c = curve(g)
-            if c[0]:
-                first, last = c[1][0], c[1][-1]
-                lines.append(f"- {algo}: training episode duration {first:.1f} s in the first "
-                             f"{100 // len(c[0])} % of the steps → {last:.1f} s in the last (mean over seeds).")
+            line = curve_line(algo, curve(g))
+            if line:
+                lines.append(line)
             if g["unfinished"]:
                 lines.append(f"- {algo}: unfinished seeds {sorted(g['unfinished'])} (not averaged).")
         lines.append("")

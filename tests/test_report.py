@@ -147,3 +147,13 @@ def test_report_renders_the_predictor_against_its_guesses(tmp_path):
     text = (tmp_path / "README.md").read_text()
     assert "| predictor | 0.300 ± 0.020 |" in text and "| constant velocity | 0.400 ± 0.020 |" in text
     assert "80 sessions, 16 held out" in text and "Over the 5 folds' models the predictor's error is 0.310 m" in text
+
+
+def test_the_curve_line_skips_bins_in_which_no_training_episode_ended():
+    nan = float("nan")
+    assert report.curve_line("ppo", ([1, 2, 3, 4], [4.0, 5.0, 6.0, 7.0])) == (
+        "- ppo: training episode duration 4.0 s in the first 25 % of the steps → 7.0 s in the last (mean over seeds).")
+    line = report.curve_line("bc", ([1, 2, 3, 4], [nan, 5.0, 6.0, nan]))
+    assert "5.0 s in the 25–50 % bin of the steps" in line and "→ 6.0 s in the 50–75 % bin" in line
+    assert "nan" not in line
+    assert report.curve_line("bc", ([1, 2], [nan, nan])) == ""
