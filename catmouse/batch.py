@@ -260,6 +260,12 @@ class BatchEnv:
         self._prev_engaged = np.zeros(N, dtype=bool)
         self._finished = []
         self._rays = None
+        self._spawn_rays = None
+        if self._spawns is not None and p.kinematic:  # each room's episodes start from its spawn points
+            rooms = np.arange(len(self.layouts))
+            at = BatchState.zeros(len(rooms), p.n_cats)
+            at.layout, at.x, at.y = rooms, self._spawns[:, :, 0], self._spawns[:, :, 1]
+            self._spawn_rays = self._rays_of(at)
         self.scripted = {}
         for a, (name, params) in self._scripted_spec.items():
             if a in cfg.cats:
@@ -356,7 +362,9 @@ class BatchEnv:
                 policy.reset(mask, self.rng)
             self._push_interest()
             self._rays = None
-            self._hist[worlds] = self._observe_flat(self.st.rows(worlds))[:, None, :]
+            rows = self.st.rows(worlds)
+            rays = None if self._spawn_rays is None else self._spawn_rays[rows.layout]
+            self._hist[worlds] = self._observe_flat(rows, rays)[:, None, :]
         return self._obs()
 
     def _push_interest(self) -> None:
@@ -529,17 +537,25 @@ class BatchEnv:
         ep["engaged"] += engaged
         ep["onsets"] += engaged & ~self._prev_engaged
         self._prev_engaged = engaged
+        ended = np.flatnonzero(reason)
+        if not len(ended):
+            return
         dt = self.params.dt
-        for k in np.flatnonzero(reason):
-            n = int(st.step[k])
-            row = {"world": int(k), "length": n, "duration_s": n * dt, "end_reason": END_REASONS[reason[k]],
-                   "caught": int(reason[k] == 1), "catches": int(ep["catches"][k]), "bumps": int(ep["bumps"][k]),
-                   "prohibited": int(ep["prohibited"][k]), "engaged_fraction": int(ep["engaged"][k]) / max(n, 1),
-                   "engagement_s": int(ep["engaged"][k]) * dt, "engagements": int(ep["onsets"][k])}
-            for j, a in enumerate(self.agents):
-                row[f"return_{a}"] = float(self._returns[k, j])
-                row[f"avg_reward_{a}"] = float(self._returns[k, j]) / max(n, 1)
-            self._finished.append(row)
+        # column by column (Python ints and floats, as json and csv take them), then one dict a row
+        n = st.step[ended].tolist()
+        engaged = ep["engaged"][ended].tolist()
+        cols = {"world": ended.tolist(), "length": n, "duration_s": [k * dt for k in n],
+                "end_reason": [END_REASONS[r] for r in reason[ended].tolist()],
+                "caught": (reason[ended] == 1).astype(int).tolist(), "catches": ep["catches"][ended].tolist(),
+                "bumps": ep["bumps"][ended].tolist(), "prohibited": ep["prohibited"][ended].tolist(),
+                "engaged_fraction": [e / max(k, 1) for e, k in zip(engaged, n)],
+                "engagement_s": [e * dt for e in engaged], "engagements": ep["onsets"][ended].tolist()}
+        for j, a in enumerate(self.agents):
+            ret = self._returns[ended, j].tolist()
+            cols[f"return_{a}"] = ret
+            cols[f"avg_reward_{a}"] = [r / max(k, 1) for r, k in zip(ret, n)]
+        names = list(cols)
+        self._finished += [dict(zip(names, row)) for row in zip(*cols.values())]
 
     def pop_episodes(self) -> list:
         """The figures of the episodes that finished since the last call (see the docstring)."""
@@ -560,13 +576,14 @@ class BatchEnv:
         c = np.repeat(self._circles_of[st.layout], A, axis=0)
         return ray_distances_batch(st.x.ravel(), st.y.ravel(), b, c, p.width, p.height).reshape(K, A, 8)
 
-    def _observe_flat(self, st=None) -> np.ndarray:
-        """Every agent's newest observation vector, one row per world (of `st`, default all)."""
+    def _observe_flat(self, st=None, rays=None) -> np.ndarray:
+        """Every agent's newest observation vector, one row per world (of `st`, default all;
+        `rays`: theirs where they are known, as at a room's spawn points)."""
         p = self.params
         if st is None:
             st, rays = self.st, (self.rays() if p.kinematic else None)
-        else:
-            rays = self._rays_of(st) if p.kinematic else None
+        elif rays is None and p.kinematic:
+            rays = self._rays_of(st)
         vals = O.kinematic_batch(st, rays, p) if p.kinematic else O.playmeow_batch(st, p)
         return O.as_array_batch(vals)
 
