@@ -151,7 +151,8 @@ def curve_line(algo: str, c) -> str:
 
 
 SAMPLE_EFFICIENCY = ("ppo", "bc_ppo")
-"""Where a task has both, the report compares how fast their training episodes' engagement grows."""
+"""Where a task has both, the report compares how fast their training episodes' engagement grows
+(PPO's against every run named ``bc_ppo…``: variants with other settings under ``--name``)."""
 BIN_STEPS = 50_000
 REACH = 0.95
 
@@ -187,9 +188,10 @@ def sample_efficiency(results: Path, groups: dict, task: str) -> dict | None:
     """PPO's final engaged seconds (the mean of its seeds' last bin) and, per algorithm and seed,
     the env steps until a bin's mean first reaches :data:`REACH` of it."""
     base, other = SAMPLE_EFFICIENCY
-    if not all(groups.get(a, {}).get("seeds") for a in SAMPLE_EFFICIENCY):
+    algos = [base] + sorted(a for a in groups if a.startswith(other) and groups[a].get("seeds"))
+    if not groups.get(base, {}).get("seeds") or len(algos) < 2:
         return None
-    curves = {a: engaged_curves(results, task, a, groups[a]["seeds"]) for a in SAMPLE_EFFICIENCY}
+    curves = {a: engaged_curves(results, task, a, groups[a]["seeds"]) for a in algos}
     final = float(np.nanmean([c[~np.isnan(c)][-1] for c in curves[base]]))
     reach = {}
     for a, c in curves.items():
@@ -202,13 +204,13 @@ def sample_efficiency(results: Path, groups: dict, task: str) -> dict | None:
 
 def sample_efficiency_lines(se: dict, groups: dict) -> list:
     base, other = SAMPLE_EFFICIENCY
-    lines = [f"### Sample efficiency: {other} against {base}", "",
+    lines = [f"### Sample efficiency: {', '.join(a for a in se['reach'] if a != base)} against {base}", "",
              f"Training episodes' engaged seconds (duration × engaged fraction), binned by {BIN_STEPS:,} env steps; "
              f"{base}'s final level is the mean of its seeds' last bin, {se['final']:.1f} s. Env steps until a "
              f"bin first reaches {100 * REACH:.0f} % of it ({REACH * se['final']:.1f} s), per seed:", "",
              "| algorithm | budget (env steps) | steps to reach, per seed | mean of the seeds that reach it |",
              "|---|---|---|---|"]
-    for a in SAMPLE_EFFICIENCY:
+    for a in se["reach"]:
         r = se["reach"][a]
         got = [v for v in r if v is not None]
         budget = max(e["train_steps"] for e in groups[a]["evals"])

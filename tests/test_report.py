@@ -133,6 +133,13 @@ def test_sample_efficiency_counts_the_steps_until_ppos_final_engagement(tmp_path
     assert report.main(["--results", str(tmp_path)]) == 0
     assert (tmp_path / task / "sample_efficiency.png").read_bytes()[:4] == b"\x89PNG"
     assert "### Sample efficiency: bc_ppo against ppo" in (tmp_path / "README.md").read_text()
+    episodes(task, "bc_ppo_scale1", 0, [86, 90])  # a variant under --name bc_ppo_...: compared too
+    groups = report.collect(tmp_path)[task]
+    se = report.sample_efficiency(tmp_path, groups, task)
+    assert se["reach"] == {"ppo": [250_000, 200_000], "bc_ppo": [100_000, None], "bc_ppo_scale1": [50_000]}
+    text = "\n".join(report.sample_efficiency_lines(se, groups))
+    assert text.startswith("### Sample efficiency: bc_ppo, bc_ppo_scale1 against ppo")
+    assert "| bc_ppo_scale1 | 1,000 | 50,000 | 50,000 (1 of 1) |" in text
 
 
 def test_report_renders_the_predictor_against_its_guesses(tmp_path):
