@@ -57,8 +57,8 @@ from agents.nets import (ActorPolicy, build_actor, read_policy, check_hidden, ch
 
 DEFAULT_STEPS = {"playmeow_dot-v1": 2_000_000, "toy_vs_stalker-v0": 3_000_000, "cat_and_mouse-v0": 1_000_000}
 """PPO's training budgets (env steps) where the task's own (sized for the tabular learners) does not
-fit: longer on the two toy tasks (about 8 and 13 minutes a seed here, within the 15 minutes of
-issue 12; 5M steps on ``toy_vs_stalker-v0`` took 21 and gained 1.4 s of session), shorter on ``cat_and_mouse-v0``,
+fit: longer on the two toy tasks (about 8 and 11 minutes a seed here, within the 15 minutes of
+issue 12; 5M steps on ``toy_vs_stalker-v0`` took 21 and evaluated no better), shorter on ``cat_and_mouse-v0``,
 where two networks learn at about 2,600 frames/s (1M steps: about 6 minutes, two runs at once)."""
 
 
