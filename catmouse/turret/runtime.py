@@ -553,9 +553,11 @@ class TurretRuntime:
                 writer.meta["ended_by"] = type(e).__name__
             raise
         finally:
+            laser_off_t = None
             with self.lock:
                 try:
                     backend.laser(False)
+                    laser_off_t = clock.now() - t0
                 finally:
                     try:
                         backend.close()
@@ -583,6 +585,8 @@ class TurretRuntime:
             if writer is not None:
                 writer.meta["loop_timing"] = timing
                 writer.meta["end_reason"] = end_reason
+                # the last row is the last tick's, which may have had the laser on: when it went off
+                writer.meta["laser_off_t"] = laser_off_t
                 writer.meta["interventions"] = [
                     {"t": i.t - t0 if math.isfinite(i.t) else None, "reason": i.reason, "detail": i.detail}
                     for i in safety.interventions]

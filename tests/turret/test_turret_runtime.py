@@ -61,6 +61,8 @@ def test_session_in_simulated_time_writes_the_log(tmp_path):
     assert log.n_rows == 1000
     assert np.allclose(log.column("t"), np.arange(1000) * 0.02, atol=1e-9)
     assert log.meta["end_reason"] == "duration" and log.meta["turret_calibration"]["kind"] == "catmouse.turret.calibration"
+    # the last row may show the laser on; the sidecar says when it went off, after the last tick
+    assert log.meta["laser_off_t"] == pytest.approx(20.0, abs=1e-9) and log.column("t")[-1] < log.meta["laser_off_t"]
     timing = log.meta["loop_timing"]
     assert timing["ticks"] == 1000 and timing["missed_deadlines"] == 0 and timing["realtime"] is False
     assert timing["max_period_s"] == pytest.approx(0.02, abs=1e-9)
