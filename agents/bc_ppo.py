@@ -7,8 +7,11 @@ fine-tunes it on the batched env. Two things keep the fine-tuning from wrecking 
 
 * **The policy's noise.** Cloning fits the mean action only. Before PPO starts, the actor's
   scale head is set to a state-independent ``initial_scale`` (the Gaussian's standard deviation
-  before the tanh; PPO from scratch starts near 1), so that the sampled actions stay near the
-  clone's; PPO then learns the scale as usual.
+  before the tanh); PPO then learns the scale as usual. The default, 1.0, is about where PPO from
+  scratch starts: the clone moves the mean, and PPO explores as much as it would alone. A
+  narrower start (0.3) keeps the sampled actions near the clone's but explores less, and on
+  ``playmeow_dot-v1`` it learned more slowly than PPO from scratch, 1.0 faster
+  (``results/playmeow_dot-v1/NOTES.md``).
 * **The value head's warm-up.** The critic starts untrained, and its first advantages would be
   noise that pushes the actor away from the clone. The first ``warmup_batches`` batches therefore
   update the critic alone (the actor's loss is computed and logged but not followed); they are
@@ -45,7 +48,7 @@ class BCPPOConfig(PPOConfig):
     bc_lr: float = 1e-3
     bc_patience: int = 10
     bc_max_epochs: int = 200
-    initial_scale: float = 0.3
+    initial_scale: float = 1.0
     """Standard deviation (before the tanh) of the cloned policy's actions when PPO starts."""
     warmup_batches: int = 10
     """Batches at the start of PPO that train the critic alone."""
