@@ -264,10 +264,10 @@ class NoisyPolicy:
         self.intended = None
 
     def act(self, x):
-        a = self.policy.act(x)
-        self.intended = a
         if self._rng is None:
             raise ValueError("NoisyPolicy: call reset(rng) before act()")
+        a = self.policy.act(x)
+        self.intended = a
         if self.discrete:
             if self._rng.random() < self.noise:
                 return int(self._rng.integers(R.N_ACTIONS))
