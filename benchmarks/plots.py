@@ -74,11 +74,14 @@ def comparison(path, tasks: dict):
     negative, so the intervals are drawn clipped at 0 (a t-interval over 2 seeds easily reaches
     below it).
 
-    `tasks`: task -> {algo: {"duration": (mean, lo, hi), "curve": (steps, mean, lo, hi)}}.
+    `tasks`: task -> {run name: {"duration": (mean, lo, hi), "curve": (steps, mean, lo, hi),
+    "static": why it does not learn from env steps, or None}}: a static run's curve is drawn as
+    its mean level. Colours come from a 20-colour cycle, the same for a run's bar and curve.
     """
     plt = _plt()
     names = list(tasks)
-    fig, axes = plt.subplots(len(names), 2, figsize=(11, 3.6 * len(names)), squeeze=False)
+    fig, axes = plt.subplots(len(names), 2, figsize=(13, 3.6 * len(names)), squeeze=False)
+    colour = plt.get_cmap("tab20")
     for r, task in enumerate(names):
         algos = tasks[task]
         ax = axes[r][0]
@@ -86,8 +89,8 @@ def comparison(path, tasks: dict):
         for i, (algo, d) in enumerate(algos.items()):
             m, lo, hi = d["duration"]
             err = [[m - max(lo, 0.0) if np.isfinite(lo) else 0], [hi - m if np.isfinite(hi) else 0]]
-            ax.bar(i, m, color=f"C{i}", yerr=err, capsize=5)
-        ax.set_xticks(xs, list(algos), rotation=25, ha="right")
+            ax.bar(i, m, color=colour(i % 20), yerr=err, capsize=5)
+        ax.set_xticks(xs, list(algos), rotation=40, ha="right", fontsize=8)
         ax.set_ylabel("evaluation episode duration (s)")
         ax.set_ylim(bottom=0)
         ax.set_title(f"{task}: evaluation (mean, 95 % CI over seeds)", fontsize=10)
@@ -95,17 +98,17 @@ def comparison(path, tasks: dict):
         top = max((max(d["curve"][0]) for d in algos.values() if len(d["curve"][0])), default=1.0)
         for i, (algo, d) in enumerate(algos.items()):
             steps, m, lo, hi = (np.asarray(v, dtype=float) for v in d["curve"])
-            if algo.startswith("scripted") or algo == "bc":  # nothing learns from env steps: its mean level
-                what = "no training" if algo.startswith("scripted") else "learns from demonstrations, not env steps"
-                ax.hlines(np.nanmean(m), 0, top, color=f"C{i}", ls="--", lw=1.2, label=f"{algo} ({what})")
+            if d.get("static"):  # nothing learns from env steps: its mean level
+                ax.hlines(np.nanmean(m), 0, top, color=colour(i % 20), ls="--", lw=1.2,
+                          label=f"{algo} ({d['static']})")
                 continue
-            ax.plot(steps, m, color=f"C{i}", label=algo)
-            ax.fill_between(steps, np.maximum(lo, 0.0), hi, color=f"C{i}", alpha=0.2)
+            ax.plot(steps, m, color=colour(i % 20), label=algo)
+            ax.fill_between(steps, np.maximum(lo, 0.0), hi, color=colour(i % 20), alpha=0.2)
         ax.set_xlabel("env steps")
         ax.set_ylabel("training episode duration (s)")
         ax.set_ylim(bottom=0)
         ax.set_title(f"{task}: learning curve (mean, 95 % CI over seeds)", fontsize=10)
-        ax.legend(fontsize=8)
+        ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.02, 0.5))  # beside the curves, not on them
     fig.tight_layout()
     write_figure_atomic(path, fig, dpi=100)
     plt.close(fig)

@@ -150,6 +150,8 @@ def curve_line(algo: str, c) -> str:
     return f"- {algo}: training episode duration {mean[i]:.1f} s {start} → {mean[j]:.1f} s {end} (mean over seeds)."
 
 
+STATIC = {"scripted": "no training", "bc": "learns from demonstrations, not env steps"}
+"""The algorithms whose training episodes do not learn from env steps: the figure draws their level."""
 SAMPLE_EFFICIENCY = ("ppo", "bc_ppo")
 """Where a task has both, the report compares how fast their training episodes' engagement grows
 (PPO's against every run named ``bc_ppo…``: variants with other settings under ``--name``)."""
@@ -403,7 +405,8 @@ def main(argv=None) -> int:
             for a, g in groups.items():
                 if g["evals"]:
                     d = aggregate(g, "duration_s")
-                    fig[a] = {"duration": (d["mean"], *d["ci95"]), "curve": curve(g)}
+                    fig[a] = {"duration": (d["mean"], *d["ci95"]), "curve": curve(g),
+                              "static": STATIC.get(g["evals"][0].get("algo"))}
             if fig:
                 path = (out.parent / task / "comparison.png").resolve()
                 comparison(path, {task: fig})
