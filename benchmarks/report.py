@@ -205,7 +205,7 @@ def sample_efficiency(results: Path, groups: dict, task: str) -> dict | None:
 
 
 def sample_efficiency_lines(se: dict, groups: dict) -> list:
-    base, other = SAMPLE_EFFICIENCY
+    base = SAMPLE_EFFICIENCY[0]
     lines = [f"### Sample efficiency: {', '.join(a for a in se['reach'] if a != base)} against {base}", "",
              f"Training episodes' engaged seconds (duration × engaged fraction), binned by {BIN_STEPS:,} env steps; "
              f"{base}'s final level is the mean of its seeds' last bin, {se['final']:.1f} s. Env steps until a "

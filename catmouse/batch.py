@@ -262,10 +262,7 @@ class BatchEnv:
         self._rays = None
         self._spawn_rays = None
         if self._spawns is not None and p.kinematic:  # each room's episodes start from its spawn points
-            rooms = np.arange(len(self.layouts))
-            at = BatchState.zeros(len(rooms), p.n_cats)
-            at.layout, at.x, at.y = rooms, self._spawns[:, :, 0], self._spawns[:, :, 1]
-            self._spawn_rays = self._rays_of(at)
+            self._spawn_rays = self._rays_of(np.arange(len(self.layouts)), self._spawns[:, :, 0], self._spawns[:, :, 1])
         self.scripted = {}
         for a, (name, params) in self._scripted_spec.items():
             if a in cfg.cats:
@@ -566,15 +563,16 @@ class BatchEnv:
     def rays(self) -> np.ndarray:
         """(N, n+1, 8) range-sensor distances of every agent (cached per step)."""
         if self._rays is None:
-            self._rays = self._rays_of(self.st)
+            self._rays = self._rays_of(self.st.layout, self.st.x, self.st.y)
         return self._rays
 
-    def _rays_of(self, st) -> np.ndarray:
+    def _rays_of(self, layout, x, y) -> np.ndarray:
+        """(K, n+1, 8) range-sensor distances of agents at `x`, `y` (K, n+1) in rooms `layout` (K,)."""
         p = self.params
-        K, A = st.x.shape
-        b = np.repeat(self._boxes_of[st.layout], A, axis=0)
-        c = np.repeat(self._circles_of[st.layout], A, axis=0)
-        return ray_distances_batch(st.x.ravel(), st.y.ravel(), b, c, p.width, p.height).reshape(K, A, 8)
+        K, A = x.shape
+        b = np.repeat(self._boxes_of[layout], A, axis=0)
+        c = np.repeat(self._circles_of[layout], A, axis=0)
+        return ray_distances_batch(x.ravel(), y.ravel(), b, c, p.width, p.height).reshape(K, A, 8)
 
     def _observe_flat(self, st=None, rays=None) -> np.ndarray:
         """Every agent's newest observation vector, one row per world (of `st`, default all;
@@ -583,7 +581,7 @@ class BatchEnv:
         if st is None:
             st, rays = self.st, (self.rays() if p.kinematic else None)
         elif rays is None and p.kinematic:
-            rays = self._rays_of(st)
+            rays = self._rays_of(st.layout, st.x, st.y)
         vals = O.kinematic_batch(st, rays, p) if p.kinematic else O.playmeow_batch(st, p)
         return O.as_array_batch(vals)
 

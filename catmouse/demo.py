@@ -351,8 +351,10 @@ def record_demonstrations(folder, *, task: str = DEFAULT_TASK, expert: str | Non
         show = expert is None
     if expert is None and not show:
         raise DemoError("a person needs the window: show=False works with an expert only")
-    if not (isinstance(noise, (int, float)) and math.isfinite(noise) and noise >= 0):
-        raise DemoError(f"noise={noise!r}: must be a number >= 0")
+    try:
+        noise = NoisyPolicy.check_noise(noise, t.config.action_mode == "discrete")
+    except ValueError as e:
+        raise DemoError(str(e)) from None
     if noise and expert is None:
         raise DemoError("noise is injected into an expert's actions: give an expert (--expert NAME)")
     overrides = {"render_mode": "rgb_array"}
@@ -367,10 +369,7 @@ def record_demonstrations(folder, *, task: str = DEFAULT_TASK, expert: str | Non
     if expert is not None:
         toy = SCRIPTED_TOYS[expert](cfg, toy_agent, **dict(expert_params or {}))
         if noise:
-            try:
-                toy = NoisyPolicy(toy, noise)
-            except ValueError as e:
-                raise DemoError(str(e)) from None
+            toy = NoisyPolicy(toy, noise)
         demonstrator = f"expert:{expert}"
     else:
         toy = PointerToy(cfg, toy_agent, gain=pointer_gain)
@@ -385,7 +384,7 @@ def record_demonstrations(folder, *, task: str = DEFAULT_TASK, expert: str | Non
     if expert is not None:
         meta["expert_params"] = dict(expert_params or {})
         if noise:
-            meta["noise"] = float(noise)
+            meta["noise"] = noise
     else:
         meta["pointer_gain"] = toy.gain
         meta["realtime"] = bool(realtime)

@@ -49,7 +49,7 @@ def action_columns(agents, action_mode: str) -> list:
 
 def intended_columns(agents, action_mode: str) -> list:
     """The columns of the actions `agents` meant to play (``labels=`` of :class:`SessionRecorder`)."""
-    return [c.replace(f"{a}_", f"{a}_intended_", 1) for a in agents for c in action_columns([a], action_mode)]
+    return action_columns([f"{a}_intended" for a in agents], action_mode)
 
 
 def furniture_json(shapes) -> list:
@@ -151,9 +151,8 @@ class SessionRecorder:
             raise ValueError(f"{self.path}: step() before reset() or after the episode ended")
         env = self.env
         self._ticks = []
-        acts = self._action_values(actions)
-        for a in self._label_agents:
-            acts += self._action_values({a: self._labels[a]()}, [a])
+        acts = self._action_values(actions) + self._action_values(
+            {a: self._labels[a]() for a in self._label_agents}, self._label_agents)
         try:
             out = env.step(actions)
         except BaseException:

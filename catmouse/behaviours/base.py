@@ -241,15 +241,23 @@ class NoisyPolicy:
     """
 
     def __init__(self, policy: ScriptedPolicy, noise: float):
-        n = float(noise)
         discrete = policy.config.action_mode == "discrete"
-        if not (math.isfinite(n) and n >= 0 and (n <= 1 or not discrete)):
-            raise ValueError(f"NoisyPolicy(noise={noise!r}): must be a number >= 0 "
-                             f"({'a probability, at most 1, in discrete mode' if discrete else 'a standard deviation'})")
-        self.policy, self.noise, self.discrete = policy, n, discrete
+        self.policy, self.noise, self.discrete = policy, self.check_noise(noise, discrete), discrete
         self.agent, self.config = policy.agent, policy.config
         self.intended = None
         self._rng = None
+
+    @staticmethod
+    def check_noise(noise, discrete: bool) -> float:
+        """`noise` as a float, or ``ValueError`` naming it: a number >= 0, at most 1 in discrete mode."""
+        what = "a probability, at most 1, in discrete mode" if discrete else "a standard deviation"
+        try:
+            n = float(noise)
+        except (TypeError, ValueError):
+            n = math.nan
+        if isinstance(noise, bool) or not (math.isfinite(n) and n >= 0 and (n <= 1 or not discrete)):
+            raise ValueError(f"noise={noise!r}: must be a number >= 0 ({what})")
+        return n
 
     def __getattr__(self, name):  # interest, role, ... of the wrapped policy
         if name == "policy":
