@@ -7,7 +7,9 @@ scripted cat (batched), the rules, the observations and the restart of every wor
 advance. Beside it, in the same run, the single env (``catmouse.env`` with the task's scripted
 driver, :meth:`catmouse.tasks.Task.make_stepper`), so the ratio holds across machines. Rows are
 measured round-robin, ``--repeats`` rounds, each figure the best of its rounds (as
-``benchmarks.speed``).
+``benchmarks.speed``). Each batched figure is split into the time in pymunk (the ticks of every
+world: the part no array code can remove) and the rest (the scripted cat, rules, observations,
+restarts), in microseconds per env step.
 
 Targets (issue 12): >= 150,000 env-steps/s at N = 256 on ``playmeow_dot-v1`` and >= 100,000 on
 ``cat_and_mouse-v0``.
@@ -32,8 +34,10 @@ TARGETS = {"playmeow_dot-v1": 150_000, "cat_and_mouse-v0": 100_000}
 REFERENCE_JSON = REFERENCE / "speed" / "batch.json"
 
 
-def batched_steps_per_second(task, num_envs: int, steps: int, seed: int = 0) -> float:
-    """Env steps per second (worlds x batched steps) of `task` on `num_envs` worlds."""
+def batched_steps_per_second(task, num_envs: int, steps: int, seed: int = 0) -> tuple:
+    """Env steps per second (worlds x batched steps) of `task` on `num_envs` worlds, and the
+    seconds of that run spent in pymunk (``TiledWorlds.step``: the ticks of every world), timed
+    by wrapping the batch's physics step (this benchmark's instrument, not the library's)."""
     env = BatchEnv(num_envs, seed=seed, scripted=dict(task.scripted), **task.env)
     env.reset()
     rng = np.random.default_rng(seed)
@@ -42,6 +46,16 @@ def batched_steps_per_second(task, num_envs: int, steps: int, seed: int = 0) -> 
         acts = [{a: rng.integers(9, size=num_envs) for a in env.free_agents} for _ in range(pool)]
     else:
         acts = [{a: rng.uniform(-1, 1, (num_envs, 2)) for a in env.free_agents} for _ in range(pool)]
+    physics_s = 0.0
+    physics_step = env.physics.step
+
+    def timed_physics_step(*args):
+        nonlocal physics_s
+        t = time.perf_counter()
+        physics_step(*args)
+        physics_s += time.perf_counter() - t
+
+    env.physics.step = timed_physics_step
     calls = max(1, steps // num_envs)
     t0 = time.perf_counter()
     for k in range(calls):
@@ -49,7 +63,8 @@ def batched_steps_per_second(task, num_envs: int, steps: int, seed: int = 0) -> 
         done = term | trunc
         if done.any():
             env.reset_worlds(done)
-    return calls * num_envs / (time.perf_counter() - t0)
+    elapsed = time.perf_counter() - t0
+    return calls * num_envs / elapsed, physics_s / elapsed
 
 
 def single_steps_per_second(task, steps: int, seed: int = 0) -> float:
@@ -89,7 +104,7 @@ def main(argv=None):
             rows[key] = max(rows.get(key, 0.0), single_steps_per_second(task, args.single_steps))
             for n in args.num_envs:
                 key = (task.name, n)
-                rows[key] = max(rows.get(key, 0.0), batched_steps_per_second(task, n, args.steps))
+                rows[key] = max(rows.get(key, (0.0, 0.0)), batched_steps_per_second(task, n, args.steps))
     out = {"tasks": {}, "python": platform.python_version(), "machine": platform.machine(),
            "command": " ".join(["python", "-m", "benchmarks.batch_speed"] + list(sys.argv[1:] if argv is None else argv))}
     for task in tasks:
@@ -97,14 +112,19 @@ def main(argv=None):
         entry = {"single_env": single, "batched": {}}
         print(f"{task.name:20s} single env {single:10,.0f} steps/s")
         for n in args.num_envs:
-            v = rows[task.name, n]
-            entry["batched"][str(n)] = {"steps_per_second": v, "times_single": v / single}
-            print(f"{'':20s} N = {n:<6d}  {v:10,.0f} steps/s  ({v / single:5.1f}x the single env)")
+            v, share = rows[task.name, n]
+            entry["batched"][str(n)] = {"steps_per_second": v, "times_single": v / single, "physics_share": share,
+                                        "physics_us": 1e6 * share / v, "rest_us": 1e6 * (1 - share) / v}
+            print(f"{'':20s} N = {n:<6d}  {v:10,.0f} steps/s  ({v / single:5.1f}x the single env); per env step "
+                  f"{1e6 * share / v:.2f} us in pymunk, {1e6 * (1 - share) / v:.2f} us in the rest")
         target = TARGETS.get(task.name)
         if target is not None and 256 in args.num_envs:
-            met = rows[task.name, 256] >= target
-            entry["target"] = {"num_envs": 256, "steps_per_second": target, "met": met}
-            print(f"{'':20s} target at N = 256: >= {target:,} steps/s: {'met' if met else 'NOT met'}")
+            v, share = rows[task.name, 256]
+            met = v >= target
+            entry["target"] = {"num_envs": 256, "steps_per_second": target, "met": met,
+                               "budget_us": 1e6 / target}
+            print(f"{'':20s} target at N = 256: >= {target:,} steps/s: {'met' if met else 'NOT met'} "
+                  f"(a budget of {1e6 / target:.2f} us per env step; pymunk alone takes {1e6 * share / v:.2f})")
         out["tasks"][task.name] = entry
     if args.json:
         write_json_atomic(args.json, out)

@@ -329,14 +329,16 @@ def batched_sections(results: Path) -> list:
     if path.exists():
         b = json.loads(path.read_text())
         lines += ["## Batched env speed", "", f"`{b['command']}`", "",
-                  "| task | single env (steps/s) | N | batched (env steps/s) | × single | target |", "|---|---|---|---|---|---|"]
+                  "| task | single env (steps/s) | N | batched (env steps/s) | × single | µs per env step: pymunk + rest "
+                  "| target |", "|---|---|---|---|---|---|---|"]
         for task, e in b["tasks"].items():
             for n, r in e["batched"].items():
                 t = e.get("target")
                 target = "" if t is None or str(t["num_envs"]) != n else \
                     f"≥ {t['steps_per_second']:,}: {'met' if t['met'] else 'not met'}"
+                split = f"{r['physics_us']:.2f} + {r['rest_us']:.2f}" if "physics_us" in r else ""
                 lines.append(f"| {task} | {e['single_env']:,.0f} | {n} | {r['steps_per_second']:,.0f} | "
-                             f"{r['times_single']:.1f} | {target} |")
+                             f"{r['times_single']:.1f} | {split} | {target} |")
         lines.append("")
     path = results / "speed" / "train.json"
     if path.exists():
@@ -345,6 +347,12 @@ def batched_sections(results: Path) -> list:
                   "| learner | frames/s |", "|---|---|"]
         lines += [f"| {k} | {v:,.0f} |" for k, v in t["frames_per_second"].items()]
         lines.append("")
+        c = t.get("default_config_ceiling")
+        if c:
+            lines += [f"The default config's ceiling here: {c['ceiling']:,.0f} frames/s, its optimisation alone "
+                      f"({c['optimisation_alone']:,.0f} frames/s, plain torch) and the batched env alone "
+                      f"({c['env_alone']:,.0f}) in sequence; ppo_batched reaches {c['ppo_batched_of_ceiling']:.0%} "
+                      "of it.", ""]
     path = results / "speed" / "parity.json"
     if path.exists():
         q = json.loads(path.read_text())

@@ -12,6 +12,10 @@ default network (PlayMeow's 128-256-128), on one task, three ways measured in th
   ``--sb3-envs`` envs in a ``DummyVecEnv``, the same hidden layers, epochs and minibatch size as
   the default config: what a user would pick instead.
 
+Beside the default config, its ceiling on this machine: the optimisation alone (the default
+network's forward, backward and Adam step for the config's minibatches, in plain torch) and the
+batched env alone, in sequence: what PPO at this config could reach with no other cost.
+
 Each learner trains from scratch for its frame budget (the first batch's set-up excluded: the
 clock starts after it); nothing is written but the figures. Target (issue 12): >= 10,000
 frames/s for the batched PPO on ``playmeow_dot-v1``, about 5x SB3's.
@@ -68,6 +72,41 @@ def ppo_frames_per_second(task, frames: int, make, seed: int = 0, **config) -> f
     return session.frames_per_second()
 
 
+def optimisation_frames_per_second(task, repeats: int = 3, seed: int = 0, **config) -> float:
+    """Frames per second of PPO's optimisation alone, the floor of its cost: the config's actor and
+    critic (``agents.nets.mlp``, the default network unless `config` says otherwise) and one Adam,
+    forward, backward and step on random inputs, ``epochs`` passes of one batch in minibatches;
+    no env, no TorchRL, no loss terms, no checks. The best of `repeats` batches."""
+    import torch
+
+    from agents.nets import mlp, task_shapes
+    from agents.ppo import PPOConfig
+    c = PPOConfig(**config)
+    c.validate()
+    torch.set_num_threads(c.threads)
+    shapes = task_shapes(task)
+    nets = []
+    for g in shapes.groups:
+        obs = shapes.obs_dim[g]
+        nets.append((mlp(obs, 4 if shapes.continuous else 9, c.hidden, c.activation), obs))
+        nets.append((mlp(obs, 1, c.hidden, c.activation), obs))
+    optim = torch.optim.Adam([p for net, _ in nets for p in net.parameters()], lr=c.lr)
+    gen = torch.Generator().manual_seed(seed)
+    n = c.frames_per_batch
+    inputs = {obs: torch.randn(n, obs, generator=gen) for _, obs in nets}
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(c.epochs):
+            for start in range(0, n, c.minibatch_size):
+                loss = sum(net(inputs[obs][start:start + c.minibatch_size]).square().mean() for net, obs in nets)
+                optim.zero_grad(set_to_none=True)
+                loss.backward()
+                optim.step()
+        best = min(best, time.perf_counter() - t0)
+    return n / best
+
+
 def sb3_frames_per_second(task, frames: int, n_envs: int, seed: int = 0, epochs: int = 10,
                           minibatch_size: int = 1024) -> float | None:
     try:
@@ -113,6 +152,15 @@ def main(argv=None):
     default = PPOConfig()
     rows["ppo_batched"] = ppo_frames_per_second(task, args.frames, lambda n: make_env(task, n, seed=0))
     print(f"{'PPO, native batched env (256 worlds)':52s} {rows['ppo_batched']:10,.0f} frames/s", flush=True)
+    # the ceiling of the default config here: its optimisation alone, then the env alone (the
+    # collection's floor), the two in sequence as PPO runs them
+    from benchmarks.batch_speed import batched_steps_per_second
+    opt = optimisation_frames_per_second(task)
+    env_alone, _ = batched_steps_per_second(task, default.num_envs, max(args.frames // 2, default.num_envs))
+    ceiling = 1.0 / (1.0 / opt + 1.0 / env_alone)
+    print(f"{'  its optimisation alone (plain torch, random inputs)':52s} {opt:10,.0f} frames/s", flush=True)
+    print(f"{f'  the batched env alone ({default.num_envs} worlds)':52s} {env_alone:10,.0f} frames/s", flush=True)
+    print(f"{'  ceiling: the two in sequence, nothing else':52s} {ceiling:10,.0f} frames/s", flush=True)
     rows["ppo_batched_fast"] = ppo_frames_per_second(task, args.frames, lambda n: make_env(task, n, seed=0), **FAST)
     print(f"{'  the same with 4 epochs x 2048, lr 1e-3':52s} {rows['ppo_batched_fast']:10,.0f} frames/s", flush=True)
     with warnings.catch_warnings():
@@ -139,7 +187,10 @@ def main(argv=None):
             out.setdefault("batched_times", {})[k] = rows["ppo_batched"] / v
             print(f"  batched PPO = {rows['ppo_batched'] / v:6.1f}x {k}")
     met = rows["ppo_batched"] >= TARGET
-    out["target"] = {"frames_per_second": TARGET, "met": met, "met_fast_config": rows["ppo_batched_fast"] >= TARGET}
+    out["default_config_ceiling"] = {"optimisation_alone": opt, "env_alone": env_alone, "ceiling": ceiling,
+                                     "ppo_batched_of_ceiling": rows["ppo_batched"] / ceiling}
+    out["target"] = {"frames_per_second": TARGET, "met": met, "met_fast_config": rows["ppo_batched_fast"] >= TARGET,
+                     "within_default_ceiling": ceiling >= TARGET}
     print(f"target: batched PPO >= {TARGET:,} frames/s: {'met' if met else 'NOT met'} with the default config, "
           f"{'met' if rows['ppo_batched_fast'] >= TARGET else 'NOT met'} with 4 epochs x 2048")
     if args.json:

@@ -88,18 +88,24 @@ def test_report_renders_the_batched_speed_training_speed_and_parity(tmp_path):
     from benchmarks.report import batched_sections
     (tmp_path / "speed").mkdir()
     (tmp_path / "speed" / "batch.json").write_text(_json.dumps({"command": "python -m benchmarks.batch_speed", "tasks": {
-        "playmeow_dot-v1": {"single_env": 3000.0, "batched": {"256": {"steps_per_second": 42000.0, "times_single": 14.0}},
+        "playmeow_dot-v1": {"single_env": 3000.0, "batched": {"256": {"steps_per_second": 42000.0, "times_single": 14.0,
+                                                                          "physics_us": 6.0, "rest_us": 17.81}},
                             "target": {"num_envs": 256, "steps_per_second": 150000, "met": False}}}}))
     (tmp_path / "speed" / "train.json").write_text(_json.dumps({"command": "python -m benchmarks.train_speed",
                                                                "task": "playmeow_dot-v1",
-                                                               "frames_per_second": {"ppo_batched": 4467.0}}))
+                                                               "frames_per_second": {"ppo_batched": 4467.0},
+                                                               "default_config_ceiling": {
+                                                                   "ceiling": 9000.0, "optimisation_alone": 12000.0,
+                                                                   "env_alone": 36000.0, "ppo_batched_of_ceiling": 0.4963}}))
     (tmp_path / "speed" / "parity.json").write_text(_json.dumps({"command": "python -m benchmarks.parity",
                                                                 "toy": "random_walk", "episodes": 512, "tasks": {
         "toy_vs_stalker-v0": {"cat": "stalker", "duration_s": {"single": [7.5, 0.5], "batched": [7.2, 0.5],
                                                                "intervals_overlap": True}}}}))
     text = "\n".join(batched_sections(tmp_path))
-    assert "| playmeow_dot-v1 | 3,000 | 256 | 42,000 | 14.0 | ≥ 150,000: not met |" in text
+    assert "| playmeow_dot-v1 | 3,000 | 256 | 42,000 | 14.0 | 6.00 + 17.81 | ≥ 150,000: not met |" in text
     assert "| ppo_batched | 4,467 |" in text
+    assert ("ceiling here: 9,000 frames/s, its optimisation alone (12,000 frames/s, plain torch) and the batched "
+            "env alone (36,000) in sequence; ppo_batched reaches 50% of it.") in text
     assert "| toy_vs_stalker-v0 | duration_s | 7.500 ± 0.500 | 7.200 ± 0.500 | yes |" in text
     assert batched_sections(tmp_path / "none") == []
 

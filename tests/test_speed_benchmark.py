@@ -54,6 +54,9 @@ def test_batch_speed_and_parity_benchmarks_write_their_figures(tmp_path, capsys)
     assert got["single_env"] > 0 and set(got["batched"]) == {"8", "256"}
     b = got["batched"]["256"]
     assert b["times_single"] == b["steps_per_second"] / got["single_env"]
+    assert 0 < b["physics_share"] < 1 and b["physics_us"] > 0 and b["rest_us"] > 0
+    assert abs(b["physics_us"] + b["rest_us"] - 1e6 / b["steps_per_second"]) < 1e-9 * b["rest_us"] + 1e-9
+    assert got["target"]["budget_us"] == 10.0
     assert got["target"]["met"] == (b["steps_per_second"] >= 100_000)
     out = tmp_path / "parity.json"
     parity.main(["--tasks", "toy_vs_stalker-v0", "--episodes", "8", "--num-envs", "2", "--json", str(out)])
@@ -66,3 +69,33 @@ def test_batch_speed_and_parity_benchmarks_write_their_figures(tmp_path, capsys)
     assert got["command"].startswith("python -m benchmarks.parity --tasks toy_vs_stalker-v0")
     printed = capsys.readouterr().out
     assert "target at N = 256" in printed and "duration_s" in printed
+
+
+def test_train_speed_writes_every_row_and_the_default_configs_ceiling(tmp_path, capsys):
+    from benchmarks import train_speed
+    out = tmp_path / "train.json"
+    train_speed.main(["--frames", "16384", "--wrapper-frames", "256", "--wrapper-envs", "2",
+                      "--sb3-frames", "1024", "--sb3-envs", "1", "--json", str(out)])
+    got = json.loads(out.read_text())
+    rows = got["frames_per_second"]
+    assert {"ppo_batched", "ppo_batched_fast", "ppo_pettingzoo_wrapper"} <= set(rows)
+    assert all(v > 0 for v in rows.values())
+    c = got["default_config_ceiling"]
+    assert c["ceiling"] == 1.0 / (1.0 / c["optimisation_alone"] + 1.0 / c["env_alone"])
+    assert c["ppo_batched_of_ceiling"] == rows["ppo_batched"] / c["ceiling"]
+    assert got["target"]["met"] == (rows["ppo_batched"] >= train_speed.TARGET)
+    assert got["target"]["within_default_ceiling"] == (c["ceiling"] >= train_speed.TARGET)
+    assert got["default_config"] == {"epochs": 10, "minibatch_size": 1024, "lr": 3e-4}
+    printed = capsys.readouterr().out
+    assert "ceiling: the two in sequence" in printed and "target: batched PPO >= 10,000" in printed
+
+
+def test_optimisation_floor_counts_the_configs_gradient_steps():
+    # the floor's work grows with the epochs: 4 passes cost less time per frame than 10
+    from benchmarks import train_speed
+    from catmouse.tasks import get_task
+    task = get_task("playmeow_dot-v1")
+    small = dict(num_envs=8, rollout_len=32, minibatch_size=64, hidden=(16, 16), repeats=1)
+    fast = train_speed.optimisation_frames_per_second(task, epochs=1, **small)
+    slow = train_speed.optimisation_frames_per_second(task, epochs=20, **small)
+    assert fast > 3 * slow > 0
