@@ -154,7 +154,7 @@ STATIC = {"scripted": "no training", "bc": "learns from demonstrations, not env 
 """The algorithms whose training episodes do not learn from env steps: the figure draws their level."""
 SAMPLE_EFFICIENCY = ("ppo", "bc_ppo")
 """Where a task has both, the report compares how fast their training episodes' engagement grows
-(PPO's against every run named ``bc_ppo…``: variants with other settings under ``--name``)."""
+(the run named ``ppo`` against every run of ``--algo bc_ppo``, whatever its ``--name``)."""
 BIN_STEPS = 50_000
 REACH = 0.95
 
@@ -190,7 +190,7 @@ def sample_efficiency(results: Path, groups: dict, task: str) -> dict | None:
     """PPO's final engaged seconds (the mean of its seeds' last bin) and, per algorithm and seed,
     the env steps until a bin's mean first reaches :data:`REACH` of it."""
     base, other = SAMPLE_EFFICIENCY
-    algos = [base] + sorted(a for a in groups if a.startswith(other) and groups[a].get("seeds"))
+    algos = [base] + sorted(a for a, g in groups.items() if g.get("seeds") and g["evals"][0].get("algo") == other)
     if not groups.get(base, {}).get("seeds") or len(algos) < 2:
         return None
     curves = {a: engaged_curves(results, task, a, groups[a]["seeds"]) for a in algos}

@@ -192,7 +192,8 @@ def main(argv=None):
     out["target"] = {"frames_per_second": TARGET, "met": met, "met_fast_config": rows["ppo_batched_fast"] >= TARGET,
                      "within_default_ceiling": ceiling >= TARGET}
     print(f"target: batched PPO >= {TARGET:,} frames/s: {'met' if met else 'NOT met'} with the default config, "
-          f"{'met' if rows['ppo_batched_fast'] >= TARGET else 'NOT met'} with 4 epochs x 2048")
+          f"{'met' if rows['ppo_batched_fast'] >= TARGET else 'NOT met'} with 4 epochs x 2048; the default config's "
+          f"ceiling here is {ceiling:,.0f} (PPO reaches {rows['ppo_batched'] / ceiling:.0%} of it)")
     if args.json:
         write_json_atomic(args.json, out)
 

@@ -12,8 +12,9 @@ def metric(m):
     return {"mean": m, "ci95": [m - 1, m + 1], "n": 10}
 
 
-def write_run(root, task, algo, seed, duration, ret, latency=None):
-    d = root / task / algo / f"seed_{seed}"
+def write_run(root, task, algo, seed, duration, ret, latency=None, name=None):
+    """A run folder ``root/task/<name or algo>/seed_<seed>`` as the runner writes it."""
+    d = root / task / (name or algo) / f"seed_{seed}"
     d.mkdir(parents=True)
     cfg = {"run": {"task": {"name": task, "learners": ["mouse_0"]}, "seed": seed}, "task_description": "a fixture task",
            "provenance": {"command": ["python", "-m", "benchmarks.run", "--algo", algo, "--seeds", "0", "1"],
@@ -24,7 +25,7 @@ def write_run(root, task, algo, seed, duration, ret, latency=None):
     metrics["return_mouse_0"] = metric(ret)
     metrics["response_latency_s"] = {"mean": latency, "ci95": [None, None], "n": 0 if latency is None else 3}
     metrics["end_reasons"] = {"caught": 3, "abandoned": 1}
-    ev = {"metrics": metrics, "train_steps": 1000,
+    ev = {"algo": algo, "metrics": metrics, "train_steps": 1000,
           "learning_curve": {"step_bin_edges": [0, 500, 1000], "duration_s": [duration / 2, duration],
                              "return_mouse_0": [0, ret]}}
     (d / "eval.json").write_text(json.dumps(ev))
@@ -111,13 +112,13 @@ def test_report_renders_the_batched_speed_training_speed_and_parity(tmp_path):
 
 
 def test_sample_efficiency_counts_the_steps_until_ppos_final_engagement(tmp_path):
-    def episodes(task, algo, seed, engaged_by_bin):
-        write_run(tmp_path, task, algo, seed, 50.0, 1.0)
+    def episodes(task, algo, seed, engaged_by_bin, name=None):
+        write_run(tmp_path, task, algo, seed, 50.0, 1.0, name=name)
         lines = ["episode,steps,duration_s,engaged_fraction"]
         for k, e in enumerate(engaged_by_bin):  # two episodes in each 50k-step bin, both engaged e seconds
             for j, steps in enumerate((k * 50_000 + 20_000, k * 50_000 + 50_000)):
                 lines.append(f"{2 * k + j},{steps},100.0,{e / 100.0}")
-        (tmp_path / task / algo / f"seed_{seed}" / "episodes.csv").write_text("\n".join(lines) + "\n")
+        (tmp_path / task / (name or algo) / f"seed_{seed}" / "episodes.csv").write_text("\n".join(lines) + "\n")
 
     task = "playmeow_dot-v1"
     episodes(task, "ppo", 0, [10, 40, 70, 80, 90])
@@ -139,13 +140,14 @@ def test_sample_efficiency_counts_the_steps_until_ppos_final_engagement(tmp_path
     assert report.main(["--results", str(tmp_path)]) == 0
     assert (tmp_path / task / "sample_efficiency.png").read_bytes()[:4] == b"\x89PNG"
     assert "### Sample efficiency: bc_ppo against ppo" in (tmp_path / "README.md").read_text()
-    episodes(task, "bc_ppo_scale1", 0, [86, 90])  # a variant under --name bc_ppo_...: compared too
+    episodes(task, "bc_ppo", 0, [86, 90], name="scale1")  # a variant of --algo bc_ppo under --name: compared too
+    episodes(task, "bc", 0, [88, 90], name="bc_ppo_like")  # a run whose name says bc_ppo but is not: left out
     groups = report.collect(tmp_path)[task]
     se = report.sample_efficiency(tmp_path, groups, task)
-    assert se["reach"] == {"ppo": [250_000, 200_000], "bc_ppo": [100_000, None], "bc_ppo_scale1": [50_000]}
+    assert se["reach"] == {"ppo": [250_000, 200_000], "bc_ppo": [100_000, None], "scale1": [50_000]}
     text = "\n".join(report.sample_efficiency_lines(se, groups))
-    assert text.startswith("### Sample efficiency: bc_ppo, bc_ppo_scale1 against ppo")
-    assert "| bc_ppo_scale1 | 1,000 | 50,000 | 50,000 (1 of 1) |" in text
+    assert text.startswith("### Sample efficiency: bc_ppo, scale1 against ppo")
+    assert "| scale1 | 1,000 | 50,000 | 50,000 (1 of 1) |" in text
 
 
 def test_report_renders_the_predictor_against_its_guesses(tmp_path):
