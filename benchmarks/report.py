@@ -347,6 +347,9 @@ def batched_sections(results: Path) -> list:
                   "| learner | frames/s |", "|---|---|"]
         lines += [f"| {k} | {v:,.0f} |" for k, v in t["frames_per_second"].items()]
         lines.append("")
+        if "fast_config" in t:
+            fast = ", ".join(f"{k}={v}" for k, v in t["fast_config"].items())
+            lines += [f"ppo_batched_fast: the default config with {fast}.", ""]
         c = t.get("default_config_ceiling")
         if c:
             lines += [f"The default config's ceiling here: {c['ceiling']:,.0f} frames/s, its optimisation alone "

@@ -4,8 +4,10 @@ Frames (env steps) per second of PPO training, collection and optimisation toget
 default network (PlayMeow's 128-256-128), on one task, three ways measured in the same run:
 
 * ``agents.ppo.PPO`` on the native batched env (:mod:`catmouse.torchrl`, its default 256 worlds),
-  with its default config, and with :data:`FAST` (4 epochs of 2048-frame minibatches, lr 1e-3:
-  40 % of the optimisation's work, but a seed of ``playmeow_dot-v1`` did not learn with it);
+  with its default config, and with :data:`FAST` (5 epochs instead of 10, the rest as the
+  default: half the optimisation's work; on ``playmeow_dot-v1`` its 5 seeds ended as good as
+  the default's but took about 1.6× the env steps to get there,
+  ``results/playmeow_dot-v1/ppo_epochs5``);
 * the same PPO (default config) through TorchRL's ``PettingZooWrapper`` over the single env
   (:func:`catmouse.wrappers.torchrl_env.task_torchrl_env`, a ``SerialEnv`` of ``--wrapper-envs``);
 * Stable-Baselines3's PPO (the ``compare`` extra) on the task's Gymnasium id with
@@ -33,8 +35,8 @@ from benchmarks.io import REFERENCE, add_json_output, checked_json_output, write
 from catmouse.tasks import get_task
 
 TARGET = 10_000
-FAST = dict(epochs=4, minibatch_size=2048, lr=1e-3)
-"""PPO's earlier defaults: a config that optimises less per frame."""
+FAST = dict(epochs=5)
+"""A config that optimises half as much per frame: the default's other settings, 5 epochs."""
 REFERENCE_JSON = REFERENCE / "speed" / "train.json"
 
 
@@ -161,8 +163,9 @@ def main(argv=None):
     print(f"{'  its optimisation alone (plain torch, random inputs)':52s} {opt:10,.0f} frames/s", flush=True)
     print(f"{f'  the batched env alone ({default.num_envs} worlds)':52s} {env_alone:10,.0f} frames/s", flush=True)
     print(f"{'  ceiling: the two in sequence, nothing else':52s} {ceiling:10,.0f} frames/s", flush=True)
+    fast_label = ", ".join(f"{k}={v}" for k, v in FAST.items())
     rows["ppo_batched_fast"] = ppo_frames_per_second(task, args.frames, lambda n: make_env(task, n, seed=0), **FAST)
-    print(f"{'  the same with 4 epochs x 2048, lr 1e-3':52s} {rows['ppo_batched_fast']:10,.0f} frames/s", flush=True)
+    print(f"{'  the same with ' + fast_label:52s} {rows['ppo_batched_fast']:10,.0f} frames/s", flush=True)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         k = args.wrapper_envs
@@ -179,7 +182,8 @@ def main(argv=None):
         rows["sb3_ppo"] = sb3
         print(f"{f'Stable-Baselines3 PPO ({args.sb3_envs} envs, DummyVecEnv)':52s} {sb3:10,.0f} frames/s")
     out = {"task": task.name, "frames_per_second": rows, "default_config": {k: getattr(default, k) for k in
-                                                                          ("epochs", "minibatch_size", "lr")}, "python": platform.python_version(),
+                                                                          ("epochs", "minibatch_size", "lr")},
+           "fast_config": FAST, "python": platform.python_version(),
            "machine": platform.machine(),
            "command": " ".join(["python", "-m", "benchmarks.train_speed"] + list(sys.argv[1:] if argv is None else argv))}
     for k, v in rows.items():
@@ -192,7 +196,7 @@ def main(argv=None):
     out["target"] = {"frames_per_second": TARGET, "met": met, "met_fast_config": rows["ppo_batched_fast"] >= TARGET,
                      "within_default_ceiling": ceiling >= TARGET}
     print(f"target: batched PPO >= {TARGET:,} frames/s: {'met' if met else 'NOT met'} with the default config, "
-          f"{'met' if rows['ppo_batched_fast'] >= TARGET else 'NOT met'} with 4 epochs x 2048; the default config's "
+          f"{'met' if rows['ppo_batched_fast'] >= TARGET else 'NOT met'} with {fast_label}; the default config's "
           f"ceiling here is {ceiling:,.0f} (PPO reaches {rows['ppo_batched'] / ceiling:.0%} of it)")
     if args.json:
         write_json_atomic(args.json, out)
