@@ -19,6 +19,9 @@ The run folder ``<out>/<task>/<algo>/seed_<n>/`` (``<algo>`` is ``--name`` when 
     batched learner's between its batches, with the state of its env's worlds (``env_state``,
     ``catmouse.batch.BatchEnv.snapshot``), and not when it is stopped (it resumes from its last
     regular checkpoint, where an uninterrupted run gave its worlds a fresh Space too).
+    ``--resume`` continues from the newest checkpoint that reads back whole; a damaged newer one
+    (unreadable, truncated, another run's content) is skipped with a
+    :class:`DamagedCheckpointWarning` and recorded in ``config.json``'s ``resumed`` entry.
 ``tables.npz`` (tabular) / the learner's policy files
     the final policy, which the evaluation reloads.
 ``eval.json``
@@ -50,6 +53,7 @@ import platform
 import subprocess
 import sys
 import time
+import warnings
 from collections import deque
 from dataclasses import dataclass, field
 from importlib import metadata
@@ -72,6 +76,10 @@ CKPT_DIR = "checkpoints"
 
 class RunError(Exception):
     """Bad input: the runner prints it and exits with status 2, having written nothing."""
+
+
+class DamagedCheckpointWarning(UserWarning):
+    """A checkpoint that cannot be resumed from; the run continues from an earlier one."""
 
 
 class _Never:
@@ -196,13 +204,23 @@ class Prepared:
     eval_episodes: int
     identity: dict
     state: str
-    """``new``, ``resume`` (from ``checkpoint``) or ``complete`` (skipped with --resume)."""
+    """``new``, ``resume`` (from the newest valid checkpoint) or ``complete`` (skipped with --resume)."""
     checkpoint: Path | None = None
+    """The newest checkpoint file of a run to resume (:meth:`Run.resume` checks that it reads back)."""
+
+
+def checkpoints(run_dir: Path) -> list:
+    """A run's checkpoint files, newest first."""
+    return sorted((Path(run_dir) / CKPT_DIR).glob("step_*.npz"), reverse=True)
 
 
 def latest_checkpoint(run_dir: Path) -> Path | None:
-    found = sorted((run_dir / CKPT_DIR).glob("step_*.npz"))
-    return found[-1] if found else None
+    found = checkpoints(run_dir)
+    return found[0] if found else None
+
+
+class _Damaged(Exception):
+    """A checkpoint file that does not read back as one of this run's checkpoints."""
 
 
 def prepare(spec: RunSpec, task=None) -> Prepared:
@@ -446,6 +464,7 @@ class Run:
         self.next_checkpoint = every
         self.episodes0 = 0
         self.env_state = None  # a batched learner's worlds, from the checkpoint resumed
+        self.resumed_from, self.skipped = None, []  # the checkpoint resumed, the damaged ones skipped
 
     # ---------------------------------------------------------------- files
     def flush_rows(self):
@@ -469,22 +488,57 @@ class Run:
             self.next_checkpoint += self.every
 
     def load_checkpoint(self, path: Path):
+        """Load the learner's state and the rows up to checkpoint `path`; returns (steps, episodes).
+
+        Raises :class:`_Damaged` when the file is unreadable, truncated or not this run's (the
+        learner may then hold part of it: :meth:`resume` builds a fresh one), RunError when
+        ``episodes.csv`` holds fewer episodes than the checkpoint."""
         try:
             with np.load(path, allow_pickle=False) as z:
                 meta = json.loads(str(z["meta"]))
                 state = dict(meta["state"])
                 state.update({k[len("state__"):]: z[k] for k in z.files if k.startswith("state__")})
-                self.env_state = z["env_state"].tobytes() if "env_state" in z.files else None
-        except Exception as e:  # a damaged file: say which
-            raise RunError(f"--resume: cannot read checkpoint {path}: {e}") from None
-        self.learner.load_state_dict(state)
-        csv_path = self.dir / "episodes.csv"
-        n = meta["episodes"]
+                env_state = z["env_state"].tobytes() if "env_state" in z.files else None
+            steps, episodes = meta["steps"], meta["episodes"]
+            if meta.get("format") != 1:
+                raise ValueError(f"format {meta.get('format')!r}, expected 1")
+            if not (type(steps) is int and type(episodes) is int and 0 <= episodes <= steps):
+                raise ValueError(f"counters steps={steps!r}, episodes={episodes!r} are not a run's")
+            if path.name != f"step_{steps:012d}.npz":
+                raise ValueError(f"it holds step {steps}, not the step its name says")
+            self.learner.load_state_dict(state)
+        except Exception as e:  # a damaged file or another run's content: say which and what
+            raise _Damaged(f"{path}: {type(e).__name__}: {e}") from None
+        self.env_state = env_state
+        csv_path, n = self.dir / "episodes.csv", episodes
         rows = parse_rows(self.columns, csv_path.read_text(), csv_path, n) if csv_path.exists() else []
         if len(rows) < n:
             raise RunError(f"--resume: {csv_path} has {len(rows)} episodes, the checkpoint {n}")
         self.rows = rows
-        return meta["steps"], meta["episodes"]
+        return steps, episodes
+
+    def resume(self):
+        """Load the newest checkpoint that reads back (:meth:`load_checkpoint`), skipping damaged
+        newer ones with a :class:`DamagedCheckpointWarning`; returns (steps, episodes). RunError,
+        naming every file tried, when none does."""
+        self.skipped = []
+        for path in checkpoints(self.dir):
+            try:
+                counters = self.load_checkpoint(path)
+            except _Damaged as e:
+                self.skipped.append(str(e))
+                self.env.close()
+                self.build()  # a fresh learner: the failed load may have changed part of it
+                continue
+            self.resumed_from = path
+            if self.skipped:
+                warnings.warn(f"--resume: skipped {len(self.skipped)} damaged checkpoint(s) ("
+                              + "; ".join(self.skipped) + f"); resuming {self.p.spec.label} from {path.name}",
+                              DamagedCheckpointWarning, stacklevel=2)
+            return counters
+        raise RunError(f"--resume: no valid checkpoint in {self.dir / CKPT_DIR}; tried "
+                       + "; ".join(self.skipped or ["nothing (no step_*.npz)"])
+                       + ". Delete the folder to start the run again.")
 
     def write_config(self):
         path = self.dir / "config.json"
@@ -493,7 +547,8 @@ class Run:
                    "provenance": provenance(self.p.spec.command), "resumed": []}
         else:
             doc = json.loads(path.read_text())
-            doc.setdefault("resumed", []).append({"from": self.p.checkpoint.name,
+            skipped = {"skipped": self.skipped} if self.skipped else {}
+            doc.setdefault("resumed", []).append({"from": self.resumed_from.name, **skipped,
                                                   **{k: v for k, v in provenance(self.p.spec.command).items()
                                                      if k in ("git_commit", "git_dirty", "command", "started")}})
         write_json_atomic(path, doc)
@@ -538,7 +593,7 @@ class Run:
         p = self.p
         self.steps0 = self.episodes0 = 0
         if p.state == "resume":
-            self.steps0, self.episodes0 = self.load_checkpoint(p.checkpoint)
+            self.steps0, self.episodes0 = self.resume()
             self.next_checkpoint = (self.steps0 // self.every + 1) * self.every
         self.write_config()
         session = Session(self, self.stepper, self.env, self.steps0, self.episodes0)

@@ -139,6 +139,64 @@ def test_resume_equals_uninterrupted(tmp_path, algo):
     assert len(cfg["resumed"]) == 1
 
 
+def damage_checkpoint(path: Path, how: str) -> str:
+    """Damage checkpoint `path` in place; returns what the warning names."""
+    if how == "truncated":
+        path.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
+        return "BadZipFile"
+    if how == "empty":
+        path.write_bytes(b"")
+        return "EOFError"
+    with np.load(path) as z:  # wrong content: a whole npz whose Q table has another shape
+        arrays = {k: z[k] for k in z.files}
+    arrays["state__q_cat_0"] = np.zeros((3, 9))
+    np.savez(path, **arrays)
+    return "has shape (3, 9)"
+
+
+@pytest.mark.parametrize("how", ["truncated", "empty", "wrong_shape"])
+def test_resume_falls_back_from_a_damaged_latest_checkpoint(tmp_path, how):
+    from benchmarks.experiment import DamagedCheckpointWarning
+    kw = dict(task="cat_and_mouse-v0", algo="qlearning", seed=3, steps=3000, eval_episodes=2, checkpoint_every=700,
+              quiet=True)
+    assert run_one(RunSpec(out=str(tmp_path / "a"), **kw))["status"] == "done"
+    assert run_one(RunSpec(out=str(tmp_path / "b"), **kw), stop=StopAfter(60))["status"] == "interrupted"
+    run_b = tmp_path / "b" / "cat_and_mouse-v0" / "qlearning" / "seed_3"
+    previous, latest = sorted((run_b / "checkpoints").glob("step_*.npz"))
+    what = damage_checkpoint(latest, how)
+    with pytest.warns(DamagedCheckpointWarning) as caught:
+        again = run_one(RunSpec(out=str(tmp_path / "b"), resume=True, **kw))
+    assert again["status"] == "done"
+    (message,) = [str(w.message) for w in caught if w.category is DamagedCheckpointWarning]
+    assert str(latest) in message and what in message and message.endswith(f"from {previous.name}")
+    a, b = files_of(tmp_path / "a" / "cat_and_mouse-v0" / "qlearning" / "seed_3"), files_of(run_b)
+    assert a[0] == b[0]
+    assert a[1].keys() == b[1].keys()
+    for k in a[1]:
+        np.testing.assert_array_equal(a[1][k], b[1][k])
+    assert a[2] == b[2]
+    (resumed,) = json.loads((run_b / "config.json").read_text())["resumed"]
+    assert resumed["from"] == previous.name and len(resumed["skipped"]) == 1 and str(latest) in resumed["skipped"][0]
+
+
+def test_resume_with_every_checkpoint_damaged_is_an_error_naming_them(tmp_path, capsys):
+    base = ["--algo", "qlearning", "--steps", "300", "--eval-episodes", "1", "--out", str(tmp_path), "--quiet",
+            "--checkpoint-every", "100"]
+    run_dir = tmp_path / "cat_and_mouse-v0" / "qlearning" / "seed_0"
+    assert runner.main(base) == 0
+    (run_dir / "eval.json").unlink()
+    found = sorted((run_dir / "checkpoints").glob("step_*.npz"))
+    assert len(found) == 2
+    damage_checkpoint(found[0], "empty")
+    damage_checkpoint(found[1], "truncated")
+    before = snapshot(tmp_path)
+    assert runner.main(["--resume", *base]) == 2
+    err = capsys.readouterr().err
+    assert f"--resume: no valid checkpoint in {run_dir / 'checkpoints'}; tried {found[1]}: BadZipFile" in err
+    assert f"; {found[0]}: EOFError" in err
+    assert snapshot(tmp_path) == before
+
+
 def test_ctrl_c_writes_what_is_done_and_resume_finishes(tmp_path):
     args = ["--algo", "qlearning", "--steps", "15000", "--eval-episodes", "2", "--out", str(tmp_path), "--quiet"]
     run_dir = tmp_path / "cat_and_mouse-v0" / "qlearning" / "seed_0"
