@@ -1,7 +1,9 @@
 """Session log format (SPEC §6): round trip, crash safety, and the errors for every bad file."""
 
+import csv
 import json
 import os
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -134,8 +136,8 @@ def test_recover_after_crash_drops_only_the_torn_row(tmp_path):
     w = SessionLogWriter(tmp_path / "c", columns, META, flush_every=1)
     for i in range(5):
         w.write([i / 50, float(i), ""])
-    w._file.write("0.1,5.")  # the crash tears the sixth row mid-number
-    w._file.flush()
+    with open(w.partial_path, "a") as f:
+        f.write("0.1,5.")  # the crash tears the sixth row mid-number
     # the process dies here: no close()
     log = recover(tmp_path / "c")
     assert log.n_rows == 5 and log.column("cat_0_x").tolist() == [0.0, 1.0, 2.0, 3.0, 4.0]
@@ -154,13 +156,113 @@ def test_recover_keeps_a_clean_partial(tmp_path):
     assert log.meta["recovered"]["dropped_torn_row"] is False
 
 
-def test_exception_in_block_still_finalises(tmp_path):
+def test_a_block_that_raised_leaves_the_log_partial_and_recover_opens_it(tmp_path):
+    csv_path, json_path, partial = session_paths(tmp_path / "x")
     with pytest.raises(RuntimeError):
         with SessionLogWriter(tmp_path / "x", ["t", "events"], META) as w:
             w.write([0.0, ""])
+            w.write([0.02, "caught"])
             raise RuntimeError("boom")
-    log = read_session(tmp_path / "x")
-    assert log.n_rows == 1 and log.meta["ended_by"] == "RuntimeError"
+    assert w.closed and not w.complete
+    assert partial.exists() and not csv_path.exists()
+    sidecar = json.loads(json_path.read_text())
+    assert sidecar["complete"] is False and sidecar["ended_by"] == "RuntimeError" and "n_rows" not in sidecar
+    with pytest.raises(SessionLogError, match=r"x\.csv: CSV file is missing; x\.csv\.partial exists"):
+        read_session(tmp_path / "x")
+    log = recover(tmp_path / "x")  # the rows written before the exception are kept
+    assert log.column("events").tolist() == ["", "caught"]
+    assert log.meta["n_rows"] == 2 and log.meta["ended_by"] == "RuntimeError"
+    assert read_session(tmp_path / "x").n_rows == 2
+
+
+def test_close_after_an_exception_outside_write_finalises(tmp_path):
+    """An explicit close() (the turret runtime's, after a backend error) finalises: every row is whole."""
+    w = SessionLogWriter(tmp_path / "y", ["t", "events"], META, flush_every=1)
+    w.write([0.0, ""])
+    w.meta["ended_by"] = "BackendError"
+    w.close()
+    assert w.complete
+    log = read_session(tmp_path / "y")
+    assert log.n_rows == 1 and log.meta["ended_by"] == "BackendError"
+
+
+class _InterruptedLines(list):
+    """csv.writer's target that takes the line, then raises as if SIGINT arrived right after it."""
+
+    def write(self, line):
+        self.append(line)
+        raise KeyboardInterrupt
+
+
+def test_a_write_interrupted_after_its_row_is_never_finalised(tmp_path):
+    """A KeyboardInterrupt inside write() (between the row and its count) leaves the log partial,
+    even when the caller then calls close(): a complete log always holds exactly n_rows rows."""
+    w = SessionLogWriter(tmp_path / "k", ["t", "cat_0_x", "events"], META, flush_every=1)
+    w.write([0.0, 1.0, ""])
+    lines = _InterruptedLines()
+    w._pending, w._csv = lines, csv.writer(lines, lineterminator="\n")
+    with pytest.raises(KeyboardInterrupt):
+        w.write([0.02, 2.0, "caught"])
+    assert w.n_rows == 1  # the row went out, its count did not
+    w.close()
+    assert not w.complete and not session_paths(tmp_path / "k")[0].exists()
+    log = recover(tmp_path / "k")
+    assert log.column("cat_0_x").tolist() == [1.0, 2.0] and log.meta["n_rows"] == 2
+
+
+def _write_under_file_size_limit(path, limit, n_rows):
+    """In a subprocess limited to `limit`-byte files (SIGXFSZ ignored, so writes fail with EFBIG),
+    write `n_rows` rows with SessionLogWriter inside a with block; returns the process."""
+    import resource
+    import signal
+    import subprocess
+    import sys
+
+    def limit_files():
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+
+    code = (
+        "import sys\n"
+        "from catmouse.data.sessionlog import SessionLogWriter\n"
+        f"meta = {META!r}\n"
+        "with SessionLogWriter(sys.argv[1], ['t', 'cat_0_x', 'events'], meta, flush_every=100) as w:\n"
+        "    for i in range(int(sys.argv[2])):\n"
+        "        w.write([i / 50, 1.0 + i / 3, 'caught' if i % 7 == 0 else ''])\n"
+    )
+    root = Path(__file__).resolve().parents[1]
+    return subprocess.run([sys.executable, "-c", code, str(path), str(n_rows)], cwd=root, capture_output=True,
+                          text=True, preexec_fn=limit_files, timeout=60)
+
+
+def test_a_full_disk_leaves_a_partial_log_that_recover_opens(tmp_path):
+    proc = _write_under_file_size_limit(tmp_path / "f", 20_000, 5_000)
+    assert proc.returncode == 1
+    assert f"OSError: [Errno 27] File too large; the session log is left partial, recover() opens the rows " \
+           f"written: '{tmp_path / 'f.csv.partial'}'" in proc.stderr
+    csv_path, json_path, partial = session_paths(tmp_path / "f")
+    assert partial.stat().st_size == 20_000 and not csv_path.exists()
+    sidecar = json.loads(json_path.read_text())
+    assert sidecar["complete"] is False and sidecar["ended_by"] == "OSError"
+    assert sidecar["write_error"] == "[Errno 27] File too large"
+    log = recover(tmp_path / "f")
+    text = (tmp_path / "f.csv").read_text()
+    assert text.endswith("\n") and log.n_rows == text.count("\n") - 1 > 100
+    assert log.meta["recovered"] == {"dropped_torn_row": True, "n_rows": log.n_rows}
+    assert log.column("cat_0_x").tolist() == [1.0 + i / 3 for i in range(log.n_rows)]
+
+
+def test_recover_reopens_a_log_finalised_over_a_truncated_file(tmp_path):
+    """A log an older writer marked complete after a failed write (its file torn, n_rows too big)."""
+    _write(tmp_path / "o", ["t", "events"], [{"t": i / 50, "events": ""} for i in range(4)])
+    csv_path, json_path, _ = session_paths(tmp_path / "o")
+    csv_path.write_text(csv_path.read_text()[:-3])  # row 4 torn
+    with pytest.raises(SessionLogError, match=r"o\.csv: row 4 is truncated .*recover\(\) keeps the rows before it"):
+        read_session(tmp_path / "o")
+    log = recover(tmp_path / "o")
+    assert log.n_rows == 3
+    assert log.meta["recovered"] == {"dropped_torn_row": True, "n_rows": 3, "claimed_n_rows": 4}
+    assert read_session(tmp_path / "o").n_rows == 3
 
 
 def test_refuses_to_overwrite(tmp_path):
@@ -322,8 +424,8 @@ def test_incomplete_sidecar_is_an_error(good_log):
 def test_recover_still_rejects_defects_in_the_middle(tmp_path):
     w = SessionLogWriter(tmp_path / "d", ["t", "cat_0_x", "events"], META, flush_every=1)
     w.write([0.0, 1.0, ""])
-    w._file.write("0.02,nan,\n0.04,1.0,\n")
-    w._file.flush()
+    with open(w.partial_path, "a") as f:
+        f.write("0.02,nan,\n0.04,1.0,\n")
     with pytest.raises(SessionLogError, match=r"d\.csv\.partial: row 2, column 'cat_0_x': 'nan' is not finite"):
         recover(tmp_path / "d")
 

@@ -40,12 +40,16 @@ are text. Every other column is numeric and must be finite: write NaN nowhere.
 
 Crash safety
 ------------
-:class:`SessionLogWriter` streams rows to ``<name>.csv.partial`` (flushed every ``flush_every``
+:class:`SessionLogWriter` streams rows to ``<name>.csv.partial`` (written every ``flush_every``
 rows) and writes the sidecar atomically (temporary file + :func:`os.replace`) when it opens, marked
-``"complete": false``. :meth:`SessionLogWriter.close` fsyncs, renames the CSV to its final name and
-rewrites the sidecar with ``"complete": true`` and ``n_rows``. A crashed session leaves the
-``.partial`` file and an incomplete sidecar; :func:`recover` finalises them, dropping at most one
-incomplete trailing line and recording what it did under ``meta["recovered"]``.
+``"complete": false``. :meth:`SessionLogWriter.close` writes the rest, fsyncs, renames the CSV to
+its final name and rewrites the sidecar with ``"complete": true`` and ``n_rows``. A log marked
+complete holds exactly its ``n_rows`` rows: a block that raised (the writer used as a context
+manager), a write that failed (``OSError``: a full disk, a file-size limit) and a write that was
+interrupted (``KeyboardInterrupt`` inside :meth:`~SessionLogWriter.write`) never finalise it; it
+stays partial with the rows that reached the file, and the sidecar records why (``ended_by``,
+``write_error``). A crashed session leaves the same. :func:`recover` finalises them, dropping at
+most one incomplete trailing line and recording what it did under ``meta["recovered"]``.
 
 :func:`read_session` validates everything and raises :class:`SessionLogError` (a ``ValueError``)
 naming the file, the 1-based data row and the column; nothing is silently skipped.
@@ -259,6 +263,12 @@ def _format_number(value: Any, col: str, row: int, where: str) -> str:
 # --------------------------------------------------------------------------------------------
 
 
+class _Lines(list):
+    """The lines :func:`csv.writer` formats (one ``write`` per row), waiting to be written."""
+
+    write = list.append
+
+
 class SessionLogWriter:
     """Stream a session log to disk, crash-safe and atomic.
 
@@ -269,11 +279,16 @@ class SessionLogWriter:
             (``width``, ``height``, ``furniture``) and ``seed``. ``text_columns`` defaults to those of
             ``events``/``safety`` present in ``columns``; ``units`` defaults to
             :func:`default_units`. Other keys (e.g. ``turret_calibration``) are kept as given.
-        flush_every: flush the CSV to the OS every this many rows (50 = once a second at 50 Hz).
+        flush_every: write the rows to the file every this many rows (50 = once a second at 50 Hz).
         overwrite: replace an existing finished log of the same name instead of refusing.
 
-    Use it as a context manager; leaving the block by an exception still finalises the log and
-    records the exception's type under ``meta["ended_by"]``.
+    Used as a context manager, leaving the block normally finalises the log; leaving it by an
+    exception does not: the log stays partial (``<name>.csv.partial`` with the rows written so
+    far, the sidecar ``complete: false`` with the exception's type under ``ended_by``) and
+    :func:`recover` opens it. :meth:`close` finalises as well, except after a write that failed
+    (an ``OSError``, re-raised with the file's name; the sidecar gets ``write_error``) or was
+    interrupted (an exception, e.g. ``KeyboardInterrupt``, raised inside :meth:`write`): then the
+    file may end in a torn row and close() leaves the log partial in the same way.
     """
 
     def __init__(
@@ -314,6 +329,10 @@ class SessionLogWriter:
         self.flush_every = flush_every
         self.n_rows = 0
         self._closed = False
+        self._complete = False
+        self._writing = False  # inside write(): still set afterwards if it was interrupted
+        self._flushing = False  # inside _flush(): still set afterwards if it was interrupted
+        self._failure: str | None = None  # the OSError that made the file unwritable
 
         if not self.csv_path.parent.is_dir():
             raise FileNotFoundError(f"{where}: directory {self.csv_path.parent} does not exist")
@@ -321,26 +340,39 @@ class SessionLogWriter:
             for p in (self.csv_path, self.partial_path):
                 if p.exists():
                     raise FileExistsError(f"{p} already exists (pass overwrite=True to replace it)")
-        self._file = open(self.partial_path, "w", encoding="utf-8", newline="")
-        self._csv = csv.writer(self._file, lineterminator="\n")
-        self._csv.writerow(self.columns)
-        self._file.flush()
-        _atomic_write_json(self.json_path, self.meta)
+        self._pending = _Lines()
+        self._csv = csv.writer(self._pending, lineterminator="\n")
+        self._fh = open(self.partial_path, "wb", buffering=0)
+        try:
+            self._csv.writerow(self.columns)
+            self._flush()
+            _atomic_write_json(self.json_path, self.meta)
+        except BaseException:
+            self._closed = True
+            self._fh.close()
+            self.partial_path.unlink(missing_ok=True)
+            raise
 
     # -- context manager --------------------------------------------------------------------
     def __enter__(self) -> "SessionLogWriter":
         return self
 
     def __exit__(self, exc_type, exc, tb) -> None:
-        if exc_type is not None:
+        if exc_type is None:
+            self.close()
+            return
+        if not self._closed:
             self.meta["ended_by"] = exc_type.__name__
-        self.close()
+        self._abandon()
 
     # -- rows --------------------------------------------------------------------------------
     def write(self, row: Mapping[str, Any] | Sequence[Any]) -> None:
         """Append one row: a dict with exactly the columns, or a sequence in column order."""
         if self._closed:
             raise SessionLogError(f"{self.csv_path}: write() after close()")
+        if self._failure is not None:
+            raise SessionLogError(f"{self.partial_path}: write() after a failed write ({self._failure}); the log "
+                                  f"stays partial: recover() opens it")
         rownum = self.n_rows + 1
         where = str(self.csv_path)
         if isinstance(row, Mapping):
@@ -369,27 +401,78 @@ class SessionLogWriter:
                 out.append(v)
             else:
                 out.append(_format_number(v, col, rownum, where))
+        self._writing = True
         self._csv.writerow(out)
         self.n_rows = rownum
         if rownum % self.flush_every == 0:
-            self._file.flush()
+            self._flush()
+        self._writing = False
 
-    def close(self) -> None:
-        """Finalise: fsync, rename ``.partial`` to ``.csv``, rewrite the sidecar as complete."""
+    def _flush(self) -> None:
+        """Write the pending lines to the file; an OSError marks the log unfinishable."""
+        self._flushing = True
+        data = memoryview("".join(self._pending).encode("utf-8"))
+        self._pending.clear()
+        try:
+            while data:
+                data = data[self._fh.write(data):]
+        except OSError as e:
+            self._failure = f"[Errno {e.errno}] {e.strerror}" if e.errno else str(e)
+            self.meta["write_error"] = self._failure
+            raise OSError(e.errno, f"{e.strerror}; the session log is left partial, recover() opens the rows "
+                                   f"written", str(self.partial_path)) from e
+        self._flushing = False
+
+    def _abandon(self) -> None:
+        """Stop without finalising: the partial file keeps the rows written (and the pending ones,
+        unless a write failed or was interrupted), the sidecar stays ``complete: false``."""
         if self._closed:
             return
         self._closed = True
-        self._file.flush()
-        os.fsync(self._file.fileno())
-        self._file.close()
+        try:
+            if not self._flushing and self._failure is None:
+                try:
+                    self._flush()
+                except OSError:
+                    pass
+        finally:
+            self._fh.close()
+            try:
+                _atomic_write_json(self.json_path, self.meta)
+            except OSError:
+                pass  # the sidecar written when the log opened says complete: false all the same
+
+    def close(self) -> None:
+        """Finalise: write the rest, fsync, rename ``.partial`` to ``.csv``, rewrite the sidecar as
+        complete. After a failed or interrupted write it leaves the log partial instead."""
+        if self._closed:
+            return
+        if self._writing or self._flushing or self._failure is not None:
+            self._abandon()
+            return
+        try:
+            self._flush()
+            os.fsync(self._fh.fileno())
+        except BaseException:
+            self._abandon()
+            raise
+        self._closed = True
+        self._fh.close()
         os.replace(self.partial_path, self.csv_path)
         self.meta["n_rows"] = self.n_rows
         self.meta["complete"] = True
         _atomic_write_json(self.json_path, self.meta)
+        self._complete = True
 
     @property
     def closed(self) -> bool:
+        """Whether the writer is done (finalised or left partial)."""
         return self._closed
+
+    @property
+    def complete(self) -> bool:
+        """Whether :meth:`close` finalised the log (``False`` while open or when left partial)."""
+        return self._complete
 
 
 # --------------------------------------------------------------------------------------------
@@ -445,7 +528,8 @@ def _parse_csv(csv_path: Path, text: str, columns: list[str], text_cols: set[str
         if not allow_torn_tail:
             n_lines = text.count("\n")  # complete lines before the torn one (header included)
             what = f"row {n_lines}" if n_lines else "the header line"
-            raise SessionLogError(f"{where}: {what} is truncated (the file does not end with a newline)")
+            raise SessionLogError(f"{where}: {what} is truncated (the file does not end with a newline; "
+                                  f"recover() keeps the rows before it)")
         text = text[: text.rfind("\n") + 1]
         dropped_tail = True
     reader = csv.reader(io.StringIO(text, newline=""))
@@ -508,20 +592,29 @@ def read_session(path: str | os.PathLike) -> SessionLog:
     arrays, _ = _parse_csv(csv_path, text, columns, set(meta["text_columns"]), allow_torn_tail=False)
     n = len(arrays[columns[0]])
     if "n_rows" in meta and meta["n_rows"] != n:
+        claimed = meta["n_rows"]
+        why = (f"row {n + 1} onwards is missing: truncated file?" if isinstance(claimed, int) and claimed > n
+               else "more rows than the sidecar says;")
         raise SessionLogError(
-            f"{csv_path}: has {n} data rows but the sidecar says n_rows={meta['n_rows']!r} "
-            f"(row {n + 1} onwards is missing: truncated file?)"
+            f"{csv_path}: has {n} data rows but the sidecar says n_rows={claimed!r} "
+            f"({why} recover() keeps the rows it has)"
         )
     return SessionLog(meta=meta, columns=arrays, path=csv_path)
 
 
 def recover(path: str | os.PathLike) -> SessionLog:
-    """Finalise a session whose writer did not close (a crash); return it read back.
+    """Finalise a session whose writer did not close (a crash, a failed or interrupted write);
+    return it read back.
 
-    Keeps every complete row of ``<name>.csv.partial``, drops an incomplete trailing line (a row
-    torn by the crash), renames the file to ``<name>.csv`` and rewrites the sidecar with
-    ``complete: true``, ``n_rows`` and ``recovered: {"dropped_torn_row": bool, "n_rows": int}``.
-    A defect anywhere else in the file (a bad value, a short row in the middle) is still an error.
+    Keeps every complete row of ``<name>.csv.partial`` (or of ``<name>.csv`` when the sidecar is
+    incomplete), drops an incomplete trailing line (a row torn by the crash), renames the file to
+    ``<name>.csv`` and rewrites the sidecar with ``complete: true``, ``n_rows`` and
+    ``recovered: {"dropped_torn_row": bool, "n_rows": int}``. A log that is marked complete but
+    whose file ends in a torn row or holds another number of rows than its ``n_rows`` (one finalised
+    by an older writer after a failed write) is recovered the same way, ``recovered`` then also
+    giving ``"claimed_n_rows"``; a complete log that reads back as it says is an error (use
+    :func:`read_session`). A defect anywhere else in the file (a bad value, a short row in the
+    middle) is still an error.
     """
     csv_path, json_path, partial_path = session_paths(path)
     meta = _load_sidecar(json_path, csv_path)
@@ -531,11 +624,14 @@ def recover(path: str | os.PathLike) -> SessionLog:
     source = partial_path if partial_path.exists() else csv_path
     if not source.exists():
         raise SessionLogError(f"{csv_path}: neither {partial_path.name} nor {csv_path.name} exists: nothing to recover")
-    if source == csv_path and meta.get("complete") is True:
-        raise SessionLogError(f"{csv_path}: session is already complete; use read_session()")
     text = source.read_text(encoding="utf-8")
     arrays, dropped = _parse_csv(source, text, columns, set(meta["text_columns"]), allow_torn_tail=True)
     n = len(arrays[columns[0]])
+    recovered: dict[str, Any] = {"dropped_torn_row": dropped, "n_rows": n}
+    if source == csv_path and meta.get("complete") is True:
+        if not dropped and meta.get("n_rows") == n:
+            raise SessionLogError(f"{csv_path}: session is already complete; use read_session()")
+        recovered["claimed_n_rows"] = meta.get("n_rows")
     if dropped:
         with open(source, "r+", encoding="utf-8", newline="") as f:
             f.truncate(len(text[: text.rfind("\n") + 1].encode("utf-8")))
@@ -545,6 +641,6 @@ def recover(path: str | os.PathLike) -> SessionLog:
         os.replace(source, csv_path)
     meta["n_rows"] = n
     meta["complete"] = True
-    meta["recovered"] = {"dropped_torn_row": dropped, "n_rows": n}
+    meta["recovered"] = recovered
     _atomic_write_json(json_path, meta)
     return SessionLog(meta=meta, columns=arrays, path=csv_path)
