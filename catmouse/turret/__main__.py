@@ -165,6 +165,25 @@ def _build_runtime(args, cal, parts, policy=None, *, log_name=None, keys=False, 
                                "command": " ".join(sys.argv)}, **kw)
 
 
+def _service(args, cal, initial, *, keys: bool, static: dict | None = None, name: str | None = None):
+    """The runtime service (catmouse.turret.service) both ``run`` and ``console`` run their
+    sessions in: sessions ``<name>_play1``, ``<name>_aim1``, ... (``run``: its ``--name``)."""
+    from catmouse.turret.service import TurretService
+
+    parts = _session_parts(args)
+    count = {"play": 0, "aim": 0}
+
+    def make_runtime(mode, policy, calibration, on_tick):
+        count[mode] += 1
+        log_name = args.name if name is None else f"{name}_{mode}{count[mode]}"
+        return _build_runtime(args, calibration, parts, policy, log_name=log_name, keys=keys,
+                              duration=None if mode == "aim" else args.duration, on_tick=on_tick,
+                              require_fit=mode == "play")
+
+    return TurretService(make_runtime, cal, initial, getattr(args, "calibration_out", "turret_calibration.json"),
+                         max_residual_m=args.max_residual, clock=parts[2].now, static=static)
+
+
 def cmd_run(args) -> int:
     cal = _calibration(args)
     cal.require_fitted(args.max_residual)
@@ -173,50 +192,37 @@ def cmd_run(args) -> int:
             raise ValueError("--fast runs in simulated time: it needs --backend sim and a sim or replay: cat source")
         if args.duration is None:
             raise ValueError("--fast needs --duration")
-    rt = _build_runtime(args, cal, _session_parts(args), log_name=args.name, keys=not args.fast)
-    summary = rt.run()
-    print(json.dumps(summary.to_dict(), indent=2))
+    service = _service(args, cal, cal, keys=not args.fast)
+    service.run_one("play", raise_errors=True)
+    print(json.dumps(service.last_summary.to_dict(), indent=2))
     return 0
 
 
 def cmd_console(args) -> int:
-    """Serve the web console (catmouse.turret.console) until Ctrl-C."""
+    """Serve the web console until Ctrl-C: this process runs the sessions (the runtime service);
+    the web server is a child process, a client of it (catmouse.turret.console). When the web
+    process dies, the running session ends (laser off, servos home) and the command exits with 1."""
     import signal
     import threading
 
-    from catmouse.turret.console import AIM_HOLD_S, Console, ConsoleServer, is_loopback, make_app, new_token
-
+    from catmouse.turret.console import WebProcess
     from catmouse.turret.policies import load_policy
+    from catmouse.turret.service import AIM_HOLD_S
 
     cal = initial = _calibration(args)
     load_policy(args.policy, rng=np.random.default_rng(args.seed), dot_speed=args.dot_speed)  # fail now, not at Start
-    parts = _session_parts(args)
-    _, cat_ids, clock, _ = parts
-    token = args.token
-    if token is None and not is_loopback(args.host):
-        token = new_token()
-    name = args.name or time.strftime("console_%Y%m%d-%H%M%S")
-    count = {"play": 0, "aim": 0}
-
-    def make_runtime(mode, policy, calibration, on_tick):
-        count[mode] += 1
-        return _build_runtime(args, calibration, parts, policy, log_name=f"{name}_{mode}{count[mode]}",
-                              duration=None if mode == "aim" else args.duration, on_tick=on_tick,
-                              require_fit=mode == "play")
-
     w, h = cal.arena.width, cal.arena.height
     static = {"arena": [w, h], "prohibited": [[list(p) for p in poly] for poly in cal.arena.prohibited],
-              "turret": [cal.pose.x, cal.pose.y], "hz": args.hz, "cats": list(cat_ids), "policy": args.policy,
-              "backend": args.backend, "cat_source": args.cat_source, "duration": args.duration,
-              "calibration_out": args.calibration_out, "aim_hold_s": AIM_HOLD_S}
-    console = Console(make_runtime, cal, initial, args.calibration_out, max_residual_m=args.max_residual,
-                      clock=clock.now, static=static)
-    server = ConsoleServer(make_app(console, token), args.host, args.port)
-    server.start()
-    url = server.url + (f"?token={token}" if token else "")
-    print(f"turret console on {url}", flush=True)
-    if token:
-        print(f"token: {token}  (every state-changing request needs it; the URL above carries it)", flush=True)
+              "turret": [cal.pose.x, cal.pose.y], "hz": args.hz, "cats": [f"cat_{i}" for i in range(args.cats)],
+              "policy": args.policy, "backend": args.backend, "cat_source": args.cat_source,
+              "duration": args.duration, "calibration_out": args.calibration_out, "aim_hold_s": AIM_HOLD_S}
+    service = _service(args, cal, initial, keys=False, static=static,
+                       name=args.name or time.strftime("console_%Y%m%d-%H%M%S"))
+    web = WebProcess(service, args.host, args.port, args.token)
+    web.start()
+    print(f"turret console on {web.page_url}", flush=True)
+    print(f"token: {web.token}  (every state-changing request needs it in X-Console-Token; the URL above "
+          f"carries it)  web process {web.proc.pid}", flush=True)
     stop = threading.Event()
 
     def interrupted(signum, frame):  # between sessions; during one the runtime's LaserGuard handles it
@@ -226,16 +232,21 @@ def cmd_console(args) -> int:
     # SIGINT ignored, and the console must still stop on it.
     old = {s: signal.signal(s, interrupted) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
-        console.serve_sessions(stop)
+        service.serve_sessions(stop)
     except KeyboardInterrupt:
         pass
     finally:
         stop.set()
-        if console.runtime is not None:
-            console.runtime.request_stop("console_exit")
-        server.stop()
+        if service.runtime is not None:
+            service.runtime.request_stop("console_exit")
+        lost = service.web_lost.is_set()
+        web.stop()
         for s, h in old.items():
             signal.signal(s, h)
+    if lost:
+        print(f"error: the console's web process ended (exit code {web.exitcode}); the session ended: laser off, "
+              "servos home", file=sys.stderr)
+        return 1
     print("console stopped: laser off, servos home", file=sys.stderr)
     return 0
 
@@ -364,6 +375,12 @@ def _session_args(r: argparse.ArgumentParser, console: bool) -> None:
     _backend_args(r)
 
 
+def _token(value: str) -> str:
+    if not value.strip():
+        raise argparse.ArgumentTypeError("must not be empty (leave --token out for a random one)")
+    return value
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m catmouse.turret", description=__doc__.split("\n\n")[0])
     sub = p.add_subparsers(dest="cmd", required=True)
@@ -372,11 +389,11 @@ def build_parser() -> argparse.ArgumentParser:
     r.set_defaults(func=cmd_run)
     w = sub.add_parser("console", help="serve the web console: live map, start/stop, e-stop, calibration by clicks")
     _session_args(w, console=True)
-    w.add_argument("--host", default="127.0.0.1", help="address to bind (default loopback; any other needs the "
-                   "token)")
+    w.add_argument("--host", default="127.0.0.1", help="address to bind (default loopback; plain HTTP: bind "
+                   "another only on a trusted network)")
     w.add_argument("--port", type=int, default=8765, help="TCP port (0: a free one, printed)")
-    w.add_argument("--token", default=None, help="the access token (default: a random one when --host is not "
-                   "loopback, none on loopback)")
+    w.add_argument("--token", default=None, type=_token, help="the access token every state-changing request "
+                   "needs, loopback too (default: a random one, printed with the URL)")
     w.add_argument("--calibration-out", default="turret_calibration.json",
                    help="where the page's Save writes the fitted calibration (and <stem>_pairs.csv)")
     w.set_defaults(func=cmd_console)

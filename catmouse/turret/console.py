@@ -6,72 +6,72 @@ the same policy, calibration and cat-source options as ``run``. The page shows a
 state and the safety interventions in force, the session time and the rest time; it has start and
 stop controls, an emergency stop, and calibration by clicks.
 
-How it is built:
+How it is built (two processes; see :mod:`catmouse.turret.service` for the other one):
 
-* :class:`Console` is the one source of state. Sessions run on the thread that calls
-  :meth:`Console.serve_sessions` (the main thread, so the runtime's signal handlers work), one
-  :class:`~catmouse.turret.runtime.TurretRuntime` at a time, built by the ``make_runtime``
-  function the command line gives it. Each tick the runtime hands it a
-  :class:`~catmouse.turret.runtime.TickView` (stored, nothing else: the loop pays for one object).
-* :func:`make_app` is the web layer (FastAPI, served by uvicorn on a background thread by
-  :class:`ConsoleServer`). The page only sends requests; the state goes to every connected page
-  from the same :meth:`Console.snapshot` over server-sent events (``/api/events``), so two pages
-  show the same thing.
-* Nothing here talks to the servos. Start, stop and aim go through the runtime, whose every tick
-  passes the safety layer; the emergency stop latches the runtime's safety layer
-  (:meth:`TurretRuntime.estop`) and stays latched — across sessions too — until ``POST
-  /api/reset`` (the page's Reset button) clears it.
-* Calibration: between sessions, a click on the map starts an *aim session* (the runtime with
-  :class:`~catmouse.turret.policies.AimPolicy`, through the safety layer, logged like any
-  session) that moves the dot there; jog buttons nudge the servo angles. With the dot on a floor
-  mark, "record pair" stores the commanded angles and the mark's coordinates; "fit" runs
-  :func:`~catmouse.turret.calibration.fit_calibration` on the pairs and shows the residual; "save"
-  writes the calibration file and the pairs as the CSV that ``python -m catmouse.turret calibrate``
-  reads (the same command on that CSV writes the same file). An aim session ends
-  :data:`AIM_HOLD_S` after the last aim command, so a lost page does not leave the laser on.
-* Access: loopback only by default. On any other address every state-changing request (``POST``
-  and ``DELETE``) must carry the token printed at start in the ``X-Console-Token`` header (the page
-  takes it from its URL's ``?token=``); requests without it get 401 and are logged.
-* Bad requests (a NaN, a point off the floor, an unknown field, a command that does not fit the
-  state) get a 4xx whose message names the field or the reason; nothing reaches the servos.
+* The runtime process (the ``console`` command itself) runs the sessions, the safety layer and
+  the backend in :class:`~catmouse.turret.service.TurretService`, and holds all the state.
+* The web process (:class:`WebProcess`, started with multiprocessing's ``spawn``, at a lower CPU
+  priority) serves the page and the API with FastAPI on uvicorn. It is a client of the runtime
+  process over two pipes (:class:`ServiceClient`); it never touches the runtime. The state goes
+  to every page from one cached snapshot over server-sent events (``/api/events``), so two pages
+  show the same thing and hundreds of readers cost the runtime nothing.
+* In front of FastAPI, :class:`Guard` (plain ASGI) refuses what must not reach the runtime, in
+  this order, before reading a byte of the body: a ``Host`` other than the bound address (or
+  ``localhost`` on loopback; any IP literal on a wildcard bind) — DNS rebinding; an ``Origin``,
+  when sent, other than the console's own — cross-site requests; an unknown path (404) or method
+  (405); a state-changing request (``POST``/``DELETE``) without the token in ``X-Console-Token``
+  (401), on loopback too; more requests than the per-client rate limit (429; an e-stop with the
+  token is never limited); a ``POST`` that is not ``application/json`` (415) — a cross-site
+  "simple" request; a body over :data:`BODY_LIMIT` (413, from ``Content-Length`` or counted while
+  reading); a body not in within :data:`BODY_TIMEOUT_S` (408); more than :data:`MAX_EVENT_STREAMS`
+  event streams (503). Refusals are counted apart (``refused`` in the snapshot, and logged at most
+  once a second), not added to the page's event list.
+* Bad requests past the guard (a NaN, a point off the floor, an unknown field, a command that
+  does not fit the state) get a 4xx whose message names the field or the reason; the service
+  checks every message again.
 """
 
 # No `from __future__ import annotations` here: FastAPI reads the handlers' annotations, which name
 # classes local to make_app.
 import asyncio
-import csv
-import io
 import ipaddress
 import json
 import logging
+import multiprocessing
 import os
-import queue
 import secrets
+import signal
 import socket
 import threading
 import time
-from collections import deque
+from collections import OrderedDict
+from multiprocessing.connection import Pipe
 from pathlib import Path
-from typing import Callable
 
-from catmouse.config import jsonable
-from catmouse.data.atomic import write_text_atomic
-from catmouse.turret.calibration import Calibration, CalibrationError, fit_calibration, save_calibration
-from catmouse.turret.policies import AimPolicy
-from catmouse.turret.runtime import TickView
+from catmouse.turret.service import AIM_HOLD_S, MAX_MESSAGE, SLOW_OPS, ConsoleConflict, pairs_csv_path
 
-__all__ = ["AIM_HOLD_S", "Console", "ConsoleConflict", "ConsoleServer", "make_app", "is_loopback", "pairs_csv_path"]
+__all__ = ["AIM_HOLD_S", "BODY_LIMIT", "MAX_EVENT_STREAMS", "ConsoleConflict", "Guard", "Refusals", "ServiceClient",
+           "ServiceUnavailable", "WebProcess", "connect", "is_loopback", "make_app", "new_token", "pairs_csv_path"]
 
 log = logging.getLogger("catmouse.turret.console")
 
-AIM_HOLD_S = 30.0
-"""An aim session ends this long (s) after the last aim, jog or pair command."""
-
 STATIC = Path(__file__).with_name("console_static")
 
+BODY_LIMIT = 4096
+"""The largest request body (bytes) the console reads."""
+BODY_TIMEOUT_S = 5.0
+"""A request body must arrive within this many seconds."""
+MAX_EVENT_STREAMS = 16
+"""Event-stream (``/api/events``) clients served at once; more get 503."""
+RATE = (30.0, 60.0)
+"""Per-client token bucket: requests a second, burst."""
+MAX_CONNECTIONS = 512
+"""uvicorn's ``limit_concurrency``: a backstop on open connections and tasks."""
 
-class ConsoleConflict(Exception):
-    """A command that does not fit the console's state (HTTP 409), e.g. aiming during a session."""
+GET_PATHS = frozenset({"/", "/api/static", "/api/state", "/api/events"})
+POST_PATHS = frozenset({"/api/start", "/api/stop", "/api/estop", "/api/reset", "/api/aim", "/api/jog",
+                        "/api/pairs", "/api/fit", "/api/save"})
+DELETE_PATHS = frozenset({"/api/pairs"})
 
 
 def is_loopback(host: str) -> bool:
@@ -83,295 +83,309 @@ def is_loopback(host: str) -> bool:
         return False
 
 
-def pairs_csv_path(calibration_out: str | os.PathLike) -> Path:
-    """Where the console writes the recorded pairs next to the calibration file it saves."""
-    p = Path(calibration_out)
-    return p.with_name(p.stem + "_pairs.csv")
+def new_token() -> str:
+    return secrets.token_urlsafe(18)
 
 
-class Console:
-    """The console's state and commands (thread-safe), and the session loop.
+# ------------------------------------------------------------------------------------------------
+# The channel to the runtime process
+# ------------------------------------------------------------------------------------------------
 
-    Args:
-        make_runtime: ``make_runtime(mode, policy, calibration, on_tick) -> TurretRuntime`` builds
-            one session: ``mode`` is ``"play"`` (``policy`` None: the command line's policy) or
-            ``"aim"`` (``policy`` the console's :class:`AimPolicy`).
-        calibration: the calibration sessions run with (play and aim; aim sessions also run on
-            an unfitted guess).
-        initial: the guess every calibration fit starts from (``--calibration``, or the simulated
-            turret's), so that ``calibrate PAIRS --initial`` that file writes what "save" wrote.
-        calibration_out: where "save" writes the fitted calibration (and its pairs CSV).
-        max_residual_m: a saved fit at most this good becomes the sessions' calibration.
-        clock: the runtime's clock function (for the times of commands).
-        static: what the page shows of the setup (arena, zones, turret, options), as given.
-    """
 
-    def __init__(self, make_runtime: Callable, calibration: Calibration, initial: Calibration,
-                 calibration_out: str | os.PathLike, *, max_residual_m: float = 0.05,
-                 clock: Callable[[], float] = time.perf_counter, static: dict | None = None) -> None:
-        self._make_runtime = make_runtime
-        self.calibration, self.initial = calibration, initial
-        self.calibration_out = Path(calibration_out)
-        self.max_residual_m = float(max_residual_m)
-        self.clock = clock
-        self.static_info = dict(static or {})
-        self.aim_policy = AimPolicy()
-        self._lock = threading.RLock()
-        self._queue: queue.Queue[str] = queue.Queue()
-        self.mode = "idle"  # idle | starting | play | aim
-        self.runtime = None
-        self.latched: str | None = None
-        self._view: TickView | None = None
-        self._seq = 0
-        self._snap_seq, self._snap = -1, ""
-        self._aim_last = 0.0
-        self.pairs: list[tuple[float, float, float, float]] = []
-        self.fitted: Calibration | None = None
-        self.saved: str | None = None
-        self.sessions: list[dict] = []
-        self.last_summary = None  # the RunSummary of the last session that ran to its end
-        self.events: deque = deque(maxlen=30)
+class ServiceUnavailable(RuntimeError):
+    """The runtime process did not answer (HTTP 503)."""
 
-    # -- bookkeeping --------------------------------------------------------------------------
-    def _changed(self) -> None:
-        self._seq += 1
 
-    def event(self, text: str, level: int = logging.INFO) -> None:
-        log.log(level, "console: %s", text)
-        with self._lock:
-            self.events.append({"wall": time.time(), "text": text})
-            self._changed()
+class ServiceClient:
+    """Calls on :class:`~catmouse.turret.service.TurretService` over its two pipe ends (thread-safe)."""
 
-    def on_tick(self, view: TickView) -> None:
-        """The runtime's per-tick hook (on the loop's thread): store the view, end a held aim."""
-        self._view = view
-        self._seq += 1
-        if self.mode == "aim" and self.clock() - self._aim_last > AIM_HOLD_S and self.runtime is not None:
-            self.runtime.request_stop("aim_hold_timeout")
+    MAX_REPLY = 1 << 20
 
-    # -- commands -----------------------------------------------------------------------------
-    def start(self) -> None:
-        with self._lock:
-            if self.mode != "idle":
-                raise ConsoleConflict(f"cannot start: a {self.mode} session is running; stop it first")
-            if self.latched:
-                raise ConsoleConflict(f"cannot start: the emergency stop is latched ({self.latched}); reset it first")
-            self.mode = "starting"
-            self._queue.put("play")
-            self._changed()
-        self.event("start requested")
+    def __init__(self, fast, slow, timeout_s: float = 5.0, slow_timeout_s: float = 120.0) -> None:
+        self._ends = {False: (fast, threading.Lock(), timeout_s), True: (slow, threading.Lock(), slow_timeout_s)}
+        self.broken: str | None = None
 
-    def stop(self) -> None:
-        with self._lock:
-            if self.runtime is None:
-                raise ConsoleConflict("no session is running")
-            self.runtime.request_stop("console_stop")
-        self.event("stop requested")
-
-    def estop(self) -> None:
-        """Latch the emergency stop: the running session's next tick has the laser off, and no
-        tick has it on until :meth:`reset`, in this session or the next."""
-        with self._lock:
-            self.latched = "estop:console"
-            if self.runtime is not None:
-                self.runtime.estop("console")
-            t = self.clock()
-            self._changed()
-        self.event(f"EMERGENCY STOP latched (clock {t:.3f})", logging.WARNING)
-
-    def reset(self) -> None:
-        with self._lock:
-            was = self.latched
-            if self.runtime is not None:
-                was = was or self.runtime.safety.latched
-                self.runtime.safety.reset()
-            self.latched = None
-            self._changed()
-        self.event(f"reset (cleared {was})" if was else "reset (nothing latched)")
-
-    def aim(self, x: float, y: float) -> None:
-        """Move the dot to the floor point ``(x, y)`` (an aim session, started if none runs)."""
-        with self._lock:
-            if self.mode in ("play", "starting"):
-                raise ConsoleConflict("cannot aim during a play session: stop it first")
-            self.aim_policy.point = (float(x), float(y))
-            self._aim_last = self.clock()
-            if self.mode == "idle":
-                self.mode = "starting"
-                self._queue.put("aim")
-            self._changed()
-
-    def jog(self, dpan: float, dtilt: float) -> tuple[float, float]:
-        """Nudge the aim by servo degrees: the new aim point is where the current calibration puts
-        the commanded angles plus the nudge."""
-        with self._lock:
-            v = self._view
-            if self.mode != "aim" or v is None:
-                raise ConsoleConflict("jog needs an aim session: click the map first")
-            cal = self.runtime.cal
-            p = cal.floor_point(v.pan + dpan, v.tilt + dtilt)
-            if p is None:
-                raise ValueError(f"jog to pan {v.pan + dpan:.2f}, tilt {v.tilt + dtilt:.2f}: the beam misses the floor")
-            self.aim_policy.point = p
-            self._aim_last = self.clock()
-            self._changed()
-            return p
-
-    def record_pair(self, x: float, y: float) -> tuple[float, float, float, float]:
-        """Store (commanded pan, tilt, mark x, mark y): the dot sits on the floor mark at ``(x, y)``."""
-        with self._lock:
-            v = self._view
-            if self.mode != "aim" or v is None:
-                raise ConsoleConflict("record a pair in an aim session: click the map to aim the dot first")
-            if not v.settled:
-                raise ConsoleConflict("the servos are still moving: wait until the dot stops")
-            pair = (float(v.pan), float(v.tilt), float(x), float(y))
-            self.pairs.append(pair)
-            self._aim_last = self.clock()
-            self._changed()
-        self.event(f"pair {len(self.pairs)}: pan {pair[0]:.2f} tilt {pair[1]:.2f} -> ({x:.3f}, {y:.3f}) m")
-        return pair
-
-    def clear_pairs(self) -> None:
-        with self._lock:
-            self.pairs.clear()
-            self.fitted = None
-            self._changed()
-        self.event("pairs cleared")
-
-    def fit(self, quick: bool) -> dict:
-        with self._lock:
-            pairs = list(self.pairs)
-        cal = fit_calibration([p[:2] for p in pairs], [p[2:] for p in pairs], self.initial, level=quick)
-        with self._lock:
-            self.fitted = cal
-            self._changed()
-        self.event(f"fit of {len(pairs)} pairs ({cal.fit.method}): rms {cal.fit.rms_m * 1000:.1f} mm, "
-                   f"max {cal.fit.max_m * 1000:.1f} mm")
-        return cal.fit.to_dict()
-
-    def save(self) -> dict:
-        """Write the fitted calibration and its pairs CSV; a fit within ``max_residual_m`` becomes
-        the calibration of the sessions that follow."""
-        with self._lock:
-            if self.fitted is None:
-                raise ConsoleConflict("nothing to save: fit the pairs first")
-            cal, pairs = self.fitted, list(self.pairs)
-            out = self.calibration_out
-            out.parent.mkdir(parents=True, exist_ok=True)
-            buf = io.StringIO()
-            w = csv.writer(buf, lineterminator="\n")
-            w.writerow(["pan", "tilt", "x", "y"])
-            w.writerows([[repr(v) for v in p] for p in pairs])
-            write_text_atomic(pairs_csv_path(out), buf.getvalue())
-            save_calibration(cal, out)
-            self.saved = str(out)
-            used = cal.fit.rms_m <= self.max_residual_m
-            if used:
-                self.calibration = cal
-            self._changed()
-        self.event(f"saved {out} and {pairs_csv_path(out).name}"
-                   + ("; sessions now use it" if used else "; residual too large to run with"))
-        return {"calibration": str(out), "pairs": str(pairs_csv_path(out)), "in_use": used}
-
-    # -- the session loop ---------------------------------------------------------------------
-    def serve_sessions(self, stop: threading.Event, max_sessions: int | None = None) -> None:
-        """Run the sessions the page asks for, one at a time, until ``stop`` is set, a session
-        ends on a signal (Ctrl-C, SIGTERM), or ``max_sessions`` have run."""
-        n = 0
-        while not stop.is_set() and (max_sessions is None or n < max_sessions):
+    def call(self, op: str, **fields) -> dict:
+        """The service's reply ``{"ok", "data", "error"}`` to ``op``; :class:`ServiceUnavailable`
+        when the channel is closed or the reply is late (the channel is then given up)."""
+        conn, lock, timeout = self._ends[op in SLOW_OPS]
+        raw = json.dumps({"op": op, **fields}, allow_nan=False).encode()
+        if len(raw) > MAX_MESSAGE:
+            raise ValueError(f"{op}: message of {len(raw)} bytes is over the channel's {MAX_MESSAGE}")
+        with lock:
+            if self.broken:
+                raise ServiceUnavailable(self.broken)
             try:
-                mode = self._queue.get(timeout=0.1)
-            except queue.Empty:
-                continue
-            n += 1
-            if self._run_one(mode).startswith("signal_"):
-                return
+                conn.send_bytes(raw)
+                if not conn.poll(timeout):
+                    self.broken = f"the runtime process did not answer {op} within {timeout} s"
+                    raise ServiceUnavailable(self.broken)
+                return json.loads(conn.recv_bytes(maxlength=self.MAX_REPLY))
+            except (EOFError, OSError) as e:
+                self.broken = f"the runtime process is gone ({type(e).__name__})"
+                raise ServiceUnavailable(self.broken) from None
 
-    def _run_one(self, mode: str) -> str:
-        """Run one session; its end reason."""
-        try:
-            with self._lock:
-                rt = self._make_runtime(mode, self.aim_policy if mode == "aim" else None, self.calibration,
-                                        self.on_tick)
-                if self.latched:
-                    rt.safety.estop(self.latched.split(":", 1)[-1])
-                self.runtime, self.mode, self._view = rt, mode, None
-                self._aim_last = self.clock()
-                self._changed()
-        except Exception as e:
-            with self._lock:
-                self.mode = "idle"
-            self.event(f"{mode} session could not start: {type(e).__name__}: {e}", logging.ERROR)
-            return "not_started"
-        self.event(f"{mode} session started" + (f", log {rt.log_path}" if rt.log_path else ""))
-        summary, error = None, None
-        try:
-            summary = rt.run()
-        except Exception as e:  # the runtime has turned the laser off and closed the backend
-            error = f"{type(e).__name__}: {e}"
-        self.last_summary = summary
-        with self._lock:
-            latched = rt.safety.latched
-            if latched and latched.startswith("estop:"):
-                self.latched = self.latched or latched
-            end = summary.end_reason if summary else f"error: {error}"
-            self.sessions.append({"mode": mode, "end_reason": end,
-                                  "log": None if summary is None else summary.log_path,
-                                  "seconds": None if summary is None else summary.seconds})
-            self.runtime, self.mode = None, "idle"
-            self._changed()
-        self.event(f"{mode} session ended: {end}", logging.ERROR if error else logging.INFO)
-        return end
+    def close(self) -> None:
+        for conn, lock, _ in self._ends.values():
+            conn.close()
 
-    # -- state for the pages ------------------------------------------------------------------
-    def snapshot(self) -> dict:
-        with self._lock:
-            v = self._view
-            tick = None
-            if v is not None:
-                tick = jsonable(v)
-                tick["cats"] = [{"id": c, "pos": p, "tracked": tr} for c, p, tr in v.cats]
-                tick["time_left"] = None if v.duration is None else max(0.0, v.duration - v.t)
-            fit = None if self.fitted is None else self.fitted.fit.to_dict()
-            return {
-                "seq": self._seq,
-                "mode": self.mode,
-                "latched": self.latched or (self.runtime.safety.latched if self.runtime is not None else None),
-                "tick": tick,
-                "aim_point": self.aim_policy.point if self.mode == "aim" else None,
-                "calibration": {"pairs": [list(p) for p in self.pairs], "fit": fit, "saved": self.saved,
-                                "in_use": self.calibration.fit.to_dict() if self.calibration.fit else None},
-                "sessions": self.sessions[-10:],
-                "events": list(self.events),
-            }
 
-    def snapshot_json(self) -> tuple[int, str]:
-        """The snapshot as JSON, encoded once per state change whichever page asks."""
-        seq = self._seq
-        with self._lock:
-            if seq != self._snap_seq:
-                # jsonable: an infinite fit residual (a pair whose beam misses the floor) is "inf",
-                # not a value that strict JSON refuses
-                self._snap_seq, self._snap = seq, json.dumps(jsonable(self.snapshot()), allow_nan=False)
-            return self._snap_seq, self._snap
+def connect(service) -> ServiceClient:
+    """A client of ``service`` in this process (its channel served on two threads here): what the
+    web process gets, for tests and in-process use."""
+    fast_s, fast_c = Pipe()
+    slow_s, slow_c = Pipe()
+    service.attach(fast_s, slow_s)
+    return ServiceClient(fast_c, slow_c)
 
 
 # ------------------------------------------------------------------------------------------------
-# The web layer
+# The guard in front of the app
 # ------------------------------------------------------------------------------------------------
 
 
-def make_app(console: Console, token: str | None = None, push_hz: float = 10.0):
-    """The FastAPI app over ``console``; with ``token``, state-changing requests must carry it."""
-    from fastapi import Depends, FastAPI, HTTPException, Request
+class Refusals:
+    """Counts of refused requests by status, the last one, and a log line at most once a second."""
+
+    def __init__(self) -> None:
+        self.total = 0
+        self.by_status: dict[str, int] = {}
+        self.last: str | None = None
+        self._logged_at = 0.0
+        self._unlogged = 0
+
+    def add(self, status: int, why: str, method: str, path: str, who: str) -> None:
+        self.total += 1
+        self.by_status[str(status)] = self.by_status.get(str(status), 0) + 1
+        self.last = f"refused {method} {path[:80]} from {who}: {status} {why}"
+        now = time.monotonic()
+        if now - self._logged_at >= 1.0:
+            more = f" (and {self._unlogged} more since the last line)" if self._unlogged else ""
+            log.warning("console: %s%s; %d refused in all", self.last, more, self.total)
+            self._logged_at, self._unlogged = now, 0
+        else:
+            self._unlogged += 1
+
+    def summary(self) -> dict:
+        return {"total": self.total, "by_status": dict(self.by_status), "last": self.last}
+
+
+class RateLimit:
+    """A token bucket per client address (at most ``max_clients`` remembered)."""
+
+    def __init__(self, rate: float, burst: float, max_clients: int = 256) -> None:
+        self.rate, self.burst, self.max_clients = rate, burst, max_clients
+        self._buckets: OrderedDict[str, tuple[float, float]] = OrderedDict()
+
+    def allow(self, who: str) -> bool:
+        now = time.monotonic()
+        level, t = self._buckets.pop(who, (self.burst, now))
+        level = min(self.burst, level + (now - t) * self.rate)
+        ok = level >= 1.0
+        self._buckets[who] = (level - 1.0 if ok else level, now)
+        while len(self._buckets) > self.max_clients:
+            self._buckets.popitem(last=False)
+        return ok
+
+
+def _split_host(value: str) -> tuple[str, int | None] | None:
+    """``host[:port]`` (``[v6]:port`` too) → (host, port or None); None when malformed."""
+    value = value.strip().lower()
+    if value.startswith("["):
+        end = value.find("]")
+        if end < 0:
+            return None
+        host, rest = value[1:end], value[end + 1:]
+        if rest and not rest.startswith(":"):
+            return None
+        port = rest[1:] if rest else None
+    else:
+        host, _, port = value.partition(":")
+        port = port if ":" in value else None
+    if port is not None and not port.isdigit():
+        return None
+    return host, None if port is None else int(port)
+
+
+class Guard:
+    """Plain-ASGI middleware: refuses what must not reach the app (see the module docstring) before
+    reading the body, then reads the body counting bytes and refuses it past ``body_limit``."""
+
+    def __init__(self, app, *, token: str, host: str, port: int, refusals: Refusals | None = None,
+                 body_limit: int = BODY_LIMIT, max_streams: int = MAX_EVENT_STREAMS,
+                 rate: tuple[float, float] = RATE) -> None:
+        if not token:
+            raise ValueError("the console needs a non-empty token")
+        self.app, self.token = app, token.encode()
+        self.host, self.port = host.lower(), int(port)
+        try:
+            addr = ipaddress.ip_address(self.host)
+        except ValueError:
+            addr = None
+        self.bound = addr
+        self.wildcard = addr is not None and addr.is_unspecified
+        self.loopback = is_loopback(self.host)
+        self.refusals = refusals or Refusals()
+        self.body_limit, self.max_streams = body_limit, max_streams
+        self.limiter = RateLimit(*rate)
+        self.streams = 0
+
+    def host_ok(self, value: str | None) -> bool:
+        if value is None:
+            return False
+        parts = _split_host(value)
+        if parts is None:
+            return False
+        name, port = parts
+        if (port if port is not None else 80) != self.port:
+            return False
+        if name == "localhost":
+            return self.loopback or self.wildcard
+        try:
+            addr = ipaddress.ip_address(name)
+        except ValueError:
+            return False  # a DNS name: what a rebinding attack sends
+        return self.wildcard or addr == self.bound
+
+    async def _refuse(self, send, status: int, field: str | None, error: str, scope, who: str) -> None:
+        self.refusals.add(status, error, scope.get("method", "?"), scope.get("path", "?"), who)
+        body = json.dumps({"detail": {"field": field, "error": error}}).encode()
+        await send({"type": "http.response.start", "status": status,
+                    "headers": [(b"content-type", b"application/json"), (b"content-length", str(len(body)).encode()),
+                                (b"connection", b"close")]})
+        await send({"type": "http.response.body", "body": body})
+
+    async def __call__(self, scope, receive, send):
+        if scope["type"] == "lifespan":
+            return await self.app(scope, receive, send)
+        if scope["type"] != "http":  # websockets: none here
+            return await send({"type": "websocket.close", "code": 1008})
+        headers: dict[bytes, list[bytes]] = {}
+        for k, v in scope.get("headers", ()):
+            headers.setdefault(k.lower(), []).append(v)
+
+        def one(name: bytes) -> str | None:
+            vals = headers.get(name)
+            return vals[0].decode("latin-1") if vals and len(vals) == 1 else None
+
+        who = (scope.get("client") or ("?",))[0]
+        method, path = scope["method"], scope["path"]
+
+        def refuse(status, field, error):
+            return self._refuse(send, status, field, error, scope, who)
+
+        if len(headers.get(b"host", ())) != 1 or not self.host_ok(one(b"host")):
+            return await refuse(421, "Host", f"Host {one(b'host')!r} is not this console's address")
+        origin = headers.get(b"origin")
+        if origin is not None:
+            want = "http://" + one(b"host").lower()
+            if len(origin) != 1 or origin[0].decode("latin-1").lower() != want:
+                return await refuse(403, "Origin", "a request from another site (Origin "
+                                    f"{origin[0].decode('latin-1')[:80]!r}, not {want!r})")
+        mutating = method in ("POST", "DELETE")
+        paths = {"GET": GET_PATHS, "POST": POST_PATHS, "DELETE": DELETE_PATHS}
+        if path not in GET_PATHS | POST_PATHS:
+            return await refuse(404, "path", f"no such path {path[:80]!r}")
+        if path not in paths.get(method, ()):
+            return await refuse(405, "method", f"{method} is not allowed on {path}")
+        got = one(b"x-console-token")
+        authorised = got is not None and secrets.compare_digest(got.encode("latin-1"), self.token)
+        if not (authorised and path == "/api/estop") and not self.limiter.allow(who):
+            return await refuse(429, None, "too many requests: slow down")
+        if mutating and not authorised:
+            return await refuse(401, "X-Console-Token", f"{'wrong' if got else 'no'} token: state-changing "
+                                "requests need the console token (the one printed when the console started)")
+        if method == "POST":
+            ctype = (one(b"content-type") or "").split(";")[0].strip().lower()
+            if ctype != "application/json":
+                return await refuse(415, "Content-Type", f"Content-Type must be application/json, got {ctype!r}")
+        if mutating:
+            length = one(b"content-length")
+            if b"content-length" in headers and (length is None or not length.isdigit()):
+                return await refuse(400, "Content-Length", "a malformed Content-Length")
+            if length is not None and int(length) > self.body_limit:
+                return await refuse(413, "body", f"a body of {length} bytes is over the {self.body_limit} limit")
+            chunks, n = [], 0
+            end = time.monotonic() + BODY_TIMEOUT_S
+            while True:
+                try:
+                    msg = await asyncio.wait_for(receive(), max(0.0, end - time.monotonic()))
+                except asyncio.TimeoutError:
+                    return await refuse(408, "body", f"the body did not arrive within {BODY_TIMEOUT_S} s")
+                if msg["type"] == "http.disconnect":
+                    return
+                n += len(msg.get("body", b""))
+                if n > self.body_limit:
+                    return await refuse(413, "body", f"a body over the {self.body_limit} limit")
+                chunks.append(msg.get("body", b""))
+                if not msg.get("more_body"):
+                    break
+            body, replayed = b"".join(chunks), False
+
+            async def replay():
+                nonlocal replayed
+                if not replayed:
+                    replayed = True
+                    return {"type": "http.request", "body": body, "more_body": False}
+                return await receive()
+
+            return await self.app(scope, replay, send)
+        if path == "/api/events":
+            if self.streams >= self.max_streams:
+                return await refuse(503, None, f"already {self.max_streams} event streams open")
+            self.streams += 1
+            try:
+                return await self.app(scope, receive, send)
+            finally:
+                self.streams -= 1
+        return await self.app(scope, receive, send)
+
+
+# ------------------------------------------------------------------------------------------------
+# The app
+# ------------------------------------------------------------------------------------------------
+
+
+def make_app(client: ServiceClient, *, token: str, host: str, port: int, push_hz: float = 10.0, **guard):
+    """The console's ASGI app over ``client``: FastAPI behind :class:`Guard` (``guard``: its options)."""
+    from fastapi import FastAPI, HTTPException, Request
     from fastapi.exceptions import RequestValidationError
     from fastapi.responses import FileResponse, JSONResponse, Response, StreamingResponse
     from pydantic import BaseModel, ConfigDict, Field
 
-    app = FastAPI(title="catmouse turret console", docs_url=None, redoc_url=None)
-    app.state.closing = threading.Event()  # set by ConsoleServer.stop: the event streams end
-    w, h = console.calibration.arena.width, console.calibration.arena.height
+    api = FastAPI(title="catmouse turret console", docs_url=None, redoc_url=None, openapi_url=None)
+    closing = threading.Event()  # set when the server stops: the event streams and the poller end
+    refusals = Refusals()
+    static_info = call(client, "static")
+    w, h = static_info["arena"]
+    cache = {"seq": -1, "text": "", "service_seq": -1, "service_text": None, "refused": -1}
+    cache_lock = threading.Lock()
+
+    def page_state(text: str) -> tuple[int, str]:
+        d = json.loads(text)
+        d["seq"] = d["seq"] + refusals.total  # changes when either does
+        d["refused"] = refusals.summary()
+        return d["seq"], json.dumps(d, allow_nan=False)
+
+    def refresh() -> None:
+        """Fetch the snapshot if it changed, and rebuild the page's copy if it or the refusals did."""
+        reply = client.call("snapshot", since=cache["service_seq"])
+        with cache_lock:
+            if reply["data"]["text"] is not None:
+                cache["service_seq"], cache["service_text"] = reply["data"]["seq"], reply["data"]["text"]
+            elif cache["refused"] == refusals.total:
+                return
+            cache["refused"] = refusals.total
+            cache["seq"], cache["text"] = page_state(cache["service_text"])
+
+    def poll() -> None:
+        while not closing.wait(1.0 / push_hz):
+            try:
+                refresh()
+            except ServiceUnavailable:
+                return
+
+    poller = threading.Thread(target=poll, name="console-snapshot-poller", daemon=True)
 
     class Body(BaseModel):
         model_config = ConfigDict(extra="forbid", allow_inf_nan=False, strict=True)
@@ -396,155 +410,224 @@ def make_app(console: Console, token: str | None = None, push_hz: float = 10.0):
                 raise HTTPException(422, {"field": name, "error": f"{name}={v!r} is off the floor (0..{hi} m)"})
         return p
 
-    def authorised(request: Request) -> None:
-        if token is None:
-            return
-        got = request.headers.get("x-console-token", "")
-        if not secrets.compare_digest(got.encode(), token.encode()):
-            who = request.client.host if request.client else "?"
-            console.event(f"refused {request.method} {request.url.path} from {who}: "
-                          f"{'wrong' if got else 'no'} token", logging.WARNING)
-            raise HTTPException(401, {"field": "X-Console-Token", "error": "missing or wrong console token "
-                                      "(the one printed when the console started)"})
+    def do(op: str, **fields) -> dict:
+        reply = call(client, op, **fields)
+        return {"ok": True, **(reply or {})}
 
-    @app.exception_handler(RequestValidationError)
+    @api.exception_handler(RequestValidationError)
     async def invalid(request: Request, exc: RequestValidationError):
         errs = exc.errors()
         fields = [".".join(str(p) for p in e["loc"] if p != "body") or "body" for e in errs]
         msg = "; ".join(f"{f}: {e['msg']}" for f, e in zip(fields, errs))
         return JSONResponse({"detail": {"field": fields[0] if fields else "body", "error": msg}}, status_code=422)
 
-    @app.exception_handler(ConsoleConflict)
-    async def conflict(request: Request, exc: ConsoleConflict):
-        return JSONResponse({"detail": {"error": str(exc)}}, status_code=409)
-
-    @app.exception_handler(ValueError)
-    async def bad_value(request: Request, exc: ValueError):  # CalibrationError and jogs off the floor
-        return JSONResponse({"detail": {"error": str(exc)}}, status_code=422)
-
-    guard = [Depends(authorised)]
-
-    @app.get("/")
+    @api.get("/")
     def index():
         return FileResponse(STATIC / "index.html", media_type="text/html")
 
-    @app.get("/api/static")
+    @api.get("/api/static")
     def static():
-        return {**console.static_info, "token_required": token is not None}
+        return {**static_info, "token_required": True}
 
-    @app.get("/api/state")
+    @api.get("/api/state")
     def state():
-        return Response(console.snapshot_json()[1], media_type="application/json")
+        text = call(client, "snapshot", since=-1)["text"]
+        return Response(page_state(text)[1], media_type="application/json")
 
-    @app.get("/api/events")
+    @api.get("/api/events")
     async def events(request: Request):
+        if not poller.is_alive() and not closing.is_set():
+            try:
+                poller.start()
+            except RuntimeError:  # started by another request meanwhile
+                pass
+        await asyncio.to_thread(refresh)
+
         async def stream():
             last = -1
-            while not app.state.closing.is_set() and not await request.is_disconnected():
-                seq, text = console.snapshot_json()
-                if seq != last:
+            while not closing.is_set() and not await request.is_disconnected():
+                seq, text = cache["seq"], cache["text"]
+                if seq != last and text:
                     last = seq
                     yield f"data: {text}\n\n"
                 await asyncio.sleep(1.0 / push_hz)
 
         return StreamingResponse(stream(), media_type="text/event-stream", headers={"Cache-Control": "no-cache"})
 
-    @app.post("/api/start", dependencies=guard)
+    @api.post("/api/start")
     def start(body: Empty | None = None):
-        console.start()
-        return {"ok": True}
+        return do("start")
 
-    @app.post("/api/stop", dependencies=guard)
+    @api.post("/api/stop")
     def stop(body: Empty | None = None):
-        console.stop()
-        return {"ok": True}
+        return do("stop")
 
-    @app.post("/api/estop", dependencies=guard)
+    @api.post("/api/estop")
     def estop(body: Empty | None = None):
-        console.estop()
-        return {"ok": True, "latched": console.latched}
+        return do("estop")
 
-    @app.post("/api/reset", dependencies=guard)
+    @api.post("/api/reset")
     def reset(body: Empty | None = None):
-        console.reset()
-        return {"ok": True}
+        return do("reset")
 
-    @app.post("/api/aim", dependencies=guard)
+    @api.post("/api/aim")
     def aim(p: Point):
         on_floor(p)
-        console.aim(p.x, p.y)
-        return {"ok": True, "point": [p.x, p.y]}
+        return do("aim", x=p.x, y=p.y)
 
-    @app.post("/api/jog", dependencies=guard)
+    @api.post("/api/jog")
     def jog(j: Jog):
-        return {"ok": True, "point": list(console.jog(j.dpan, j.dtilt))}
+        return do("jog", dpan=j.dpan, dtilt=j.dtilt)
 
-    @app.post("/api/pairs", dependencies=guard)
+    @api.post("/api/pairs")
     def pair(p: Point):
         on_floor(p)
-        return {"ok": True, "pair": list(console.record_pair(p.x, p.y)), "count": len(console.pairs)}
+        return do("pair", x=p.x, y=p.y)
 
-    @app.delete("/api/pairs", dependencies=guard)
+    @api.delete("/api/pairs")
     def clear_pairs():
-        console.clear_pairs()
-        return {"ok": True}
+        return do("clear_pairs")
 
-    @app.post("/api/fit", dependencies=guard)
+    @api.post("/api/fit")
     def fit(f: Fit):
-        try:
-            return {"ok": True, "fit": console.fit(f.quick)}
-        except CalibrationError as e:
-            raise HTTPException(422, {"field": "pairs", "error": str(e)}) from None
+        return do("fit", quick=f.quick)
 
-    @app.post("/api/save", dependencies=guard)
+    @api.post("/api/save")
     def save(body: Empty | None = None):
-        return {"ok": True, **console.save()}
+        return do("save")
 
+    app = Guard(api, token=token, host=host, port=port, refusals=refusals, **guard)
+    app.closing = closing
     return app
 
 
-class ConsoleServer:
-    """uvicorn serving ``app`` on a background thread; ``port`` 0 picks a free port."""
+_STATUS = {"invalid": 422, "calibration": 422, "conflict": 409, "internal": 500}
 
-    def __init__(self, app, host: str = "127.0.0.1", port: int = 8765) -> None:
-        import uvicorn
 
+def call(client: ServiceClient, op: str, **fields):
+    """The data of the service's reply, or the HTTP error its error maps to."""
+    from fastapi import HTTPException
+
+    try:
+        reply = client.call(op, **fields)
+    except ServiceUnavailable as e:
+        raise HTTPException(503, {"field": None, "error": str(e)}) from None
+    if not reply["ok"]:
+        err = reply["error"]
+        detail = {"error": err["message"]}
+        if err["field"] is not None:
+            detail["field"] = err["field"]
+        raise HTTPException(_STATUS.get(err["kind"], 500), detail)
+    return reply["data"]
+
+
+# ------------------------------------------------------------------------------------------------
+# The web process
+# ------------------------------------------------------------------------------------------------
+
+
+def _uvicorn_config(app):
+    import uvicorn
+
+    return uvicorn.Config(app, log_level="warning", access_log=False, timeout_graceful_shutdown=1, http="h11",
+                          lifespan="off", limit_concurrency=MAX_CONNECTIONS, timeout_keep_alive=5,
+                          h11_max_incomplete_event_size=16 * 1024)
+
+
+def web_main(sock, fast, slow, host: str, port: int, token: str, push_hz: float, ready, parent_pid: int) -> None:
+    """The web process: uvicorn on ``sock``, a client of the runtime process over ``fast``/``slow``.
+    Ctrl-C is the runtime process's to handle (it then ends this one); this one ends on SIGTERM,
+    when the runtime process is gone, or when the channel breaks."""
+    import uvicorn
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    try:
+        os.nice(10)  # the runtime process comes first on a busy machine
+    except OSError:
+        pass
+    client = ServiceClient(fast, slow)
+    app = make_app(client, token=token, host=host, port=port, push_hz=push_hz)
+    server = uvicorn.Server(_uvicorn_config(app))
+
+    def terminate(signum, frame):
+        app.closing.set()
+        server.should_exit = True
+
+    signal.signal(signal.SIGTERM, terminate)
+    th = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, name="console-http", daemon=True)
+    th.start()
+    while not server.started and th.is_alive():
+        time.sleep(0.02)
+    if server.started:
+        ready.set()
+    while th.is_alive():
+        th.join(0.25)
+        if os.getppid() != parent_pid or client.broken:
+            terminate(None, None)
+    client.close()
+
+
+class WebProcess:
+    """The console's web server in a child process (``spawn``), served by ``service``'s channel.
+
+    ``port`` 0 picks a free port. The socket is bound here, so a bad address fails at once."""
+
+    def __init__(self, service, host: str = "127.0.0.1", port: int = 8765, token: str | None = None,
+                 push_hz: float = 10.0) -> None:
+        if token is not None and not token:
+            raise ValueError("--token must not be empty")
+        self.service, self.token = service, token or new_token()
         family = socket.AF_INET6 if ":" in host else socket.AF_INET
         self.sock = socket.socket(family, socket.SOCK_STREAM)
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         try:
             self.sock.bind((host, port))
+            self.sock.listen(128)
         except (OSError, OverflowError) as e:
             self.sock.close()
             raise ValueError(f"cannot listen on {host}:{port}: {e}") from None
         self.host, self.port = host, self.sock.getsockname()[1]
-        self.app = app
-        self.server = uvicorn.Server(uvicorn.Config(app, log_level="warning", timeout_graceful_shutdown=1,
-                                                    access_log=False))
-        self.thread = threading.Thread(target=self.server.run, kwargs={"sockets": [self.sock]},
-                                       name="turret-console-http", daemon=True)
+        ctx = multiprocessing.get_context("spawn")
+        self._ready = ctx.Event()
+        fast_s, self._fast_c = Pipe()
+        slow_s, self._slow_c = Pipe()
+        self._service_ends = (fast_s, slow_s)
+        self.proc = ctx.Process(target=web_main, name="turret-console-web", daemon=True,
+                                args=(self.sock, self._fast_c, self._slow_c, host, self.port, self.token, push_hz,
+                                      self._ready, os.getpid()))
 
     @property
     def url(self) -> str:
         host = f"[{self.host}]" if ":" in self.host else self.host
         return f"http://{host}:{self.port}/"
 
-    def start(self, timeout: float = 10.0) -> None:
-        self.thread.start()
+    @property
+    def page_url(self) -> str:
+        """The URL with the token, as printed: the page keeps the token for its requests."""
+        return f"{self.url}?token={self.token}"
+
+    @property
+    def exitcode(self) -> int | None:
+        return self.proc.exitcode
+
+    def start(self, timeout: float = 60.0) -> None:
+        self.service.attach(*self._service_ends)
+        self.proc.start()
+        self._fast_c.close()
+        self._slow_c.close()
+        self.sock.close()  # the child has its own copy
         end = time.monotonic() + timeout
-        while not self.server.started:
-            if time.monotonic() > end or not self.thread.is_alive():
+        while not self._ready.wait(0.05):
+            if time.monotonic() > end or not self.proc.is_alive():
+                self.stop()
                 raise RuntimeError(f"the console's web server did not start on {self.url}")
-            time.sleep(0.02)
 
-    def stop(self) -> None:
-        closing = getattr(self.app.state, "closing", None)
-        if closing is not None:
-            closing.set()
-        self.server.should_exit = True
-        self.thread.join(timeout=5.0)
-        self.sock.close()
-
-
-def new_token() -> str:
-    return secrets.token_urlsafe(18)
+    def stop(self, timeout: float = 5.0) -> None:
+        self.service.detach()
+        if self.proc.is_alive():
+            self.proc.terminate()
+            self.proc.join(timeout)
+        if self.proc.is_alive():
+            self.proc.kill()
+            self.proc.join(timeout)
