@@ -6,6 +6,12 @@ its library inside its constructor and turns a missing library or device into a
 :class:`BackendError` with a message that says what to do, never a stack trace from deep inside.
 Tests inject fakes through the ``kit=`` / ``pi=`` / ``pin_factory=`` / ``port=`` arguments.
 
+Every backend has one lock, :attr:`ServoBackend.lock` (a :class:`BackendLock`), that every thread
+talking to it holds, and one gate every laser-on write passes: :meth:`ServoBackend.laser` asks the
+backend's interlocks (:meth:`ServoBackend.add_interlock`: the runtime's e-stop latch and its late-loop
+watchdog) under that lock, and a refused laser-on is written as laser off. So a thread that sets a
+latch and then takes the lock knows that no laser-on write can follow once it has the lock.
+
 ==============  ====================================================================
 ``sim``         :class:`SimulatedServos`: speed (0.1 s per 60°), deadband, 50 Hz updates
 ``servokit``    :class:`ServoKitBackend`: a PCA9685 board through adafruit-circuitpython-servokit
@@ -19,13 +25,16 @@ from __future__ import annotations
 
 import contextlib
 import io
+import logging
 import math
+import threading
 from typing import Any, Callable
 
 from catmouse.turret import protocol
 
 __all__ = [
     "BackendError",
+    "BackendLock",
     "ServoBackend",
     "SimulatedServos",
     "ServoKitBackend",
@@ -38,6 +47,8 @@ __all__ = [
 ]
 
 _INSTALL = "install the turret extra: pip install 'catmouse[turret]'"
+
+log = logging.getLogger("catmouse.turret.backends")
 
 
 class BackendError(RuntimeError):
@@ -59,8 +70,50 @@ def check_pulse_width(us: float) -> int:
     return r
 
 
+class BackendLock:
+    """A non-reentrant lock that knows which thread holds it (:meth:`held`).
+
+    Used like :class:`threading.Lock` (``with``, ``acquire(blocking, timeout)``, ``release``,
+    ``locked``). It is not reentrant on purpose: a signal handler runs on the main thread between
+    two bytecodes, possibly while that thread is inside a backend call, and must not write into the
+    middle of it, so it takes the lock with ``acquire(blocking=False)``, which fails then."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._owner: int | None = None
+
+    def acquire(self, blocking: bool = True, timeout: float = -1) -> bool:
+        ok = self._lock.acquire(blocking, timeout)
+        if ok:
+            self._owner = threading.get_ident()
+        return ok
+
+    def release(self) -> None:
+        self._owner = None
+        self._lock.release()
+
+    def locked(self) -> bool:
+        return self._lock.locked()
+
+    def held(self) -> bool:
+        """Whether the calling thread holds the lock."""
+        return self._owner == threading.get_ident() and self._lock.locked()
+
+    def __enter__(self) -> "BackendLock":
+        self.acquire()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.release()
+
+
 class ServoBackend:
     """The interface. Subclasses implement ``_write_angles``, ``_write_laser`` and ``_release``.
+
+    :meth:`laser` is the one place a laser write passes: a laser-on is written only while every
+    interlock (:meth:`add_interlock`) allows it, checked under :attr:`lock` (taken here when the
+    caller does not hold it); a refused laser-on is written as laser off and counted in
+    :attr:`laser_refusals`.
 
     Args:
         home: (pan, tilt) servo degrees to park at with the laser off.
@@ -81,6 +134,10 @@ class ServoBackend:
         self.laser_state = False
         self.commanded: tuple[float, float] | None = None
         self.closed = False
+        self.lock = BackendLock()
+        self._interlocks: dict[str, Callable[[], str | None]] = {}
+        self.laser_refusals = 0
+        self.last_refusal: str | None = None
 
     def _check(self, pan: float, tilt: float) -> tuple[float, float]:
         for name, v in (("pan", pan), ("tilt", tilt)):
@@ -101,13 +158,55 @@ class ServoBackend:
         self._write_angles(pan, tilt)
         self.commanded = (pan, tilt)
 
+    def add_interlock(self, name: str, check: Callable[[], str | None]) -> None:
+        """Register ``check``: while it returns a reason (a non-empty string) every laser-on write
+        is refused (written as laser off). ``check`` is called under :attr:`lock` on every laser-on
+        write; it must be quick and must not take locks. Replaces an interlock of the same name."""
+        self._interlocks = {**self._interlocks, name: check}
+
+    def remove_interlock(self, name: str) -> None:
+        self._interlocks = {k: v for k, v in self._interlocks.items() if k != name}
+
+    def laser_refused(self) -> str | None:
+        """The first interlock's reason to refuse a laser-on now (``None``: allowed)."""
+        for name, check in self._interlocks.items():
+            try:
+                why = check()
+            except Exception as e:  # an interlock that cannot answer refuses
+                why = f"interlock {name} failed: {type(e).__name__}: {e}"
+            if why:
+                return f"{name}: {why}"
+        return None
+
     def laser(self, on: bool) -> None:
+        """Switch the laser; a laser-on is checked against the interlocks under :attr:`lock`."""
         if self.closed:
             if on:
                 raise BackendError(f"{self.name}: laser(True) after close()")
             return
-        self._write_laser(bool(on))
-        self.laser_state = bool(on)
+        if not on:
+            self._write_laser(False)
+            self.laser_state = False
+            return
+        if self.lock.held():
+            self._laser_on_locked()
+        else:
+            with self.lock:
+                self._laser_on_locked()
+
+    def _laser_on_locked(self) -> None:
+        why = self.laser_refused()
+        if why is not None:
+            if why != self.last_refusal:
+                log.warning("%s: laser-on refused (%s)", self.name, why)
+            self.laser_refusals += 1
+            self.last_refusal = why
+            self._write_laser(False)
+            self.laser_state = False
+            return
+        self.last_refusal = None
+        self._write_laser(True)
+        self.laser_state = True
 
     def home(self) -> None:
         """Laser off, then park the servos."""
@@ -444,6 +543,9 @@ class SerialBackend(ServoBackend):
         return None
 
     def _write_angles(self, pan: float, tilt: float) -> None:
+        # a SET frame carries the laser state too: it passes the same interlocks as laser(True)
+        if self.laser_state and self.laser_refused() is not None:
+            self.laser_state = False
         self._send(protocol.encode_set(self._next_seq(), pan, tilt, self.laser_state))
 
     def _write_laser(self, on: bool) -> None:

@@ -40,6 +40,8 @@ __all__ = [
     "Unreachable",
     "aim",
     "aim_many",
+    "aim_solutions",
+    "angle_distance",
     "beam",
     "floor_hit",
     "floor_hit_many",
@@ -119,11 +121,15 @@ class TurretPose:
             "x", "y", "height", "yaw", "pitch", "roll", "lateral_offset", "vertical_offset")}
 
 
-def aim(pose: TurretPose, x: float, y: float) -> tuple[float, float]:
-    """Beam angles ``(pan, depression)`` in degrees that put the dot on floor point ``(x, y)``.
+def aim_solutions(pose: TurretPose, x: float, y: float) -> tuple[tuple[float, float], tuple[float, float]]:
+    """Both ``(pan, depression)`` solutions (deg) that put the dot on floor point ``(x, y)``.
 
-    Pan is in (−180°, 180°]. Raises :class:`Unreachable` for a point within the emitter's lateral
-    offset of the pan axis. Limits (range, servo travel) are not applied here.
+    A beam reaches a point from either side of the pan axis: the first solution has the point in
+    front of the pan axis along the beam's horizontal direction (``X = +sqrt(ρ² − e²)``, the
+    depression below 90° for a level mount), the second behind it (``X = −sqrt(ρ² − e²)``: pan
+    about a half-turn away and the beam tipped past the vertical, or, near the nadir with a
+    vertical offset, short of it). Pan is in (−180°, 180°]. Raises :class:`Unreachable` for a point
+    within the emitter's lateral offset of the pan axis. Limits are not applied here.
     """
     r = pose.rotation
     dx, dy, dz = x - pose.x, y - pose.y, -pose.height
@@ -134,19 +140,51 @@ def aim(pose: TurretPose, x: float, y: float) -> tuple[float, float]:
     rho = math.hypot(mx, my)
     if rho <= abs(e) or rho == 0.0:
         raise Unreachable(f"floor point ({x!r}, {y!r}) is on the pan axis of the turret")
-    pan = math.atan2(my, mx) - math.asin(e / rho)
+    phi = math.atan2(my, mx)
+    lat = math.asin(e / rho)
     big_x = math.sqrt(rho * rho - e * e)
     big_h = -mz
     d = math.hypot(big_x, big_h)
     if d <= abs(b):
         raise Unreachable(f"floor point ({x!r}, {y!r}) is within the emitter offset of the pivot")
-    dep = math.atan2(big_h, big_x) + math.asin(b / d)
-    pan_deg = math.degrees(pan)
-    if pan_deg <= -180.0:
-        pan_deg += 360.0
-    elif pan_deg > 180.0:
-        pan_deg -= 360.0
-    return pan_deg, math.degrees(dep)
+    off = math.asin(b / d)
+    out = []
+    for pan, dep in ((phi - lat, math.atan2(big_h, big_x) + off),
+                     (phi - math.pi + lat, math.atan2(big_h, -big_x) + off)):
+        pan_deg = _wrap180(math.degrees(pan))
+        out.append((pan_deg, math.degrees(dep)))
+    return out[0], out[1]
+
+
+def _wrap180(a: float) -> float:
+    a = math.fmod(a, 360.0)
+    if a <= -180.0:
+        a += 360.0
+    elif a > 180.0:
+        a -= 360.0
+    return a
+
+
+def angle_distance(a: tuple[float, float], b: tuple[float, float]) -> float:
+    """The larger of the two angle differences (deg) between ``(pan, depression)`` pairs, the pan
+    difference taken the short way round."""
+    return max(abs(_wrap180(a[0] - b[0])), abs(a[1] - b[1]))
+
+
+def aim(pose: TurretPose, x: float, y: float, near: tuple[float, float] | None = None) -> tuple[float, float]:
+    """Beam angles ``(pan, depression)`` in degrees that put the dot on floor point ``(x, y)``.
+
+    Of the two solutions (:func:`aim_solutions`) it returns the one nearest ``near`` (the current
+    beam angles, by :func:`angle_distance`), so that aiming is continuous: a target near the nadir
+    does not flip the pan by a half-turn. Without ``near``, the solution with the point in front
+    of the pan axis. Pan is in (−180°, 180°]. Raises :class:`Unreachable` for a point within the
+    emitter's lateral offset of the pan axis. Limits (range, servo travel) are not applied here.
+    """
+    front, back = aim_solutions(pose, x, y)
+    if near is None:
+        return front
+    near = (_finite("near[0]", near[0]), _finite("near[1]", near[1]))
+    return back if angle_distance(back, near) < angle_distance(front, near) else front
 
 
 def beam(pose: TurretPose, pan: float, depression: float) -> tuple[tuple[float, float, float], tuple[float, float, float]]:

@@ -25,9 +25,21 @@ its rising edge, in :attr:`SafetyLayer.interventions` and the ``catmouse.turret.
   passes over the cat when the cat is between the turret and the target), beyond the turret's reach
   (``out_of_range``; inside ``min_range`` the pan is held: ``hold_pan``). If no allowed point is
   found: ``no_safe_point``, laser off.
+* **Aiming is continuous**: of the two pan/tilt solutions for a floor point
+  (:func:`~catmouse.turret.geometry.aim_solutions`), the one within the servos' travel nearest the
+  last command is taken, so a target near the nadir does not flip the pan by a half-turn.
+* **Large moves dark** (``large_move``): while the servos are more than
+  :attr:`SafetyConfig.large_move_deg` (default 20°, either axis) from the angles aimed at, the
+  laser is off: a move across the room, or to the other solution of the aim, is never made lit.
 * **Servo limits**: the slew-rate limit (``slew_limit``) and the travel limits (always applied).
   Then the beam of the angles actually commanded, and its sweep from where the servos are, is checked
   again; if it crosses anything not allowed, the laser is off while it moves (``beam_blocked``).
+
+Threads: :meth:`SafetyLayer.step`, :meth:`~SafetyLayer.ingest`, :meth:`~SafetyLayer.estop`,
+:meth:`~SafetyLayer.reset` and :meth:`~SafetyLayer.refuse_input` hold one reentrant lock, so a reset
+or an emergency stop from another thread falls between two ticks, never inside one. The laser
+itself is gated again at the backend (:meth:`~catmouse.turret.backends.ServoBackend.laser`), where
+the runtime checks :attr:`SafetyLayer.latched` under the backend's lock before every laser-on write.
 
 Nothing here imports hardware libraries, pymunk or the env. Every function is pure except
 :class:`SafetyLayer` and :class:`SessionBudget`, whose state is explicit and whose time is passed in.
@@ -39,6 +51,7 @@ import json
 import logging
 import math
 import os
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -48,7 +61,7 @@ import numpy as np
 
 from catmouse.config import HEAD_KEEP_OUT
 from catmouse.turret.calibration import Calibration
-from catmouse.turret.geometry import beam, beam_origin_many
+from catmouse.turret.geometry import Unreachable, aim_solutions, beam, beam_origin_many
 
 __all__ = [
     "CatFix",
@@ -59,6 +72,7 @@ __all__ = [
     "SafetyLayer",
     "point_in_polygon",
     "segment_sphere_distance",
+    "action_pair",
     "LATCHING",
 ]
 
@@ -70,6 +84,28 @@ LATCHING = frozenset({"non_finite_input", "tracker_jump", "cat_lost"})
 
 def _isfinite_num(v) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _not_a_number(v) -> bool:
+    """A string, bytes, a bool, or a numpy value of a bool/string/object dtype: values ``float()``
+    would turn into a number (``float("0.5")``, ``float(True)``) but that are not one."""
+    if isinstance(v, (str, bytes, bool, np.bool_)):
+        return True
+    kind = getattr(getattr(v, "dtype", None), "kind", None)
+    return isinstance(kind, str) and kind in "bOSUV"
+
+
+def action_pair(action) -> tuple[float, float, str]:
+    """A policy's action ``(ax, ay)`` as two floats and ``""``; ``(nan, nan, why)`` when a component
+    is not a number (a string, a bool: ``why`` names the value), which the runtime treats as a
+    non-finite action. An action that is not a pair, or a component ``float()`` refuses, raises
+    ``TypeError`` / ``ValueError`` (a policy error)."""
+    ax, ay = action
+    bad = [v for v in (ax, ay) if _not_a_number(v)]
+    if bad:
+        why = ", ".join(f"{v!r} is a {type(v).__name__}, not a number" for v in bad)
+        return math.nan, math.nan, f"action {action!r}: {why}"[:200]
+    return float(ax), float(ay), ""
 
 
 @dataclass(frozen=True)
@@ -123,6 +159,14 @@ class SafetyConfig:
         session_limit_s: longest session (s), PlayMeow §IV-F: 20 min.
         rest_s: rest after a session (s): 10 min.
         sweep_step_deg: the commanded beam's sweep is checked every this many degrees.
+        large_move_deg: while the servos are further than this (deg, either axis) from the angles
+            the layer aims at, the laser is off (``large_move``): no move larger than this, such as
+            a jump across the room or a flip to the other solution of the aim near the nadir, is
+            made with the beam on. Above the largest step one tick of tracking needs (the slew
+            limit allows 7.2° a tick at 50 Hz).
+        late_periods: the runtime's watchdog turns the laser off when the loop has not ticked for
+            this many periods, until a tick runs on time again (the 500 ms ``watchdog_s`` trip,
+            which also homes the servos and latches the stop, is separate).
     """
 
     keepout_radius: float = HEAD_KEEP_OUT
@@ -143,6 +187,8 @@ class SafetyConfig:
     session_limit_s: float = 1200.0
     rest_s: float = 600.0
     sweep_step_deg: float = 1.0
+    large_move_deg: float = 20.0
+    late_periods: float = 3.0
 
     def __post_init__(self) -> None:
         for name in self.__dataclass_fields__:
@@ -383,6 +429,7 @@ class SafetyLayer:
         m = self.cfg.arena_margin
         self._box = (m, m, a.width - m, a.height - m)
         self._zones = a.prohibited
+        self._lock = threading.RLock()
 
     # -- latched stop --------------------------------------------------------------------------
     @property
@@ -391,16 +438,27 @@ class SafetyLayer:
         return self._latched
 
     def estop(self, reason: str = "api", now: float | None = None) -> None:
-        """Latch an emergency stop: laser off and servos home until :meth:`reset`."""
-        if self._latched is None:
-            self._latched = f"estop:{reason}"
-            self._record(now, self._latched, "")
+        """Latch an emergency stop: laser off and servos home until :meth:`reset`. From another
+        thread it waits for a tick in progress to finish (its decision is still gated at the
+        backend, see the module docstring)."""
+        with self._lock:
+            if self._latched is None:
+                self._latched = f"estop:{reason}"
+                self._record(now, self._latched, "")
 
     def reset(self, now: float | None = None) -> None:
-        """Clear a latched stop (emergency stop or anomaly). The only way to clear it."""
-        if self._latched is not None:
-            self._record(now, "reset", self._latched)
-        self._latched = None
+        """Clear a latched stop (emergency stop or anomaly). The only way to clear it. Takes effect
+        between two ticks: the next :meth:`step` is the first to see it."""
+        with self._lock:
+            if self._latched is not None:
+                self._record(now, "reset", self._latched)
+            self._latched = None
+
+    def refuse_input(self, now: float | None, detail: str) -> None:
+        """Latch ``non_finite_input`` for an input that is not a number (``detail`` says which),
+        as a non-finite one would."""
+        with self._lock:
+            self._latch(now, "non_finite_input", detail)
 
     def _latch(self, now: float | None, reason: str, detail: str) -> None:
         if self._latched is None:
@@ -442,6 +500,10 @@ class SafetyLayer:
     def ingest(self, now: float, fixes: Sequence[CatFix]) -> None:
         """Take in cat fixes before the next :meth:`step` (which also accepts them directly); the
         problems found are reported by that step. Lets the runtime show the policy this tick's fixes."""
+        with self._lock:
+            self._ingest_now(now, fixes)
+
+    def _ingest_now(self, now: float, fixes: Sequence[CatFix]) -> None:
         try:
             fixes = tuple(fixes)
         except TypeError:
@@ -674,6 +736,10 @@ class SafetyLayer:
             current: where the servos are (servo degrees), if the backend knows; the slew limit and
                 the sweep check start there, else at the last command.
         """
+        with self._lock:
+            return self._step(now, target, fixes, laser, command_time, current)
+
+    def _step(self, now, target, fixes, laser, command_time, current) -> SafetyDecision:
         cfg, cal = self.cfg, self.cal
         why: dict[str, str] = {}
         home = False
@@ -692,7 +758,7 @@ class SafetyLayer:
             self._first_seen_deadline = now_eff + cfg.cat_lost_s
         self._last_now = now_eff
 
-        self.ingest(now_eff, fixes)
+        self._ingest_now(now_eff, fixes)
         for k, v in self._pending_why.items():
             why.setdefault(k, v)
         self._pending_why = {}
@@ -743,8 +809,9 @@ class SafetyLayer:
         if budget is not None:
             why[budget] = ""
             home = True
-        if self._latched is not None:
-            why[self._latched] = ""
+        latched = self._latched
+        if latched is not None:
+            why[latched] = ""
             home = True
 
         # where to aim
@@ -770,7 +837,7 @@ class SafetyLayer:
                 if aim_pt is None:
                     why["no_safe_point"] = ""
             if aim_pt is not None:
-                desired = cal.angles_for(*aim_pt)
+                desired = self._angles_near(aim_pt)
                 if desired is None:  # cannot happen for an allowed point; be safe anyway
                     why["no_safe_point"] = ""
                     aim_pt = None
@@ -779,6 +846,10 @@ class SafetyLayer:
 
         # servo limits
         start = current if current is not None else self._cmd
+        if aim_pt is not None:
+            move = max(abs(desired[0] - start[0]), abs(desired[1] - start[1]))
+            if move > cfg.large_move_deg:
+                why["large_move"] = f"{move:.1f} deg to go"
         step = cfg.max_slew_dps * dt
         dp, dtl = desired[0] - self._cmd[0], desired[1] - self._cmd[1]
         if abs(dp) > step or abs(dtl) > step:
@@ -808,6 +879,29 @@ class SafetyLayer:
                 self._record(now_eff, r, why[r])
         self._active = new
         return SafetyDecision(cmd[0], cmd[1], laser_on, aim_pt, dot, reasons, home)
+
+    def _angles_near(self, pt: tuple[float, float]) -> tuple[float, float] | None:
+        """Servo angles for floor point ``pt``: of the aim's solutions (and their pan turns) within
+        the servos' travel, the one nearest the last command; ``None`` when the point is out of
+        range or no solution is within the travel."""
+        cal = self.cal
+        rho = math.hypot(pt[0] - cal.pose.x, pt[1] - cal.pose.y)
+        if not cal.min_range <= rho <= cal.max_range:
+            return None
+        try:
+            sols = aim_solutions(cal.pose, pt[0], pt[1])
+        except Unreachable:
+            return None
+        best, best_d = None, math.inf
+        c0, c1 = self._cmd
+        for pan, dep in sols:
+            sp, st = cal.servos.to_servo(pan, dep)
+            for turn in (0.0, -360.0, 360.0):
+                if cal.servos.within(sp + turn, st):
+                    d = max(abs(sp + turn - c0), abs(st - c1))
+                    if d < best_d:
+                        best, best_d = (sp + turn, st), d
+        return best
 
     def _held_pan_point(self, heads: Sequence[_Head]) -> tuple[float, float] | None:
         """Below the turret: the point at ``min_range`` on the floor line of the current pan angle

@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from catmouse.turret.geometry import (
@@ -13,6 +13,8 @@ from catmouse.turret.geometry import (
     Unreachable,
     aim,
     aim_many,
+    aim_solutions,
+    angle_distance,
     beam,
     floor_hit,
     floor_hit_many,
@@ -31,7 +33,7 @@ poses = st.builds(
 )
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=300, deadline=None, derandomize=True)
 @given(pose=poses, x=st.floats(0.0, 4.0), y=st.floats(0.0, 3.0))
 def test_round_trip_floor_angles_floor(pose, x, y):
     rho = math.hypot(x - pose.x, y - pose.y)
@@ -49,14 +51,41 @@ def test_round_trip_floor_angles_floor(pose, x, y):
     assert abs(hit[0] - x) < 1e-9 and abs(hit[1] - y) < 1e-9
 
 
-@settings(max_examples=200, deadline=None)
+NADIR_FLIP = TurretPose(x=0, y=0, height=0.65625, yaw=0, pitch=0, roll=17.0, lateral_offset=0,
+                        vertical_offset=-0.048828125)
+"""Hypothesis found it: at pan 0°, depression 86° the dot lands behind the pan axis, and the
+solution in front of it (pan 180°) is the other branch of the inverse."""
+
+
+@settings(max_examples=200, deadline=None, derandomize=True)
 @given(pose=poses, pan=st.floats(-179.0, 179.0), dep=st.floats(2.0, 88.0))
+@example(pose=NADIR_FLIP, pan=0.0, dep=86.0)
 def test_round_trip_angles_floor_angles(pose, pan, dep):
+    """Aiming from the current angles at the point they hit gives those angles back: the nearest
+    solution, never the other branch."""
     hit = floor_hit(pose, pan, dep)
     if hit is None or math.hypot(hit[0] - pose.x, hit[1] - pose.y) < 0.2:
         return
-    p2, d2 = aim(pose, *hit)
+    p2, d2 = aim(pose, *hit, near=(pan, dep))
     assert abs((p2 - pan + 180) % 360 - 180) < 1e-7 and abs(d2 - dep) < 1e-7
+    # both solutions hit the point, and they are far apart (a flip between them is a large move)
+    a, b = aim_solutions(pose, *hit)
+    for sol in (a, b):
+        h2 = floor_hit(pose, *sol)
+        assert h2 is not None and math.hypot(h2[0] - hit[0], h2[1] - hit[1]) < 1e-7
+    assert angle_distance(a, b) > 90.0
+
+
+def test_nadir_flip_example():
+    hit = floor_hit(NADIR_FLIP, 0.0, 86.0)
+    front, back = aim_solutions(NADIR_FLIP, *hit)
+    assert front == pytest.approx((179.99999999999835, 85.83950710482556), abs=1e-9)  # what aim gave before
+    assert back == pytest.approx((0.0, 86.0), abs=1e-9)
+    assert aim(NADIR_FLIP, *hit, near=(0.0, 86.0)) == back
+    assert aim(NADIR_FLIP, *hit, near=(170.0, 80.0)) == front
+    assert aim(NADIR_FLIP, *hit) == front  # without the current angles: the point in front
+    with pytest.raises(ValueError, match="near"):
+        aim(NADIR_FLIP, *hit, near=(float("nan"), 0.0))
 
 
 def test_level_mount_matches_the_offset_formulas():

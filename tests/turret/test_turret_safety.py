@@ -80,7 +80,7 @@ poses = st.builds(TurretPose, x=st.floats(0.0, 4.0), y=st.sampled_from([0.0, 3.0
                   lateral_offset=st.floats(-0.03, 0.03), vertical_offset=st.floats(-0.03, 0.03))
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow], derandomize=True)
 @given(
     pose=poses,
     zones=st.booleans(),
@@ -111,7 +111,7 @@ INVALID = ["nan_target", "inf_target", "huge_target", "text_target", "none_targe
            "nan_now", "backwards_now", "laser_not_bool", "nan_feedback", "no_fix_for_a_while"]
 
 
-@settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow], derandomize=True)
 @given(
     cat=st.tuples(st.floats(0.3, 3.7), st.floats(0.3, 2.7)),
     target=st.tuples(st.floats(0.1, 3.9), st.floats(0.1, 2.9)),
@@ -186,7 +186,8 @@ def test_nominal_dot_reaches_the_target_exactly():
     d = run(layer, 1.0, (1.0, 1.0))
     assert d.laser_on and d.reasons == ()
     assert d.dot == pytest.approx((1.0, 1.0), abs=1e-9)
-    assert layer.interventions and layer.interventions[0].reason == "slew_limit"
+    # from home: a move larger than large_move_deg (dark), slew-limited; then lit on the target
+    assert [i.reason for i in layer.interventions] == ["large_move", "slew_limit"]
 
 
 def test_keepout_moves_the_dot_to_the_nearest_allowed_point():
@@ -271,7 +272,7 @@ def test_slew_limit():
 
 def test_sweep_across_the_cat_blanks_the_laser():
     # the dot jumps from one side of the cat to the other: the beam must not sweep through the head
-    layer = SafetyLayer(CAL, SafetyConfig(max_slew_dps=2000.0))
+    layer = SafetyLayer(CAL, SafetyConfig(max_slew_dps=2000.0, large_move_deg=180.0))  # the sweep check alone
     run(layer, 0.5, (1.0, 1.5), cat=(2.0, 1.5))
     blanked = False
     for k in range(30):
@@ -418,3 +419,44 @@ def test_config_errors(kw, match):
 def test_safety_config_file_round_trip():
     cfg = SafetyConfig(keepout_radius=0.3)
     assert SafetyConfig.from_dict(json.loads(json.dumps(cfg.__dict__))) == cfg
+
+
+# ---- continuous aiming, large moves dark ---------------------------------------------------------
+
+
+def test_large_move_is_made_with_the_laser_off():
+    layer = SafetyLayer(CAL)
+    run(layer, 1.0, (1.0, 1.0), cat=(0.4, 0.4))
+    want = CAL.angles_for(3.4, 2.6)
+    prev = layer._cmd
+    dark = 0
+    for k in range(1, 60):
+        t = 1.0 + k * DT
+        d = layer.step(t, (3.4, 2.6), [fix(t, 0.4, 0.4)])
+        togo = max(abs(want[0] - prev[0]), abs(want[1] - prev[1]))
+        if togo > layer.cfg.large_move_deg:
+            assert not d.laser_on and "large_move" in d.reasons
+            dark += 1
+        prev = (d.pan, d.tilt)
+    assert dark >= 3 and d.laser_on and (d.pan, d.tilt) == pytest.approx(want, abs=1e-9)
+    assert [i.reason for i in layer.interventions].count("large_move") == 2  # from home, and this move
+
+
+def test_aiming_near_the_nadir_keeps_the_branch_of_the_current_angles():
+    """The pose hypothesis found: the dot of pan 0°, depression 86° lies behind the pan axis, so
+    the solution in front of it (the calibration's ``angles_for``) is a half-turn of the pan away.
+    The layer keeps the one nearest its last command."""
+    pose = TurretPose(x=2.0, y=1.5, height=0.65625, roll=17.0, vertical_offset=-0.048828125)
+    servos = ServoMap(pan_zero=45.0, pan_min=0.0, pan_max=270.0, tilt_min=1.0, tilt_max=90.0,
+                      home_pan=45.0, home_tilt=80.0)
+    cal = Calibration(pose=pose, servos=servos, max_range=3.0, min_range=0.1, arena=Arena(4.0, 3.0),
+                      fit=FitReport("simulated", 0, 0.0, 0.0, 0.0, 0.0, floor_error_m=0.0))
+    hit = cal.floor_point(45.0, 86.0)
+    assert cal.angles_for(*hit)[0] == pytest.approx(225.0, abs=1e-6)  # the other branch
+    layer = SafetyLayer(cal)
+    for k in range(40):
+        t = k * DT
+        d = layer.step(t, hit, [fix(t, 0.5, 2.5)])
+        assert abs(d.pan - 45.0) < 1e-6  # never sets off for the other branch
+    assert d.laser_on and (d.pan, d.tilt) == pytest.approx((45.0, 86.0), abs=1e-7)
+    assert d.dot == pytest.approx(hit, abs=1e-9)
