@@ -226,12 +226,13 @@ def _jitter_run(seconds: float, rt_priority: int | None, console: bool) -> tuple
 
         if not console:
             return make().run(), None
-        from catmouse.turret.console import Console, ConsoleServer, make_app
-        con = Console(make, cal, cal, Path(d) / "cal.json", clock=clock.now,
+        from catmouse.turret.console import WebProcess
+        from catmouse.turret.service import TurretService
+        con = TurretService(make, cal, cal, Path(d) / "cal.json", clock=clock.now,
                       static={"arena": [cal.arena.width, cal.arena.height], "prohibited": [], "turret": [2.0, 0.0],
                               "hz": 50.0, "cats": ["cat_0"], "policy": "builtin:runaway", "backend": "sim",
                               "cat_source": "synthetic", "duration": seconds})
-        server = ConsoleServer(make_app(con), "127.0.0.1", 0)
+        server = WebProcess(con, "127.0.0.1", 0)  # the web server in its own process
         server.start()
         ready, stop = threading.Event(), threading.Event()
         try:
