@@ -1,6 +1,15 @@
 """PlayMeow CSV import (catmouse.data.playmeow, python -m catmouse.data import-playmeow)."""
 
+import json
 import math
+import os
+import re
+import resource
+import signal
+import subprocess
+import sys
+import tracemalloc
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -10,6 +19,7 @@ from catmouse.config import RoomConfig
 from catmouse.data import read_session
 from catmouse.data.__main__ import main
 from catmouse.data.playmeow import PLAYMEOW_COLUMNS, PlayMeowImportError, import_playmeow, infer_units
+from catmouse.data.sessionlog import SessionLogError
 from catmouse.env import parallel_env
 from catmouse.record import replay_reset
 
@@ -207,3 +217,193 @@ def test_replay_cat_follows_an_imported_session(tmp_path):
         worst = max(worst, math.hypot(env.world.x[0] - xs[r], env.world.y[0] - ys[r]))
     assert k == 50
     assert worst < 0.01  # the cat starts at rest, the recorded one at 0.12 m/s
+
+
+# ---- malformed files: each error names the file and what is wrong, before anything big is made ----
+
+
+def _refused(src, out, match, **options):
+    """import_playmeow(src) raises PlayMeowImportError matching `match`, allocating under 20 MB, writing nothing."""
+    tracemalloc.start()
+    try:
+        with pytest.raises(PlayMeowImportError, match=match) as e:
+            import_playmeow(src, out, **options)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 20e6, f"{peak / 1e6:.1f} MB allocated"
+    assert list(out.iterdir()) == []
+    assert "np.float64" not in str(e.value)
+    return str(e.value)
+
+
+def test_a_field_over_the_limit_is_refused_naming_the_file_line_and_column(tmp_path):
+    rows = playmeow_rows()
+    rows[3][2] = "1" * 200_000  # past the csv module's own limit (131,072), which would raise _csv.Error
+    src = write_csv(tmp_path / "long.csv", rows)
+    _refused(src, tmp_path / "out", rf"^{re.escape(str(src))}: line 5: a field of more than 131,072 characters, "
+                                    rf"more than the 1,000 a field may have$")
+    rows[3][2] = "1" * 2_000
+    write_csv(src, rows)
+    _refused(src, tmp_path / "out", r"long\.csv: line 5, column 'cat_y': 2,000 characters, more than the 1,000")
+    assert main(["import-playmeow", str(src), "--out", str(tmp_path / "out")]) == 2
+
+
+def test_timestamps_a_billion_seconds_apart_are_refused_before_resampling(tmp_path, capsys):
+    rows = playmeow_rows(n=2)
+    rows[0][0], rows[1][0] = 0.0, 1e9  # resampled at 50 Hz: 5e10 rows, 373 GiB a column set
+    src = write_csv(tmp_path / "far.csv", rows)
+    msg = _refused(src, tmp_path / "out", r"far\.csv: rows 1-2 span 1e\+09 s, 50,000,000,001 rows at "
+                                          r"physics_hz=50: more than 200 \(at most 100 per recorded row")
+    assert "check the timestamps" in msg
+    assert main(["import-playmeow", str(src), "--out", str(tmp_path / "out")]) == 2
+    assert capsys.readouterr().err == f"error: {msg}\n"
+
+
+def test_the_resampled_length_is_bounded_in_all_and_per_recorded_row(tmp_path):
+    src = write_csv(tmp_path / "r.csv", playmeow_rows(n=31))  # ~3.3 s: 3.3 * 1000 + 1 rows, more than 31 * 100
+    _refused(src, tmp_path / "out", r"r\.csv: rows 1-31 span 3\.3\d* s, 3,3\d\d rows at physics_hz=1000: more than "
+                                    r"3,100", physics_hz=1000.0)
+    _refused(src, tmp_path / "out", r"r\.csv: rows 1-31 span 3e\+06 s, 150,000,001 rows at physics_hz=50: more "
+                                    r"than 3,100", rate_hz=1e-5)
+
+
+@pytest.mark.parametrize("option, value, match", [
+    ("physics_hz", 1e9, r"physics_hz=1000000000\.0: must be 10-1000 Hz \(the env's range\)"),
+    ("physics_hz", np.float64(5.0), r"physics_hz=5\.0: must be 10-1000 Hz"),
+    ("control_hz", 1e3, r"control_hz=1000\.0: must be 0\.5-100 Hz"),
+    ("rate_hz", -1.0, r"rate_hz=-1\.0: must be a positive number"),
+    ("max_gap", float("nan"), r"max_gap=nan: must be a positive number"),
+])
+def test_rates_out_of_range_are_refused_naming_the_file_and_the_option(tmp_path, option, value, match):
+    src = write_csv(tmp_path / "hz.csv", playmeow_rows())
+    _refused(src, tmp_path / "out", rf"^{re.escape(str(src))}: {match}", **{option: value})
+
+
+def test_physics_hz_out_of_range_is_a_usage_error_on_the_command_line(tmp_path, capsys):
+    src = write_csv(tmp_path / "hz.csv", playmeow_rows())
+    with pytest.raises(SystemExit) as e:
+        main(["import-playmeow", str(src), "--out", str(tmp_path / "out"), "--physics-hz", "1e9"])
+    assert e.value.code == 2
+    assert "argument --physics-hz: '1e9': must be 10-1000 Hz (the env's range)" in capsys.readouterr().err
+    assert list((tmp_path / "out").iterdir()) == []
+
+
+def test_out_an_existing_file_is_a_clear_error(tmp_path, capsys):
+    src = write_csv(tmp_path / "rec.csv", playmeow_rows())
+    not_a_folder = tmp_path / "notes.txt"
+    not_a_folder.write_text("x")
+    assert main(["import-playmeow", str(src), "--out", str(not_a_folder)]) == 2
+    assert capsys.readouterr().err == f"error: {not_a_folder}: --out is a file, not a folder\n"
+    with pytest.raises(PlayMeowImportError, match=rf"^{re.escape(str(not_a_folder))}: not a folder \(the session "
+                                                  rf"logs of rec\.csv go in a folder\)$"):
+        import_playmeow(src, not_a_folder)
+    assert not_a_folder.read_text() == "x"
+
+
+def test_utf16_input_is_refused_naming_the_file_and_the_encoding(tmp_path, capsys):
+    text = write_csv(tmp_path / "u8.csv", playmeow_rows()).read_text()
+    src = tmp_path / "u16.csv"
+    src.write_text(text, encoding="utf-16")  # what Excel's "Unicode text" export writes
+    msg = _refused(src, tmp_path / "out", rf"^{re.escape(str(src))}: not UTF-8 text: it is UTF-16 \(it starts "
+                                          r"with a UTF-16 byte-order mark\); PlayMeow writes UTF-8")
+    assert main(["import-playmeow", str(src), "--out", str(tmp_path / "out")]) == 2
+    assert capsys.readouterr().err == f"error: {msg}\n"
+    src.write_bytes(text.encode("utf-8").replace(b"timestamp", b"t\xe9mestamp"))  # Latin-1, no BOM
+    _refused(src, tmp_path / "out", r"u16\.csv: not UTF-8 text: byte 1 \(b'\\xe9'\) is not UTF-8: invalid "
+                                    r"continuation byte")
+
+
+def test_a_duplicated_column_is_refused(tmp_path):
+    header = list(PLAYMEOW_COLUMNS) + ["cat_x"]
+    src = write_csv(tmp_path / "dup.csv", [r + [0.0] for r in playmeow_rows()], header)
+    _refused(src, tmp_path / "out", rf"^{re.escape(str(src))}: column 'cat_x' appears twice in the header "
+                                    r"\(fields 2 and 12\)$")
+
+
+def test_time_going_backwards_prints_the_numbers_as_the_file_has_them(tmp_path):
+    rows = playmeow_rows()
+    rows[9][0] = 5.0
+    rows[8][0] = 7.25
+    src = write_csv(tmp_path / "back.csv", rows)
+    _refused(src, tmp_path / "out", r"back\.csv: row 10, column 'timestamp': 5\.0 does not come after row 9's 7\.25$")
+
+
+# ---- interrupted or failing imports leave a partial log that recover opens ----------------------
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _cli(args, *, preexec_fn=None, code="from catmouse.data.__main__ import main; sys.exit(main(sys.argv[1:]))"):
+    return subprocess.run([sys.executable, "-c", "import sys\n" + code, *map(str, args)], cwd=ROOT,
+                          capture_output=True, text=True, timeout=120, preexec_fn=preexec_fn,
+                          env=dict(os.environ, PYTHONPATH=str(ROOT)))
+
+
+def _assert_a_prefix_of(log, full):
+    for c in full.columns:
+        assert np.array_equal(log.column(c), full.column(c)[:log.n_rows]), c
+
+
+_SIGINT_AT_ROW = """
+import os, signal
+from catmouse.data import sessionlog
+from catmouse.data.__main__ import main
+signal.signal(signal.SIGINT, signal.default_int_handler)  # also when started with SIGINT ignored
+write = sessionlog.SessionLogWriter.write
+def write_then_sigint(self, row):
+    if self.n_rows == 15_000:
+        os.kill(os.getpid(), signal.SIGINT)  # a real SIGINT, delivered while the import writes
+    write(self, row)
+sessionlog.SessionLogWriter.write = write_then_sigint
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+def test_sigint_mid_import_leaves_a_partial_log_that_recover_opens(tmp_path):
+    src = write_csv(tmp_path / "big.csv", playmeow_rows(n=3_500))  # ~17,900 rows at 50 Hz
+    proc = _cli(["import-playmeow", src, "--out", tmp_path / "out"], code=_SIGINT_AT_ROW)
+    partial = tmp_path / "out" / "big.csv.partial"
+    assert proc.returncode == 130, proc.stderr
+    assert proc.stderr == (f"error: {src}: interrupted; left partial: {partial} (python -m catmouse.data recover "
+                           f"opens it)\n")
+    assert not (tmp_path / "out" / "big.csv").exists()
+    sidecar = json.loads((tmp_path / "out" / "big.json").read_text())
+    assert sidecar["complete"] is False and sidecar["ended_by"] == "KeyboardInterrupt"
+    with pytest.raises(SessionLogError, match="big.csv.partial exists: the writer did not close, call recover"):
+        read_session(tmp_path / "out" / "big")
+    proc = _cli(["recover", partial])
+    assert proc.returncode == 0, proc.stderr
+    log = read_session(tmp_path / "out" / "big")
+    assert proc.stdout == f"{tmp_path / 'out' / 'big.csv'}: {log.n_rows} rows\n"
+    # the rows passed to write() before the signal, all whole: those the import writes without one
+    assert log.n_rows in (15_000, 15_001) and log.meta["n_rows"] == log.n_rows
+    (tmp_path / "clean").mkdir()
+    (full,) = import_playmeow(src, tmp_path / "clean")
+    _assert_a_prefix_of(log, read_session(full))
+
+
+def test_a_file_size_limit_mid_import_leaves_a_partial_log_that_recover_opens(tmp_path):
+    def limit_files():  # writes past 200 kB fail with EFBIG (SIGXFSZ ignored, or it would kill the process)
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (200_000, 200_000))
+
+    src = write_csv(tmp_path / "big.csv", playmeow_rows(n=3_500))  # the session log: ~4 MB
+    proc = _cli(["import-playmeow", src, "--out", tmp_path / "out"], preexec_fn=limit_files)
+    partial = tmp_path / "out" / "big.csv.partial"
+    assert proc.returncode == 1, proc.stderr
+    assert proc.stderr == (f"error: {partial}: File too large; the session log is left partial, recover() opens "
+                           f"the rows written\n")
+    assert partial.stat().st_size == 200_000 and not (tmp_path / "out" / "big.csv").exists()
+    sidecar = json.loads((tmp_path / "out" / "big.json").read_text())
+    assert sidecar["complete"] is False and sidecar["write_error"] == "[Errno 27] File too large"
+    proc = _cli(["recover", tmp_path / "out" / "big"])
+    assert proc.returncode == 0, proc.stderr
+    log = read_session(tmp_path / "out" / "big")
+    assert proc.stdout == f"{tmp_path / 'out' / 'big.csv'}: {log.n_rows} rows, dropped a torn last row\n"
+    text = (tmp_path / "out" / "big.csv").read_text()
+    assert log.n_rows == text.count("\n") - 1 and log.n_rows > 500
+    assert log.meta["recovered"] == {"dropped_torn_row": True, "n_rows": log.n_rows}
+    (tmp_path / "clean").mkdir()
+    (full,) = import_playmeow(src, tmp_path / "clean")
+    _assert_a_prefix_of(log, read_session(full))

@@ -39,15 +39,32 @@ format the simulator and the turret write, which :class:`catmouse.behaviours.Rep
   stretches of a single row are dropped, and the sidecars record how many rows were.
 
 Everything the import inferred (units, bounds, rate, and from what) is written under the sidecar's
-``"source"`` key with the file's SHA-256, so a session says where it came from. Bad input (a missing
-column, a non-number, a non-finite value, time going backwards) raises :class:`PlayMeowImportError`
-naming the file, the 1-based data row and the column; nothing is written then.
+``"source"`` key with the file's SHA-256, so a session says where it came from. Bad input raises
+:class:`PlayMeowImportError` as ``"<file>: <what is wrong>"``, naming the 1-based data row and the
+column where there is one; nothing is written then. Bad input is: a file that is not UTF-8 (a UTF-16
+export says so), not CSV, a missing or duplicated column, a row of another length than the header,
+a value that is not a finite number, time that does not increase, and anything past these limits,
+all checked before the arrays they bound are made:
+
+* **Field size**: at most :data:`MAX_FIELD_CHARS` (1,000) characters a field (a number takes 25).
+* **Resampled length**: a session (each part, with ``split_gaps``) is at most
+  :data:`MAX_ROWS_PER_RECORDED_ROW` (100) physics ticks per recorded row, and at most
+  :data:`MAX_SESSION_ROWS` (10,000,000: 55 hours at 50 Hz) in all; more means broken timestamps
+  (two rows 10^9 s apart) or a rate far above the recording's.
+* **Rates**: ``physics_hz`` in :data:`PHYSICS_HZ_RANGE` (10-1000 Hz) and ``control_hz`` in
+  :data:`CONTROL_HZ_RANGE` (0.5-100 Hz), the ranges the env takes (:class:`catmouse.config.EnvConfig`).
+
+The session log is written by :class:`~catmouse.data.sessionlog.SessionLogWriter`: an import that is
+interrupted (SIGINT) or cannot write (a full disk, a file-size limit) leaves ``<name>.csv.partial``
+with the rows written and an incomplete sidecar, which :func:`~catmouse.data.sessionlog.recover`
+(``python -m catmouse.data recover``) opens; it never leaves a log marked complete.
 """
 
 from __future__ import annotations
 
 import csv
 import hashlib
+import io
 import math
 from pathlib import Path
 from typing import Sequence
@@ -56,7 +73,8 @@ import numpy as np
 
 from catmouse.data.sessionlog import SessionLogWriter, default_units
 
-__all__ = ["PLAYMEOW_COLUMNS", "UNITS", "PlayMeowImportError", "read_playmeow_csv", "infer_units",
+__all__ = ["PLAYMEOW_COLUMNS", "UNITS", "MAX_FIELD_CHARS", "MAX_ROWS_PER_RECORDED_ROW", "MAX_SESSION_ROWS",
+           "PHYSICS_HZ_RANGE", "CONTROL_HZ_RANGE", "PlayMeowImportError", "read_playmeow_csv", "infer_units",
            "infer_bounds", "import_playmeow"]
 
 PLAYMEOW_COLUMNS = ("timestamp", "cat_x", "cat_y", "cat_z", "laser_x", "laser_y", "laser_z",
@@ -71,6 +89,21 @@ COLUMNS = ("t", "cat_0_x", "cat_0_y", "cat_0_vx", "cat_0_vy", "mouse_0_x", "mous
            "mouse_0_vy", "cat_0_engaged", "cat_0_height", "mouse_0_height")
 """The columns of an imported session log."""
 
+MAX_FIELD_CHARS = 1_000
+"""The longest field (characters) a PlayMeow CSV may have."""
+
+MAX_ROWS_PER_RECORDED_ROW = 100
+"""The most physics ticks a session may have per recorded row (10 Hz rows at 1 kHz physics)."""
+
+MAX_SESSION_ROWS = 10_000_000
+"""The most physics ticks an imported session may have (55.6 hours at 50 Hz)."""
+
+PHYSICS_HZ_RANGE = (10.0, 1000.0)
+"""The physics rates the import writes at: the env's (:class:`catmouse.config.EnvConfig`)."""
+
+CONTROL_HZ_RANGE = (0.5, 100.0)
+"""The control rates the import records: the env's."""
+
 _POSITIONS = ("cat_x", "cat_z", "laser_x", "laser_z")
 
 
@@ -78,24 +111,71 @@ class PlayMeowImportError(ValueError):
     """A PlayMeow CSV that cannot be imported as it is; the message names the file, row and column."""
 
 
+def _decode(path: Path, raw: bytes) -> str:
+    """The text of `raw` (UTF-8, with or without a byte-order mark); an error naming `path` otherwise."""
+    try:
+        return raw.decode("utf-8-sig")
+    except UnicodeDecodeError as e:
+        if raw[:2] in (b"\xff\xfe", b"\xfe\xff"):
+            what = "it is UTF-16 (it starts with a UTF-16 byte-order mark)"
+        else:
+            what = f"byte {e.start} ({raw[e.start:e.start + 1]!r}) is not UTF-8: {e.reason}"
+        raise PlayMeowImportError(f"{path}: not UTF-8 text: {what}; PlayMeow writes UTF-8, save the file as "
+                                  f"UTF-8") from None
+
+
+def _rows(path: Path, text: str) -> list[list[str]]:
+    """The CSV rows of `text`; an error naming `path` and the line for a field over the limit or bad CSV."""
+    reader = csv.reader(io.StringIO(text, newline=""))
+    rows = []
+    try:
+        for r in reader:
+            for j, v in enumerate(r):
+                if len(v) > MAX_FIELD_CHARS:
+                    where = (f"column {rows[0][j].strip()!r}" if rows and j < len(rows[0]) else f"field {j + 1}")
+                    raise PlayMeowImportError(f"{path}: line {reader.line_num}, {where}: {len(v):,} characters, "
+                                              f"more than the {MAX_FIELD_CHARS:,} a field may have")
+            rows.append(r)
+    except csv.Error as e:
+        if "field limit" in str(e):
+            raise PlayMeowImportError(f"{path}: line {reader.line_num}: a field of more than "
+                                      f"{csv.field_size_limit():,} characters, more than the "
+                                      f"{MAX_FIELD_CHARS:,} a field may have") from None
+        raise PlayMeowImportError(f"{path}: line {reader.line_num}: not CSV: {e}") from None
+    return rows
+
+
+def _read(path: Path) -> tuple[bytes, list[list[str]]]:
+    """The bytes of `path` and its CSV rows."""
+    try:
+        raw = path.read_bytes()
+    except OSError as e:
+        raise PlayMeowImportError(f"{path}: cannot read it: {e.strerror or e}") from None
+    return raw, _rows(path, _decode(path, raw))
+
+
 def read_playmeow_csv(path) -> dict:
     """The numeric columns of PlayMeow CSV `path`, as float64 arrays keyed by name.
 
-    Raises :class:`PlayMeowImportError` for a missing column (named), a value that is not a
-    finite number (file, 1-based data row, column), fewer than two rows, or a timestamp that does
-    not increase (the row)."""
+    Raises :class:`PlayMeowImportError` for a file that is not UTF-8 CSV, a field over
+    :data:`MAX_FIELD_CHARS`, a missing or duplicated column (named), a value that is not a finite
+    number (file, 1-based data row, column), fewer than two rows, or a timestamp that does not
+    increase (the row)."""
     path = Path(path)
-    try:
-        with open(path, newline="", encoding="utf-8-sig") as f:
-            rows = list(csv.reader(f))
-    except OSError as e:
-        raise PlayMeowImportError(f"{path}: cannot read it: {e}") from None
+    return _columns(path, _read(path)[1])
+
+
+def _columns(path: Path, rows: list[list[str]]) -> dict:
     if not rows:
         raise PlayMeowImportError(f"{path}: empty file, expected a header with {', '.join(PLAYMEOW_COLUMNS)}")
     header = [h.strip() for h in rows[0]]
     for c in PLAYMEOW_COLUMNS:
         if c not in header:
             raise PlayMeowImportError(f"{path}: missing column {c!r} (the header has {', '.join(header)})")
+    for j, c in enumerate(header):
+        if c and c in header[:j]:
+            raise PlayMeowImportError(f"{path}: column {c!r} appears twice in the header (fields "
+                                      f"{header.index(c) + 1} and {j + 1})")
     index = {c: header.index(c) for c in PLAYMEOW_COLUMNS}
     data = [r for r in rows[1:] if any(v.strip() for v in r)]
     if len(data) < 2:
@@ -115,8 +195,9 @@ def read_playmeow_csv(path) -> dict:
     steps = np.diff(out["timestamp"])
     if (steps <= 0).any():
         k = int(np.argmax(steps <= 0)) + 1
-        raise PlayMeowImportError(f"{path}: row {k + 1}, column 'timestamp': {out['timestamp'][k]!r} does not "
-                                  f"come after row {k}'s {out['timestamp'][k - 1]!r}")
+        ts = index["timestamp"]
+        raise PlayMeowImportError(f"{path}: row {k + 1}, column 'timestamp': {data[k][ts].strip()} does not "
+                                  f"come after row {k}'s {data[k - 1][ts].strip()}")
     return out
 
 
@@ -150,6 +231,13 @@ def infer_bounds(rec: dict) -> tuple[tuple[float, float, float, float], str, lis
     zs = np.concatenate([rec["cat_z"], lz])
     return ((float(xs.min()), float(xs.max()), float(zs.min()), float(zs.max())),
             "bounding box of the positions (the distance_to_boundary columns fit no play area)", [False] * 4)
+
+
+def _plain(v) -> str:
+    """`v` as the error messages print it: a number plainly (``5.0``, not ``np.float64(5.0)``)."""
+    if isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_)):
+        return repr(int(v)) if isinstance(v, (int, np.integer)) else repr(float(v))
+    return repr(v)
 
 
 def _stretches(t: np.ndarray, max_gap: float) -> list[tuple[int, int]]:
@@ -187,11 +275,20 @@ def import_playmeow(path, out_dir, *, units: str = "auto", bounds: Sequence[floa
     the CSV paths written. The options are those of the module docstring."""
     path, out_dir = Path(path), Path(out_dir)
     if units != "auto" and units not in UNITS:
-        raise ValueError(f"units={units!r}: must be auto, {', '.join(UNITS)}")
-    for name, v in (("physics_hz", physics_hz), ("control_hz", control_hz), ("rate_hz", rate_hz), ("max_gap", max_gap)):
-        if v is not None and not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-            raise ValueError(f"{name}={v!r}: must be a positive number")
-    rec = read_playmeow_csv(path)
+        raise PlayMeowImportError(f"{path}: units={units!r}: must be auto, {', '.join(UNITS)}")
+    for name, v, (lo, hi) in (("physics_hz", physics_hz, PHYSICS_HZ_RANGE), ("control_hz", control_hz, CONTROL_HZ_RANGE),
+                              ("rate_hz", rate_hz, (0.0, math.inf)), ("max_gap", max_gap, (0.0, math.inf))):
+        if v is None and name in ("rate_hz", "max_gap"):
+            continue
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+            raise PlayMeowImportError(f"{path}: {name}={_plain(v)}: must be a positive number")
+        if not lo <= v <= hi:
+            raise PlayMeowImportError(f"{path}: {name}={_plain(v)}: must be {lo:g}-{hi:g} Hz (the env's range)")
+    if out_dir.exists() and not out_dir.is_dir():
+        raise PlayMeowImportError(f"{out_dir}: not a folder (the session logs of {path.name} go in a folder)")
+    raw, rows = _read(path)
+    rec = _columns(path, rows)
+    del rows
     n = len(rec["timestamp"])
     t = rec["timestamp"] if rate_hz is None else np.arange(n) / rate_hz
     median = float(np.median(np.diff(t)))
@@ -203,6 +300,16 @@ def import_playmeow(path, out_dir, *, units: str = "auto", bounds: Sequence[floa
             f"{path}: rows {a} and {a + 1} are {t[a] - t[a - 1]:.3f} s apart, more than the largest step "
             f"taken ({gap:.3f} s; the median is {median:.3f} s): split the session there (split_gaps, "
             f"--split-gaps) or allow longer steps (max_gap, --max-gap)")
+    for a, b in stretches:
+        span = float(t[b - 1] - t[a])
+        ticks = span * physics_hz + 1.0  # the resampled length, before anything that long is made
+        limit = min(MAX_ROWS_PER_RECORDED_ROW * (b - a), MAX_SESSION_ROWS)
+        if not ticks <= limit:
+            raise PlayMeowImportError(
+                f"{path}: rows {a + 1}-{b} span {span:g} s, {ticks:,.0f} rows at physics_hz={physics_hz:g}: more "
+                f"than {limit:,} (at most {MAX_ROWS_PER_RECORDED_ROW} per recorded row and "
+                f"{MAX_SESSION_ROWS:,} in all); check the timestamps, or give the file's rate (rate_hz, --rate) "
+                f"or a lower physics_hz (--physics-hz)")
     unit = infer_units(rec) if units == "auto" else units
     if bounds is None:
         bounds, bounds_from, bounds_seen = infer_bounds(rec)
@@ -210,7 +317,8 @@ def import_playmeow(path, out_dir, *, units: str = "auto", bounds: Sequence[floa
         bounds_seen = [True] * 4
         bounds = tuple(float(b) for b in bounds)
         if len(bounds) != 4 or not all(map(math.isfinite, bounds)) or bounds[1] <= bounds[0] or bounds[3] <= bounds[2]:
-            raise ValueError(f"bounds={bounds!r}: must be minX < maxX, minZ < maxZ, finite, in the file's units")
+            raise PlayMeowImportError(f"{path}: bounds={list(bounds)}: must be minX < maxX, minZ < maxZ, finite, in "
+                                      f"the file's units")
         bounds_from = "option"
     scale = UNITS[unit]
     width, height = (bounds[1] - bounds[0]) * scale, (bounds[3] - bounds[2]) * scale
@@ -224,11 +332,11 @@ def import_playmeow(path, out_dir, *, units: str = "auto", bounds: Sequence[floa
     dropped = sum(b - a for a, b in stretches if b - a < 2)
     if not kept:
         raise PlayMeowImportError(f"{path}: every stretch between gaps has a single row; nothing to import")
-    with open(path, "rb") as f:
-        digest = hashlib.sha256(f.read()).hexdigest()
+    digest = hashlib.sha256(raw).hexdigest()
+    del raw
     names = [path.stem] if len(kept) == 1 else [f"{path.stem}_part{k}" for k in range(1, len(kept) + 1)]
     if not out_dir.is_dir():
-        raise FileNotFoundError(f"--out {out_dir}: no such directory")
+        raise FileNotFoundError(f"{out_dir}: no such folder (the session logs of {path.name} go there)")
     for name in names:
         if (out_dir / f"{name}.csv").resolve() == path.resolve():
             raise FileExistsError(f"{path}: the session log would replace the file it is imported from; "
