@@ -299,6 +299,7 @@ def make_app(results: Path, cache: Path | None = None, hosts=LOOPBACK_HOSTS, wor
                                     headers={"Retry-After": str(RETRY_AFTER_S)})
             try:
                 done = asyncio.wrap_future(job.future)
+                done.add_done_callback(lambda f: f.cancelled() or f.exception())  # read, also once we left
                 while not done.done():
                     if await request.is_disconnected():
                         return Response(status_code=499)  # nobody reads it; leave() cancels the render
