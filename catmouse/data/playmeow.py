@@ -172,10 +172,11 @@ def _columns(path: Path, rows: list[list[str]]) -> dict:
     for c in PLAYMEOW_COLUMNS:
         if c not in header:
             raise PlayMeowImportError(f"{path}: missing column {c!r} (the header has {', '.join(header)})")
-    for j, c in enumerate(header):
-        if c and c in header[:j]:
-            raise PlayMeowImportError(f"{path}: column {c!r} appears twice in the header (fields "
-                                      f"{header.index(c) + 1} and {j + 1})")
+    first: dict[str, int] = {}
+    for j, c in enumerate(header, start=1):
+        if c and c in first:
+            raise PlayMeowImportError(f"{path}: column {c!r} appears twice in the header (fields {first[c]} and {j})")
+        first.setdefault(c, j)
     index = {c: header.index(c) for c in PLAYMEOW_COLUMNS}
     data = [r for r in rows[1:] if any(v.strip() for v in r)]
     if len(data) < 2:
