@@ -11,14 +11,18 @@
   ``--no-baseline`` skips it) and, on Linux, the CPU time the hypervisor stole during each run:
   what the machine itself allows, against which the runtime's figure is read.
 * ``hil``: the hardware-in-the-loop figure: the run-away scripted toy against the stalking cat,
-  ``--episodes`` (default 20) seeded episodes in pure simulation (50 Hz control) versus through the
-  turret (the same env and seeds, the toy's action going through the safety layer and simulated
-  servos at 50 Hz, the env's dot following the real beam): engagement duration and episode length.
-  With ``--learned`` (default ``auto``) the same comparison for a learned toy as well
-  (``--policy run:DIR``, :class:`catmouse.turret.policies.LearnedToy`): ``auto`` picks the committed
-  ``toy_vs_stalker-v0`` Q-learning or MC-control run with the longest mean episode in its
-  ``eval.json``; ``--learned none`` leaves it out. The run-away toy stays the headline (it needs
-  no run folder); docs/turret.md compares the two.
+  ``--episodes`` (default 20) seeded episodes in an empty room in pure simulation (50 Hz control)
+  versus through the turret (the same env and seeds, the toy's action going through the safety
+  layer and simulated servos at 50 Hz, the env's dot following the real beam): engagement
+  duration and episode length. With ``--learned`` (default ``auto``) the same comparison for
+  learned toys (``--policy run:DIR``: :class:`catmouse.turret.policies.LearnedToy` for a tabular
+  run, :class:`~catmouse.turret.policies.NetworkToy` for a deep one), ``--learned-episodes``
+  (default 10) seeds each: ``auto`` picks the committed ``toy_vs_stalker-v0`` Q-learning or
+  MC-control run and the committed ``playmeow_dot-v1`` PPO, BC→PPO and BC runs with the longest
+  mean episode in their ``eval.json``; ``--learned DIR [DIR#mean ...]`` names runs, ``none``
+  leaves them out. A learned toy plays in its task's room when that is a fixed layout (the
+  ``playmeow_dot-v1`` dots in the living room, whose furniture only the cat meets; the turret
+  knows none), else in an empty one (``--learned-layout``). docs/turret.md compares them.
 
 Results go to ``<out>/<name>.json`` (with the command, the machine and the git commit); ``hil``
 also writes ``<out>/hil.png`` (neither with ``--no-write``). ``<out>`` is ``runs/turret`` unless
@@ -220,7 +224,7 @@ def _jitter_run(seconds: float, rt_priority: int | None, console: bool) -> tuple
     clock = RealClock()
     with tempfile.TemporaryDirectory() as d:
         def make(mode="play", policy=None, calibration=cal, on_tick=None):
-            return TurretRuntime(cal, SimulatedServos(clock.now), _SyntheticCat(clock), ScriptedDot("runaway"),
+            return TurretRuntime(cal, SimulatedServos(clock.now), _SyntheticCat(clock), ScriptedDot("keep_away"),
                                  SafetyLayer(cal), clock, hz=50.0, duration=seconds, log_path=Path(d) / "jitter",
                                  rt_priority=rt_priority, on_tick=on_tick)
 
@@ -230,7 +234,7 @@ def _jitter_run(seconds: float, rt_priority: int | None, console: bool) -> tuple
         from catmouse.turret.service import TurretService
         con = TurretService(make, cal, cal, Path(d) / "cal.json", clock=clock.now,
                       static={"arena": [cal.arena.width, cal.arena.height], "prohibited": [], "turret": [2.0, 0.0],
-                              "hz": 50.0, "cats": ["cat_0"], "policy": "builtin:runaway", "backend": "sim",
+                              "hz": 50.0, "cats": ["cat_0"], "policy": "builtin:keep_away", "backend": "sim",
                               "cat_source": "synthetic", "duration": seconds})
         server = WebProcess(con, "127.0.0.1", 0)  # the web server in its own process
         server.start()
@@ -320,8 +324,49 @@ def best_learned_run(task: str = LEARNED_TASK, results: Path | None = None) -> d
     return best
 
 
-def _hil_pair(seed: int, hz: float, max_seconds: float, cat: str, make_toy, sim_action) -> tuple[dict, dict]:
-    """One seeded episode in pure simulation and one through the turret.
+DEEP_TASK = "playmeow_dot-v1"
+"""The task whose deep-learned dots ``hil --learned auto`` considers (the laser dot against the stalking cat)."""
+DEEP_ALGOS = ("PPO", "BCPPO", "BC")
+"""The deep learners ``hil --learned auto`` picks a run of, by the ``algo`` of its ``policy.json``."""
+
+
+def best_deep_runs(task: str = DEEP_TASK, results: Path | None = None) -> list:
+    """For each learner of :data:`DEEP_ALGOS`, its committed run with the longest mean episode
+    (``metrics.duration_s`` of its ``eval.json``) among ``results/<task>/*/seed_*`` (a folder's
+    learner is the ``algo`` its ``policy.json`` names: ``bc_ppo_scale1`` is a BC→PPO run), with
+    the scripted run-away toy's numbers on the same held-out env seeds."""
+    base = (results or ROOT / "results") / task
+    keys = ("duration_s", "engagement_s", "return_mouse_0")
+    best: dict = {}
+    for pj in sorted(base.glob("*/seed_*/policy.json")):
+        algo = json.loads(pj.read_text()).get("algo")
+        ev = pj.parent / "eval.json"
+        if algo not in DEEP_ALGOS or not ev.exists():
+            continue
+        m = json.loads(ev.read_text())["metrics"]
+        if algo not in best or m["duration_s"]["mean"] > best[algo]["eval"]["duration_s"]["mean"]:
+            best[algo] = {"run_dir": pj.parent, "algo": algo, "eval": {k: m[k] for k in keys}}
+    out = []
+    for algo in DEEP_ALGOS:
+        if algo not in best:
+            continue
+        b = best[algo]
+        ra = base / "scripted_run_away" / b["run_dir"].name / "eval.json"
+        if ra.exists():
+            m = json.loads(ra.read_text())["metrics"]
+            b["run_away_eval_same_seeds"] = {k: m[k] for k in keys}
+        try:
+            b["run_dir"] = b["run_dir"].relative_to(ROOT)
+        except ValueError:
+            pass
+        out.append(b)
+    return out
+
+
+def _hil_pair(seed: int, hz: float, max_seconds: float, cat: str, make_toy, sim_action,
+              layout: str = "empty") -> tuple[dict, dict]:
+    """One seeded episode in pure simulation and one through the turret, in a room of `layout`
+    (``empty`` or ``living_room``: the cat's furniture; the turret knows none).
 
     `make_toy(seed)` builds the turret policy; `sim_action(toy, env)` is its env action from
     ``env.world`` (``None``: the toy is the scripted toy ``toy.name`` and the driver plays it)."""
@@ -334,7 +379,7 @@ def _hil_pair(seed: int, hz: float, max_seconds: float, cat: str, make_toy, sim_
     from catmouse.turret.safety import SafetyLayer
     from catmouse.turret.sim_source import make_sim_source
 
-    env = parallel_env(toy="dot", action_mode="continuous", control_hz=hz, physics_hz=hz, layout="empty",
+    env = parallel_env(toy="dot", action_mode="continuous", control_hz=hz, physics_hz=hz, layout=layout,
                        max_cycles=int(max_seconds * hz))
     toy = make_toy(seed)
     policies = {"cat_0": SCRIPTED_CATS[cat](env.config, "cat_0")}
@@ -347,7 +392,8 @@ def _hil_pair(seed: int, hz: float, max_seconds: float, cat: str, make_toy, sim_
 
     cal = simulated_calibration()
     clock = FakeClock()
-    src = make_sim_source(hz, arena=(cal.arena.width, cal.arena.height), seed=seed, cat=cat, max_seconds=max_seconds)
+    src = make_sim_source(hz, arena=(cal.arena.width, cal.arena.height), seed=seed, cat=cat, max_seconds=max_seconds,
+                          layout=layout)
     policy = make_toy(seed)
     with tempfile.TemporaryDirectory() as d:
         rt = TurretRuntime(cal, SimulatedServos(clock.now), src, policy, SafetyLayer(cal), clock, hz=hz,
@@ -361,10 +407,11 @@ def _hil_pair(seed: int, hz: float, max_seconds: float, cat: str, make_toy, sim_
     return sim, tur
 
 
-def _hil_summary(episodes: int, hz: float, max_seconds: float, cat: str, make_toy, sim_action) -> tuple[dict, dict]:
+def _hil_summary(episodes: int, hz: float, max_seconds: float, cat: str, make_toy, sim_action,
+                 layout: str = "empty") -> tuple[dict, dict]:
     """:func:`_hil_pair` over seeds ``0 … episodes-1``: the pure-simulation and the through-turret
     summaries (means with 95 % intervals, and every episode)."""
-    sim, tur = zip(*(_hil_pair(seed, hz, max_seconds, cat, make_toy, sim_action) for seed in range(episodes)))
+    sim, tur = zip(*(_hil_pair(seed, hz, max_seconds, cat, make_toy, sim_action, layout) for seed in range(episodes)))
 
     def agg(rows, k):
         x = [r[k] for r in rows]
@@ -375,14 +422,69 @@ def _hil_summary(episodes: int, hz: float, max_seconds: float, cat: str, make_to
              "laser_on_fraction": float(np.mean([r["laser_on_fraction"] for r in tur])), "episodes": list(tur)})
 
 
-def bench_hil(episodes: int, max_seconds: float, cat: str, toy: str, learned: str | None = None,
-              plot: bool = True) -> dict:
-    """`toy` (a scripted toy) and, when `learned` is a run path (``"auto"``: :func:`best_learned_run`),
-    a learned toy (:class:`catmouse.turret.policies.LearnedToy`), each over the same seeds in pure
-    simulation and through the turret."""
+HIL_LAYOUTS = ("empty", "living_room")
+
+
+def _learned_block(spec: str, episodes: int, hz: float, max_seconds: float, cat: str, pick: dict | None,
+                   layout: str = "task") -> dict:
+    """One learned toy (``--policy run:SPEC``) over the seeds, in pure simulation and through the
+    turret; ``layout="task"``: in its task's room when that is a fixed one (``living_room`` for
+    ``playmeow_dot-v1``), else (random furniture) an empty one."""
+    from catmouse.turret.policies import load_policy, unit_action
+
+    def make(s):
+        return load_policy(f"run:{spec}", rng=np.random.default_rng(s))
+
+    agree = [0, 0]  # decisions whose rebuilt engagement indicators are the env's, decisions
+
+    def sim_action(t, env):
+        if t.config is None:
+            t.prepare((env.config.room.width, env.config.room.height), env.config.n_cats, env.config.dt)
+        decides = t._tick % t.every == 0
+        a = np.array(unit_action(*t.act_world(env.world), env.config.toy_body.v_max), dtype=np.float32)
+        if decides and not t.params.kinematic:
+            agree[0] += list(t._cats.engaged) == [bool(e) for e in env.world.engaged]
+            agree[1] += 1
+        return a
+
+    toy = make(0)
+    if layout == "task":
+        layout = toy.task_config.layout if toy.task_config.layout in HIL_LAYOUTS else "empty"
+    ls, lt = _hil_summary(episodes, hz, max_seconds, cat, make, sim_action, layout)
+    obs = toy.task_config.obs
+    block = {**toy.describe(), "obs_mode": obs.mode, "layout": layout, "task_layout": toy.task_config.layout,
+             "pure_simulation": ls, "through_turret": lt,
+             "rebuilt_engagement_agrees": None if not agree[1] else agree[0] / agree[1],
+             "notes": f"the learned toy (--policy run:{spec}) on the same seeds, the cat in a room of layout "
+                      f"{layout}; in pure simulation it acts on the "
+                      "env's world state through the same adapter as through the turret (its task's "
+                      f"{obs.mode} observation rebuilt in this room without its furniture from the cat's position and velocity and "
+                      "the dot" + (", the cat's engagement evolved by the env's rule with interest taken as 1"
+                                   if obs.mode == "playmeow" else "") +
+                      f"; decisions at the task's {toy.task_config.control_hz:g} Hz, at most "
+                      f"{toy.task_config.toy_body.v_max:g} m/s, the body it was trained as). "
+                      "rebuilt_engagement_agrees: in pure simulation, the share of decisions at which the "
+                      "engagement indicators the adapter rebuilt equal the env's (null for kinematic observations)."}
+    if pick is not None:
+        block["selected_by"] = pick["selected_by"]
+        block["eval_json"] = pick["eval"]
+        if "run_away_eval_same_seeds" in pick:
+            block["run_away_eval_same_seeds"] = pick["run_away_eval_same_seeds"]
+    return block
+
+
+def bench_hil(episodes: int, max_seconds: float, cat: str, toy: str, learned=None, plot: bool = True,
+              learned_episodes: int | None = None, learned_layout: str = "task") -> dict:
+    """`toy` (a scripted toy) and each learned toy of `learned` — run specs (``DIR``,
+    ``DIR#mean``; :func:`catmouse.turret.policies.load_policy`), or ``"auto"``: the best tabular
+    toy (:func:`best_learned_run`) and the best PPO, BC→PPO and BC dots (:func:`best_deep_runs`)
+    — each over the same seeds in pure simulation and through the turret (`learned_episodes`
+    seeds for the learned toys; default `episodes`), in `learned_layout` (``task``: each toy's
+    task's room when it is a fixed one, else empty; or ``empty``, ``living_room``). The scripted
+    toy plays in an empty room."""
     import logging
 
-    from catmouse.turret.policies import BehaviourToy, LearnedToy, unit_action
+    from catmouse.turret.policies import BehaviourToy
 
     logging.getLogger("catmouse.turret.safety").setLevel(logging.ERROR)
     hz = 50.0
@@ -394,34 +496,34 @@ def bench_hil(episodes: int, max_seconds: float, cat: str, toy: str, learned: st
                     "target, passed through the safety layer (default SafetyConfig) and simulated servos "
                     "(600 deg/s, 0.3 deg deadband, 50 Hz), and the env's dot is driven toward the beam of the "
                     "servos' actual angles (standing still while the laser is off)."}
-    pick = None
-    if learned == "auto":
+    if isinstance(learned, str):
+        learned = [learned]
+    todo, skipped = [], []
+    for spec in learned or ():
+        if spec != "auto":
+            todo.append((spec, None))
+            continue
         pick = best_learned_run()
         if pick is None:
-            res["learned"] = {"skipped": f"no learned toy under results/{LEARNED_TASK}/{{qlearning,mc_control}}"}
-        learned = str(pick["run_dir"]) if pick else None
-    if learned:
-        def make(s):
-            return LearnedToy(learned, rng=np.random.default_rng(s))
-
-        def sim_action(t, env):
-            if t.config is None:
-                t.prepare((env.config.room.width, env.config.room.height), env.config.n_cats, env.config.dt)
-            return np.array(unit_action(*t.act_world(env.world), env.config.toy_body.v_max), dtype=np.float32)
-
-        ls, lt = _hil_summary(episodes, hz, max_seconds, cat, make, sim_action)
-        block = {**make(0).describe(), "pure_simulation": ls, "through_turret": lt,
-                 "notes": "the learned toy (--policy run:DIR) on the same seeds; in pure simulation it acts on the "
-                          "env's world state through the same adapter as through the turret (its task's kinematic "
-                          "observation rebuilt in this empty room, decisions at the task's 10 Hz, velocity levels "
-                          "of the mouse it was trained as: at most 1.5 m/s)."}
-        if pick is not None:
-            block["selected_by"] = (f"highest mean duration_s in results/{LEARNED_TASK}/{{qlearning,mc_control}}/"
-                                    "seed_*/eval.json")
-            block["eval_json"] = pick["eval"]
-            if "run_away_eval_same_seeds" in pick:
-                block["run_away_eval_same_seeds"] = pick["run_away_eval_same_seeds"]
-        res["learned"] = block
+            skipped.append(f"no learned toy under results/{LEARNED_TASK}/{{qlearning,mc_control}}")
+        else:
+            pick["selected_by"] = (f"highest mean duration_s in results/{LEARNED_TASK}/{{qlearning,mc_control}}/"
+                                   "seed_*/eval.json")
+            todo.append((str(pick["run_dir"]), pick))
+        deep = best_deep_runs()
+        for algo in DEEP_ALGOS:
+            if not any(d["algo"] == algo for d in deep):
+                skipped.append(f"no {algo} run under results/{DEEP_TASK}")
+        for d in deep:
+            d["selected_by"] = (f"highest mean duration_s in results/{DEEP_TASK}/*/seed_*/eval.json among the runs "
+                                f"whose policy.json names algo {d['algo']}")
+            todo.append((str(d["run_dir"]), d))
+    if todo or skipped:
+        n = learned_episodes or episodes
+        res["learned_episodes"] = n
+        res["learned"] = [_learned_block(spec, n, hz, max_seconds, cat, pick, learned_layout) for spec, pick in todo]
+        if skipped:
+            res["learned_skipped"] = skipped
     if plot:
         _plot_hil(res)
     return res
@@ -433,11 +535,10 @@ def _plot_hil(res: dict) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    groups = [(res["toy"], res)]
-    if "pure_simulation" in res.get("learned", {}):
-        lr = res["learned"]
-        groups.append((f"learned ({lr['algo']} seed {lr['seed']})", lr))
-    fig, axes = plt.subplots(1, 2, figsize=(4.5 + 3.5 * len(groups), 3.4))
+    groups = [(f"{res['toy']}\nempty", res)]
+    for lr in res.get("learned", ()):
+        groups.append((f"{lr['algo']} seed {lr['seed']}\n{lr['layout'].replace('_', ' ')}", lr))
+    fig, axes = plt.subplots(2, 1, figsize=(2.0 + 1.9 * len(groups), 6.4))
     panels = ((axes[0], "engaged_s", "engagement duration (s)"), (axes[1], "duration_s", "episode length (s)"))
     parts = (("pure simulation", "pure_simulation"), ("through the turret", "through_turret"))
     for ax, key, label in panels:
@@ -451,11 +552,12 @@ def _plot_hil(res: dict) -> None:
                        label=name if (g == 0 and ax is axes[0]) else None)
                 ax.scatter(np.full(len(vals), x) + np.linspace(-0.2, 0.2, len(vals)), vals, s=8, color="k", zorder=3)
             ticks.append(2.5 * g + 0.5), names.append(gname)
-        ax.set_xticks(ticks, names)
+        ax.set_xticks(ticks, names, fontsize=8)
         ax.set_ylabel(label)
     axes[0].legend(fontsize=8)
-    toys = " and ".join(n for n, _ in groups)
-    fig.suptitle(f"{toys} toy vs {res['cat']} cat, {res['episodes']} episodes (mean, 95 % CI)", fontsize=10)
+    n = f"{res['episodes']} episodes" + (f" ({res['learned_episodes']} for the learned toys)"
+                                         if res.get("learned") and res["learned_episodes"] != res["episodes"] else "")
+    fig.suptitle(f"scripted {res['toy']} and learned toys vs the {res['cat']} cat, {n} (mean, 95 % CI)", fontsize=10)
     fig.tight_layout()
     OUT.mkdir(parents=True, exist_ok=True)
     fig.savefig(OUT / "hil.png", dpi=120)
@@ -477,9 +579,16 @@ def main(argv=None) -> int:
     p.add_argument("--max-seconds", type=float, default=120.0, help="hil: episode time limit")
     p.add_argument("--cat", default="stalker")
     p.add_argument("--toy", default="run_away", help="hil: the scripted toy")
-    p.add_argument("--learned", default="auto", help="hil: a learned toy too: a run directory (or a .npz in one) of "
-                   "`python -m benchmarks.run --algo qlearning|mc_control`, 'auto' (the committed "
-                   f"{LEARNED_TASK} run with the longest eval.json duration) or 'none'")
+    p.add_argument("--learned", nargs="+", default=["auto"], help="hil: learned toys too: run directories of "
+                   "`python -m benchmarks.run` (tabular: qlearning, mc_control, or a .npz in one; deep: ppo, bc, "
+                   "bc_ppo, dqn, DIR#mean for the mean action), 'auto' (the committed run with the longest eval.json "
+                   f"duration of the tabular learners on {LEARNED_TASK} and of each of {', '.join(DEEP_ALGOS)} on "
+                   f"{DEEP_TASK}) or 'none' (default: auto)")
+    p.add_argument("--learned-episodes", type=int, default=10,
+                   help="hil: episodes per condition for the learned toys (default: 10)")
+    p.add_argument("--learned-layout", default="task", choices=("task",) + HIL_LAYOUTS,
+                   help="hil: the learned toys' room: 'task' (their task's when it is fixed, e.g. living_room for "
+                   f"{DEEP_TASK}, else empty), or one for all (default: task)")
     p.add_argument("--no-write", action="store_true", help="print only; write no file (no hil.png)")
     p.add_argument("--out", default=str(DEFAULT_OUT), help="output folder (default: runs/turret)")
     p.add_argument("--reference", action="store_true",
@@ -498,7 +607,8 @@ def main(argv=None) -> int:
             res = bench_jitter(a.seconds, a.rt_priority, baseline=not a.no_baseline, console=a.console)
         else:
             res = bench_hil(a.episodes, a.max_seconds, a.cat, a.toy,
-                            learned=None if a.learned == "none" else a.learned, plot=not a.no_write)
+                            learned=None if a.learned == ["none"] else a.learned, plot=not a.no_write,
+                            learned_episodes=a.learned_episodes, learned_layout=a.learned_layout)
         print(json.dumps({w: res}, indent=2, default=str)[:4000])
         if not a.no_write:
             print("wrote", _write(a.name if a.name and len(todo) == 1 else w, res))
