@@ -53,6 +53,7 @@ import numpy as np
 
 from catmouse.turret.backends import BACKENDS, BackendError
 from catmouse.turret.calibration import (
+    MAX_FLOOR_ERROR_M,
     CalibrationError,
     fit_calibration,
     load_calibration,
@@ -262,7 +263,10 @@ def cmd_calibrate(args) -> int:
         points = [[float(r["x"]), float(r["y"])] for r in rows]
     except ValueError as e:
         raise CalibrationError(f"{args.pairs}: {e}") from None
-    cal = fit_calibration(angles, points, initial, level=args.quick)
+    try:
+        cal = fit_calibration(angles, points, initial, level=args.quick, max_floor_error_m=args.max_floor_error)
+    except CalibrationError as e:
+        raise CalibrationError(f"{args.pairs}: no calibration written: {e}") from None
     save_calibration(cal, args.out)
     print(json.dumps({"out": args.out, "fit": cal.fit.to_dict(), "pose": cal.pose.to_dict(),
                       "tilt_zero": cal.servos.tilt_zero}, indent=2))
@@ -403,6 +407,8 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--out", required=True)
     c.add_argument("--quick", action="store_true", help="4-point quick fit (level mount)")
     c.add_argument("--max-residual", type=float, default=0.05)
+    c.add_argument("--max-floor-error", type=float, default=MAX_FLOOR_ERROR_M,
+                   help="refuse a fit whose promised worst floor error over the arena exceeds this (m)")
     c.set_defaults(func=cmd_calibrate)
     a = sub.add_parser("aim", help="point the turret at servo angles (calibration); laser only with --laser")
     a.add_argument("--backend", required=True, choices=sorted(BACKENDS))

@@ -11,13 +11,27 @@ A :class:`Calibration` is everything the runtime needs to know about one install
 * ``arena``: the room's floor (width × height) and its prohibited polygons (mirrors, glass,
   furniture tops) where the dot must never land;
 * ``room_transform``: SteamVR (Y-up) → room frame, for ``vive:`` trackers;
-* ``fit``: the least-squares report. The runtime refuses a calibration without one, or whose
-  floor residual exceeds its threshold (:meth:`Calibration.require_fitted`).
+* ``fit``: the least-squares report, with the worst floor error over the arena that the fit
+  promises. The runtime refuses a calibration without one, whose floor residual exceeds its
+  threshold, or whose promised floor error exceeds :data:`MAX_FLOOR_ERROR_M` or was never
+  recorded (:meth:`Calibration.require_fitted`).
 
 Fitting (:func:`fit_calibration`) uses ``scipy.optimize.least_squares`` over the pivot position
 and height, the mount yaw (which absorbs the pan servo's zero), pitch and roll, and the tilt
 servo's zero, from ≥ 6 measured (servo angles, floor point) pairs; ``level=True`` is the 4-point
 quick fit (pitch = roll = 0, ≥ 4 pairs). Saved as JSON with a schema version.
+
+A fit refuses (:class:`CalibrationError`, naming the reason) pairs that cannot promise the floor
+error limit: two pairs on the same mark, marks bunched together or on one line, an
+ill-conditioned Jacobian, a single pair that the others contradict (an outlier), and finally a
+worst floor error over the arena above the limit. That error is propagated from the fit's
+parameter covariance ``σ² (JᵀJ)⁻¹`` (``J`` the Jacobian of the angle residuals at the solution;
+``σ`` the residuals' standard deviation, but never below a hobby servo's angle resolution,
+:data:`SERVO_RESOLUTION_DEG` / √12, so that a zero residual does not promise zero error) through
+:func:`~catmouse.turret.geometry.floor_hit` to a grid over the reachable part of the arena: at
+each grid point, the servo angles the fit would command there and the 2 × 2 covariance of where
+that beam lands; the promise is :data:`FLOOR_ERROR_SIGMAS` standard deviations along the worst
+direction at the worst point.
 """
 
 from __future__ import annotations
@@ -31,10 +45,13 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from catmouse.turret.geometry import ServoMap, TurretPose, Unreachable, aim, aim_many, floor_hit
+from catmouse.turret.geometry import ServoMap, TurretPose, Unreachable, aim, aim_many, floor_hit, floor_hit_many
 
 __all__ = [
     "CALIBRATION_SCHEMA_VERSION",
+    "MAX_FLOOR_ERROR_M",
+    "SERVO_RESOLUTION_DEG",
+    "FLOOR_ERROR_SIGMAS",
     "CalibrationError",
     "Arena",
     "RoomTransform",
@@ -49,6 +66,25 @@ __all__ = [
 
 CALIBRATION_SCHEMA_VERSION = 1
 _KIND = "catmouse.turret.calibration"
+
+MAX_FLOOR_ERROR_M = 0.08
+"""The largest promised worst floor error (m) a fit may have (:func:`fit_calibration`) and the
+runtime accepts (:meth:`Calibration.require_fitted`). With 0.5° servos, 6–8 marks spread over a
+4 × 3 m room promise 6–7 cm at its far corners (the tilt moves the dot ~11 m/rad at 3.5 m from a
+1.2 m high turret); 3 cm would take ~40 marks."""
+SERVO_RESOLUTION_DEG = 0.5
+"""A hobby servo's angle resolution (deadband): the servo sits anywhere within it of the command,
+so the pairs' angles carry at least ``SERVO_RESOLUTION_DEG / √12`` (deg) of noise."""
+FLOOR_ERROR_SIGMAS = 2.0
+"""The promised floor error is this many standard deviations along the worst direction."""
+MIN_MARK_SEPARATION_M = 0.005
+"""Marks closer than this (m, a laser dot's size) are the same mark."""
+MIN_MARK_SPAN_FRACTION = 0.25
+"""The marks must span at least this fraction of the arena's shorter side."""
+MIN_MARK_WIDTH_FRACTION = 0.1
+"""The marks' extent across their principal line must be at least this fraction of its length."""
+MAX_CONDITION_NUMBER = 1e3
+"""The largest condition number of the column-scaled residual Jacobian a fit may have."""
 
 
 class CalibrationError(ValueError):
@@ -130,7 +166,12 @@ class RoomTransform:
 
 @dataclass(frozen=True)
 class FitReport:
-    """How well a calibration explains its measurements."""
+    """How well a calibration explains its measurements, and what it promises elsewhere.
+
+    ``floor_error_m`` is the worst floor error over the arena that the fit promises (see the
+    module docstring), at ``floor_error_at`` (x, y); ``sigma_deg`` the angle noise it assumed.
+    They are ``None`` in files from fits that did not record them.
+    """
 
     method: str  # "full", "quick4", "simulated" or "manual"
     n_points: int
@@ -138,10 +179,28 @@ class FitReport:
     max_m: float
     rms_deg: float  # servo angle residual
     max_deg: float
+    floor_error_m: float | None = None
+    floor_error_at: tuple[float, float] | None = None
+    sigma_deg: float | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("floor_error_m", "sigma_deg"):
+            v = getattr(self, name)
+            if v is not None and not _num(f"FitReport.{name}", v) >= 0:
+                raise CalibrationError(f"FitReport.{name} must be >= 0, got {v!r}")
+        at = self.floor_error_at
+        if at is not None:
+            if not isinstance(at, (list, tuple)) or len(at) != 2:
+                raise CalibrationError(f"FitReport.floor_error_at must be [x, y], got {at!r}")
+            object.__setattr__(self, "floor_error_at", (_num("FitReport.floor_error_at[0]", at[0]),
+                                                        _num("FitReport.floor_error_at[1]", at[1])))
 
     def to_dict(self) -> dict:
         return {"method": self.method, "n_points": self.n_points, "rms_m": self.rms_m,
-                "max_m": self.max_m, "rms_deg": self.rms_deg, "max_deg": self.max_deg}
+                "max_m": self.max_m, "rms_deg": self.rms_deg, "max_deg": self.max_deg,
+                "floor_error_m": self.floor_error_m,
+                "floor_error_at": None if self.floor_error_at is None else list(self.floor_error_at),
+                "sigma_deg": self.sigma_deg}
 
 
 @dataclass(frozen=True)
@@ -200,14 +259,27 @@ class Calibration:
             ok &= (sp >= s.pan_min) & (sp <= s.pan_max) & (st >= s.tilt_min) & (st <= s.tilt_max)
         return sp, st, ok
 
-    def require_fitted(self, max_residual_m: float = 0.05) -> None:
-        """Raise :class:`CalibrationError` unless the calibration was fitted well enough to run."""
+    def require_fitted(self, max_residual_m: float = 0.05, max_floor_error_m: float = MAX_FLOOR_ERROR_M) -> None:
+        """Raise :class:`CalibrationError` unless the calibration was fitted well enough to run:
+        fitted, its floor residual within ``max_residual_m``, and its promised worst floor error
+        recorded and within ``max_floor_error_m``. A fit that recorded no floor error (a file
+        from an older version, or a hand-written one) is refused; ``method == "simulated"``, the
+        simulator's own exact calibration, is exempt."""
         if self.fit is None:
             raise CalibrationError("turret is uncalibrated: fit a calibration first (python -m catmouse.turret calibrate)")
         if not self.fit.rms_m <= max_residual_m:
             raise CalibrationError(
                 f"calibration residual {self.fit.rms_m:.3f} m exceeds the {max_residual_m:.3f} m threshold: "
                 "re-measure and refit")
+        err = self.fit.floor_error_m
+        if err is None and self.fit.method != "simulated":
+            raise CalibrationError(
+                "the calibration records no promised floor error (fitted by an older version): refit it "
+                "from its pairs (python -m catmouse.turret calibrate PAIRS.csv --initial GUESS.json --out CAL.json)")
+        if err is not None and not err <= max_floor_error_m:
+            raise CalibrationError(
+                f"calibration promises a worst floor error of {err:.3f} m, above the {max_floor_error_m:.3f} m "
+                "limit: add marks spread over the arena and refit")
 
     # -- JSON ---------------------------------------------------------------------------------
     def to_dict(self) -> dict:
@@ -291,7 +363,7 @@ def simulated_calibration() -> Calibration:
         max_range=3.8,
         min_range=0.25,
         arena=Arena(4.0, 3.0),
-        fit=FitReport("simulated", 0, 0.0, 0.0, 0.0, 0.0),
+        fit=FitReport("simulated", 0, 0.0, 0.0, 0.0, 0.0, floor_error_m=0.0),
     )
 
 
@@ -313,23 +385,136 @@ def _as_pairs(angles: Any, points: Any, need: int) -> tuple[np.ndarray, np.ndarr
         raise CalibrationError(f"this fit needs at least {need} measured pairs, got {a.shape[0]}")
     if not (np.isfinite(a).all() and np.isfinite(p).all()):
         bad = int(np.flatnonzero(~(np.isfinite(a).all(1) & np.isfinite(p).all(1)))[0])
-        raise CalibrationError(f"measured pair {bad} is not finite: angles {a[bad]}, point {p[bad]}")
+        raise CalibrationError(f"measured pair {bad + 1} is not finite: angles {a[bad]}, point {p[bad]}")
     return a, p
 
 
-def _residual_report(cal: Calibration, angles: np.ndarray, points: np.ndarray, method: str) -> FitReport:
+def _check_marks(points: np.ndarray, arena: Arena) -> None:
+    """Refuse mark layouts that cannot pin down the pose, naming why (pairs numbered from 1)."""
+    n = len(points)
+    d = np.linalg.norm(points[:, None, :] - points[None, :, :], axis=2)
+    i, j = np.triu_indices(n, 1)
+    close = np.flatnonzero(d[i, j] < MIN_MARK_SEPARATION_M)
+    if close.size:
+        a, b = int(i[close[0]]), int(j[close[0]])
+        raise CalibrationError(
+            f"pairs {a + 1} and {b + 1} are the same mark ({d[a, b]:.3f} m apart): each pair needs its own mark")
+    centred = points - points.mean(0)
+    axes = np.linalg.svd(centred, full_matrices=False)[2]
+    along, across = np.ptp(centred @ axes[0]), np.ptp(centred @ axes[1])
+    need = MIN_MARK_SPAN_FRACTION * min(arena.width, arena.height)
+    if along < need:
+        sx, sy = np.ptp(points, axis=0)
+        raise CalibrationError(
+            f"the marks span only {sx:.2f} m × {sy:.2f} m of a {arena.width:.1f} × {arena.height:.1f} m arena: "
+            f"spread them over it (at least {need:.2f} m apart)")
+    if across < MIN_MARK_WIDTH_FRACTION * along:
+        off = float(np.abs(centred @ axes[1]).max())
+        raise CalibrationError(
+            f"the marks are nearly collinear (all within {off:.3f} m of one line {along:.2f} m long): "
+            "add marks off that line")
+
+
+def _residual_report(cal: Calibration, angles: np.ndarray, points: np.ndarray, method: str, **extra) -> FitReport:
     pan, dep, ok = aim_many(cal.pose, points)
     sp, st = cal.servos.to_servo_many(pan, dep)
     da = np.stack([(sp - angles[:, 0] + 180.0) % 360.0 - 180.0, st - angles[:, 1]], 1)
     da[~ok] = 180.0
+    dm = _floor_misses(cal.pose, cal.servos, angles, points)
+    return FitReport(method, int(len(angles)), float(np.sqrt(np.mean(dm**2))), float(dm.max()),
+                     float(np.sqrt(np.mean(da**2))), float(np.abs(da).max()), **extra)
+
+
+def _floor_misses(pose: TurretPose, servos: ServoMap, angles: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """(N,) floor distance (m) from each mark to where the beam at its angles lands (inf: no hit)."""
     dm = []
     for (a0, a1), (x, y) in zip(angles, points):
-        bp, bd = cal.servos.to_beam(a0, a1)
-        hit = floor_hit(cal.pose, bp, bd)
+        hit = floor_hit(pose, *servos.to_beam(a0, a1))
         dm.append(math.inf if hit is None else math.hypot(hit[0] - x, hit[1] - y))
-    dm = np.array(dm)
-    return FitReport(method, int(len(angles)), float(np.sqrt(np.mean(dm**2))), float(dm.max()),
-                     float(np.sqrt(np.mean(da**2))), float(np.abs(da).max()))
+    return np.array(dm)
+
+
+class _Model:
+    """The fitted parameters ``v`` (x, y, height, yaw[, pitch, roll], tilt_zero) ↔ a pose and servo map."""
+
+    def __init__(self, initial: Calibration, level: bool) -> None:
+        self.pose0, self.servos0, self.level = initial.pose, initial.servos, level
+        self.names = ["x", "y", "height", "yaw"] + ([] if level else ["pitch", "roll"]) + ["tilt_zero"]
+
+    def start(self, dyaw: float) -> np.ndarray:
+        p, s = self.pose0, self.servos0
+        tilt = [] if self.level else [p.pitch, p.roll]
+        return np.array([p.x, p.y, p.height, p.yaw + dyaw, *tilt, s.tilt_zero])
+
+    def unpack(self, v: np.ndarray) -> tuple[TurretPose, ServoMap]:
+        if self.level:
+            x, y, h, yaw, tz = v
+            pitch = roll = 0.0
+        else:
+            x, y, h, yaw, pitch, roll, tz = v
+        pose = replace(self.pose0, x=float(x), y=float(y), height=float(max(h, 1e-3)), yaw=float(yaw),
+                       pitch=float(np.clip(pitch, -59, 59)), roll=float(np.clip(roll, -59, 59)))
+        return pose, replace(self.servos0, tilt_zero=float(tz))
+
+    def residuals(self, v: np.ndarray, a: np.ndarray, p: np.ndarray) -> np.ndarray:
+        """(2N,) servo angle residuals (deg): the angles the model aims at each mark − the measured."""
+        pose, servos = self.unpack(v)
+        pan, dep, ok = aim_many(pose, p)
+        sp, st = servos.to_servo_many(pan, dep)
+        r = np.stack([(sp - a[:, 0] + 180.0) % 360.0 - 180.0, st - a[:, 1]], 1)
+        r[~ok] = 90.0
+        return r.ravel()
+
+    def solve(self, a: np.ndarray, p: np.ndarray, starts: Sequence[np.ndarray]):
+        from scipy.optimize import least_squares
+
+        best = None
+        for v0 in starts:
+            sol = least_squares(self.residuals, v0, args=(a, p), method="trf", x_scale="jac",
+                                xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=2000)
+            if best is None or sol.cost < best.cost:
+                best = sol
+        return best
+
+
+def _sigma(r: np.ndarray, n_params: int) -> float:
+    """The residuals' standard deviation (deg) with ``n_params`` fitted parameters."""
+    dof = r.size - n_params
+    return math.sqrt(float(np.sum(r**2)) / dof) if dof > 0 else math.inf
+
+
+def _promised_floor_error(cal: Calibration, model: _Model, v: np.ndarray,
+                          cov: np.ndarray) -> tuple[float, tuple[float, float]]:
+    """The worst floor error (m) the parameter covariance ``cov`` allows over the reachable arena,
+    and where: on a ≤ 10 cm grid, the servo angles ``cal`` commands at each point, the 2 × 2
+    covariance of where that beam lands (central differences of ``floor_hit_many`` in ``v``), and
+    :data:`FLOOR_ERROR_SIGMAS` times the square root of its largest eigenvalue."""
+    w, h = cal.arena.width, cal.arena.height
+    nx, ny = (int(min(81, max(2, math.ceil(side / 0.1) + 1))) for side in (w, h))
+    gx, gy = np.meshgrid(np.linspace(0.0, w, nx), np.linspace(0.0, h, ny))
+    grid = np.column_stack([gx.ravel(), gy.ravel()])
+    sp, st, ok = cal.reachable_many(grid)
+    if not ok.any():
+        raise CalibrationError(
+            f"no point of the {w:.1f} × {h:.1f} m arena is within reach of the fitted turret "
+            f"(range {cal.min_range:.2f}–{cal.max_range:.2f} m, servo travel): check the initial guess")
+    sp, st, grid = sp[ok], st[ok], grid[ok]
+
+    def land(vv: np.ndarray) -> np.ndarray:
+        pose, servos = model.unpack(vv)
+        return floor_hit_many(pose, *servos.to_beam(sp, st))
+
+    jac = np.empty((len(grid), 2, len(v)))
+    for k in range(len(v)):
+        dv = np.zeros(len(v))
+        dv[k] = 1e-6 * max(1.0, abs(v[k]))
+        jac[:, :, k] = (land(v + dv) - land(v - dv)) / (2.0 * dv[k])
+    c = np.einsum("nij,jk,nlk->nil", jac, cov, jac)
+    cxx, cxy, cyy = c[:, 0, 0], c[:, 0, 1], c[:, 1, 1]
+    worst = 0.5 * (cxx + cyy) + np.hypot(0.5 * (cxx - cyy), cxy)
+    worst = np.where(np.isfinite(worst), worst, np.inf)  # a perturbed beam that misses the floor
+    k = int(np.argmax(worst))
+    return FLOOR_ERROR_SIGMAS * math.sqrt(max(float(worst[k]), 0.0)), (float(grid[k, 0]), float(grid[k, 1]))
 
 
 def fit_calibration(
@@ -338,8 +523,10 @@ def fit_calibration(
     initial: Calibration,
     *,
     level: bool = False,
+    max_floor_error_m: float = MAX_FLOOR_ERROR_M,
 ) -> Calibration:
-    """Fit ``initial``'s pose and tilt zero to measured pairs by least squares.
+    """Fit ``initial``'s pose and tilt zero to measured pairs by least squares, and refuse a fit
+    that cannot promise ``max_floor_error_m`` over the arena.
 
     Args:
         angles: (N, 2) servo angles (deg) at which the dot was seen at ...
@@ -348,48 +535,79 @@ def fit_calibration(
             offsets, servo signs, limits, pan zero, ranges, arena and room transform are kept.
         level: the 4-point quick fit: assume a level mount (pitch = roll = 0); needs N ≥ 4.
             Otherwise fit pitch and roll too; needs N ≥ 6.
+        max_floor_error_m: the largest worst floor error over the arena (m) the fit may promise.
 
     Returns:
-        the fitted :class:`Calibration`, its ``fit`` report holding the residuals.
+        the fitted :class:`Calibration`; its ``fit`` report holds the residuals and the promised
+        worst floor error (``floor_error_m``, at ``floor_error_at``, for ``sigma_deg`` of angle
+        noise; see the module docstring).
+
+    Raises:
+        CalibrationError: naming the reason (pairs are numbered from 1, in the order given): too
+            few or non-finite pairs; two pairs on the same mark (closer than
+            :data:`MIN_MARK_SEPARATION_M`); marks spanning less than
+            :data:`MIN_MARK_SPAN_FRACTION` of the arena's shorter side, or nearly collinear
+            (narrower than :data:`MIN_MARK_WIDTH_FRACTION` of their length); a column-scaled
+            Jacobian with a condition number above :data:`MAX_CONDITION_NUMBER`; a pair whose
+            removal lets the others fit within twice the servo noise while it misses (an outlier);
+            a promised worst floor error above ``max_floor_error_m``.
     """
-    from scipy.optimize import least_squares
+    limit = _num("max_floor_error_m", max_floor_error_m)
+    if limit <= 0:
+        raise CalibrationError(f"max_floor_error_m must be > 0 m, got {max_floor_error_m!r}")
+    need = 4 if level else 6
+    a, p = _as_pairs(angles, points, need)
+    _check_marks(p, initial.arena)
+    model = _Model(initial, level)
+    n_params = len(model.names)
 
-    a, p = _as_pairs(angles, points, 4 if level else 6)
-    pose0, s0 = initial.pose, initial.servos
+    # ALGO LOGIC: the least-squares fit, from the guess turned by each quarter-turn of yaw
+    best = model.solve(a, p, [model.start(dyaw) for dyaw in (0.0, 90.0, 180.0, 270.0)])
+    v, jac = best.x, best.jac
 
-    def unpack(v: np.ndarray) -> tuple[TurretPose, ServoMap]:
-        if level:
-            x, y, h, yaw, tz = v
-            pitch = roll = 0.0
-        else:
-            x, y, h, yaw, pitch, roll, tz = v
-        pose = replace(pose0, x=float(x), y=float(y), height=float(max(h, 1e-3)), yaw=float(yaw),
-                       pitch=float(np.clip(pitch, -59, 59)), roll=float(np.clip(roll, -59, 59)))
-        return pose, replace(s0, tilt_zero=float(tz))
+    # the Jacobian must pin every parameter down (columns scaled to unit length: unit-free)
+    norms = np.linalg.norm(jac, axis=0)
+    scaled = jac / np.where(norms > 0, norms, 1.0)
+    _, sv, vt = np.linalg.svd(scaled, full_matrices=False)
+    cond = math.inf if not sv[-1] > 0 or not np.all(norms > 0) else float(sv[0] / sv[-1])
+    if not cond <= MAX_CONDITION_NUMBER:
+        weak = [model.names[k] for k in np.argsort(-np.abs(vt[-1]))[:2]]
+        raise CalibrationError(
+            f"ill-conditioned fit (condition number {cond:.3g} > {MAX_CONDITION_NUMBER:.0e}): the marks do not "
+            f"pin down {weak[0]} and {weak[1]}; spread them over the arena")
 
-    def residuals(v: np.ndarray) -> np.ndarray:
-        pose, servos = unpack(v)
-        pan, dep, ok = aim_many(pose, p)
-        sp, st = servos.to_servo_many(pan, dep)
-        r = np.stack([(sp - a[:, 0] + 180.0) % 360.0 - 180.0, st - a[:, 1]], 1)
-        r[~ok] = 90.0
-        return r.ravel()
+    # the angle noise: the residuals', but never below what the servo's resolution leaves
+    sigma_floor = SERVO_RESOLUTION_DEG / math.sqrt(12.0)
+    sigma_res = _sigma(best.fun, n_params)
+    sigma = max(sigma_res, sigma_floor)
 
-    best = None
-    for dyaw in (0.0, 90.0, 180.0, 270.0):
-        if level:
-            v0 = np.array([pose0.x, pose0.y, pose0.height, pose0.yaw + dyaw, s0.tilt_zero])
-        else:
-            v0 = np.array([pose0.x, pose0.y, pose0.height, pose0.yaw + dyaw, pose0.pitch, pose0.roll, s0.tilt_zero])
-        sol = least_squares(residuals, v0, method="trf", x_scale="jac", xtol=1e-12, ftol=1e-12, gtol=1e-12,
-                            max_nfev=2000)
-        if best is None or sol.cost < best.cost:
-            best = sol
-    pose, servos = unpack(best.x)
-    yaw = (pose.yaw + 180.0) % 360.0 - 180.0
-    pose = replace(pose, yaw=yaw)
-    cal = replace(initial, pose=pose, servos=servos, fit=None)
-    return replace(cal, fit=_residual_report(cal, a, p, "quick4" if level else "full"))
+    # one pair that the others contradict: without it, the rest fit within the servo noise
+    if sigma_res > 2.0 * sigma_floor and 2 * (len(a) - 1) - n_params >= 2:
+        loo = []
+        for k in range(len(a)):
+            keep = np.arange(len(a)) != k
+            sol = model.solve(a[keep], p[keep], [v])
+            loo.append((_sigma(sol.fun, n_params), k, sol.x))
+        s_k, k, v_k = min(loo, key=lambda t: t[0])
+        if s_k <= 2.0 * sigma_floor:
+            miss = float(_floor_misses(*model.unpack(v_k), a[k:k + 1], p[k:k + 1])[0])
+            raise CalibrationError(
+                f"pair {k + 1}'s residual {miss:.2f} m is an outlier: the other {len(a) - 1} pairs fit to "
+                f"{s_k:.2f}° without it; re-measure its mark or drop it")
+
+    # ALGO LOGIC: parameter covariance sigma^2 (J^T J)^-1, through floor_hit to the arena
+    inv_scaled = (vt.T / sv**2) @ vt
+    cov = sigma**2 * inv_scaled / np.outer(norms, norms)
+    pose, servos = model.unpack(v)
+    cal = replace(initial, pose=replace(pose, yaw=(pose.yaw + 180.0) % 360.0 - 180.0), servos=servos, fit=None)
+    err, at = _promised_floor_error(cal, model, v, cov)
+    if not err <= limit:
+        raise CalibrationError(
+            f"worst floor error over the arena {err:.3f} m > {limit:.3f} m limit (at ({at[0]:.2f}, {at[1]:.2f}) m, "
+            f"for {sigma:.2f}° of angle noise): add marks near there, or re-measure if the residual is large")
+    report = _residual_report(cal, a, p, "quick4" if level else "full",
+                              floor_error_m=err, floor_error_at=at, sigma_deg=sigma)
+    return replace(cal, fit=report)
 
 
 def fit_room_transform(steamvr_xyz: Sequence[Sequence[float]], room_xy: Sequence[Sequence[float]],

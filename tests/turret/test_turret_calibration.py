@@ -1,13 +1,20 @@
-"""Calibration: least-squares fits recover the pose, JSON round trip, refusal to run badly calibrated."""
+"""Calibration: least-squares fits recover the pose, JSON round trip, refusal to run badly calibrated;
+pair sets that cannot promise the floor error limit are refused by the fit, the CLI and the console."""
 
 import json
 import math
+import re
+import subprocess
+import sys
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from catmouse.turret.calibration import (
+    MAX_FLOOR_ERROR_M,
+    SERVO_RESOLUTION_DEG,
     Arena,
     Calibration,
     CalibrationError,
@@ -91,7 +98,7 @@ def test_fit_input_errors():
         fit_calibration([1, 2, 3], [[1, 1]], truth)
     bad = [[90, 40]] * 6
     bad[2] = [float("nan"), 40]
-    with pytest.raises(CalibrationError, match="measured pair 2 is not finite"):
+    with pytest.raises(CalibrationError, match="measured pair 3 is not finite"):
         fit_calibration(bad, [[1, 1]] * 6, truth)
 
 
@@ -168,3 +175,179 @@ def test_room_transform_fit_and_apply():
     assert (x, y, h) == pytest.approx((3.5, 2.5, 0.0), abs=1e-9)
     with pytest.raises(CalibrationError, match="need >= 2 pairs"):
         fit_room_transform([[0, 0, 0]], [[0, 0]])
+
+
+# ------------------------------------------------------------------------------------------------
+# calibrations that cannot lie: degenerate pair sets are refused, naming why
+# ------------------------------------------------------------------------------------------------
+
+ROOT = Path(__file__).resolve().parents[2]
+ARC = [(1.9 + 2.5 * math.cos(a), 0.05 + 2.5 * math.sin(a)) for a in np.radians([10, 40, 70, 110, 140, 170])]
+OFF_BY_30CM = POINTS[:4] + [(2.3, 1.5)] + POINTS[5:6]  # pair 5's mark measured 0.3 m off
+DEGENERATE = {  # name: (marks, the angles' true marks, the reason)
+    "identical": ([(2.0, 1.5)] * 6, None, r"pairs 1 and 2 are the same mark \(0\.000 m apart\)"),
+    "a repeated mark": (POINTS[:5] + [POINTS[2]], None, r"pairs 3 and 6 are the same mark"),
+    "collinear": ([(0.5 + 0.5 * i, 0.5 + 0.4 * i) for i in range(6)], None,
+                  r"the marks are nearly collinear \(all within 0\.000 m of one line 3\.20 m long\)"),
+    "clustered": ([(2.0 + 0.01 * (i % 3), 1.5 + 0.01 * (i // 3)) for i in range(6)], None,
+                  r"the marks span only 0\.02 m × 0\.01 m of a 4\.0 × 3\.0 m arena"),
+    "a cluster and one far mark": ([(2.0 + 0.01 * i, 1.5) for i in range(5)] + [(3.5, 2.6)], None,
+                                   r"the marks are nearly collinear"),
+    "on an arc around the turret": (ARC, None, r"ill-conditioned fit \(condition number 2\.76e\+03 > 1e\+03\): "
+                                    r"the marks do not pin down tilt_zero and height"),
+    "one far outlier": (OFF_BY_30CM, POINTS[:6], r"pair 5's residual 0\.30 m is an outlier: the other 5 pairs fit "
+                        r"to 0\.00° without it"),
+    "half the arena": ([(0.4, 0.6), (1.8, 0.6), (0.5, 2.7), (1.8, 2.7), (1.0, 1.5), (1.5, 2.0)], None,
+                       r"worst floor error over the arena 0\.154 m > 0\.080 m limit \(at \(4\.00, 3\.00\) m, "
+                       r"for 0\.14° of angle noise\)"),
+}
+
+
+def _degenerate(name):
+    marks, true_marks, match = DEGENERATE[name]
+    truth = _truth()
+    return _measure(truth, true_marks or marks, np.random.default_rng(0)), marks, match
+
+
+@pytest.mark.parametrize("name", sorted(DEGENERATE))
+def test_fit_refuses_pairs_that_cannot_promise_the_limit(name):
+    angles, marks, match = _degenerate(name)
+    with pytest.raises(CalibrationError, match=match):
+        fit_calibration(angles, marks, _guess(_truth()))
+
+
+def test_zero_residual_does_not_promise_zero_error():
+    truth = _truth()
+    cal = fit_calibration(_measure(truth, POINTS, np.random.default_rng(0)), POINTS, _guess(truth))
+    assert cal.fit.rms_m < 1e-9
+    assert cal.fit.sigma_deg == SERVO_RESOLUTION_DEG / math.sqrt(12.0)  # the servo's floor, not the residual
+    assert cal.fit.floor_error_m == pytest.approx(0.0664, abs=5e-4)  # at the far corner, 3.5 m away
+    assert cal.fit.floor_error_at == (0.0, 3.0)
+    # the limit is a keyword: the same pairs cannot promise 5 cm
+    with pytest.raises(CalibrationError, match=r"worst floor error over the arena 0\.066 m > 0\.050 m limit"):
+        fit_calibration(_measure(truth, POINTS, np.random.default_rng(0)), POINTS, _guess(truth),
+                        max_floor_error_m=0.05)
+    for bad in (0.0, -1.0, math.nan):
+        with pytest.raises(CalibrationError, match="max_floor_error_m must be"):
+            fit_calibration(_measure(truth, POINTS, np.random.default_rng(0)), POINTS, _guess(truth),
+                            max_floor_error_m=bad)
+
+
+def test_noisy_residuals_widen_the_promise():
+    truth = _truth()
+    angles = _measure(truth, POINTS, np.random.default_rng(1), noise_deg=0.3)
+    cal = fit_calibration(angles, POINTS, _guess(truth))
+    assert cal.fit.sigma_deg > SERVO_RESOLUTION_DEG / math.sqrt(12.0)  # the residuals' own, larger
+    assert 0.0664 < cal.fit.floor_error_m <= MAX_FLOOR_ERROR_M
+
+
+def test_the_promise_is_saved_and_required(tmp_path):
+    truth = _truth()
+    cal = fit_calibration(_measure(truth, POINTS, np.random.default_rng(0)), POINTS, _guess(truth))
+    save_calibration(cal, tmp_path / "cal.json")
+    d = json.loads((tmp_path / "cal.json").read_text())
+    assert d["fit"]["floor_error_m"] == cal.fit.floor_error_m and d["fit"]["floor_error_at"] == [0.0, 3.0]
+    assert load_calibration(tmp_path / "cal.json") == cal
+    cal.require_fitted(0.05)
+    with pytest.raises(CalibrationError, match=r"promises a worst floor error of 0\.066 m, above the 0\.050 m limit"):
+        cal.require_fitted(0.05, max_floor_error_m=0.05)
+    # a file from a fit that recorded no promise (an older version) loads, but does not run
+    for k in ("floor_error_m", "floor_error_at", "sigma_deg"):
+        del d["fit"][k]
+    (tmp_path / "old.json").write_text(json.dumps(d))
+    old = load_calibration(tmp_path / "old.json")
+    assert old.fit.floor_error_m is None
+    with pytest.raises(CalibrationError, match=r"records no promised floor error \(fitted by an older version\): "
+                       r"refit it"):
+        old.require_fitted()
+    # the simulator's own calibration is exact by construction
+    simulated_calibration().require_fitted()
+    replace(simulated_calibration(), fit=FitReport("simulated", 0, 0.0, 0.0, 0.0, 0.0)).require_fitted()
+    d["fit"]["floor_error_m"] = -0.01
+    (tmp_path / "neg.json").write_text(json.dumps(d))
+    with pytest.raises(CalibrationError, match=r"neg\.json: fit: FitReport\.floor_error_m must be >= 0"):
+        load_calibration(tmp_path / "neg.json")
+
+
+def _pairs_csv(path, angles, marks):
+    rows = ["pan,tilt,x,y"] + [",".join(repr(float(v)) for v in (*a, x, y)) for a, (x, y) in zip(angles, marks)]
+    path.write_text("\n".join(rows) + "\n")
+    return path
+
+
+@pytest.mark.parametrize("name", ["identical", "collinear", "clustered", "one far outlier", "half the arena"])
+def test_cli_calibrate_refuses_degenerate_pairs(tmp_path, capsys, name):
+    from catmouse.turret import __main__ as cli
+
+    angles, marks, match = _degenerate(name)
+    pairs = _pairs_csv(tmp_path / "pairs.csv", angles, marks)
+    save_calibration(_guess(_truth()), tmp_path / "guess.json")
+    rc = cli.main(["calibrate", str(pairs), "--initial", str(tmp_path / "guess.json"),
+                   "--out", str(tmp_path / "cal.json")])
+    err = capsys.readouterr().err
+    assert rc == 2 and f"error: {pairs}: no calibration written: " in err
+    assert re.search(match, err), err
+    assert not (tmp_path / "cal.json").exists()
+
+
+def test_cli_calibrate_in_a_subprocess(tmp_path):
+    """``python -m catmouse.turret calibrate``: a good set writes the file, a degenerate one is refused."""
+    truth = _truth()
+    save_calibration(_guess(truth), tmp_path / "guess.json")
+    good = _pairs_csv(tmp_path / "good.csv", _measure(truth, POINTS, np.random.default_rng(0)), POINTS)
+    bad = _pairs_csv(tmp_path / "bad.csv", *_degenerate("identical")[:2])
+    cmd = [sys.executable, "-m", "catmouse.turret", "calibrate", "--initial", str(tmp_path / "guess.json")]
+    ok = subprocess.run(cmd + [str(good), "--out", str(tmp_path / "good.json")], cwd=ROOT, capture_output=True,
+                        text=True)
+    assert ok.returncode == 0, ok.stderr
+    assert json.loads(ok.stdout)["fit"]["floor_error_m"] == load_calibration(tmp_path / "good.json").fit.floor_error_m
+    no = subprocess.run(cmd + [str(bad), "--out", str(tmp_path / "bad.json")], cwd=ROOT, capture_output=True, text=True)
+    assert no.returncode == 2 and "pairs 1 and 2 are the same mark" in no.stderr and "Traceback" not in no.stderr
+    assert not (tmp_path / "bad.json").exists()
+    # the limit is an option: 5 cm is more than these 8 marks can promise
+    strict = subprocess.run(cmd + [str(good), "--out", str(tmp_path / "s.json"), "--max-floor-error", "0.05"],
+                            cwd=ROOT, capture_output=True, text=True)
+    assert strict.returncode == 2 and "worst floor error over the arena 0.066 m > 0.050 m limit" in strict.stderr
+
+
+@pytest.mark.parametrize("name", ["identical", "collinear", "clustered", "one far outlier"])
+def test_console_fit_refuses_degenerate_pairs_and_save_has_nothing(tmp_path, name):
+    service = pytest.importorskip("catmouse.turret.service")
+
+    truth = _truth()
+    svc = service.TurretService(lambda *a: None, _guess(truth), _guess(truth), tmp_path / "cal.json")
+    angles, marks, match = _degenerate(name)
+    svc.pairs = [(float(a[0]), float(a[1]), float(x), float(y)) for a, (x, y) in zip(angles, marks)]
+    with pytest.raises(CalibrationError, match=match):
+        svc.fit(quick=False)
+    assert svc.fitted is None
+    with pytest.raises(service.ConsoleConflict, match="nothing to save"):
+        svc.save()
+    assert not (tmp_path / "cal.json").exists()
+    # the good set fits, shows its promise, and saves
+    angles = _measure(truth, POINTS, np.random.default_rng(0))
+    svc.pairs = [(float(a[0]), float(a[1]), float(x), float(y)) for a, (x, y) in zip(angles, POINTS)]
+    assert svc.fit(quick=False)["floor_error_m"] == pytest.approx(0.0664, abs=5e-4)
+    assert svc.save()["in_use"] is True and load_calibration(tmp_path / "cal.json").fit.floor_error_m < 0.07
+
+
+@pytest.mark.slow
+def test_the_promise_holds_for_most_noisy_fits():
+    """100 fits of the 8 marks with the servo's resolution as noise (uniform ±0.25°): the true worst
+    floor error over the arena stays within the promise in ≥ 85 % of the fits accepted (measured:
+    79 of 87)."""
+    truth = _truth()
+    rng = np.random.default_rng(0)
+    grid = np.array([(x, y) for x in np.linspace(0, 4, 41) for y in np.linspace(0, 3, 31)])
+    accepted = held = 0
+    for _ in range(100):
+        angles = _measure(truth, POINTS, rng) + rng.uniform(-0.25, 0.25, (len(POINTS), 2))
+        try:
+            cal = fit_calibration(angles, POINTS, _guess(truth))
+        except CalibrationError:
+            continue
+        accepted += 1
+        sp, st, ok = cal.reachable_many(grid)
+        worst = max(math.dist(truth.floor_point(a, b), g) for g, a, b in zip(grid[ok], sp[ok], st[ok]))
+        held += worst <= cal.fit.floor_error_m
+    assert accepted >= 80 and held >= 0.85 * accepted, (accepted, held)
