@@ -9,7 +9,7 @@ evaluation seeds (:func:`replay_gif`), cached outside the results tree (``--cach
 temporary folder removed at exit), so browsing never writes into ``results/``.
 
 The server is FastAPI on uvicorn; it reads, it never changes the tree. Every path a request names
-resolves inside the results tree or gets 404 (a malformed one 400); two replays render at once and
+resolves inside the results tree or gets 404 (a malformed one 400); one replay renders at a time and
 four wait, more get 429 with ``Retry-After``, and a render nobody waits for any more is cancelled;
 a ``Host`` it does not serve gets 400 and another site's ``Origin`` 403 (:func:`make_app`).
 """
@@ -140,7 +140,7 @@ class Renders:
             (:func:`replay_gif`).
     """
 
-    def __init__(self, render, workers: int = 2, queue: int = 4):
+    def __init__(self, render, workers: int = 1, queue: int = 4):
         self.render = render
         self.capacity = workers + queue
         self.pool = ThreadPoolExecutor(workers, thread_name_prefix="replay")
@@ -207,7 +207,7 @@ def _path_in(root: Path, rel: str, field: str) -> Path:
     return p
 
 
-def make_app(results: Path, cache: Path | None = None, hosts=LOOPBACK_HOSTS, workers: int = 2, queue: int = 4,
+def make_app(results: Path, cache: Path | None = None, hosts=LOOPBACK_HOSTS, workers: int = 1, queue: int = 4,
              render=replay_gif):
     """The browser's FastAPI app over the results tree ``results``.
 
@@ -218,7 +218,8 @@ def make_app(results: Path, cache: Path | None = None, hosts=LOOPBACK_HOSTS, wor
             whose ``Origin`` is not one of them, or a subresource fetched by another site's page
             (``Sec-Fetch-Site: cross-site``), gets 403.
         workers, queue: replays rendered at once and waiting (:class:`Renders`); beyond, 429
-            with ``Retry-After``.
+            with ``Retry-After``. One worker: a render is mostly Python under the GIL, so a second
+            thread does not render faster and doubles the memory (a 30 s replay holds ~0.4 GB of frames).
         render: the renderer (:func:`replay_gif`; tests pass a stand-in).
     """
     import asyncio
@@ -337,6 +338,7 @@ def serve(results: Path, host: str = "127.0.0.1", port: int = 8766, cache: Path 
     except (OSError, OverflowError) as e:
         sock.close()
         raise ValueError(f"cannot listen on {host}:{port}: {e}") from None
+    sock.listen(2048)  # before the URL is printed: a client that reads it can connect at once
     app = make_app(results, cache, sorted(hosts))
     server = uvicorn.Server(uvicorn.Config(app, log_level="warning", access_log=False, timeout_graceful_shutdown=2))
     print(f"results browser for {results} on http://{host}:{sock.getsockname()[1]}/ (Ctrl-C stops)", flush=True)

@@ -383,12 +383,14 @@ def main(argv=None) -> int:
                     "--results instead of writing the report: tables, curves, configs, evals, episode replays")
     ap.add_argument("--host", default="127.0.0.1", help="--serve: address to bind (default loopback)")
     ap.add_argument("--port", type=int, default=8766, help="--serve: TCP port (0: a free one, printed)")
+    ap.add_argument("--cache", help="--serve: folder to keep rendered replays in (default: a temporary one, "
+                    "removed at exit)")
     args = ap.parse_args(argv)
     results = Path(args.results)
     if args.serve:
         from benchmarks.browse import serve
         try:
-            serve(results, args.host, args.port)
+            serve(results, args.host, args.port, Path(args.cache) if args.cache else None)
         except ValueError as e:
             print(f"error: {e}", file=sys.stderr)
             return 2
