@@ -10,13 +10,19 @@ seconds, at the end of a replay, at the session limit, on a policy or backend er
 
 Guards around the loop, none of which the policy can reach:
 
+* The backend gate: every laser-on write passes :meth:`ServoBackend.laser`, which asks the
+  interlocks the runtime registers (the safety layer's latch, a stop signal, a late loop) under the
+  backend's lock, and writes a refused laser-on as laser off (``laser_refused`` in the log).
 * :class:`LaserGuard`: laser off at interpreter exit (``atexit``) and on SIGINT/SIGTERM (which then
   end the session); SIGUSR1 latches the emergency stop.
-* :class:`HostWatchdog`: a thread that turns the laser off and homes the servos when the loop has
-  not fed it for 500 ms (a stalled host), and latches the emergency stop.
+* :class:`HostWatchdog`: a thread that turns the laser off when the loop is
+  ``SafetyConfig.late_periods`` (3) periods late, until a tick runs on time again; turns the laser
+  off and homes the servos when the loop has not fed it for 500 ms (a stalled host), and latches the
+  emergency stop.
 * Keys (when stdin is a terminal): ``e`` + Enter latches the emergency stop, ``r`` resets it,
   ``q`` ends the session. Another thread (the web console) latches it with
-  :meth:`TurretRuntime.estop` and watches the session through ``on_tick``.
+  :meth:`TurretRuntime.estop`, which returns once the laser is off, and watches the session
+  through ``on_tick``.
 
 Time comes from a clock object: :class:`RealClock` for real time, :class:`FakeClock` to run a
 simulated backend and source faster than real time (tests, benchmarks).
@@ -32,7 +38,7 @@ import signal
 import sys
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -42,7 +48,7 @@ from catmouse.data.sessionlog import TURRET_COLUMNS, SessionLogWriter, standard_
 from catmouse.turret.backends import BackendError, ServoBackend
 from catmouse.turret.calibration import Calibration
 from catmouse.turret.policies import Policy, TurretObservation
-from catmouse.turret.safety import CatFix, SafetyLayer
+from catmouse.turret.safety import CatFix, SafetyLayer, action_pair
 
 __all__ = ["RealClock", "FakeClock", "LoopStats", "HostWatchdog", "LaserGuard", "RunSummary", "TickView",
            "TurretRuntime", "turret_columns", "realtime_on", "realtime_off"]
@@ -151,40 +157,84 @@ def realtime_off(old) -> None:
 
 
 class HostWatchdog:
-    """Laser off and servos home when :meth:`feed` has not been called for ``timeout_s`` (real time)."""
+    """A thread of its own that keeps the laser safe when the loop stops ticking (real time).
 
-    def __init__(self, backend: ServoBackend, lock: threading.Lock, timeout_s: float = 0.5, on_trip=None) -> None:
+    * **Late loop**: when :meth:`feed` has not been called for ``late_s`` (the runtime passes
+      ``SafetyConfig.late_periods`` periods), the laser goes off and stays off until a tick feeds
+      it with ``on_time=True``: :meth:`refusal` is registered as a backend interlock, so every
+      laser-on write before that is refused. Counted in :attr:`late_trips`.
+    * **Stalled host**: after ``timeout_s`` (500 ms) without a feed, ``on_trip`` (the runtime
+      latches the emergency stop), then laser off and servos home. Counted in :attr:`trips`.
+    * **Latched with the laser on**: while ``latched()`` returns a reason and the backend reports
+      the laser on (a signal handler that could not take the lock leaves that), laser off.
+
+    Each rule sets its latch first, then takes ``lock`` (bounded: 0.2 s, logged when it expires,
+    the latch still refusing the next write) and writes laser off.
+    """
+
+    def __init__(self, backend: ServoBackend, lock, timeout_s: float = 0.5, on_trip=None,
+                 late_s: float | None = None, latched=None) -> None:
         self.backend, self.lock, self.timeout_s, self.on_trip = backend, lock, timeout_s, on_trip
+        self.late_s, self.latched = late_s, latched
         self.trips = 0
+        self.late_trips = 0
         self._last = time.monotonic()
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="turret-watchdog", daemon=True)
         self._tripped = False
+        self._late = False
+        poll = min(0.05, timeout_s / 5)
+        if late_s is not None:
+            poll = min(poll, late_s / 3)
+        self.poll_s = max(poll, 0.001)
 
     def start(self) -> None:
         self._last = time.monotonic()
         self._thread.start()
 
-    def feed(self) -> None:
+    def feed(self, on_time: bool = True) -> None:
+        """A tick ran; ``on_time``: it started on time and reached its writes within its period
+        (only such a tick lets the laser on again after a late trip)."""
         self._last = time.monotonic()
         self._tripped = False
+        if on_time:
+            self._late = False
+
+    def refusal(self) -> str | None:
+        """The backend interlock: why a laser-on is refused now (``None``: allowed)."""
+        return "the loop missed its deadline; waiting for a tick on time" if self._late else None
+
+    def _laser_off(self, home: bool = False) -> None:
+        if not self.lock.acquire(timeout=0.2):
+            log.critical("turret watchdog: the backend lock was not free within 0.2 s; the laser-on "
+                         "interlock stays latched and refuses the next write")
+            return
+        try:
+            self.backend.laser(False)
+            if home:
+                self.backend.home()
+        except Exception:  # the loop will see the backend fail too
+            log.exception("watchdog could not turn the laser off / home the turret")
+        finally:
+            self.lock.release()
 
     def _run(self) -> None:
-        while not self._stop.wait(min(0.05, self.timeout_s / 5)):
-            if not self._tripped and time.monotonic() - self._last > self.timeout_s:
+        while not self._stop.wait(self.poll_s):
+            age = time.monotonic() - self._last
+            if self.late_s is not None and not self._late and age > self.late_s:
+                self._late = True
+                self.late_trips += 1
+                self._laser_off()
+                log.warning("turret loop late: no tick for %.0f ms: laser off until a tick runs on time", age * 1e3)
+            if not self._tripped and age > self.timeout_s:
                 self._tripped = True
                 self.trips += 1
-                if self.lock.acquire(timeout=0.2):
-                    try:
-                        self.backend.laser(False)
-                        self.backend.home()
-                    except Exception:  # the loop will see the backend fail too
-                        log.exception("watchdog could not home the turret")
-                    finally:
-                        self.lock.release()
-                log.error("turret host watchdog: no loop tick for %.0f ms: laser off, servos home", self.timeout_s * 1e3)
                 if self.on_trip is not None:
                     self.on_trip()
+                self._laser_off(home=True)
+                log.error("turret host watchdog: no loop tick for %.0f ms: laser off, servos home", self.timeout_s * 1e3)
+            if self.latched is not None and getattr(self.backend, "laser_state", False) and self.latched():
+                self._laser_off()
 
     def stop(self) -> None:
         self._stop.set()
@@ -193,12 +243,25 @@ class HostWatchdog:
 
 
 class LaserGuard:
-    """Laser off at exit and on signals; installs and removes its handlers (main thread only)."""
+    """Laser off at exit and on signals; installs and removes its handlers (main thread only).
 
-    def __init__(self, backend: ServoBackend, lock: threading.Lock, on_stop=None, on_estop=None) -> None:
+    A signal handler runs on the main thread between two bytecodes, possibly while that thread
+    holds the backend lock (inside a tick's write), so it never waits for the lock: it latches
+    first (SIGUSR1: ``on_estop``; SIGINT/SIGTERM: :attr:`stopping`, which :meth:`refusal`, a backend
+    interlock, turns into a refusal of every later laser-on), then writes laser off only if the lock
+    is free. When it is not, the write in progress finishes and the next laser-on is refused; the
+    :class:`HostWatchdog` turns off a laser left on under a latch within its poll period.
+    """
+
+    def __init__(self, backend: ServoBackend, lock, on_stop=None, on_estop=None) -> None:
         self.backend, self.lock, self.on_stop, self.on_estop = backend, lock, on_stop, on_estop
         self._old: dict[int, Any] = {}
         self.signals_seen: list[str] = []
+        self.stopping: str | None = None
+
+    def refusal(self) -> str | None:
+        """The backend interlock: a stop signal arrived, the session is ending."""
+        return None if self.stopping is None else f"{self.stopping}: the session is ending"
 
     def laser_off_now(self) -> None:
         """Best effort from any context: only if nobody is talking to the backend right now."""
@@ -213,11 +276,13 @@ class LaserGuard:
     def _handle(self, signum, frame) -> None:
         name = signal.Signals(signum).name
         self.signals_seen.append(name)
-        self.laser_off_now()
         if signum == getattr(signal, "SIGUSR1", None):
             if self.on_estop:
                 self.on_estop(name)
+            self.laser_off_now()
             return
+        self.stopping = name
+        self.laser_off_now()
         if self.on_stop:
             self.on_stop(name)
 
@@ -366,7 +431,7 @@ class TurretRuntime:
         self.keys = keys
         self.preposition_s = float(preposition_s)
         self.rt_priority = rt_priority
-        self.lock = threading.Lock()
+        self.lock = backend.lock  # the one lock every writer to the backend holds
         self._stop_reason: str | None = None
         self.host_watchdog = clock.realtime if host_watchdog is None else host_watchdog
         self.on_tick = on_tick
@@ -378,24 +443,39 @@ class TurretRuntime:
         if self._stop_reason is None:
             self._stop_reason = reason
 
-    def estop(self, reason: str = "api") -> None:
-        """Latch the emergency stop from another thread: the next tick has the laser off (and every
-        tick until :meth:`SafetyLayer.reset`), and the laser goes off at once if the loop is not
-        talking to the backend right now."""
+    def estop(self, reason: str = "api", timeout_s: float = 0.5) -> bool:
+        """Latch the emergency stop (from any thread but a signal handler's) and turn the laser off
+        before returning.
+
+        The latch (:meth:`SafetyLayer.estop`) comes first: from then on every laser-on write is
+        refused at the backend (the ``estop`` interlock, checked under the backend lock). Then it
+        takes that lock, waiting at most ``timeout_s`` for a write in progress, and writes laser
+        off; so when it returns True no laser-on write can follow until
+        :meth:`SafetyLayer.reset`. When the lock does not come free in time it logs a critical
+        error and returns False: the latch still refuses the next write. Every tick until the
+        reset has the laser off and the servos home."""
         self.safety.estop(reason)
-        if self.lock.acquire(blocking=False):
-            try:
-                self.backend.laser(False)
-            except Exception:  # the next tick sends it again
-                pass
-            finally:
-                self.lock.release()
+        lock = self.lock
+        mine = lock.held()  # called on the loop's thread (on_tick)
+        if not mine and not lock.acquire(timeout=timeout_s):
+            log.critical("e-stop (%s): the backend lock was not free within %.2f s; latched: the next "
+                         "laser write is refused", reason, timeout_s)
+            return False
+        try:
+            self.backend.laser(False)
+            return True
+        except Exception:  # the latch still refuses every laser-on
+            log.exception("e-stop (%s): laser off failed; latched: every laser-on is refused", reason)
+            return False
+        finally:
+            if not mine:
+                lock.release()
 
     def _keys_thread(self) -> None:
         for line in sys.stdin:
             k = line.strip().lower()
             if k == "e":
-                self.safety.estop("key")
+                self.estop("key")
             elif k == "r":
                 self.safety.reset()
             elif k == "q":
@@ -407,7 +487,13 @@ class TurretRuntime:
         cal, backend, safety, clock = self.cal, self.backend, self.safety, self.clock
         guard = LaserGuard(backend, self.lock, on_stop=lambda s: self.request_stop(f"signal_{s}"),
                            on_estop=lambda s: safety.estop(f"signal_{s}"))
-        wd = HostWatchdog(backend, self.lock, safety.cfg.watchdog_s, on_trip=lambda: safety.estop("host_watchdog"))
+        wd = HostWatchdog(backend, self.lock, safety.cfg.watchdog_s, on_trip=lambda: safety.estop("host_watchdog"),
+                          late_s=safety.cfg.late_periods * self.period, latched=lambda: safety.latched)
+        # the gate of every laser-on write, checked under the backend lock (ServoBackend.laser)
+        backend.add_interlock("latched", lambda: safety.latched)
+        backend.add_interlock("signal", guard.refusal)
+        if self.host_watchdog:
+            backend.add_interlock("late_loop", wd.refusal)
         writer = None
         stats = LoopStats(self.period)
         cats = _CatView(self.cat_ids)
@@ -437,6 +523,7 @@ class TurretRuntime:
             last_dot_t = t0
             dot_vel = (0.0, 0.0)
             laser_was = False
+            last_bad = ""
             prev_reasons: frozenset = frozenset()
             while True:
                 clock.sleep_until(deadline)
@@ -445,7 +532,8 @@ class TurretRuntime:
                 if prev_start is not None:
                     stats.periods.append(start - prev_start)
                 prev_start = start
-                if start - deadline > 0.5 * self.period:
+                tick_missed = start - deadline > 0.5 * self.period
+                if tick_missed:
                     stats.missed += 1
                     deadline = start  # do not burst to catch up
                 t = start - t0
@@ -476,7 +564,12 @@ class TurretRuntime:
                     arena=(w, h), dot_speed=self.dot_speed)
                 try:
                     action = self.policy.act(obs)
-                    ax, ay = (float(v) for v in action)
+                    ax, ay, bad = action_pair(action)  # a string or a bool: (nan, nan, why)
+                    if bad:
+                        if bad != last_bad:
+                            log.error("policy gave a non-number action: %s", bad)
+                        safety.refuse_input(start, f"policy {bad}")
+                    last_bad = bad
                 except Exception as e:
                     log.error("policy failed: %s: %s", type(e).__name__, e)
                     safety.estop("policy_error", start)
@@ -496,6 +589,8 @@ class TurretRuntime:
                 current = backend.angles()
                 d = safety.step(start, want, (), laser=True, command_time=start, current=current)
                 with self.lock:
+                    if self.host_watchdog:  # before the write: a tick on time lets the laser on again
+                        wd.feed(on_time=not tick_missed and clock.now() - deadline <= self.period)
                     try:
                         backend.set_angles(d.pan, d.tilt)
                         backend.laser(d.laser_on)
@@ -506,8 +601,8 @@ class TurretRuntime:
                             pass
                         end_reason = "backend_error"
                         raise BackendError(f"{backend.name}: {type(e).__name__}: {e}") from e
-                if self.host_watchdog:
-                    wd.feed()
+                    if d.laser_on and not backend.laser_state:  # refused at the backend (an interlock)
+                        d = replace(d, laser_on=False, reasons=d.reasons + ("laser_refused",))
                 if d.target is not None:
                     target = d.target
                 actual = backend.angles() or (d.pan, d.tilt)
@@ -564,6 +659,8 @@ class TurretRuntime:
                     except Exception:
                         log.exception("backend close failed")
             wd.stop()
+            for name in ("latched", "signal", "late_loop"):
+                backend.remove_interlock(name)
             guard.uninstall()
             realtime_off(sched)
             safety.budget.close()
@@ -575,6 +672,7 @@ class TurretRuntime:
                     pass
             timing = stats.summary()
             timing["host_watchdog_trips"] = wd.trips
+            timing["late_loop_trips"] = wd.late_trips
             timing["realtime"] = bool(clock.realtime)
             timing["sched_fifo_priority"] = None if sched is None else self.rt_priority
             self.summary = RunSummary(

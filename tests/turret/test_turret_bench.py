@@ -7,7 +7,7 @@ from benchmarks import turret_bench
 
 def test_speed_and_jitter_tiny(tmp_path, monkeypatch):
     res = turret_bench.bench_speed(calls=300)
-    assert res["nominal"]["calls"] == 200 and res["nominal"]["reasons"].keys() <= {"slew_limit"}
+    assert res["nominal"]["calls"] == 200 and res["nominal"]["reasons"].keys() <= {"slew_limit", "large_move"}  # from home
     assert "keepout" in res["intervention"]["reasons"]
     res = turret_bench.bench_jitter(0.3)
     assert res["loop_timing"]["ticks"] > 0 and res["loop_timing"]["host_watchdog_trips"] == 0

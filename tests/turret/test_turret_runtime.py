@@ -381,3 +381,185 @@ def test_cli_aim_and_room_transform(tmp_path, capsys):
 
     tf = load_calibration(tmp_path / "cal.json").room_transform
     assert (tf.theta, tf.tx, tf.ty) == pytest.approx((0.0, 1.0, 1.0), abs=1e-9) and tf.floor_y == pytest.approx(0.01)
+
+
+# ---- the e-stop always wins; the watchdog on missed ticks; actions that are not numbers ----------
+
+
+def test_estop_always_wins_over_the_tick_in_flight():
+    """E-stop cycles against a real-clock loop at 500 Hz whose policy wants the laser on, through a
+    backend that records every laser write: no laser-on write after estop() returned (the full
+    figure: python -m benchmarks.turret_estop --cycles 10000)."""
+    from benchmarks.turret_estop import estop_cycles
+
+    res = estop_cycles(150, hz=500.0, seed=1)
+    assert res["laser_on_writes_after_return"] == 0
+    assert res["estop_lock_timeouts"] == 0 and res["cycles_never_lit"] == 0
+
+
+def test_estop_waits_for_the_write_in_progress_and_refuses_it(tmp_path):
+    rt, backend, safety = _runtime(tmp_path, policy=ScriptedDot("circle"))
+    backend.add_interlock("latched", lambda: safety.latched)  # as run() does
+    with backend.lock:
+        backend.laser(True)
+    writes = []
+    backend._write_laser = writes.append
+    in_write, returned = threading.Event(), []
+
+    def tick():  # a tick that decided "laser on" before the stop and writes now
+        with backend.lock:
+            in_write.set()
+            assert _wait_until(lambda: safety.latched is not None)
+            backend.laser(True)
+            writes.append("tick done")
+
+    th = threading.Thread(target=tick)
+    th.start()
+    assert in_write.wait(5.0)
+    returned.append(rt.estop("test"))
+    th.join(5.0)
+    assert returned == [True] and writes == [False, "tick done", False]
+    assert backend.laser_state is False and backend.laser_refusals == 1
+    assert backend.last_refusal == "latched: estop:test"
+
+
+def _wait_until(pred, timeout=5.0):
+    end = time.monotonic() + timeout
+    while not pred():
+        if time.monotonic() > end:
+            return False
+        time.sleep(0.001)
+    return True
+
+
+def test_estop_with_the_lock_held_too_long_still_refuses_the_next_write(tmp_path, caplog):
+    rt, backend, safety = _runtime(tmp_path, policy=ScriptedDot("circle"))
+    backend.add_interlock("latched", lambda: safety.latched)
+    backend.lock.acquire()  # another thread would hold it; BackendLock.held() is per thread
+    holder = threading.get_ident()
+    try:
+        res = []
+        th = threading.Thread(target=lambda: res.append(rt.estop("test", timeout_s=0.05)))
+        th.start()
+        th.join(5.0)
+        assert res == [False] and safety.latched == "estop:test" and backend.lock.held()
+        assert threading.get_ident() == holder
+        backend.laser(True)
+        assert backend.laser_state is False and backend.laser_refusals == 1
+    finally:
+        backend.lock.release()
+    assert "the backend lock was not free within 0.05 s" in caplog.text
+
+
+def test_keys_latch_reset_and_quit(monkeypatch, tmp_path):
+    import io
+
+    rt, backend, safety = _runtime(tmp_path, policy=ScriptedDot("circle"))
+    backend.laser(True)
+    monkeypatch.setattr(sys, "stdin", io.StringIO("e\n"))
+    rt._keys_thread()
+    assert safety.latched == "estop:key" and backend.laser_state is False  # off before it returns
+    monkeypatch.setattr(sys, "stdin", io.StringIO("r\nq\n"))
+    rt._keys_thread()
+    assert safety.latched is None and rt._stop_reason == "key_q"
+
+
+def test_stop_signal_refuses_every_later_laser_on_without_waiting_for_the_lock():
+    b = SimulatedServos(FakeClock().now)
+    g = LaserGuard(b, b.lock, on_stop=lambda s: None)
+    b.add_interlock("signal", g.refusal)
+    b.laser(True)
+    b.lock.acquire()  # the handler interrupted the thread that holds the lock: it must not block
+    try:
+        g._handle(signal.SIGTERM, None)
+        assert b.laser_state is True  # no write from the handler
+        b.laser(True)  # the write in progress: refused
+        assert b.laser_state is False and b.last_refusal == "signal: SIGTERM: the session is ending"
+    finally:
+        b.lock.release()
+
+
+def test_watchdog_turns_off_a_laser_left_on_under_a_latch():
+    b = SimulatedServos(FakeClock().now)
+    b.laser(True)
+    latch = []
+    wd = HostWatchdog(b, b.lock, timeout_s=60.0, latched=lambda: latch[0] if latch else None)
+    wd.start()
+    try:
+        time.sleep(0.1)
+        assert b.laser_state is True  # nothing latched
+        latch.append("estop:signal_SIGUSR1")
+        assert _wait_until(lambda: b.laser_state is False)
+    finally:
+        wd.stop()
+    assert wd.trips == 0
+
+
+class _Blocks:
+    """Holds the dot; once, at t >= 0.5 s, blocks for 0.2 s (real time)."""
+
+    def __init__(self):
+        self.block = None
+
+    def act(self, obs):
+        if self.block is None and obs.t >= 0.5:
+            t0 = time.perf_counter()
+            time.sleep(0.2)
+            self.block = (t0, time.perf_counter())
+        return (0.0, 0.0)
+
+
+class _Writes(SimulatedServos):
+    def __init__(self, *a, **kw):
+        super().__init__(*a, **kw)
+        self.writes = []
+
+    def _write_laser(self, on):
+        self.writes.append((time.perf_counter(), on))
+
+
+def test_a_late_loop_has_the_laser_off_until_a_tick_runs_on_time(tmp_path):
+    from benchmarks.turret_estop import StillCat
+    from catmouse.turret.runtime import RealClock
+
+    cal = simulated_calibration()
+    clock = RealClock()
+    backend = _Writes(clock.now, home=(cal.servos.home_pan, cal.servos.home_tilt))
+    pol = _Blocks()
+    safety = SafetyLayer(cal)
+    rt = TurretRuntime(cal, backend, StillCat(), pol, safety, clock, hz=50.0, duration=1.2,
+                       log_path=tmp_path / "session", preposition_s=1.0)
+    summary = rt.run()
+    b0, b1 = pol.block
+    period = 0.02
+    late_s = safety.cfg.late_periods * period
+    last_on_before = max(t for t, on in backend.writes if on and t < b0)
+    offs = [t for t, on in backend.writes if not on and b0 < t < b1]
+    assert offs  # the watchdog's, while the loop was blocked in the policy
+    assert late_s <= offs[0] - last_on_before <= late_s + 0.1
+    assert not any(on for t, on in backend.writes if b0 < t <= b1 + 0.5 * period)
+    log = read_session(tmp_path / "session")
+    on, safety_col = log.column("laser_on"), log.column("safety")
+    k = int(np.argmax(log.column("t") >= 0.5))  # the blocked tick
+    assert on[k] == 0 and "laser_refused" in safety_col[k]  # it decided "on"; refused at the backend
+    assert on[k + 1] == 0  # started late: not on time either
+    assert on[k + 2:].max() == 1  # a tick on time again: lit
+    assert summary.loop_timing["late_loop_trips"] >= 1 and summary.host_watchdog_trips == 0
+    assert safety.latched is None  # the 500 ms trip (home + latch) did not fire
+
+
+@pytest.mark.parametrize("action, named", [(("0.5", True), "'0.5' is a str"), ((True, 0), "True is a bool"),
+                                           ((np.float32(0.1), np.bool_(True)), "True_ is a bool")])
+def test_an_action_that_is_not_numbers_is_refused_like_a_non_finite_one(tmp_path, action, named):
+    class P:
+        def act(self, obs):
+            return action if obs.t > 1.0 else (0.1, 0.0)
+
+    rt, backend, safety = _runtime(tmp_path, policy=P(), duration=2.0)
+    rt.run()
+    log = read_session(tmp_path / "session")
+    t, on = log.column("t"), log.column("laser_on")
+    assert on[t < 1.0].mean() > 0.9 and (on[t > 1.0 + 1e-9] == 0).all()
+    assert safety.latched == "non_finite_input"
+    detail = [i.detail for i in safety.interventions if i.reason == "non_finite_input"]
+    assert len(detail) == 1 and named in detail[0] and detail[0].startswith("policy action")
