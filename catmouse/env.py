@@ -355,9 +355,14 @@ class CatMouseEnv(ParallelEnv):
                 try:
                     if len(act) != 2 or getattr(act, "ndim", 1) != 1:
                         raise TypeError
+                    # float() takes "0.5" and True: a string or a bool is not a number all the same
+                    not_num = [v for v in (act[0], act[1]) if isinstance(v, (str, bytes, bool, np.bool_))]
+                    if not_num:
+                        raise ValueError(f"{not_num[0]!r} is a {type(not_num[0]).__name__}, not a number")
                     ax, ay = float(act[0]), float(act[1])
-                except (TypeError, ValueError):
-                    raise ValueError(f"action for agent {a!r}={act!r}: must be 2 numbers in [-1, 1] "
+                except (TypeError, ValueError) as e:
+                    why = f"{e}; " if str(e) else ""
+                    raise ValueError(f"action for agent {a!r}={act!r}: {why}must be 2 numbers in [-1, 1] "
                                      "(Box(-1, 1, (2,)))") from None
                 if not (-1.0 <= ax <= 1.0 and -1.0 <= ay <= 1.0):
                     raise ValueError(f"action for agent {a!r}={act!r}: outside [-1, 1] or not finite")

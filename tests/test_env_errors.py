@@ -148,3 +148,23 @@ def test_a_config_comes_back_from_its_json_and_a_damaged_one_is_refused():
         config_from_jsonable({**d, "rewards": {**d["rewards"], "colour": 1}})
     with pytest.raises(ValueError, match="max_cycles"):  # the config's own checks still apply
         config_from_jsonable({**d, "max_cycles": 0})
+
+
+@pytest.mark.parametrize("bad, value", [
+    (("0.5", 0.1), "'0.5' is a str"),
+    ((0.1, True), "True is a bool"),
+    ([True, 0], "True is a bool"),
+    (np.array([True, False]), "np.True_ is a bool"),
+    (np.array(["0.5", "0.1"]), "np.str_('0.5') is a str_"),
+    ((b"1", 0.0), "b'1' is a bytes"),
+])
+def test_continuous_action_of_strings_or_bools_is_refused(bad, value):
+    """float() would take "0.5" and True; the env refuses them, naming the agent and the value."""
+    e = parallel_env(action_mode="continuous")
+    e.reset(seed=0)
+    before = snapshot(e)
+    with pytest.raises(ValueError) as info:
+        e.step({"cat_0": np.zeros(2, np.float32), "mouse_0": bad})
+    msg = str(info.value)
+    assert msg.startswith("action for agent 'mouse_0'=") and value in msg and "not a number" in msg
+    assert repr(snapshot(e)) == repr(before)
