@@ -71,7 +71,7 @@ MAX_FLOOR_ERROR_M = 0.08
 """The largest promised worst floor error (m) a fit may have (:func:`fit_calibration`) and the
 runtime accepts (:meth:`Calibration.require_fitted`). With 0.5° servos, 6–8 marks spread over a
 4 × 3 m room promise 6–7 cm at its far corners (the tilt moves the dot ~11 m/rad at 3.5 m from a
-1.2 m high turret); 3 cm would take ~40 marks."""
+1.2 m high turret); 3 cm would take ~35 marks."""
 SERVO_RESOLUTION_DEG = 0.5
 """A hobby servo's angle resolution (deadband): the servo sits anywhere within it of the command,
 so the pairs' angles carry at least ``SERVO_RESOLUTION_DEG / √12`` (deg) of noise."""
