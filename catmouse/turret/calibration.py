@@ -407,7 +407,7 @@ def _check_marks(points: np.ndarray, arena: Arena) -> None:
         sx, sy = np.ptp(points, axis=0)
         raise CalibrationError(
             f"the marks span only {sx:.2f} m × {sy:.2f} m of a {arena.width:.1f} × {arena.height:.1f} m arena: "
-            f"spread them over it (at least {need:.2f} m apart)")
+            f"spread them over it (the farthest at least {need:.2f} m apart)")
     if across < MIN_MARK_WIDTH_FRACTION * along:
         off = float(np.abs(centred @ axes[1]).max())
         raise CalibrationError(
