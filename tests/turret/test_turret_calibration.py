@@ -304,10 +304,20 @@ def test_cli_calibrate_in_a_subprocess(tmp_path):
     no = subprocess.run(cmd + [str(bad), "--out", str(tmp_path / "bad.json")], cwd=ROOT, capture_output=True, text=True)
     assert no.returncode == 2 and "pairs 1 and 2 are the same mark" in no.stderr and "Traceback" not in no.stderr
     assert not (tmp_path / "bad.json").exists()
-    # the limit is an option: 5 cm is more than these 8 marks can promise
-    strict = subprocess.run(cmd + [str(good), "--out", str(tmp_path / "s.json"), "--max-floor-error", "0.05"],
-                            cwd=ROOT, capture_output=True, text=True)
-    assert strict.returncode == 2 and "worst floor error over the arena 0.066 m > 0.050 m limit" in strict.stderr
+
+
+def test_cli_calibrate_max_floor_error(tmp_path, capsys):
+    from catmouse.turret import __main__ as cli
+
+    truth = _truth()
+    save_calibration(_guess(truth), tmp_path / "guess.json")
+    good = _pairs_csv(tmp_path / "good.csv", _measure(truth, POINTS, np.random.default_rng(0)), POINTS)
+    base = ["calibrate", str(good), "--initial", str(tmp_path / "guess.json"), "--out", str(tmp_path / "cal.json")]
+    assert cli.main(base + ["--max-floor-error", "0.05"]) == 2  # more than these 8 marks can promise
+    assert "worst floor error over the arena 0.066 m > 0.050 m limit" in capsys.readouterr().err
+    assert not (tmp_path / "cal.json").exists()
+    assert cli.main(base + ["--max-floor-error", "0.07"]) == 0
+    assert load_calibration(tmp_path / "cal.json").fit.floor_error_m == pytest.approx(0.0664, abs=5e-4)
 
 
 @pytest.mark.parametrize("name", ["identical", "collinear", "clustered", "one far outlier"])
