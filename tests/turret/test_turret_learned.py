@@ -1,8 +1,10 @@
-"""``--policy run:DIR``: a learned toy of the benchmark runner driving the turret.
+"""``--policy run:DIR``: a learned toy of the benchmark runner driving the turret, and the one
+namespace of ``--policy`` names.
 
-The toy's env observation is rebuilt from what the turret sees and its own greedy policy (the
-run's ``TablePolicy``) picks the action: checked for exact equality against the agent's policy on
-the env's own observation, in the task's env with no furniture (the turret knows none).
+The toy's env observation is rebuilt from what the turret sees and the run's own policy (a
+tabular learner's greedy ``QTablePolicy``; a deep learner's networks, rebuilt from its
+``policy.json``) picks the action: checked for exact equality against the agent's evaluation
+policy on the env's own observation, in the task's env with no furniture (the turret knows none).
 """
 
 import dataclasses
@@ -246,7 +248,7 @@ def test_errors_missing_and_not_a_run(tmp_path):
         _load(f"run:{tmp_path / 'nope'}")
     with pytest.raises(ValueError, match="needs a run directory"):
         _load("run:")
-    with pytest.raises(ValueError, match="has no tables.npz \\(not a run directory\\)"):
+    with pytest.raises(ValueError, match="has no tables.npz or policy.pt \\(not a run directory\\)"):
         _load(f"run:{tmp_path}")
     (tmp_path / "x.txt").write_text("x")
     with pytest.raises(ValueError, match="neither a run directory nor a .npz"):
@@ -256,7 +258,7 @@ def test_errors_missing_and_not_a_run(tmp_path):
         _load(f"run:{tmp_path / 'bad.npz'}")
     d = _fake_run(tmp_path)
     (d / TABLES_FILE).unlink()
-    with pytest.raises(ValueError, match="has no tables.npz \\(an unfinished run"):
+    with pytest.raises(ValueError, match="has no tables.npz or policy.pt \\(an unfinished run"):
         _load(f"run:{d}")
 
 
@@ -270,7 +272,8 @@ def test_error_an_old_table_file_without_its_run_config(tmp_path):
 
 
 def test_error_a_scripted_run_has_no_tables():
-    with pytest.raises(ValueError, match="has no tables.npz .*scripted toy's run: use --policy scripted:NAME"):
+    with pytest.raises(ValueError, match=r"has no tables.npz or policy.pt \(a scripted toy's run \(scripted\): "
+                                         "use --policy scripted:NAME"):
         _load(f"run:{RESULTS / 'scripted_run_away' / 'seed_0'}")
 
 
@@ -319,8 +322,249 @@ def test_error_a_run_for_another_agent(tmp_path):
         _load(f"run:{ck / 'step_000000000001.npz'}")
 
 
-def test_error_an_env_the_turret_cannot_observe(tmp_path):
+def test_a_playmeow_q_table_loads_now(tmp_path):
+    """A Q table learned on PlayMeow observations loads (the turret rebuilds them, engagement included)."""
     playmeow = json.loads(json.dumps(jsonable(make_config(**{**TASK.env, "obs_mode": "playmeow"}))))
     d = _fake_run(tmp_path, edit=_set(["task", "env_config"], playmeow), tables={"mouse_0": np.zeros((768, 9))})
-    with pytest.raises(ValueError, match="obs_mode='playmeow'; the turret rebuilds only kinematic observations"):
+    toy = _load(f"run:{d}")
+    assert isinstance(toy, LearnedToy) and toy.task_config.obs.mode == "playmeow"
+
+
+# ------------------------------------------------------------------------------------------------
+# deep learners' runs (PPO, BC->PPO, BC) and PlayMeow observations
+# ------------------------------------------------------------------------------------------------
+
+DOT = ROOT / "results" / "playmeow_dot-v1"
+DOT_TASK = get_task("playmeow_dot-v1")
+DOT_RUNS = [("ppo", DOT / "ppo" / "seed_0"), ("bc_ppo", DOT / "bc_ppo" / "seed_0"), ("bc", DOT / "bc" / "seed_0"),
+            ("qlearning", DOT / "qlearning" / "seed_0")]
+
+
+def _dot_env():
+    from catmouse.env import parallel_env
+
+    env = parallel_env(**{**DOT_TASK.env, "layout": "empty"})
+    return env, DOT_TASK.make_stepper(env)
+
+
+def _face_the_dot(env):
+    """The cat's first heading where the adapter starts it (the env draws it at random)."""
+    w = env.world
+    w.heading[0] = math.atan2(w.y[1] - w.y[0], w.x[1] - w.x[0])
+
+
+@pytest.mark.parametrize("algo,run", DOT_RUNS, ids=[a for a, _ in DOT_RUNS])
+def test_a_playmeow_dot_driving_the_task_env_is_the_runs_own_evaluation_policy(algo, run):
+    """playmeow_dot-v1 (window 10, the stalking cat) without furniture, closed loop: the rebuilt
+    PlayMeow observation — the cat's engagement and time since engagement evolved by the env's
+    rule from its position, velocity and the dot — is the env's bit for bit, and the action is the
+    one the run's own evaluation policy picks (PPO and BC->PPO sample it, from the same seed)."""
+    pytest.importorskip("torch")
+    env, stepper = _dot_env()
+    ref = get_algorithm(algo).load_policy(run, DOT_TASK)
+    toy = load_policy(f"run:{run}", rng=np.random.default_rng(0))
+    toy.prepare((4.0, 3.0), 1, env.config.dt)
+    assert toy.every == 1
+    steps, engaged = 0, 0
+    for seed in (3, 11):
+        obs, _ = stepper.reset(seed=seed)
+        _face_the_dot(env)
+        ref.reset(seed)
+        toy.reset(seed)
+        for _ in range(150):
+            want = ref.act(obs)["mouse_0"]
+            toy.act_world(env.world)
+            assert np.array_equal(toy.last_obs, obs["mouse_0"])
+            assert np.array_equal(np.asarray(toy.last_action), np.asarray(want))
+            assert toy._cats.engaged == env.world.engaged
+            engaged += env.world.engaged[0]
+            obs, _, term, trunc, _ = stepper.step({"mouse_0": want})
+            steps += 1
+            if term["mouse_0"] or trunc["mouse_0"]:
+                break
+    assert steps > 150 and engaged > 20  # the cat played: the indicator was checked both ways
+    env.close()
+
+
+def test_mean_and_sampled_actions_of_a_ppo_dot():
+    """plain run:DIR samples as the run's evaluation did (eval_deterministic is false); #mean plays
+    tanh of the mean: the evaluation policy with sampling off."""
+    pytest.importorskip("torch")
+    from catmouse.turret.policies import NetworkToy
+
+    run = DOT_RUNS[0][1]
+    env, stepper = _dot_env()
+    sampled = load_policy(f"run:{run}", rng=np.random.default_rng(0))
+    mean = load_policy(f"run:{run}#mean", rng=np.random.default_rng(0))
+    assert isinstance(mean, NetworkToy) and (sampled.stochastic, mean.stochastic) == (True, False)
+    assert (sampled.describe()["action"], mean.describe()["action"]) == ("sampled", "mean")
+    ref = get_algorithm("ppo").load_policy(run, DOT_TASK)
+    ref_sampled = get_algorithm("ppo").load_policy(run, DOT_TASK)
+    ref.stochastic = False
+    assert ref_sampled.stochastic
+    obs, _ = stepper.reset(seed=5)
+    _face_the_dot(env)
+    for toy in (sampled, mean):
+        toy.prepare((4.0, 3.0), 1, env.config.dt)
+    ref_sampled.reset(sampled._seed)  # the seed the toy drew from its rng
+    differs = 0
+    for _ in range(20):
+        a_mean = mean.decide(env.world)
+        sampled.decide(env.world)
+        want = ref.act(obs)["mouse_0"]
+        assert np.array_equal(mean.last_action, want)
+        assert a_mean == R.target_velocity_continuous(float(want[0]), float(want[1]), 4.0)
+        assert np.array_equal(sampled.last_action, ref_sampled.act(obs)["mouse_0"])
+        differs += not np.array_equal(sampled.last_action, want)
+        obs, *_ = stepper.step({"mouse_0": want})
+    assert differs >= 15  # (tanh saturates: a draw far out in a saturated direction is the mean's ±1)
+    with pytest.raises(ValueError, match="has no learned action scale to sample from; use #mean"):
+        load_policy(f"run:{DOT / 'bc' / 'seed_0'}#sample", rng=np.random.default_rng(0))
+    with pytest.raises(ValueError, match="#mean is for a deep learner's policy"):
+        load_policy(f"run:{RUNS[0]}#mean", rng=np.random.default_rng(0))
+    env.close()
+
+
+def test_a_ppo_dot_through_turret_observations():
+    """At 50 Hz the dot decides every 5th tick (the task's 10 Hz) and holds its velocity; the
+    first decision starts the cat not engaged, facing the dot; the action is the velocity over
+    the dot speed."""
+    pytest.importorskip("torch")
+    toy = load_policy(f"run:{DOT_RUNS[0][1]}#mean", rng=np.random.default_rng(0), dot_speed=2.0)
+    target, actions = (2.0, 1.5), []
+    for k in range(25):
+        obs = TurretObservation(t=k * 0.02, dt=0.02, dot=target, target=target, laser_on=True,
+                                cats={"cat_0": (1.0, 1.5 + 0.01 * k, 0.0, 0.5)}, arena=(4.0, 3.0), dot_speed=2.0)
+        a = toy.act(obs)
+        if k == 0:
+            assert toy._cats.heading == [math.atan2(0.5, 0.0)] and toy._cats.engaged == [False]  # moving north
+        actions.append(a)
+        target = (target[0] + a[0] * 2.0 * 0.02, target[1] + a[1] * 2.0 * 0.02)
+    assert toy.every == 5 and all(actions[i] == actions[i - i % 5] for i in range(25))
+    assert actions[-1] == unit_action(*toy.velocity, 2.0)
+    assert all(math.hypot(*a) <= 1.0 + 1e-12 for a in actions)
+    assert toy.last_obs.shape == (80,) and toy.last_obs.dtype == np.float32
+
+
+def _copy_run(tmp_path, run, edit_desc=None, name="deep"):
+    d = tmp_path / name
+    shutil.copytree(run, d)
+    if edit_desc:
+        desc = json.loads((d / "policy.json").read_text())
+        edit_desc(desc)
+        (d / "policy.json").write_text(json.dumps(desc))
+    return d
+
+
+def test_errors_of_a_deep_run(tmp_path):
+    pytest.importorskip("torch")
+    ppo = DOT_RUNS[0][1]
+    d = _copy_run(tmp_path, ppo, name="a")
+    (d / "policy.json").unlink()
+    with pytest.raises(ValueError, match=r"policy.json is missing \(how to rebuild the networks\)"):
         _load(f"run:{d}")
+    d = _copy_run(tmp_path, ppo, name="b")
+    (d / "config.json").write_text('{"run": {}}')
+    with pytest.raises(ValueError, match=r"config.json gives no env config \(run.task.env_config\)"):
+        _load(f"run:{d}")
+    d = _copy_run(tmp_path, ppo, lambda c: c.update(agents={"cat": "cat_0"}), name="c")
+    with pytest.raises(ValueError, match=r"networks for \['cat_0'\] but none for the toy mouse_0"):
+        _load(f"run:{d}")
+    d = _copy_run(tmp_path, ppo, lambda c: c.update(hidden=[64, 64]), name="e")
+    with pytest.raises(ValueError, match=r"network 'mouse' does not match .*hidden \[64, 64\]"):
+        _load(f"run:{d}")
+    d = _copy_run(tmp_path, ppo, lambda c: c.pop("obs_dim"), name="f")
+    with pytest.raises(ValueError, match=r"not a policy description of benchmarks.run .*KeyError: 'obs_dim'"):
+        _load(f"run:{d}")
+    d = _copy_run(tmp_path, ppo, name="g")
+    (d / "policy.pt").write_bytes(b"not torch")
+    with pytest.raises(ValueError, match="policy.pt is not a policy file torch can read"):
+        _load(f"run:{d}")
+    d = _copy_run(tmp_path, DOT / "bc" / "seed_0", lambda c: c.update(ensemble=6), name="h")
+    with pytest.raises(ValueError, match=r"policy.pt has no network 'mouse.5'"):
+        _load(f"run:{d}")
+    toy = _load(f"run:{ppo}/policy.pt")  # the file names its run
+    with pytest.raises(ValueError, match=r"takes observations of 80 values \(1 cat\(s\), playmeow, window 10\); "
+                                         r"with 2 tracked cat\(s\) the rebuilt one has 140"):
+        toy.prepare((4.0, 3.0), 2, 0.02)
+
+
+def test_loading_a_deep_run_imports_torch_but_no_env_learners_or_runner():
+    pytest.importorskip("torch")
+    import os
+    import subprocess
+    import sys
+
+    code = ("import sys; from catmouse.turret.policies import load_policy; import numpy as np; "
+            f"toy = load_policy('run:{DOT_RUNS[0][1]}', rng=np.random.default_rng(0)); toy.prepare((4.0, 3.0), 1, 0.02); "
+            "bad = [m for m in ('pymunk', 'catmouse.env', 'catmouse.physics', 'pettingzoo', 'agents', 'benchmarks') "
+            "if m in sys.modules]; print(bad, 'torch' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
+                         env=dict(os.environ, PYTHONPATH=str(ROOT)), timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "[] True"
+
+
+def test_a_committed_finished_ppo_run_is_no_longer_called_unfinished():
+    pytest.importorskip("torch")
+    from catmouse.turret.policies import NetworkToy
+
+    for folder in ("ppo", "ppo_epochs5", "bc_ppo", "bc_ppo_scale1", "bc", "bc_circle", "bc_circle_dart"):
+        toy = _load(f"run:{DOT / folder / 'seed_1'}")
+        assert isinstance(toy, NetworkToy) and toy.task_config.obs.mode == "playmeow"
+        assert toy.describe()["task"] == "playmeow_dot-v1" and toy.describe()["seed"] == 1
+
+
+# ------------------------------------------------------------------------------------------------
+# one namespace of policy names
+# ------------------------------------------------------------------------------------------------
+
+
+def test_every_scripted_and_builtin_name_loads_and_means_one_policy():
+    from catmouse.turret.policies import (BUILTIN_NAMES, POLICY_NAMES, SCRIPTED_TOY_NAMES, BehaviourToy,
+                                          ScriptedDot)
+
+    for name in SCRIPTED_TOY_NAMES:
+        p = _load(f"scripted:{name}")
+        assert isinstance(p, BehaviourToy) and p.name == name and f"scripted:{name}" in POLICY_NAMES
+    for name in BUILTIN_NAMES:
+        p = _load(f"builtin:{name}")
+        assert isinstance(p, ScriptedDot) and p.kind == name and f"builtin:{name}" in POLICY_NAMES
+    with pytest.raises(ValueError, match=r"unknown scripted policy 'keep_away'; choose one of \['still', "
+                                         r"'random_walk', 'circle', 'figure8', 'run_away'\] \(builtin:keep_away is "
+                                         r"a builtin dot\)"):
+        _load("scripted:keep_away")
+    with pytest.raises(ValueError, match=r"unknown builtin policy 'run_away'; choose one of \['still', 'circle', "
+                                         r"'figure8', 'keep_away', 'wander'\]"):
+        _load("builtin:run_away")
+
+
+@pytest.mark.parametrize("old,new", [("builtin:runaway", "keep_away"), ("scripted:runaway", "keep_away"),
+                                     ("scripted:wander", "wander")])
+def test_deprecated_names_load_their_new_policy_with_a_warning(old, new, caplog):
+    from catmouse.turret.policies import ScriptedDot
+
+    with caplog.at_level("WARNING", logger="catmouse.turret.policies"):
+        p = _load(old)
+    assert isinstance(p, ScriptedDot) and p.kind == new
+    assert f"--policy {old} is deprecated: use --policy builtin:{new}" in caplog.text
+
+
+def test_run_help_lists_every_policy_name_and_every_option_has_help_and_a_default(capsys):
+    from catmouse.turret import __main__ as cli
+    from catmouse.turret.policies import DEPRECATED_NAMES, POLICY_NAMES
+
+    parser = cli.build_parser()
+    run = next(a for a in parser._subparsers._group_actions[0].choices.items() if a[0] == "run")[1]
+    for action in run._actions:
+        if action.dest == "help":
+            continue
+        opt = "/".join(action.option_strings)
+        assert action.help, f"{opt} has no help text"
+        assert action.required or "default" in action.help, f"{opt}: the help names no default: {action.help!r}"
+    with pytest.raises(SystemExit):
+        cli.main(["run", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    for name in list(POLICY_NAMES) + list(DEPRECATED_NAMES):
+        assert name in text, name
+    assert "Deprecated, still accepted: builtin:runaway (now builtin:keep_away)" in text
