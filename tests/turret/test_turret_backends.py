@@ -291,3 +291,62 @@ def test_encode_refuses_bad_angles():
 def test_serial_missing_port_fails_clearly():
     with pytest.raises(BackendError, match="serial: cannot open '/dev/does-not-exist'"):
         SerialBackend("/dev/does-not-exist")
+
+
+# ---- the laser gate --------------------------------------------------------------------------
+
+
+def test_interlocks_refuse_laser_on_and_write_it_as_off():
+    b = SimulatedServos(FakeClock().now)
+    writes = []
+    b._write_laser = writes.append
+    stop = {"why": "estop:api"}
+    b.add_interlock("latched", lambda: stop["why"])
+    b.laser(True)
+    assert writes == [False] and b.laser_state is False
+    assert b.laser_refusals == 1 and b.last_refusal == "latched: estop:api"
+    stop["why"] = None
+    b.laser(True)
+    assert writes == [False, True] and b.laser_state is True and b.last_refusal is None
+    b.add_interlock("broken", lambda: 1 / 0)  # an interlock that cannot answer refuses
+    b.laser(True)
+    assert b.laser_state is False and b.last_refusal == "broken: interlock broken failed: ZeroDivisionError: division by zero"
+    b.remove_interlock("broken")
+    b.laser(True)
+    assert b.laser_state is True and b.laser_refusals == 2
+    b.laser(False)  # laser off is never gated
+    assert writes[-1] is False
+
+
+def test_laser_on_takes_the_lock_unless_the_caller_holds_it():
+    import threading
+
+    b = SimulatedServos(FakeClock().now)
+    seen = []
+    b.add_interlock("probe", lambda: seen.append(b.lock.held()))
+    b.laser(True)  # not held by the caller: taken for the check and the write
+    with b.lock:
+        assert b.lock.held()
+        b.laser(True)
+        other = []
+        t = threading.Thread(target=lambda: other.append((b.lock.held(), b.lock.acquire(blocking=False))))
+        t.start()
+        t.join()
+        assert other == [(False, False)]  # another thread neither holds it nor gets it
+    assert seen == [True, True] and not b.lock.locked() and not b.lock.held()
+
+
+def test_serial_set_frame_carries_the_laser_through_the_gate():
+    import serial
+
+    port = serial.serial_for_url("loop://", timeout=0)
+    b = SerialBackend(port)
+    dec = protocol.FrameDecoder()
+    dec.feed(port.read(port.in_waiting))
+    b.laser(True)
+    latched = ["estop:api"]
+    b.add_interlock("latched", lambda: latched[0])
+    b.set_angles(100.0, 45.0)  # the latch came after the laser went on: the SET frame has it off
+    frames = dec.feed(port.read(port.in_waiting))
+    assert protocol.decode_set(frames[-1].payload) == (100.0, 45.0, False) and b.laser_state is False
+    b.close()
