@@ -329,8 +329,13 @@ def serve(results: Path, host: str = "127.0.0.1", port: int = 8766, cache: Path 
     hosts = set(LOOPBACK_HOSTS)
     if host in ("", "0.0.0.0", "::"):
         hosts |= {socket.gethostname(), socket.getfqdn()}
+        try:
+            hosts |= set(socket.gethostbyname_ex(socket.gethostname())[2])
+        except OSError:  # a name that does not resolve: its name alone
+            pass
     else:
         hosts.add(f"[{host}]" if ":" in host else host)
+    app = make_app(results, cache, sorted(hosts))
     sock = socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET, socket.SOCK_STREAM)
     sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
     try:
@@ -339,7 +344,6 @@ def serve(results: Path, host: str = "127.0.0.1", port: int = 8766, cache: Path 
         sock.close()
         raise ValueError(f"cannot listen on {host}:{port}: {e}") from None
     sock.listen(2048)  # before the URL is printed: a client that reads it can connect at once
-    app = make_app(results, cache, sorted(hosts))
     server = uvicorn.Server(uvicorn.Config(app, log_level="warning", access_log=False, timeout_graceful_shutdown=2))
     print(f"results browser for {results} on http://{host}:{sock.getsockname()[1]}/ (Ctrl-C stops)", flush=True)
     try:

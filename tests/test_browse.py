@@ -120,9 +120,11 @@ def test_replay_of_a_bad_run_path_is_a_4xx_and_renders_nothing(tree, tmp_path):
         got_raw = c.get("/api/replay?run=%2e%2e%2felsewhere%2falgo%2fseed_0").status_code
         nul = c.get("/api/replay?run=task-v0%00").json()
         missing = c.get("/api/replay").status_code
-        bad_episode = c.get("/api/replay", params={"run": RUN, "episode": "-1"}).status_code
+        bad_numbers = [c.get("/api/replay", params={"run": RUN, **q}).status_code for q in
+                       ({"episode": -1}, {"episode": 1000}, {"episode": "x"}, {"seconds": "nan"}, {"seconds": "inf"},
+                        {"seconds": 0}, {"seconds": 301})]
     assert got == bad_runs(tree)
-    assert got_raw == 404 and missing == 422 and bad_episode == 422
+    assert got_raw == 404 and missing == 422 and bad_numbers == [422] * 7
     assert nul["detail"] == {"field": "run", "error": "the path has a control character (NUL, newline, ...)"}
     assert render.calls == []
     assert written(tmp_path) == before  # nothing written anywhere, the cache included
@@ -290,3 +292,11 @@ def test_real_replay_of_a_committed_run_and_an_unfinished_one(tmp_path):
     with pytest.raises(RenderCancelled, match="cancelled"):
         replay_gif(run, tmp_path / "never.gif", 0, 2.0, cancel=cancel)
     assert not (tmp_path / "never.gif").exists()
+
+
+def test_serve_refuses_a_cache_inside_the_results_tree(tree, capsys):
+    from benchmarks import report
+
+    assert report.main(["--serve", "--results", str(tree), "--port", "0", "--cache", str(tree / "replays")]) == 2
+    assert f"the replay cache {tree / 'replays'} is inside the results tree {tree}" in capsys.readouterr().err
+    assert not (tree / "replays").exists()
