@@ -536,7 +536,7 @@ def test_a_late_loop_has_the_laser_off_until_a_tick_runs_on_time(tmp_path):
     last_on_before = max(t for t, on in backend.writes if on and t < b0)
     offs = [t for t, on in backend.writes if not on and b0 < t < b1]
     assert offs  # the watchdog's, while the loop was blocked in the policy
-    assert late_s <= offs[0] - last_on_before <= late_s + 0.1
+    assert late_s - 0.005 <= offs[0] - last_on_before <= late_s + 0.1  # fed just before that write
     assert not any(on for t, on in backend.writes if b0 < t <= b1 + 0.5 * period)
     log = read_session(tmp_path / "session")
     on, safety_col = log.column("laser_on"), log.column("safety")

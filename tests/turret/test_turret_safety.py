@@ -460,3 +460,32 @@ def test_aiming_near_the_nadir_keeps_the_branch_of_the_current_angles():
         assert abs(d.pan - 45.0) < 1e-6  # never sets off for the other branch
     assert d.laser_on and (d.pan, d.tilt) == pytest.approx((45.0, 86.0), abs=1e-7)
     assert d.dot == pytest.approx(hit, abs=1e-9)
+
+
+def test_estop_and_reset_from_another_thread_fall_between_ticks():
+    """A thread latching and resetting as fast as it can while the layer ticks: every decision is
+    whole (a latched tick has the laser off and the servos going home; reasons are all strings)."""
+    import threading
+
+    layer = SafetyLayer(CAL)
+    run(layer, 0.5, (1.0, 1.0))
+    stop = threading.Event()
+
+    def toggle():
+        while not stop.is_set():
+            layer.estop("test")
+            layer.reset()
+
+    th = threading.Thread(target=toggle)
+    th.start()
+    try:
+        for k in range(1, 400):
+            t = 0.5 + k * DT
+            d = layer.step(t, (1.0, 1.0), [fix(t, 3.0, 2.0)])
+            assert all(isinstance(r, str) for r in d.reasons)
+            if "estop:test" in d.reasons:
+                assert not d.laser_on and d.home
+    finally:
+        stop.set()
+        th.join()
+    assert {i.reason for i in layer.interventions} >= {"estop:test", "reset"}
