@@ -17,6 +17,7 @@ import signal
 import subprocess
 import sys
 import time
+import urllib.error
 import urllib.request
 from pathlib import Path
 
@@ -126,11 +127,22 @@ def test_console_estop_turns_the_laser_off_next_tick_until_reset(browser, tmp_pa
 
     srv = _console(tmp_path, "--duration", "120")
     try:
+        assert srv.token and srv.url.endswith(f"?token={srv.token}")  # a token on loopback too
+        bare = srv.url.split("?")[0]
+        try:
+            urllib.request.urlopen(urllib.request.Request(bare + "api/start", method="POST", data=b"",
+                                                          headers={"Content-Type": "application/json"}), timeout=10)
+            raise AssertionError("a start without the token was accepted on loopback")
+        except urllib.error.HTTPError as e:
+            assert e.code == 401
         page = browser.new_page(viewport={"width": 1100, "height": 860})
         other = browser.new_page()  # a second page: the same state, pushed to both
         for p in (page, other):
             p.goto(srv.url)
             _text_is(p, "#conn", "live")
+            assert "token=" not in p.url  # kept by the page (sessionStorage), out of the address bar
+        other.reload()  # and kept across a reload
+        _text_is(other, "#conn", "live")
         page.click("#start")
         _text_is(page, "#laser", "ON")
         _text_is(other, "#laser", "ON")
@@ -236,15 +248,17 @@ def test_console_off_loopback_refuses_requests_without_the_token(browser, tmp_pa
         page.wait_for_function("() => document.querySelector('#error').textContent.startsWith('401')")
         assert page.inner_text("#mode") == "idle" and page.inner_text("#latched") == "none"
         req = urllib.request.Request(bare + "api/start", method="POST", data=b"",
-                                     headers={"X-Console-Token": srv.token})
+                                     headers={"X-Console-Token": srv.token, "Content-Type": "application/json"})
         assert json.loads(urllib.request.urlopen(req, timeout=10).read())["ok"] is True
         _text_is(page, "#mode", "play")
         page.goto(local)  # with the token: it acts
         _text_is(page, "#conn", "live")
         page.click("#stop")
         _text_is(page, "#mode", "idle")
-        events = page.inner_text("#events")
-        assert events.count("refused POST") == 2 and "no token" in events
+        # refusals are counted apart, not in the page's event list
+        page.wait_for_function("() => document.querySelector('#refused').textContent"
+                               ".startsWith('2 (last: refused POST /api/estop from 127.0.0.1: 401 no token')")
+        assert "refused" not in page.inner_text("#events")
     finally:
         assert srv.close() == 0
     assert "refused POST /api/start" in srv.out.read_text()  # logged by the server too
