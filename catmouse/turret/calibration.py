@@ -565,28 +565,18 @@ def fit_calibration(
     best = model.solve(a, p, [model.start(dyaw) for dyaw in (0.0, 90.0, 180.0, 270.0)])
     v, jac = best.x, best.jac
 
-    # the Jacobian must pin every parameter down (columns scaled to unit length: unit-free)
-    norms = np.linalg.norm(jac, axis=0)
-    scaled = jac / np.where(norms > 0, norms, 1.0)
-    _, sv, vt = np.linalg.svd(scaled, full_matrices=False)
-    cond = math.inf if not sv[-1] > 0 or not np.all(norms > 0) else float(sv[0] / sv[-1])
-    if not cond <= MAX_CONDITION_NUMBER:
-        weak = [model.names[k] for k in np.argsort(-np.abs(vt[-1]))[:2]]
-        raise CalibrationError(
-            f"ill-conditioned fit (condition number {cond:.3g} > {MAX_CONDITION_NUMBER:.0e}): the marks do not "
-            f"pin down {weak[0]} and {weak[1]}; spread them over the arena")
-
     # the angle noise: the residuals', but never below what the servo's resolution leaves
     sigma_floor = SERVO_RESOLUTION_DEG / math.sqrt(12.0)
     sigma_res = _sigma(best.fun, n_params)
     sigma = max(sigma_res, sigma_floor)
 
     # one pair that the others contradict: without it, the rest fit within the servo noise
+    # (looked for first: a gross outlier can drag the fit to a clipped, singular pose)
     if sigma_res > 2.0 * sigma_floor and 2 * (len(a) - 1) - n_params >= 2:
         loo = []
         for k in range(len(a)):
             keep = np.arange(len(a)) != k
-            sol = model.solve(a[keep], p[keep], [v])
+            sol = model.solve(a[keep], p[keep], [v, model.start(0.0)])
             loo.append((_sigma(sol.fun, n_params), k, sol.x))
         s_k, k, v_k = min(loo, key=lambda t: t[0])
         if s_k <= 2.0 * sigma_floor:
@@ -594,6 +584,19 @@ def fit_calibration(
             raise CalibrationError(
                 f"pair {k + 1}'s residual {miss:.2f} m is an outlier: the other {len(a) - 1} pairs fit to "
                 f"{s_k:.2f}° without it; re-measure its mark or drop it")
+
+    # the Jacobian must pin every parameter down (columns scaled to unit length: unit-free)
+    norms = np.linalg.norm(jac, axis=0)
+    scaled = jac / np.where(norms > 0, norms, 1.0)
+    _, sv, vt = np.linalg.svd(scaled, full_matrices=False)
+    cond = math.inf if not sv[-1] > 0 or not np.all(norms > 0) else float(sv[0] / sv[-1])
+    if not cond <= MAX_CONDITION_NUMBER:
+        weak = [model.names[k] for k in np.argsort(-np.abs(vt[-1]))[:2]]
+        misfit = (f"; the pairs also fit badly (residual σ {sigma_res:.2f}°): check them and the initial guess"
+                  if sigma_res > 2.0 * sigma_floor else "")
+        raise CalibrationError(
+            f"ill-conditioned fit (condition number {cond:.3g} > {MAX_CONDITION_NUMBER:.0e}): the marks do not "
+            f"pin down {weak[0]} and {weak[1]}; spread them over the arena{misfit}")
 
     # ALGO LOGIC: parameter covariance sigma^2 (J^T J)^-1, through floor_hit to the arena
     inv_scaled = (vt.T / sv**2) @ vt

@@ -197,6 +197,8 @@ DEGENERATE = {  # name: (marks, the angles' true marks, the reason)
                                     r"the marks do not pin down tilt_zero and height"),
     "one far outlier": (OFF_BY_30CM, POINTS[:6], r"pair 5's residual 0\.30 m is an outlier: the other 5 pairs fit "
                         r"to 0\.00° without it"),
+    "a gross blunder": (POINTS + [(3.0, 2.9)], POINTS + [POINTS[0]], r"pair 9's residual 3\.26 m is an outlier: "
+                        r"the other 8 pairs fit to 0\.00° without it"),
     "half the arena": ([(0.4, 0.6), (1.8, 0.6), (0.5, 2.7), (1.8, 2.7), (1.0, 1.5), (1.5, 2.0)], None,
                        r"worst floor error over the arena 0\.154 m > 0\.080 m limit \(at \(4\.00, 3\.00\) m, "
                        r"for 0\.14° of angle noise\)"),
