@@ -28,6 +28,7 @@ from __future__ import annotations
 import argparse
 import logging
 import platform
+import subprocess
 import sys
 import threading
 import time
@@ -203,8 +204,13 @@ def main(argv: list[str] | None = None) -> int:
     res = estop_cycles(a.cycles, hz=a.hz, seed=a.seed, hold_periods=a.hold, write_s=a.write_ms / 1e3,
                        baseline=a.baseline)
     res["command"] = "python -m benchmarks.turret_estop " + " ".join(argv if argv is not None else sys.argv[1:])
+    try:
+        commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10,
+                                cwd=Path(__file__).resolve().parent).stdout.strip() or None
+    except (OSError, subprocess.SubprocessError):
+        commit = None
     res["machine"] = {"python": platform.python_version(), "platform": platform.platform(),
-                      "processor": platform.processor() or platform.machine()}
+                      "processor": platform.processor() or platform.machine(), "git_commit": commit}
     if not a.no_write:
         name = "turret_estop_baseline.json" if a.baseline else "turret_estop.json"
         path = write_json_atomic(a.out / name, res)
