@@ -137,6 +137,10 @@ class CatFix:
 class SafetyConfig:
     """The safety layer's numbers (SI units, degrees for angles).
 
+    The floor distances (``keepout_radius``, ``arena_margin``, ``zone_margin``) are what the dot
+    keeps on the floor; :class:`SafetyLayer` adds the calibration's promised worst floor error
+    (``calibration.fit.floor_error_m``) to each, since the dot lands up to that far from its aim.
+
     Attributes:
         keepout_radius: the dot stays this far (m, on the floor) from the centre of a cat's head
             (``catmouse.config.HEAD_KEEP_OUT``, the simulator's ``head_keep_out`` too).
@@ -425,8 +429,13 @@ class SafetyLayer:
         s = self.cal.servos
         self._cmd = (s.home_pan, s.home_tilt)
         self._active: frozenset[str] = frozenset()
+        # The dot lands up to the fit's promised floor error from where the layer aims it: every
+        # floor margin (walls, zones, head keep-outs) grows by that much.
+        self.floor_error_m = float((calibration.fit.floor_error_m if calibration.fit else None) or 0.0)
+        self.zone_margin = self.cfg.zone_margin + self.floor_error_m
+        self.keepout_radius = self.cfg.keepout_radius + self.floor_error_m
         a = self.cal.arena
-        m = self.cfg.arena_margin
+        m = self.cfg.arena_margin + self.floor_error_m
         self._box = (m, m, a.width - m, a.height - m)
         self._zones = a.prohibited
         self._lock = threading.RLock()
@@ -491,10 +500,10 @@ class SafetyLayer:
             if tr is None:
                 continue
             if tr.heading is None:
-                out.append((tr.x, tr.y, cfg.keepout_radius + cfg.head_offset))
+                out.append((tr.x, tr.y, self.keepout_radius + cfg.head_offset))
             else:
                 out.append((tr.x + cfg.head_offset * math.cos(tr.heading),
-                            tr.y + cfg.head_offset * math.sin(tr.heading), cfg.keepout_radius))
+                            tr.y + cfg.head_offset * math.sin(tr.heading), self.keepout_radius))
         return tuple(out)
 
     def ingest(self, now: float, fixes: Sequence[CatFix]) -> None:
@@ -578,7 +587,7 @@ class SafetyLayer:
                 hx = tr.x + cfg.head_offset * math.cos(tr.heading)
                 hy = tr.y + cfg.head_offset * math.sin(tr.heading)
                 extra = 0.0
-            heads.append(_Head(hx, hy, cfg.keepout_radius + extra + grow, cfg.head_height,
+            heads.append(_Head(hx, hy, self.keepout_radius + extra + grow, cfg.head_height,
                                cfg.head_radius + extra + grow))
         return heads
 
@@ -589,11 +598,13 @@ class SafetyLayer:
 
         ``angles`` (servo degrees), when given, are the angles the beam is at (else computed).
         ``margins=False`` (the sweep check between ticks) drops the arena and zone margins — the
-        walls and the polygons themselves stay forbidden, as do the keep-outs with their full radii."""
-        x0, y0, x1, y1 = self._box if margins else (0.0, 0.0, self.cal.arena.width, self.cal.arena.height)
+        walls and the polygons themselves stay forbidden, widened by the calibration's promised
+        floor error, as do the keep-outs with their full radii."""
+        e = self.floor_error_m  # without margins, still the fit's promised error
+        x0, y0, x1, y1 = self._box if margins else (e, e, self.cal.arena.width - e, self.cal.arena.height - e)
         if not (x0 <= x <= x1 and y0 <= y <= y1):
             return "outside_arena"
-        zm = self.cfg.zone_margin if margins else 0.0
+        zm = self.zone_margin if margins else e
         for poly in self._zones:
             if point_in_polygon(x, y, poly) or (zm > 0 and _dist_to_polygon_edges(x, y, poly) < zm):
                 return "prohibited_zone"
@@ -623,7 +634,7 @@ class SafetyLayer:
         x0, y0, x1, y1 = self._box
         x, y = xy[:, 0], xy[:, 1]
         ok = np.isfinite(x) & np.isfinite(y) & (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1)
-        zm = self.cfg.zone_margin
+        zm = self.zone_margin
         for poly in self._zones:
             p = np.asarray(poly)
             q = np.roll(p, 1, axis=0)
@@ -677,7 +688,7 @@ class SafetyLayer:
                     ux, uy = (dx / d, dy / d) if d > 1e-12 else (1.0, 0.0)
                     r = h.r_floor * (1 + 1e-6) + eps
                     cands.append((h.x + ux * r, h.y + uy * r))
-        zm = self.cfg.zone_margin
+        zm = self.zone_margin
         for poly in self._zones:
             n = len(poly)
             for i in range(n):

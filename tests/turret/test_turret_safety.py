@@ -489,3 +489,23 @@ def test_estop_and_reset_from_another_thread_fall_between_ticks():
         stop.set()
         th.join()
     assert {i.reason for i in layer.interventions} >= {"estop:test", "reset"}
+
+
+def test_margins_grow_by_the_calibrations_promised_floor_error():
+    """A dot that lands up to floor_error_m from its aim keeps its margins in the room: the layer
+    adds that error to the arena and zone margins and to the head keep-out."""
+    cal = simulated_calibration()
+    plain = SafetyLayer(cal)
+    assert plain.floor_error_m == 0.0
+    fit = FitReport("full", 8, 0.01, 0.02, 0.1, 0.2, floor_error_m=0.06, floor_error_at=(4.0, 3.0), sigma_deg=0.2)
+    wide = SafetyLayer(replace(cal, fit=fit))
+    cfg = wide.cfg
+    assert wide.floor_error_m == 0.06
+    assert wide.zone_margin == pytest.approx(cfg.zone_margin + 0.06)
+    assert wide.keepout_radius == pytest.approx(cfg.keepout_radius + 0.06)
+    x, y = cal.pose.x + 0.3, cal.arena.height - 0.08  # 8 cm from a wall, in reach
+    assert plain.violation(x, y, []) is None
+    assert wide.violation(x, y, []) == "outside_arena"
+    assert wide.violation(x, y, [], margins=False) is None  # the sweep check: 6 cm from the wall
+    assert wide.violation(x, cal.arena.height - 0.05, [], margins=False) == "outside_arena"
+    assert wide.violation(x, cal.arena.height - 0.12, []) is None
