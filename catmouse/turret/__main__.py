@@ -286,9 +286,8 @@ def cmd_aim(args) -> int:
     cal = load_calibration(args.calibration) if args.calibration else simulated_calibration()
     clock = RealClock()
     backend = _make_backend(args, cal, clock)
-    import threading
-
-    guard = LaserGuard(backend, threading.Lock())
+    guard = LaserGuard(backend, backend.lock)
+    backend.add_interlock("signal", guard.refusal)  # Ctrl-C refuses the laser from then on
     guard.install()
     try:
         backend.set_angles(args.pan, args.tilt)
