@@ -369,8 +369,8 @@ def make_app(client: ServiceClient, *, token: str, host: str, port: int, push_hz
 
     def refresh() -> None:
         """Fetch the snapshot if it changed, and rebuild the page's copy if it or the refusals did."""
-        reply = client.call("snapshot", since=cache["service_seq"])
         with cache_lock:
+            reply = client.call("snapshot", since=cache["service_seq"])
             if reply["data"]["text"] is not None:
                 cache["service_seq"], cache["service_text"] = reply["data"]["seq"], reply["data"]["text"]
             elif cache["refused"] == refusals.total:
@@ -441,7 +441,10 @@ def make_app(client: ServiceClient, *, token: str, host: str, port: int, push_hz
                 poller.start()
             except RuntimeError:  # started by another request meanwhile
                 pass
-        await asyncio.to_thread(refresh)
+        try:
+            await asyncio.to_thread(refresh)
+        except ServiceUnavailable as e:
+            raise HTTPException(503, {"field": None, "error": str(e)}) from None
 
         async def stream():
             last = -1
