@@ -153,9 +153,13 @@ class Attack:
         bare = {"Content-Type": "application/json"}
         for name, hdrs, want in (("with token", tok, 413), ("without token", bare, 401)):
             for size, chunked in ((10 * MB, False), (100 * MB, True)):
+                t = time.perf_counter()
                 got, sent = http(self.port, "POST", "/api/estop", hdrs, stream_bytes=size, chunked=chunked)
+                took = time.perf_counter() - t
                 self.record("bodies", want, got, f"{size // MB} MB {'streamed' if chunked else 'with length'} "
                             f"{name}", sent)
+                self.phases["bodies"]["max_seconds_to_answer"] = max(
+                    took, self.phases["bodies"].get("max_seconds_to_answer", 0.0))
 
     def streams(self, n: int = 300) -> None:
         socks, statuses = [], []

@@ -284,6 +284,19 @@ def test_a_fit_the_calibration_refuses_is_a_422_naming_why(tmp_path, monkeypatch
     assert svc.fitted is None
 
 
+def test_identical_pairs_are_refused_by_fit_and_nothing_is_saved(tmp_path):
+    svc, _ = _service(tmp_path)
+    pan, tilt = simulated_calibration().angles_for(2.0, 1.5)
+    svc.pairs = [(pan, tilt, 2.0, 1.5)] * 6  # six recordings of one mark
+    c = _client(svc)
+    r = c.post("/api/fit", json={"quick": False})
+    assert r.status_code == 422 and r.json()["detail"]["field"] == "pairs"
+    assert "pairs 1 and 2 are the same mark" in r.json()["detail"]["error"]
+    r = c.post("/api/save")
+    assert r.status_code == 409 and "fit the pairs first" in r.json()["detail"]["error"]
+    assert svc.fitted is None and not (tmp_path / "cal.json").exists()
+
+
 def test_aim_session_ends_after_the_hold(monkeypatch, tmp_path):
     monkeypatch.setattr(service_mod, "AIM_HOLD_S", 0.5)
     svc, made = _service(tmp_path)
