@@ -179,7 +179,8 @@ class TurretService:
         self._seq += 1
 
     def event(self, text: str, level: int = logging.INFO) -> None:
-        log.log(level, "console: %s", text)
+        """Log ``text`` and add it to the page's event list (the last 30)."""
+        log.log(level, "turret service: %s", text)
         with self._lock:
             self.events.append({"wall": time.time(), "text": text})
             self._changed()
@@ -357,9 +358,9 @@ class TurretService:
         except Exception as e:
             with self._lock:
                 self.mode = "idle"
-            self.event(f"{mode} session could not start: {type(e).__name__}: {e}", logging.ERROR)
-            if raise_errors:
+            if raise_errors:  # the caller reports it
                 raise
+            self.event(f"{mode} session could not start: {type(e).__name__}: {e}", logging.ERROR)
             return "not_started"
         self.event(f"{mode} session started" + (f", log {rt.log_path}" if rt.log_path else ""))
         if self.web_lost.is_set():  # lost while it was being built
