@@ -256,8 +256,8 @@ def test_console_off_loopback_refuses_requests_without_the_token(browser, tmp_pa
         page.click("#stop")
         _text_is(page, "#mode", "idle")
         # refusals are counted apart, not in the page's event list
-        page.wait_for_function("() => document.querySelector('#refused').textContent"
-                               ".startsWith('2 (last: refused POST /api/estop from 127.0.0.1: 401 no token')")
+        _text_is(page, "#refused", "2 (last: 401 POST /api/estop)")
+        assert page.get_attribute("#refused", "title").startswith("refused POST /api/estop from 127.0.0.1: 401 no token")
         assert "refused" not in page.inner_text("#events")
     finally:
         assert srv.close() == 0

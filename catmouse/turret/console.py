@@ -151,6 +151,7 @@ class Refusals:
         self.total = 0
         self.by_status: dict[str, int] = {}
         self.last: str | None = None
+        self.last_short: str | None = None
         self._logged_at = 0.0
         self._unlogged = 0
 
@@ -158,6 +159,7 @@ class Refusals:
         self.total += 1
         self.by_status[str(status)] = self.by_status.get(str(status), 0) + 1
         self.last = f"refused {method} {path[:80]} from {who}: {status} {why}"
+        self.last_short = f"{status} {method} {path[:40]}"
         now = time.monotonic()
         if now - self._logged_at >= 1.0:
             more = f" (and {self._unlogged} more since the last line)" if self._unlogged else ""
@@ -167,7 +169,7 @@ class Refusals:
             self._unlogged += 1
 
     def summary(self) -> dict:
-        return {"total": self.total, "by_status": dict(self.by_status), "last": self.last}
+        return {"total": self.total, "by_status": dict(self.by_status), "last": self.last, "last_short": self.last_short}
 
 
 class RateLimit:
