@@ -482,7 +482,7 @@ class LearnedToy(_RebuiltToy):
 
 class NetworkToy(_RebuiltToy):
     """A toy learned by a deep learner of the benchmark (``python -m benchmarks.run --algo
-    ppo|bc|bc_ppo|dqn``) driving the dot: ``--policy run:DIR`` for a run directory with
+    ppo|bc|bc_ppo|dqn|ippo|mappo``: the toy's network) driving the dot: ``--policy run:DIR`` for a run directory with
     ``policy.pt``.
 
     **Loading.** ``policy.json`` describes the saved networks (``agents.nets.write_policy``): the
@@ -514,6 +514,11 @@ class NetworkToy(_RebuiltToy):
       for BC: the same observation always gives the same dot velocity.
     * ``"sample"``: sample even a run evaluated deterministically (not for BC, whose clones
       learned no scale).
+
+    In a run where the cat learned too (IPPO, MAPPO on ``cat_and_mouse-v0``) the evaluation draws
+    the cat's sample first from the same generator, so a sampled toy action comes from the same
+    distribution as the evaluation's, not from the same numbers; ``#mean`` is its most likely
+    action exactly.
     """
 
     ACTIONS = ("eval", "mean", "sample")

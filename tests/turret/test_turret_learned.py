@@ -568,3 +568,40 @@ def test_run_help_lists_every_policy_name_and_every_option_has_help_and_a_defaul
     for name in list(POLICY_NAMES) + list(DEPRECATED_NAMES):
         assert name in text, name
     assert "Deprecated, still accepted: builtin:runaway (now builtin:keep_away)" in text
+
+
+@pytest.mark.parametrize("algo,spec", [("dqn", ""), ("ippo", "#mean"), ("mappo", "#mean")])
+def test_a_toy_of_a_run_where_the_cat_learned_too(algo, spec):
+    """cat_and_mouse-v0 (discrete, kinematic; both agents learned) without furniture: the toy's
+    network (DQN's greedy Q-net, IPPO's and MAPPO's actor played at its most likely action) picks
+    the evaluation policy's action for the toy on the env's own observation, which the adapter
+    rebuilds bit for bit; its velocity levels are the env's. (Sampled, IPPO's and MAPPO's
+    evaluation draws the cat's action first from the same generator: the toy's draws are from
+    the same distribution, not the same numbers.)"""
+    pytest.importorskip("torch")
+    task = get_task("cat_and_mouse-v0")
+    run = ROOT / "results" / "cat_and_mouse-v0" / algo / "seed_0"
+    from catmouse.env import parallel_env
+
+    env = parallel_env(**{**task.env, "layout": "empty"})
+    stepper = task.make_stepper(env)
+    ref = get_algorithm(algo).load_policy(run, task)
+    ref.stochastic = False
+    toy = load_policy(f"run:{run}{spec}", rng=np.random.default_rng(0))
+    assert not toy.stochastic
+    toy.prepare((4.0, 3.0), 1, env.config.dt)
+    steps = 0
+    for seed in (3, 11):
+        obs, _ = stepper.reset(seed=seed)
+        toy.reset(seed)
+        for _ in range(60):
+            acts = ref.act(obs)
+            toy.act_world(env.world)
+            assert np.array_equal(toy.last_obs, obs["mouse_0"]) and toy.last_action == acts["mouse_0"]
+            obs, _, term, trunc, _ = stepper.step(acts)
+            assert toy.level == (env.world.level_x[-1], env.world.level_y[-1])
+            steps += 1
+            if any(term.values()) or any(trunc.values()):
+                break
+    assert steps >= 30  # (the DQN toy is caught early)
+    env.close()
