@@ -335,16 +335,25 @@ def cmd_sim_calibration(args) -> int:
 
 def _backend_args(r: argparse.ArgumentParser) -> None:
     g = r.add_argument_group("backend wiring")
-    g.add_argument("--actuation-range", type=float, default=180.0, help="servo travel (deg) for min-us..max-us (default: %(default)s)")
-    g.add_argument("--min-us", type=float, default=500.0, help="servo pulse (us) at one end of the travel (default: %(default)s)")
-    g.add_argument("--max-us", type=float, default=2500.0, help="servo pulse (us) at the other end (default: %(default)s)")
-    g.add_argument("--pan-channel", type=int, default=0, help="servokit: PCA9685 channel of the pan servo (default: %(default)s)")
-    g.add_argument("--tilt-channel", type=int, default=1, help="servokit: PCA9685 channel of the tilt servo (default: %(default)s)")
-    g.add_argument("--laser-channel", type=int, default=2, help="servokit: PCA9685 channel switching the laser (default: %(default)s)")
+    g.add_argument("--actuation-range", type=float, default=180.0,
+                   help="servo travel (deg) for min-us..max-us (default: %(default)s)")
+    g.add_argument("--min-us", type=float, default=500.0,
+                   help="servo pulse (us) at one end of the travel (default: %(default)s)")
+    g.add_argument("--max-us", type=float, default=2500.0,
+                   help="servo pulse (us) at the other end (default: %(default)s)")
+    g.add_argument("--pan-channel", type=int, default=0,
+                   help="servokit: PCA9685 channel of the pan servo (default: %(default)s)")
+    g.add_argument("--tilt-channel", type=int, default=1,
+                   help="servokit: PCA9685 channel of the tilt servo (default: %(default)s)")
+    g.add_argument("--laser-channel", type=int, default=2,
+                   help="servokit: PCA9685 channel switching the laser (default: %(default)s)")
     g.add_argument("--i2c-address", default="0x40", help="servokit: the PCA9685's I2C address (default: %(default)s)")
-    g.add_argument("--pan-pin", type=int, default=17, help="pigpio/gpiozero: BCM GPIO of the pan servo (default: %(default)s)")
-    g.add_argument("--tilt-pin", type=int, default=18, help="pigpio/gpiozero: BCM GPIO of the tilt servo (default: %(default)s)")
-    g.add_argument("--laser-pin", type=int, default=27, help="pigpio/gpiozero: BCM GPIO switching the laser (default: %(default)s)")
+    g.add_argument("--pan-pin", type=int, default=17,
+                   help="pigpio/gpiozero: BCM GPIO of the pan servo (default: %(default)s)")
+    g.add_argument("--tilt-pin", type=int, default=18,
+                   help="pigpio/gpiozero: BCM GPIO of the tilt servo (default: %(default)s)")
+    g.add_argument("--laser-pin", type=int, default=27,
+                   help="pigpio/gpiozero: BCM GPIO switching the laser (default: %(default)s)")
     g.add_argument("--pigpio-host", default="localhost", help="pigpio: the pigpiod host (default: %(default)s)")
     g.add_argument("--pigpio-port", type=int, default=8888, help="pigpio: the pigpiod port (default: %(default)s)")
     g.add_argument("--serial-port", default="/dev/ttyUSB0", help="serial: the ESP32's device (default: %(default)s)")
@@ -367,14 +376,17 @@ def _session_args(r: argparse.ArgumentParser, console: bool) -> None:
                    "sessions are <name>_play1, <name>_aim1, ...)")
     r.add_argument("--calibration", default=None, help="the calibration JSON (the console's fits start from it; "
                    "default: the simulated turret's with --backend sim, else required)")
-    r.add_argument("--max-residual", type=float, default=0.05, help="refuse a calibration worse than this (m) (default: %(default)s)")
+    r.add_argument("--max-residual", type=float, default=0.05,
+                   help="refuse a calibration worse than this (m) (default: %(default)s)")
     r.add_argument("--safety", default=None, help="JSON file overriding SafetyConfig fields (default: none, "
                    "SafetyConfig's defaults)")
     r.add_argument("--state", default=None, help="session-budget state file (rest enforcement across runs; "
                    "default: none with --backend sim, else $XDG_STATE_HOME/catmouse/turret_session.json)")
     r.add_argument("--cats", type=int, default=1, help="number of cats tracked, cat_0 ... (default: %(default)s)")
-    r.add_argument("--seed", type=int, default=0, help="seed of the policy's and the simulated cat's draws (default: %(default)s)")
-    r.add_argument("--dot-speed", type=float, default=4.0, help="dot speed (m/s) at action magnitude 1 (default: %(default)s)")
+    r.add_argument("--seed", type=int, default=0,
+                   help="seed of the policy's and the simulated cat's draws (default: %(default)s)")
+    r.add_argument("--dot-speed", type=float, default=4.0,
+                   help="dot speed (m/s) at action magnitude 1 (default: %(default)s)")
     if not console:
         r.add_argument("--fast", action="store_true", help="simulated time (sim backend, sim/replay source; "
                        "default: real time)")
