@@ -281,6 +281,7 @@ class TurretService:
                 raise ConsoleConflict("the servos are still moving: wait until the dot stops")
             pair = (float(v.pan), float(v.tilt), float(x), float(y))
             self.pairs.append(pair)
+            self.fitted = None  # a fit of the earlier pairs is not a fit of these
             self._aim_last = self.clock()
             self._changed()
         self.event(f"pair {len(self.pairs)}: pan {pair[0]:.2f} tilt {pair[1]:.2f} -> ({x:.3f}, {y:.3f}) m")
@@ -294,15 +295,22 @@ class TurretService:
         self.event("pairs cleared")
 
     def fit(self, quick: bool) -> dict:
-        """Fit the recorded pairs (:class:`CalibrationError` when they cannot be fitted)."""
+        """Fit the recorded pairs (:class:`CalibrationError` when they cannot be fitted; then there
+        is nothing to save until a fit succeeds)."""
         with self._lock:
             pairs = list(self.pairs)
+            self.fitted = None
+            self._changed()
         cal = fit_calibration([p[:2] for p in pairs], [p[2:] for p in pairs], self.initial, level=quick)
         with self._lock:
+            if list(self.pairs) != pairs:
+                raise ConsoleConflict("the pairs changed during the fit: fit again")
             self.fitted = cal
             self._changed()
+        promise = cal.fit.floor_error_m
         self.event(f"fit of {len(pairs)} pairs ({cal.fit.method}): rms {cal.fit.rms_m * 1000:.1f} mm, "
-                   f"max {cal.fit.max_m * 1000:.1f} mm")
+                   f"max {cal.fit.max_m * 1000:.1f} mm"
+                   + ("" if promise is None else f", worst floor error {promise * 100:.1f} cm"))
         return cal.fit.to_dict()
 
     def save(self) -> dict:

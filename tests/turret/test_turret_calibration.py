@@ -343,6 +343,27 @@ def test_console_fit_refuses_degenerate_pairs_and_save_has_nothing(tmp_path, nam
     assert svc.save()["in_use"] is True and load_calibration(tmp_path / "cal.json").fit.floor_error_m < 0.07
 
 
+def test_console_a_refused_fit_after_a_good_one_leaves_nothing_to_save(tmp_path):
+    """Save writes the fit of the pairs on the list, or nothing: a refused refit (or a new pair)
+    drops the earlier fit, so Save cannot write it beside a pairs CSV it does not match."""
+    service = pytest.importorskip("catmouse.turret.service")
+
+    truth = _truth()
+    svc = service.TurretService(lambda *a: None, _guess(truth), _guess(truth), tmp_path / "cal.json")
+    angles = _measure(truth, POINTS, np.random.default_rng(0))
+    svc.pairs = [(float(a[0]), float(a[1]), float(x), float(y)) for a, (x, y) in zip(angles, POINTS)]
+    svc.fit(quick=False)
+    assert svc.fitted is not None
+    angles, marks, match = _degenerate("identical")
+    svc.pairs = [(float(a[0]), float(a[1]), float(x), float(y)) for a, (x, y) in zip(angles, marks)]
+    with pytest.raises(CalibrationError, match=match):
+        svc.fit(quick=False)
+    assert svc.fitted is None
+    with pytest.raises(service.ConsoleConflict, match="nothing to save"):
+        svc.save()
+    assert not (tmp_path / "cal.json").exists()
+
+
 @pytest.mark.slow
 def test_the_promise_holds_for_most_noisy_fits():
     """100 fits of the 8 marks with the servo's resolution as noise (uniform ±0.25°): the true worst
