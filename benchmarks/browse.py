@@ -58,6 +58,9 @@ def tree(results: Path) -> dict:
                     "figures": [_rel(results, f) for f in entries if f.suffix in FIGURES],
                     "files": [f.name for f in entries if f.is_file()],
                 })
+            for seed, why in g["damaged"]:
+                runs.append({"id": _rel(results, tdir / algo / f"seed_{seed}"), "seed": seed, "finished": False,
+                             "damaged": why, "figures": [], "files": []})
             algos.append({"name": algo, "seeds": len(g["evals"]), "cells": cells, "runs": runs})
         tasks.append({
             "name": task, "columns": [c[1] for c in COLUMNS] + [f"return {a}" for a in learners], "algos": algos,

@@ -25,6 +25,7 @@ import argparse
 import json
 import math
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -57,8 +58,21 @@ def _order(algo: str):
     return (ORDER.index(algo) if algo in ORDER else len(ORDER) + algo.startswith("scripted"), algo)
 
 
+def _read_json(path: Path) -> dict:
+    """A JSON object from ``path``, or a ValueError naming the file and what is wrong."""
+    try:
+        doc = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise ValueError(f"{path}: cannot be read as JSON: {e}") from None
+    if not isinstance(doc, dict):
+        raise ValueError(f"{path}: not a JSON object")
+    return doc
+
+
 def collect(results: Path) -> dict:
-    """task -> algo folder -> {"seeds": [...], "evals": [...], "configs": [...], "unfinished": [...]}."""
+    """task -> algo folder -> {"seeds": [...], "evals": [...], "configs": [...], "unfinished": [...],
+    "damaged": [(seed, why), ...]}. A run whose config.json or eval.json cannot be read is left out
+    of the figures, listed under "damaged" and warned about (a damaged file never stops the report)."""
     out = {}
     for cfg_path in sorted(results.glob("*/*/seed_*/config.json")):
         run_dir = cfg_path.parent
@@ -67,14 +81,21 @@ def collect(results: Path) -> dict:
             seed = int(run_dir.name.split("_", 1)[1])
         except ValueError:
             continue
-        g = out.setdefault(task, {}).setdefault(algo, {"seeds": [], "evals": [], "configs": [], "unfinished": []})
-        cfg = json.loads(cfg_path.read_text())
+        g = out.setdefault(task, {}).setdefault(
+            algo, {"seeds": [], "evals": [], "configs": [], "unfinished": [], "damaged": []})
         ev_path = run_dir / "eval.json"
-        if not ev_path.exists():
+        try:
+            cfg = _read_json(cfg_path)
+            ev = _read_json(ev_path) if ev_path.exists() else None
+        except ValueError as e:
+            warnings.warn(str(e), stacklevel=2)
+            g["damaged"].append((seed, str(e)))
+            continue
+        if ev is None:
             g["unfinished"].append(seed)
             continue
         g["seeds"].append(seed)
-        g["evals"].append(json.loads(ev_path.read_text()))
+        g["evals"].append(ev)
         g["configs"].append(cfg)
     return {t: {a: groups[a] for a in sorted(groups, key=_order)} for t, groups in sorted(out.items())}
 

@@ -83,7 +83,8 @@ FILES = {  # /files/<this>: the status
     "%2ftmp%2fsecret.txt": 404, "/etc/passwd": 404, "link.txt": 404, "task-v0/linked_run/config.json": 404,
     "task-v0": 404, "missing.png": 404,
     "a%00b": 400, "%00": 400, "a%09b": 400,
-    "a%0ab": 404,  # a newline: Starlette's route pattern does not match it (its own 404) "x" * 5000: 400, "a/" * 600: 400, "%e2%80%8f" * 2000: 400,
+    "a%0ab": 404,  # a newline: Starlette's route pattern does not match it (its own 404)
+    "x" * 5000: 400, "a/" * 600: 400, "%e2%80%8f" * 2000: 400,
 }
 
 
@@ -300,3 +301,20 @@ def test_serve_refuses_a_cache_inside_the_results_tree(tree, capsys):
     assert report.main(["--serve", "--results", str(tree), "--port", "0", "--cache", str(tree / "replays")]) == 2
     assert f"the replay cache {tree / 'replays'} is inside the results tree {tree}" in capsys.readouterr().err
     assert not (tree / "replays").exists()
+
+
+def test_a_damaged_eval_or_config_is_listed_not_a_500(tree):
+    """A run whose eval.json or config.json is not JSON shows in the tree as damaged, naming the
+    file; the rest of the tree is served."""
+    run = tree / RUN
+    (run / "eval.json").write_text('{"metrics": ')  # truncated
+    other = tree / "task-v0" / "algo" / "seed_1"
+    other.mkdir()
+    (other / "config.json").write_bytes(b"\xff\xfe")
+    with pytest.warns(UserWarning, match="cannot be read as JSON"):
+        r = client(make_app(tree, tree.parent / "cache")).get("/api/tree")
+    assert r.status_code == 200
+    runs = {x["seed"]: x for t in r.json()["tasks"] for a in t["algos"] for x in a["runs"]}
+    assert set(runs) == {0, 1}
+    assert "eval.json: cannot be read as JSON" in runs[0]["damaged"]
+    assert "config.json: cannot be read as JSON" in runs[1]["damaged"]
