@@ -74,11 +74,16 @@ class RenderCancelled(Exception):
     """A replay stopped before its end: nobody waits for it any more, or the server is stopping."""
 
 
+MAX_FRAMES = 300
+"""Frames of the longest replay (a 300 s replay is drawn at 1 frame a second): one render holds
+them all in memory before it writes the GIF."""
+
+
 def replay_gif(run_dir: Path, out: Path, episode: int = 0, max_seconds: float = 30.0, fps: float = 10.0,
                cancel: threading.Event | None = None) -> Path:
     """Render one evaluation episode of a run's saved policy to ``out`` (a GIF): held-out env seed
     ``episode`` of the run's evaluation seeds, the first ``max_seconds`` of it, at most ``fps``
-    frames per simulated second. Raises :class:`RenderCancelled` (writing nothing) once ``cancel``
+    frames per simulated second and at most :data:`MAX_FRAMES` in all. Raises :class:`RenderCancelled` (writing nothing) once ``cancel``
     is set; it is checked at every control step."""
     from benchmarks.registry import get_algorithm
     from benchmarks.tasks import eval_env_seeds, get_task
@@ -102,7 +107,8 @@ def replay_gif(run_dir: Path, out: Path, episode: int = 0, max_seconds: float = 
         obs, _ = stepper.reset(seed=seed)
         policy.reset(seed)
         hz = env.config.control_hz
-        every = max(1, int(round(hz / fps)))
+        # at most MAX_FRAMES frames in memory (each ~1.4 MB): a long replay is drawn at a lower rate
+        every = max(1, int(round(hz / fps)), math.ceil(max_seconds * hz / MAX_FRAMES))
         frames, steps = [env.render()], 0
         while env.agents and steps < max_seconds * hz:
             if cancel is not None and cancel.is_set():

@@ -270,8 +270,10 @@ def test_a_render_is_cancelled_when_its_client_leaves(tree, tmp_path):
 
 # ------------------------------------------------------------------ the real renderer
 @pytest.mark.skipif(not (COMMITTED / "config.json").exists(), reason="the committed results are not here")
-def test_real_replay_of_a_committed_run_and_an_unfinished_one(tmp_path):
+def test_real_replay_of_a_committed_run_and_an_unfinished_one(tmp_path, monkeypatch):
     from PIL import Image
+
+    from benchmarks import browse
 
     results = tmp_path / "results"
     run = results / "cat_and_mouse-v0" / "qlearning" / "seed_0"
@@ -288,6 +290,9 @@ def test_real_replay_of_a_committed_run_and_an_unfinished_one(tmp_path):
     with Image.open(gif) as im:
         assert im.format == "GIF" and im.n_frames > 5
     assert bad.status_code == 422 and "cannot replay cat_and_mouse-v0/qlearning/seed_1" in bad.json()["detail"]["error"]
+    monkeypatch.setattr(browse, "MAX_FRAMES", 5)  # 2 s at 10 Hz: every 4th step, 6 frames at most
+    with Image.open(replay_gif(run, tmp_path / "few.gif", 0, 2.0)) as im:
+        assert 2 <= im.n_frames <= 6
     cancel = threading.Event()
     cancel.set()
     with pytest.raises(RenderCancelled, match="cancelled"):
