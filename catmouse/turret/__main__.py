@@ -97,7 +97,7 @@ def _make_source(spec: str, args, cal, cat_ids):
     if kind == "sim" and not rest:
         from catmouse.turret.sim_source import make_sim_source
         return make_sim_source(args.hz, arena=(cal.arena.width, cal.arena.height), prohibited=cal.arena.prohibited,
-                               seed=args.seed, n_cats=len(cat_ids), cat=args.sim_cat,
+                               seed=args.seed, n_cats=len(cat_ids), cat=args.sim_cat, layout=args.sim_layout,
                                max_seconds=(args.duration or 3600.0) + 10)
     if kind == "replay" and rest:
         from catmouse.turret.sources import ReplaySource
@@ -394,6 +394,10 @@ def _session_args(r: argparse.ArgumentParser, console: bool) -> None:
                    "(1-99, needs root/CAP_SYS_NICE) for less jitter (default: normal scheduling)")
     r.add_argument("--sim-cat", default="stalker", help="the scripted cat of --cat-source sim (stalker, chaser, "
                    "playmeow, greedy)" + " (default: %(default)s)")
+    r.add_argument("--sim-layout", default="empty", choices=("empty", "living_room"),
+                   help="the simulated room's furniture for --cat-source sim (the cat walks around it; the "
+                   "turret knows none): living_room is the room the playmeow_dot-v1 dots trained in "
+                   "(default: %(default)s)")
     _backend_args(r)
 
 
