@@ -295,7 +295,7 @@ class Console:
         self.out = logs / "console.out"
         cat = still_cat_log(logs / "still_cat")  # a cat that never leaves: the session runs until stopped
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "catmouse.turret", "console", "--policy", "builtin:runaway", "--backend", "sim",
+            [sys.executable, "-m", "catmouse.turret", "console", "--policy", "builtin:keep_away", "--backend", "sim",
              "--cat-source", f"replay:{cat}", "--port", "0", "--log", str(logs), "--name", "attack",
              "--calibration-out", str(logs / "cal.json"),
              *([] if rt_priority is None else ["--rt-priority", str(rt_priority)])],

@@ -112,7 +112,7 @@ def _still_cat_log(path, seconds=300.0, x=3.6, y=2.6):
     return Path(str(path) + ".csv")
 
 
-def _console(tmp_path, *extra, cat_source="sim", policy="builtin:runaway"):
+def _console(tmp_path, *extra, cat_source="sim", policy="builtin:keep_away"):
     return Served(["catmouse.turret", "console", "--policy", policy, "--backend", "sim", "--cat-source", cat_source,
                    "--log", str(tmp_path / "logs"), "--name", "c", "--port", "0",
                    "--calibration-out", str(tmp_path / "cal.json"), *extra], tmp_path, "console")

@@ -345,7 +345,7 @@ class _Command:
         root = Path(__file__).resolve().parents[2]
         self.out = tmp_path / "out.txt"
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "catmouse.turret", "console", "--policy", "builtin:runaway", "--backend", "sim",
+            [sys.executable, "-m", "catmouse.turret", "console", "--policy", "builtin:keep_away", "--backend", "sim",
              "--cat-source", "sim", "--port", "0", "--log", str(tmp_path), "--name", "c",
              "--calibration-out", str(tmp_path / "cal.json"), *extra],
             cwd=root, stdout=self.out.open("w"), stderr=subprocess.STDOUT,
@@ -416,12 +416,12 @@ def test_the_web_process_dying_ends_the_session_and_the_command(tmp_path):
 
 def test_console_command_refuses_bad_options_before_serving(tmp_path, capsys):
     base = ["console", "--backend", "sim", "--cat-source", "sim", "--calibration-out", str(tmp_path / "c.json")]
-    assert cli.main([*base, "--policy", "builtin:runaway", "--port", "99999"]) == 2
+    assert cli.main([*base, "--policy", "builtin:keep_away", "--port", "99999"]) == 2
     assert "cannot listen on 127.0.0.1:99999" in capsys.readouterr().err
     assert cli.main([*base, "--policy", "nope:x", "--port", "0"]) == 2
     assert "policy nope:x" in capsys.readouterr().err
     with pytest.raises(SystemExit) as e:
-        cli.main([*base, "--policy", "builtin:runaway", "--token", ""])
+        cli.main([*base, "--policy", "builtin:keep_away", "--token", ""])
     assert e.value.code == 2 and "argument --token: must not be empty" in capsys.readouterr().err
 
 

@@ -40,7 +40,7 @@ def _cat_log(path, seconds=30.0):
     return Path(str(path) + ".csv")
 
 
-def _runtime(tmp_path, policy="scripted:runaway", duration=20.0, source=None, backend=None, cal=None, **kw):
+def _runtime(tmp_path, policy="builtin:keep_away", duration=20.0, source=None, backend=None, cal=None, **kw):
     cal = cal or simulated_calibration()
     clock = FakeClock()
     src = source or ReplaySource(_cat_log(tmp_path / "cat"))
