@@ -32,6 +32,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import platform
 import random
 import re
 import select
@@ -420,7 +421,8 @@ def run_attack(random_n: int = 2000, streams: int = 300, rounds: int = 1, slow: 
         "command": " ".join(["python -m benchmarks.turret_attack", *sys.argv[1:]]) if __name__ == "__main__" else None,
         "config": {"random_requests": random_n, "event_stream_clients": streams, "rounds": rounds, "slow_body": slow,
                    "seed": seed, "client_nice": client_nice, "rt_priority": rt_priority, "cpus": os.cpu_count(),
-                   "load_average_at_end": os.getloadavg()},
+                   "load_average_at_end": os.getloadavg(), "date": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+                   "processor": platform.processor() or platform.machine()},
         "attack_seconds": attack_s, "total_seconds": time.monotonic() - t_start,
         "phases": phases,
         "requests_sent": sum(p["requests"] for p in phases.values()),

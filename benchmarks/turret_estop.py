@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import platform
 import subprocess
 import sys
@@ -36,6 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
+from benchmarks.io import check_output
 from catmouse.data.atomic import write_json_atomic
 from catmouse.turret.backends import SimulatedServos
 from catmouse.turret.calibration import simulated_calibration
@@ -190,16 +192,25 @@ def estop_cycles(cycles: int, hz: float = 500.0, seed: int = 0, hold_periods: fl
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m benchmarks.turret_estop", description=__doc__.split("\n")[0])
-    ap.add_argument("--cycles", type=int, default=10000)
-    ap.add_argument("--hz", type=float, default=500.0, help="loop rate (1..500)")
-    ap.add_argument("--hold", type=float, default=1.5, help="periods the latch is held before the reset")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--write-ms", type=float, default=0.5, help="time a servo command takes, in the lock (ms)")
+    ap.add_argument("--cycles", type=int, default=10000, help="e-stop/reset cycles (default: %(default)s)")
+    ap.add_argument("--hz", type=float, default=500.0, help="loop rate, 1..500 (default: %(default)s)")
+    ap.add_argument("--hold", type=float, default=1.5,
+                    help="periods the latch is held before the reset (default: %(default)s)")
+    ap.add_argument("--seed", type=int, default=0, help="seed of the e-stop times (default: %(default)s)")
+    ap.add_argument("--write-ms", type=float, default=0.5,
+                    help="time a servo command takes, in the lock, in ms (default: %(default)s)")
     ap.add_argument("--baseline", action="store_true",
                     help="the e-stop as it was (no backend gate, laser off only if the lock is free)")
-    ap.add_argument("--out", type=Path, default=Path("runs"), help="folder for turret_estop.json (default runs/)")
-    ap.add_argument("--no-write", action="store_true")
+    ap.add_argument("--out", type=Path, default=Path("runs"), help="folder for turret_estop.json (default: runs/)")
+    ap.add_argument("--reference", action="store_true",
+                    help="allow --out inside results/ (the committed figures: --out results/turret)")
+    ap.add_argument("--no-write", action="store_true", help="print the figures only")
     a = ap.parse_args(argv)
+    try:
+        check_output(a.out, a.reference)
+    except ValueError as e:
+        ap.error(str(e))
+    started = {"date": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "load_avg_1_5_15": list(os.getloadavg())}
     logging.getLogger("catmouse.turret").setLevel(logging.ERROR)  # one warning per e-stop and reset
     res = estop_cycles(a.cycles, hz=a.hz, seed=a.seed, hold_periods=a.hold, write_s=a.write_ms / 1e3,
                        baseline=a.baseline)
@@ -210,7 +221,8 @@ def main(argv: list[str] | None = None) -> int:
     except (OSError, subprocess.SubprocessError):
         commit = None
     res["machine"] = {"python": platform.python_version(), "platform": platform.platform(),
-                      "processor": platform.processor() or platform.machine(), "git_commit": commit}
+                      "processor": platform.processor() or platform.machine(), "cores": os.cpu_count(),
+                      "git_commit": commit, **started}
     if not a.no_write:
         name = "turret_estop_baseline.json" if a.baseline else "turret_estop.json"
         path = write_json_atomic(a.out / name, res)
