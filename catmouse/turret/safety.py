@@ -41,25 +41,29 @@ or an emergency stop from another thread falls between two ticks, never inside o
 itself is gated again at the backend (:meth:`~catmouse.turret.backends.ServoBackend.laser`), where
 the runtime checks :attr:`SafetyLayer.latched` under the backend's lock before every laser-on write.
 
+:meth:`SafetyLayer.step` runs these as named stages, in this order: :meth:`~SafetyLayer._advance_clock`,
+:meth:`~SafetyLayer._track_cats`, :meth:`~SafetyLayer._check_target`, :meth:`~SafetyLayer._check_command_age`,
+:meth:`~SafetyLayer._check_feedback`, :meth:`~SafetyLayer._check_stops`, :meth:`~SafetyLayer._place_target`,
+:meth:`~SafetyLayer._check_large_move`, :meth:`~SafetyLayer._limit_slew`, :meth:`~SafetyLayer._decide_laser`,
+:meth:`~SafetyLayer._check_sweep`, :meth:`~SafetyLayer._record_reasons`; each says which reasons it adds.
+
 Nothing here imports hardware libraries, pymunk or the env. Every function is pure except
-:class:`SafetyLayer` and :class:`SessionBudget`, whose state is explicit and whose time is passed in.
+:class:`SafetyLayer`, whose state is explicit and whose time is passed in. The session budget is
+:class:`~catmouse.turret.budget.SessionBudget` (re-exported here).
 """
 
 from __future__ import annotations
 
-import json
 import logging
 import math
-import os
 import threading
-import time
 from dataclasses import dataclass
-from pathlib import Path
-from typing import Callable, Iterable, Sequence
+from typing import Iterable, Sequence
 
 import numpy as np
 
-from catmouse.config import HEAD_KEEP_OUT
+from catmouse.core.config import HEAD_KEEP_OUT
+from catmouse.turret.budget import SessionBudget
 from catmouse.turret.calibration import Calibration
 from catmouse.turret.geometry import Unreachable, aim_solutions, beam, beam_origin_many
 
@@ -143,7 +147,7 @@ class SafetyConfig:
 
     Attributes:
         keepout_radius: the dot stays this far (m, on the floor) from the centre of a cat's head
-            (``catmouse.config.HEAD_KEEP_OUT``, the simulator's ``head_keep_out`` too).
+            (``catmouse.core.config.HEAD_KEEP_OUT``, the simulator's ``head_keep_out`` too).
         head_offset: distance (m) from the tracked point to the head centre; added to the radii
             when the heading is unknown.
         head_height: height (m) of the head-sphere centre above the floor.
@@ -299,92 +303,6 @@ class _Head:
     r_floor: float
     z: float
     r_sphere: float
-
-
-# ------------------------------------------------------------------------------------------------
-# Session budget
-# ------------------------------------------------------------------------------------------------
-
-
-class SessionBudget:
-    """At most ``limit_s`` of session, then ``rest_s`` of rest (PlayMeow §IV-F).
-
-    Time is the caller's ``now`` (s). With ``state_path`` the budget survives restarts: a run that
-    starts less than ``rest_s`` after the previous one ended continues its session time, and a rest
-    in progress is kept (restarting the program does not skip it). ``wall_clock`` is only used to
-    measure the time between runs.
-    """
-
-    def __init__(self, limit_s: float = 1200.0, rest_s: float = 600.0, state_path: str | os.PathLike | None = None,
-                 wall_clock: Callable[[], float] = time.time, save_every_s: float = 5.0) -> None:
-        self.limit_s, self.rest_s = float(limit_s), float(rest_s)
-        self.state_path = None if state_path is None else Path(state_path)
-        self.wall_clock = wall_clock
-        self.save_every_s = save_every_s
-        self.active_s = 0.0
-        self._rest_left_at_start = 0.0
-        self._rest_until: float | None = None
-        self._last_now: float | None = None
-        self._last_save = -math.inf
-        if self.state_path is not None and self.state_path.exists():
-            try:
-                st = json.loads(self.state_path.read_text())
-                elapsed = max(0.0, self.wall_clock() - float(st["saved_wall"]))
-                rest_left = float(st.get("rest_left_s", 0.0)) - elapsed
-                if rest_left > 0:
-                    self._rest_left_at_start = rest_left
-                elif float(st.get("rest_left_s", 0.0)) > 0 or elapsed >= self.rest_s:
-                    self.active_s = 0.0
-                else:
-                    self.active_s = float(st.get("active_s", 0.0))
-            except (ValueError, KeyError, TypeError, OSError) as e:
-                raise ValueError(f"session state file {self.state_path} is unreadable ({e}); delete it to start afresh") from None
-
-    @property
-    def resting(self) -> bool:
-        return self._rest_until is not None
-
-    def rest_left(self, now: float) -> float:
-        """Seconds of the rest in force still to go at ``now`` (0 when not resting)."""
-        return 0.0 if self._rest_until is None else max(0.0, self._rest_until - now)
-
-    def tick(self, now: float) -> str | None:
-        """Advance to ``now``; the reason the laser must be off, or ``None``."""
-        if self._last_now is None:
-            self._last_now = now
-            if self._rest_left_at_start > 0:
-                self._rest_until = now + self._rest_left_at_start
-        dt = min(max(now - self._last_now, 0.0), 1.0)
-        self._last_now = now
-        if self._rest_until is not None:
-            if now >= self._rest_until:
-                self._rest_until = None
-                self.active_s = 0.0
-                self._save(now, force=True)
-            else:
-                self._save(now)
-                return "resting"
-        self.active_s += dt
-        if self.active_s >= self.limit_s:
-            self._rest_until = now + self.rest_s
-            self._save(now, force=True)
-            return "session_limit"
-        self._save(now)
-        return None
-
-    def _save(self, now: float, force: bool = False) -> None:
-        if self.state_path is None or (not force and now - self._last_save < self.save_every_s):
-            return
-        self._last_save = now
-        rest_left = 0.0 if self._rest_until is None else max(0.0, self._rest_until - now)
-        st = {"saved_wall": self.wall_clock(), "active_s": self.active_s, "rest_left_s": rest_left}
-        tmp = self.state_path.with_name(self.state_path.name + ".tmp")
-        tmp.write_text(json.dumps(st))
-        os.replace(tmp, self.state_path)
-
-    def close(self) -> None:
-        if self._last_now is not None:
-            self._save(self._last_now, force=True)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -736,7 +654,9 @@ class SafetyLayer:
     def step(self, now: float, target: tuple[float, float] | None, fixes: Sequence[CatFix] = (), *,
              laser: bool = True, command_time: float | None = None,
              current: tuple[float, float] | None = None) -> SafetyDecision:
-        """One tick. See the module docstring for what is enforced.
+        """One tick. See the module docstring for what is enforced; each stage below says what it
+        decides and which reasons it adds to ``why`` (reason → detail, in the order added, which
+        is the order of ``decision.reasons``).
 
         Args:
             now: the runtime clock (s); must not go backwards.
@@ -747,13 +667,33 @@ class SafetyLayer:
             current: where the servos are (servo degrees), if the backend knows; the slew limit and
                 the sweep check start there, else at the last command.
         """
-        with self._lock:
-            return self._step(now, target, fixes, laser, command_time, current)
+        with self._lock:  # an e-stop or reset from another thread falls between two ticks
+            why: dict[str, str] = {}
+            now, dt = self._advance_clock(now, why)  # from here on, the clock the layer uses
+            heads = self._track_cats(now, fixes, why)
+            # the command: what the policy asks for, how old it is, where the servos say they are
+            tgt = self._check_target(now, target, why)
+            home = self._check_command_age(now, command_time, why)
+            current = self._check_feedback(current, why)
+            home |= self._check_stops(now, why)  # always called: the budget ticks every tick
+            # where to aim, and how far the servos go this tick
+            aim_pt, desired = self._place_target(tgt, heads, home, why)
+            start = current if current is not None else self._cmd
+            self._check_large_move(start, desired, aim_pt, why)
+            cmd = self._limit_slew(desired, dt, why)
+            # the beam we really command, and its sweep from where the servos are
+            dot = self.cal.floor_point(*cmd)
+            laser_on = self._decide_laser(laser, aim_pt, why) and self._check_sweep(start, cmd, heads, why)
+            reasons = self._record_reasons(now, why)
+            return SafetyDecision(cmd[0], cmd[1], laser_on, aim_pt, dot, reasons, home)
 
-    def _step(self, now, target, fixes, laser, command_time, current) -> SafetyDecision:
-        cfg, cal = self.cfg, self.cal
-        why: dict[str, str] = {}
-        home = False
+    # -- the stages of a step, in order ----------------------------------------------------------
+    def _advance_clock(self, now, why: dict[str, str]) -> tuple[float, float]:
+        """The clock this tick uses and the tick's length ``dt`` (s, at most ``max_dt``; 0 on the
+        first tick). A clock that is not a number or goes backwards holds the last one
+        (``invalid_clock``; a non-finite number also latches ``non_finite_input``). The first tick
+        starts the ``cat_lost_s`` deadline for cats never seen."""
+        cfg = self.cfg
         if not _isfinite_num(now):
             if isinstance(now, (int, float)) and not isinstance(now, bool):
                 self._latch(None, "non_finite_input", f"now={now!r}")
@@ -768,64 +708,99 @@ class SafetyLayer:
         if self._first_seen_deadline is None:
             self._first_seen_deadline = now_eff + cfg.cat_lost_s
         self._last_now = now_eff
+        return now_eff, dt
 
-        self._ingest_now(now_eff, fixes)
+    def _track_cats(self, now: float, fixes: Sequence[CatFix], why: dict[str, str]) -> list[_Head]:
+        """Take in this tick's fixes (and report the problems of those :meth:`ingest` took in
+        since the last tick), then the keep-out geometry of every cat (:meth:`_heads`). Reasons:
+        ``invalid_fix``, ``stale_fix``, ``cat_unseen`` (laser off this tick); ``non_finite_input``,
+        ``tracker_jump``, ``cat_lost`` (latched)."""
+        self._ingest_now(now, fixes)
         for k, v in self._pending_why.items():
             why.setdefault(k, v)
         self._pending_why = {}
-        heads = self._heads(now_eff, why)
+        return self._heads(now, why)
 
-        # the command itself
-        tgt = None
+    def _check_target(self, now: float, target, why: dict[str, str]) -> tuple[float, float] | None:
+        """The policy's target as two floats, or ``None`` when there is none (``no_target``), it is
+        not a pair of numbers or lies beyond ``max_abs_coord`` (``invalid_target``), or it is not
+        finite (latches ``non_finite_input``)."""
         if target is None:
             why["no_target"] = ""
+            return None
+        try:
+            tx, ty = target
+        except (TypeError, ValueError):
+            why["invalid_target"] = f"target {target!r} is not a pair"[:120]
+            return None
+        if isinstance(tx, bool) or isinstance(ty, bool) or not isinstance(tx, (int, float, np.floating)) \
+                or not isinstance(ty, (int, float, np.floating)):
+            why["invalid_target"] = f"target {target!r} is not numeric"[:120]
+        elif not (math.isfinite(tx) and math.isfinite(ty)):
+            self._latch(now, "non_finite_input", f"target {target!r}")
+            why["non_finite_input"] = ""
+        elif abs(tx) > self.cfg.max_abs_coord or abs(ty) > self.cfg.max_abs_coord:
+            why["invalid_target"] = f"target {target!r} is beyond {self.cfg.max_abs_coord} m"
         else:
-            try:
-                tx, ty = target
-            except (TypeError, ValueError):
-                why["invalid_target"] = f"target {target!r} is not a pair"[:120]
-            else:
-                if isinstance(tx, bool) or isinstance(ty, bool) or not isinstance(tx, (int, float, np.floating)) \
-                        or not isinstance(ty, (int, float, np.floating)):
-                    why["invalid_target"] = f"target {target!r} is not numeric"[:120]
-                elif not (math.isfinite(tx) and math.isfinite(ty)):
-                    self._latch(now_eff, "non_finite_input", f"target {target!r}")
-                    why["non_finite_input"] = ""
-                elif abs(tx) > cfg.max_abs_coord or abs(ty) > cfg.max_abs_coord:
-                    why["invalid_target"] = f"target {target!r} is beyond {cfg.max_abs_coord} m"
-                else:
-                    tgt = (float(tx), float(ty))
-        ct = now_eff if command_time is None else command_time
+            return (float(tx), float(ty))
+        return None
+
+    def _check_command_age(self, now: float, command_time, why: dict[str, str]) -> bool:
+        """The watchdog: whether the servos go home because the command is older than
+        ``watchdog_s`` or from the future (``watchdog``), or its time is not a number
+        (``invalid_target``; a non-finite number latches ``non_finite_input``)."""
+        ct = now if command_time is None else command_time
         if not _isfinite_num(ct):
             if isinstance(ct, (int, float)) and not isinstance(ct, bool):
-                self._latch(now_eff, "non_finite_input", f"command_time={ct!r}")
+                self._latch(now, "non_finite_input", f"command_time={ct!r}")
                 why["non_finite_input"] = ""
             else:
                 why["invalid_target"] = f"command_time {ct!r} is not a number"
-            home = True
-        elif now_eff - ct > cfg.watchdog_s or ct > now_eff + 1e-6:
-            why["watchdog"] = f"command from t={ct:.3f}, now {now_eff:.3f}"
-            home = True
-        if current is not None:
-            try:
-                c0, c1 = current
-                if not (_isfinite_num(c0) and _isfinite_num(c1)):
-                    raise ValueError
-                current = (float(c0), float(c1))
-            except (TypeError, ValueError):
-                why["invalid_feedback"] = f"servo feedback {current!r}"[:120]
-                current = None
+            return True
+        if now - ct > self.cfg.watchdog_s or ct > now + 1e-6:
+            why["watchdog"] = f"command from t={ct:.3f}, now {now:.3f}"
+            return True
+        return False
 
-        budget = self.budget.tick(now_eff)
+    def _check_feedback(self, current, why: dict[str, str]) -> tuple[float, float] | None:
+        """The servos' reported angles as two floats, ``None`` when not reported or not a pair of
+        finite numbers (``invalid_feedback``: the slew limit and sweep then start at the last
+        command)."""
+        if current is None:
+            return None
+        try:
+            c0, c1 = current
+            if not (_isfinite_num(c0) and _isfinite_num(c1)):
+                raise ValueError
+            return (float(c0), float(c1))
+        except (TypeError, ValueError):
+            why["invalid_feedback"] = f"servo feedback {current!r}"[:120]
+            return None
+
+    def _check_stops(self, now: float, why: dict[str, str]) -> bool:
+        """Advance the session budget, then whether the servos go home and the laser stays off for
+        the budget (``session_limit``, ``resting``) or a latched stop (its reason: an ``estop:…``,
+        or an anomaly of :data:`LATCHING`, including one latched earlier in this tick)."""
+        stop = False
+        budget = self.budget.tick(now)
         if budget is not None:
             why[budget] = ""
-            home = True
+            stop = True
         latched = self._latched
         if latched is not None:
             why[latched] = ""
-            home = True
+            stop = True
+        return stop
 
-        # where to aim
+    def _place_target(self, tgt: tuple[float, float] | None, heads: Sequence[_Head], home: bool,
+                      why: dict[str, str]) -> tuple[tuple[float, float] | None, tuple[float, float]]:
+        """The floor point aimed at (``None``: none) and the servo angles wanted for it: home when
+        ``home``; the target itself when allowed; else (naming the first rule it breaks:
+        ``outside_arena``, ``prohibited_zone``, ``keepout``, ``out_of_range``,
+        ``beam_over_head``) below the turret the point on the current pan's line (``hold_pan``),
+        or the nearest allowed point; ``no_safe_point`` when there is none. With no point, the
+        angles stay at the last command."""
+        cal = self.cal
         aim_pt = None
         desired = None
         if home:
@@ -854,42 +829,62 @@ class SafetyLayer:
                     aim_pt = None
         if desired is None:
             desired = self._cmd
+        return aim_pt, desired
 
-        # servo limits
-        start = current if current is not None else self._cmd
+    def _check_large_move(self, start: tuple[float, float], desired: tuple[float, float],
+                          aim_pt: tuple[float, float] | None, why: dict[str, str]) -> None:
+        """``large_move`` (laser off) while there is a point to aim at and the servos, at ``start``,
+        are more than ``large_move_deg`` (either axis) from the angles wanted for it."""
         if aim_pt is not None:
             move = max(abs(desired[0] - start[0]), abs(desired[1] - start[1]))
-            if move > cfg.large_move_deg:
+            if move > self.cfg.large_move_deg:
                 why["large_move"] = f"{move:.1f} deg to go"
-        step = cfg.max_slew_dps * dt
+
+    def _limit_slew(self, desired: tuple[float, float], dt: float, why: dict[str, str]) -> tuple[float, float]:
+        """This tick's command: from the last command toward ``desired``, at most ``max_slew_dps``
+        · ``dt`` on each axis (``slew_limit``: the laser stays on), clipped to the servos' travel.
+        Becomes the last command."""
+        step = self.cfg.max_slew_dps * dt
         dp, dtl = desired[0] - self._cmd[0], desired[1] - self._cmd[1]
         if abs(dp) > step or abs(dtl) > step:
             why.setdefault("slew_limit", "")
             dp = max(-step, min(step, dp))
             dtl = max(-step, min(step, dtl))
-        cmd = cal.servos.clip(self._cmd[0] + dp, self._cmd[1] + dtl)
+        cmd = self.cal.servos.clip(self._cmd[0] + dp, self._cmd[1] + dtl)
         self._cmd = cmd
+        return cmd
 
-        # the beam we really command, and its sweep from where the servos are
-        dot = cal.floor_point(*cmd)
+    def _decide_laser(self, laser, aim_pt: tuple[float, float] | None, why: dict[str, str]) -> bool:
+        """Whether the laser may be on, before the sweep check: the policy asks for it, there is a
+        point aimed at, and no reason so far turns it off (only those of ``_SOFT`` leave it on). A
+        request that is not a bool turns it off (``invalid_target``)."""
         forced_off = any(r not in _SOFT for r in why)
         if not isinstance(laser, (bool, np.bool_)):
             why["invalid_target"] = f"laser request {laser!r} is not a bool"[:120]
             forced_off = True
-        laser_on = (not forced_off) and bool(laser) and aim_pt is not None
-        if laser_on:
-            blocked = self._sweep_blocked(start, cmd, heads)
-            if blocked:
-                why["beam_blocked"] = blocked
-                laser_on = False
+        return (not forced_off) and bool(laser) and aim_pt is not None
 
+    def _check_sweep(self, start: tuple[float, float], cmd: tuple[float, float], heads: Sequence[_Head],
+                     why: dict[str, str]) -> bool:
+        """Whether the beam may stay on as it moves from ``start`` to the command ``cmd``: every
+        point of the sweep and the end point are checked again (:meth:`_sweep_blocked`);
+        ``beam_blocked`` (laser off) when one is not allowed."""
+        blocked = self._sweep_blocked(start, cmd, heads)
+        if blocked:
+            why["beam_blocked"] = blocked
+            return False
+        return True
+
+    def _record_reasons(self, now: float, why: dict[str, str]) -> tuple[str, ...]:
+        """The tick's reasons; each one not in force on the last tick is recorded in
+        :attr:`interventions` (latches and e-stops were recorded when they latched)."""
         reasons = tuple(why)
         new = frozenset(reasons)
         for r in reasons:
             if r not in self._active and r not in LATCHING and not r.startswith("estop:"):
-                self._record(now_eff, r, why[r])
+                self._record(now, r, why[r])
         self._active = new
-        return SafetyDecision(cmd[0], cmd[1], laser_on, aim_pt, dot, reasons, home)
+        return reasons
 
     def _angles_near(self, pt: tuple[float, float]) -> tuple[float, float] | None:
         """Servo angles for floor point ``pt``: of the aim's solutions (and their pan turns) within
