@@ -49,7 +49,7 @@ import torch
 
 from agents.nets import (N_DISCRETE, build_actor, check_hidden, check_number, pack_state, policy_config, read_policy,
                          seeded_init, task_shapes, unpack_state, write_policy)
-from catmouse.supervised import EarlyStopping, train_early_stopping
+from catmouse.learning.supervised import EarlyStopping, train_early_stopping
 
 DEMO_STEPS = 10_000
 """Env steps the runner spends playing the cloned policy after cloning (see the module docstring)."""
@@ -58,7 +58,7 @@ DEMO_STEPS = 10_000
 @dataclass
 class BCConfig(EarlyStopping):
     """Arguments of behavioural cloning (``--set name=value``): PlayMeow's training settings
-    (:class:`catmouse.supervised.EarlyStopping`: ``batch_size``, ``lr``, ``lr_factor``,
+    (:class:`catmouse.learning.supervised.EarlyStopping`: ``batch_size``, ``lr``, ``lr_factor``,
     ``plateau_patience``, ``patience``, ``max_epochs``) and these."""
 
     demos: str = ""
@@ -131,7 +131,7 @@ def replay_session(task, log) -> tuple:
     """(observations, actions) of the toy at every step of session `log`, by replaying it on the
     task's env (see the module docstring)."""
     from catmouse.behaviours import ReplayCat, ScriptedDriver
-    from catmouse.config import config_from_jsonable
+    from catmouse.core.config import config_from_jsonable
     from catmouse.env import parallel_env
     from catmouse.record import action_columns, intended_columns, replay_reset
 

@@ -23,7 +23,7 @@ from torch import nn
 
 ACTIVATIONS = {"relu": nn.ReLU, "tanh": nn.Tanh, "elu": nn.ELU}
 N_DISCRETE = 9
-"""Actions of a discrete task (``catmouse.rules.N_ACTIONS``)."""
+"""Actions of a discrete task (``catmouse.core.rules.N_ACTIONS``)."""
 CONTINUOUS_DIM = 2
 """Action size of a continuous task: the movement vector (a_x, a_y) in [-1, 1]²."""
 

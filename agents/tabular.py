@@ -5,7 +5,7 @@ list of 9 Python floats, one per action: row lookups, ``max`` and in-place updat
 lists are several times faster than numpy scalar indexing, and the hot loop is all there is.
 Tables become float64 arrays only in checkpoints and in ``tables.npz``.
 
-Actions are the env's ``Discrete(9)`` indices (``catmouse.rules.DISCRETE_ACTIONS``: each changes
+Actions are the env's ``Discrete(9)`` indices (``catmouse.core.rules.DISCRETE_ACTIONS``: each changes
 the velocity level by (a_x, a_y) ∈ {−1, 0, 1}²); on a continuous-action task index i is the
 movement vector (a_x, a_y) itself, at full speed (capped to v_max), index 4 standing still.
 """
@@ -18,10 +18,10 @@ from pathlib import Path
 
 import numpy as np
 
-from catmouse.qtable import (ACTION_VECTORS, QTablePolicy, discretize_kwargs, epsilon_greedy, greedy,
+from catmouse.learning.qtable import (ACTION_VECTORS, QTablePolicy, discretize_kwargs, epsilon_greedy, greedy,
                              write_q_tables)
-from catmouse.rules import N_ACTIONS
-from catmouse.wrappers.discretize import Discretize
+from catmouse.core.rules import N_ACTIONS
+from catmouse.learning.discretize import Discretize
 
 __all__ = ["TabularConfig", "TabularLearner", "QTablePolicy", "epsilon_greedy", "greedy", "N_ACTIONS", "VECTORS",
            "TABLES_FILE"]
@@ -123,7 +123,7 @@ class TabularLearner:
 
     def save(self, run_dir) -> Path:
         """``tables.npz``: one (states × 9) float64 Q table per learning agent, self-describing
-        (:mod:`catmouse.qtable`: the algorithm, its config, the discretiser and the env config)."""
+        (:mod:`catmouse.learning.qtable`: the algorithm, its config, the discretiser and the env config)."""
         return write_q_tables(Path(run_dir) / TABLES_FILE, {a: self.q[i] for i, a in enumerate(self.agents)},
                               self.task.config, config_dict(self.cfg), algo=type(self).__name__,
                               task=self.task.name, seed=self.seed)

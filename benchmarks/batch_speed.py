@@ -1,6 +1,6 @@
 """Batched env speed: ``python -m benchmarks.batch_speed``.
 
-Env steps per second of :class:`catmouse.batch.BatchEnv` (``N`` worlds a call; one env step of
+Env steps per second of :class:`catmouse.envs.batched.BatchEnv` (``N`` worlds a call; one env step of
 one world counts one) on the runner's tasks, with everything a training step needs: the task's
 scripted cat (batched), the rules, the observations and the restart of every world that ended
 (``reset_worlds``, random rooms and spawn points included). Actions are random and drawn in
@@ -25,7 +25,7 @@ import time
 import numpy as np
 
 from benchmarks.io import REFERENCE, add_json_output, checked_json_output, write_json_atomic
-from catmouse.batch import BatchEnv
+from catmouse.envs.batched import BatchEnv
 from catmouse.tasks import get_task
 
 TASKS = ("playmeow_dot-v1", "cat_and_mouse-v0", "toy_vs_stalker-v0")

@@ -15,7 +15,7 @@ furniture, 1000 steps at 10 Hz), and reports per pair, over the episodes:
 * bumps, prohibited: mean toy bumps and prohibited-zone events per episode;
 * the count of each end reason.
 
-(The per-episode metrics are defined in :mod:`catmouse.metrics`.) Writes, atomically,
+(The per-episode metrics are defined in :mod:`catmouse.core.metrics`.) Writes, atomically,
 ``<out>/scripted_<toy>_<action_mode>.json`` (every pair's summary and per-episode metrics, the
 command, the git commit, the config) and ``.md`` (the table and the command); ``<out>`` is
 ``runs/scripted`` unless given, and the committed table (``results/scripted``) needs
@@ -91,7 +91,7 @@ def markdown(result: dict) -> str:
              f"Made by `{result['command']}` at commit `{result['git_commit']}`: {result['episodes']} seeded "
              f"episodes per pair (seeds {result['seeds'][0]}…{result['seeds'][-1]}), "
              f"env `{json.dumps(result['env_overrides'])}` over the defaults (max {result['max_cycles']} steps "
-             f"at {result['control_hz']:g} Hz). Metric definitions: `catmouse/metrics.py`.", "",
+             f"at {result['control_hz']:g} Hz). Metric definitions: `catmouse/core/metrics.py`.", "",
              "| cat | toy | duration (s), mean [95 % CI] | catch rate | catches | engaged fraction | bumps | prohibited "
              "| ends (caught/tired/bump/abandoned/time) |",
              "|---|---|---|---|---|---|---|---|---|"]
@@ -109,7 +109,7 @@ def markdown(result: dict) -> str:
 
 def main(argv=None) -> dict:
     from catmouse.behaviours import SCRIPTED_CATS, SCRIPTED_TOYS
-    from catmouse.config import make_config
+    from catmouse.core.config import make_config
     ap = argparse.ArgumentParser(prog="python -m benchmarks.eval_scripted", description=__doc__.split("\n\n")[0])
     ap.add_argument("--episodes", type=int, default=50, help="episodes per pair (default 50)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the first episode (default 0)")

@@ -1,5 +1,5 @@
 """The final evaluation: a saved policy plays held-out env seeds; every metric of
-``catmouse.metrics`` with its 95 % interval (``benchmarks.metrics``).
+``catmouse.core.metrics`` with its 95 % interval (``benchmarks.metrics``).
 
 The runner calls :func:`evaluate` after training, on the policy it reloads from the run folder
 (so the saved files are what gets evaluated). ``python -m benchmarks.evaluate RUN_DIR`` does the
@@ -21,7 +21,7 @@ from pathlib import Path
 from benchmarks.io import check_output, write_json_atomic
 from benchmarks.metrics import summarize_episodes
 from benchmarks.tasks import eval_env_seeds
-from catmouse.metrics import RecordEpisodeStatistics
+from catmouse.core.metrics import RecordEpisodeStatistics
 
 
 def clean(obj):
@@ -36,7 +36,7 @@ def clean(obj):
 
 
 def play(task, policy, env_seeds) -> list:
-    """One per-episode metrics row per env seed (see ``catmouse.metrics``)."""
+    """One per-episode metrics row per env seed (see ``catmouse.core.metrics``)."""
     env = task.make_env()
     stepper = RecordEpisodeStatistics(task.make_stepper(env, policy.scripted_agents()), behaviour=True)
     rows = []
@@ -90,7 +90,7 @@ def evaluate_run(run_dir, episodes=None, task_name=None) -> dict:
 def _check_same_spaces(trained: dict, task) -> None:
     """``ValueError`` unless `task`'s learners, and their observation and action spaces, are
     those of the task a run trained on (`trained`: its ``config.json`` task entry)."""
-    from catmouse.config import config_from_jsonable
+    from catmouse.core.config import config_from_jsonable
     from catmouse.env import parallel_env
     if list(trained["learners"]) != list(task.learners):
         raise ValueError(f"--task {task.name}: its learners {list(task.learners)} are not the run's "

@@ -12,12 +12,12 @@ The run folder ``<out>/<task>/<algo>/seed_<n>/`` (``<algo>`` is ``--name`` when 
     one row per training episode: ``episode, steps`` (env steps at its end), ``length,
     duration_s, return_<agent>`` (every agent), ``end_reason, bumps, prohibited, catches,
     engaged_fraction`` and the learner's extras (``epsilon``), as measured by the recorder
-    around the stepper. Definitions: ``catmouse.metrics``.
+    around the stepper. Definitions: ``catmouse.core.metrics``.
 ``checkpoints/step_<steps>.npz``
     the learner's state (tables, RNG state) and the counters, at episode boundaries every
     ``checkpoint_every`` steps, at the start, on Ctrl-C and at the end (the last two kept); a
     batched learner's between its batches, with the state of its env's worlds (``env_state``,
-    ``catmouse.batch.BatchEnv.snapshot``), and not when it is stopped (it resumes from its last
+    ``catmouse.envs.batched.BatchEnv.snapshot``), and not when it is stopped (it resumes from its last
     regular checkpoint, where an uninterrupted run gave its worlds a fresh Space too).
     ``--resume`` continues from the newest checkpoint that reads back whole; a damaged newer one
     (unreadable, truncated, another run's content) is skipped with a
@@ -66,8 +66,8 @@ from benchmarks.io import write_json_atomic, write_npz_atomic, write_text_atomic
 from benchmarks.metrics import learning_curve
 from benchmarks.registry import get_algorithm
 from benchmarks.tasks import get_task, train_env_seed
-from catmouse.config import jsonable
-from catmouse.metrics import RecordEpisodeStatistics
+from catmouse.core.config import jsonable
+from catmouse.core.metrics import RecordEpisodeStatistics
 
 PACKAGES = ("catmouse", "numpy", "scipy", "pymunk", "gymnasium", "pettingzoo", "matplotlib", "tqdm", "torch",
             "torchrl", "ray")
@@ -342,7 +342,7 @@ def parse_rows(columns: dict, text: str, where, limit: int) -> list:
 class Session:
     """What a learner's ``train`` sees: the stepper, the budget, and ``end_episode``.
 
-    ``stepper`` is wrapped in :class:`catmouse.metrics.RecordEpisodeStatistics`: the episode's
+    ``stepper`` is wrapped in :class:`catmouse.core.metrics.RecordEpisodeStatistics`: the episode's
     figures for ``episodes.csv`` come from it, so a learner keeps no books of its own.
     """
 

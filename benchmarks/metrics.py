@@ -2,8 +2,8 @@
 
 The per-episode metrics themselves (duration, returns, catch rate, catches, bumps,
 prohibited-zone events, engaged fraction, engagement, response latency, path efficiency) are
-defined in one place, :mod:`catmouse.metrics`, and measured by its recorder
-(:class:`catmouse.metrics.RecordEpisodeStatistics`), which the runner wraps around every
+defined in one place, :mod:`catmouse.core.metrics`, and measured by its recorder
+(:class:`catmouse.core.metrics.RecordEpisodeStatistics`), which the runner wraps around every
 stepper, in training (``episodes.csv``) and in evaluation (``eval.json``).
 
 Evaluation (``eval.json``)
@@ -34,7 +34,7 @@ import math
 
 import numpy as np
 
-from catmouse.metrics import BEHAVIOUR_METRICS, EPISODE_METRICS
+from catmouse.core.metrics import BEHAVIOUR_METRICS, EPISODE_METRICS
 
 CURVE_BINS = 20
 

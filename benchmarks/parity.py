@@ -1,7 +1,7 @@
 """Parity of the batched env with the single env: ``python -m benchmarks.parity``.
 
 The same scripted toy against the same scripted cat — the task's cat (the stalker) and the
-random-walk toy — on :class:`catmouse.batch.BatchEnv` and on the single env
+random-walk toy — on :class:`catmouse.envs.batched.BatchEnv` and on the single env
 (:mod:`catmouse.env` with :class:`catmouse.behaviours.ScriptedDriver`), ``--episodes`` each, on
 the runner's tasks with a scripted cat. Prints every episode figure with its 95 % interval on
 both and whether the intervals overlap; the ones issue 12 names are the episode duration and the
@@ -21,8 +21,8 @@ import sys
 import numpy as np
 
 from benchmarks.io import REFERENCE, add_json_output, checked_json_output, write_json_atomic
-from catmouse.batch import BatchEnv
-from catmouse.metrics import RecordEpisodeStatistics
+from catmouse.envs.batched import BatchEnv
+from catmouse.core.metrics import RecordEpisodeStatistics
 from catmouse.tasks import get_task
 
 TASKS = ("playmeow_dot-v1", "toy_vs_stalker-v0")

@@ -9,7 +9,7 @@ in training. The steps:
    cat) is recorded against every scripted toy, ``--per-toy`` seeds each (seeds 0, 1, …), into a
    temporary folder that is removed afterwards.
 2. **Splits by session** (``catmouse.data``): 20 % held out, 5-fold cross-validation on the rest.
-3. **Training**, one model per fold (``catmouse.predictor``: PlayMeow's network and settings, early
+3. **Training**, one model per fold (``catmouse.learning.predictor``: PlayMeow's network and settings, early
    stopping on the fold's validation sessions; features: the cat's and the dot's x, y, vx, vy,
    ax, ay, scaled on the fold's training sessions).
 4. **Measure** on the held-out sessions: the error in metres 1 s ahead of each fold's model and of
@@ -18,7 +18,7 @@ in training. The steps:
 
 Writes into ``--out`` (default ``runs/predictor``; ``results/predictor`` with ``--reference``):
 ``metrics.json`` (the figures, the command, the sessions), ``predictor.pt`` (the fold model with
-the best validation loss: ``catmouse.predictor.load_predictor``, ``PredictedCat(model=...)``) and
+the best validation loss: ``catmouse.learning.predictor.load_predictor``, ``PredictedCat(model=...)``) and
 ``predictor.png`` (errors and learning curves).
 """
 
@@ -39,7 +39,7 @@ from benchmarks.metrics import mean_ci
 from catmouse.behaviours import SCRIPTED_CATS, SCRIPTED_TOYS
 from catmouse.data import (ProcessingConfig, build_dataset, holdout_split, kfold_by_session, make_windows,
                            read_session, session_features)
-from catmouse.predictor import PredictorTraining, errors_m, guesses, save_predictor, train_predictor
+from catmouse.learning.predictor import PredictorTraining, errors_m, guesses, save_predictor, train_predictor
 from catmouse.record import record_session
 from catmouse.tasks import get_task
 

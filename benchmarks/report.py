@@ -8,7 +8,7 @@ for: ``python -m benchmarks.report --results results --reference``.
 For every task folder under ``--results`` and every algorithm folder in it, the runs
 ``seed_*/eval.json`` contribute their evaluation means; the table gives, per metric, the mean over
 seeds ± the half-width of a 95 % Student-t interval over seeds (definitions:
-``catmouse.metrics``; the summaries: ``benchmarks.metrics``). The README also lists the commands
+``catmouse.core.metrics``; the summaries: ``benchmarks.metrics``). The README also lists the commands
 that produced the runs (from each ``config.json``), the git commits, the comparison figure
 (``comparison.png``: final duration per algorithm and the mean learning curves, written to
 ``<task>/comparison.png`` beside the README), a task's ``NOTES.md`` when there is one, and the
@@ -274,7 +274,7 @@ def render(results: Path, data: dict, plots: dict, report_cmd: str, reference: b
              "(`<task>/<algorithm>/seed_<n>/`: config.json, episodes.csv, eval.json, curves.png, checkpoints). "
              "Each cell is the mean over seeds of the runs' final evaluation means (held-out env seeds, "
              "greedy policies) ± the half-width of a 95 % Student-t interval over seeds. Metric definitions: "
-             "`catmouse/metrics.py`.", "", "## How they were produced", "", "```bash"]
+             "`catmouse/core/metrics.py`.", "", "## How they were produced", "", "```bash"]
     lines += commands(data) + [report_cmd, "```", "",
               "The commands are as each run recorded them. The runner writes into `results/` only with "
               "`--out results --reference` (before that became so, `results/` was its default folder); without "

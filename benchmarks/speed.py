@@ -27,7 +27,7 @@ import numpy as np
 
 from benchmarks.io import REFERENCE, add_json_output, checked_json_output, write_json_atomic
 from catmouse.env import parallel_env
-from catmouse.rules import N_ACTIONS
+from catmouse.core.rules import N_ACTIONS
 
 
 def _actions(env, n, rng):
@@ -65,7 +65,7 @@ def reset_seconds(make, n: int) -> float:
 class BarePymunk:
     """The floor under any env on this physics: two force-driven discs in a walled 4 x 3 m room,
     5 ticks of pymunk per step like the default config (through pymunk's public API, as
-    ``catmouse.physics``), and the PettingZoo parallel return values (float32 observations of
+    ``catmouse.core.physics``), and the PettingZoo parallel return values (float32 observations of
     the positions and velocities, rewards, terminations, truncations, infos) — no rules, no
     furniture, no validation, no resets inside the 1000-step episode."""
 

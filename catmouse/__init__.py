@@ -5,4 +5,4 @@
 
 __version__ = "0.1.0"
 
-from catmouse import registration as _registration  # noqa: E402,F401  registers the Gymnasium ids (catmouse/<task>)
+from catmouse.wrappers import registration as _registration  # noqa: E402,F401  registers the Gymnasium ids (catmouse/<task>)

@@ -50,10 +50,10 @@ from PIL import Image, ImageDraw
 
 from catmouse.behaviours import SCRIPTED_CATS, SCRIPTED_TOYS, ScriptedDriver, ScriptedPolicy
 from catmouse.behaviours.base import NoisyPolicy
-from catmouse.config import EnvConfig
+from catmouse.core.config import EnvConfig
 from catmouse.record import SessionRecorder
 from catmouse.render import Renderer
-from catmouse.state import WorldState
+from catmouse.core.state import WorldState
 from catmouse.tasks import TASKS, Task, get_task
 
 __all__ = ["DEFAULT_TASK", "DemoError", "PointerToy", "DemoWindow", "SessionResult", "hud_lines",

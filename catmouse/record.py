@@ -31,10 +31,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from catmouse.config import jsonable
+from catmouse.core.config import jsonable
 from catmouse.data.sessionlog import SessionLogWriter, default_units, read_session, standard_columns
-from catmouse.layouts import Box
-from catmouse.rules import N_ACTIONS
+from catmouse.core.layouts import Box
+from catmouse.core.rules import N_ACTIONS
 
 __all__ = ["SessionRecorder", "record_session", "replay_reset", "action_columns", "intended_columns",
            "furniture_json"]

@@ -14,7 +14,7 @@ from typing import Sequence
 import numpy as np
 from PIL import Image, ImageDraw
 
-from catmouse.layouts import Box
+from catmouse.core.layouts import Box
 
 PX_PER_M = 160
 MARGIN = 12

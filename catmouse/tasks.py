@@ -29,7 +29,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from catmouse.config import CAT_AND_MOUSE_MOUSE, EnvConfig, Gaussian, RewardConfig, make_config
+from catmouse.core.config import CAT_AND_MOUSE_MOUSE, EnvConfig, Gaussian, RewardConfig, make_config
 
 
 @dataclass(frozen=True)
@@ -61,7 +61,7 @@ class Task:
 
     def make_env(self, **overrides):
         """The task's parallel env (`overrides`, e.g. ``render_mode``, on top of the task's)."""
-        from catmouse.env import parallel_env
+        from catmouse.envs.single import parallel_env
         return parallel_env(**{**self.env, **overrides})
 
     def make_stepper(self, env, extra_scripted: dict | None = None):

@@ -1,4 +1,4 @@
-"""The batched env (catmouse.batch): its rules, observations and sensors agree with the single
+"""The batched env (catmouse.envs.batched): its rules, observations and sensors agree with the single
 env's on identical states; a batch is deterministic for its seed; worlds start and end on their
 own; bad input is refused with the agent and the world named."""
 
@@ -9,15 +9,15 @@ import math
 import numpy as np
 import pytest
 
-from catmouse import observations as O
-from catmouse import rules as R
-from catmouse import rules_numpy as RN
-from catmouse.batch import BatchEnv, BatchState, furniture_arrays
-from catmouse.config import make_config
-from catmouse.layouts import Box, Circle, living_room, random_layout
-from catmouse.params import Params
-from catmouse.sensors import ray_distances, ray_distances_batch
-from catmouse.state import WorldState
+from catmouse.core import observations as O
+from catmouse.core import rules as R
+from catmouse.core import rules_numpy as RN
+from catmouse.envs.batched import BatchEnv, BatchState, furniture_arrays
+from catmouse.core.config import make_config
+from catmouse.core.layouts import Box, Circle, living_room, random_layout
+from catmouse.core.params import Params
+from catmouse.core.sensors import ray_distances, ray_distances_batch
+from catmouse.core.state import WorldState
 from catmouse.tasks import get_task
 
 CONFIGS = [
@@ -210,7 +210,7 @@ def test_worlds_stay_in_their_rooms_and_start_on_free_floor():
     env.reset()
     p, st = env.params, env.st
     boxes, circles = env._boxes_of[st.layout], env._circles_of[st.layout]
-    from catmouse.batch import _distance_to_furniture
+    from catmouse.envs.batched import _distance_to_furniture
     for i, r in enumerate(p.radius):
         d = _distance_to_furniture(st.x[:, i:i + 1], st.y[:, i:i + 1], boxes, circles)[:, 0]
         assert (d >= r + env.config.cat_body.radius + 0.02).all()  # random_layout's clearance
@@ -316,7 +316,7 @@ def first_episodes(env: BatchEnv, per_world: int, act) -> list:
 def test_random_play_lasts_as_long_on_the_batch_as_on_the_single_env():
     """Statistical parity on cat_and_mouse-v0 with uniformly random actions for both agents: the
     episode duration and the catch rate agree within their 95 % intervals over 640 episodes."""
-    from catmouse.metrics import RecordEpisodeStatistics
+    from catmouse.core.metrics import RecordEpisodeStatistics
     task = get_task("cat_and_mouse-v0")
     rng = np.random.default_rng(0)
     env = task.make_env()

@@ -8,15 +8,15 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from catmouse import rules as R
+from catmouse.core import rules as R
 from catmouse.behaviours import ChaserCat, Habituation, StalkingCat, StalkingParams
 from catmouse.behaviours.base import velocity_to_action as scalar_velocity_to_action
 from catmouse.behaviours.batched import (BATCHED_CATS, PHASES, BatchChaserCat, BatchPlanner, BatchPlayMeowCat,
                                          BatchStalkingCat, Sight, velocity_to_action)
 from catmouse.behaviours.control import Planner, visible
-from catmouse.config import make_config
-from catmouse.layouts import Box, Circle, living_room, random_layout
-from catmouse.state import WorldState
+from catmouse.core.config import make_config
+from catmouse.core.layouts import Box, Circle, living_room, random_layout
+from catmouse.core.state import WorldState
 
 MODES = ["discrete", "continuous"]
 W, H = 4.0, 3.0

@@ -9,8 +9,8 @@ from catmouse.behaviours import (SCRIPTED_CATS, ChaserCat, CircleToy, Habituatio
                                  ScriptedDriver, StalkingCat, StalkingParams, StillToy)
 from catmouse.behaviours.base import ScriptedPolicy
 from catmouse.env import parallel_env
-from catmouse.layouts import Box
-from catmouse.state import WorldState
+from catmouse.core.layouts import Box
+from catmouse.core.state import WorldState
 
 MODES = ["discrete", "continuous"]
 
@@ -387,7 +387,7 @@ def test_planner_linspace_equals_numpy():
 
 def test_velocity_to_action_matches_the_levels_one_by_one():
     """The cached level targets give the same choice as computing every level's target."""
-    from catmouse import rules as R
+    from catmouse.core import rules as R
     from catmouse.behaviours.base import _LEVELS, velocity_to_action
 
     rng = np.random.default_rng(2)

@@ -8,7 +8,7 @@ import pytest
 from catmouse.behaviours import (SCRIPTED_TOYS, ChaserCat, CircleToy, Figure8Toy, RandomWalkToy, RunAwayToy,
                                  ScriptedDriver, StillToy, rollout)
 from catmouse.behaviours.base import ScriptedPolicy, velocity_to_action
-from catmouse.config import EnvConfig
+from catmouse.core.config import EnvConfig
 from catmouse.env import parallel_env
 
 MODES = ["discrete", "continuous"]
@@ -160,7 +160,7 @@ def test_toy_parameters_are_checked():
 def test_discrete_actions_average_to_the_desired_velocity():
     # error diffusion: 0.7 m/s on levels 1.5 m/s apart
     level, res, total = (0, 0), (0.0, 0.0), 0.0
-    from catmouse import rules as R
+    from catmouse.core import rules as R
     for _ in range(200):
         a, level, res = velocity_to_action(True, 3.0, level, 0.7, 0.0, res)
         total += R.target_velocity_discrete(level[0], level[1], 3.0)[0]
@@ -217,7 +217,7 @@ def test_driver_feeds_interest_and_checks_its_input():
 @pytest.mark.parametrize("mode", ["continuous", "discrete"])
 def test_noisy_policy_plays_noise_keeps_the_intended_action_and_the_policys_own_draws(mode):
     from catmouse.behaviours.base import NoisyPolicy
-    from catmouse.rules import N_ACTIONS
+    from catmouse.core.rules import N_ACTIONS
     cfg = EnvConfig(action_mode=mode)
     env = parallel_env(cfg)
     env.reset(seed=1)

@@ -1,9 +1,9 @@
 import numpy as np
 import pytest
 
-from catmouse.config import make_config
+from catmouse.core.config import make_config
 from catmouse.env import parallel_env
-from catmouse.wrappers.discretize import Discretize
+from catmouse.learning.discretize import Discretize
 
 
 @pytest.mark.parametrize("kw", [dict(), dict(n_cats=2, window=3), dict(obs_mode="playmeow", toy="dot"),

@@ -171,7 +171,7 @@ def test_window_stacks_oldest_first():
 def test_the_feature_table_names_what_the_builders_write(cfg):
     """Each agent's observation has exactly the features of its table, in that order: a feature
     read by name holds what its name says (scaled as documented)."""
-    from catmouse.observations import features, state_features
+    from catmouse.core.observations import features, state_features
     e = parallel_env(**cfg)
     obs, _ = e.reset(seed=4)
     for _ in range(5):
@@ -210,7 +210,7 @@ def test_render_fps_follows_the_control_rate():
 
 def test_one_frozen_params_object_derived_from_the_config():
     import dataclasses
-    from catmouse.params import Params
+    from catmouse.core.params import Params
     e = parallel_env(n_cats=2, control_hz=5, physics_hz=50, toy="dot", rewards="playmeow")
     p = e.params
     assert p == Params.of(e.config) and p.config is e.config

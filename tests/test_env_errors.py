@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from catmouse.config import BodyConfig, RewardConfig
+from catmouse.core.config import BodyConfig, RewardConfig
 from catmouse.env import parallel_env
 
 
@@ -134,7 +134,7 @@ def test_no_global_rng_in_the_library():
 
 def test_a_config_comes_back_from_its_json_and_a_damaged_one_is_refused():
     import json
-    from catmouse.config import RoomConfig, config_from_jsonable, jsonable, make_config
+    from catmouse.core.config import RoomConfig, config_from_jsonable, jsonable, make_config
     from catmouse.tasks import TASKS
     configs = [t.config for t in TASKS.values()] + [
         make_config(layout=[("box", 1, 1, 0.5, 0.5), ("circle", 2, 2, 0.3)], n_cats=2,

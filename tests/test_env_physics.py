@@ -9,11 +9,11 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from catmouse.env import parallel_env
-from catmouse.layouts import Box, Circle, connected, living_room, occupancy
-from catmouse import physics as P
-from catmouse.physics import World
-from catmouse.rules import control_force
-from catmouse.sensors import DIRECTIONS, ray_distances
+from catmouse.core.layouts import Box, Circle, connected, living_room, occupancy
+from catmouse.core import physics as P
+from catmouse.core.physics import World
+from catmouse.core.rules import control_force
+from catmouse.core.sensors import DIRECTIONS, ray_distances
 
 
 def in_room(env):

@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from catmouse import rules as R
-from catmouse.config import CAT_TERMS, PLAYMEOW_TOY, Gaussian, RewardConfig
+from catmouse.core import rules as R
+from catmouse.core.config import CAT_TERMS, PLAYMEOW_TOY, Gaussian, RewardConfig
 from catmouse.env import parallel_env
 
 STILL = 4  # discrete index (0, 0): keep the velocity level
@@ -65,7 +65,7 @@ def test_a_toy_mouse_caught_ends_the_episode_with_one_catch():
 
 
 def test_one_head_keep_out_for_the_simulator_and_the_turret():
-    from catmouse.config import HEAD_KEEP_OUT
+    from catmouse.core.config import HEAD_KEEP_OUT
     from catmouse.turret.safety import SafetyConfig
     assert parallel_env(toy="dot").config.head_keep_out == SafetyConfig().keepout_radius == HEAD_KEEP_OUT == 0.20
     # a dot 0.15 m ahead of the head (0.27 m from the cat's centre, beyond the catch) is a head hit

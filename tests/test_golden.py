@@ -74,7 +74,7 @@ DIGESTS = {
 def _config(kw):
     kw = dict(kw)
     if "room" in kw:  # a keep-out polygon in the room
-        from catmouse.config import RoomConfig
+        from catmouse.core.config import RoomConfig
         kw["room"] = RoomConfig(keep_out=(((1.0, 1.0), (2.0, 1.0), (1.5, 2.0)),))
     return kw
 

@@ -1,4 +1,4 @@
-"""Metric definitions (catmouse.metrics, benchmarks.metrics): intervals, behaviour events, response
+"""Metric definitions (catmouse.core.metrics, benchmarks.metrics): intervals, behaviour events, response
 latency, and the one recorder of episode statistics."""
 
 import math
@@ -6,8 +6,8 @@ import math
 import pytest
 
 from benchmarks.metrics import learning_curve, mean_ci, summarize_episodes
-from catmouse.config import make_config
-from catmouse.metrics import RecordEpisodeStatistics, behaviour_events, response_latency
+from catmouse.core.config import make_config
+from catmouse.core.metrics import RecordEpisodeStatistics, behaviour_events, response_latency
 
 
 def test_mean_ci_student_t():

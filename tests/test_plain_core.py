@@ -14,13 +14,13 @@ import numpy as np
 import pytest
 from hypothesis import assume, given, settings, strategies as st
 
-from catmouse import rules as R
-from catmouse import rules_numpy as RN
+from catmouse.core import rules as R
+from catmouse.core import rules_numpy as RN
 from catmouse.env import parallel_env
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("catmouse", "agents", "benchmarks")
-SHIM = ROOT / "catmouse" / "pymunk_shim.py"
+SHIM = ROOT / "catmouse" / "core" / "pymunk_shim.py"
 PRIVATE = ("_space", "_locked", "_body", "_bodies", "_shapes", "_handlers", "_bodies_to_check", "_removed_shapes",
            "_add_later", "_remove_later", "_post_step_callbacks")
 """Private attributes of pymunk's Space and Body (read as ``obj._name`` of another object)."""
@@ -61,7 +61,7 @@ def _findings(path) -> list:
 
 @pytest.mark.parametrize("pkg", PACKAGES)
 def test_no_code_generated_at_runtime_and_no_private_pymunk(pkg):
-    """Anywhere but the one documented shim, catmouse/pymunk_shim.py."""
+    """Anywhere but the one documented shim, catmouse/core/pymunk_shim.py."""
     found = [f"{path.relative_to(ROOT)}:{f}" for path in sorted((ROOT / pkg).rglob("*.py")) for f in _findings(path)
              if path != SHIM]
     assert found == []
@@ -96,7 +96,7 @@ def test_the_shim_step_is_pymunks_step_even_when_a_callback_changes_the_space():
     to the end of its step, and so does the shim's step (through Space.step(0.0), which chipmunk
     does not step); before and after, both spaces move bit for bit alike."""
     import pymunk
-    from catmouse import pymunk_shim as shim
+    from catmouse.core import pymunk_shim as shim
     states = []
     for stepper, (space, body) in zip((shim.step, pymunk.Space.step), _twin_spaces()):
         wall = next(s for s in space.shapes if isinstance(s, pymunk.Segment))
@@ -123,7 +123,7 @@ def test_the_shim_step_is_pymunks_step_even_when_a_callback_changes_the_space():
 def test_the_shim_step_leaves_pymunk_its_own_bookkeeping():
     """A body added since the last step is pymunk's to check: the shim calls Space.step."""
     import pymunk
-    from catmouse import pymunk_shim as shim
+    from catmouse.core import pymunk_shim as shim
     space = pymunk.Space()
     bad = pymunk.Body(0.0, 1.0)  # a dynamic body without mass: pymunk's step refuses it
     space.add(bad, pymunk.Circle(bad, 0.1))
@@ -157,7 +157,7 @@ def test_a_traceback_from_a_rule_inside_step_names_rules_py():
         env.step({a: 4 for a in env.agents})
     frames = traceback.extract_tb(info.value.__traceback__)
     last = frames[-1]
-    assert Path(last.filename) == ROOT / "catmouse" / "rules.py" and last.name == "cat_rules"
+    assert Path(last.filename) == ROOT / "catmouse" / "core" / "rules.py" and last.name == "cat_rules"
     assert "heading" in last.line  # the source line is shown, not "<generated>"
     assert [f.name for f in frames[-3:]] == ["step", "advance", "cat_rules"]
 

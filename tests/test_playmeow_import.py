@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from catmouse.behaviours import ReplayCat, ScriptedDriver, StillToy
-from catmouse.config import RoomConfig
+from catmouse.core.config import RoomConfig
 from catmouse.data import read_session
 from catmouse.data.__main__ import main
 from catmouse.data.playmeow import PLAYMEOW_COLUMNS, PlayMeowImportError, import_playmeow, infer_units

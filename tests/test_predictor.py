@@ -1,4 +1,4 @@
-"""The cat-motion predictor (catmouse.predictor), PredictedCat and python -m benchmarks.predict."""
+"""The cat-motion predictor (catmouse.learning.predictor), PredictedCat and python -m benchmarks.predict."""
 
 import json
 import math
@@ -12,7 +12,7 @@ from catmouse.behaviours import ScriptedDriver, StillToy
 from catmouse.behaviours.predicted import PredictedCat
 from catmouse.data import ProcessingConfig, SessionLog, build_dataset
 from catmouse.env import parallel_env
-from catmouse.predictor import (CatMotionPredictor, PredictorTraining, errors_m, guesses, load_predictor,
+from catmouse.learning.predictor import (CatMotionPredictor, PredictorTraining, errors_m, guesses, load_predictor,
                                 save_predictor, train_predictor)
 
 META = {"rates": {"physics_hz": 50, "control_hz": 10}, "room": {"width": 4.0, "height": 3.0, "furniture": []}}
@@ -135,7 +135,7 @@ def test_benchmark_writes_its_files_and_guards_results(tmp_path, capsys):
 def test_the_batched_predicted_cat_moves_as_the_single_one(tmp_path, trained):
     from types import SimpleNamespace
 
-    from catmouse.batch import BatchEnv
+    from catmouse.envs.batched import BatchEnv
     from catmouse.behaviours.batched import BatchPredictedCat
     _, ds, model, _ = trained
     save_predictor(tmp_path / "p.pt", model, ds)

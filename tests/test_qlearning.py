@@ -10,8 +10,8 @@ import pytest
 from agents.mc_control import MCControl, MCControlConfig
 from agents.qlearning import QLearning, QLearningConfig
 from agents.tabular import QTablePolicy, greedy
-from catmouse.metrics import RecordEpisodeStatistics
-from catmouse.qtable import read_q_tables
+from catmouse.core.metrics import RecordEpisodeStatistics
+from catmouse.learning.qtable import read_q_tables
 from benchmarks.tasks import get_task
 
 TASK = get_task("cat_and_mouse-v0")

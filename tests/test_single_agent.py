@@ -9,7 +9,7 @@ from gymnasium.utils.env_checker import check_env
 
 import catmouse  # noqa: F401  registers the ids
 from catmouse.behaviours import ChaserCat, StalkingCat
-from catmouse.registration import ENV_IDS
+from catmouse.wrappers.registration import ENV_IDS
 from catmouse.tasks import TASKS
 from catmouse.wrappers import Discretize, SingleAgentEnv
 
@@ -129,4 +129,4 @@ def test_bad_arguments():
 
 
 def test_discretize_is_re_exported():
-    assert Discretize.__module__ == "catmouse.wrappers.discretize"
+    assert Discretize.__module__ == "catmouse.learning.discretize"

@@ -1,4 +1,4 @@
-"""The Gymnasium vector view of the batched env (catmouse.vector)."""
+"""The Gymnasium vector view of the batched env (catmouse.wrappers.vector)."""
 
 import gymnasium as gym
 import numpy as np
@@ -6,7 +6,7 @@ import pytest
 
 import catmouse  # noqa: F401  (registers the Gymnasium ids)
 from catmouse.tasks import get_task
-from catmouse.vector import make_vector_env
+from catmouse.wrappers.vector import make_vector_env
 
 
 @pytest.mark.parametrize("task", ["playmeow_dot-v1", "toy_vs_stalker-v0"])

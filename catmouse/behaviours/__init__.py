@@ -6,7 +6,7 @@ Every policy follows one protocol (``catmouse.behaviours.base.ScriptedPolicy``):
     policy.reset(rng)                          # at each episode start; rng: np.random.Generator
     action = policy.act(world_or_obs)          # a valid action in config.action_mode
 
-``act`` takes the env's live :class:`catmouse.state.WorldState` (``env.world``) or, in
+``act`` takes the env's live :class:`catmouse.core.state.WorldState` (``env.world``) or, in
 ``obs_mode="kinematic"``, the agent's own observation (a wrong shape raises ``ValueError``). A cat
 with an interest model exposes ``policy.interest`` (0…1); :class:`ScriptedDriver` feeds it to the
 env with ``env.set_interest`` before every step.

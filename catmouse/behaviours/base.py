@@ -6,12 +6,12 @@ turns it into an action of the env's ``action_mode``:
 * ``continuous``: ``desired / v_max`` (length capped at 1) as a float32 pair in ``Box(-1, 1, (2,))``
   — the env scales it back by ``v_max``, so the commanded velocity is the desired one.
 * ``discrete``: the velocity-level pair ``(l_x, l_y) ∈ {-2..2}²`` whose commanded velocity
-  (:func:`catmouse.rules.target_velocity_discrete`) is nearest to the desired one plus the error
+  (:func:`catmouse.core.rules.target_velocity_discrete`) is nearest to the desired one plus the error
   the earlier steps left (error diffusion, so slow speeds average out right), approached by one
-  level per axis and step (see :data:`catmouse.rules.DISCRETE_ACTIONS`).
+  level per axis and step (see :data:`catmouse.core.rules.DISCRETE_ACTIONS`).
 
 The policy knows its own velocity level: it reads ``world.level_x/level_y`` when given the
-:class:`~catmouse.state.WorldState`, and otherwise tracks the levels its own actions produced since
+:class:`~catmouse.core.state.WorldState`, and otherwise tracks the levels its own actions produced since
 :meth:`reset` (exactly what the env does).
 
 Observations: in ``obs_mode="kinematic"`` a policy may be given its agent's own observation
@@ -28,12 +28,12 @@ import math
 
 import numpy as np
 
-from catmouse import observations as O
-from catmouse import rules as R
-from catmouse.config import EnvConfig
-from catmouse.params import Params
-from catmouse.layouts import living_room
-from catmouse.state import WorldState
+from catmouse.core import observations as O
+from catmouse.core import rules as R
+from catmouse.core.config import EnvConfig
+from catmouse.core.params import Params
+from catmouse.core.layouts import living_room
+from catmouse.core.state import WorldState
 
 __all__ = ["ScriptedPolicy", "NoisyPolicy", "fixed_shapes", "velocity_to_action"]
 

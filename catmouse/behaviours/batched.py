@@ -9,10 +9,10 @@ velocity levels)::
 
     cat = BatchStalkingCat(config, n_worlds, layouts)   # layouts: tuple of layouts (tuples of Box/Circle)
     cat.reset(mask, rng)                                # (N,) bool: the worlds that start an episode
-    actions = cat.act(st, rng)                          # st: the batched state (catmouse.batch.BatchState)
+    actions = cat.act(st, rng)                          # st: the batched state (catmouse.envs.batched.BatchState)
     cat.interest                                        # (N,) float64, 0..1
 
-``st`` has the attributes of :class:`catmouse.state.WorldState` as arrays over worlds (``x, y, vx,
+``st`` has the attributes of :class:`catmouse.core.state.WorldState` as arrays over worlds (``x, y, vx,
 vy, level_x, level_y``: (N, n+1); ``heading, tiredness, since_engaged, interest, engaged``: (N, n);
 ``step``: (N,)), room-local metres, and ``layout`` (N,): each world's index into ``layouts``.
 Actions: (N,) int64 in 0..8 in discrete mode, (N, 2) float32 in [-1, 1] in continuous mode, made by
@@ -57,11 +57,11 @@ from dataclasses import fields
 import numpy as np
 from scipy import ndimage
 
-from catmouse import rules as R
+from catmouse.core import rules as R
 from catmouse.behaviours.cats import StalkingParams
-from catmouse.config import EnvConfig
+from catmouse.core.config import EnvConfig
 from catmouse.data.processing import Track, feature_matrix
-from catmouse.layouts import GRID, Box, Circle, coerce_shapes, occupancy
+from catmouse.core.layouts import GRID, Box, Circle, coerce_shapes, occupancy
 
 __all__ = ["velocity_to_action", "Sight", "OccupancyGrids", "BatchPlanner", "BatchChaserCat", "BatchStalkingCat",
            "BatchPlayMeowCat", "BATCHED_CATS", "PHASES"]
@@ -275,7 +275,7 @@ def _octagon_vertices(shapes, inflate: float) -> list:
 
 
 class OccupancyGrids:
-    """The 5 cm occupancy grids of :func:`catmouse.layouts.occupancy` for a disc of radius
+    """The 5 cm occupancy grids of :func:`catmouse.core.layouts.occupancy` for a disc of radius
     `inflate`, one per layout, and the cell test of :meth:`catmouse.behaviours.control.Planner.occupied`
     on arrays: ``occupied(layout, x, y)``."""
 

@@ -1,4 +1,4 @@
-"""Scripted toys for the batched env (:class:`catmouse.batch.BatchEnv`), on arrays of worlds.
+"""Scripted toys for the batched env (:class:`catmouse.envs.batched.BatchEnv`), on arrays of worlds.
 
 The batched twins of :mod:`catmouse.behaviours.toys`, with the interface of the batched cats
 (:mod:`catmouse.behaviours.batched`): ``Toy(config, n_worlds, layouts, agent="mouse_0",
@@ -18,7 +18,7 @@ import math
 import numpy as np
 
 from catmouse.behaviours.batched import OccupancyGrids, velocity_to_action
-from catmouse.config import EnvConfig
+from catmouse.core.config import EnvConfig
 
 __all__ = ["BatchStillToy", "BatchRandomWalkToy", "BATCHED_TOYS"]
 

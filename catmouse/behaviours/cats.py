@@ -738,7 +738,7 @@ class ReplayCat(_Cat):
             if self.discrete:
                 a = int(self._actions[0][first])
                 # keep the tracked level in step with the env
-                from catmouse import rules as R
+                from catmouse.core import rules as R
                 ax, ay = R.DISCRETE_ACTIONS[a]
                 self._level = (R.next_level(self._level[0], ax), R.next_level(self._level[1], ay))
                 return a

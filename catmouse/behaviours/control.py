@@ -1,7 +1,7 @@
 """Geometry the scripted policies share: paths around furniture, sight lines, free floor.
 
 :class:`Planner` plans shortest paths for a disc on the 5 cm grid of
-:func:`catmouse.layouts.occupancy` (furniture and walls inflated by the disc's radius), with
+:func:`catmouse.core.layouts.occupancy` (furniture and walls inflated by the disc's radius), with
 ``scipy.sparse.csgraph.dijkstra`` over the 8-connected free cells (no corner cutting), and
 smooths them by aiming at the farthest path cell in a straight, free line ("string pulling").
 :func:`visible` is the exact sight line between two points (furniture blocks it, walls cannot).
@@ -15,7 +15,7 @@ import numpy as np
 from scipy import ndimage, sparse
 from scipy.sparse import csgraph
 
-from catmouse.layouts import GRID, Box, occupancy
+from catmouse.core.layouts import GRID, Box, occupancy
 
 __all__ = ["Planner", "visible", "inside_furniture", "segment_hits_box", "segment_hits_circle"]
 

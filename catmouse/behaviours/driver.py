@@ -1,12 +1,12 @@
 """Run scripted policies in the env: :class:`ScriptedDriver`, and :func:`rollout`, which plays
-one episode and returns its metrics (defined, and measured, by :mod:`catmouse.metrics`).
+one episode and returns its metrics (defined, and measured, by :mod:`catmouse.core.metrics`).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from catmouse.metrics import RecordEpisodeStatistics
+from catmouse.core.metrics import RecordEpisodeStatistics
 
 __all__ = ["ScriptedDriver", "rollout", "policy_seeds"]
 
@@ -96,7 +96,7 @@ class ScriptedDriver:
 
 
 def rollout(driver: ScriptedDriver, seed=None, options=None, free_policy=None) -> dict:
-    """Play one episode to its end and return its metrics (:mod:`catmouse.metrics`: duration,
+    """Play one episode to its end and return its metrics (:mod:`catmouse.core.metrics`: duration,
     length, end reason, catch rate, catches, bumps, prohibited-zone events, engagement, returns).
 
     `free_policy(obs) -> {agent: action}` acts for agents without a scripted policy (none needed

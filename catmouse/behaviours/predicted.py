@@ -4,7 +4,7 @@ PlayMeow refines its policy in a simulator built from the recorded cat. Here tha
 env with this cat: at every control step it keeps the positions of the cat and the toy, forms the
 predictor's input window from them exactly as :mod:`catmouse.data.processing` does from a session
 log (samples at the predictor's rate, velocity and acceleration by backward differences, the
-saved scaler), asks :class:`catmouse.predictor.Predictor` where the cat will be ``horizon`` steps
+saved scaler), asks :class:`catmouse.learning.predictor.Predictor` where the cat will be ``horizon`` steps
 ahead, and heads there: the velocity that covers the distance in that time, capped at the cat's
 ``v_max``.
 
@@ -30,7 +30,7 @@ __all__ = ["PredictedCat"]
 
 
 class PredictedCat(_Cat):
-    """Moves by the predictor `model` (a :class:`catmouse.predictor.Predictor` or the path of one,
+    """Moves by the predictor `model` (a :class:`catmouse.learning.predictor.Predictor` or the path of one,
     relative to the working folder); `sha256`, if given, is the file's digest, checked, so that a
     task naming the file cannot change under its name when the file is retrained."""
 
@@ -38,7 +38,7 @@ class PredictedCat(_Cat):
 
     def __init__(self, config, agent="cat_0", model=None, sha256=None):
         super().__init__(config, agent)
-        from catmouse.predictor import Predictor, load_predictor
+        from catmouse.learning.predictor import Predictor, load_predictor
 
         if model is None:
             raise ValueError("PredictedCat: needs model= (a trained predictor or the path of its file; "

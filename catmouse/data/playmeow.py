@@ -52,7 +52,7 @@ all checked before the arrays they bound are made:
   :data:`MAX_SESSION_ROWS` (10,000,000: 55 hours at 50 Hz) in all; more means broken timestamps
   (two rows 10^9 s apart) or a rate far above the recording's.
 * **Rates**: ``physics_hz`` in :data:`PHYSICS_HZ_RANGE` (10-1000 Hz) and ``control_hz`` in
-  :data:`CONTROL_HZ_RANGE` (0.5-100 Hz), the ranges the env takes (:class:`catmouse.config.EnvConfig`).
+  :data:`CONTROL_HZ_RANGE` (0.5-100 Hz), the ranges the env takes (:class:`catmouse.core.config.EnvConfig`).
 
 The session log is written by :class:`~catmouse.data.sessionlog.SessionLogWriter`: an import that is
 interrupted (SIGINT) or cannot write (a full disk, a file-size limit) leaves ``<name>.csv.partial``
@@ -99,7 +99,7 @@ MAX_SESSION_ROWS = 10_000_000
 """The most physics ticks an imported session may have (55.6 hours at 50 Hz)."""
 
 PHYSICS_HZ_RANGE = (10.0, 1000.0)
-"""The physics rates the import writes at: the env's (:class:`catmouse.config.EnvConfig`)."""
+"""The physics rates the import writes at: the env's (:class:`catmouse.core.config.EnvConfig`)."""
 
 CONTROL_HZ_RANGE = (0.5, 100.0)
 """The control rates the import records: the env's."""

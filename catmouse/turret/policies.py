@@ -18,7 +18,7 @@ Every ``--policy`` name is in one namespace (:data:`POLICY_NAMES`, listed by ``-
   from the turret's (``kinematic`` and ``playmeow`` observations alike) and its action becomes a
   dot velocity. A tabular learner's (``qlearning``, ``mc_control``; :class:`LearnedToy`):
   ``PATH`` is its run directory, its ``tables.npz`` (the self-describing Q-table file of
-  :mod:`catmouse.qtable`) or a ``checkpoints/step_*.npz``. A deep learner's (``ppo``, ``bc``,
+  :mod:`catmouse.learning.qtable`) or a ``checkpoints/step_*.npz``. A deep learner's (``ppo``, ``bc``,
   ``bc_ppo``, ``dqn``; :class:`NetworkToy`): ``PATH`` is its run directory (``policy.pt``,
   ``policy.json``, ``config.json``); ``run:PATH#mean`` plays the policy's mean action,
   ``run:PATH#sample`` samples it, and plain ``run:PATH`` acts as the run's own evaluation did.
@@ -32,7 +32,7 @@ The old spellings ``builtin:runaway``, ``scripted:runaway`` (now ``builtin:keep_
 
 Nothing here imports the env, pymunk, the learners or the runner: :class:`BehaviourToy`,
 :class:`LearnedToy` and :class:`NetworkToy` import what they need of ``catmouse`` when built (a
-tabular toy loads its tables with :mod:`catmouse.qtable`; a deep one imports torch, only then,
+tabular toy loads its tables with :mod:`catmouse.learning.qtable`; a deep one imports torch, only then,
 and rebuilds its networks from the run's own description; neither imports ``agents``,
 ``benchmarks``, the env or pymunk; a test checks it).
 """
@@ -166,7 +166,7 @@ def _behaviour_toys() -> dict:
 
 
 class _WorldFromObs:
-    """Rebuilds a :class:`catmouse.state.WorldState` from turret observations, tick by tick.
+    """Rebuilds a :class:`catmouse.core.state.WorldState` from turret observations, tick by tick.
 
     The cats (in ``ids`` order) at their tracked positions and velocities, each heading from its
     motion (kept while it moves slower than 0.05 m/s); an unseen cat where it was last seen (the
@@ -181,7 +181,7 @@ class _WorldFromObs:
         self._prev_target: tuple[float, float] | None = None
 
     def world(self, obs: TurretObservation):
-        from catmouse.state import WorldState
+        from catmouse.core.state import WorldState
 
         n = len(self.ids)
         xs, ys, vxs, vys, heads = [], [], [], [], []
@@ -215,7 +215,7 @@ def unit_action(vx: float, vy: float, speed: float) -> tuple[float, float]:
 class BehaviourToy:
     """A scripted toy of ``catmouse.behaviours`` driving the dot.
 
-    Each tick it rebuilds a :class:`catmouse.state.WorldState` from the observation (the cats'
+    Each tick it rebuilds a :class:`catmouse.core.state.WorldState` from the observation (the cats'
     tracked positions and velocities, headings from their motion; the toy at the runtime's floor
     target) for an env config of the turret's room and rate (laser dot, continuous actions), asks
     the toy for its action and rescales it from the env's dot ``v_max`` to the runtime's
@@ -233,7 +233,7 @@ class BehaviourToy:
 
     def _build(self, obs: TurretObservation) -> None:
         from catmouse.behaviours import SCRIPTED_TOYS
-        from catmouse.config import RoomConfig, make_config
+        from catmouse.core.config import RoomConfig, make_config
 
         hz = 1.0 / obs.dt
         self.ids = sorted(obs.cats)
@@ -253,7 +253,7 @@ class BehaviourToy:
 
 class _CatEngagement:
     """The cats' heading, engagement indicator and time since their last engagement, evolved by
-    the env's own rule (:func:`catmouse.rules.cat_rules`) from what the turret sees.
+    the env's own rule (:func:`catmouse.core.rules.cat_rules`) from what the turret sees.
 
     One :meth:`update` a decision (the task's control period ``p.dt``), on a world state whose
     cats are the tracked ones (position, velocity) and whose toy is the dot. The first update
@@ -276,7 +276,7 @@ class _CatEngagement:
         self.started = False
 
     def update(self, world) -> None:
-        from catmouse.rules import cat_rules
+        from catmouse.core.rules import cat_rules
 
         p, n = self.p, self.p.n_cats
         tx, ty = world.x[n], world.y[n]
@@ -327,8 +327,8 @@ class _RebuiltToy:
         """The env config the toy's observation is rebuilt for: the task's, in a room of
         `arena` (m) with `n_cats` cats and no furniture, decided every ``round(1/(dt·control_hz))``
         ticks of `dt` s. :meth:`act` calls it on the first observation."""
-        from catmouse.config import RoomConfig, make_config
-        from catmouse.params import Params
+        from catmouse.core.config import RoomConfig, make_config
+        from catmouse.core.params import Params
 
         self.config = cfg = make_config(self.task_config, layout="empty", n_cats=int(n_cats),
                                         room=RoomConfig(width=float(arena[0]), height=float(arena[1])))
@@ -355,8 +355,8 @@ class _RebuiltToy:
         `world`, the next one of the session: it pushes the window on and (``playmeow``) updates
         the cats' engagement (:class:`_CatEngagement`; the world's own heading, engagement and
         tiredness are not read)."""
-        from catmouse.observations import as_array, kinematic_all, obs_size, playmeow_all
-        from catmouse.sensors import ray_distances
+        from catmouse.core.observations import as_array, kinematic_all, obs_size, playmeow_all
+        from catmouse.core.sensors import ray_distances
 
         cfg, p = self.config, self.params
         if p.kinematic:
@@ -381,7 +381,8 @@ class _RebuiltToy:
     def decide(self, world) -> tuple[float, float]:
         """One decision in `world`: the action on the rebuilt observation (kept as ``last_obs``);
         returns the commanded velocity (m/s). ``last_action`` is the task's action (index or vector)."""
-        from catmouse.rules import DISCRETE_ACTIONS, next_level, target_velocity_continuous, target_velocity_discrete
+        from catmouse.core.rules import (DISCRETE_ACTIONS, next_level, target_velocity_continuous,
+                                         target_velocity_discrete)
 
         self.last_obs = self.env_observation(world)
         a = self._pick(self.last_obs)
@@ -417,36 +418,36 @@ class LearnedToy(_RebuiltToy):
 
     ``PATH`` is a run directory (``runs/<task>/<algo>/seed_<n>``: its ``tables.npz``), a Q-table
     file (``tables.npz``), or one of a run's ``checkpoints/step_*.npz`` (the Q table at that point
-    of training). The file is read through :mod:`catmouse.qtable`, the self-describing Q-table
+    of training). The file is read through :mod:`catmouse.learning.qtable`, the self-describing Q-table
     format: it names its agents, its discretiser and the env config it was learned in, so
     nothing of the learners or the runner is imported. Any problem (no such path, not a Q-table
     file, no table for the toy, a table of the wrong shape) is a ``ValueError`` that says which.
 
     **What the toy sees.** At each decision the toy's observation of the task's env is rebuilt
-    from the turret's observation: a :class:`catmouse.state.WorldState` (as :class:`BehaviourToy`
+    from the turret's observation: a :class:`catmouse.core.state.WorldState` (as :class:`BehaviourToy`
     does: the cats' tracked positions and velocities; the toy at the runtime's floor target,
     moving as the target moved over the last tick) passed to the env's own observation functions
     for the task's config with the turret's room size, the tracked cats and no furniture (the
-    turret knows none). ``kinematic``: :func:`catmouse.observations.kinematic_all` and the range
-    sensors (:func:`catmouse.sensors.ray_distances`, which see the walls only); the cats' headings
-    from their motion and tiredness 0. ``playmeow``: :func:`catmouse.observations.playmeow_all`,
+    turret knows none). ``kinematic``: :func:`catmouse.core.observations.kinematic_all` and the range
+    sensors (:func:`catmouse.core.sensors.ray_distances`, which see the walls only); the cats' headings
+    from their motion and tiredness 0. ``playmeow``: :func:`catmouse.core.observations.playmeow_all`,
     with each cat's engagement indicator and time since engagement evolved by the env's rule from
     the tracked cat and the dot (:class:`_CatEngagement`, which says where it can differ from the
     env's). The observation is float32, as the env returns it, and the run's own greedy policy
-    (:class:`catmouse.qtable.QTablePolicy`, ``eval_epsilon`` forced to 0; ties broken at random
+    (:class:`catmouse.learning.qtable.QTablePolicy`, ``eval_epsilon`` forced to 0; ties broken at random
     from ``rng``) picks the action from it.
 
     **Rate.** The toy decides at the task's control rate (10 Hz on the committed tasks): every
     ``round(1 / (dt · control_hz))`` ticks (at least every tick), holding its velocity between.
 
     **Actions.** A discrete-action task's index ``i`` is *not* a direction: as in the env
-    (:data:`catmouse.rules.DISCRETE_ACTIONS`) it changes the toy's velocity level per axis by
-    ``(i % 3 − 1, i // 3 − 1)``, levels clamped to −2…2 (:func:`catmouse.rules.next_level`), and
+    (:data:`catmouse.core.rules.DISCRETE_ACTIONS`) it changes the toy's velocity level per axis by
+    ``(i % 3 − 1, i // 3 − 1)``, levels clamped to −2…2 (:func:`catmouse.core.rules.next_level`), and
     the commanded velocity is ``level · v_max / 2`` with its length capped at ``v_max``
-    (:func:`catmouse.rules.target_velocity_discrete`; ``v_max`` of the task's toy body, 1.5 m/s
+    (:func:`catmouse.core.rules.target_velocity_discrete`; ``v_max`` of the task's toy body, 1.5 m/s
     for the mouse). The toy keeps its levels (from 0 at the start of the session) exactly as the
     env would. On a continuous-action task index ``i`` is the movement vector
-    ``DISCRETE_ACTIONS[i]`` at full speed (:func:`catmouse.rules.target_velocity_continuous`).
+    ``DISCRETE_ACTIONS[i]`` at full speed (:func:`catmouse.core.rules.target_velocity_continuous`).
     Either way the turret action is that velocity in m/s divided by the runtime's ``dot_speed``
     (length capped at 1): the dot moves at the speeds the toy learned with, never faster than
     ``dot_speed`` — a mouse-trained toy tops out at 1.5 m/s, an action of length 0.375 at the
@@ -465,7 +466,7 @@ class LearnedToy(_RebuiltToy):
         self._start(rng, dot_speed)
 
     def _setup(self, cfg) -> None:
-        from catmouse.qtable import QTablePolicy
+        from catmouse.learning.qtable import QTablePolicy
 
         self.greedy = QTablePolicy(cfg, {self.agent: self.table}, self.discretize_kwargs, eval_epsilon=0.0)
 
@@ -548,8 +549,8 @@ class NetworkToy(_RebuiltToy):
         self._start(rng, dot_speed)
 
     def _setup(self, cfg) -> None:
-        from catmouse.observations import obs_size
-        from catmouse.params import Params
+        from catmouse.core.observations import obs_size
+        from catmouse.core.params import Params
 
         size = obs_size(self.params, cfg.n_cats) * cfg.obs.window
         if size != self.obs_dim:
@@ -592,7 +593,7 @@ def _load_networks(path: Path, agent: str) -> dict:
     """The toy's networks of a deep learner's run (``--policy run:DIR``, see :class:`NetworkToy`)."""
     import json
 
-    from catmouse.config import config_from_jsonable
+    from catmouse.core.config import config_from_jsonable
 
     where = f"--policy run:{path}"
     run_dir = path.parent if path.is_file() else path
@@ -658,7 +659,7 @@ def _load_networks(path: Path, agent: str) -> dict:
 def _load_q_tables(path: Path, agent: str):
     """The Q tables of ``--policy run:PATH`` (a run directory, a Q-table file or a checkpoint),
     checked for the toy."""
-    from catmouse.qtable import read_q_tables
+    from catmouse.learning.qtable import read_q_tables
 
     where = f"--policy run:{path}"
     if path.is_dir():

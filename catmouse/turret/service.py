@@ -42,7 +42,7 @@ from collections import deque
 from pathlib import Path
 from typing import Callable
 
-from catmouse.config import jsonable
+from catmouse.core.config import jsonable
 from catmouse.data.atomic import write_text_atomic
 from catmouse.turret.calibration import Calibration, CalibrationError, fit_calibration, save_calibration
 from catmouse.turret.policies import AimPolicy

@@ -123,8 +123,8 @@ def make_sim_source(hz: float, *, arena: tuple[float, float], prohibited: tuple 
     keep-out zones, so its prohibited-zone events match the turret's.
     """
     try:
-        from catmouse.config import RoomConfig
-        from catmouse.env import parallel_env
+        from catmouse.core.config import RoomConfig
+        from catmouse.envs.single import parallel_env
     except ImportError as e:
         raise RuntimeError(f"the 'sim' cat source needs catmouse.env and its dependencies (pymunk): {e}") from None
     env = parallel_env(toy="dot", action_mode="continuous", control_hz=hz, physics_hz=hz, layout=layout,

@@ -2,15 +2,18 @@
 
 * :class:`SingleAgentEnv` (``catmouse.wrappers.single_agent``): a ``gymnasium.Env`` that controls
   one agent while scripted policies play the others (registered as ``catmouse/<task>``, see
-  :mod:`catmouse.registration`).
-* :class:`Discretize` (``catmouse.wrappers.discretize``): observations to one table index.
-* ``catmouse.wrappers.torchrl_env``: the TorchRL env (imported on demand: it needs torchrl).
+  :mod:`catmouse.wrappers.registration`).
+* ``catmouse.wrappers.torchrl_env``: the TorchRL env over one PettingZoo env; ``catmouse.wrappers.torchrl``
+  (public face ``catmouse.torchrl``): the native TorchRL env over the batched env (both need torchrl).
+* ``catmouse.wrappers.vector``: a ``gymnasium.vector.VectorEnv`` over the batched env.
+* :class:`Discretize` (its home is ``catmouse.learning.discretize``: the table index, not a
+  wrapper; importable from here too).
 """
 
 import importlib
 
 __all__ = ["SingleAgentEnv", "Discretize"]
-_HOMES = {"SingleAgentEnv": "catmouse.wrappers.single_agent", "Discretize": "catmouse.wrappers.discretize"}
+_HOMES = {"SingleAgentEnv": "catmouse.wrappers.single_agent", "Discretize": "catmouse.learning.discretize"}
 
 
 def __getattr__(name):

@@ -35,7 +35,7 @@ from __future__ import annotations
 
 import gymnasium as gym
 
-from catmouse.env import CatMouseEnv
+from catmouse.envs.single import CatMouseEnv
 
 __all__ = ["SingleAgentEnv", "make_policy"]
 
@@ -126,5 +126,5 @@ class SingleAgentEnv(gym.Env):
 
     @property
     def world(self):
-        """The live :class:`catmouse.state.WorldState`."""
+        """The live :class:`catmouse.core.state.WorldState`."""
         return self.par_env.world

@@ -14,8 +14,8 @@ from __future__ import annotations
 
 from pettingzoo.utils.wrappers import BaseParallelWrapper
 
-from catmouse.env import parallel_env
-from catmouse.rules import END_REASONS
+from catmouse.envs.single import parallel_env
+from catmouse.core.rules import END_REASONS
 
 __all__ = ["END_REASONS", "NumericInfos", "ScriptedParallel", "numeric_info", "task_torchrl_env", "torchrl_env"]
 

@@ -22,8 +22,8 @@ from agents.tabular import TABLES_FILE  # noqa: E402
 from benchmarks.io import write_npz_atomic  # noqa: E402
 from benchmarks.registry import get_algorithm  # noqa: E402
 from benchmarks.tasks import get_task  # noqa: E402
-from catmouse import rules as R  # noqa: E402
-from catmouse.config import jsonable, make_config  # noqa: E402
+from catmouse.core import rules as R  # noqa: E402
+from catmouse.core.config import jsonable, make_config  # noqa: E402
 from catmouse.turret.policies import (LearnedToy, TurretObservation, _WorldFromObs, load_policy,  # noqa: E402
                                       unit_action)
 
@@ -129,7 +129,7 @@ def test_turret_action_equals_the_greedy_pick_on_the_same_env_observation(spec):
 def test_discrete_index_to_dot_action_mapping():
     """An index changes the velocity level by DISCRETE_ACTIONS[i]; the dot moves at the level's
     velocity (v_max/2 a level, capped at v_max) in m/s, so the action is that over dot_speed."""
-    from catmouse.params import Params
+    from catmouse.core.params import Params
     toy = LearnedToy(RUNS[0])
     toy.prepare((4.0, 3.0), 1, 0.02)
     assert toy.every == 5  # 10 Hz decisions on a 50 Hz loop
@@ -497,7 +497,7 @@ def test_loading_a_deep_run_imports_torch_but_no_env_learners_or_runner():
 
     code = ("import sys; from catmouse.turret.policies import load_policy; import numpy as np; "
             f"toy = load_policy('run:{DOT_RUNS[0][1]}', rng=np.random.default_rng(0)); toy.prepare((4.0, 3.0), 1, 0.02); "
-            "bad = [m for m in ('pymunk', 'catmouse.env', 'catmouse.physics', 'pettingzoo', 'agents', 'benchmarks') "
+            "bad = [m for m in ('pymunk', 'catmouse.envs.single', 'catmouse.core.physics', 'pettingzoo', 'agents', 'benchmarks') "
             "if m in sys.modules]; print(bad, 'torch' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
                          env=dict(os.environ, PYTHONPATH=str(ROOT)), timeout=120)

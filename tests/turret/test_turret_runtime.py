@@ -283,7 +283,7 @@ def test_sigterm_ends_a_real_time_session_cleanly(tmp_path):
 def test_importing_the_turret_loads_no_physics_env_or_hardware():
     code = ("import sys, catmouse.turret, catmouse.turret.__main__, catmouse.turret.sim_source, "
             "catmouse.turret.runtime, catmouse.turret.sources; "
-            "bad = [m for m in ('pymunk', 'catmouse.env', 'pettingzoo', 'torch', 'board', 'adafruit_servokit', "
+            "bad = [m for m in ('pymunk', 'catmouse.envs.single', 'pettingzoo', 'torch', 'board', 'adafruit_servokit', "
             "'pigpio', 'gpiozero', 'serial') if m in sys.modules]; print(bad)")
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
                          env=dict(os.environ, PYTHONPATH=str(ROOT)), timeout=60)
@@ -295,7 +295,7 @@ def test_loading_a_learned_toy_loads_no_physics_env_learners_or_runner():
     run = ROOT / "results" / "toy_vs_stalker-v0" / "qlearning" / "seed_0"
     code = ("import sys; from catmouse.turret.policies import LearnedToy; "
             f"toy = LearnedToy({str(run)!r}); toy.prepare((4.0, 3.0), 1, 0.1); "
-            "bad = [m for m in ('pymunk', 'catmouse.env', 'catmouse.physics', 'pettingzoo', 'torch', 'agents', 'benchmarks') if m in sys.modules]; "
+            "bad = [m for m in ('pymunk', 'catmouse.envs.single', 'catmouse.core.physics', 'pettingzoo', 'torch', 'agents', 'benchmarks') if m in sys.modules]; "
             "print(bad)")
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
                          env=dict(os.environ, PYTHONPATH=str(ROOT)), timeout=60)

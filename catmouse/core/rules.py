@@ -3,8 +3,8 @@
 Nothing here touches pymunk, the PettingZoo layer or an RNG: random reward terms take their
 Gaussian samples (``mean + std · z``, z drawn by the env) as an argument. This module is the one
 source of truth for actions to forces, heading, energy, engagement, rewards and episode ends; the
-numbers it reads come from :class:`catmouse.params.Params`. The same rules on numpy arrays, for
-many worlds at once, are in :mod:`catmouse.rules_numpy` (a test checks the two agree).
+numbers it reads come from :class:`catmouse.core.params.Params`. The same rules on numpy arrays, for
+many worlds at once, are in :mod:`catmouse.core.rules_numpy` (a test checks the two agree).
 """
 
 from __future__ import annotations
@@ -13,8 +13,8 @@ import functools
 import math
 from typing import NamedTuple
 
-from catmouse.config import CATCH_TERM
-from catmouse.params import Params
+from catmouse.core.config import CATCH_TERM
+from catmouse.core.params import Params
 
 # --------------------------------------------------------------------------- actions
 DISCRETE_ACTIONS = tuple((i % 3 - 1, i // 3 - 1) for i in range(9))

@@ -12,7 +12,7 @@ Two guesses to beat, computed from the same windows (:func:`guesses`): the **las
 (the cat stays where it is) and **constant velocity** (it keeps the velocity of the last step,
 ``p + v * horizon / rate``).
 
-Training (:func:`train_predictor`, PlayMeow's settings, :mod:`catmouse.supervised`): minibatches
+Training (:func:`train_predictor`, PlayMeow's settings, :mod:`catmouse.learning.supervised`): minibatches
 of 32, Adam lr 1e-3, the learning rate ×0.1 when the validation loss has not improved for
 ``plateau_patience`` epochs, early stopping after ``patience`` epochs without improvement (the
 best epoch's weights are kept); loss: mean squared error in scaled units. Every random draw
@@ -36,7 +36,7 @@ from torch import nn
 
 from catmouse.data.atomic import write_bytes_atomic
 from catmouse.data.processing import ProcessingConfig, Scaler, WindowedDataset
-from catmouse.supervised import EarlyStopping, train_early_stopping
+from catmouse.learning.supervised import EarlyStopping, train_early_stopping
 
 __all__ = ["PredictorTraining", "CatMotionPredictor", "Predictor", "train_predictor", "guesses", "errors_m",
            "save_predictor", "load_predictor"]
@@ -47,7 +47,7 @@ VERSION = 1
 
 @dataclass
 class PredictorTraining(EarlyStopping):
-    """How the predictor is trained: PlayMeow's settings (:class:`catmouse.supervised.EarlyStopping`),
+    """How the predictor is trained: PlayMeow's settings (:class:`catmouse.learning.supervised.EarlyStopping`),
     the network and the seed."""
 
     hidden: tuple = (128, 256, 128)

@@ -30,8 +30,8 @@ import math
 
 import numpy as np
 
-from catmouse.params import Params
-from catmouse.sensors import RAY_NAMES
+from catmouse.core.params import Params
+from catmouse.core.sensors import RAY_NAMES
 
 
 def as_array(values: list) -> np.ndarray:
@@ -150,7 +150,7 @@ def global_state(st, rays: list, p: Params) -> list:
 
 
 # --------------------------------------------------------------------------- the same builders on arrays
-# For the batched env (catmouse.batch): `st` holds (N, n+1) / (N, n) arrays, `rays` is (N, n+1, 8);
+# For the batched env (catmouse.envs.batched): `st` holds (N, n+1) / (N, n) arrays, `rays` is (N, n+1, 8);
 # each returns (N, total) float64 with the same features in the same order as its float twin above,
 # by the same arithmetic (a test checks them value for value).
 def kinematic_batch(st, rays, p: Params) -> np.ndarray:

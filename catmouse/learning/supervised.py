@@ -1,6 +1,6 @@
 """Minibatch training with early stopping: PlayMeow's recipe (§IV-F), in one place.
 
-Used by the cat-motion predictor (:func:`catmouse.predictor.train_predictor`) and by behavioural
+Used by the cat-motion predictor (:func:`catmouse.learning.predictor.train_predictor`) and by behavioural
 cloning (:func:`agents.bc.clone`). Each epoch: the training pairs in an order drawn from a
 ``torch.Generator`` seeded by `seed` (the global RNGs are left alone), Adam steps on minibatches
 of ``batch_size``, then the validation loss; the learning rate is multiplied by ``lr_factor``

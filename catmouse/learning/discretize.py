@@ -27,9 +27,9 @@ import math
 
 import numpy as np
 
-from catmouse.observations import features
-from catmouse.params import Params
-from catmouse.rules import MAX_LEVEL
+from catmouse.core.observations import features
+from catmouse.core.params import Params
+from catmouse.core.rules import MAX_LEVEL
 
 LEVELS = (2 * MAX_LEVEL + 1) ** 2
 """Velocity-level pairs of one agent."""

@@ -12,12 +12,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from catmouse.config import CAT_TERMS, EnvConfig
+from catmouse.core.config import CAT_TERMS, EnvConfig
 
 
 @dataclass(frozen=True)
 class Params:
-    """Derived, read-only values of one :class:`~catmouse.config.EnvConfig` (see ``Params.of``).
+    """Derived, read-only values of one :class:`~catmouse.core.config.EnvConfig` (see ``Params.of``).
 
     Per-agent tuples follow the agent order: ``cat_0 … cat_{n-1}``, then ``mouse_0`` (index n).
     """

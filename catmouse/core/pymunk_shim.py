@@ -86,5 +86,5 @@ try:
     ``cpBodySetForce`` itself: no Python frame in the tick loop)."""
     _probe()
 except (ImportError, AttributeError) as e:  # pragma: no cover - only with an untested pymunk
-    raise ImportError(f"catmouse.pymunk_shim: pymunk {pymunk.version} no longer has what catmouse's tick loop "
+    raise ImportError(f"catmouse.core.pymunk_shim: pymunk {pymunk.version} no longer has what catmouse's tick loop "
                       f"calls ({e}); catmouse is tested with pymunk {_TESTED}.x: pip install 'pymunk~={_TESTED}.0'") from e

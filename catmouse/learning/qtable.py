@@ -8,7 +8,7 @@ by the agent, of shape (states, ``N_ACTIONS``): row ``Discretize.index(obs)``, c
 Its ``meta`` entry is JSON:
 
 ``format``, ``version``
-    ``"catmouse.qtable"``, 1.
+    ``"catmouse.qtable"``, 1 (the format's name, not a module path).
 ``agents``
     the agents with a table, in order.
 ``n_actions``, ``continuous``
@@ -18,7 +18,7 @@ Its ``meta`` entry is JSON:
     the learner's arguments; the discretiser's are ``sectors``, ``distance_edges`` and
     ``obstacle_near``, and ``eval_epsilon`` the evaluation's ε (0: greedy).
 ``env_config``
-    the env config the tables were learned in (:func:`catmouse.config.jsonable`), so that the
+    the env config the tables were learned in (:func:`catmouse.core.config.jsonable`), so that the
     observations they index can be rebuilt anywhere.
 
 Files from before version 1 (no ``format``), and the runner's checkpoints (``checkpoints/step_*.npz``,
@@ -35,10 +35,10 @@ from pathlib import Path
 
 import numpy as np
 
-from catmouse.config import EnvConfig, config_from_jsonable, jsonable
+from catmouse.core.config import EnvConfig, config_from_jsonable, jsonable
 from catmouse.data.atomic import write_npz_atomic
-from catmouse.rules import DISCRETE_ACTIONS, N_ACTIONS
-from catmouse.wrappers.discretize import Discretize
+from catmouse.core.rules import DISCRETE_ACTIONS, N_ACTIONS
+from catmouse.learning.discretize import Discretize
 
 FORMAT, VERSION = "catmouse.qtable", 1
 ACTION_VECTORS = tuple(np.array(a, dtype=np.float32) for a in DISCRETE_ACTIONS)

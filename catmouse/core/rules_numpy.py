@@ -1,13 +1,13 @@
-"""The rules of :mod:`catmouse.rules` on numpy arrays: one call steps many worlds (or cats) at once.
+"""The rules of :mod:`catmouse.core.rules` on numpy arrays: one call steps many worlds (or cats) at once.
 
-Each function here is the array form of the function of the same name in :mod:`catmouse.rules`,
+Each function here is the array form of the function of the same name in :mod:`catmouse.core.rules`,
 written out with numpy's element-wise operations: arguments are arrays of any one shape (or
 scalars, which broadcast), and so are the results. The float rules stay the definition; a
 property test checks that these agree with them element by element (numpy's ``hypot``, ``atan2``,
 ``cos`` and ``sin`` may differ from ``math``'s in the last bit, so floats agree to 1e-12 and
 decisions agree away from their thresholds). What is here: actions to forces, one cat's rules,
 the reward terms, the prohibited zones and :func:`advance`, the step after the physics for N
-worlds (:func:`catmouse.rules.advance`'s array twin, under :class:`catmouse.batch.BatchEnv`).
+worlds (:func:`catmouse.core.rules.advance`'s array twin, under :class:`catmouse.envs.batched.BatchEnv`).
 """
 
 from __future__ import annotations
@@ -17,9 +17,9 @@ from typing import NamedTuple
 
 import numpy as np
 
-from catmouse.config import CATCH_TERM
-from catmouse.params import Params
-from catmouse.rules import DISCRETE_ACTIONS, MAX_LEVEL, TWO_PI, CatStep
+from catmouse.core.config import CATCH_TERM
+from catmouse.core.params import Params
+from catmouse.core.rules import DISCRETE_ACTIONS, MAX_LEVEL, TWO_PI, CatStep
 
 ACTION_DELTAS = np.array(DISCRETE_ACTIONS, dtype=np.int64)
 """(9, 2): the level change (a_x, a_y) of each discrete action index."""
@@ -60,7 +60,7 @@ def sedentary(speed, level_zero, threshold):
 
 
 def cat_rules(p: Params, heading, tiredness, since_engaged, interest, x, y, vx, vy, level_zero, tx, ty) -> CatStep:
-    """:func:`catmouse.rules.cat_rules` for arrays of cats (see there for the rules)."""
+    """:func:`catmouse.core.rules.cat_rules` for arrays of cats (see there for the rules)."""
     dx, dy = tx - x, ty - y
     dist = np.hypot(dx, dy)
     speed = np.hypot(vx, vy)
@@ -112,7 +112,7 @@ def in_polygon(x, y, poly):
 
 
 def prohibited_count(x, y, p: Params, boxes, circles):
-    """:func:`catmouse.rules.prohibited_count` for N toys at (x, y) (N,), each in its own room:
+    """:func:`catmouse.core.rules.prohibited_count` for N toys at (x, y) (N,), each in its own room:
     `boxes` (N, B, 4) bounds and `circles` (N, C, 3), padded with NaN rows."""
     count = np.zeros(np.shape(x), dtype=np.int64)
     for poly in p.keep_out:
@@ -132,15 +132,15 @@ class BatchStep(NamedTuple):
     toy_terms: dict
     """Term name -> (N,) reward terms of the toy."""
     reason: np.ndarray
-    """(N,) int: the index in :data:`catmouse.rules.END_REASONS` of the termination reason, 0
+    """(N,) int: the index in :data:`catmouse.core.rules.END_REASONS` of the termination reason, 0
     while the episode goes on (``time_limit`` is the truncation, not set here)."""
     truncated: np.ndarray
     """(N,) bool."""
 
 
 def advance(st, p: Params, samples, boxes, circles) -> BatchStep:
-    """:func:`catmouse.rules.advance` for N worlds: everything that follows the physics of one
-    control period, on the arrays of a :class:`catmouse.batch.BatchState`, updated in place.
+    """:func:`catmouse.core.rules.advance` for N worlds: everything that follows the physics of one
+    control period, on the arrays of a :class:`catmouse.envs.batched.BatchState`, updated in place.
     `samples` is (N, ``p.n_draws``) Gaussian samples in draw order; `boxes` and `circles` each
     world's furniture (see :func:`prohibited_count`)."""
     n = p.n_cats

@@ -1,15 +1,15 @@
 """A Gymnasium vector env over the batched simulator, for the tasks where one agent learns:
-``catmouse.vector.make_vector_env(task, num_envs, seed=0)``.
+``catmouse.wrappers.vector.make_vector_env(task, num_envs, seed=0)``.
 
 For CleanRL-style training without TorchRL: a ``gymnasium.vector.VectorEnv`` whose
-``num_envs`` sub-envs are the worlds of one :class:`catmouse.batch.BatchEnv` of the task (the
+``num_envs`` sub-envs are the worlds of one :class:`catmouse.envs.batched.BatchEnv` of the task (the
 task's scripted agents act inside it), seen by its one learner. Spaces: the learner's single-env
 spaces (:class:`catmouse.wrappers.SingleAgentEnv`) batched. Rewards are the learner's;
 ``terminated``/``truncated`` are the world's; an ended world restarts in the same step
 (``metadata["autoreset_mode"]`` is ``AutoresetMode.SAME_STEP``): the observation returned for it
 is the new episode's first, the last one of the ended episode is in ``infos["final_obs"]``
 (with ``infos["_final_obs"]`` marking those worlds) and its figures in ``infos["episode"]``
-(:meth:`catmouse.batch.BatchEnv.pop_episodes`, one dict per ended episode).
+(:meth:`catmouse.envs.batched.BatchEnv.pop_episodes`, one dict per ended episode).
 """
 
 from __future__ import annotations
@@ -19,8 +19,8 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from catmouse.batch import BatchEnv
-from catmouse.rules import N_ACTIONS
+from catmouse.envs.batched import BatchEnv
+from catmouse.core.rules import N_ACTIONS
 from catmouse.tasks import Task, get_task
 
 __all__ = ["CatMouseVectorEnv", "make_vector_env"]

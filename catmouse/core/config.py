@@ -16,7 +16,7 @@ from dataclasses import dataclass, field, fields, is_dataclass, replace
 from numbers import Integral, Real
 from typing import Union
 
-from catmouse.layouts import coerce_shapes
+from catmouse.core.layouts import coerce_shapes
 
 ACTION_MODES = ("discrete", "continuous")
 TOYS = ("mouse", "dot")

@@ -4,11 +4,11 @@
 worlds of one env config (the overrides of ``catmouse.env.parallel_env``; a task's ``env``
 dict). It is the same game as :class:`catmouse.env.CatMouseEnv`, with one home for every rule:
 
-* physics: :class:`catmouse.physics.TiledWorlds`, every world a room tiled in one pymunk Space;
-* actions to forces, cat rules, rewards and episode ends: :mod:`catmouse.rules_numpy` (the array
-  twins of :mod:`catmouse.rules`; tests check them against each other);
-* observations and the global state: the array builders of :mod:`catmouse.observations`, range
-  sensors :func:`catmouse.sensors.ray_distances_batch`;
+* physics: :class:`catmouse.core.physics.TiledWorlds`, every world a room tiled in one pymunk Space;
+* actions to forces, cat rules, rewards and episode ends: :mod:`catmouse.core.rules_numpy` (the array
+  twins of :mod:`catmouse.core.rules`; tests check them against each other);
+* observations and the global state: the array builders of :mod:`catmouse.core.observations`, range
+  sensors :func:`catmouse.core.sensors.ray_distances_batch`;
 * scripted agents (a task's cat, or a toy): the batched cats of
   :mod:`catmouse.behaviours.batched` and toys of :mod:`catmouse.behaviours.batched_toys`,
   ``scripted={agent: (name, params)}`` as in :attr:`catmouse.tasks.Task.scripted`.
@@ -24,16 +24,16 @@ The API, for arrays of N worlds (agents in the env's order, cats then ``mouse_0`
     in [-1, 1] (continuous); a bad action raises ``ValueError`` naming the agent, the world and
     the value, before anything changes. ``rewards`` maps each agent to (N,) float64;
     ``terminated``/``truncated`` are (N,) bool (for all agents of a world together);
-    ``info["end_reason"]`` is (N,) int, the index in :data:`catmouse.rules.END_REASONS` (0 while
+    ``info["end_reason"]`` is (N,) int, the index in :data:`catmouse.core.rules.END_REASONS` (0 while
     the episode goes on). Worlds that ended stay ended until :meth:`reset_worlds`; stepping them
     raises ``ValueError``.
 ``reset_worlds(mask) -> obs``
     Starts a new episode in the worlds where `mask` is True (the others go on untouched).
 ``state() -> (N, s)``
-    The global state (``catmouse.observations.state_features``).
+    The global state (``catmouse.core.observations.state_features``).
 ``pop_episodes() -> list``
     One dict per episode that finished since the last call, with the figures of
-    :class:`catmouse.metrics.RecordEpisodeStatistics` (``length``, ``duration_s``,
+    :class:`catmouse.core.metrics.RecordEpisodeStatistics` (``length``, ``duration_s``,
     ``end_reason``, ``return_<agent>``, ``engaged_fraction``, ...) and the ``world``.
 ``snapshot() -> bytes``, ``restore(bytes)``, ``refresh()``
     Checkpoints mid-episode: everything the batch needs to go on, back, and a fresh Space
@@ -47,7 +47,7 @@ Where it differs from N single envs, and why:
 * Random furniture: the batch draws a pool of rooms once (``layout_pool``, default max(N, 64);
   ``rooms_per_world`` rooms of its own per world with several cats, whose discs collide), each
   room one draw of the single env's reset from its own seed spawned from the batch's: the spawn
-  points on the bare floor, then the furniture around them (``catmouse.layouts.spawn_points``,
+  points on the bare floor, then the furniture around them (``catmouse.core.layouts.spawn_points``,
   ``random_layout``). An episode starts in a room of the pool, drawn at random, from its spawn
   points (the cat's heading is drawn afresh), so every episode's start is distributed as the
   single env's, from a finite pool. Drawing new furniture at every reset would cost 0.2 ms in the
@@ -68,21 +68,21 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from catmouse import observations as O
-from catmouse import rules_numpy as RN
-from catmouse.config import EnvConfig, make_config
-from catmouse.layouts import Box, Circle, check_inside, living_room, random_layout, spawn_points
-from catmouse.params import Params
-from catmouse.physics import TiledWorlds
-from catmouse.rules import END_REASONS, N_ACTIONS
-from catmouse.sensors import ray_distances_batch
+from catmouse.core import observations as O
+from catmouse.core import rules_numpy as RN
+from catmouse.core.config import EnvConfig, make_config
+from catmouse.core.layouts import Box, Circle, check_inside, living_room, random_layout, spawn_points
+from catmouse.core.params import Params
+from catmouse.core.physics import TiledWorlds
+from catmouse.core.rules import END_REASONS, N_ACTIONS
+from catmouse.core.sensors import ray_distances_batch
 
 __all__ = ["BatchEnv", "BatchState", "furniture_arrays"]
 
 
 @dataclass
 class BatchState:
-    """The plain state of N worlds: :class:`catmouse.state.WorldState` on arrays.
+    """The plain state of N worlds: :class:`catmouse.core.state.WorldState` on arrays.
 
     Shapes: (N, n+1) per agent (cats, then the toy), (N, n) per cat, (N,) per world. Units as in
     ``WorldState``; positions are room-local.
@@ -590,7 +590,7 @@ class BatchEnv:
         return {a: self._hist[:, :, i:j].reshape(N, -1).copy() for a, (i, j) in zip(self.agents, self._slices)}
 
     def state(self) -> np.ndarray:
-        """(N, s) float32: every world's global state (``catmouse.observations.state_features``)."""
+        """(N, s) float32: every world's global state (``catmouse.core.observations.state_features``)."""
         if self.st is None:
             raise ValueError("state() before reset(): call reset() first")
         return O.as_array_batch(O.global_state_batch(self.st, self.rays(), self.params))

@@ -1,17 +1,17 @@
-"""The physics: the one module of the env that touches pymunk (with :mod:`catmouse.pymunk_shim`).
+"""The physics: the one module of the env that touches pymunk (with :mod:`catmouse.core.pymunk_shim`).
 
 A :class:`World` is one ``pymunk.Space``, rebuilt from scratch at every reset with its shapes
 added in a fixed order (a reused space diverges through cached contact impulses, pymunk #181).
 Bodies are discs with infinite moment (they do not spin) and no friction; the walls are thick
 segments whose inner faces are the room's bounds. Shapes keep pymunk's defaults of friction 0
 and elasticity 0 (bodies slide along walls and do not bounce). Agents are driven by forces held
-constant over a control period (see :func:`catmouse.rules.control_force`); collisions are pymunk's.
+constant over a control period (see :func:`catmouse.core.rules.control_force`); collisions are pymunk's.
 
 The world is built and stepped with pymunk's public API, so ``World.space`` is an ordinary
 ``pymunk.Space``: its ``shapes`` and ``bodies`` are the room's, and its queries
 (``point_query``, ``segment_query_first``, ...) work on it. ``World.bodies`` are the agents'
 bodies in agent order. Only the tick loop — the force writes, ``Space.step`` and the reads of
-positions and velocities — goes through :mod:`catmouse.pymunk_shim`, which makes the chipmunk
+positions and velocities — goes through :mod:`catmouse.core.pymunk_shim`, which makes the chipmunk
 calls behind them (several times cheaper than pymunk's wrappers).
 
 Collision categories: cats collide with walls, furniture and other cats; a `mouse` toy with walls
@@ -26,8 +26,8 @@ from typing import Callable, Optional, Sequence
 
 import pymunk
 
-from catmouse import pymunk_shim as shim
-from catmouse.layouts import Box
+from catmouse.core import pymunk_shim as shim
+from catmouse.core.layouts import Box
 
 WALL, FURNITURE, CAT, TOY = 1, 2, 4, 8
 """Collision types, and the categories of the shape filters."""

@@ -1,0 +1,180 @@
+"""A native TorchRL env over the batched simulator: ``catmouse.torchrl.make_env(task, num_envs)``.
+
+``make_env(task, num_envs, seed=0, device="cpu")`` returns a :class:`CatMouseTorchEnv`, a TorchRL
+``EnvBase`` with ``batch_size=[num_envs]`` that plays ``num_envs`` worlds of a task
+(:mod:`catmouse.tasks`) at once on :class:`catmouse.envs.batched.BatchEnv`. The task's scripted agents
+(its cat, for the toy tasks) act inside the env; the learning agents are grouped by name, as
+TorchRL's ``PettingZooWrapper`` groups them (``cat_0`` in group ``cat``, ``mouse_0`` in group
+``mouse``), so a training script written for one runs on the other. Keys, for each learning
+group ``g`` (``n_g`` agents, 1 here):
+
+| key | shape | dtype |
+|---|---|---|
+| ``(g, "observation")`` | ``[N, n_g, d_g]`` in [-1, 1] | float32 |
+| ``(g, "action")`` | discrete: ``[N, n_g]``, ``Categorical(9)``; continuous: ``[N, n_g, 2]`` in [-1, 1] | int64 / float32 |
+| ``(g, "reward")`` | ``[N, n_g, 1]`` | float32 |
+| ``(g, "done")``, ``(g, "terminated")``, ``(g, "truncated")`` | ``[N, n_g, 1]`` | bool |
+| ``"done"``, ``"terminated"``, ``"truncated"`` | ``[N, 1]`` | bool |
+| ``"state"`` (with ``state=True``, the default for tasks where several agents learn) | ``[N, s]`` | float32 |
+
+Episodes end for all agents of a world together; TorchRL's ``_reset`` mask (``step_and_maybe_reset``,
+collectors, ``rollout``) starts new ones in the ended worlds. :meth:`CatMouseTorchEnv.pop_episodes`
+gives the figures of the episodes that ended since the last call (``catmouse.envs.batched.BatchEnv.pop_episodes``).
+Seeding: ``set_seed(s)`` (or ``seed=``) rebuilds the batch at the next reset from that seed; the
+run of a seed is deterministic (see ``catmouse.envs.batched`` for how it relates to the single env).
+:meth:`CatMouseTorchEnv.snapshot` and :meth:`~CatMouseTorchEnv.restore` save and restore the
+worlds mid-episode (the runner's checkpoints).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from tensordict import TensorDict
+from torchrl.data import Bounded, Categorical, Composite, Unbounded
+from torchrl.envs import EnvBase
+
+from catmouse.envs.batched import BatchEnv
+from catmouse.core.rules import N_ACTIONS
+from catmouse.tasks import Task, get_task
+
+__all__ = ["CatMouseTorchEnv", "make_env", "group_of"]
+
+
+def group_of(agent: str) -> str:
+    """The TorchRL group of an agent: its name up to the ``_`` (``cat_0`` -> ``cat``)."""
+    return agent.split("_")[0]
+
+
+class CatMouseTorchEnv(EnvBase):
+    """The task's learning agents on ``num_envs`` batched worlds (see the module docstring)."""
+
+    batch_locked = True
+
+    def __init__(self, task: Task | str, num_envs: int, seed: int = 0, device="cpu", state: bool | None = None,
+                 **batch_kwargs):
+        task = get_task(task) if isinstance(task, str) else task
+        if not isinstance(task, Task):
+            raise ValueError(f"task={task!r}: must be a task name or a catmouse.tasks.Task")
+        self.task = task
+        self.batch = BatchEnv(num_envs, seed=seed, scripted=dict(task.scripted), **task.env, **batch_kwargs)
+        super().__init__(device=device, batch_size=torch.Size([num_envs]))
+        b = self.batch
+        self.learners = [a for a in b.agents if a in task.learners]
+        self.groups = {}
+        for a in self.learners:
+            self.groups.setdefault(group_of(a), []).append(a)
+        self.with_state = len(self.learners) > 1 if state is None else bool(state)
+        self._seed = seed
+        self._built = False
+        self._restored = False
+        N = num_envs
+        obs, act, rew, done = {}, {}, {}, {}
+        for g, agents in self.groups.items():
+            k = len(agents)
+            d = b.obs_sizes[agents[0]]
+            obs[g] = Composite(observation=Bounded(-1.0, 1.0, (N, k, d), dtype=torch.float32, device=device),
+                               shape=(N, k))
+            if b.params.discrete:
+                a_spec = Categorical(N_ACTIONS, shape=(N, k), dtype=torch.int64, device=device)
+            else:
+                a_spec = Bounded(-1.0, 1.0, (N, k, 2), dtype=torch.float32, device=device)
+            act[g] = Composite(action=a_spec, shape=(N, k))
+            rew[g] = Composite(reward=Unbounded((N, k, 1), dtype=torch.float32, device=device), shape=(N, k))
+            done[g] = Composite(**{key: Categorical(2, (N, k, 1), dtype=torch.bool, device=device)
+                                   for key in ("done", "terminated", "truncated")}, shape=(N, k))
+        if self.with_state:
+            obs["state"] = Bounded(-1.0, 1.0, (N, b.state_size), dtype=torch.float32, device=device)
+        self.observation_spec = Composite(obs, shape=(N,))
+        self.action_spec = Composite(act, shape=(N,))
+        self.reward_spec = Composite(rew, shape=(N,))
+        self.done_spec = Composite(done, **{key: Categorical(2, (N, 1), dtype=torch.bool, device=device)
+                                            for key in ("done", "terminated", "truncated")}, shape=(N,))
+
+    # ------------------------------------------------------------------ TorchRL hooks
+    def _set_seed(self, seed):
+        self._seed = seed
+        self._built = False  # the next reset rebuilds the batch from this seed
+        return seed
+
+    def _observation(self, obs) -> dict:
+        out = {g: {"observation": torch.from_numpy(np.stack([obs[a] for a in agents], axis=1))}
+               for g, agents in self.groups.items()}
+        if self.with_state:
+            out["state"] = torch.from_numpy(self.batch.state())
+        return out
+
+    def _add_flags(self, out: dict, terminated, truncated) -> dict:
+        """`out` with the done flags, at the root and in every group."""
+        term = torch.from_numpy(terminated)[:, None]
+        trunc = torch.from_numpy(truncated)[:, None]
+        flags = {"done": term | trunc, "terminated": term, "truncated": trunc}
+        out.update(flags)
+        for g, agents in self.groups.items():
+            out[g].update({key: v[:, None].expand(-1, len(agents), 1).clone() for key, v in flags.items()})
+        return out
+
+    def _reset(self, tensordict=None, **kwargs):
+        N = self.batch.num_envs
+        mask = None
+        if tensordict is not None and "_reset" in tensordict.keys():
+            mask = tensordict["_reset"].reshape(N).cpu().numpy()
+        elif tensordict is not None:
+            for g in self.groups:
+                if (g, "_reset") in tensordict.keys(True):
+                    mask = tensordict[g, "_reset"].reshape(N, -1).any(-1).cpu().numpy()
+        if self._restored and mask is None:
+            obs = self.batch.observations()
+            self._restored = False
+        elif not self._built or mask is None:
+            obs = self.batch.reset(seed=self._seed if not self._built else None)
+            self._built = True
+        else:
+            obs = self.batch.reset_worlds(mask)
+        zeros = np.zeros(N, dtype=bool)
+        return self._tensordict(self._add_flags(self._observation(obs), zeros, zeros))
+
+    def _step(self, tensordict):
+        actions = {}
+        for g, agents in self.groups.items():
+            a = tensordict[g, "action"].detach().cpu().numpy()
+            for j, agent in enumerate(agents):
+                actions[agent] = a[:, j]
+        obs, rewards, terminated, truncated, _ = self.batch.step(actions)
+        out = self._add_flags(self._observation(obs), terminated, truncated)
+        for g, agents in self.groups.items():
+            r = np.stack([rewards[a] for a in agents], axis=1).astype(np.float32)
+            out[g]["reward"] = torch.from_numpy(r)[..., None]
+        return self._tensordict(out)
+
+    def _tensordict(self, out: dict) -> TensorDict:
+        """A TensorDict of `out`, each group's entries with batch size [N, n_g]."""
+        N = self.batch.num_envs
+        for g, agents in self.groups.items():
+            out[g] = TensorDict(out[g], batch_size=(N, len(agents)), device=self.device)
+        return TensorDict(out, batch_size=self.batch_size, device=self.device)
+
+    # ------------------------------------------------------------------ the runner's view
+    def snapshot(self) -> bytes:
+        """The worlds' state (``catmouse.envs.batched.BatchEnv.snapshot``), for checkpoints."""
+        return self.batch.snapshot()
+
+    def restore(self, blob: bytes) -> None:
+        """Continue from a :meth:`snapshot`; the next ``reset()`` returns the restored worlds'
+        observations instead of starting new episodes."""
+        self.batch.restore(blob)
+        self._built = True
+        self._restored = True
+
+    def refresh(self) -> None:
+        """A fresh Space under the same worlds (``catmouse.envs.batched.BatchEnv.refresh``)."""
+        self.batch.refresh()
+
+    def pop_episodes(self) -> list:
+        """The figures of the episodes that ended since the last call (one dict each)."""
+        return self.batch.pop_episodes()
+
+
+def make_env(task: Task | str, num_envs: int, seed: int = 0, device="cpu", **kwargs) -> CatMouseTorchEnv:
+    """A native TorchRL env of `task` on `num_envs` batched worlds (see the module docstring)."""
+    return CatMouseTorchEnv(task, num_envs, seed=seed, device=device, **kwargs)
