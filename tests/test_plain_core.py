@@ -4,6 +4,7 @@ agree with the float rules."""
 
 from __future__ import annotations
 
+import ast
 import math
 import re
 import sys
@@ -147,6 +148,114 @@ def test_packages_depend_one_way(pkg, forbidden):
     hits = [f"{p.relative_to(ROOT)}: {m.group(0).strip()}" for p in sorted((ROOT / pkg).rglob("*.py"))
             for m in pattern.finditer(p.read_text())]
     assert hits == []
+
+
+# --------------------------------------------------------------------------- layers (ARCHITECTURE.md)
+LAYERS = {
+    "catmouse.data": 0,
+    "catmouse.core": 1, "catmouse.render": 1,
+    "catmouse.learning": 2,
+    "catmouse.behaviours": 3,
+    "catmouse.envs": 4,
+    "catmouse.tasks": 5,
+    "catmouse.wrappers": 6, "catmouse.record": 6, "catmouse.demo": 6, "catmouse.env": 6, "catmouse.torchrl": 6,
+    "catmouse.turret": 7,
+    "catmouse": 8, "catmouse._moved": 8,
+}
+"""Each top-level module or folder of catmouse -> its layer, bottom (0) to top, as ARCHITECTURE.md
+draws them. An import goes down or sideways (same layer), never up. ``catmouse`` is the package's
+``__init__`` (it registers the Gymnasium ids through the wrappers); ``catmouse._moved`` maps the
+old paths to the new (by string, for one release)."""
+LAZY_ONLY = {("catmouse.turret", "catmouse.envs"): "catmouse.turret.sim_source"}
+"""Downward imports allowed only inside a function, and only from the one module named."""
+
+
+def _module_name(path, root=ROOT):
+    parts = path.relative_to(root).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def _imports(path, root=ROOT):
+    """(imported catmouse module, line, lazy) for every import in one file, at module level or in a
+    function (``from catmouse.core import rules`` imports catmouse.core.rules)."""
+    def is_module(name):
+        base = root.joinpath(*name.split("."))
+        return base.with_suffix(".py").exists() or (base / "__init__.py").exists()
+
+    tree = ast.parse(path.read_text())
+    top = set(map(id, tree.body))
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.module and not node.level:
+            names = [f"{node.module}.{a.name}" if is_module(f"{node.module}.{a.name}") else node.module
+                     for a in node.names]
+        else:
+            continue
+        for name in names:
+            if name == "catmouse" or name.startswith("catmouse."):
+                yield name, node.lineno, id(node) not in top
+
+
+def _layer_of(name):
+    """The LAYERS key that holds module `name` (the longest prefix), or None."""
+    keys = [k for k in LAYERS if name == k or name.startswith(k + ".")]
+    return max(keys, key=len) if keys else None
+
+
+def _wrong_way(root=ROOT):
+    """Every import under root/catmouse that goes up LAYERS, or breaks a LAZY_ONLY rule."""
+    bad = []
+    for path in sorted((root / "catmouse").rglob("*.py")):
+        module = _module_name(path, root)
+        here = _layer_of(module)
+        for name, line, lazy in _imports(path, root):
+            there = _layer_of(name)
+            where = f"{path.relative_to(root)}:{line}: {name}"
+            if there is None:
+                bad.append(f"{where} (not a module LAYERS places)")
+            elif LAYERS[there] > LAYERS[here]:
+                bad.append(f"{where} ({here} is layer {LAYERS[here]}, {there} layer {LAYERS[there]})")
+            elif (here, there) in LAZY_ONLY and not (lazy and module == LAZY_ONLY[here, there]):
+                bad.append(f"{where} (only {LAZY_ONLY[here, there]} may import {there}, inside a function)")
+    return bad
+
+
+def test_every_top_level_module_and_folder_of_catmouse_has_a_layer():
+    """A new module or folder of catmouse must be placed in LAYERS (and in ARCHITECTURE.md)."""
+    found = {f"catmouse.{p.stem}" for p in (ROOT / "catmouse").glob("*.py") if p.stem != "__init__"}
+    found |= {f"catmouse.{p.name}" for p in (ROOT / "catmouse").iterdir() if (p / "__init__.py").exists()}
+    assert sorted(found - set(LAYERS)) == []
+    assert sorted(set(LAYERS) - found - {"catmouse"}) == []
+
+
+def test_imports_go_down_the_layers():
+    """Every import inside catmouse, module-level or lazy, goes down or sideways in LAYERS."""
+    assert _wrong_way() == []
+
+
+def test_the_layer_check_finds_what_it_looks_for(tmp_path):
+    """Not vacuous: the core importing an env lazily, the turret importing the env at module level,
+    and a module no layer holds are each found; a lazy import of the env from sim_source is not."""
+    for rel, text in (("catmouse/core/x.py", "def f():\n    from catmouse.envs import single\n"),
+                      ("catmouse/turret/y.py", "import catmouse.envs.single\n"),
+                      ("catmouse/turret/sim_source.py", "def f():\n    import catmouse.envs.single\n"),
+                      ("catmouse/tasks.py", "from catmouse import nowhere\n"),
+                      ("catmouse/envs/__init__.py", ""), ("catmouse/envs/single.py", "")):
+        (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / rel).write_text(text)
+    assert [b.split(" (")[0] for b in _wrong_way(tmp_path)] == [
+        "catmouse/core/x.py:2: catmouse.envs.single", "catmouse/tasks.py:1: catmouse",
+        "catmouse/turret/y.py:1: catmouse.envs.single"]
+
+
+def test_architecture_md_names_every_layer():
+    text = (ROOT / "ARCHITECTURE.md").read_text()
+    for key in LAYERS:
+        if key not in ("catmouse", "catmouse._moved"):
+            shown = key.replace(".", "/") + ("/" if (ROOT.joinpath(*key.split(".")) / "__init__.py").exists()
+                                             else ".py")
+            assert shown in text, shown
 
 
 def test_a_traceback_from_a_rule_inside_step_names_rules_py():
