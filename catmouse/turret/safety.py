@@ -595,9 +595,9 @@ class SafetyLayer:
         the target, then a bisection toward the target), or ``None`` when none is allowed."""
         cal = self.cal
         x0, y0, x1, y1 = self._box
-        cx, cy = min(max(x, x0), x1), min(max(y, y0), y1)
+        eps = 1e-6  # candidates a hair inside the limits: the beam's round trip moves the dot by ~1e-15 m
+        cx, cy = min(max(x, x0 + eps), x1 - eps), min(max(y, y0 + eps), y1 - eps)
         cands = [(cx, cy)]
-        eps = 1e-6
         for h in heads:
             for (px, py) in ((x, y), (cx, cy)):
                 dx, dy = px - h.x, py - h.y

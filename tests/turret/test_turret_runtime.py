@@ -334,10 +334,11 @@ def test_hardware_in_the_loop_with_the_simulator(tmp_path, cat):
     assert "unobserved_columns" not in log.meta  # the simulator knows the cat's tiredness and interest
     assert (log.column("cat_0_interest") > 0).any()
     # the env's dot follows the real beam (where the simulated servos put it, a tick before) while
-    # the laser is on; its acceleration limit lets it lag after the safety layer moves the beam
+    # the laser is on; its acceleration limit lets it lag after the safety layer moves the beam, most
+    # when the beam leaves a wall it was held at (lit there: up to ~0.7 m behind for a few ticks)
     beam = np.stack([log.column("mouse_0_x"), log.column("mouse_0_y")], axis=1)
     gap = np.hypot(*(np.array(env_dots[1:]) - beam[:-1]).T)[log.column("laser_on")[:-1] == 1]
-    assert len(gap) > 100 and np.median(gap) < 0.25 and np.quantile(gap, 0.9) < 0.5  # a dot left behind: metres
+    assert len(gap) > 100 and np.median(gap) < 0.25 and np.quantile(gap, 0.9) < 0.75  # a dot left behind: metres
 
 
 def test_behaviour_toy_adapter_and_builtin_prefix():

@@ -227,8 +227,8 @@ def test_prohibited_polygon_and_arena():
     assert "prohibited_zone" in d.reasons and d.laser_on
     assert d.target == pytest.approx((0.8, 1.8 - cfg.zone_margin), abs=1e-4)
     d = run(SafetyLayer(CAL, cfg), 1.5, (5.0, 1.0))
-    assert "outside_arena" in d.reasons
-    assert d.target == pytest.approx((4.0 - cfg.arena_margin, 1.0), abs=1e-6)
+    assert "outside_arena" in d.reasons and d.laser_on  # the dot at the wall, lit
+    assert d.target == pytest.approx((4.0 - cfg.arena_margin, 1.0), abs=2e-6)
 
 
 def test_out_of_range_is_clamped_not_passed_through():

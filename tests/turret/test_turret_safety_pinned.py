@@ -3,8 +3,10 @@
 into named stages (issue 23). A refactor must not change any of them; a change of the safety rules
 that does must say so by updating ``EXPECTED``.
 
-The floats are compared with ``==``: they were recorded bit for bit. (Should a platform's libm or
-numpy ever move one by an ulp, that is the place to look first.)
+Every bool, reason and ``None`` is compared exactly, the floats within 1e-9 relative (recorded bit
+for bit here; another platform's libm may move one by an ulp). ``outside`` was re-recorded when
+the nearest allowed point moved a hair inside the arena margin (a target past a wall had the dot
+exactly on the margin, which the beam's round trip put 1e-15 m outside it: the laser went off).
 """
 import math
 from dataclasses import replace
@@ -339,30 +341,30 @@ EXPECTED = {'beam_over_head': [(90.0, 80.0, True, (2.0, 2.2), (1.99, 0.226823776
  'outside': [(90.0,
               80.0,
               True,
-              (3.95, 1.0),
+              (3.949999, 1.0),
               (1.99, 0.2268237760284442),
               ('outside_arena', 'slew_limit'),
               False),
-             (26.88823061014586,
-              29.048467630519482,
+             (26.888242434397704,
+              29.048477538691955,
               True,
-              (3.95, 1.0),
-              (3.95, 1.0000000000000002),
+              (3.949999, 1.0),
+              (3.949998999999999, 1.0),
               ('outside_arena',),
               False),
-             (89.80577664663001,
-              22.405470885306062,
+             (89.80577658079132,
+              22.4054777428009,
               False,
-              (2.0, 2.95),
-              (2.0000000000000004, 2.9500000000000006),
+              (2.0, 2.949999),
+              (1.9999999999999996, 2.9499990000000005),
               ('outside_arena', 'beam_blocked'),
               False),
-             (89.80577664663001,
-              22.405470885306062,
-              False,
-              (2.0, 2.95),
-              (2.0000000000000004, 2.9500000000000006),
-              ('outside_arena', 'beam_blocked'),
+             (89.80577658079132,
+              22.4054777428009,
+              True,
+              (2.0, 2.949999),
+              (1.9999999999999996, 2.9499990000000005),
+              ('outside_arena',),
               False)],
  'zone_floor_error': [(90.0,
                        80.0,
@@ -387,9 +389,19 @@ EXPECTED = {'beam_over_head': [(90.0, 80.0, True, (2.0, 2.2), (1.99, 0.226823776
                        False)]}
 
 
+def same(got, expected) -> bool:
+    """Equal, floats within 1e-9 relative (a last-place difference of another libm is not a change
+    of decision; every bool, reason and None must be equal)."""
+    if isinstance(expected, float) and isinstance(got, float):
+        return got == pytest.approx(expected, rel=1e-9, abs=1e-12)
+    if isinstance(expected, tuple) and isinstance(got, tuple):
+        return len(got) == len(expected) and all(same(g, e) for g, e in zip(got, expected))
+    return type(got) is type(expected) and got == expected
+
+
 @pytest.mark.parametrize("name", sorted(EXPECTED))
 def test_step_decisions_are_pinned(name):
     got = run_all()[name]
     assert len(got) == len(EXPECTED[name])
     for k, (g, e) in enumerate(zip(got, EXPECTED[name])):
-        assert g == e, f"{name}, step {k}: {g!r} != {e!r}"
+        assert same(g, e), f"{name}, step {k}: {g!r} != {e!r}"
