@@ -70,6 +70,7 @@ class BCConfig(EarlyStopping):
     hidden: tuple = (128, 256, 128)
     """Hidden layer sizes of the actor (PlayMeow's network)."""
     activation: str = "relu"
+    """Activation after each hidden layer: relu, tanh or elu."""
     threads: int = 2
     """``torch.set_num_threads`` for cloning."""
     expert: str = ""

@@ -45,9 +45,13 @@ class BCPPOConfig(PPOConfig):
     """Fraction of the demonstration sessions kept to early-stop the cloning (one clone: PPO
     fine-tunes one actor)."""
     bc_batch_size: int = 32
+    """Cloning: demonstration steps per gradient step (BC's batch_size)."""
     bc_lr: float = 1e-3
+    """Cloning: Adam's learning rate at the start (BC's lr)."""
     bc_patience: int = 10
+    """Cloning: epochs without a better validation loss before it stops (BC's patience)."""
     bc_max_epochs: int = 200
+    """Cloning: at most this many epochs (BC's max_epochs)."""
     initial_scale: float = 1.0
     """Standard deviation (before the tanh) of the cloned policy's actions when PPO starts."""
     warmup_batches: int = 10
@@ -127,7 +131,7 @@ class BCPPO(PPO):
         td = env.reset()
         try:
             while not session.done:
-                batch, td = self.collect(env, td)
+                batch, td = self.collect(env, td, session.collected)
                 extras = self.update(batch, session.steps, session.total_steps,
                                      critic_only=self.updates < c.warmup_batches)
                 session.end_batch(batch.numel(), extras)

@@ -89,6 +89,10 @@ class DQNConfig:
     threads: int = 2
     """``torch.set_num_threads`` for training."""
 
+    @property
+    def frames_per_batch(self) -> int:
+        return self.num_envs * self.rollout_len
+
     def validate(self) -> None:
         """Checks of every field; a ``ValueError`` names the config, the field and the value."""
         o = type(self).__name__
@@ -167,13 +171,18 @@ class DQN:
             explore = torch.rand(greedy.shape, generator=self.gen) < eps
             td[g, "action"] = torch.where(explore, random, greedy)
 
-    def collect(self, env, td, eps: float):
+    def collect(self, env, td, eps: float, progress=None):
+        """`rollout_len` steps of every env from `td` with ε-greedy actions: the batch
+        ``[num_envs, rollout_len]`` and the td to go on from; `progress(num_envs)` after each step
+        (the session's ``collected``: the progress bar)."""
         steps = []
         with torch.no_grad():
             for _ in range(self.cfg.rollout_len):
                 self.act(td, eps)
                 out, td = env.step_and_maybe_reset(td)
                 steps.append(out)
+                if progress is not None:
+                    progress(self.cfg.num_envs)
         return torch.stack(steps, dim=1), td
 
     # ------------------------------------------------------------------ learning
@@ -236,7 +245,7 @@ class DQN:
         try:
             while not session.done:
                 eps = self.epsilon(session.steps, session.total_steps)
-                batch, td = self.collect(env, td, eps)
+                batch, td = self.collect(env, td, eps, session.collected)
                 loss = self.update(batch, session.steps, session.total_steps)
                 lr = self.optim.param_groups[0]["lr"]
                 session.end_batch(batch.numel(), (loss, eps, lr))

@@ -245,15 +245,18 @@ class PPO:
             td[g, "action"] = action
             td[g, "action_log_prob"] = dist.log_prob(action)
 
-    def collect(self, env, td):
+    def collect(self, env, td, progress=None):
         """`rollout_len` steps of every env from `td`: the batch ``[num_envs, rollout_len]`` and
-        the td to go on from."""
+        the td to go on from; `progress(num_envs)` after each step (the session's ``collected``:
+        the progress bar)."""
         steps = []
         with torch.no_grad():
             for _ in range(self.cfg.rollout_len):
                 self.act(td)
                 out, td = env.step_and_maybe_reset(td)
                 steps.append(out)
+                if progress is not None:
+                    progress(self.cfg.num_envs)
         return torch.stack(steps, dim=1), td
 
     # ------------------------------------------------------------------ learning
@@ -317,7 +320,7 @@ class PPO:
         td = env.reset()
         try:
             while not session.done:
-                batch, td = self.collect(env, td)
+                batch, td = self.collect(env, td, session.collected)
                 extras = self.update(batch, session.steps, session.total_steps)
                 session.end_batch(batch.numel(), extras)
         finally:

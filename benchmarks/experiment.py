@@ -136,7 +136,8 @@ def build_config(cls, overrides: dict, algo: str):
     kw = {}
     for k, v in overrides.items():
         if k not in known:
-            raise RunError(f"--set {k}=...: {algo} has no argument {k!r}; its arguments: {', '.join(known)}")
+            raise RunError(f"--set {k}=...: {algo} has no argument {k!r}; its arguments: {', '.join(known)} "
+                           f"(python -m benchmarks.run --algo {algo} --help describes them)")
         default = getattr(base, k)
         if isinstance(default, tuple) and isinstance(v, list):
             v = tuple(v)
@@ -149,6 +150,12 @@ def build_config(cls, overrides: dict, algo: str):
     except ValueError as e:
         raise RunError(f"--set: {e}") from None
     return cfg
+
+
+def batch_frames(learner_cls, config) -> int | None:
+    """Env steps per batch of a batched learner with `config` (``Config.frames_per_batch``): its
+    budget is rounded up to whole batches. None for the others, which train in whole episodes."""
+    return int(config.frames_per_batch) if getattr(learner_cls, "batched", False) else None
 
 
 def normalise(obj):
@@ -360,6 +367,8 @@ class Session:
         self._recorded = stepper.episodes
         self.batch_env = None
         """The env of a batched learner (:meth:`make_env`)."""
+        self._shown = 0
+        """Frames of the batch being collected that the progress bar already counts (:meth:`collected`)."""
 
     @property
     def done(self) -> bool:
@@ -405,6 +414,14 @@ class Session:
         self.batch_env = env
         return env
 
+    def collected(self, frames: int) -> None:
+        """While a batched learner collects a batch: `frames` more env steps of it are done. Only
+        the progress bar moves (from the first steps, not after the first whole batch); the
+        frames are counted by :meth:`end_batch`."""
+        if self.run.bar is not None:
+            self._shown += int(frames)
+            self.run.bar.update(int(frames))
+
     def end_batch(self, frames: int, extras=()) -> None:
         """After a batched learner's batch of `frames` env steps (all worlds together) and its
         update: log the episodes that ended in it (with the learner's `extras`), count the frames,
@@ -416,7 +433,8 @@ class Session:
         if self.run.bar is not None:
             for stats in rows:
                 self._remember(stats)
-            self.run.bar.update(int(frames))
+            self.run.bar.update(int(frames) - self._shown)  # the rest of the batch (all of it without collected())
+            self._shown = 0
             self._post()
         if self.run.stop.is_set():
             self.stop_requested = True
@@ -607,7 +625,9 @@ class Run:
         if not spec.quiet:
             from tqdm import tqdm
             tty = sys.stderr.isatty()
-            self.bar = tqdm(total=p.steps, initial=self.steps0, desc=spec.label, unit="step", unit_scale=True,
+            per_batch = batch_frames(p.learner_cls, p.config)
+            total = p.steps if per_batch is None else -(-p.steps // per_batch) * per_batch  # whole batches
+            self.bar = tqdm(total=total, initial=self.steps0, desc=spec.label, unit="step", unit_scale=True,
                             position=spec.position, leave=True, dynamic_ncols=True,
                             mininterval=0.5 if tty else 30.0, smoothing=0.05)
         t0 = time.perf_counter()

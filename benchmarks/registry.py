@@ -7,9 +7,10 @@ The learner protocol
 --------------------
 ``Learner(task, config, seed)`` with
 
-* ``Config`` (class attribute): a dataclass, one documented field per argument, with
-  ``validate()`` raising ``ValueError`` that names the field and the value. ``--set k=v`` on the
-  command line overrides a field.
+* ``Config`` (class attribute): a dataclass, one documented field per argument (the string
+  under the field is its ``--algo NAME --help`` line: :func:`arguments`), with ``validate()``
+  raising ``ValueError`` that names the field and the value. ``--set k=v`` on the command line
+  overrides a field.
 * ``check_task(task)`` (classmethod): raise ``ValueError`` when the algorithm cannot run `task`.
 * ``default_steps(task)`` (classmethod): the training budget when ``--steps`` is not given.
 * ``scripted_agents()``: agent -> (behaviour, params) that the learner adds to the task's scripted
@@ -30,10 +31,13 @@ The learner protocol
   (default: the algorithm's name; ``scripted`` gives ``scripted_<toy>``).
 
 Batched learners (``batched = True``: the deep-RL baselines) train on many worlds at once
-instead of the stepper. ``env = session.make_env(num_envs)`` gives the task's native TorchRL env
-(:mod:`catmouse.torchrl`), seeded by the run's seed, or on ``--resume`` restored from the
-checkpoint mid-episode (its ``reset()`` then returns the restored observations). After each batch
-of ``frames`` env steps (all worlds together) and its update the learner calls
+instead of the stepper, in batches of ``Config.frames_per_batch`` env steps (a property: the
+budget is rounded up to whole batches). ``env = session.make_env(num_envs)`` gives the task's
+native TorchRL env (:mod:`catmouse.torchrl`), seeded by the run's seed, or on ``--resume``
+restored from the checkpoint mid-episode (its ``reset()`` then returns the restored
+observations). While it collects a batch the learner may call ``session.collected(frames)``
+after each step of its worlds (``frames``: ``num_envs``): the progress bar moves, nothing else
+does. After each batch of ``frames`` env steps (all worlds together) and its update it calls
 ``session.end_batch(frames, extras)``: the session logs the episodes that ended in the batch
 (``episodes.csv``; ``extras`` as above, the batch's values), counts the frames, draws the
 progress bar and, when one is due, checkpoints the learner's ``state_dict`` and the env's worlds
@@ -44,7 +48,13 @@ the same as for every learner: ``load_policy`` on the single pymunk env, on held
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
+import inspect
+import io
+import json
+import textwrap
+import tokenize
 from dataclasses import dataclass
 
 
@@ -85,3 +95,80 @@ def get_algorithm(name: str):
     if name not in ALGORITHMS:
         raise ValueError(f"unknown algorithm {name!r}; known algorithms: {', '.join(ALGORITHMS)}")
     return ALGORITHMS[name].load()
+
+
+# --------------------------------------------------------------------------- arguments
+@dataclass(frozen=True)
+class Argument:
+    """One ``--set`` argument of an algorithm: a field of its config dataclass."""
+
+    name: str
+    type: str
+    """The field's annotation, as written (``int``, ``tuple``...)."""
+    default: object
+    doc: str
+    """The field's docstring on one line ("" when it has none)."""
+
+    @property
+    def default_text(self) -> str:
+        """The default as ``--set`` reads it: JSON (a tuple as a list)."""
+        return json.dumps(self.default, ensure_ascii=False)
+
+
+def arguments(config_cls) -> list:
+    """The ``--set`` arguments of a config dataclass, in field order, each with the docstring of
+    its field (from the class's source or its bases', :func:`field_docs`)."""
+    base = config_cls()
+    docs = field_docs(config_cls)
+    return [Argument(f.name, f.type if isinstance(f.type, str) else getattr(f.type, "__name__", str(f.type)),
+                     getattr(base, f.name), docs.get(f.name, ""))
+            for f in dataclasses.fields(config_cls)]
+
+
+def field_docs(cls) -> dict:
+    """Field name -> its docstring, whitespace collapsed to one line: the string literal that
+    follows the field in the class body (PEP 257's "attribute docstring"), in `cls` or a base
+    (a subclass's own docstring wins). Read with :mod:`tokenize` from the source."""
+    docs = {}
+    for klass in reversed(cls.__mro__):
+        if not dataclasses.is_dataclass(klass):
+            continue
+        try:
+            source = textwrap.dedent(inspect.getsource(klass))
+        except (OSError, TypeError):  # no source (a frozen app): no docs
+            continue
+        docs.update(_body_docs(source))
+    return docs
+
+
+def _body_docs(source: str) -> dict:
+    """Attribute docstrings of the one class in `source`: its body's statements are read in
+    order, and a statement of string literals alone right after ``name: type ...`` documents it."""
+    statements, current, depth = [], [], 0
+    for tok in tokenize.generate_tokens(io.StringIO(source).readline):
+        if tok.type == tokenize.INDENT:
+            depth += 1
+        elif tok.type == tokenize.DEDENT:
+            depth -= 1
+        elif depth == 1 and tok.type == tokenize.NEWLINE:
+            statements.append(current)
+            current = []
+        elif depth == 1 and tok.type not in (tokenize.NL, tokenize.COMMENT):
+            current.append(tok)
+    docs, field = {}, None
+    for st in statements:
+        if len(st) >= 2 and st[0].type == tokenize.NAME and st[1].string == ":":
+            field = st[0].string
+        elif st and field is not None and all(t.type == tokenize.STRING for t in st):
+            docs[field] = " ".join(" ".join(_literal(t.string) for t in st).split()).replace("``", "")
+            field = None
+        else:
+            field = None
+    return docs
+
+
+def _literal(token: str) -> str:
+    """The text of a plain string literal token (prefix and quotes removed; escapes kept as written)."""
+    body = token.lstrip("rRuUbB")
+    quote = body[:3] if body[:3] in ('"""', "'''") else body[:1]
+    return body[len(quote):-len(quote)]

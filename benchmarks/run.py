@@ -20,46 +20,170 @@ from __future__ import annotations
 import argparse
 import signal
 import sys
+import textwrap
 import threading
 import time
 
-from benchmarks.experiment import RunError, RunSpec, parse_value, prepare, run_one
+from benchmarks.experiment import RunError, RunSpec, batch_frames, parse_value, prepare, run_one
 from benchmarks.io import SCRATCH, check_output
-from benchmarks.registry import ALGORITHMS
+from benchmarks.registry import ALGORITHMS, arguments
 from benchmarks.tasks import TASKS
 
 EXIT_BAD_INPUT = 2
 EXIT_INTERRUPTED = 130
 
 
-def _epilog() -> str:
-    lines = ["algorithms:"]
+# --------------------------------------------------------------------------- help
+def _compact(n: int) -> str:
+    """An exact step count, short: 2,000,000 -> 2M, 600,000 -> 600k, 12,345 -> 12,345."""
+    if n % 1_000_000 == 0:
+        return f"{n // 1_000_000}M"
+    return f"{n // 1000}k" if n % 1000 == 0 else f"{n:,}"
+
+
+def default_budget(cls, task) -> int | None:
+    """The env steps a run of learner `cls` on `task` trains without ``--steps``: the
+    ``default_steps`` that ``benchmarks.experiment.prepare`` calls; None where it cannot run the task."""
+    try:
+        cls.check_task(task)
+    except ValueError:
+        return None
+    return cls.default_steps(task)
+
+
+def _rounding(classes: dict) -> str:
+    """How each algorithm's budget is rounded up: whole batches (of its default config) or whole episodes."""
+    batched, episodic = {}, []
+    for name, cls in classes.items():
+        cfg = cls.Config()
+        per = batch_frames(cls, cfg)
+        if per is None:
+            episodic.append(name)
+        else:
+            batched.setdefault(f"{cfg.num_envs} worlds x {cfg.rollout_len} steps = {per:,} env steps", []).append(name)
+    parts = [", ".join(f"{', '.join(names)} to whole batches of {size}" for size, names in batched.items())
+             + " (their default num_envs and rollout_len; --set changes them)"] if batched else []
+    parts += [f"{', '.join(episodic)} to whole episodes"] if episodic else []
+    return "--steps (and each default) rounds up: " + "; ".join(parts) + "."
+
+
+def _budget_table(classes: dict) -> list:
+    """Task x algorithm: the default budget (``-``: the algorithm cannot run the task)."""
+    names = list(classes)
+    cells = {t: [default_budget(classes[a], task) for a in names] for t, task in TASKS.items()}
+    text = {t: ["-" if v is None else _compact(v) for v in row] for t, row in cells.items()}
+    widths = [max(len(a), *(len(text[t][j]) for t in TASKS)) for j, a in enumerate(names)]
+    tw = max(len(t) for t in TASKS)
+    lines = [f"  {'task':{tw}s}  " + " ".join(f"{a:>{w}s}" for a, w in zip(names, widths))]
+    lines += [f"  {t:{tw}s}  " + " ".join(f"{c:>{w}s}" for c, w in zip(text[t], widths)) for t in TASKS]
+    return lines
+
+
+def _wrap(text: str, indent: str) -> list:
+    return textwrap.wrap(text, width=100, initial_indent=indent, subsequent_indent=indent,
+                         break_on_hyphens=False) or [indent.rstrip()]
+
+
+def _algo_help(name: str) -> list:
+    """One algorithm's section of ``--algo NAME --help``: its budgets and its ``--set`` arguments."""
+    entry = ALGORITHMS[name]
+    cls = entry.load()
+    lines = _wrap(f"{name}: {entry.summary}", "")
+    runs = {t: default_budget(cls, task) for t, task in TASKS.items()}
+    lines += ["", "  default --steps (without --steps):"]
+    lines += [f"    {t:24s} {v:>12,}" for t, v in runs.items() if v is not None]
+    other = [t for t, v in runs.items() if v is None]
+    if other:
+        lines += _wrap(f"cannot run: {', '.join(other)}", "    ")
+    cfg = cls.Config()
+    per = batch_frames(cls, cfg)
+    lines += _wrap(f"--steps rounds up to whole batches of num_envs x rollout_len = {cfg.num_envs} x "
+                   f"{cfg.rollout_len} = {per:,} env steps (with the defaults)" if per is not None
+                   else "--steps rounds up to whole episodes", "  ")
+    lines += ["", f"  --set arguments of {name} (KEY=VALUE; VALUE is read as JSON, else as a string):"]
+    for arg in arguments(cls.Config):
+        lines.append(f"    {arg.name}: {arg.type} = {arg.default_text}")
+        lines += _wrap(arg.doc or "(undocumented)", "        ")
+    return lines
+
+
+def _epilog(algos=()) -> str:
+    """The help after the options: with `algos` (``--algo NAME --help``) their sections, else
+    the algorithms, the tasks and the default budgets (this imports every learner)."""
+    if algos:
+        lines = []
+        for name in algos:
+            lines += _algo_help(name) + [""]
+        return "\n".join(lines[:-1])
+    classes = {n: e.load() for n, e in ALGORITHMS.items()}
+    lines = _wrap("algorithms (python -m benchmarks.run --algo NAME --help lists NAME's --set arguments, "
+                  "their types, defaults and meaning):", "")
     lines += [f"  {n:12s} {e.summary}" for n, e in ALGORITHMS.items()]
     lines += ["", "tasks:"]
     for n, t in TASKS.items():
-        lines.append(f"  {n:18s} learners {', '.join(t.learners)}; default --steps {t.steps:,}")
-        lines.append(f"  {'':18s} {t.description}")
+        lines.append(f"  {n:24s} learners {', '.join(t.learners)}")
+        lines += _wrap(t.description, f"  {'':24s} ")
+    lines += [""] + _wrap("default --steps (env steps of training) of each task and algorithm, the budget a run "
+                          "gets without --steps (-: the algorithm cannot run the task):", "")
+    lines += _budget_table(classes)
+    lines += [""] + _wrap(_rounding(classes), "")
     lines += ["", "example:", "  python -m benchmarks.run --algo qlearning --task toy_vs_stalker-v0 --seeds 0 1 2 3 4 "
-              "--workers 2   # into runs/", "  python -m benchmarks.report   # runs/README.md"]
+              "--workers 2   # into runs/", "  python -m benchmarks.run --algo ppo --help   # PPO's arguments",
+              "  python -m benchmarks.report   # runs/README.md"]
     return "\n".join(lines)
 
 
+def _algos_in(argv) -> list:
+    """The known algorithms named by ``--algo`` in `argv` (before or after ``--help``)."""
+    pre = argparse.ArgumentParser(add_help=False)
+    pre.add_argument("--algo", nargs="+", default=[])
+    known, _ = pre.parse_known_args(argv)
+    return [a for a in known.algo if a in ALGORITHMS]
+
+
+class _Help(argparse.Action):
+    """``-h/--help``: the usage and options, then :func:`_epilog` for the ``--algo`` given (made
+    only when asked for: it imports the learners)."""
+
+    def __init__(self, option_strings, dest=argparse.SUPPRESS, default=argparse.SUPPRESS, help=None):
+        super().__init__(option_strings, dest=dest, default=default, nargs=0, help=help)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        parser.epilog = _epilog(_algos_in(parser.argv))
+        parser.print_help()
+        parser.exit()
+
+
+class _Parser(argparse.ArgumentParser):
+    """An ``ArgumentParser`` that keeps the command line it parses (for :class:`_Help`)."""
+
+    argv: list = []
+
+    def parse_known_args(self, args=None, namespace=None):
+        self.argv = list(sys.argv[1:] if args is None else args)
+        return super().parse_known_args(args, namespace)
+
+
 def parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="python -m benchmarks.run", description=__doc__.split("\n\n")[0],
-                                 epilog=_epilog(), formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = _Parser(prog="python -m benchmarks.run", description=__doc__.split("\n\n")[0], add_help=False,
+                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("-h", "--help", action=_Help, help="show this help: the algorithms, the tasks and the default "
+                    "--steps of each; with --algo NAME, NAME's --set arguments and defaults")
     ap.add_argument("--algo", nargs="+", required=True, choices=list(ALGORITHMS), metavar="ALGO",
                     help=f"one or more of: {', '.join(ALGORITHMS)}")
     ap.add_argument("--task", nargs="+", default=["cat_and_mouse-v0"], choices=list(TASKS), metavar="TASK",
                     help=f"one or more of: {', '.join(TASKS)} (default: cat_and_mouse-v0)")
     ap.add_argument("--seeds", nargs="+", type=int, default=[0], help="run seeds (default: 0)")
-    ap.add_argument("--steps", type=int, help="training env steps per run (default: the task's; see below)")
+    ap.add_argument("--steps", type=int, help="training env steps per run (default: the algorithm's for the task, "
+                    "in the table below), rounded up to whole batches (deep RL) or episodes (the others)")
     ap.add_argument("--out", default=str(SCRATCH), help="results root (default: runs); results/ holds the committed "
                     "reference results and needs --reference")
     ap.add_argument("--reference", action="store_true",
                     help="allow --out inside results/ (to make or extend the reference results)")
     ap.add_argument("--name", help="folder name under the task instead of the algorithm's (one --algo only)")
     ap.add_argument("--set", nargs="+", action="extend", default=[], metavar="KEY=VALUE", dest="overrides",
-                    help="algorithm arguments, e.g. --set alpha=0.2 eps_end=0.01 (values parsed as JSON)")
+                    help="algorithm arguments, e.g. --set alpha=0.2 eps_end=0.01 (values parsed as JSON); "
+                    "--algo NAME --help lists NAME's")
     ap.add_argument("--workers", type=int, default=1, help="runs in parallel local processes (default: 1)")
     ap.add_argument("--ray", metavar="ADDRESS", help="run as Ray tasks: 'local' starts a local Ray instance, "
                     "anything else is passed to ray.init(address=...)")

@@ -56,6 +56,9 @@ class TimingSession:
         self.env = self.make(num_envs)
         return self.env
 
+    def collected(self, frames: int) -> None:
+        pass
+
     def end_batch(self, frames: int, extras=()) -> None:
         self.steps += int(frames)
         self.batches += 1

@@ -155,6 +155,9 @@ class FakeSession:
             self.env.restore(self.env_state)
         return self.env
 
+    def collected(self, frames):
+        pass
+
     def end_batch(self, frames, extras):
         before = self.steps
         self.steps += frames

@@ -108,3 +108,44 @@ def test_a_nan_in_a_loss_stops_the_run_and_keeps_the_checkpoint(tmp_path, monkey
     monkeypatch.setattr(ClipPPOLoss, "forward", forward)
     done = run_one(RunSpec(**dict(kw, resume=True)))
     assert done["status"] == "done"
+
+
+@pytest.mark.parametrize("algo,task,tiny,per_step,per_batch", [
+    ("ppo", "toy_vs_stalker-v0", TINY_PPO, 16, 256),
+    ("dqn", "cat_and_mouse-v0", TINY_DQN, 16, 128),
+])
+def test_the_progress_bar_moves_from_the_first_steps_and_changes_no_result(tmp_path, monkeypatch, algo, task, tiny,
+                                                                          per_step, per_batch):
+    """A batched learner's bar moves after each step of its worlds (16 frames), long before its
+    first batch ends; it ends at the budget rounded up to whole batches; the files of the run
+    equal a --quiet run's byte for byte."""
+    import tqdm
+    from benchmarks.experiment import parse_value
+
+    bars = []
+
+    class Recorder(tqdm.tqdm):
+        def __init__(self, *a, **kw):
+            super().__init__(*a, **kw)
+            self.counts = []
+            bars.append(self)
+
+        def update(self, n=1):
+            out = super().update(n)
+            self.counts.append(self.n)
+            return out
+
+    monkeypatch.setattr(tqdm, "tqdm", Recorder)
+    overrides = {k: parse_value(v) for k, v in (item.split("=") for item in tiny)}
+    steps = 2 * per_batch - 100  # two batches
+    kw = dict(task=task, algo=algo, seed=1, steps=steps, eval_episodes=1, overrides=overrides)
+    shown = run_one(RunSpec(out=str(tmp_path / "shown"), **kw))
+    quiet = run_one(RunSpec(out=str(tmp_path / "quiet"), quiet=True, **kw))
+    assert shown["status"] == quiet["status"] == "done"
+    (bar,) = bars
+    assert bar.total == 2 * per_batch and bar.n == 2 * per_batch
+    assert bar.counts[:3] == [per_step, 2 * per_step, 3 * per_step]  # before the first batch's end
+    assert len([c for c in bar.counts if c < per_batch]) == per_batch // per_step - 1
+    for name in ("episodes.csv", "eval.json"):
+        a = (tmp_path / "shown" / task / algo / "seed_1" / name).read_bytes()
+        assert a == (tmp_path / "quiet" / task / algo / "seed_1" / name).read_bytes(), name

@@ -360,3 +360,136 @@ def test_evaluate_on_another_task_with_the_same_spaces_and_refuses_other_spaces(
     still = ROOT / "results" / "toy_vs_stalker-v0" / "scripted_still" / "seed_0"
     assert evaluate_main([str(still), "--task", "playmeow_dot-v1", "--episodes", "2"]) == 2
     assert "--task playmeow_dot-v1: mouse_0's observation space" in capsys.readouterr().err
+
+
+# --------------------------------------------------------------------------- help
+def _table(text: str) -> dict:
+    """The default-budget table of ``--help``: task -> algorithm -> cell."""
+    lines = text.splitlines()
+    head = next(i for i, line in enumerate(lines) if line.split()[:1] == ["task"])
+    algos = lines[head].split()[1:]
+    out = {}
+    for line in lines[head + 1:]:
+        cells = line.split()
+        if len(cells) != len(algos) + 1:
+            break
+        out[cells[0]] = dict(zip(algos, cells[1:]))
+    return out
+
+
+def test_help_shows_the_default_budget_the_runner_uses_for_every_task_and_algorithm(tmp_path):
+    from benchmarks.experiment import prepare
+    from benchmarks.registry import ALGORITHMS, get_algorithm
+    from benchmarks.tasks import TASKS, get_task
+    r = cli("--help")
+    assert r.returncode == 0, r.stderr
+    table = _table(r.stdout)
+    assert list(table) == list(TASKS) and list(table["cat_and_mouse-v0"]) == list(ALGORITHMS)
+    for task in ("playmeow_dot-v1", "cat_and_mouse-v0"):  # PPO's own budgets, not the task's
+        steps = prepare(RunSpec(task=task, algo="ppo", seed=0, out=str(tmp_path))).steps
+        assert steps != get_task(task).steps
+        assert table[task]["ppo"] == runner._compact(steps)
+    assert table["playmeow_dot-v1"]["ppo"] == "2M" and table["cat_and_mouse-v0"]["ppo"] == "1M"
+    for task, row in table.items():
+        for algo, cell in row.items():
+            cls = get_algorithm(algo)
+            try:
+                cls.check_task(get_task(task))
+            except ValueError:
+                assert cell == "-", (task, algo)
+                continue
+            assert cell == runner._compact(cls.default_steps(get_task(task))), (task, algo)
+    assert not any(tmp_path.iterdir())
+    text = " ".join(r.stdout.split())
+    assert "ppo, ippo, mappo, bc_ppo to whole batches of 256 worlds x 32 steps = 8,192 env steps" in text
+    assert "dqn to whole batches of 64 worlds x 16 steps = 1,024 env steps" in text
+    assert "qlearning, mc_control, bc, scripted to whole episodes" in text
+    assert "--algo NAME --help" in text
+
+
+def _algo_help(capsys, *argv) -> str:
+    with pytest.raises(SystemExit) as e:
+        runner.main(list(argv))
+    assert e.value.code == 0
+    return capsys.readouterr().out
+
+
+@pytest.mark.parametrize("algo", ["qlearning", "mc_control", "ppo", "ippo", "mappo", "dqn", "bc", "bc_ppo", "scripted"])
+def test_algo_help_lists_every_set_argument_with_its_type_default_and_docstring(capsys, algo):
+    import dataclasses
+    from benchmarks.registry import field_docs, get_algorithm
+    cls = get_algorithm(algo)
+    text = _algo_help(capsys, "--algo", algo, "--help")
+    lines = text.splitlines()
+    assert f"--set arguments of {algo}" in text and "rounds up to whole" in text
+    docs = field_docs(cls.Config)
+    base = cls.Config()
+    for f in dataclasses.fields(cls.Config):
+        line = f"    {f.name}: {f.type} = {json.dumps(getattr(base, f.name), ensure_ascii=False)}"
+        assert line in lines, line
+        i = lines.index(line) + 1
+        doc = []
+        while i < len(lines) and lines[i].startswith(" " * 8):
+            doc.append(lines[i].strip())
+            i += 1
+        assert " ".join(doc) == (docs.get(f.name) or "(undocumented)")
+
+
+def test_ppo_help_shows_epochs_its_default_and_docstring_in_either_order(capsys):
+    from agents.ppo import PPOConfig
+    for argv in (["--algo", "ppo", "--help"], ["--help", "--algo", "ppo"], ["-h", "--algo", "ppo", "dqn"]):
+        lines = _algo_help(capsys, *argv).splitlines()
+        i = lines.index(f"    epochs: int = {PPOConfig().epochs}")
+        assert lines[i + 1].strip().startswith("Passes over each batch")
+        assert "    cat_and_mouse-v0            1,000,000" in lines and "    playmeow_dot-v1             2,000,000" in lines
+    assert "    learning_starts: int = 5000" in lines  # dqn's too
+
+
+def test_field_docs_reads_the_string_under_each_field_and_a_subclass_wins():
+    import dataclasses
+    from benchmarks.registry import arguments, field_docs
+
+    @dataclasses.dataclass
+    class Base:
+        """Not a field's."""
+
+        a: int = 1
+        """A's doc,
+        on two lines."""
+        b: str = "x"  # a comment
+        c: tuple = (1, 2)
+
+        def method(self):
+            """Not c's."""
+
+    @dataclasses.dataclass
+    class Child(Base):
+        b: str = "y"
+        '''B, in the child.'''
+        d: dict = dataclasses.field(default_factory=dict)
+        """D."""
+
+    assert field_docs(Child) == {"a": "A's doc, on two lines.", "b": "B, in the child.", "d": "D."}
+    assert [(x.name, x.type, x.default_text, x.doc) for x in arguments(Child)] == [
+        ("a", "int", "1", "A's doc, on two lines."), ("b", "str", '"y"', "B, in the child."),
+        ("c", "tuple", "[1, 2]", ""), ("d", "dict", "{}", "D.")]
+
+
+def test_every_set_argument_has_a_docstring():
+    import dataclasses
+    from benchmarks.registry import ALGORITHMS, field_docs, get_algorithm
+    missing = {}
+    for algo in ALGORITHMS:
+        cfg = get_algorithm(algo).Config
+        missing[algo] = [f.name for f in dataclasses.fields(cfg) if f.name not in field_docs(cfg)]
+    assert {a: m for a, m in missing.items() if m} == {}
+
+
+def test_an_unknown_set_key_names_it_and_lists_the_valid_ones(tmp_path, capsys):
+    from agents.ppo import PPOConfig
+    assert runner.main(["--algo", "ppo", "--task", "cat_and_mouse-v0", "--out", str(tmp_path), "--quiet",
+                        "--set", "epoch=3"]) == 2
+    err = capsys.readouterr().err
+    assert "ppo has no argument 'epoch'" in err and "--algo ppo --help" in err
+    assert all(f in err for f in PPOConfig.__dataclass_fields__)
+    assert not any(tmp_path.iterdir())

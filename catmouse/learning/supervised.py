@@ -24,6 +24,7 @@ class EarlyStopping:
     """PlayMeow's training settings (the defaults), shared by the predictor's and cloning's configs."""
 
     batch_size: int = 32
+    """Samples per gradient step."""
     lr: float = 1e-3
     """Adam's learning rate at the start."""
     lr_factor: float = 0.1
@@ -33,6 +34,7 @@ class EarlyStopping:
     patience: int = 10
     """Epochs without a better validation loss before training stops (the best epoch is kept)."""
     max_epochs: int = 200
+    """Epochs at most (passes over the training samples)."""
 
     def check(self, owner: str) -> None:
         """``ValueError`` naming ``owner.field`` and the value for a setting out of range."""
