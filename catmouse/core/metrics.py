@@ -1,7 +1,8 @@
-"""Every per-episode metric, defined in one place (SPEC §5, from both papers), and the one
-recorder that measures them: :class:`RecordEpisodeStatistics`, wrapped around whatever steps the
-env (the env itself or a :class:`~catmouse.behaviours.ScriptedDriver`), as Gymnasium's
-``RecordEpisodeStatistics`` is.
+"""Every per-episode metric, defined in one place (SPEC §5, from both papers), and computed in
+one: :class:`EpisodeLedger`, the running figures of N episodes at once, which both the batched
+env (:class:`catmouse.envs.batched.BatchEnv`, its N worlds) and :class:`RecordEpisodeStatistics`
+(one world) feed. The recorder is wrapped around whatever steps the env (the env itself or a
+:class:`~catmouse.behaviours.ScriptedDriver`), as Gymnasium's ``RecordEpisodeStatistics`` is.
 
 Units: seconds, metres; one env step is ``dt = 1/control_hz`` s (0.1 s by default).
 
@@ -123,6 +124,75 @@ def response_latency(events, toy_vx, toy_vy, dt: float) -> float:
     return float(np.median(out)) if out else math.nan
 
 
+class EpisodeLedger:
+    """The running figures of N episodes at once, one per world, and their rows when they end:
+    the one computation of the metrics above but the behaviour ones (``return_<agent>``,
+    ``avg_reward_<agent>``, ``length``, ``duration_s``, ``end_reason``, ``caught``, ``catches``,
+    ``bumps``, ``prohibited``, ``engaged_fraction``, ``engagement_s``, ``engagements``).
+    :class:`RecordEpisodeStatistics` feeds one of one world; :class:`catmouse.envs.batched.BatchEnv`
+    one of its N worlds.
+
+    Its arrays are the state to checkpoint: :attr:`returns` (N, agents) float64, :attr:`counts`
+    (``bumps``, ``prohibited``, ``catches``, ``engaged`` steps, ``onsets``: (N,) int64) and
+    :attr:`prev_engaged` (N,) bool. Each step adds to them in step order, so a return is the
+    rewards summed one step at a time.
+    """
+
+    COUNTS = ("bumps", "prohibited", "catches", "engaged", "onsets")
+
+    def __init__(self, n_worlds: int, agents, dt: float):
+        self.agents = list(agents)
+        self.dt = dt
+        self.returns = np.zeros((n_worlds, len(self.agents)))
+        self.counts = {k: np.zeros(n_worlds, dtype=np.int64) for k in self.COUNTS}
+        self.prev_engaged = np.zeros(n_worlds, dtype=bool)
+
+    def start(self, worlds) -> None:
+        """New episodes in `worlds` (indices or a mask): their figures back to zero."""
+        self.returns[worlds] = 0.0
+        for v in self.counts.values():
+            v[worlds] = 0
+        self.prev_engaged[worlds] = False
+
+    def add(self, rewards, bumps, prohibited, catches, engaged) -> None:
+        """One step of every world: `rewards` {agent: (N,) or a number} (an agent missing from it
+        gets nothing), the toy's new `bumps`, `prohibited` and `catches` events (N,), and whether
+        some cat is `engaged` (N,) bool."""
+        for j, a in enumerate(self.agents):
+            if a in rewards:
+                self.returns[:, j] += rewards[a]
+        c = self.counts
+        c["bumps"] += bumps
+        c["prohibited"] += prohibited
+        c["catches"] += catches
+        c["engaged"] += engaged
+        c["onsets"] += engaged & ~self.prev_engaged
+        self.prev_engaged[:] = engaged
+
+    def rows(self, worlds, lengths, end_reasons, world: bool = False, extra: dict | None = None) -> list:
+        """One dict per world of `worlds` (indices) whose episode ended after `lengths` steps
+        (ints) for `end_reasons` (strs): the metrics above, in Python ints and floats (as json and
+        csv take them); ``world`` first with `world`; the columns of `extra` ({name: one value a
+        row}) before the returns."""
+        dt, c = self.dt, self.counts
+        worlds = np.asarray(worlds)
+        n = list(lengths)
+        engaged = c["engaged"][worlds].tolist()
+        cols = {"world": worlds.tolist()} if world else {}
+        cols.update({"length": n, "duration_s": [k * dt for k in n], "end_reason": list(end_reasons),
+                     "caught": [int(r == "caught") for r in end_reasons], "catches": c["catches"][worlds].tolist(),
+                     "bumps": c["bumps"][worlds].tolist(), "prohibited": c["prohibited"][worlds].tolist(),
+                     "engaged_fraction": [e / max(k, 1) for e, k in zip(engaged, n)],
+                     "engagement_s": [e * dt for e in engaged], "engagements": c["onsets"][worlds].tolist()})
+        cols.update(extra or {})
+        for j, a in enumerate(self.agents):
+            ret = self.returns[worlds, j].tolist()
+            cols[f"return_{a}"] = ret
+            cols[f"avg_reward_{a}"] = [r / max(k, 1) for r, k in zip(ret, n)]
+        names = list(cols)
+        return [dict(zip(names, row)) for row in zip(*cols.values())]
+
+
 class RecordEpisodeStatistics:
     """Wraps a stepper and measures each episode it plays (the metrics above).
 
@@ -144,6 +214,9 @@ class RecordEpisodeStatistics:
         self.agents = list(cfg.agents)
         self.cats = list(cfg.cats)
         self.toy = self.agents[-1]
+        self.ledger = EpisodeLedger(1, self.agents, self.dt)
+        """The episode's running figures (one world)."""
+        self.length = 0
         self.episode = None
         """The metrics of the last finished episode (None before the first ends)."""
         self.episodes = 0
@@ -153,9 +226,8 @@ class RecordEpisodeStatistics:
 
     def reset(self, seed=None, options=None):
         out = self.stepper.reset(seed=seed, options=options)
-        self.returns = dict.fromkeys(self.agents, 0.0)
-        self.length = self.bumps = self.prohibited = self.catches = self.engaged_steps = self.onsets = 0
-        self.prev_engaged = False
+        self.ledger.start([0])
+        self.length = 0
         if self.behaviour:
             st, n = self.env.world, len(self.cats)
             self.path = 0.0
@@ -168,17 +240,10 @@ class RecordEpisodeStatistics:
     def step(self, actions=None):
         out = self.stepper.step(actions)
         _, rewards, _, _, infos = out
-        for a, r in rewards.items():
-            self.returns[a] += r
         self.length += 1
         toy = infos[self.toy]
-        self.bumps += toy["bumps"]
-        self.prohibited += toy["prohibited"]
-        self.catches += toy["catches"]
-        engaged = any(infos[c]["engaged"] for c in self.cats)
-        self.engaged_steps += engaged
-        self.onsets += engaged and not self.prev_engaged
-        self.prev_engaged = engaged
+        self.ledger.add(rewards, toy["bumps"], toy["prohibited"], toy["catches"],
+                        any(infos[c]["engaged"] for c in self.cats))
         if self.behaviour:
             self._follow(infos)
         if not self.env.agents:
@@ -198,17 +263,12 @@ class RecordEpisodeStatistics:
         self.toy_v[1].append(st.vy[n])
 
     def _finish(self, end_reason) -> dict:
-        n = max(self.length, 1)
-        row = {"length": self.length, "duration_s": self.length * self.dt, "end_reason": end_reason,
-               "caught": int(end_reason == "caught"), "catches": self.catches, "bumps": self.bumps,
-               "prohibited": self.prohibited, "engaged_fraction": self.engaged_steps / n,
-               "engagement_s": self.engaged_steps * self.dt, "engagements": self.onsets}
+        extra = None
         if self.behaviour:
+            onsets = int(self.ledger.counts["onsets"][0])
             events = sorted({t for c in range(len(self.cats))
                              for t in behaviour_events(self.cat_engaged[c], self.cat_speed[c], self.dt)})
-            row.update(path_m=self.path, path_efficiency=self.onsets / self.path if self.path > 1e-9 else math.nan,
-                       response_latency_s=response_latency(events, self.toy_v[0], self.toy_v[1], self.dt))
-        for a in self.agents:
-            row[f"return_{a}"] = self.returns[a]
-            row[f"avg_reward_{a}"] = self.returns[a] / n
-        return row
+            extra = {"path_m": [self.path],
+                     "path_efficiency": [onsets / self.path if self.path > 1e-9 else math.nan],
+                     "response_latency_s": [response_latency(events, self.toy_v[0], self.toy_v[1], self.dt)]}
+        return self.ledger.rows([0], [self.length], [end_reason], extra=extra)[0]

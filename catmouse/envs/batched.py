@@ -72,6 +72,7 @@ from catmouse.core import observations as O
 from catmouse.core import rules_numpy as RN
 from catmouse.core.config import EnvConfig, make_config
 from catmouse.core.layouts import Box, Circle, check_inside, living_room, random_layout, spawn_points
+from catmouse.core.metrics import EpisodeLedger
 from catmouse.core.params import Params
 from catmouse.core.physics import TiledWorlds
 from catmouse.core.rules import END_REASONS, N_ACTIONS
@@ -255,9 +256,7 @@ class BatchEnv:
         self.st = BatchState.zeros(N, p.n_cats)
         self._hist = np.zeros((N,) + self._hist_shape(), dtype=np.float32)
         self._done = np.zeros(N, dtype=bool)
-        self._returns = np.zeros((N, len(self.agents)))
-        self._ep = {k: np.zeros(N, dtype=np.int64) for k in ("bumps", "prohibited", "catches", "engaged", "onsets")}
-        self._prev_engaged = np.zeros(N, dtype=bool)
+        self._ledger = EpisodeLedger(N, self.agents, p.dt)
         self._finished = []
         self._rays = None
         self._spawn_rays = None
@@ -284,8 +283,8 @@ class BatchEnv:
         phys = self.physics
         state = {"format": 1, "seed": self._seed, "layouts": self.layouts, "spawns": self._spawns,
                  "rng": self.rng.bit_generator.state, "st": {f.name: getattr(self.st, f.name) for f in fields(BatchState)},
-                 "hist": self._hist, "done": self._done, "returns": self._returns, "ep": self._ep,
-                 "prev_engaged": self._prev_engaged, "finished": self._finished,
+                 "hist": self._hist, "done": self._done, "returns": self._ledger.returns,
+                 "ep": self._ledger.counts, "prev_engaged": self._ledger.prev_engaged, "finished": self._finished,
                  "bodies": phys.read(), "tile": phys.tile, "touching": phys.touching,
                  "policies": {a: _episode_state(pol) for a, pol in self.scripted.items()}}
         return pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL)
@@ -303,8 +302,9 @@ class BatchEnv:
         self.rng = np.random.default_rng()
         self.rng.bit_generator.state = s["rng"]
         self.st = BatchState(**s["st"])
-        self._hist, self._done, self._returns, self._ep = s["hist"], s["done"], s["returns"], s["ep"]
-        self._prev_engaged, self._finished = s["prev_engaged"], s["finished"]
+        self._hist, self._done, self._finished = s["hist"], s["done"], s["finished"]
+        ledger = self._ledger
+        ledger.returns, ledger.counts, ledger.prev_engaged = s["returns"], s["ep"], s["prev_engaged"]
         for a, pol in self.scripted.items():
             vars(pol).update(s["policies"][a])
         self._place_bodies(s["tile"], s["bodies"], s["touching"])
@@ -399,10 +399,7 @@ class BatchEnv:
         st.session_complete[worlds] = False
         st.toy_contact[worlds] = False
         self._done[worlds] = False
-        self._returns[worlds] = 0.0
-        for v in self._ep.values():
-            v[worlds] = 0
-        self._prev_engaged[worlds] = False
+        self._ledger.start(worlds)
 
     def _spawn(self, lay, tries: int = 8):
         """Spawn points (K, n+1) on the free floor of rooms `lay` (K,): the cats first, apart,
@@ -523,36 +520,14 @@ class BatchEnv:
         return self._obs(), rewards, terminated, truncated, info
 
     def _record(self, rewards, reason) -> None:
-        """The episode figures of every world; a row for each episode that ended."""
-        st, ep = self.st, self._ep
-        for j, a in enumerate(self.agents):
-            self._returns[:, j] += rewards[a]
-        ep["bumps"] += st.bumps
-        ep["prohibited"] += st.prohibited
-        ep["catches"] += st.catches
-        engaged = st.engaged.any(axis=1)
-        ep["engaged"] += engaged
-        ep["onsets"] += engaged & ~self._prev_engaged
-        self._prev_engaged = engaged
+        """The episode figures of every world (:class:`catmouse.core.metrics.EpisodeLedger`); a
+        row for each episode that ended."""
+        st = self.st
+        self._ledger.add(rewards, st.bumps, st.prohibited, st.catches, st.engaged.any(axis=1))
         ended = np.flatnonzero(reason)
-        if not len(ended):
-            return
-        dt = self.params.dt
-        # column by column (Python ints and floats, as json and csv take them), then one dict a row
-        n = st.step[ended].tolist()
-        engaged = ep["engaged"][ended].tolist()
-        cols = {"world": ended.tolist(), "length": n, "duration_s": [k * dt for k in n],
-                "end_reason": [END_REASONS[r] for r in reason[ended].tolist()],
-                "caught": (reason[ended] == 1).astype(int).tolist(), "catches": ep["catches"][ended].tolist(),
-                "bumps": ep["bumps"][ended].tolist(), "prohibited": ep["prohibited"][ended].tolist(),
-                "engaged_fraction": [e / max(k, 1) for e, k in zip(engaged, n)],
-                "engagement_s": [e * dt for e in engaged], "engagements": ep["onsets"][ended].tolist()}
-        for j, a in enumerate(self.agents):
-            ret = self._returns[ended, j].tolist()
-            cols[f"return_{a}"] = ret
-            cols[f"avg_reward_{a}"] = [r / max(k, 1) for r, k in zip(ret, n)]
-        names = list(cols)
-        self._finished += [dict(zip(names, row)) for row in zip(*cols.values())]
+        if len(ended):
+            self._finished += self._ledger.rows(ended, st.step[ended].tolist(),
+                                                [END_REASONS[r] for r in reason[ended].tolist()], world=True)
 
     def pop_episodes(self) -> list:
         """The figures of the episodes that finished since the last call (see the docstring)."""
