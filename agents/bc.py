@@ -45,7 +45,11 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
-import torch
+try:
+    import torch
+except ModuleNotFoundError as _e:  # without the 'rl' extra
+    from catmouse.core.extras import missing_rl
+    raise missing_rl(__name__, _e) from _e
 
 from agents.nets import (N_DISCRETE, build_actor, check_hidden, check_number, pack_state, policy_config, read_policy,
                          seeded_init, task_shapes, unpack_state, write_policy)

@@ -27,8 +27,12 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
-import torch
-from tensordict.nn import NormalParamExtractor
+try:
+    import torch
+    from tensordict.nn import NormalParamExtractor
+except ModuleNotFoundError as _e:  # without the 'rl' extra
+    from catmouse.core.extras import missing_rl
+    raise missing_rl(__name__, _e) from _e
 
 from agents.bc import BCConfig, clone, load_demonstrations
 from agents.nets import check_number

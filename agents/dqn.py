@@ -32,10 +32,14 @@ import copy
 from dataclasses import dataclass
 
 import numpy as np
-import torch
-from torch import nn
-from torchrl.data import LazyTensorStorage, ReplayBuffer
-from torchrl.data.replay_buffers.samplers import RandomSampler
+try:
+    import torch
+    from torch import nn
+    from torchrl.data import LazyTensorStorage, ReplayBuffer
+    from torchrl.data.replay_buffers.samplers import RandomSampler
+except ModuleNotFoundError as _e:  # without the 'rl' extra
+    from catmouse.core.extras import missing_rl
+    raise missing_rl(__name__, _e) from _e
 
 from agents.nets import (N_DISCRETE, ActorPolicy, check_hidden, check_losses, check_number, check_params,
                          clip_and_check_grads, lr_at, mlp, numpy_rng_state, pack_state, policy_config, seeded_init,

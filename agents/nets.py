@@ -17,9 +17,13 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
-import torch
-from tensordict.nn import NormalParamExtractor
-from torch import nn
+try:
+    import torch
+    from tensordict.nn import NormalParamExtractor
+    from torch import nn
+except ModuleNotFoundError as _e:  # without the 'rl' extra
+    from catmouse.core.extras import missing_rl
+    raise missing_rl(__name__, _e) from _e
 
 ACTIVATIONS = {"relu": nn.ReLU, "tanh": nn.Tanh, "elu": nn.ELU}
 N_DISCRETE = 9

@@ -28,6 +28,7 @@ from benchmarks.experiment import RunError, RunSpec, batch_frames, parse_value, 
 from benchmarks.io import SCRATCH, check_output
 from benchmarks.registry import ALGORITHMS, arguments
 from benchmarks.tasks import TASKS
+from catmouse.core.extras import install_hint
 
 EXIT_BAD_INPUT = 2
 EXIT_INTERRUPTED = 130
@@ -309,7 +310,7 @@ def run_ray(specs, address, stop) -> list:
     try:
         import ray
     except ImportError:
-        raise RunError("--ray needs the ray package: pip install 'catmouse[ray]'") from None
+        raise RunError(f"--ray needs the ray package: {install_hint('ray')}") from None
     from benchmarks.io import write_bytes_atomic
     ray.init(address=None if address == "local" else address, include_dashboard=False,
              ignore_reinit_error=True, log_to_driver=False)

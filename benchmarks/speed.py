@@ -26,6 +26,7 @@ import time
 import numpy as np
 
 from benchmarks.io import REFERENCE, add_json_output, checked_json_output, write_json_atomic
+from catmouse.core.extras import install_hint
 from catmouse.env import parallel_env
 from catmouse.core.rules import N_ACTIONS
 
@@ -166,7 +167,7 @@ def main(argv=None):
            "command": "python -m benchmarks.speed" + (f" --json {args.json}" if args.json else "")
            + (" --reference" if args.reference else "")}
     if mpe_env is None:
-        print("mpe2 is not installed: no MPE2 simple_tag comparison (pip install 'catmouse[compare]')")
+        print(f"mpe2 is not installed: no MPE2 simple_tag comparison ({install_hint('compare')})")
     else:
         name = f"MPE2 {mpe_env.__name__.split('.')[-1]} (parallel)"
         print(f"{name:48s} {mpe:10,.0f} steps/s")

@@ -32,6 +32,7 @@ import time
 import warnings
 
 from benchmarks.io import REFERENCE, add_json_output, checked_json_output, write_json_atomic
+from catmouse.core.extras import install_hint
 from catmouse.tasks import get_task
 
 TARGET = 10_000
@@ -180,7 +181,7 @@ def main(argv=None):
     sb3 = sb3_frames_per_second(task, args.sb3_frames, args.sb3_envs, epochs=default.epochs,
                                 minibatch_size=default.minibatch_size)
     if sb3 is None:
-        print("stable-baselines3 is not installed: no SB3 comparison (pip install 'catmouse[compare]')")
+        print(f"stable-baselines3 is not installed: no SB3 comparison ({install_hint('compare')})")
     else:
         rows["sb3_ppo"] = sb3
         print(f"{f'Stable-Baselines3 PPO ({args.sb3_envs} envs, DummyVecEnv)':52s} {sb3:10,.0f} frames/s")

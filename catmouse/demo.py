@@ -51,6 +51,7 @@ from PIL import Image, ImageDraw
 from catmouse.behaviours import SCRIPTED_CATS, SCRIPTED_TOYS, ScriptedDriver, ScriptedPolicy
 from catmouse.behaviours.base import NoisyPolicy
 from catmouse.core.config import EnvConfig
+from catmouse.core.extras import install_hint
 from catmouse.record import SessionRecorder
 from catmouse.render import Renderer
 from catmouse.core.state import WorldState
@@ -149,7 +150,7 @@ class DemoWindow:
         try:
             import pygame
         except ImportError:
-            raise DemoError("the demo window needs pygame: pip install 'catmouse[human]'") from None
+            raise DemoError(f"the demo window needs pygame: {install_hint('human')}") from None
         self._pg = pygame
         self.renderer = Renderer(config)
         self.size = (self.renderer.w, self.renderer.h + 2 * HUD_PAD + HUD_LINE * n_hud_lines)

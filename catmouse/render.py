@@ -14,6 +14,7 @@ from typing import Sequence
 import numpy as np
 from PIL import Image, ImageDraw
 
+from catmouse.core.extras import install_hint
 from catmouse.core.layouts import Box
 
 PX_PER_M = 160
@@ -171,7 +172,7 @@ def save_episode(frames: Sequence[np.ndarray], path, fps: float = 10.0) -> Path:
         try:
             import imageio.v2 as imageio
         except ImportError as e:
-            raise RuntimeError("MP4 needs the 'video' extra: pip install 'catmouse[video]'") from e
+            raise RuntimeError(f"MP4 needs the 'video' extra: {install_hint('video')}") from e
         with imageio.get_writer(tmp, fps=fps, codec="libx264", macro_block_size=1) as w:
             for f in frames:
                 w.append_data(np.asarray(f, dtype=np.uint8))

@@ -31,8 +31,12 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
-import torch
-from torch import nn
+try:
+    import torch
+    from torch import nn
+except ModuleNotFoundError as _e:  # without the 'rl' extra
+    from catmouse.core.extras import missing_rl
+    raise missing_rl(__name__, _e) from _e
 
 from catmouse.data.atomic import write_bytes_atomic
 from catmouse.data.processing import ProcessingConfig, Scaler, WindowedDataset

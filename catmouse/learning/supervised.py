@@ -14,7 +14,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import torch
+try:
+    import torch
+except ModuleNotFoundError as _e:  # without the 'rl' extra
+    from catmouse.core.extras import missing_rl
+    raise missing_rl(__name__, _e) from _e
 
 __all__ = ["EarlyStopping", "train_early_stopping"]
 

@@ -30,6 +30,7 @@ import math
 import threading
 from typing import Any, Callable
 
+from catmouse.core.extras import install_hint
 from catmouse.turret import protocol
 
 __all__ = [
@@ -46,7 +47,7 @@ __all__ = [
     "BACKENDS",
 ]
 
-_INSTALL = "install the turret extra: pip install 'catmouse[turret]'"
+_INSTALL = f"install the turret extra: {install_hint('turret')}"
 
 log = logging.getLogger("catmouse.turret.backends")
 

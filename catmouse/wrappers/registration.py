@@ -8,6 +8,10 @@ e.g. ``render_mode="rgb_array"``). The tasks are documented in :mod:`catmouse.ta
 
 Episodes end through the env (``max_cycles`` truncation), so no ``TimeLimit`` is added.
 
+A task with two learners (``cat_and_mouse-v0``, ``cat_and_mouse-v1``) has no Gymnasium env:
+its id is registered too (:data:`MULTI_LEARNER_IDS`), and ``gymnasium.make`` of it raises
+:class:`MultiLearnerTaskError`, which names the PettingZoo and TorchRL calls that make it.
+
 Before env v1 the ids were ``catmouse/ToyVsStalker-v0``, ``ToyVsChaser-v0``, ``DotVsPlayMeow-v0``
 and ``CatVsRandomToy-v0``; they played the env's default rewards, not the runner's tasks, and are
 gone. Their games are now the tasks ``toy_vs_stalker-v0`` (with that task's rewards),
@@ -25,13 +29,35 @@ ENTRY_POINT = "catmouse.wrappers.single_agent:SingleAgentEnv"
 ENV_IDS = {t.gym_id: t.name for t in TASKS.values() if t.gym_id is not None}
 """Gymnasium id -> task name."""
 
+MULTI_LEARNER_IDS = {f"catmouse/{t.name}": t.name for t in TASKS.values() if t.gym_id is None}
+"""``catmouse/<task>`` -> task name, for the tasks with several learners: ``gymnasium.make`` of
+one raises :class:`MultiLearnerTaskError`."""
+
+
+class MultiLearnerTaskError(gym.error.Error):
+    """``gymnasium.make`` of a task with several learners: a Gymnasium env controls one agent."""
+
+
+def multi_learner_task(task: str, **_kwargs):
+    """The entry point of :data:`MULTI_LEARNER_IDS`: raises :class:`MultiLearnerTaskError`."""
+    learners = TASKS[task].learners
+    raise MultiLearnerTaskError(
+        f"catmouse/{task} has {len(learners)} learners ({', '.join(learners)}): it is a PettingZoo/TorchRL "
+        f"task, not a Gymnasium env (which controls one agent). Use catmouse.tasks.get_task({task!r}).make_env() "
+        f"(a PettingZoo ParallelEnv) or catmouse.torchrl.make_env({task!r}, num_envs) (TorchRL, the 'rl' extra); "
+        f"the single-learner Gymnasium ids are {', '.join(sorted(ENV_IDS))}")
+
 
 def register_envs() -> None:
-    """Register :data:`ENV_IDS` with Gymnasium (once; later calls do nothing)."""
+    """Register :data:`ENV_IDS` and :data:`MULTI_LEARNER_IDS` with Gymnasium (once; later calls do
+    nothing)."""
     for env_id, task in ENV_IDS.items():
         if env_id not in gym.registry:
             gym.register(id=env_id, entry_point=ENTRY_POINT, kwargs=TASKS[task].gym_kwargs(),
                          disable_env_checker=False)
+    for env_id, task in MULTI_LEARNER_IDS.items():
+        if env_id not in gym.registry:
+            gym.register(id=env_id, entry_point=multi_learner_task, kwargs={"task": task})
 
 
 register_envs()

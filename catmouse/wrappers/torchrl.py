@@ -29,10 +29,14 @@ worlds mid-episode (the runner's checkpoints).
 from __future__ import annotations
 
 import numpy as np
-import torch
-from tensordict import TensorDict
-from torchrl.data import Bounded, Categorical, Composite, Unbounded
-from torchrl.envs import EnvBase
+try:
+    import torch
+    from tensordict import TensorDict
+    from torchrl.data import Bounded, Categorical, Composite, Unbounded
+    from torchrl.envs import EnvBase
+except ModuleNotFoundError as _e:  # without the 'rl' extra
+    from catmouse.core.extras import missing_rl
+    raise missing_rl(__name__, _e) from _e
 
 from catmouse.envs.batched import BatchEnv
 from catmouse.core.rules import N_ACTIONS
