@@ -365,3 +365,25 @@ def test_a_restored_snapshot_goes_on_as_the_refreshed_batch(task):
     assert same(play(a, 80, np.random.default_rng(1)), play(b, 80, np.random.default_rng(1)))
     with pytest.raises(ValueError, match="not a snapshot of this batch"):
         BatchEnv(4, seed=0, scripted=dict(t.scripted), **t.env).restore(blob)
+
+
+def test_a_batch_episode_has_the_single_env_columns():
+    """Both envs' episode rows come from one ledger (catmouse.core.metrics.EpisodeLedger): the
+    batch's columns are the single env recorder's, in its order, after ``world``."""
+    from catmouse.core.metrics import RecordEpisodeStatistics
+    t = get_task("toy_vs_stalker-v0")
+    env = t.make_env()
+    rec = RecordEpisodeStatistics(t.make_stepper(env, dict(t.scripted)))
+    rec.reset(seed=0)
+    rng = np.random.default_rng(0)
+    while env.agents:
+        rec.step({a: int(rng.integers(9)) for a in env.agents if a not in t.scripted})
+    batch = BatchEnv(4, seed=0, scripted=dict(t.scripted), **t.env)
+    batch.reset()
+    rows = []
+    while not rows:
+        _, _, term, trunc, _ = batch.step({a: rng.integers(9, size=4) for a in batch.free_agents})
+        batch.reset_worlds(term | trunc)
+        rows = batch.pop_episodes()
+    assert list(rows[0]) == ["world"] + list(rec.episode)
+    assert [type(rows[0][k]) for k in rec.episode] == [type(v) for v in rec.episode.values()]

@@ -3,11 +3,12 @@ latency, and the one recorder of episode statistics."""
 
 import math
 
+import numpy as np
 import pytest
 
 from benchmarks.metrics import learning_curve, mean_ci, summarize_episodes
 from catmouse.core.config import make_config
-from catmouse.core.metrics import RecordEpisodeStatistics, behaviour_events, response_latency
+from catmouse.core.metrics import EpisodeLedger, RecordEpisodeStatistics, behaviour_events, response_latency
 
 
 def test_mean_ci_student_t():
@@ -99,6 +100,38 @@ def test_recorder_adds_up_an_episode():
     assert (row["return_cat_0"], row["return_cat_1"], row["return_mouse_0"]) == (1.5, 3.0, 3.0)
     assert row["engaged_fraction"] == 2 / 3 and row["engagements"] == 2 and row["caught"] == 0
     assert row["duration_s"] == pytest.approx(0.3) and "path_m" not in row
+
+
+def test_a_ledger_of_n_worlds_keeps_n_episodes_apart():
+    """EpisodeLedger (N worlds at once, as the batch feeds it) gives each world the row a ledger
+    of that world alone gives (as RecordEpisodeStatistics feeds it), bit for bit, with episodes
+    starting again in some worlds mid-way."""
+    agents, n, rng = ["cat_0", "mouse_0"], 3, np.random.default_rng(0)
+    many = EpisodeLedger(n, agents, 0.1)
+    ones = [EpisodeLedger(1, agents, 0.1) for _ in range(n)]
+    steps = np.zeros(n, dtype=int)
+    rows_many, rows_ones = [], []
+    for t in range(40):
+        rew = {a: rng.normal(size=n) for a in agents}
+        bumps, prohibited, catches = (rng.integers(0, 2, n) for _ in range(3))
+        engaged = rng.random(n) < 0.5
+        many.add(rew, bumps, prohibited, catches, engaged)
+        for k, one in enumerate(ones):
+            one.add({a: float(rew[a][k]) for a in agents}, int(bumps[k]), int(prohibited[k]), int(catches[k]),
+                    bool(engaged[k]))
+        steps += 1
+        ended = np.flatnonzero(rng.random(n) < 0.15)
+        if len(ended):
+            reasons = ["caught" if k % 2 else "bump" for k in ended]
+            rows_many += many.rows(ended, steps[ended].tolist(), reasons, world=True)
+            for k, r in zip(ended, reasons):
+                rows_ones.append({"world": int(k), **ones[k].rows([0], [int(steps[k])], [r])[0]})
+                ones[k].start([0])
+            many.start(ended)
+            steps[ended] = 0
+    assert len(rows_many) > 5 and rows_many == rows_ones
+    assert [type(v) for v in rows_many[0].values()] == [type(v) for v in rows_ones[0].values()]
+    assert list(rows_many[0])[:2] == ["world", "length"] and list(rows_many[0])[-1] == "avg_reward_mouse_0"
 
 
 def test_learning_curve_bins_by_steps():
