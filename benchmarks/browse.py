@@ -2,7 +2,7 @@
 
 A local web page over a results tree (``runs/`` by default, or the committed ``results/``): every
 task with the report's table (the mean over seeds ± the half-width of the 95 % interval, from
-:mod:`benchmarks.report`), its comparison figure and notes; every algorithm folder with its
+:mod:`benchmarks.results`), its comparison figure and notes; every algorithm folder with its
 seeds; every run with its curves, its ``config.json`` and its ``eval.json``; and an episode replay
 of any run — a GIF rendered on demand from the run's saved policy on one of its held-out
 evaluation seeds (:func:`replay_gif`), cached outside the results tree (``--cache``, default a
@@ -22,7 +22,7 @@ import threading
 from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 
-from benchmarks.report import COLUMNS, aggregate, collect, fmt, learners_of
+from benchmarks.results import COLUMNS, aggregate, collect, fmt, learners_of
 
 __all__ = ["tree", "replay_gif", "RenderCancelled", "Renders", "make_app", "serve"]
 
