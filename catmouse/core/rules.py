@@ -15,6 +15,7 @@ from typing import NamedTuple
 
 from catmouse.core.config import CATCH_TERM
 from catmouse.core.params import Params
+from catmouse.core.polygons import in_polygon
 
 # --------------------------------------------------------------------------- actions
 DISCRETE_ACTIONS = tuple((i % 3 - 1, i // 3 - 1) for i in range(9))
@@ -199,19 +200,6 @@ def end_reason(any_caught, bump_end, any_abandoned, any_tired):
     if any_tired:
         return "cat_tired"
     return None
-
-
-def in_polygon(x, y, poly) -> bool:
-    """Even-odd point-in-polygon test."""
-    inside = False
-    j = len(poly) - 1
-    for i in range(len(poly)):
-        xi, yi = poly[i]
-        xj, yj = poly[j]
-        if (yi > y) != (yj > y) and x < (xj - xi) * (y - yi) / (yj - yi) + xi:
-            inside = not inside
-        j = i
-    return inside
 
 
 def prohibited_count(x, y, p: Params, boxes: tuple, circles: tuple) -> int:

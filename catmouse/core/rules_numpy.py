@@ -19,6 +19,7 @@ import numpy as np
 
 from catmouse.core.config import CATCH_TERM
 from catmouse.core.params import Params
+from catmouse.core.polygons import in_polygon_many as in_polygon
 from catmouse.core.rules import DISCRETE_ACTIONS, MAX_LEVEL, TWO_PI, CatStep
 
 ACTION_DELTAS = np.array(DISCRETE_ACTIONS, dtype=np.int64)
@@ -97,18 +98,6 @@ def gaussian_terms(keys: tuple, flags: dict, samples) -> dict:
 
 def appropriate_distance(dist, lo, hi):
     return (dist >= lo) & (dist <= hi)
-
-
-def in_polygon(x, y, poly):
-    """Even-odd point-in-polygon test for arrays of points."""
-    inside = np.zeros(np.shape(x), dtype=bool)
-    j = len(poly) - 1
-    for i in range(len(poly)):
-        (xi, yi), (xj, yj) = poly[i], poly[j]
-        if yi != yj:
-            inside ^= ((yi > y) != (yj > y)) & (x < (xj - xi) * (y - yi) / (yj - yi) + xi)
-        j = i
-    return inside
 
 
 def prohibited_count(x, y, p: Params, boxes, circles):

@@ -63,6 +63,8 @@ from typing import Iterable, Sequence
 import numpy as np
 
 from catmouse.core.config import HEAD_KEEP_OUT
+from catmouse.core.polygons import closest_on_edge, edge_distance, edge_distance_many, in_polygon_many
+from catmouse.core.polygons import in_polygon as point_in_polygon
 from catmouse.turret.budget import SessionBudget
 from catmouse.turret.calibration import Calibration
 from catmouse.turret.geometry import Unreachable, aim_solutions, beam, beam_origin_many
@@ -254,35 +256,6 @@ class Intervention:
 # ------------------------------------------------------------------------------------------------
 # Pure helpers
 # ------------------------------------------------------------------------------------------------
-
-
-def point_in_polygon(x: float, y: float, poly: Sequence[tuple[float, float]]) -> bool:
-    """Even-odd rule; points on an edge may go either way (zones have a margin anyway)."""
-    inside = False
-    n = len(poly)
-    x0, y0 = poly[n - 1]
-    for i in range(n):
-        x1, y1 = poly[i]
-        if (y1 > y) != (y0 > y) and x < (x0 - x1) * (y - y1) / (y0 - y1) + x1:
-            inside = not inside
-        x0, y0 = x1, y1
-    return inside
-
-
-def _dist_to_polygon_edges(x: float, y: float, poly: Sequence[tuple[float, float]]) -> float:
-    best = math.inf
-    n = len(poly)
-    x0, y0 = poly[n - 1]
-    for i in range(n):
-        x1, y1 = poly[i]
-        ex, ey = x1 - x0, y1 - y0
-        l2 = ex * ex + ey * ey
-        s = 0.0 if l2 == 0 else max(0.0, min(1.0, ((x - x0) * ex + (y - y0) * ey) / l2))
-        d = math.hypot(x - (x0 + s * ex), y - (y0 + s * ey))
-        if d < best:
-            best = d
-        x0, y0 = x1, y1
-    return best
 
 
 def segment_sphere_distance(o: Sequence[float], p: Sequence[float], c: Sequence[float]) -> float:
@@ -524,7 +497,7 @@ class SafetyLayer:
             return "outside_arena"
         zm = self.zone_margin if margins else e
         for poly in self._zones:
-            if point_in_polygon(x, y, poly) or (zm > 0 and _dist_to_polygon_edges(x, y, poly) < zm):
+            if point_in_polygon(x, y, poly) or (zm > 0 and edge_distance(x, y, poly) < zm):
                 return "prohibited_zone"
         for h in heads:
             if (x - h.x) ** 2 + (y - h.y) ** 2 < h.r_floor * h.r_floor:
@@ -554,19 +527,9 @@ class SafetyLayer:
         ok = np.isfinite(x) & np.isfinite(y) & (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1)
         zm = self.zone_margin
         for poly in self._zones:
-            p = np.asarray(poly)
-            q = np.roll(p, 1, axis=0)
-            inside = np.zeros(len(xy), dtype=bool)
-            dmin = np.full(len(xy), np.inf)
-            for (ax, ay), (bx, by) in zip(q, p):
-                with np.errstate(divide="ignore", invalid="ignore"):
-                    cross = ((by > y) != (ay > y)) & (x < (ax - bx) * (y - by) / (ay - by) + bx)
-                inside ^= cross
-                ex, ey = bx - ax, by - ay
-                l2 = ex * ex + ey * ey
-                s = np.clip(((x - ax) * ex + (y - ay) * ey) / l2, 0.0, 1.0) if l2 > 0 else 0.0
-                dmin = np.minimum(dmin, np.hypot(x - (ax + s * ex), y - (ay + s * ey)))
-            ok &= ~inside & ~(dmin < zm)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                inside = in_polygon_many(x, y, poly)
+            ok &= ~inside & ~(edge_distance_many(x, y, poly) < zm)
         for h in heads:
             ok &= (x - h.x) ** 2 + (y - h.y) ** 2 >= h.r_floor * h.r_floor
         sp, st, reach = self.cal.reachable_many(xy)
@@ -612,10 +575,8 @@ class SafetyLayer:
             for i in range(n):
                 ax, ay = poly[i - 1]
                 bx, by = poly[i]
+                qx, qy = closest_on_edge(cx, cy, ax, ay, bx, by)
                 ex, ey = bx - ax, by - ay
-                l2 = ex * ex + ey * ey
-                s = max(0.0, min(1.0, ((cx - ax) * ex + (cy - ay) * ey) / l2))
-                qx, qy = ax + s * ex, ay + s * ey
                 nx, ny = ey, -ex  # a normal; try both sides
                 nl = math.hypot(nx, ny)
                 for sgn in (1.0, -1.0):
