@@ -11,9 +11,10 @@ import pytest
 from catmouse.core import rules as R
 from catmouse.behaviours import ChaserCat, Habituation, StalkingCat, StalkingParams
 from catmouse.behaviours.base import velocity_to_action as scalar_velocity_to_action
-from catmouse.behaviours.batched import (BATCHED_CATS, PHASES, BatchChaserCat, BatchPlanner, BatchPlayMeowCat,
-                                         BatchStalkingCat, Sight, velocity_to_action)
+from catmouse.behaviours.batched import (BATCHED_CATS, PHASES, BatchChaserCat, BatchPlayMeowCat, BatchStalkingCat,
+                                         velocity_to_action)
 from catmouse.behaviours.control import Planner, visible
+from catmouse.behaviours.planner import BatchPlanner, Sight
 from catmouse.core.config import make_config
 from catmouse.core.layouts import Box, Circle, living_room, random_layout
 from catmouse.core.state import WorldState

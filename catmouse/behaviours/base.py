@@ -28,6 +28,7 @@ import math
 
 import numpy as np
 
+from catmouse.behaviours.control import Planner
 from catmouse.core import observations as O
 from catmouse.core import rules as R
 from catmouse.core.config import EnvConfig
@@ -282,3 +283,41 @@ class NoisyPolicy:
             return a
         noisy = np.asarray(a, dtype=np.float64) + self._rng.normal(0.0, self.noise, 2)
         return np.clip(noisy, -1.0, 1.0).astype(np.float32)
+
+
+class _Cat(ScriptedPolicy):
+    """What every single-world cat shares (:mod:`catmouse.behaviours.cats`,
+    :mod:`~catmouse.behaviours.stalking`, :mod:`~catmouse.behaviours.predicted`): a :class:`Planner`
+    for its disc and :meth:`head_for`, a velocity toward a goal around the furniture."""
+
+    role = "cat"
+
+    def __init__(self, config, agent="cat_0"):
+        super().__init__(config, agent)
+        self._planner = None
+
+    def planner(self, world) -> Planner:
+        """Shortest paths for this cat's disc, rebuilt when the layout changes."""
+        p = self._planner
+        if p is None or (p.shapes is not world.shapes and p.shapes != tuple(world.shapes)):
+            self._planner = p = Planner(world.shapes, self.config.room.width, self.config.room.height,
+                                        self.radius)
+        return p
+
+    def head_for(self, world, gx, gy, speed, arrive=True):
+        """Velocity toward (gx, gy) around the furniture at `speed` (slowing to stop on the goal
+        when `arrive`)."""
+        i = self.index
+        x, y = world.x[i], world.y[i]
+        planner = self.planner(world)
+        if planner.occupied(gx, gy):  # the goal is where the cat cannot be: go as near as it can
+            gx, gy = planner.nearest_free(gx, gy)
+        wx, wy = planner.waypoint(x, y, gx, gy)
+        dx, dy = wx - x, wy - y
+        d = math.hypot(dx, dy)
+        if d < 1e-9:
+            return 0.0, 0.0
+        if arrive:
+            goal = math.hypot(gx - x, gy - y)
+            speed = min(speed, goal / self.dt)
+        return speed * dx / d, speed * dy / d

@@ -17,7 +17,8 @@ import math
 
 import numpy as np
 
-from catmouse.behaviours.batched import OccupancyGrids, velocity_to_action
+from catmouse.behaviours.batched import velocity_to_action
+from catmouse.behaviours.planner import OccupancyGrids
 from catmouse.core.config import EnvConfig
 
 __all__ = ["BatchStillToy", "BatchRandomWalkToy", "BATCHED_TOYS"]

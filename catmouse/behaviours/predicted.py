@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from catmouse.behaviours.cats import _Cat
+from catmouse.behaviours.base import _Cat
 from catmouse.data.processing import Track, feature_matrix
 
 __all__ = ["PredictedCat"]

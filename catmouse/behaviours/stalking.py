@@ -1,0 +1,475 @@
+"""The stalking cat: orient, stalk, crouch and tread, sprint, pounce, with an interest model (SPEC §3).
+
+* :class:`StalkingParams`: what the cat is like (speeds, distances, times, interest rates, with
+  their sources).
+* :class:`Habituation`: interest that carries over from one session to the next.
+* :class:`StalkingCat`: the cat itself, ``StalkingCat(config, agent="cat_0", params=None,
+  habituation=None, **param_fields)`` with ``reset(rng)`` and ``act(world or obs)`` (see
+  :mod:`catmouse.behaviours.base`). Its batched twin is
+  :class:`catmouse.behaviours.batched.BatchStalkingCat`.
+
+The other scripted cats are in :mod:`catmouse.behaviours.cats` (which re-exports these names).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, field, fields
+
+import numpy as np
+
+from catmouse.behaviours.base import _Cat
+from catmouse.behaviours.control import inside_furniture, visible
+
+__all__ = ["StalkingCat", "StalkingParams", "Habituation"]
+
+
+@dataclass(frozen=True)
+class StalkingParams:
+    """What a :class:`StalkingCat` is like. Sources (SPEC §3): walking 0.5–0.9 m/s (BMC Vet Res
+    9:129, 2013); sprints of several m/s indoors; a leap after a ~150 ms launch from a crouch
+    (Zajac et al. 1981); eye reaction ~125 ms (Baro et al. 1995); the sequence orient, stalk,
+    crouch and tread, sprint, pounce (Bradshaw, Casey & Brown 2012); ~13 % of predatory attempts
+    succeed (Kays & DeWan 2004), which ``pounce_error`` roughly sets. Speeds above the cat body's
+    ``v_max`` are capped at it. Interest rates are per second and add up; interest stays in 0…1.
+    """
+
+    # speeds, m/s
+    walk_speed: float = 0.7
+    """Walking toward a far toy (0.5–0.9 m/s)."""
+    stalk_speed: float = 0.3
+    """Stalking low toward the toy once within ``stalk_distance``."""
+    sprint_speed: float = 3.0
+    """Sprint and pounce speed (several m/s indoors; capped at v_max)."""
+    # distances, m
+    stalk_distance: float = 1.5
+    """Within this distance the cat stops walking and stalks."""
+    crouch_distance: float = 0.8
+    """Within this distance the cat stops, crouches and treads."""
+    pounce_reach: float = 0.6
+    """A pounce is launched when the toy is within this distance (an indoor leap at a small toy)."""
+    pounce_error: float = 0.15
+    """Standard deviation (m) of where the pounce is aimed around the predicted toy position."""
+    pounce_lead: float = 0.0
+    """How far ahead the pounce aims, as a fraction of the toy's travel during the reaction time
+    and the leap: 0 aims where the toy was seen (a moving toy is often missed, roughly the 13 %
+    success of real hunts), 1 at where it will be."""
+    # times, s
+    reaction_time: float = 0.125
+    """The cat sees the toy this late (eye reaction)."""
+    crouch_time: float = 0.6
+    """Crouch and tread before the launch."""
+    launch_time: float = 0.15
+    """From the crouch to full speed: the pounce starts after it."""
+    pounce_time: float = 0.4
+    """Duration of the leap (it does not steer)."""
+    sprint_time: float = 3.0
+    """A sprint lasts at most this long (sprints are short)."""
+    recover_time: float = 1.0
+    """Pause after a pounce that missed."""
+    # interest
+    initial_interest: float = 0.8
+    """Interest at the start of a (fresh) session."""
+    gain_prey_motion: float = 0.08
+    """Per second while the toy moves like prey: at a prey-like speed, away from or across the
+    cat, and not predictably."""
+    gain_hiding: float = 0.10
+    """Per second while the toy is hidden behind furniture, having been seen moving within the last
+    ``hide_memory`` s (it vanished behind cover)."""
+    gain_stop_and_go: float = 0.05
+    """Once, each time the toy moves off again after a pause of at least ``min_pause`` s."""
+    loss_still: float = 0.05
+    """Per second while the toy is still (or hidden and not seen moving for ``hide_memory`` s)."""
+    loss_predictable: float = 0.08
+    """Per second while the toy's motion is predictable (a fixed circle, a repeated route)."""
+    loss_too_fast: float = 0.10
+    """Per second while the toy is faster than prey (``prey_speed[1]``)."""
+    loss_out_of_reach: float = 0.10
+    """Per second while the toy is out of reach: a dot over furniture."""
+    loss_toward: float = 0.06
+    """Per second while the toy comes at the cat (play turns into defence)."""
+    prey_speed: tuple = (0.05, 1.6)
+    """Speeds (m/s) of prey-like motion: slower is still, faster is too fast."""
+    min_pause: float = 0.3
+    """A stop of at least this long, then motion, is stop-and-go."""
+    hide_memory: float = 3.0
+    """Seconds a toy that vanished behind cover keeps raising interest."""
+    attention_span: float = 5.0
+    """The cat hunts a toy it saw move within this many seconds; otherwise it sits and watches
+    (a toy that never moves is never hunted)."""
+    predict_horizon: float = 1.0
+    """Predictability: the error of a prediction made this many seconds earlier ..."""
+    predict_tolerance: float = 0.1
+    """... averaged over about two seconds, under this many metres, is predictable."""
+    walk_away_below: float = 0.3
+    """Under this interest the cat turns away and leaves; the env ends the episode ``abandoned``
+    once interest falls under its ``abandon_below`` (0.2)."""
+
+    def __post_init__(self):
+        for f in fields(self):
+            v = getattr(self, f.name)
+            vals = v if isinstance(v, tuple) else (v,)
+            for x in vals:
+                if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x) or x < 0:
+                    raise ValueError(f"StalkingParams.{f.name}={v!r}: must be a finite non-negative number")
+        if not (isinstance(self.prey_speed, tuple) and len(self.prey_speed) == 2
+                and self.prey_speed[0] < self.prey_speed[1]):
+            raise ValueError(f"StalkingParams.prey_speed={self.prey_speed!r}: must be a (min, max) pair, min < max")
+        for name in ("initial_interest", "walk_away_below"):
+            if getattr(self, name) > 1.0:
+                raise ValueError(f"StalkingParams.{name}={getattr(self, name)!r}: must be in [0, 1]")
+        if not self.crouch_distance <= self.stalk_distance:
+            raise ValueError(f"StalkingParams.crouch_distance={self.crouch_distance!r}: must not exceed "
+                             f"stalk_distance={self.stalk_distance!r}")
+        for name in ("crouch_time", "pounce_time", "predict_horizon"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"StalkingParams.{name}={getattr(self, name)!r}: must be positive")
+
+
+@dataclass
+class Habituation:
+    """Interest that carries over from one session to the next (Hall, Bradshaw & Robinson 2002).
+
+    Share one instance between a cat's sessions (episodes): ``StalkingCat(..., habituation=h)``;
+    call :meth:`rest` between sessions (none: back to back) and :meth:`change_toy` for a new toy.
+    The cat's appetite for the current toy is ``1 − H``: it scales the interest gains and the
+    interest a session starts with (``0.2 + (initial − 0.2)·appetite``), and interest ebbs by a
+    further ``boredom·H`` per second, so a saturated cat barely plays. ``H`` grows while the cat is engaged, ``dH/dt = rate·(1 − H)`` (three back-to-back
+    sessions of about two minutes of play leave almost none); a rest of ``s`` seconds multiplies
+    it by ``1 − rebound(s)``, where::
+
+        rebound(s) = min(1, short·(1 − e^(−s/τ_short))·e^(−s/τ_fade) + (1 − e^(−s/τ_long)))
+
+    With the defaults play rebounds strongly after a 5-minute break (rebound 0.57), less after
+    25–45 minutes (0.40–0.37) — the paper's finding — and is back to fresh after a day.
+    Habituation is per toy (a dict by toy name), so a changed toy restores play.
+    """
+
+    rate: float = 0.0064
+    boredom: float = 0.1
+    short: float = 0.7
+    tau_short: float = 120.0
+    tau_fade: float = 1800.0
+    tau_long: float = 10800.0
+    toy: str = "toy"
+    levels: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        for name in ("rate", "boredom", "short", "tau_short", "tau_fade", "tau_long"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+                raise ValueError(f"Habituation.{name}={v!r}: must be a positive number")
+
+    @property
+    def level(self) -> float:
+        """H for the current toy, 0 (fresh) … 1 (fully habituated)."""
+        return self.levels.get(self.toy, 0.0)
+
+    @property
+    def appetite(self) -> float:
+        return 1.0 - self.level
+
+    def play(self, seconds: float) -> None:
+        """Account `seconds` of engaged play with the current toy."""
+        h = self.level
+        self.levels[self.toy] = 1.0 - (1.0 - h) * math.exp(-self.rate * seconds)
+
+    def rebound(self, seconds: float) -> float:
+        s = float(seconds)
+        if not (math.isfinite(s) and s >= 0):
+            raise ValueError(f"Habituation.rest(seconds={seconds!r}): must be a non-negative number")
+        r = self.short * (1 - math.exp(-s / self.tau_short)) * math.exp(-s / self.tau_fade)
+        return min(1.0, r + (1 - math.exp(-s / self.tau_long)))
+
+    def rest(self, seconds: float) -> None:
+        """A break of `seconds` between sessions (for every toy)."""
+        r = self.rebound(seconds)
+        for k in self.levels:
+            self.levels[k] *= 1.0 - r
+
+    def change_toy(self, name: str) -> None:
+        self.toy = str(name)
+
+
+class StalkingCat(_Cat):
+    """A cat that hunts like a cat: orient, stalk, crouch and tread, sprint, pounce.
+
+    Phases (``phase``):
+
+    * ``watch``: the cat has not seen the toy move within ``attention_span``: it sits and watches
+      (a toy that never moves is never hunted, and interest ebbs away).
+    * ``stalk``: toward the toy around the furniture — walking while farther than
+      ``stalk_distance``, stalking low inside it; when a toy within sprinting range is getting away
+      at prey speed and interest is high (> 0.5), it sprints.
+    * ``crouch``: within ``crouch_distance`` it stops and treads for ``crouch_time``, then launches
+      (``launch_time``) into a pounce if the toy is within ``pounce_reach``, else a sprint.
+    * ``sprint``: full speed at the toy for at most ``sprint_time``; a pounce once within reach.
+    * ``pounce``: a leap of ``pounce_time`` at sprint speed toward where the toy is predicted to be,
+      aimed with error ``pounce_error``; it does not steer. Then ``recover`` (a pause), and stalk.
+    * ``leave``: interest under ``walk_away_below``: it walks away from the toy; the env ends the
+      episode ``abandoned`` when interest falls below its ``abandon_below``.
+
+    The cat sees the toy ``reaction_time`` late, only while no furniture stands between them
+    (else it goes to where it saw the toy last).
+
+    Interest (``interest``, 0…1), per step of ``dt`` seconds: rises with prey-like motion (a speed in
+    ``prey_speed``, away from or across the cat, not predictable), while the toy has just vanished
+    behind furniture, and once at each stop-and-go; falls while the toy is still (or hidden too
+    long), predictable, too fast, out of reach (a dot over furniture) or coming at the cat.
+    Predictable: a prediction of the toy's position ``predict_horizon`` s ahead, made that long ago,
+    was right within ``predict_tolerance`` (smoothed over ~2 s); the prediction is the better of
+    a constant speed-and-turn-rate extrapolation (a fixed circle, a straight line) and the
+    toy's own earlier motion from the nearest earlier point of its path heading the same way (a
+    repeated route such as a figure-8). With a :class:`Habituation`, gains are scaled by its
+    appetite and engaged time feeds it.
+
+    Args:
+        params: a :class:`StalkingParams` (or its fields as keyword arguments).
+        habituation: an optional :class:`Habituation` shared across sessions.
+    """
+
+    def __init__(self, config, agent="cat_0", params: StalkingParams | None = None,
+                 habituation: Habituation | None = None, **param_fields):
+        super().__init__(config, agent)
+        if params is None:
+            params = StalkingParams(**param_fields)
+        elif param_fields:
+            raise ValueError("StalkingCat: give either params or its fields, not both")
+        if not isinstance(params, StalkingParams):
+            raise ValueError(f"StalkingCat.params={params!r}: must be a StalkingParams")
+        if habituation is not None and not isinstance(habituation, Habituation):
+            raise ValueError(f"StalkingCat.habituation={habituation!r}: must be a Habituation")
+        self.params = params
+        self.habituation = habituation
+        self.sprint_speed = min(params.sprint_speed, self.v_max)
+        self.delay_steps = int(round(params.reaction_time / self.dt))
+        self.horizon_steps = max(1, int(round(params.predict_horizon / self.dt)))
+        self._half_window = max(1, int(round(0.5 / self.dt)))  # 0.5 s chords for the turn-rate fit
+        self.interest = params.initial_interest
+        self.phase = "stalk"
+        self.predictable = False
+        self.pounces = 0
+
+    # ------------------------------------------------------------------ episode
+    def _reset(self):
+        p = self.params
+        app = 1.0 if self.habituation is None else self.habituation.appetite
+        floor = 0.2
+        self.interest = min(p.initial_interest, floor + (p.initial_interest - floor) * app) if app < 1 else p.initial_interest
+        self.phase = "stalk"
+        self._timer = 0.0
+        self._seen = None            # (x, y, vx, vy) of the toy as last seen
+        self._since_moved = math.inf  # seconds since the toy was last seen moving
+        self._still_for = 0.0
+        self.pounces = 0              # pounces launched this episode
+        self._sprint_for = 0.0
+        self._aim = None
+        self._toy_hist = deque(maxlen=max(self.delay_steps + 1, 2))
+        n = int(round(15.0 / self.dt))
+        self._path = deque(maxlen=n)  # toy positions, for predictability
+        self._pending = deque()       # (due step, predicted x, y)
+        self._err = [None, None]   # smoothed errors of the two predictors
+        self.predictable = False    # the toy's motion was predictable at the last step
+        self._step = 0
+
+    # ------------------------------------------------------------------ perception
+    def _perceive(self, world):
+        t, i = self.toy_index, self.index
+        self._toy_hist.append((world.x[t], world.y[t], world.vx[t], world.vy[t]))
+        tx, ty, tvx, tvy = self._toy_hist[0] if len(self._toy_hist) > self.delay_steps else self._toy_hist[-1]
+        if visible(world.shapes, world.x[i], world.y[i], tx, ty):
+            self._seen = (tx, ty, tvx, tvy)
+            return True
+        if self._seen is None:
+            self._seen = (tx, ty, 0.0, 0.0)
+        return False
+
+    def _prediction_error(self, x, y):
+        """Feed the toy's position (x, y); returns the smoothed error (m) of the better of the two
+        predictors (None until a prediction has fallen due)."""
+        h = self.horizon_steps
+        step = self._step
+        a = min(1.0, self.dt / 2.0)
+        while self._pending and self._pending[0][0] <= step:
+            _, preds = self._pending.popleft()
+            for k, pr in enumerate(preds):
+                e = 1.0 if pr is None else math.hypot(x - pr[0], y - pr[1])  # no prediction: a miss
+                old = self._err[k]
+                self._err[k] = e if old is None else (1 - a) * old + a * e
+        path = self._path
+        preds = [None, None]
+        m = self._half_window
+        if len(path) >= 2 * m:
+            # constant speed and turn rate, from the chords of the last two half-windows (robust to
+            # the jitter of discrete velocity levels)
+            (x0, y0), (x1, y1) = path[-2 * m], path[-m]
+            h1, h2 = math.atan2(y1 - y0, x1 - x0), math.atan2(y - y1, x - x1)
+            v = math.hypot(x - x1, y - y1) / m
+            w = math.atan2(math.sin(h2 - h1), math.cos(h2 - h1)) / m
+            px, py, hh = x, y, h2 + w * m / 2
+            for _ in range(h):
+                hh += w
+                px += v * math.cos(hh)
+                py += v * math.sin(hh)
+            preds[0] = (px, py)
+            # the toy's own earlier motion from the nearest earlier point of its path heading the
+            # same way (a repeated route: a figure-8, a circle driven on coarse levels)
+            old = len(path) - h - 5
+            if old > h + m:
+                arr = np.asarray(path)
+                cvx, cvy = x - x1, y - y1  # the last half-window's chord
+                cn = math.hypot(cvx, cvy)
+                pts = arr[m:old]
+                dis = arr[m:old] - arr[:old - m]
+                d2 = (pts[:, 0] - x) ** 2 + (pts[:, 1] - y) ** 2
+                same = dis[:, 0] * cvx + dis[:, 1] * cvy > 0.7 * np.hypot(dis[:, 0], dis[:, 1]) * cn
+                d2[~same] = np.inf
+                j = int(np.argmin(d2))
+                if cn > 0 and d2[j] < 0.1 ** 2:
+                    j += m
+                    preds[1] = (x + arr[j + h, 0] - arr[j, 0], y + arr[j + h, 1] - arr[j, 1])
+            self._pending.append((step + h, preds))
+        path.append((x, y))
+        errs = [e for e in self._err if e is not None]
+        return min(errs) if errs else None
+
+    def _update_interest(self, world, visible_now):
+        p = self.params
+        t, i = self.toy_index, self.index
+        dt = self.dt
+        x, y, vx, vy = world.x[t], world.y[t], world.vx[t], world.vy[t]
+        speed = math.hypot(vx, vy)
+        err = self._prediction_error(x, y)
+        self.predictable = err is not None and err < p.predict_tolerance
+        app = 1.0 if self.habituation is None else self.habituation.appetite
+        dx, dy = x - world.x[i], y - world.y[i]
+        d = max(math.hypot(dx, dy), 1e-9)
+        moving = speed >= p.prey_speed[0]
+        toward = moving and -(vx * dx + vy * dy) / d > 0.5 * speed
+        gain = loss = bonus = 0.0
+        if not visible_now:
+            self._since_moved += dt
+            if self._since_moved <= p.hide_memory:
+                gain = p.gain_hiding
+            else:
+                loss = p.loss_still
+        else:
+            if moving:
+                if self._still_for >= p.min_pause:
+                    bonus = p.gain_stop_and_go
+                self._still_for = 0.0
+                self._since_moved = 0.0
+            else:
+                self._still_for += dt
+                self._since_moved += dt
+            if self.config.toy == "dot" and inside_furniture(world.shapes, x, y):
+                loss = p.loss_out_of_reach
+            elif not moving:
+                loss = p.loss_still
+            elif speed > p.prey_speed[1]:
+                loss = p.loss_too_fast
+            elif toward:
+                loss = p.loss_toward
+            elif self.predictable:
+                loss = p.loss_predictable
+            else:
+                gain = p.gain_prey_motion
+        if self.habituation is not None:
+            loss += self.habituation.boredom * (1.0 - app)
+        self.interest = min(1.0, max(0.0, self.interest + (gain * dt + bonus) * app - loss * dt))
+        if self.habituation is not None and world.engaged[i]:
+            self.habituation.play(dt)
+
+    # ------------------------------------------------------------------ behaviour
+    def desired_velocity(self, world):
+        p = self.params
+        i = self.index
+        vis = self._perceive(world)
+        self._update_interest(world, vis)
+        self._step += 1
+        x, y = world.x[i], world.y[i]
+        sx, sy, svx, svy = self._seen
+        dist = math.hypot(sx - x, sy - y)
+        dt = self.dt
+        if self.interest < p.walk_away_below:
+            self.phase = "leave"
+        elif self.phase == "leave":
+            self.phase = "stalk"
+        hunting = self._since_moved <= p.attention_span
+        if self.phase in ("stalk", "watch"):
+            self.phase = "stalk" if hunting else "watch"
+        ph = self.phase
+        if ph == "watch":
+            return 0.0, 0.0
+        if ph == "leave":
+            ux, uy = (x - sx) / max(dist, 1e-9), (y - sy) / max(dist, 1e-9)
+            W, H = self.config.room.width, self.config.room.height
+            r = self.radius
+            gx, gy = min(max(x + ux, r), W - r), min(max(y + uy, r), H - r)
+            return self.head_for(world, gx, gy, p.walk_speed, arrive=False)
+        if ph == "pounce":
+            self._timer -= dt
+            gx, gy = self._aim
+            rest = math.hypot(gx - x, gy - y)
+            if self._timer <= 0.0 or rest < 0.02:
+                self.phase, self._timer = "recover", p.recover_time
+                return 0.0, 0.0
+            v = min(self.sprint_speed, rest / dt)
+            return v * (gx - x) / rest, v * (gy - y) / rest
+        if ph == "recover":
+            self._timer -= dt
+            if self._timer <= 0.0:
+                self.phase = "stalk"
+            return 0.0, 0.0
+        if ph == "crouch":
+            self._timer -= dt
+            if dist > 1.5 * p.crouch_distance or not vis:
+                self.phase = "stalk"
+            elif self._timer <= 0.0:
+                if dist <= p.pounce_reach:
+                    return self._pounce(x, y)
+                self.phase, self._sprint_for = "sprint", 0.0
+            else:
+                return 0.0, 0.0
+        if self.phase == "sprint":
+            self._sprint_for += dt
+            if dist <= p.pounce_reach and vis:
+                return self._pounce(x, y)
+            if self._sprint_for > p.sprint_time:
+                self.phase = "stalk"
+            else:
+                return self.head_for(world, sx + svx * 0.2, sy + svy * 0.2, self.sprint_speed, arrive=False)
+        # stalk
+        if vis and dist <= p.crouch_distance:
+            self.phase, self._timer = "crouch", p.crouch_time + p.launch_time
+            return 0.0, 0.0
+        away = (svx * (sx - x) + svy * (sy - y)) / max(dist, 1e-9)
+        if vis and self.interest > 0.5 and dist <= p.stalk_distance and away > 0.3:
+            self.phase, self._sprint_for = "sprint", 0.0
+            return self.head_for(world, sx, sy, self.sprint_speed, arrive=False)
+        speed = p.walk_speed if dist > p.stalk_distance else p.stalk_speed
+        return self.head_for(world, sx, sy, speed)
+
+    def _pounce(self, x, y):
+        """Launch a leap that lands where the toy is predicted to be, give or take ``pounce_error``."""
+        p = self.params
+        sx, sy, svx, svy = self._seen
+        d = math.hypot(sx - x, sy - y)
+        lead = p.pounce_lead * (d / max(self.sprint_speed, 1e-9) + p.reaction_time)
+        gx = sx + svx * lead + p.pounce_error * float(self.rng.standard_normal())
+        gy = sy + svy * lead + p.pounce_error * float(self.rng.standard_normal())
+        W, H = self.config.room.width, self.config.room.height
+        r = self.radius
+        self._aim = (min(max(gx, r), W - r), min(max(gy, r), H - r))
+        self.phase, self._timer = "pounce", p.pounce_time
+        self.pounces += 1
+        return self.desired_velocity_pounce(x, y)
+
+    def desired_velocity_pounce(self, x, y):
+        gx, gy = self._aim
+        rest = math.hypot(gx - x, gy - y)
+        if rest < 1e-9:
+            return 0.0, 0.0
+        v = min(self.sprint_speed, rest / self.dt)
+        return v * (gx - x) / rest, v * (gy - y) / rest
