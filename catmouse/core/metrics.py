@@ -129,13 +129,14 @@ class EpisodeLedger:
     the one computation of the metrics above but the behaviour ones (``return_<agent>``,
     ``avg_reward_<agent>``, ``length``, ``duration_s``, ``end_reason``, ``caught``, ``catches``,
     ``bumps``, ``prohibited``, ``engaged_fraction``, ``engagement_s``, ``engagements``).
-    :class:`RecordEpisodeStatistics` feeds one of one world; :class:`catmouse.envs.batched.BatchEnv`
-    one of its N worlds.
+    :class:`RecordEpisodeStatistics` feeds one of one world (the episode's steps at once, when it
+    ends: cheaper than numpy per step); :class:`catmouse.envs.batched.BatchEnv` one of its N worlds,
+    step by step.
 
     Its arrays are the state to checkpoint: :attr:`returns` (N, agents) float64, :attr:`counts`
     (``bumps``, ``prohibited``, ``catches``, ``engaged`` steps, ``onsets``: (N,) int64) and
-    :attr:`prev_engaged` (N,) bool. Each step adds to them in step order, so a return is the
-    rewards summed one step at a time.
+    :attr:`prev_engaged` (N,) bool. A return is its rewards summed one step at a time, in step
+    order, however many steps come at once.
     """
 
     COUNTS = ("bumps", "prohibited", "catches", "engaged", "onsets")
@@ -155,19 +156,31 @@ class EpisodeLedger:
         self.prev_engaged[worlds] = False
 
     def add(self, rewards, bumps, prohibited, catches, engaged) -> None:
-        """One step of every world: `rewards` {agent: (N,) or a number} (an agent missing from it
-        gets nothing), the toy's new `bumps`, `prohibited` and `catches` events (N,), and whether
-        some cat is `engaged` (N,) bool."""
+        """One step of every world: `rewards` {agent: (N,)} (an agent missing from it gets
+        nothing), the toy's new `bumps`, `prohibited` and `catches` events (N,), and whether some
+        cat is `engaged` (N,) bool (numbers where N is 1)."""
+        self.add_steps({a: np.reshape(r, (1, -1)) for a, r in rewards.items()},
+                       *(np.reshape(x, (1, -1)) for x in (bumps, prohibited, catches, engaged)))
+
+    def add_steps(self, rewards, bumps, prohibited, catches, engaged) -> None:
+        """T steps of every world, in step order: `rewards` {agent: (T, N)}, `bumps`,
+        `prohibited`, `catches` (T, N) and `engaged` (T, N) bool. A return adds its rewards one
+        step at a time (``np.add.accumulate``), so T steps at once give the bits of T calls of
+        :meth:`add`."""
         for j, a in enumerate(self.agents):
             if a in rewards:
-                self.returns[:, j] += rewards[a]
+                r = np.asarray(rewards[a], dtype=np.float64)
+                self.returns[:, j] = np.add.accumulate(np.concatenate([self.returns[None, :, j], r]), axis=0)[-1]
         c = self.counts
-        c["bumps"] += bumps
-        c["prohibited"] += prohibited
-        c["catches"] += catches
-        c["engaged"] += engaged
-        c["onsets"] += engaged & ~self.prev_engaged
-        self.prev_engaged[:] = engaged
+        c["bumps"] += np.sum(bumps, axis=0, dtype=np.int64)
+        c["prohibited"] += np.sum(prohibited, axis=0, dtype=np.int64)
+        c["catches"] += np.sum(catches, axis=0, dtype=np.int64)
+        e = np.asarray(engaged, dtype=bool)
+        if len(e):
+            before = np.concatenate([self.prev_engaged[None], e[:-1]])
+            c["engaged"] += e.sum(axis=0, dtype=np.int64)
+            c["onsets"] += (e & ~before).sum(axis=0, dtype=np.int64)
+            self.prev_engaged[:] = e[-1]
 
     def rows(self, worlds, lengths, end_reasons, world: bool = False, extra: dict | None = None) -> list:
         """One dict per world of `worlds` (indices) whose episode ended after `lengths` steps
@@ -215,7 +228,7 @@ class RecordEpisodeStatistics:
         self.cats = list(cfg.cats)
         self.toy = self.agents[-1]
         self.ledger = EpisodeLedger(1, self.agents, self.dt)
-        """The episode's running figures (one world)."""
+        """Computes the episode's row (one world) from its steps, kept as lists until it ends."""
         self.length = 0
         self.episode = None
         """The metrics of the last finished episode (None before the first ends)."""
@@ -226,8 +239,8 @@ class RecordEpisodeStatistics:
 
     def reset(self, seed=None, options=None):
         out = self.stepper.reset(seed=seed, options=options)
-        self.ledger.start([0])
         self.length = 0
+        self._steps = ([], [], [], [], {a: [] for a in self.agents})  # bumps, prohibited, catches, engaged, rewards
         if self.behaviour:
             st, n = self.env.world, len(self.cats)
             self.path = 0.0
@@ -242,8 +255,13 @@ class RecordEpisodeStatistics:
         _, rewards, _, _, infos = out
         self.length += 1
         toy = infos[self.toy]
-        self.ledger.add(rewards, toy["bumps"], toy["prohibited"], toy["catches"],
-                        any(infos[c]["engaged"] for c in self.cats))
+        bumps, prohibited, catches, engaged, rew = self._steps
+        bumps.append(toy["bumps"])
+        prohibited.append(toy["prohibited"])
+        catches.append(toy["catches"])
+        engaged.append(any(infos[c]["engaged"] for c in self.cats))
+        for a, v in rew.items():
+            v.append(rewards.get(a, 0.0))  # + 0.0 changes no sum that starts at 0.0
         if self.behaviour:
             self._follow(infos)
         if not self.env.agents:
@@ -263,6 +281,10 @@ class RecordEpisodeStatistics:
         self.toy_v[1].append(st.vy[n])
 
     def _finish(self, end_reason) -> dict:
+        bumps, prohibited, catches, engaged, rew = self._steps
+        self.ledger.start([0])
+        self.ledger.add_steps({a: np.array(v)[:, None] for a, v in rew.items()},
+                              *(np.array(x)[:, None] for x in (bumps, prohibited, catches, engaged)))
         extra = None
         if self.behaviour:
             onsets = int(self.ledger.counts["onsets"][0])
