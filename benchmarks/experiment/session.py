@@ -1,0 +1,129 @@
+"""What a learner's ``train`` sees of its run: :class:`Session`."""
+
+from __future__ import annotations
+
+import time
+from collections import deque
+
+from benchmarks.experiment.rows import csv_row
+from benchmarks.tasks import train_env_seed
+
+
+class Session:
+    """What a learner's ``train`` sees: the stepper, the budget, and ``end_episode``.
+
+    ``stepper`` is wrapped in :class:`catmouse.core.metrics.RecordEpisodeStatistics`: the episode's
+    figures for ``episodes.csv`` come from it, so a learner keeps no books of its own.
+    """
+
+    def __init__(self, run, stepper, env, steps=0, episodes=0):
+        self.run = run
+        self.stepper = stepper
+        self.env = env
+        self.total_steps = run.p.steps
+        self.steps = steps
+        self.episodes = episodes
+        self.stop_requested = False
+        self._learners = list(run.p.task.learners)
+        self._recent = deque(maxlen=100)
+        self._next_post = 0.0
+        self._recorded = stepper.episodes
+        self.batch_env = None
+        """The env of a batched learner (:meth:`make_env`)."""
+        self._shown = 0
+        """Frames of the batch being collected that the progress bar already counts (:meth:`collected`)."""
+
+    @property
+    def done(self) -> bool:
+        return self.stop_requested or self.steps >= self.total_steps
+
+    def env_seed(self, episode: int) -> int:
+        return train_env_seed(self.run.p.spec.seed, episode)
+
+    def end_episode(self, extras=()):
+        """Record the episode the stepper just finished (see ``episodes.csv``), with the learner's
+        `extras` (one value per ``csv_extras`` name); checkpoint when one is due."""
+        stats = self.stepper.episode
+        if self.stepper.episodes != self._recorded + 1:
+            raise RuntimeError("end_episode() must follow each episode the stepper finished, once")
+        self._recorded += 1
+        self.steps += stats["length"]
+        self._log(stats, extras)
+        self._progress(stats)
+        if self.run.stop.is_set():
+            self.stop_requested = True
+        if self.steps >= self.run.next_checkpoint and not self.done:
+            self.run.checkpoint(self)
+
+    def _log(self, stats: dict, extras) -> None:
+        """One row of ``episodes.csv`` (``steps``: the session's env steps when it was logged)."""
+        row = {"episode": self.episodes, "steps": self.steps}
+        row.update({k: stats[k] for k in ("length", "duration_s")})
+        row.update({f"return_{a}": stats[f"return_{a}"] for a in self.env.possible_agents})
+        row.update({k: stats[k] for k in ("end_reason", "bumps", "prohibited", "catches", "engaged_fraction")})
+        row.update(zip(self.run.p.learner_cls.csv_extras, extras))
+        self.run.rows.append(csv_row(self.run.columns, row))
+        self.episodes += 1
+
+    # ---------------------------------------------------------------- batched learners
+    def make_env(self, num_envs: int):
+        """The task's native TorchRL env (``catmouse.torchrl.make_env``) on `num_envs` worlds,
+        seeded by the run's seed, or, on resume, restored from the checkpoint; :meth:`end_batch`
+        reads its episodes and checkpoints it."""
+        from catmouse.torchrl import make_env
+        env = make_env(self.run.p.task, num_envs, seed=self.env_seed(0))
+        if self.run.env_state is not None:
+            env.restore(self.run.env_state)
+        self.batch_env = env
+        return env
+
+    def collected(self, frames: int) -> None:
+        """While a batched learner collects a batch: `frames` more env steps of it are done. Only
+        the progress bar moves (from the first steps, not after the first whole batch); the
+        frames are counted by :meth:`end_batch`."""
+        if self.run.bar is not None:
+            self._shown += int(frames)
+            self.run.bar.update(int(frames))
+
+    def end_batch(self, frames: int, extras=()) -> None:
+        """After a batched learner's batch of `frames` env steps (all worlds together) and its
+        update: log the episodes that ended in it (with the learner's `extras`), count the frames,
+        draw progress, and checkpoint the learner and the env when one is due."""
+        self.steps += int(frames)
+        rows = self.batch_env.pop_episodes()
+        for stats in rows:
+            self._log(stats, extras)
+        if self.run.bar is not None:
+            for stats in rows:
+                self._remember(stats)
+            self.run.bar.update(int(frames) - self._shown)  # the rest of the batch (all of it without collected())
+            self._shown = 0
+            self._post()
+        if self.run.stop.is_set():
+            self.stop_requested = True
+        if self.steps >= self.run.next_checkpoint and not self.done:
+            self.run.checkpoint(self)
+
+    def _progress(self, stats):
+        if self.run.bar is None:
+            return
+        self._remember(stats)
+        self.run.bar.update(stats["length"])
+        self._post()
+
+    def _remember(self, stats):
+        """An episode's duration and learners' returns, for the progress bar's means."""
+        self._recent.append((stats["duration_s"], [stats[f"return_{a}"] for a in self._learners]))
+
+    def _post(self):
+        """The progress bar's figures: the mean duration and returns of the last 100 episodes."""
+        bar = self.run.bar
+        now = time.monotonic()
+        if now >= self._next_post and self._recent:
+            self._next_post = now + 0.5
+            n = len(self._recent)
+            post = {"dur": f"{sum(d for d, _ in self._recent) / n:.1f}s"}
+            for j, a in enumerate(self._learners):
+                post[f"R[{a}]"] = f"{sum(r[j] for _, r in self._recent) / n:.0f}"
+            bar.set_postfix(post, refresh=False)
+
