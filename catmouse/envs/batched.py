@@ -68,8 +68,8 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from catmouse.core import observations as O
-from catmouse.core import rules_numpy as RN
+from catmouse.core import observations
+from catmouse.core import rules_numpy
 from catmouse.core.config import EnvConfig, make_config
 from catmouse.core.layouts import Box, Circle, check_inside, living_room, random_layout, spawn_points
 from catmouse.core.metrics import EpisodeLedger
@@ -196,12 +196,12 @@ class BatchEnv:
         self.layout_pool = max(num_envs, 64) if layout_pool is None else layout_pool
         self.agents = list(cfg.agents)
         self.n_cats = p.n_cats
-        self._sizes = [O.obs_size(p, i) for i in range(len(self.agents))]
+        self._sizes = [observations.obs_size(p, i) for i in range(len(self.agents))]
         ends = np.cumsum(self._sizes).tolist()
         self._slices = [(j - k, j) for k, j in zip(self._sizes, ends)]
         self.obs_sizes = {a: p.window * k for a, k in zip(self.agents, self._sizes)}
         """Length of each agent's (stacked) observation."""
-        self.state_size = O.state_size(p)
+        self.state_size = observations.state_size(p)
         self._scripted_spec = dict(scripted or {})
         for a, spec in self._scripted_spec.items():
             if a not in self.agents:
@@ -472,13 +472,14 @@ class BatchEnv:
         fx, fy = np.empty_like(st.x), np.empty_like(st.x)
         for i, act in enumerate(acts):
             if p.discrete:
-                d = RN.ACTION_DELTAS[act]
-                st.level_x[:, i] = RN.next_level(st.level_x[:, i], d[:, 0])
-                st.level_y[:, i] = RN.next_level(st.level_y[:, i], d[:, 1])
-                tx, ty = RN.target_velocity_discrete(st.level_x[:, i], st.level_y[:, i], p.v_max[i])
+                d = rules_numpy.ACTION_DELTAS[act]
+                st.level_x[:, i] = rules_numpy.next_level(st.level_x[:, i], d[:, 0])
+                st.level_y[:, i] = rules_numpy.next_level(st.level_y[:, i], d[:, 1])
+                tx, ty = rules_numpy.target_velocity_discrete(st.level_x[:, i], st.level_y[:, i], p.v_max[i])
             else:
-                tx, ty = RN.target_velocity_continuous(act[:, 0], act[:, 1], p.v_max[i])
-            fx[:, i], fy[:, i] = RN.control_force(st.vx[:, i], st.vy[:, i], tx, ty, p.dt, p.a_max[i], p.mass[i])
+                tx, ty = rules_numpy.target_velocity_continuous(act[:, 0], act[:, 1], p.v_max[i])
+            fx[:, i], fy[:, i] = rules_numpy.control_force(st.vx[:, i], st.vy[:, i], tx, ty,
+                                                           p.dt, p.a_max[i], p.mass[i])
         return fx, fy
 
     def step(self, actions):
@@ -500,7 +501,7 @@ class BatchEnv:
         st.bumps = phys.toy_bumps.copy()
         self._rays = None
         samples = self._draw_mean + self._draw_std * self.rng.standard_normal((self.num_envs, p.n_draws))
-        res = RN.advance(st, p, samples, self._boxes_of[st.layout], self._circles_of[st.layout])
+        res = rules_numpy.advance(st, p, samples, self._boxes_of[st.layout], self._circles_of[st.layout])
         rewards = {}
         for c, a in enumerate(self.agents[:p.n_cats]):
             rewards[a] = sum(t[:, c] for t in res.cat_terms.values())
@@ -557,8 +558,11 @@ class BatchEnv:
             st, rays = self.st, (self.rays() if p.kinematic else None)
         elif rays is None and p.kinematic:
             rays = self._rays_of(st.layout, st.x, st.y)
-        vals = O.kinematic_batch(st, rays, p) if p.kinematic else O.playmeow_batch(st, p)
-        return O.as_array_batch(vals)
+        if p.kinematic:
+            vals = observations.kinematic_batch(st, rays, p)
+        else:
+            vals = observations.playmeow_batch(st, p)
+        return observations.as_array_batch(vals)
 
     def _obs(self) -> dict:
         N = self.num_envs
@@ -568,4 +572,4 @@ class BatchEnv:
         """(N, s) float32: every world's global state (``catmouse.core.observations.state_features``)."""
         if self.st is None:
             raise ValueError("state() before reset(): call reset() first")
-        return O.as_array_batch(O.global_state_batch(self.st, self.rays(), self.params))
+        return observations.as_array_batch(observations.global_state_batch(self.st, self.rays(), self.params))

@@ -18,8 +18,8 @@ from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec, parallel_to_aec_wrapper
 
-from catmouse.core import observations as O
-from catmouse.core import rules as R
+from catmouse.core import observations
+from catmouse.core import rules
 from catmouse.core.config import EnvConfig, make_config
 from catmouse.core.layouts import Box, Circle, check_inside, living_room, random_layout, spawn_points
 from catmouse.core.params import Params
@@ -189,13 +189,13 @@ class CatMouseEnv(ParallelEnv):
         self.possible_agents = list(cfg.agents)
         self.agents = []
         if p.discrete:
-            self.action_spaces = {a: spaces.Discrete(R.N_ACTIONS) for a in self.possible_agents}
+            self.action_spaces = {a: spaces.Discrete(rules.N_ACTIONS) for a in self.possible_agents}
         else:
             self.action_spaces = {a: spaces.Box(-1.0, 1.0, (2,), np.float32) for a in self.possible_agents}
-        sizes = [O.obs_size(p, i) for i in range(len(self.possible_agents))]
+        sizes = [observations.obs_size(p, i) for i in range(len(self.possible_agents))]
         self.observation_spaces = {a: spaces.Box(-1.0, 1.0, (p.window * k,), np.float32)
                                    for a, k in zip(self.possible_agents, sizes)}
-        self.state_space = spaces.Box(-1.0, 1.0, (O.state_size(p),), np.float32)
+        self.state_space = spaces.Box(-1.0, 1.0, (observations.state_size(p),), np.float32)
         ends = np.cumsum(sizes).tolist()  # each agent's slice of the step's one observation array
         self._slices = [(a, j - k, j) for a, k, j in zip(self.possible_agents, sizes, ends)]
         self._draw_mean, self._draw_std = np.array(p.draw_mean), np.array(p.draw_std)
@@ -260,8 +260,8 @@ class CatMouseEnv(ParallelEnv):
         self.agents = list(self.possible_agents)
         self._history = None
         obs = self._observe(reset=True)
-        no_terms = R.StepResult([dict.fromkeys(p.cat_terms, 0.0) for _ in range(n)],
-                                dict.fromkeys(p.toy_terms, 0.0), None, False)
+        no_terms = rules.StepResult([dict.fromkeys(p.cat_terms, 0.0) for _ in range(n)],
+                                    dict.fromkeys(p.toy_terms, 0.0), None, False)
         infos = self._outputs(no_terms)[3]
         if self.render_mode == "human":
             self.render()
@@ -306,7 +306,7 @@ class CatMouseEnv(ParallelEnv):
                 if self.params.discrete:
                     for a in self.agents:
                         act = actions[a]
-                        if type(act) is not int or not 0 <= act < R.N_ACTIONS:
+                        if type(act) is not int or not 0 <= act < rules.N_ACTIONS:
                             break
                         out.append(act)
                     else:
@@ -337,7 +337,7 @@ class CatMouseEnv(ParallelEnv):
             missing = [a for a in self.agents if a not in actions]
             raise ValueError(f"no action for live agent {missing[0]!r}")
         out = []
-        last = R.N_ACTIONS - 1
+        last = rules.N_ACTIONS - 1
         for a in self.possible_agents:
             act = actions[a]
             if self.params.discrete:
@@ -350,7 +350,7 @@ class CatMouseEnv(ParallelEnv):
                         act = -1
                 if not 0 <= act <= last:
                     raise ValueError(f"action for agent {a!r}={actions[a]!r}: must be an integer in 0..{last} "
-                                     f"(Discrete({R.N_ACTIONS}))")
+                                     f"(Discrete({rules.N_ACTIONS}))")
                 out.append(act)
             else:
                 try:
@@ -373,13 +373,13 @@ class CatMouseEnv(ParallelEnv):
     def step(self, actions):
         acts = self._parse_actions(actions)
         st, p = self.world, self.params
-        forces = R.commands(p, st, acts)
+        forces = rules.commands(p, st, acts)
         self._physics_period(forces)
         st.step += 1
         st.toy_contact = self.physics.toy_contact
         st.bumps = self.physics.toy_bumps
         self._rays = None
-        result = R.advance(st, p, self._draw(), self._boxes, self._circles)
+        result = rules.advance(st, p, self._draw(), self._boxes, self._circles)
         if self.render_mode is not None:
             st.trail.append(tuple(zip(st.x, st.y)))
             del st.trail[:-30]
@@ -449,8 +449,11 @@ class CatMouseEnv(ParallelEnv):
 
     def _observe(self, reset=False):
         st, p = self.world, self.params
-        flat = O.kinematic_all(st, self.rays(), p) if p.kinematic else O.playmeow_all(st, p)
-        arr = O.as_array(flat)  # every agent's vector; each agent gets its slice
+        if p.kinematic:
+            flat = observations.kinematic_all(st, self.rays(), p)
+        else:
+            flat = observations.playmeow_all(st, p)
+        arr = observations.as_array(flat)  # every agent's vector; each agent gets its slice
         if p.window == 1:
             return {a: arr[i:j] for a, i, j in self._slices}
         if reset:
@@ -463,7 +466,7 @@ class CatMouseEnv(ParallelEnv):
     def state(self) -> np.ndarray:
         if self.world is None:
             raise ValueError("state() before reset(): call reset() first")
-        return O.as_array(O.global_state(self.world, self.rays(), self.params))
+        return observations.as_array(observations.global_state(self.world, self.rays(), self.params))
 
     # ------------------------------------------------------------------ hooks for cat models
     def set_interest(self, agent: str, interest: float) -> None:
