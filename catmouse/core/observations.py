@@ -32,16 +32,24 @@ import numpy as np
 
 from catmouse.core.params import Params
 from catmouse.core.sensors import RAY_NAMES
+from catmouse.core.state import WorldState
 
 
-def as_array(values: list) -> np.ndarray:
-    """The builders' values as a float32 array, clipped to [−1, 1]."""
+def as_array(values: list[float]) -> np.ndarray:
+    """The builders' values as a float32 array, clipped to [−1, 1].
+
+    Args:
+        values: (total,) the values of one or more observation vectors, one after the other.
+
+    Returns:
+        (total,) float32, clipped to [−1, 1].
+    """
     arr = np.array(values, dtype=np.float32)
     return np.clip(arr, -1.0, 1.0, out=arr)
 
 
 # --------------------------------------------------------------------------- the feature table
-def features(p: Params, agent_index: int) -> tuple:
+def features(p: Params, agent_index: int) -> tuple[str, ...]:
     """Names of the features of one (unstacked) observation of agent `agent_index`, in order."""
     n = p.n_cats
     is_cat = agent_index < n
@@ -67,7 +75,7 @@ def obs_size(p: Params, agent_index: int) -> int:
     return len(features(p, agent_index))
 
 
-def state_features(p: Params) -> tuple:
+def state_features(p: Params) -> tuple[str, ...]:
     """Names of the features of :func:`global_state`, in order."""
     out = ()
     for a in p.agents:
@@ -80,13 +88,23 @@ def state_features(p: Params) -> tuple:
 
 
 def state_size(p: Params) -> int:
+    """Length of the global state (:func:`global_state`)."""
     return len(state_features(p))
 
 
 # --------------------------------------------------------------------------- the builders
-def kinematic_all(st, rays: list, p: Params) -> list:
+def kinematic_all(st: WorldState, rays: list, p: Params) -> list[float]:
     """Every agent's kinematic vector, one after the other in agent order, as one flat list.
-    The scaled position and velocity of each agent are computed once and shared."""
+    The scaled position and velocity of each agent are computed once and shared.
+
+    Args:
+        st: the plain state of one world.
+        rays: (n_agents, 8) range-sensor distances, m, one sequence per agent in agent order.
+        p: the env's derived values.
+
+    Returns:
+        (sum of obs_size(p, i) over the agents,) the unclipped vectors, agent after agent.
+    """
     n = p.n_cats
     kin = []
     for j in range(n + 1):
@@ -105,11 +123,19 @@ def kinematic_all(st, rays: list, p: Params) -> list:
     return out
 
 
-def playmeow_all(st, p: Params) -> list:
+def playmeow_all(st: WorldState, p: Params) -> list[float]:
     """Every agent's PlayMeow vector, cats first, then the toy, as one flat list. (It and
     :func:`global_state` scale as ``2·t/threshold − 1`` where :func:`kinematic_all` multiplies by
     ``p.tired2``: the same value up to the last bit, kept as each was written so that recorded
-    episodes stay bit for bit.)"""
+    episodes stay bit for bit.)
+
+    Args:
+        st: the plain state of one world.
+        p: the env's derived values.
+
+    Returns:
+        (sum of obs_size(p, i) over the agents,) the unclipped vectors, agent after agent.
+    """
     n = p.n_cats
     W, H = p.width, p.height
     smax = p.since_engaged_max
@@ -131,9 +157,18 @@ def playmeow_all(st, p: Params) -> list:
     return out
 
 
-def global_state(st, rays: list, p: Params) -> list:
+def global_state(st: WorldState, rays: list, p: Params) -> list[float]:
     """For centralised critics: every agent's position and velocity, each cat's heading (cos,
-    sin), tiredness, interest and engagement, every agent's range sensors, and time elapsed."""
+    sin), tiredness, interest and engagement, every agent's range sensors, and time elapsed.
+
+    Args:
+        st: the plain state of one world.
+        rays: (n_agents, 8) range-sensor distances, m, one sequence per agent in agent order.
+        p: the env's derived values.
+
+    Returns:
+        (state_size(p),) the unclipped values, in the order of :func:`state_features`.
+    """
     n = p.n_cats
     W, H = p.width, p.height
     out = []
@@ -153,8 +188,17 @@ def global_state(st, rays: list, p: Params) -> list:
 # For the batched env (catmouse.envs.batched): `st` holds (N, n+1) / (N, n) arrays, `rays` is (N, n+1, 8);
 # each returns (N, total) float64 with the same features in the same order as its float twin above,
 # by the same arithmetic (a test checks them value for value).
-def kinematic_batch(st, rays, p: Params) -> np.ndarray:
-    """:func:`kinematic_all` for N worlds."""
+def kinematic_batch(st, rays: np.ndarray, p: Params) -> np.ndarray:
+    """:func:`kinematic_all` for N worlds.
+
+    Args:
+        st: the arrays of N worlds (:class:`catmouse.envs.batched.BatchState`).
+        rays: (N, n_agents, 8) float64 range-sensor distances, m.
+        p: the env's derived values.
+
+    Returns:
+        (N, total) float64, unclipped, total the sum of obs_size(p, i) over the agents.
+    """
     n = p.n_cats
     vm = np.asarray(p.v_max)
     kin = np.stack([st.x * p.sx - 1.0, st.y * p.sy - 1.0, st.vx / vm, st.vy / vm], axis=2)  # (N, n+1, 4)
@@ -171,7 +215,15 @@ def kinematic_batch(st, rays, p: Params) -> np.ndarray:
 
 
 def playmeow_batch(st, p: Params) -> np.ndarray:
-    """:func:`playmeow_all` for N worlds."""
+    """:func:`playmeow_all` for N worlds.
+
+    Args:
+        st: the arrays of N worlds (:class:`catmouse.envs.batched.BatchState`).
+        p: the env's derived values.
+
+    Returns:
+        (N, total) float64, unclipped, total the sum of obs_size(p, i) over the agents.
+    """
     n = p.n_cats
     W, H = p.width, p.height
     smax = p.since_engaged_max
@@ -192,8 +244,17 @@ def playmeow_batch(st, p: Params) -> np.ndarray:
     return np.stack(out, axis=1)
 
 
-def global_state_batch(st, rays, p: Params) -> np.ndarray:
-    """:func:`global_state` for N worlds."""
+def global_state_batch(st, rays: np.ndarray, p: Params) -> np.ndarray:
+    """:func:`global_state` for N worlds.
+
+    Args:
+        st: the arrays of N worlds (:class:`catmouse.envs.batched.BatchState`).
+        rays: (N, n_agents, 8) float64 range-sensor distances, m.
+        p: the env's derived values.
+
+    Returns:
+        (N, state_size(p)) float64, unclipped.
+    """
     n = p.n_cats
     W, H = p.width, p.height
     out = []
@@ -210,6 +271,6 @@ def global_state_batch(st, rays, p: Params) -> np.ndarray:
 
 
 def as_array_batch(values: np.ndarray) -> np.ndarray:
-    """:func:`as_array` for (N, total) values: float32, clipped to [−1, 1]."""
+    """:func:`as_array` for (N, total) values: (N, total) float32, clipped to [−1, 1]."""
     arr = values.astype(np.float32)
     return np.clip(arr, -1.0, 1.0, out=arr)

@@ -11,10 +11,12 @@ from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Sequence
 from typing import NamedTuple
 
 from catmouse.core.config import CATCH_TERM
 from catmouse.core.params import Params
+from catmouse.core.state import WorldState
 from catmouse.core.polygons import in_polygon
 
 # --------------------------------------------------------------------------- actions
@@ -29,29 +31,30 @@ MAX_LEVEL = 2
 """Velocity levels are clamped to -2..2 per axis; one level is v_max / 2."""
 
 
-def next_level(level, delta):
+def next_level(level: int, delta: int) -> int:
     """Velocity level after an action's change, clamped to [-2, 2]."""
     return min(max(level + delta, -MAX_LEVEL), MAX_LEVEL)
 
 
-def clip_norm(x, y, limit):
+def clip_norm(x: float, y: float, limit: float) -> tuple[float, float]:
     """Scale (x, y) down to length `limit` (> 0) when it is longer (limit / limit is exactly 1)."""
     s = limit / max(math.hypot(x, y), limit)
     return x * s, y * s
 
 
-def target_velocity_discrete(level_x, level_y, v_max):
+def target_velocity_discrete(level_x: int, level_y: int, v_max: float) -> tuple[float, float]:
     """Commanded velocity of levels (lx, ly): v_max/2 per level, the vector capped at v_max."""
     h = v_max / MAX_LEVEL
     return clip_norm(level_x * h, level_y * h, v_max)
 
 
-def target_velocity_continuous(ax, ay, v_max):
+def target_velocity_continuous(ax: float, ay: float, v_max: float) -> tuple[float, float]:
     """Commanded velocity of a normalised action in [-1, 1]^2: scaled by v_max, capped at v_max."""
     return clip_norm(ax * v_max, ay * v_max, v_max)
 
 
-def control_force(vx, vy, tx, ty, period, a_max, mass):
+def control_force(vx: float, vy: float, tx: float, ty: float, period: float, a_max: float,
+                  mass: float) -> tuple[float, float]:
     """Force held over one control period to reach the target velocity.
 
     The acceleration (target - v) / period is capped at `a_max`, so with no contact the body
@@ -75,7 +78,7 @@ def discrete_table(v_max: float) -> dict:
     return table
 
 
-def commands(p: Params, st, actions) -> list:
+def commands(p: Params, st: WorldState, actions: list) -> list[tuple[float, float]]:
     """Every agent's validated action -> the force ``(fx, fy)`` it holds over the period.
 
     `actions` are in agent order: discrete indices or (ax, ay) pairs in [-1, 1] (validation is
@@ -95,7 +98,7 @@ def commands(p: Params, st, actions) -> list:
 TWO_PI = 2.0 * math.pi
 
 
-def sedentary(speed, level_zero, threshold):
+def sedentary(speed: float, level_zero: bool, threshold: float) -> bool:
     """No movement: speed under `threshold`, or (discrete mode) velocity level (0, 0)."""
     return speed < threshold or level_zero
 
@@ -120,9 +123,24 @@ class CatStep(NamedTuple):
     """A dot within the head keep-out (always False for a toy mouse)."""
 
 
-def cat_rules(p: Params, heading, tiredness, since_engaged, interest, x, y, vx, vy, level_zero, tx, ty) -> CatStep:
+def cat_rules(p: Params, heading: float, tiredness: float, since_engaged: float, interest: float,
+              x: float, y: float, vx: float, vy: float, level_zero: bool, tx: float, ty: float) -> CatStep:
     """One cat's rules over one control period, after the physics: the cat at (x, y) moving at
     (vx, vy), the toy at (tx, ty).
+
+    Args:
+        p: the env's derived values.
+        heading: where the cat's head points before the step, rad.
+        tiredness: 0 … ``threshold`` before the step.
+        since_engaged: seconds since the cat was last engaged, before the step.
+        interest: 0 … 1 (1 unless a cat model sets it).
+        x, y, vx, vy: the cat's position (m) and velocity (m/s) after the physics.
+        level_zero: discrete mode and the cat's velocity level is (0, 0).
+        tx, ty: the toy's position after the physics, m.
+
+    Returns:
+        The cat's new heading, tiredness and time since engaged, and the step's events
+        (:class:`CatStep`).
 
     - Heading: the cat looks where it runs (speed > ``sedentary_speed``) and watches the toy
       when still, turning at most ``max_turn`` radians (turn rate x period).
@@ -169,7 +187,7 @@ def cat_rules(p: Params, heading, tiredness, since_engaged, interest, x, y, vx, 
 
 
 # --------------------------------------------------------------------------- rewards and ends
-def gaussian_terms(keys: tuple, flags: dict, samples) -> dict:
+def gaussian_terms(keys: tuple[str, ...], flags: dict, samples: Sequence[float]) -> dict[str, float]:
     """Reward terms ``{key: flags[key] * sample + 0.0}``, in the order of `keys`.
 
     `flags` hold, per term name, 0/1 (a bool), a count or a scale such as seconds; `samples` are
@@ -179,7 +197,7 @@ def gaussian_terms(keys: tuple, flags: dict, samples) -> dict:
     return {k: flags[k] * g + 0.0 for k, g in zip(keys, samples)}
 
 
-def appropriate_distance(dist, lo, hi):
+def appropriate_distance(dist: float, lo: float, hi: float) -> bool:
     return lo <= dist <= hi
 
 
@@ -188,7 +206,7 @@ END_REASONS = (None, "caught", "bump", "abandoned", "cat_tired", "time_limit")
 index is the reason's integer code where one is needed (0: the episode goes on)."""
 
 
-def end_reason(any_caught, bump_end, any_abandoned, any_tired):
+def end_reason(any_caught: bool, bump_end: bool, any_abandoned: bool, any_tired: bool) -> str | None:
     """The termination reason of a step, or None. Order of precedence: caught, bump, abandoned,
     cat_tired. (`time_limit` is a truncation, decided by the caller.)"""
     if any_caught:
@@ -232,13 +250,23 @@ def _level_zero(p: Params, st, i: int) -> bool:
     return p.discrete and st.level_x[i] == 0 and st.level_y[i] == 0
 
 
-def advance(st, p: Params, samples, boxes: tuple, circles: tuple) -> StepResult:
+def advance(st: WorldState, p: Params, samples: Sequence[float], boxes: tuple, circles: tuple) -> StepResult:
     """Everything that follows the physics of one control period, on the plain state `st`.
 
     Updates headings, tiredness, engagement (:func:`cat_rules`, per cat), the catch events,
     PlayMeow's session counters and the prohibited-zone count in place; `samples` holds the
     step's ``p.n_draws`` Gaussian samples (each cat's terms, then the toy's; see
     :attr:`Params.draw_mean`).
+
+    Args:
+        st: the plain state after the physics, updated in place.
+        p: the env's derived values.
+        samples: (p.n_draws,) float64 array, the Gaussian samples ``mean + std * z``.
+        boxes: the furniture's boxes as (x0, y0, x1, y1) bounds, m.
+        circles: the furniture's circles as (cx, cy, r), m.
+
+    Returns:
+        Every cat's reward terms, the toy's, the termination reason and the truncation.
     """
     n = p.n_cats
     tx, ty = st.x[n], st.y[n]
