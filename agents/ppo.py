@@ -61,9 +61,9 @@ from agents.nets import (ActorPolicy, build_actor, read_policy, check_hidden, ch
 
 DEFAULT_STEPS = {"playmeow_dot-v1": 2_000_000, "toy_vs_stalker-v0": 3_000_000, "cat_and_mouse-v0": 1_000_000}
 """PPO's training budgets (env steps) where the task's own (sized for the tabular learners) does not
-fit: longer on the two toy tasks (about 8 and 11 minutes a seed here, within the 15 minutes of
-issue 12; 5M steps on ``toy_vs_stalker-v0`` took 21 and evaluated no better), shorter on ``cat_and_mouse-v0``,
-where two networks learn at about 2,600 frames/s (1M steps: about 6 minutes, two runs at once)."""
+fit: longer on the two toy tasks (about 8 and 11 minutes a seed here), shorter on ``cat_and_mouse-v0``,
+where two networks learn at about 2,600 frames/s (1M steps: about 6 minutes, two runs at once).
+How these were chosen: CHANGELOG.md, ``agents/ppo.py``."""
 
 
 @dataclass
@@ -276,30 +276,40 @@ class PPO:
         csv_extras. With `critic_only` the step follows the critics' loss alone: the actors
         stay as they are (``bc_ppo``'s warm-up of the value heads)."""
         c = self.cfg
+        # ALGO LOGIC: learning-rate annealing (linear from lr to lr_end over the run)
         lr = lr_at(c.lr, c.lr_end, steps, total)
         for group in self.optim.param_groups:
             group["lr"] = lr
+        # ALGO LOGIC: advantages and value targets (GAE, per group, no gradient), after reward scaling
         with torch.no_grad():
             for g in self.groups:
                 if c.reward_scale != 1.0:
                     batch["next", g, "reward"] = batch["next", g, "reward"] * c.reward_scale
                 self.gaes[g](batch)
+        # ALGO LOGIC: flatten the batch (envs x time) into n frames for minibatching
         flat = batch.select(*self.loss_keys()).reshape(-1)
         n = flat.shape[0]
         sums = np.zeros(3)
         count = 0
+        # ALGO LOGIC: `epochs` passes over the batch, each in a fresh random order of minibatches
         for epoch in range(c.epochs):
             order = torch.from_numpy(self.rng.permutation(n))
             for start in range(0, n, c.minibatch_size):
                 mb = flat[order[start:start + c.minibatch_size]]
                 where = f"at update {self.updates} (env step {steps}), epoch {epoch}, minibatch {start // c.minibatch_size}"
+                # ALGO LOGIC: the PPO losses per group (torchrl's ClipPPOLoss): probability ratio
+                # exp(new log-prob - old log-prob); surrogate objective clipped at 1 +- clip_epsilon
+                # (loss_objective); l2 value loss against the GAE targets x critic_coef (loss_critic);
+                # entropy bonus x entropy_coef (loss_entropy)
                 terms = {}
                 for g in self.groups:
                     out = self.losses[g](mb)
                     for k in ("loss_objective", "loss_critic", "loss_entropy"):
                         terms[f"{g}.{k}"] = out[k]
                 check_losses(terms, where)
+                # ALGO LOGIC: total loss (the critics' terms alone with `critic_only`)
                 total_loss = sum(v for k, v in terms.items() if not critic_only or k.endswith(".loss_critic"))
+                # ALGO LOGIC: gradient step: backprop, clip each network's gradient norm, optimiser step
                 self.optim.zero_grad(set_to_none=True)
                 total_loss.backward()
                 for name, params in self._named.items():
@@ -307,6 +317,7 @@ class PPO:
                 self.optim.step()
                 for name, params in self._named.items():
                     check_params([(f"{name}.{k}", p) for k, p in params], where)
+                # ALGO LOGIC: running means of the three losses, for the csv extras
                 with torch.no_grad():
                     sums += [sum(float(terms[f"{g}.{k}"]) for g in self.groups)
                              for k in ("loss_objective", "loss_critic", "loss_entropy")]
