@@ -170,7 +170,18 @@ def _episode_state(policy) -> dict:
 
 
 class BatchEnv:
-    """N worlds of one env config, stepped at once (see the module's docstring)."""
+    """N worlds of one env config, stepped at once (see the module's docstring).
+
+    Example (four worlds; every agent's actions are one array over the worlds):
+
+    >>> env = BatchEnv(4, seed=0)
+    >>> obs = env.reset()
+    >>> {a: o.shape for a, o in obs.items()}
+    {'cat_0': (4, 19), 'mouse_0': (4, 16)}
+    >>> obs, rewards, terminated, truncated, infos = env.step({a: np.full(4, 4) for a in env.agents})
+    >>> rewards["cat_0"].shape, terminated.shape
+    ((4,), (4,))
+    """
 
     def __init__(self, num_envs: int, seed: int | None = 0, scripted: dict | None = None,
                  layout_pool: int | None = None, rooms_per_world: int = 4, config: EnvConfig | None = None, **overrides):

@@ -172,6 +172,16 @@ class CatMouseEnv(ParallelEnv):
       an optional ``catch`` reward term) and the session goes on; the head keep-out of a dot is
       0.20 m (was 0.05 m), the turret's. Toy-mouse episodes are unchanged, bit for bit.
     * v0: initial release.
+
+    Example (one cat, a toy mouse, discrete actions; action 4 keeps the velocity level):
+
+    >>> env = CatMouseEnv()
+    >>> obs, infos = env.reset(seed=0)
+    >>> {a: o.shape for a, o in obs.items()}
+    {'cat_0': (19,), 'mouse_0': (16,)}
+    >>> obs, rewards, terminations, truncations, infos = env.step({a: 4 for a in env.agents})
+    >>> sorted(rewards), terminations["mouse_0"], truncations["mouse_0"]
+    (['cat_0', 'mouse_0'], False, False)
     """
 
     metadata = {"name": "catmouse_v1", "render_modes": ["rgb_array", "human"], "render_fps": 10,
@@ -495,7 +505,12 @@ class CatMouseEnv(ParallelEnv):
 
 
 def parallel_env(config: EnvConfig | None = None, **overrides) -> CatMouseEnv:
-    """The native parallel env. See :class:`CatMouseEnv` for the arguments."""
+    """The native parallel env. See :class:`CatMouseEnv` for the arguments.
+
+    >>> env = parallel_env(max_cycles=50)
+    >>> env.possible_agents, env.action_space("cat_0")
+    (['cat_0', 'mouse_0'], Discrete(9))
+    """
     return CatMouseEnv(config, **overrides)
 
 
