@@ -152,6 +152,12 @@ TASKS = {t.name: t for t in (
 
 
 def get_task(name: str) -> Task:
+    """The registered task `name` (a key of :data:`TASKS`); ValueError naming the known ones.
+
+    >>> task = get_task("toy_vs_stalker-v0")
+    >>> task.learners, task.scripted, task.env["toy"]
+    (('mouse_0',), {'cat_0': ('stalker', {})}, 'mouse')
+    """
     if name not in TASKS:
         raise ValueError(f"unknown task {name!r}; known tasks: {', '.join(TASKS)}")
     return TASKS[name]

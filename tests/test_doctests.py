@@ -5,7 +5,7 @@ import importlib
 
 import pytest
 
-MODULES = ["catmouse.envs.single", "catmouse.envs.batched"]
+MODULES = ["catmouse.envs.single", "catmouse.envs.batched", "catmouse.wrappers.single_agent", "catmouse.tasks"]
 
 
 @pytest.mark.parametrize("name", MODULES)

@@ -27,6 +27,18 @@ agent's info (``reward_terms``, ``end_reason``, …) plus ``"others"``: every ot
 ``reset(seed=s)`` seeds the env and the opponents (their generators are spawned from ``s``, see
 :class:`~catmouse.behaviours.ScriptedDriver`); the same seed and actions give the same episode.
 
+## Example
+The toy learns against the default stalking cat; a seeded reset and one step (action 4 keeps the
+velocity level):
+
+>>> env = SingleAgentEnv(agent="mouse_0")
+>>> obs, info = env.reset(seed=0)
+>>> obs.shape, env.action_space
+((16,), Discrete(9))
+>>> obs, reward, terminated, truncated, info = env.step(4)
+>>> type(reward).__name__, terminated, truncated
+('float', False, False)
+
 ## Version History
 * v0: initial release.
 """
