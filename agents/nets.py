@@ -25,6 +25,8 @@ except ModuleNotFoundError as _e:  # without the 'rl' extra
     from catmouse.core.extras import missing_rl
     raise missing_rl(__name__, _e) from _e
 
+from catmouse.core.validate import check_number  # agents/ configs import it from here
+
 ACTIVATIONS = {"relu": nn.ReLU, "tanh": nn.Tanh, "elu": nn.ELU}
 N_DISCRETE = 9
 """Actions of a discrete task (``catmouse.core.rules.N_ACTIONS``)."""
@@ -220,15 +222,6 @@ def lr_at(lr: float, lr_end: float, steps: int, total: int) -> float:
     """The learning rate after `steps` of a `total` budget: linear from `lr` to `lr_end`."""
     frac = min(1.0, steps / max(1, total))
     return lr + (lr_end - lr) * frac
-
-
-def check_number(owner, name, value, lo, hi, lo_open=False, integer=False):
-    """``ValueError`` naming ``owner.name`` and the value unless lo <= value <= hi (lo < value
-    when `lo_open`), an int when `integer`."""
-    if isinstance(value, bool) or not isinstance(value, int if integer else (int, float)) or value != value:
-        raise ValueError(f"{owner}.{name}={value!r}: must be {'an integer' if integer else 'a number'}")
-    if value < lo or (lo_open and value == lo) or value > hi:
-        raise ValueError(f"{owner}.{name}={value!r}: must be in {'(' if lo_open else '['}{lo}, {hi}]")
 
 
 def check_hidden(owner, hidden, activation) -> None:

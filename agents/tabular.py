@@ -21,6 +21,7 @@ import numpy as np
 from catmouse.learning.qtable import (ACTION_VECTORS, QTablePolicy, discretize_kwargs, epsilon_greedy, greedy,
                              write_q_tables)
 from catmouse.core.rules import N_ACTIONS
+from catmouse.core.validate import check_number as _check
 from catmouse.learning.discretize import Discretize
 
 __all__ = ["TabularConfig", "TabularLearner", "QTablePolicy", "epsilon_greedy", "greedy", "N_ACTIONS", "VECTORS",
@@ -29,14 +30,6 @@ __all__ = ["TabularConfig", "TabularLearner", "QTablePolicy", "epsilon_greedy", 
 TABLES_FILE = "tables.npz"
 VECTORS = ACTION_VECTORS
 """Continuous-action tasks: action index -> movement vector."""
-
-
-def _check(owner, name, value, lo, hi, lo_open=False, hi_open=False):
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or value != value:
-        raise ValueError(f"{owner}.{name}={value!r}: must be a number")
-    if value < lo or (lo_open and value == lo) or value > hi or (hi_open and value == hi):
-        raise ValueError(f"{owner}.{name}={value!r}: must be in {'(' if lo_open else '['}{lo}, {hi}"
-                         f"{')' if hi_open else ']'}")
 
 
 def config_dict(cfg) -> dict:

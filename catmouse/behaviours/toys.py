@@ -23,15 +23,9 @@ import numpy as np
 
 from catmouse.behaviours.base import ScriptedPolicy
 from catmouse.behaviours.control import Planner
+from catmouse.core.validate import positive_number as _positive
 
 __all__ = ["StillToy", "RandomWalkToy", "CircleToy", "Figure8Toy", "RunAwayToy"]
-
-
-def _positive(owner, name, value, allow_zero=False):
-    v = float(value)
-    if not math.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
-        raise ValueError(f"{owner}.{name}={value!r}: must be a {'non-negative' if allow_zero else 'positive'} number")
-    return v
 
 
 class _Toy(ScriptedPolicy):

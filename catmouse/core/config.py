@@ -17,47 +17,17 @@ from numbers import Integral, Real
 from typing import Union
 
 from catmouse.core.layouts import coerce_shapes
+from catmouse.core.validate import check_bool as _check_bool
+from catmouse.core.validate import check_choice as _check_choice
+from catmouse.core.validate import check_int as _check_int
+from catmouse.core.validate import check_real as _check_real
+from catmouse.core.validate import fail as _fail
 
 ACTION_MODES = ("discrete", "continuous")
 TOYS = ("mouse", "dot")
 OBS_MODES = ("kinematic", "playmeow")
 LAYOUTS = ("empty", "living_room", "random")
 RENDER_MODES = (None, "rgb_array", "human")
-
-
-def _fail(owner: str, name: str, value, why: str):
-    raise ValueError(f"{owner}.{name}={value!r}: {why}")
-
-
-def _check_real(owner, name, value, lo=-math.inf, hi=math.inf, lo_open=False, hi_open=False):
-    if isinstance(value, bool) or not isinstance(value, Real):
-        _fail(owner, name, value, "must be a real number")
-    v = float(value)
-    if not math.isfinite(v):
-        _fail(owner, name, value, "must be finite")
-    if v < lo or (lo_open and v == lo):
-        _fail(owner, name, value, f"must be {'>' if lo_open else '>='} {lo}")
-    if v > hi or (hi_open and v == hi):
-        _fail(owner, name, value, f"must be {'<' if hi_open else '<='} {hi}")
-
-
-def _check_int(owner, name, value, lo=None, hi=None):
-    if isinstance(value, bool) or not isinstance(value, Integral):
-        _fail(owner, name, value, "must be an integer")
-    if lo is not None and value < lo:
-        _fail(owner, name, value, f"must be >= {lo}")
-    if hi is not None and value > hi:
-        _fail(owner, name, value, f"must be <= {hi}")
-
-
-def _check_choice(owner, name, value, choices):
-    if value not in choices:
-        _fail(owner, name, value, f"must be one of {choices}")
-
-
-def _check_bool(owner, name, value):
-    if not isinstance(value, bool):
-        _fail(owner, name, value, "must be True or False")
 
 
 # --------------------------------------------------------------------------- room
