@@ -27,7 +27,9 @@ def test_ci_runs_the_readmes_install_and_test_commands():
     """.ci/run installs as the README's test install line does and runs exactly its test command."""
     readme = (ROOT / "README.md").read_text()
     ci = [line.strip() for line in (ROOT / ".ci" / "run").read_text().splitlines()]
-    (install,) = re.findall(r"```bash\n(pip install torch==\S+ && pip install -e \"\.\[dev\]\")\n```", readme)
+    (install,) = re.findall(r"```bash\npython3 -m venv \.venv && \. \.venv/bin/activate && "
+                            r"(pip install torch==\S+ && pip install -e \"\.\[dev\]\") && python -m benchmarks\.run ",
+                            readme)
     assert [c.replace("pip install -q ", "pip install ") for c in ci if c.startswith("pip install -q ")
             and "--upgrade pip" not in c] == install.split(" && ")
     assert "```bash\npython -m pytest -q\n```" in readme and ci[-1] == "python -m pytest -q"
