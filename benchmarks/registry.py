@@ -94,7 +94,12 @@ ALGORITHMS = {e.name: e for e in (
 def get_algorithm(name: str):
     if name not in ALGORITHMS:
         raise ValueError(f"unknown algorithm {name!r}; known algorithms: {', '.join(ALGORITHMS)}")
-    return ALGORITHMS[name].load()
+    try:
+        return ALGORITHMS[name].load()
+    except ModuleNotFoundError as e:
+        if (e.name or "").partition(".")[0] not in ("torch", "torchrl", "tensordict"):
+            raise
+        raise ValueError(f"--algo {name}: {e}") from None  # the message names the extra that installs it
 
 
 # --------------------------------------------------------------------------- arguments

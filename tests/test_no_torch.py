@@ -100,3 +100,11 @@ def test_the_calls_the_two_learner_error_names_exist():
 
 def test_the_install_hint_works_from_the_registry_and_a_clone():
     assert install_hint("turret") == "pip install 'catmouse-bench[turret]' (from a clone: pip install -e '.[turret]')"
+
+
+def test_a_deep_learner_without_torch_is_a_usage_error_naming_the_extra(tmp_path):
+    r = _run("import sys\nfrom benchmarks.run import main\nraise SystemExit(main(sys.argv[1:]))",
+             "--algo", "ppo", "--task", "playmeow_dot-v1", "--steps", "100", "--out", str(tmp_path))
+    assert r.returncode == 2, r.stderr[-2000:]
+    assert "error: --algo ppo: agents.ppo needs torch, which the 'rl' extra installs" in r.stderr
+    assert "Traceback" not in r.stderr and not any(tmp_path.iterdir())
