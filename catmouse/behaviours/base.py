@@ -29,8 +29,8 @@ import math
 import numpy as np
 
 from catmouse.behaviours.control import Planner
-from catmouse.core import observations as O
-from catmouse.core import rules as R
+from catmouse.core import observations
+from catmouse.core import rules
 from catmouse.core.config import EnvConfig
 from catmouse.core.params import Params
 from catmouse.core.layouts import living_room
@@ -48,13 +48,13 @@ def fixed_shapes(config: EnvConfig) -> tuple:
     return tuple(config.layout)
 
 
-_LEVELS = tuple((lx, ly) for ly in range(-R.MAX_LEVEL, R.MAX_LEVEL + 1) for lx in range(-R.MAX_LEVEL, R.MAX_LEVEL + 1))
+_LEVELS = tuple((lx, ly) for ly in range(-rules.MAX_LEVEL, rules.MAX_LEVEL + 1) for lx in range(-rules.MAX_LEVEL, rules.MAX_LEVEL + 1))
 
 
 @functools.lru_cache(maxsize=64)
 def _level_targets(v_max: float) -> tuple:
     """``(level, target velocity)`` of every velocity level, in `_LEVELS` order."""
-    return tuple((lv, R.target_velocity_discrete(lv[0], lv[1], v_max)) for lv in _LEVELS)
+    return tuple((lv, rules.target_velocity_discrete(lv[0], lv[1], v_max)) for lv in _LEVELS)
 
 
 def velocity_to_action(discrete: bool, v_max: float, level: tuple, vx: float, vy: float,
@@ -89,8 +89,8 @@ def velocity_to_action(discrete: bool, v_max: float, level: tuple, vx: float, vy
     dx = (best[0] > level[0]) - (best[0] < level[0])
     dy = (best[1] > level[1]) - (best[1] < level[1])
     new = (level[0] + dx, level[1] + dy)
-    tx, ty = R.target_velocity_discrete(new[0], new[1], v_max)
-    h = v_max / R.MAX_LEVEL
+    tx, ty = rules.target_velocity_discrete(new[0], new[1], v_max)
+    h = v_max / rules.MAX_LEVEL
     rx = min(max(wx - tx, -h), h)
     ry = min(max(wy - ty, -h), h)
     return (dx + 1) + 3 * (dy + 1), new, (rx, ry)
@@ -130,7 +130,7 @@ class ScriptedPolicy:
         self._level = (0, 0)
         self._residual = (0.0, 0.0)
         self._params = Params.of(config)
-        self._features = O.features(self._params, self.index)
+        self._features = observations.features(self._params, self.index)
         self._obs_dim = config.obs.window * len(self._features)
         self._shapes = fixed_shapes(config)
 
@@ -279,7 +279,7 @@ class NoisyPolicy:
         self.intended = a
         if self.discrete:
             if self._rng.random() < self.noise:
-                return int(self._rng.integers(R.N_ACTIONS))
+                return int(self._rng.integers(rules.N_ACTIONS))
             return a
         noisy = np.asarray(a, dtype=np.float64) + self._rng.normal(0.0, self.noise, 2)
         return np.clip(noisy, -1.0, 1.0).astype(np.float32)

@@ -45,7 +45,7 @@ import numpy as np
 
 from catmouse.behaviours.planner import BatchPlanner, OccupancyGrids, Sight, _layouts
 from catmouse.behaviours.stalking import StalkingParams
-from catmouse.core import rules as R
+from catmouse.core import rules
 from catmouse.core.config import EnvConfig
 from catmouse.data.processing import Track, feature_matrix
 
@@ -53,15 +53,15 @@ __all__ = ["velocity_to_action", "Sight", "OccupancyGrids", "BatchPlanner", "Bat
            "BatchPlayMeowCat", "BATCHED_CATS", "PHASES"]
 
 # --------------------------------------------------------------------------- actions
-_LEVELS = np.array([(lx, ly) for ly in range(-R.MAX_LEVEL, R.MAX_LEVEL + 1)
-                    for lx in range(-R.MAX_LEVEL, R.MAX_LEVEL + 1)], dtype=np.int64)
+_LEVELS = np.array([(lx, ly) for ly in range(-rules.MAX_LEVEL, rules.MAX_LEVEL + 1)
+                    for lx in range(-rules.MAX_LEVEL, rules.MAX_LEVEL + 1)], dtype=np.int64)
 """(25, 2): every velocity level, in the order the scalar choice scans them."""
-_WIDTH = 2 * R.MAX_LEVEL + 1
+_WIDTH = 2 * rules.MAX_LEVEL + 1
 
 
 def _level_targets(v_max: float) -> np.ndarray:
     """(25, 2): the commanded velocity of each level of `_LEVELS`, by the scalar rule itself."""
-    return np.array([R.target_velocity_discrete(int(lx), int(ly), v_max) for lx, ly in _LEVELS])
+    return np.array([rules.target_velocity_discrete(int(lx), int(ly), v_max) for lx, ly in _LEVELS])
 
 
 def velocity_to_action(discrete: bool, v_max: float, level_x, level_y, vx, vy, residual):
@@ -107,8 +107,8 @@ def velocity_to_action(discrete: bool, v_max: float, level_x, level_y, vx, vy, r
     dx = np.sign(_LEVELS[best, 0] - lx)
     dy = np.sign(_LEVELS[best, 1] - ly)
     nx, ny = lx + dx, ly + dy
-    tn = t[(ny + R.MAX_LEVEL) * _WIDTH + (nx + R.MAX_LEVEL)]
-    h = v_max / R.MAX_LEVEL
+    tn = t[(ny + rules.MAX_LEVEL) * _WIDTH + (nx + rules.MAX_LEVEL)]
+    h = v_max / rules.MAX_LEVEL
     rx = np.minimum(np.maximum(wx - tn[:, 0], -h), h)
     ry = np.minimum(np.maximum(wy - tn[:, 1], -h), h)
     return (dx + 1) + 3 * (dy + 1), (nx, ny), (rx, ry)

@@ -252,9 +252,9 @@ class ReplayCat(_Cat):
             if self.discrete:
                 a = int(self._actions[0][first])
                 # keep the tracked level in step with the env
-                from catmouse.core import rules as R
-                ax, ay = R.DISCRETE_ACTIONS[a]
-                self._level = (R.next_level(self._level[0], ax), R.next_level(self._level[1], ay))
+                from catmouse.core import rules
+                ax, ay = rules.DISCRETE_ACTIONS[a]
+                self._level = (rules.next_level(self._level[0], ax), rules.next_level(self._level[1], ay))
                 return a
             a = np.array([self._actions[0][first], self._actions[1][first]], dtype=np.float64)
             a32 = a.astype(np.float32)
