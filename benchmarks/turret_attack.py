@@ -289,6 +289,18 @@ def still_cat_log(path: Path, seconds: float = 3600.0, x: float = 3.6, y: float 
     return Path(str(path) + ".csv")
 
 
+def stop_process(proc: subprocess.Popen, timeout: float = 20.0) -> int | None:
+    """Stop a server command as Ctrl-C does (SIGINT), killing it after ``timeout`` s; its exit code."""
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    return proc.returncode
+
+
 class Console:
     """The console command as a subprocess (a replayed still cat, the sim backend, port 0)."""
 
@@ -346,14 +358,7 @@ class Console:
         return {k: int(re.search(rf"{k}:\s+(\d+)", text).group(1)) for k in ("VmRSS", "VmHWM")}
 
     def close(self) -> int | None:
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGINT)
-            try:
-                self.proc.wait(20)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
-        return self.proc.returncode
+        return stop_process(self.proc)
 
 
 def run_attack(random_n: int = 2000, streams: int = 300, rounds: int = 1, slow: bool = False, seed: int = 0,

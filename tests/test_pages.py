@@ -13,7 +13,6 @@ import math
 import os
 import re
 import shutil
-import signal
 import subprocess
 import sys
 import time
@@ -23,6 +22,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
+from benchmarks.turret_attack import still_cat_log, stop_process
 
 ROOT = Path(__file__).resolve().parents[1]
 REQUIRED = os.environ.get("CATMOUSE_BROWSER_TESTS") == "require"
@@ -88,28 +89,7 @@ class Served:
             time.sleep(0.1)
 
     def close(self):
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGINT)
-            try:
-                self.proc.wait(20)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
-        return self.proc.returncode
-
-
-def _still_cat_log(path, seconds=300.0, x=3.6, y=2.6):
-    from catmouse.data.sessionlog import SessionLogWriter, standard_columns
-
-    cols = standard_columns(["cat_0", "mouse_0"])
-    meta = {"rates": {"physics_hz": 50, "control_hz": 50}, "room": {"width": 4.0, "height": 3.0, "furniture": []},
-            "seed": 0}
-    with SessionLogWriter(path, cols, meta) as w:
-        for i in range(int(seconds * 50)):
-            row = dict.fromkeys(cols, 0.0)
-            row.update(t=i / 50, cat_0_x=x, cat_0_y=y, events="")
-            w.write(row)
-    return Path(str(path) + ".csv")
+        return stop_process(self.proc)
 
 
 def _console(tmp_path, *extra, cat_source="sim", policy="builtin:keep_away"):
@@ -188,7 +168,7 @@ def test_console_calibration_by_clicks_round_trips_to_the_cli_file(browser, tmp_
     from catmouse.turret.calibration import save_calibration, simulated_calibration
     from catmouse.turret.console import pairs_csv_path
 
-    cat = _still_cat_log(tmp_path / "still_cat")
+    cat = still_cat_log(tmp_path / "still_cat", seconds=300.0)
     srv = _console(tmp_path, cat_source=f"replay:{cat}", policy="builtin:still")
     points = [(0.5, 0.5), (3.6, 0.5), (2.0, 1.5), (0.5, 2.7), (3.8, 1.9), (2.9, 2.9)]  # spread: a fit that passes
     try:
