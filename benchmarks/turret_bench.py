@@ -293,6 +293,25 @@ def _ci95(x) -> list:
     return [float(x.mean() - h), float(x.mean() + h)]
 
 
+EVAL_KEYS = ("duration_s", "engagement_s", "return_mouse_0")
+"""The ``eval.json`` metrics a picked learned run carries (and its run-away comparison)."""
+
+
+def _with_run_away(pick: dict, base: Path) -> dict:
+    """`pick` (a run of ``base``, the task's results folder) with the scripted run-away toy's
+    numbers on the same held-out env seeds (``scripted_run_away/seed_<same n>``, when there), and
+    its folder relative to the repository."""
+    ra = base / "scripted_run_away" / pick["run_dir"].name / "eval.json"
+    if ra.exists():
+        m = json.loads(ra.read_text())["metrics"]
+        pick["run_away_eval_same_seeds"] = {k: m[k] for k in EVAL_KEYS}
+    try:
+        pick["run_dir"] = pick["run_dir"].relative_to(ROOT)
+    except ValueError:
+        pass
+    return pick
+
+
 LEARNED_TASK = "toy_vs_stalker-v0"
 """The task whose learned toys ``hil --learned auto`` considers (the toy against the stalking cat)."""
 
@@ -304,24 +323,13 @@ def best_learned_run(task: str = LEARNED_TASK, results: Path | None = None) -> d
     the same held-out env seeds (``scripted_run_away/seed_<same n>``) for comparison; ``None``
     when there is none."""
     base = (results or ROOT / "results") / task
-    keys = ("duration_s", "engagement_s", "return_mouse_0")
     best = None
     for algo in ("qlearning", "mc_control"):
         for ev in sorted(base.glob(f"{algo}/seed_*/eval.json")):
             m = json.loads(ev.read_text())["metrics"]
             if best is None or m["duration_s"]["mean"] > best["eval"]["duration_s"]["mean"]:
-                best = {"run_dir": ev.parent, "algo": algo, "eval": {k: m[k] for k in keys}}
-    if best is None:
-        return None
-    ra = best["run_dir"].parent.parent / "scripted_run_away" / best["run_dir"].name / "eval.json"
-    if ra.exists():
-        m = json.loads(ra.read_text())["metrics"]
-        best["run_away_eval_same_seeds"] = {k: m[k] for k in keys}
-    try:
-        best["run_dir"] = best["run_dir"].relative_to(ROOT)
-    except ValueError:
-        pass
-    return best
+                best = {"run_dir": ev.parent, "algo": algo, "eval": {k: m[k] for k in EVAL_KEYS}}
+    return None if best is None else _with_run_away(best, base)
 
 
 DEEP_TASK = "playmeow_dot-v1"
@@ -336,7 +344,6 @@ def best_deep_runs(task: str = DEEP_TASK, results: Path | None = None) -> list:
     learner is the ``algo`` its ``policy.json`` names: ``bc_ppo_scale1`` is a BC→PPO run), with
     the scripted run-away toy's numbers on the same held-out env seeds."""
     base = (results or ROOT / "results") / task
-    keys = ("duration_s", "engagement_s", "return_mouse_0")
     best: dict = {}
     for pj in sorted(base.glob("*/seed_*/policy.json")):
         algo = json.loads(pj.read_text()).get("algo")
@@ -345,22 +352,8 @@ def best_deep_runs(task: str = DEEP_TASK, results: Path | None = None) -> list:
             continue
         m = json.loads(ev.read_text())["metrics"]
         if algo not in best or m["duration_s"]["mean"] > best[algo]["eval"]["duration_s"]["mean"]:
-            best[algo] = {"run_dir": pj.parent, "algo": algo, "eval": {k: m[k] for k in keys}}
-    out = []
-    for algo in DEEP_ALGOS:
-        if algo not in best:
-            continue
-        b = best[algo]
-        ra = base / "scripted_run_away" / b["run_dir"].name / "eval.json"
-        if ra.exists():
-            m = json.loads(ra.read_text())["metrics"]
-            b["run_away_eval_same_seeds"] = {k: m[k] for k in keys}
-        try:
-            b["run_dir"] = b["run_dir"].relative_to(ROOT)
-        except ValueError:
-            pass
-        out.append(b)
-    return out
+            best[algo] = {"run_dir": pj.parent, "algo": algo, "eval": {k: m[k] for k in EVAL_KEYS}}
+    return [_with_run_away(best[algo], base) for algo in DEEP_ALGOS if algo in best]
 
 
 def _hil_pair(seed: int, hz: float, max_seconds: float, cat: str, make_toy, sim_action,
