@@ -322,14 +322,23 @@ def test_cli_calibrate_max_floor_error(tmp_path, capsys):
     assert load_calibration(tmp_path / "cal.json").fit.floor_error_m == pytest.approx(0.0664, abs=5e-4)
 
 
+def _console_service(tmp_path):
+    """The console's runtime service (no sessions) on the tape-measured guess of the true turret."""
+    service = pytest.importorskip("catmouse.turret.service")
+    truth = _truth()
+    return service, service.TurretService(lambda *a: None, _guess(truth), _guess(truth), tmp_path / "cal.json")
+
+
+def _console_pairs(angles, marks) -> list:
+    """(pan, tilt, x, y) rows as the console records them."""
+    return [(float(a[0]), float(a[1]), float(x), float(y)) for a, (x, y) in zip(angles, marks)]
+
+
 @pytest.mark.parametrize("name", ["identical", "collinear", "clustered", "one far outlier"])
 def test_console_fit_refuses_degenerate_pairs_and_save_has_nothing(tmp_path, name):
-    service = pytest.importorskip("catmouse.turret.service")
-
-    truth = _truth()
-    svc = service.TurretService(lambda *a: None, _guess(truth), _guess(truth), tmp_path / "cal.json")
+    service, svc = _console_service(tmp_path)
     angles, marks, match = _degenerate(name)
-    svc.pairs = [(float(a[0]), float(a[1]), float(x), float(y)) for a, (x, y) in zip(angles, marks)]
+    svc.pairs = _console_pairs(angles, marks)
     with pytest.raises(CalibrationError, match=match):
         svc.fit(quick=False)
     assert svc.fitted is None
@@ -337,8 +346,7 @@ def test_console_fit_refuses_degenerate_pairs_and_save_has_nothing(tmp_path, nam
         svc.save()
     assert not (tmp_path / "cal.json").exists()
     # the good set fits, shows its promise, and saves
-    angles = _measure(truth, POINTS, np.random.default_rng(0))
-    svc.pairs = [(float(a[0]), float(a[1]), float(x), float(y)) for a, (x, y) in zip(angles, POINTS)]
+    svc.pairs = _console_pairs(_measure(_truth(), POINTS, np.random.default_rng(0)), POINTS)
     assert svc.fit(quick=False)["floor_error_m"] == pytest.approx(0.0664, abs=5e-4)
     assert svc.save()["in_use"] is True and load_calibration(tmp_path / "cal.json").fit.floor_error_m < 0.07
 
@@ -346,16 +354,12 @@ def test_console_fit_refuses_degenerate_pairs_and_save_has_nothing(tmp_path, nam
 def test_console_a_refused_fit_after_a_good_one_leaves_nothing_to_save(tmp_path):
     """Save writes the fit of the pairs on the list, or nothing: a refused refit (or a new pair)
     drops the earlier fit, so Save cannot write it beside a pairs CSV it does not match."""
-    service = pytest.importorskip("catmouse.turret.service")
-
-    truth = _truth()
-    svc = service.TurretService(lambda *a: None, _guess(truth), _guess(truth), tmp_path / "cal.json")
-    angles = _measure(truth, POINTS, np.random.default_rng(0))
-    svc.pairs = [(float(a[0]), float(a[1]), float(x), float(y)) for a, (x, y) in zip(angles, POINTS)]
+    service, svc = _console_service(tmp_path)
+    svc.pairs = _console_pairs(_measure(_truth(), POINTS, np.random.default_rng(0)), POINTS)
     svc.fit(quick=False)
     assert svc.fitted is not None
     angles, marks, match = _degenerate("identical")
-    svc.pairs = [(float(a[0]), float(a[1]), float(x), float(y)) for a, (x, y) in zip(angles, marks)]
+    svc.pairs = _console_pairs(angles, marks)
     with pytest.raises(CalibrationError, match=match):
         svc.fit(quick=False)
     assert svc.fitted is None
