@@ -34,6 +34,7 @@ import math
 
 import numpy as np
 
+from benchmarks import stats
 from catmouse.core.metrics import BEHAVIOUR_METRICS, EPISODE_METRICS
 
 CURVE_BINS = 20
@@ -44,17 +45,10 @@ EVAL_METRICS = EPISODE_METRICS + BEHAVIOUR_METRICS
 
 def mean_ci(values, confidence: float = 0.95) -> dict:
     """``{"mean", "ci95": [lo, hi], "n"}`` of the finite `values`: a Student-t interval of the
-    mean. An interval needs two values: with fewer its bounds are NaN."""
-    a = np.asarray([v for v in values if v is not None and math.isfinite(v)], dtype=float)
-    n = int(a.size)
-    if n == 0:
-        return {"mean": math.nan, "ci95": [math.nan, math.nan], "n": 0}
-    m = float(a.mean())
-    if n < 2:
-        return {"mean": m, "ci95": [math.nan, math.nan], "n": n}
-    from scipy.stats import t
-    half = float(t.ppf(0.5 + confidence / 2, n - 1) * a.std(ddof=1) / math.sqrt(n))
-    return {"mean": m, "ci95": [m - half, m + half], "n": n}
+    mean (:func:`benchmarks.stats.mean_ci`). An interval needs two values: with fewer its bounds
+    are NaN."""
+    iv = stats.mean_ci(values, confidence)
+    return {"mean": iv.mean, "ci95": [iv.lo, iv.hi], "n": iv.n}
 
 
 def mean_band(rows) -> tuple:
