@@ -16,6 +16,7 @@ import math
 from typing import NamedTuple
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from catmouse.core.config import CATCH_TERM
 from catmouse.core.params import Params
@@ -26,41 +27,46 @@ ACTION_DELTAS = np.array(DISCRETE_ACTIONS, dtype=np.int64)
 """(9, 2): the level change (a_x, a_y) of each discrete action index."""
 
 
-def next_level(level, delta):
+def next_level(level: ArrayLike, delta: ArrayLike) -> np.ndarray:
     """Velocity levels after an action's change, clamped to [-2, 2]."""
     return np.minimum(np.maximum(level + delta, -MAX_LEVEL), MAX_LEVEL)
 
 
-def clip_norm(x, y, limit):
+def clip_norm(x: ArrayLike, y: ArrayLike, limit: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     """Scale each (x, y) down to length `limit` (> 0) where it is longer."""
     s = limit / np.maximum(np.hypot(x, y), limit)
     return x * s, y * s
 
 
-def target_velocity_discrete(level_x, level_y, v_max):
+def target_velocity_discrete(level_x: ArrayLike, level_y: ArrayLike,
+                             v_max: float) -> tuple[np.ndarray, np.ndarray]:
     """Commanded velocities of levels (lx, ly): v_max/2 per level, each vector capped at v_max."""
     h = v_max / MAX_LEVEL
     return clip_norm(level_x * h, level_y * h, v_max)
 
 
-def target_velocity_continuous(ax, ay, v_max):
+def target_velocity_continuous(ax: ArrayLike, ay: ArrayLike,
+                               v_max: float) -> tuple[np.ndarray, np.ndarray]:
     """Commanded velocities of normalised actions in [-1, 1]^2: scaled by v_max, capped at v_max."""
     return clip_norm(ax * v_max, ay * v_max, v_max)
 
 
-def control_force(vx, vy, tx, ty, period, a_max, mass):
+def control_force(vx: ArrayLike, vy: ArrayLike, tx: ArrayLike, ty: ArrayLike, period: float, a_max: float,
+                  mass: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     """Forces held over one control period to reach the target velocities (acceleration capped
     at `a_max`)."""
     ax, ay = clip_norm((tx - vx) / period, (ty - vy) / period, a_max)
     return ax * mass, ay * mass
 
 
-def sedentary(speed, level_zero, threshold):
+def sedentary(speed: ArrayLike, level_zero: ArrayLike, threshold: float) -> np.ndarray:
     """No movement: speed under `threshold`, or (discrete mode) velocity level (0, 0)."""
     return (speed < threshold) | level_zero
 
 
-def cat_rules(p: Params, heading, tiredness, since_engaged, interest, x, y, vx, vy, level_zero, tx, ty) -> CatStep:
+def cat_rules(p: Params, heading: ArrayLike, tiredness: ArrayLike, since_engaged: ArrayLike, interest: ArrayLike,
+              x: ArrayLike, y: ArrayLike, vx: ArrayLike, vy: ArrayLike, level_zero: ArrayLike, tx: ArrayLike,
+              ty: ArrayLike) -> CatStep:
     """:func:`catmouse.core.rules.cat_rules` for arrays of cats (see there for the rules)."""
     dx, dy = tx - x, ty - y
     dist = np.hypot(dx, dy)
@@ -89,18 +95,19 @@ def cat_rules(p: Params, heading, tiredness, since_engaged, interest, x, y, vx, 
                    interest < p.abandon_below, head_hit)
 
 
-def gaussian_terms(keys: tuple, flags: dict, samples) -> dict:
+def gaussian_terms(keys: tuple[str, ...], flags: dict, samples: ArrayLike) -> dict[str, np.ndarray]:
     """Reward terms ``{key: flags[key] * samples[..., i] + 0.0}`` for arrays: `samples` has one
     last axis entry per key, in the order of `keys`."""
     samples = np.asarray(samples)
     return {k: flags[k] * samples[..., i] + 0.0 for i, k in enumerate(keys)}
 
 
-def appropriate_distance(dist, lo, hi):
+def appropriate_distance(dist: ArrayLike, lo: float, hi: float) -> np.ndarray:
     return (dist >= lo) & (dist <= hi)
 
 
-def prohibited_count(x, y, p: Params, boxes, circles):
+def prohibited_count(x: np.ndarray, y: np.ndarray, p: Params, boxes: np.ndarray,
+                     circles: np.ndarray) -> np.ndarray:
     """:func:`catmouse.core.rules.prohibited_count` for N toys at (x, y) (N,), each in its own room:
     `boxes` (N, B, 4) bounds and `circles` (N, C, 3), padded with NaN rows."""
     count = np.zeros(np.shape(x), dtype=np.int64)
@@ -127,7 +134,7 @@ class BatchStep(NamedTuple):
     """(N,) bool."""
 
 
-def advance(st, p: Params, samples, boxes, circles) -> BatchStep:
+def advance(st, p: Params, samples: np.ndarray, boxes: np.ndarray, circles: np.ndarray) -> BatchStep:
     """:func:`catmouse.core.rules.advance` for N worlds: everything that follows the physics of one
     control period, on the arrays of a :class:`catmouse.envs.batched.BatchState`, updated in place.
     `samples` is (N, ``p.n_draws``) Gaussian samples in draw order; `boxes` and `circles` each
