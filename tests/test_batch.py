@@ -7,6 +7,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pymunk
 import pytest
 
 from catmouse.core import observations as O
@@ -293,6 +294,72 @@ def test_many_worlds_can_share_a_room_without_touching():
             break
     assert b[2].tolist() == [a[2][0]] * 8
 
+
+
+def bodies_in_tile(env, t) -> set:
+    """The bodies (not the static one) of the shapes that pymunk finds in tile `t` of a batch's
+    Space: the room and its walls."""
+    (ox, oy), r = env.physics.origins[t], 0.25
+    bb = pymunk.BB(ox - 2 * r, oy - 2 * r, ox + env.params.width + 2 * r, oy + env.params.height + 2 * r)
+    space = env.physics.space
+    return {s.body for s in space.bb_query(bb, pymunk.ShapeFilter())} - {space.static_body}
+
+
+@pytest.mark.parametrize("overrides, rooms, copies", [(dict(layout="living_room"), 1, 12),
+                                                       (dict(layout="random", toy="dot"), 4, 3),
+                                                       (dict(layout="random", n_cats=2), 48, 1)])
+def test_every_world_has_a_tile_of_its_own(overrides, rooms, copies):
+    """tile_per_world: a fixed room is built once per world and a pool of rooms often enough that
+    worlds of the same room play in different copies of it (several cats: rooms of their own);
+    pymunk finds in a tile's bounding box the shapes of one world only, and the state says
+    room-local positions."""
+    env = BatchEnv(12, seed=0, layout_pool=4, **overrides)
+    env.reset()
+    phys = env.physics
+    assert (len(env.layouts), phys.copies, len(phys.origins)) == (rooms, copies, rooms * copies)
+    rng = np.random.default_rng(0)
+    for _ in range(40):
+        acts = {a: rng.integers(9, size=12) if env.params.discrete else rng.uniform(-1, 1, (12, 2))
+                for a in env.free_agents}
+        _, _, term, trunc, _ = env.step(acts)
+        assert (phys.tile_room[phys.tile] == env.st.layout).all()  # each world plays in a copy of its room
+        assert (phys.tile % copies == np.arange(12) % copies).all()
+        assert ((env.st.x >= 0) & (env.st.x <= env.params.width)).all()
+        A = phys.n_agents
+        for t in np.unique(phys.tile):
+            worlds = np.flatnonzero(phys.tile == t)
+            assert bodies_in_tile(env, t) == {b for k in worlds for b in phys.bodies[k * A:k * A + A]}
+        if copies == 12:
+            assert len(np.unique(phys.tile)) == 12
+        env.reset_worlds(term | trunc)
+
+
+def test_worlds_in_tiles_of_their_own_move_as_one_alone_to_the_last_bits():
+    """The same starts and actions in 8 tiles of one room give the motion of a world alone up to
+    the coarser last bits of coordinates far from the origin; without tile_per_world every world
+    is in tile 0, as before."""
+    shared = BatchEnv(8, seed=0, layout="empty", tile_per_world=False)
+    shared.reset()
+    assert shared.physics.copies == 1 and (shared.physics.tile == 0).all()
+    alone, tiled = BatchEnv(1, seed=0, layout="empty"), BatchEnv(8, seed=0, layout="empty")
+    alone.reset()
+    tiled.reset()
+    assert sorted(tiled.physics.tile.tolist()) == list(range(8))
+    x, y = np.array([[1.0, 3.0]]), np.array([[1.5, 1.5]])
+    alone.physics.place([0], [0], x, y)
+    tiled.physics.place(np.arange(8), np.arange(8), np.repeat(x, 8, 0), np.repeat(y, 8, 0))
+    for env in (alone, tiled):
+        env.st.x, env.st.y = env.physics.read()[:2]
+        env.st.vx[:] = env.st.vy[:] = 0.0
+    for _ in range(30):
+        a = alone.step({"cat_0": np.array([5]), "mouse_0": np.array([3])})
+        tiled.step({"cat_0": np.full(8, 5), "mouse_0": np.full(8, 3)})
+        assert np.abs(tiled.st.x - alone.st.x).max() < 1e-12 and np.abs(tiled.st.y - alone.st.y).max() < 1e-12
+        assert (tiled.st.x[0] == alone.st.x[0]).all()  # tile 0 is at the origin: the same bits
+        if a[2][0] or a[3][0]:
+            break
+    with pytest.raises(ValueError, match="tile_per_world=1"):
+        BatchEnv(2, tile_per_world=1)
 
 def mean_ci(values):
     x = np.asarray(values, dtype=float)

@@ -207,9 +207,19 @@ TILE_GAP = 2.0
 class TiledWorlds:
     """Physics of N worlds at once: rooms tiled far apart in **one** ``pymunk.Space``.
 
-    Tile t is a room with its walls and the furniture ``layouts[t]``, built once; the shapes
-    never change after construction. World k has its ``n_agents`` bodies in one tile at a time;
-    :meth:`place` moves a world's bodies into a tile (a new episode, perhaps in another room).
+    Every room ``layouts[r]`` (its walls and furniture) is built ``copies`` times, once per tile;
+    tile ``t`` holds room ``t // copies`` (:attr:`tile_room`), and the shapes never change after
+    construction. World k has its ``n_agents`` bodies in one tile at a time; :meth:`place` moves
+    a world's bodies into a tile (a new episode, perhaps in another room), and
+    :meth:`tiles_of` says which tile of a room a world uses: copy ``k % copies`` of it. With
+    ``tile_per_world`` (the default) there are ``copies = ceil(n_worlds / len(layouts))`` of each
+    room, so the worlds spread over at least as many tiles as there are worlds: N worlds of one
+    fixed room each have a tile of their own, and worlds drawing from a pool of rooms meet about
+    one other world's bodies in a tile on average, however large N is. pymunk's broad phase then
+    pairs a body only with the shapes of its own tile, so the cost of a tick per world does not
+    grow with N (with all worlds in one tile it grows as the worlds' bodies overlap). Without it,
+    one tile per room (``copies == 1``), as before the option existed.
+
     The bodies collide with walls and furniture as in :class:`World` (the same categories,
     masks, radii, masses and solver settings) and never with another world's: cats and the toy
     never collide anyway, and with one cat (``cats_collide=False``) a cat's mask leaves out other
@@ -217,7 +227,10 @@ class TiledWorlds:
     keeps each world in tiles of its own. Tiles are :data:`TILE_GAP` apart. Forces are written
     and positions and velocities read for every body in one call each through pymunk's public
     ``pymunk.batch`` module. Positions in and out are room-local (origin at the room's
-    lower-left corner); arrays are (N, n_agents).
+    lower-left corner); the tile's origin (:attr:`origins`) is added on the way in and taken off
+    on the way out, so pymunk works in coordinates up to a few hundred metres, whose last bits
+    are coarser than a room's own (about 6e-14 m at 384 m against 9e-16 at 4 m); arrays are
+    (N, n_agents).
 
     A shared space is not rebuilt at every episode (:class:`World` is): an episode that starts in
     a tile that another episode used meets pymunk's cached state there, so a batch is
@@ -226,25 +239,31 @@ class TiledWorlds:
     """
 
     def __init__(self, width: float, height: float, layouts: Sequence, n_worlds: int, radii: Sequence[float],
-                 masses: Sequence[float], toy_passes_furniture: bool, cats_collide: bool):
+                 masses: Sequence[float], toy_passes_furniture: bool, cats_collide: bool,
+                 tile_per_world: bool = True):
         import numpy as np
         import pymunk.batch as pb
 
         self._np, self._pb = np, pb
         space = _new_space()
-        cols = max(1, math.ceil(math.sqrt(len(layouts))))
+        self.copies = max(1, math.ceil(n_worlds / len(layouts))) if tile_per_world else 1
+        """Tiles of each room (see the class docstring)."""
+        self.tile_room = np.repeat(np.arange(len(layouts)), self.copies)
+        """(T,) the room (index in `layouts`) of each tile."""
+        n_tiles = len(self.tile_room)
+        cols = max(1, math.ceil(math.sqrt(n_tiles)))
         pitch_x, pitch_y = width + TILE_GAP, height + TILE_GAP
-        self.origins = np.array([((t % cols) * pitch_x, (t // cols) * pitch_y) for t in range(len(layouts))])
-        space.add(*[shape for (ox, oy), layout in zip(self.origins.tolist(), layouts)
-                    for shape in _room(space, width, height, layout, ox, oy)])
+        self.origins = np.array([((t % cols) * pitch_x, (t // cols) * pitch_y) for t in range(n_tiles)])
+        """(T, 2) each tile's lower-left corner in the space's coordinates."""
+        space.add(*[shape for (ox, oy), r in zip(self.origins.tolist(), self.tile_room.tolist())
+                    for shape in _room(space, width, height, layouts[r], ox, oy)])
         n_agents = len(radii)
-        self.tile = np.zeros(n_worlds, dtype=np.int64)
+        self.tile = self.tiles_of(np.arange(n_worlds), np.zeros(n_worlds, dtype=np.int64))
         """(N,) the tile each world's bodies are in."""
         cat_filter, toy_filter = _filters(toy_passes_furniture, cats_collide)
         self.bodies = []
         self._world_of_toy = {}
-        ox, oy = self.origins[0]
-        for k in range(n_worlds):
+        for k, (ox, oy) in enumerate(self.origins[self.tile].tolist()):
             for i, (rad, m) in enumerate(zip(radii, masses)):
                 toy = i == n_agents - 1
                 body = _disc(space, rad, m, (ox + width * (i + 1) / (n_agents + 1), oy + height / 2),
@@ -279,6 +298,12 @@ class TiledWorlds:
         if listed[:len(self.bodies)] != [b.id for b in self.bodies]:
             raise RuntimeError("pymunk.batch lists the bodies in another order than they were added")
         self._forces = np.zeros((len(listed), 2))
+
+    def tiles_of(self, worlds, rooms):
+        """(K,) the tile where worlds `worlds` (K,) play an episode in rooms `rooms` (K,): copy
+        ``world % copies`` of the room."""
+        return self._np.asarray(rooms, dtype=self._np.int64) * self.copies + \
+            self._np.asarray(worlds, dtype=self._np.int64) % self.copies
 
     # ---------------------------------------------------------------- contacts
     def _contact(self, arbiter):

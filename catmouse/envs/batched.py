@@ -184,7 +184,8 @@ class BatchEnv:
     """
 
     def __init__(self, num_envs: int, seed: int | None = 0, scripted: dict | None = None,
-                 layout_pool: int | None = None, rooms_per_world: int = 4, config: EnvConfig | None = None, **overrides):
+                 layout_pool: int | None = None, rooms_per_world: int = 4, config: EnvConfig | None = None,
+                 tile_per_world: bool = True, **overrides):
         if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
             raise ValueError(f"num_envs={num_envs!r}: must be a positive integer")
         if layout_pool is not None and (isinstance(layout_pool, bool) or not isinstance(layout_pool, int)
@@ -192,6 +193,12 @@ class BatchEnv:
             raise ValueError(f"layout_pool={layout_pool!r}: must be a positive integer (or None)")
         if isinstance(rooms_per_world, bool) or not isinstance(rooms_per_world, int) or rooms_per_world < 1:
             raise ValueError(f"rooms_per_world={rooms_per_world!r}: must be a positive integer")
+        if not isinstance(tile_per_world, bool):
+            raise ValueError(f"tile_per_world={tile_per_world!r}: must be True or False")
+        self.tile_per_world = tile_per_world
+        """Each world plays in tiles of the physics' Space of its own (``TiledWorlds``'s option of
+        that name: the cost per world does not grow with N); False puts every world of a room in one
+        tile, as before the option existed (bit for bit)."""
         cfg = make_config(config, **overrides)
         if cfg.turn_taking:
             raise ValueError("turn_taking=True: the batched env moves all agents at once; use catmouse.env")
@@ -260,9 +267,7 @@ class BatchEnv:
         """The physics, the per-room arrays, a zero state and the scripted policies of the rooms
         in ``self.layouts``."""
         cfg, p, N = self.config, self.params, self.num_envs
-        W, H = p.width, p.height
-        self.physics = TiledWorlds(W, H, self.layouts, N, p.radius, p.mass, toy_passes_furniture=p.dot,
-                                   cats_collide=self.exclusive)
+        self.physics = self._new_physics()
         self._boxes_of, self._circles_of = furniture_arrays(self.layouts)
         self.st = BatchState.zeros(N, p.n_cats)
         self._hist = np.zeros((N,) + self._hist_shape(), dtype=np.float32)
@@ -296,7 +301,7 @@ class BatchEnv:
                  "rng": self.rng.bit_generator.state, "st": {f.name: getattr(self.st, f.name) for f in fields(BatchState)},
                  "hist": self._hist, "done": self._done, "returns": self._ledger.returns,
                  "ep": self._ledger.counts, "prev_engaged": self._ledger.prev_engaged, "finished": self._finished,
-                 "bodies": phys.read(), "tile": phys.tile, "touching": phys.touching,
+                 "bodies": phys.read(), "touching": phys.touching,
                  "policies": {a: _episode_state(pol) for a, pol in self.scripted.items()}}
         return pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL)
 
@@ -318,7 +323,9 @@ class BatchEnv:
         ledger.returns, ledger.counts, ledger.prev_engaged = s["returns"], s["ep"], s["prev_engaged"]
         for a, pol in self.scripted.items():
             vars(pol).update(s["policies"][a])
-        self._place_bodies(s["tile"], s["bodies"], s["touching"])
+        # each world's tile follows from its room (a snapshot's "tile", before tile_per_world, too)
+        self._place_bodies(self.physics.tiles_of(np.arange(self.num_envs), self.st.layout), s["bodies"],
+                           s["touching"])
 
     def refresh(self) -> None:
         """Rebuild the Space and put every body back where it is, moving as it moves: what
@@ -326,12 +333,18 @@ class BatchEnv:
         exactly as one resumed from that snapshot."""
         phys = self.physics
         bodies, tile, touching = phys.read(), phys.tile.copy(), phys.touching
-        self.physics = TiledWorlds(self.params.width, self.params.height, self.layouts, self.num_envs,
-                                   self.params.radius, self.params.mass, toy_passes_furniture=self.params.dot,
-                                   cats_collide=self.exclusive)
+        self.physics = self._new_physics()
         self._place_bodies(tile, bodies, touching)
 
+    def _new_physics(self) -> TiledWorlds:
+        """A fresh Space with the tiles of the rooms in ``self.layouts``."""
+        p = self.params
+        return TiledWorlds(p.width, p.height, self.layouts, self.num_envs, p.radius, p.mass,
+                           toy_passes_furniture=p.dot, cats_collide=self.exclusive,
+                           tile_per_world=self.tile_per_world)
+
     def _place_bodies(self, tile, bodies, touching) -> None:
+        """Every world's bodies into `tile` (N,), at room-local `bodies` ``(x, y, vx, vy)``."""
         x, y, vx, vy = bodies
         worlds = np.arange(self.num_envs)
         self.physics.place(worlds, tile, x, y, vx, vy, carried_contacts=touching)
@@ -391,7 +404,7 @@ class BatchEnv:
             lay = worlds * M + (rng.integers(M, size=K) if M > 1 else 0)
         else:
             lay = rng.integers(len(self.layouts), size=K)
-        tiles = lay
+        tiles = self.physics.tiles_of(worlds, lay)
         if self._spawns is not None:
             x, y = self._spawns[lay, :, 0], self._spawns[lay, :, 1]
         else:
