@@ -192,6 +192,10 @@ def parser() -> argparse.ArgumentParser:
                     help="continue unfinished runs from their latest checkpoint; skip finished ones")
     ap.add_argument("--checkpoint-every", type=int, help="env steps between checkpoints (default: a tenth of --steps)")
     ap.add_argument("--eval-episodes", type=int, help="evaluation episodes on held-out seeds (default: the task's)")
+    ap.add_argument("--eval-every", type=int, help="env steps between the points of the learning curve from held-out "
+                    "evaluation, eval_curve.csv (default: --checkpoint-every's interval; 0: none)")
+    ap.add_argument("--curve-episodes", type=int, default=10,
+                    help="held-out episodes at each point of eval_curve.csv (default: 10)")
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
     return ap
 
@@ -223,7 +227,8 @@ def specs_from(args, argv) -> list:
             for seed in args.seeds:
                 out.append(RunSpec(task=task, algo=algo, seed=seed, out=args.out, steps=args.steps,
                                    overrides=overrides, name=args.name, eval_episodes=args.eval_episodes,
-                                   checkpoint_every=args.checkpoint_every, resume=args.resume,
+                                   checkpoint_every=args.checkpoint_every, eval_every=args.eval_every,
+                                   curve_episodes=args.curve_episodes, resume=args.resume,
                                    quiet=args.quiet or bool(args.ray), position=0, command=command))
     if parallel:
         for i, s in enumerate(out):

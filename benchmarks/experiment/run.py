@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks.evaluate import clean, evaluate
+from benchmarks.experiment.curve import EvalCurve
 from benchmarks.experiment.rows import csv_columns, format_rows, parse_rows
 from benchmarks.experiment.session import Session
 from benchmarks.experiment.spec import (CKPT_DIR, DamagedCheckpointWarning, Prepared, RunError, RunSpec, _Damaged,
@@ -45,6 +46,7 @@ class Run:
         self.episodes0 = 0
         self.env_state = None  # a batched learner's worlds, from the checkpoint resumed
         self.resumed_from, self.skipped = None, []  # the checkpoint resumed, the damaged ones skipped
+        self.curve = None  # the periodic evaluation (eval_curve.csv), when the run has one
 
     # ---------------------------------------------------------------- files
     def flush_rows(self):
@@ -124,7 +126,8 @@ class Run:
         path = self.dir / "config.json"
         if self.p.state == "new":
             doc = {"run": self.p.identity, "task_description": self.p.task.description,
-                   "provenance": provenance(self.p.spec.command), "resumed": []}
+                   "provenance": provenance(self.p.spec.command), "resumed": [],
+                   "eval_curve": self.curve.settings() if self.curve is not None else None}
         else:
             doc = json.loads(path.read_text())
             skipped = {"skipped": self.skipped} if self.skipped else {}
@@ -143,6 +146,8 @@ class Run:
         seconds = self.train(session)
         segment = {"start_steps": self.steps0, "end_steps": session.steps, "seconds": round(seconds, 3),
                    "steps_per_s": round((session.steps - self.steps0) / max(seconds, 1e-9), 1)}
+        if self.curve is not None:
+            segment["eval_curve_seconds"] = round(self.curve.eval_seconds, 3)
         timing = self._timing(segment)
         out = {"run": spec.label, "dir": str(self.dir), "steps": session.steps, "episodes": session.episodes,
                "steps_per_s": segment["steps_per_s"]}
@@ -175,6 +180,7 @@ class Run:
         if p.state == "resume":
             self.steps0, self.episodes0 = self.resume()
             self.next_checkpoint = (self.steps0 // self.every + 1) * self.every
+        self.curve = self.make_curve()
         self.write_config()
         session = Session(self, self.stepper, self.env, self.steps0, self.episodes0)
         if p.state == "new":
@@ -192,6 +198,8 @@ class Run:
             self.bar = tqdm(total=total, initial=self.steps0, desc=spec.label, unit="step", unit_scale=True,
                             position=spec.position, leave=True, dynamic_ncols=True,
                             mininterval=0.5 if tty else 30.0, smoothing=0.05)
+        if self.curve is not None:
+            self.curve.start()
         t0 = time.perf_counter()
         try:
             self.learner.train(session)
@@ -206,11 +214,31 @@ class Run:
             if self.bar is not None:
                 self.bar.close()
         seconds = time.perf_counter() - t0
+        if self.curve is not None:
+            seconds -= self.curve.eval_seconds  # the training's own time
+            self.curve.finish(session)
         if session.batch_env is None or session.steps >= p.steps:
             self.checkpoint(session)
         else:  # a batched run resumes from its last regular checkpoint, where a full run refreshed too
             self.flush_rows()
         return seconds
+
+    def make_curve(self) -> EvalCurve | None:
+        """The periodic evaluation: a new run's from the spec (``eval_every`` None: the checkpoint
+        interval; 0: none), a resumed run's as its ``config.json`` recorded it (none for a folder
+        made before it existed), its rows up to the checkpoint kept."""
+        p, spec = self.p, self.p.spec
+        if p.state == "new":
+            every = self.every if spec.eval_every is None else spec.eval_every
+            return EvalCurve(self, every, spec.curve_episodes) if every else None
+        settings = json.loads((self.dir / "config.json").read_text()).get("eval_curve")
+        if not settings:
+            return None
+        curve = EvalCurve(self, settings["every"], settings["episodes"])
+        timing = self.dir / "timing.json"
+        segments = json.loads(timing.read_text()).get("segments", []) if timing.exists() else []
+        curve.resume(self.steps0, sum(s["seconds"] for s in segments if s["end_steps"] <= self.steps0))
+        return curve
 
     def save_policy(self):
         self.learner.save(self.dir)

@@ -52,6 +52,8 @@ class Session:
         self._progress(stats)
         if self.run.stop.is_set():
             self.stop_requested = True
+        if self.run.curve is not None:  # before the checkpoint: a checkpoint's steps have their point
+            self.run.curve.due(self)
         if self.steps >= self.run.next_checkpoint and not self.done:
             self.run.checkpoint(self)
 
@@ -101,6 +103,8 @@ class Session:
             self._post()
         if self.run.stop.is_set():
             self.stop_requested = True
+        if self.run.curve is not None:  # before the checkpoint: a checkpoint's steps have their point
+            self.run.curve.due(self)
         if self.steps >= self.run.next_checkpoint and not self.done:
             self.run.checkpoint(self)
 
