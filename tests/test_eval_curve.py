@@ -90,3 +90,21 @@ def test_bad_curve_settings_are_refused(tmp_path):
     with pytest.raises(RunError, match="--curve-episodes=0"):
         run_one(RunSpec(out=str(tmp_path), algo="qlearning", curve_episodes=0, **KW))
     assert not any(tmp_path.iterdir())
+
+
+TINY_PPO = {"num_envs": 16, "rollout_len": 16, "minibatch_size": 128, "epochs": 2, "hidden": [32, 32]}
+
+
+@pytest.mark.slow  # two PPO runs and their single-env evaluations: about a minute and a half on a busy machine
+def test_periodic_evaluation_leaves_a_batched_learner_unchanged(tmp_path):
+    pytest.importorskip("torchrl")
+    kw = dict(task="toy_vs_stalker-v0", algo="ppo", seed=0, steps=1536, eval_episodes=1, checkpoint_every=512,
+              quiet=True, overrides=TINY_PPO)
+    on = run_one(RunSpec(out=str(tmp_path / "on"), curve_episodes=1, **kw))
+    off = run_one(RunSpec(out=str(tmp_path / "off"), eval_every=0, **kw))
+    assert on["status"] == off["status"] == "done"
+    a, b = (tmp_path / d / "toy_vs_stalker-v0" / "ppo" / "seed_0" for d in ("on", "off"))
+    for name in ("episodes.csv", "policy.pt", "policy.json"):
+        assert (a / name).read_bytes() == (b / name).read_bytes(), name
+    steps = read_curve(a / CURVE_FILE)["steps"]
+    assert steps == [512.0, 1024.0, 1536.0]  # at the batch ends (256 frames) that reach 512 and 1024, the end
