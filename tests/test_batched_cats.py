@@ -370,7 +370,7 @@ def test_actions_shapes_dtypes_and_determinism(mode):
     cat = rng.uniform([0.3, 0.3], [3.7, 2.7], (N, 2))
     tx, ty, tvx, tvy = toy_paths(N, 60, cfg.dt, seed=2)
     for name, cls in BATCHED_CATS.items():
-        if name == "predicted":  # it needs a trained model: tests/test_predictor.py
+        if name in ("predicted", "external"):  # a trained model, a callable: test_predictor, test_crossplay
             continue
         runs = []
         for _ in range(2):

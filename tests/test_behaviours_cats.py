@@ -14,7 +14,7 @@ from catmouse.core.state import WorldState
 
 MODES = ["discrete", "continuous"]
 
-PLAIN_CATS = sorted(set(SCRIPTED_CATS) - {"predicted"})
+PLAIN_CATS = sorted(set(SCRIPTED_CATS) - {"predicted", "external"})  # those two need a model or a callable
 """The cats that need no parameters (``predicted`` needs a trained model: tests/test_predictor.py)."""
 
 

@@ -21,13 +21,15 @@ from catmouse.behaviours.base import ScriptedPolicy
 from catmouse.behaviours.cats import (ChaserCat, Habituation, PlayMeowCat, ReplayCat, StalkingCat,
                                       StalkingParams)
 from catmouse.behaviours.driver import ScriptedDriver, rollout
+from catmouse.behaviours.external import ExternalPolicy
 from catmouse.behaviours.predicted import PredictedCat
 from catmouse.behaviours.toys import CircleToy, Figure8Toy, RandomWalkToy, RunAwayToy, StillToy
 
 SCRIPTED_CATS: dict = {"chaser": ChaserCat, "stalker": StalkingCat, "playmeow": PlayMeowCat,
-                       "predicted": PredictedCat}
+                       "predicted": PredictedCat, "external": ExternalPolicy}
 """Scripted cats by name (``ReplayCat`` needs a log, so it is not listed; ``predicted`` needs its
-``model``, a trained predictor: ``{"model": "runs/predictor/predictor.pt"}``)."""
+``model``, a trained predictor: ``{"model": "runs/predictor/predictor.pt"}``; ``external`` its
+``policy``, a callable: :mod:`catmouse.behaviours.external`)."""
 
 SCRIPTED_TOYS: dict = {"still": StillToy, "random_walk": RandomWalkToy, "circle": CircleToy,
                        "figure8": Figure8Toy, "run_away": RunAwayToy}

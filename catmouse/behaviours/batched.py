@@ -43,6 +43,7 @@ from dataclasses import fields
 
 import numpy as np
 
+from catmouse.behaviours.external import BatchExternalPolicy
 from catmouse.behaviours.planner import BatchPlanner, OccupancyGrids, Sight, _layouts
 from catmouse.behaviours.stalking import StalkingParams
 from catmouse.core import rules
@@ -656,6 +657,6 @@ class BatchPredictedCat(_BatchCat):
 
 
 BATCHED_CATS: dict = {"stalker": BatchStalkingCat, "playmeow": BatchPlayMeowCat, "chaser": BatchChaserCat,
-                      "predicted": BatchPredictedCat}
+                      "predicted": BatchPredictedCat, "external": BatchExternalPolicy}
 """The batched scripted cats, keyed as :data:`catmouse.behaviours.SCRIPTED_CATS` (``predicted``
 needs ``model``, a trained predictor)."""

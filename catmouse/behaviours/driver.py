@@ -26,7 +26,8 @@ class ScriptedDriver:
     seed thus gives the same episode, and the env's own RNG is never touched.
 
     ``step(actions)`` takes the actions of the agents without a policy (``{}`` or ``None`` when
-    every agent is scripted), asks each scripted agent's policy for its action from ``env.world``,
+    every agent is scripted), asks each scripted agent's policy for its action from ``env.world``
+    (a policy with ``observes = True``, :mod:`catmouse.behaviours.external`: from its agent's observation),
     passes each cat policy's ``interest`` (where it has one) to ``env.set_interest``, and returns
     ``env.step``'s ``(obs, rewards, terminations, truncations, infos)``.
     """
@@ -75,8 +76,9 @@ class ScriptedDriver:
                 raise ValueError(f"action given for agent {a!r}, which follows a scripted policy")
         world = env.world
         for a in self._order:
-            if a in env.agents:
-                acts[a] = self.policies[a].act(world)
+            if a in env.agents:  # one that ``observes`` acts on its agent's observation, not the world
+                policy = self.policies[a]
+                acts[a] = policy.act(self.last_obs[a] if getattr(policy, "observes", False) else world)
         return acts
 
     def step(self, actions=None):

@@ -466,8 +466,9 @@ class BatchEnv:
         N = self.num_envs
         out = []
         for a in self.agents:
-            if a in self.scripted:
-                act = self.scripted[a].act(self.st, self.rng)
+            if a in self.scripted:  # one that ``observes`` acts on its observation, not the state
+                pol = self.scripted[a]
+                act = pol.act(self._obs()[a] if getattr(pol, "observes", False) else self.st, self.rng)
             elif a in actions:
                 act = np.asarray(actions[a])
             else:
