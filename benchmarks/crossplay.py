@@ -414,9 +414,9 @@ def main(argv=None) -> int:
         if not args.exploit:
             run_crossplay(task, args.algos, root, out, episodes, command)
             return 0
-        if not args.summary_only:
-            for algo in args.algos:
-                for j in args.cat_seeds:
+        if not args.summary_only:  # cat seed by cat seed: a stopped session leaves every algorithm some cats
+            for j in args.cat_seeds:
+                for algo in args.algos:
                     res = exploit_run(task, root / algo / f"seed_{j}", out / "exploit", args.steps, j,
                                       args.resume, command)
                     print(f"{res['dir']}: {res['status']}", flush=True)
