@@ -163,6 +163,9 @@ class PPO:
     centralised_critic = False
     """MAPPO: critics on the global state."""
     min_learners = 1
+    obs_key = "observation"
+    """The key (under each group) of what the actors and critics read: the env's observation
+    (``agents.ppo_memory`` reads a history of them instead)."""
 
     # ------------------------------------------------------------------ protocol
     @classmethod
@@ -181,12 +184,16 @@ class PPO:
     def scripted_agents(self) -> dict:
         return {}
 
+    def observed_shapes(self, task):
+        """The learners' shapes (``agents.nets.task_shapes``), with the size of what the networks read."""
+        return task_shapes(task)
+
     def __init__(self, task, config: PPOConfig, seed: int):
         config.validate()
         self.check_task(task)
         torch.set_num_threads(config.threads)
         self.task, self.cfg, self.seed = task, config, seed
-        self.shapes = task_shapes(task)
+        self.shapes = self.observed_shapes(task)
         self.groups = self.shapes.groups
         self.gen = torch.Generator().manual_seed(seed)
         self.rng = np.random.default_rng(seed)
@@ -204,7 +211,7 @@ class PPO:
         for g in self.groups:
             self.actors[g] = self._actor(g, self.actor_nets[g])
             critic = ValueOperator(self.critic_nets[g], in_keys=["state"] if self.centralised_critic
-                                   else [(g, "observation")], out_keys=[(g, "state_value")])
+                                   else [(g, self.obs_key)], out_keys=[(g, "state_value")])
             keys = dict(advantage=(g, "advantage"), value_target=(g, "value_target"), value=(g, "state_value"),
                         reward=(g, "reward"), done=(g, "done"), terminated=(g, "terminated"))
             loss = ClipPPOLoss(self.actors[g], critic, clip_epsilon=c.clip_epsilon,
@@ -222,12 +229,12 @@ class PPO:
 
     def _actor(self, g, net) -> ProbabilisticActor:
         if self.shapes.continuous:
-            module = TensorDictModule(net, in_keys=[(g, "observation")], out_keys=[(g, "loc"), (g, "scale")])
+            module = TensorDictModule(net, in_keys=[(g, self.obs_key)], out_keys=[(g, "loc"), (g, "scale")])
             return ProbabilisticActor(module, in_keys=[(g, "loc"), (g, "scale")], out_keys=[(g, "action")],
                                       distribution_class=TanhNormalGaussianEntropy,
                                       distribution_kwargs={"low": -1.0, "high": 1.0},
                                       return_log_prob=True, log_prob_key=(g, "action_log_prob"))
-        module = TensorDictModule(net, in_keys=[(g, "observation")], out_keys=[(g, "logits")])
+        module = TensorDictModule(net, in_keys=[(g, self.obs_key)], out_keys=[(g, "logits")])
         return ProbabilisticActor(module, in_keys=[(g, "logits")], out_keys=[(g, "action")],
                                   distribution_class=torch.distributions.Categorical,
                                   return_log_prob=True, log_prob_key=(g, "action_log_prob"))
@@ -267,7 +274,7 @@ class PPO:
     def loss_keys(self) -> list:
         keys = ["state"] if self.centralised_critic else []
         for g in self.groups:
-            keys += [(g, "observation"), (g, "action"), (g, "action_log_prob"), (g, "advantage"),
+            keys += [(g, self.obs_key), (g, "action"), (g, "action_log_prob"), (g, "advantage"),
                      (g, "value_target")]
         return keys
 

@@ -82,6 +82,8 @@ ALGORITHMS = {e.name: e for e in (
               "PPO with centralised critics on the global state: cat and toy both learn (cat_and_mouse-v0)"),
     AlgoEntry("dqn", "agents.dqn", "DQN",
               "DQN (replay, target network) on the discrete tasks: the paper's neural net on top of Q-learning"),
+    AlgoEntry("ppo_memory", "agents.ppo_memory", "PPOMemory",
+              "PPO whose networks read the last 5 observations, 1 s apart: the memory-based baseline"),
     AlgoEntry("bc", "agents.bc", "BC",
               "behavioural cloning of the toy from demonstrations (--set demos=DIR), PlayMeow's phase 1"),
     AlgoEntry("bc_ppo", "agents.bc_ppo", "BCPPO",

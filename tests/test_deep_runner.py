@@ -55,6 +55,7 @@ def deep_files(run_dir):
 
 
 @pytest.mark.parametrize("algo,task,tiny", [("ppo", "toy_vs_stalker-v0", TINY_PPO),
+                                            ("ppo_memory", "toy_vs_stalker-v0", TINY_PPO + ["frames=3", "stride=2"]),
                                             ("dqn", "cat_and_mouse-v0", TINY_DQN)])
 def test_deep_resume_equals_uninterrupted(tmp_path, algo, task, tiny):
     """Interrupted after a checkpoint mid-episode (the worlds' state is in it), then resumed: the
