@@ -13,18 +13,36 @@ restarts), in microseconds per env step.
 
 Targets (issue 12): >= 150,000 env-steps/s at N = 256 on ``playmeow_dot-v1`` and >= 100,000 on
 ``cat_and_mouse-v0``.
+
+``--peers`` measures instead the peers beside catmouse, in one process, in interleaved rounds (every
+round measures every system at every N once, so a slow spell of a shared machine falls on all
+alike): VMAS ``simple_tag`` with one chaser and one runner (torch on the CPU, continuous random
+actions drawn in advance, 1000-step episodes, every world reset together at their end) and, where
+importable, JaxMARL's MPE ``simple_tag`` 1 v 1 (jit over a ``lax.scan`` of vmapped steps with
+random actions, its own automatic resets; the compiled-code reference), beside catmouse's
+``playmeow_dot-v1`` and ``cat_and_mouse-v0`` measured as above. It writes each system's median
+over the rounds and, per N, each catmouse task's speed over VMAS's (and JaxMARL's): the median
+of the rounds' ratios. VMAS is in the ``compare`` extra; JaxMARL is not (it is skipped with a line
+saying so). Issue 25's targets at N = 1024: ``playmeow_dot-v1`` >= 2x VMAS, ``cat_and_mouse-v0``
+>= 3x.
+
+Every JSON records where and when it was measured (``measured_on``: :mod:`benchmarks.machine`).
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib
 import platform
+import statistics
 import sys
 import time
 
 import numpy as np
 
 from benchmarks.io import REFERENCE, add_json_output, checked_json_output, write_json_atomic
+from benchmarks.machine import describe, load_at_end, machine_info
+from catmouse.core.extras import install_hint
 from catmouse.envs.batched import BatchEnv
 from catmouse.tasks import get_task
 
@@ -32,6 +50,12 @@ TASKS = ("playmeow_dot-v1", "cat_and_mouse-v0", "toy_vs_stalker-v0")
 TARGETS = {"playmeow_dot-v1": 150_000, "cat_and_mouse-v0": 100_000}
 """env-steps/s at N = 256."""
 REFERENCE_JSON = REFERENCE / "speed" / "batch.json"
+PEER_TASKS = ("playmeow_dot-v1", "cat_and_mouse-v0")
+"""catmouse's rows of ``--peers``."""
+PEER_TARGETS = {"playmeow_dot-v1": 2.0, "cat_and_mouse-v0": 3.0}
+"""Issue 25: each task's speed over VMAS ``simple_tag`` 1 v 1 at N = 1024."""
+VMAS = "VMAS simple_tag 1v1"
+JAXMARL = "JaxMARL MPE simple_tag 1v1"
 
 
 def batched_steps_per_second(task, num_envs: int, steps: int, seed: int = 0) -> tuple:
@@ -85,18 +109,145 @@ def single_steps_per_second(task, steps: int, seed: int = 0) -> float:
     return steps / (time.perf_counter() - t0)
 
 
+def vmas_steps_per_second(vmas, num_envs: int, steps: int, seed: int = 0) -> float:
+    """Env steps per second (worlds x steps) of VMAS ``simple_tag`` with one adversary and one good
+    agent (its two landmarks as by default) on `num_envs` worlds: torch on the CPU, continuous
+    random actions drawn in advance, episodes of 1000 steps (all worlds end together and are
+    reset together)."""
+    import torch
+
+    env = vmas.make_env("simple_tag", num_envs=num_envs, device="cpu", continuous_actions=True,
+                        max_steps=1000, seed=seed, num_adversaries=1, num_good_agents=1)
+    env.reset()
+    gen = torch.Generator().manual_seed(seed)
+    pool = 64
+    acts = [[2 * torch.rand(num_envs, env.get_agent_action_size(a), generator=gen) - 1 for a in env.agents]
+            for _ in range(pool)]
+    calls = max(1, steps // num_envs)
+    t0 = time.perf_counter()
+    for k in range(calls):
+        _, _, dones, _ = env.step(acts[k % pool])
+        if dones.any():
+            env.reset()
+    return calls * num_envs / (time.perf_counter() - t0)
+
+
+def jaxmarl_steps_per_second(jaxmarl, num_envs: int, steps: int, seed: int = 0) -> float:
+    """Env steps per second of JaxMARL's MPE ``simple_tag`` 1 v 1 (``MPE_simple_tag_v3`` with one
+    adversary, one good agent, two obstacles) on `num_envs` worlds: one jitted ``lax.scan`` of
+    vmapped steps with random discrete actions (JaxMARL resets ended worlds itself), compiled
+    before the clock starts."""
+    import jax
+
+    env = jaxmarl.make("MPE_simple_tag_v3", num_good_agents=1, num_adversaries=1, num_obs=2)
+    length = max(1, steps // num_envs)
+
+    def rollout(key):
+        key, k_reset = jax.random.split(key)
+        _, state = jax.vmap(env.reset)(jax.random.split(k_reset, num_envs))
+
+        def one_step(carry, _):
+            state, key = carry
+            key, k_act, k_step = jax.random.split(key, 3)
+            acts = {a: jax.random.randint(jax.random.fold_in(k_act, i), (num_envs,), 0, env.action_space(a).n)
+                    for i, a in enumerate(env.agents)}
+            _, state, _, _, _ = jax.vmap(env.step)(jax.random.split(k_step, num_envs), state, acts)
+            return (state, key), None
+
+        (state, _), _ = jax.lax.scan(one_step, (state, key), None, length=length)
+        return state
+
+    run = jax.jit(rollout)
+    jax.block_until_ready(run(jax.random.PRNGKey(seed)))  # compiles
+    t0 = time.perf_counter()
+    jax.block_until_ready(run(jax.random.PRNGKey(seed + 1)))
+    return length * num_envs / (time.perf_counter() - t0)
+
+
+def _optional(module: str):
+    """`module` imported, or None where it is not installed."""
+    try:
+        return importlib.import_module(module)
+    except ImportError:
+        return None
+
+
+def peers(tasks, num_envs, steps: int, rounds: int) -> dict:
+    """``--peers``: every system at every N once a round, `rounds` rounds (see the docstring).
+    Returns the JSON's ``peers`` block; prints a line per measurement and the table."""
+    vmas, jaxmarl = _optional("vmas"), _optional("jaxmarl")
+    if vmas is None:
+        raise ModuleNotFoundError(f"--peers: VMAS is not installed; the compare extra installs it: "
+                                  f"{install_hint('compare')}")
+    systems = {f"catmouse {t.name}": (lambda n, t=t: batched_steps_per_second(t, n, steps)[0]) for t in tasks}
+    systems[VMAS] = lambda n: vmas_steps_per_second(vmas, n, steps)
+    if jaxmarl is None:
+        print(f"JaxMARL is not installed: no {JAXMARL} row (no extra of catmouse's has it: pip install jaxmarl)")
+    else:
+        systems[JAXMARL] = lambda n: jaxmarl_steps_per_second(jaxmarl, n, steps)
+    runs = {name: {str(n): [] for n in num_envs} for name in systems}
+    for r in range(rounds):
+        for n in num_envs:
+            for name, measure in systems.items():
+                v = measure(n)
+                runs[name][str(n)].append(v)
+                print(f"  round {r + 1}/{rounds}: {name}, N = {n}: {v:,.0f} env steps/s", flush=True)
+    import torch
+
+    medians = {name: {n: statistics.median(v) for n, v in by_n.items()} for name, by_n in runs.items()}
+    out = {"rounds": rounds, "steps": steps, "num_envs": list(num_envs), "torch_threads": torch.get_num_threads(),
+           "steps_per_second": medians, "rounds_steps_per_second": runs, "times": {}}
+    print(f"medians of {rounds} interleaved rounds, env steps/s (a ratio: the median of the rounds' ratios)")
+    for n in map(str, num_envs):
+        print(f"N = {n}")
+        for name in systems:
+            print(f"  {name:36s} {out['steps_per_second'][name][n]:12,.0f}")
+        for t in tasks:
+            for peer in (VMAS, JAXMARL):
+                if peer in systems:
+                    pairs = zip(runs[f"catmouse {t.name}"][n], runs[peer][n])
+                    ratio = statistics.median(a / b for a, b in pairs)
+                    out["times"].setdefault(n, {})[f"{t.name} / {peer}"] = ratio
+                    print(f"  {t.name} = {ratio:.2f}x {peer}")
+    if "1024" in out["times"]:
+        out["target"] = {}
+        for name, target in PEER_TARGETS.items():
+            ratio = out["times"]["1024"].get(f"{name} / {VMAS}")
+            if ratio is not None:
+                out["target"][name] = {"times_vmas_at_1024": target, "met": ratio >= target}
+                print(f"target: {name} >= {target:g}x VMAS at N = 1024: {ratio:.2f}x, "
+                      f"{'met' if ratio >= target else 'NOT met'}")
+    return out
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(prog="python -m benchmarks.batch_speed", description=__doc__.splitlines()[0],
                                  formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    ap.add_argument("--tasks", nargs="+", default=list(TASKS), help="tasks to measure")
+    ap.add_argument("--tasks", nargs="+", default=None,
+                    help=f"tasks to measure (default {' '.join(TASKS)}; with --peers {' '.join(PEER_TASKS)})")
     ap.add_argument("--num-envs", nargs="+", type=int, default=[256], help="batch sizes N")
     ap.add_argument("--steps", type=int, default=256_000, help="env steps per batched measurement")
     ap.add_argument("--single-steps", type=int, default=5_000, help="env steps per single-env measurement")
-    ap.add_argument("--repeats", type=int, default=3, help="rounds; each figure is its best round")
+    ap.add_argument("--repeats", type=int, default=3,
+                    help="rounds; each figure is its best round (with --peers: the median of the rounds)")
+    ap.add_argument("--peers", action="store_true",
+                    help="measure VMAS (and JaxMARL where installed) beside catmouse instead (see above)")
     add_json_output(ap, REFERENCE_JSON)
     args = ap.parse_args(argv)
     checked_json_output(ap, args)
-    tasks = [get_task(t) for t in args.tasks]
+    command = ["python", "-m", "benchmarks.batch_speed"] + list(sys.argv[1:] if argv is None else argv)
+    info = machine_info(command)
+    print(describe(info), flush=True)
+    tasks = [get_task(t) for t in (args.tasks or (PEER_TASKS if args.peers else TASKS))]
+    if args.peers:
+        try:
+            block = peers(tasks, args.num_envs, args.steps, args.repeats)
+        except ModuleNotFoundError as e:
+            ap.error(str(e))
+        if args.json:
+            write_json_atomic(args.json, {"peers": block, "python": platform.python_version(),
+                                          "command": " ".join(command), "measured_on": load_at_end(info)})
+        return
     rows = {}
     for _ in range(args.repeats):
         for task in tasks:
@@ -106,7 +257,7 @@ def main(argv=None):
                 key = (task.name, n)
                 rows[key] = max(rows.get(key, (0.0, 0.0)), batched_steps_per_second(task, n, args.steps))
     out = {"tasks": {}, "python": platform.python_version(), "machine": platform.machine(),
-           "command": " ".join(["python", "-m", "benchmarks.batch_speed"] + list(sys.argv[1:] if argv is None else argv))}
+           "command": " ".join(command)}
     for task in tasks:
         single = rows[task.name, "single"]
         entry = {"single_env": single, "batched": {}}
@@ -126,6 +277,7 @@ def main(argv=None):
             print(f"{'':20s} target at N = 256: >= {target:,} steps/s: {'met' if met else 'NOT met'} "
                   f"(a budget of {1e6 / target:.2f} us per env step; pymunk alone takes {1e6 * share / v:.2f})")
         out["tasks"][task.name] = entry
+    out["measured_on"] = load_at_end(info)
     if args.json:
         write_json_atomic(args.json, out)
 

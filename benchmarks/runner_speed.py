@@ -26,6 +26,7 @@ from dataclasses import replace
 
 from benchmarks.experiment import RunSpec, run_one
 from benchmarks.io import add_json_output, checked_json_output, write_json_atomic
+from benchmarks.machine import describe, load_at_end, machine_info
 from benchmarks.speed import steps_per_second
 from benchmarks.tasks import get_task
 
@@ -44,6 +45,8 @@ def main(argv=None) -> int:
     add_json_output(ap, "results/runner_speed.json")
     args = ap.parse_args(argv)
     checked_json_output(ap, args)
+    command = ["python", "-m", "benchmarks.runner_speed"] + list(sys.argv[1:] if argv is None else argv)
+    info = machine_info(command)
     task = get_task("cat_and_mouse-v0")
     default = replace(task, name="cat_and_mouse-v0/no-end-on-bump", env=dict(task.env, end_on_bump=False))
     rows = {}
@@ -53,6 +56,7 @@ def main(argv=None) -> int:
              (f"Q-learning, cat and toy learning, {task.name}", lambda: train_steps_per_second(task, args.steps))]
     print(f"{len(pairs) * args.repeats} measurements of {args.steps:,} env steps each; a line as each ends",
           flush=True)
+    print(f"  {describe(info)}", flush=True)
     for r in range(args.repeats):
         for name, f in pairs:
             t0 = time.perf_counter()
@@ -70,8 +74,7 @@ def main(argv=None) -> int:
         write_json_atomic(args.json, {"steps_per_second": [[k, round(v)] for k, v in rows.items()],
                                       "training_over_env": ratio, "steps": args.steps,
                                       "repeats": args.repeats, "python": platform.python_version(),
-                                      "command": " ".join(["python -m benchmarks.runner_speed"] + list(
-                                          sys.argv[1:] if argv is None else argv))})
+                                      "command": " ".join(command), "measured_on": load_at_end(info)})
     return 0
 
 

@@ -21,11 +21,13 @@ from __future__ import annotations
 
 import argparse
 import platform
+import sys
 import time
 
 import numpy as np
 
 from benchmarks.io import REFERENCE, add_json_output, checked_json_output, write_json_atomic
+from benchmarks.machine import describe, load_at_end, machine_info
 from catmouse.core.extras import install_hint
 from catmouse.env import parallel_env
 from catmouse.core.rules import N_ACTIONS
@@ -140,6 +142,8 @@ def main(argv=None):
     add_json_output(ap, REFERENCE_JSON)
     args = ap.parse_args(argv)
     checked_json_output(ap, args)
+    info = machine_info(["python", "-m", "benchmarks.speed"] + list(sys.argv[1:] if argv is None else argv))
+    print(describe(info))
     configs = {DEFAULT: {},
                "obs_mode=playmeow": {"obs_mode": "playmeow"},
                "continuous dot, playmeow obs and rewards": {"action_mode": "continuous", "toy": "dot",
@@ -180,6 +184,7 @@ def main(argv=None):
         out["target"] = {"default_times_mpe2": TARGET_TIMES_MPE2, "met": times >= TARGET_TIMES_MPE2}
         print(f"target: the default config at >= {TARGET_TIMES_MPE2:g}x MPE2: {times:.1f}x, "
               f"{'met' if times >= TARGET_TIMES_MPE2 else 'NOT met'}")
+    out["measured_on"] = load_at_end(info)
     if args.json:
         write_json_atomic(args.json, out)
 

@@ -32,6 +32,7 @@ import time
 import warnings
 
 from benchmarks.io import REFERENCE, add_json_output, checked_json_output, write_json_atomic
+from benchmarks.machine import describe, load_at_end, machine_info
 from catmouse.core.extras import install_hint
 from catmouse.tasks import get_task
 
@@ -149,6 +150,9 @@ def main(argv=None):
     task = get_task(args.task)
     if task.gym_id is None:
         ap.error(f"--task {args.task}: has {len(task.learners)} learners; pick a task where one agent learns")
+    command = ["python", "-m", "benchmarks.train_speed"] + list(sys.argv[1:] if argv is None else argv)
+    info = machine_info(command)
+    print(describe(info), flush=True)
     from catmouse.torchrl import make_env
     from catmouse.wrappers.torchrl_env import task_torchrl_env
     from torchrl.envs import SerialEnv
@@ -189,7 +193,7 @@ def main(argv=None):
                                                                           ("epochs", "minibatch_size", "lr")},
            "fast_config": FAST, "python": platform.python_version(),
            "machine": platform.machine(),
-           "command": " ".join(["python", "-m", "benchmarks.train_speed"] + list(sys.argv[1:] if argv is None else argv))}
+           "command": " ".join(command)}
     for k, v in rows.items():
         if k not in ("ppo_batched", "ppo_batched_fast"):
             out.setdefault("batched_times", {})[k] = rows["ppo_batched"] / v
@@ -202,6 +206,7 @@ def main(argv=None):
     print(f"target: batched PPO >= {TARGET:,} frames/s: {'met' if met else 'NOT met'} with the default config, "
           f"{'met' if rows['ppo_batched_fast'] >= TARGET else 'NOT met'} with {fast_label}; the default config's "
           f"ceiling here is {ceiling:,.0f} (PPO reaches {rows['ppo_batched'] / ceiling:.0%} of it)")
+    out["measured_on"] = load_at_end(info)
     if args.json:
         write_json_atomic(args.json, out)
 

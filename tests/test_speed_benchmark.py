@@ -1,15 +1,38 @@
 """The speed benchmark's harness runs and writes its figures (the figures themselves are measured
 by ``python -m benchmarks.speed``, never asserted in tests)."""
 
+import datetime
 import json
+import os
+import sys
 
-from benchmarks import speed
+import numpy as np
+import pytest
+
+from benchmarks import machine, speed
+from catmouse.core.extras import install_hint
+
+
+def assert_measured_on(got, argv):
+    """A speed JSON says when, where and on what it was measured (benchmarks.machine)."""
+    m = got["measured_on"]
+    assert set(machine.KEYS) | {"load_average_end"} == set(m)
+    date = datetime.datetime.fromisoformat(m["date"])
+    assert date.utcoffset() == datetime.timedelta(0)
+    assert abs((datetime.datetime.now(datetime.timezone.utc) - date).total_seconds()) < 3600
+    assert m["cpu_count"] == os.cpu_count() and m["cpu_affinity"] == len(os.sched_getaffinity(0))
+    assert isinstance(m["cpu_model"], str) and m["cpu_model"]
+    for load in (m["load_average"], m["load_average_end"]):
+        assert len(load) == 3 and all(isinstance(v, float) and v >= 0 for v in load)
+    assert m["packages"]["numpy"] == np.__version__ and m["command"][-len(argv):] == argv
+    assert m["git_commit"] is None or (len(m["git_commit"]) == 40 and int(m["git_commit"], 16) >= 0)
 
 
 def test_speed_benchmark_writes_every_row(tmp_path, capsys):
     out = tmp_path / "env.json"
     speed.main(["--steps", "300", "--repeats", "2", "--json", str(out)])
     got = json.loads(out.read_text())
+    assert_measured_on(got, ["--steps", "300", "--repeats", "2", "--json", str(out)])
     rows = got["steps_per_second"]
     assert set(rows) == {"default (random layout, kinematic + rays)", "obs_mode=playmeow",
                          "continuous dot, playmeow obs and rewards", speed.FLOOR}
@@ -42,6 +65,7 @@ def test_runner_speed_says_what_it_does_as_it_goes(tmp_path, capsys):
     assert printed[0].startswith("4 measurements of 300 env steps each")
     assert sum(line.startswith("  round 1/1:") for line in printed) == 4
     got = json.loads(out.read_text())
+    assert_measured_on(got, ["--json", str(out)])
     assert len(got["steps_per_second"]) == 4 and all(v > 0 for _, v in got["steps_per_second"])
 
 
@@ -50,6 +74,7 @@ def test_batch_speed_and_parity_benchmarks_write_their_figures(tmp_path, capsys)
     out = tmp_path / "batch.json"
     batch_speed.main(["--tasks", "cat_and_mouse-v0", "--num-envs", "8", "256", "--steps", "2048",
                       "--single-steps", "200", "--repeats", "1", "--json", str(out)])
+    assert_measured_on(json.loads(out.read_text()), ["--repeats", "1", "--json", str(out)])
     got = json.loads(out.read_text())["tasks"]["cat_and_mouse-v0"]
     assert got["single_env"] > 0 and set(got["batched"]) == {"8", "256"}
     b = got["batched"]["256"]
@@ -77,6 +102,7 @@ def test_train_speed_writes_every_row_and_the_default_configs_ceiling(tmp_path, 
     train_speed.main(["--frames", "16384", "--wrapper-frames", "256", "--wrapper-envs", "2",
                       "--sb3-frames", "1024", "--sb3-envs", "1", "--json", str(out)])
     got = json.loads(out.read_text())
+    assert_measured_on(got, ["--json", str(out)])
     rows = got["frames_per_second"]
     assert {"ppo_batched", "ppo_batched_fast", "ppo_pettingzoo_wrapper"} <= set(rows)
     assert all(v > 0 for v in rows.values())
@@ -99,3 +125,39 @@ def test_optimisation_floor_counts_the_configs_gradient_steps():
     fast = train_speed.optimisation_frames_per_second(task, epochs=1, **small)
     slow = train_speed.optimisation_frames_per_second(task, epochs=20, **small)
     assert fast > 3 * slow > 0
+
+
+PEERS_ARGV = ["--peers", "--num-envs", "8", "--steps", "64", "--repeats", "2"]
+
+
+def test_batch_speed_peers_without_vmas_names_the_compare_extra(monkeypatch, capsys):
+    from benchmarks import batch_speed
+    monkeypatch.setitem(sys.modules, "vmas", None)  # import vmas raises ImportError
+    with pytest.raises(SystemExit) as e:
+        batch_speed.main(PEERS_ARGV)
+    assert e.value.code == 2
+    err = capsys.readouterr().err
+    assert "--peers: VMAS is not installed" in err and install_hint("compare") in err
+
+
+def test_batch_speed_peers_writes_vmas_beside_catmouse_and_the_ratios(tmp_path, monkeypatch, capsys):
+    pytest.importorskip("vmas")
+    from benchmarks import batch_speed
+    monkeypatch.setitem(sys.modules, "jaxmarl", None)
+    out = tmp_path / "peers.json"
+    batch_speed.main(PEERS_ARGV + ["--json", str(out)])
+    got = json.loads(out.read_text())
+    assert_measured_on(got, PEERS_ARGV + ["--json", str(out)])
+    peers = got["peers"]
+    names = {"catmouse playmeow_dot-v1", "catmouse cat_and_mouse-v0", batch_speed.VMAS}
+    assert set(peers["rounds_steps_per_second"]) == names == set(peers["steps_per_second"])
+    vmas = peers["rounds_steps_per_second"][batch_speed.VMAS]["8"]
+    for task in batch_speed.PEER_TASKS:
+        rounds = peers["rounds_steps_per_second"][f"catmouse {task}"]["8"]
+        assert len(rounds) == 2 and all(v > 0 for v in rounds + vmas)
+        assert peers["steps_per_second"][f"catmouse {task}"]["8"] == (rounds[0] + rounds[1]) / 2
+        ratio = peers["times"]["8"][f"{task} / {batch_speed.VMAS}"]
+        assert ratio == (rounds[0] / vmas[0] + rounds[1] / vmas[1]) / 2
+    assert "target" not in peers  # no N = 1024 in this run
+    printed = capsys.readouterr().out
+    assert "JaxMARL is not installed" in printed and "round 2/2: VMAS simple_tag 1v1, N = 8" in printed
