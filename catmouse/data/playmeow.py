@@ -132,9 +132,11 @@ def _rows(path: Path, text: str) -> list[list[str]]:
         for r in reader:
             for j, v in enumerate(r):
                 if len(v) > MAX_FIELD_CHARS:
-                    where = (f"column {rows[0][j].strip()!r}" if rows and j < len(rows[0]) else f"field {j + 1}")
-                    raise PlayMeowImportError(f"{path}: line {reader.line_num}, {where}: {len(v):,} characters, "
-                                              f"more than the {MAX_FIELD_CHARS:,} a field may have")
+                    where = (f"column {rows[0][j].strip()!r}" if rows and j < len(rows[0])
+                             else f"field {j + 1}")
+                    raise PlayMeowImportError(f"{path}: line {reader.line_num}, {where}: "
+                                              f"{len(v):,} characters, more than the {MAX_FIELD_CHARS:,} a "
+                                              "field may have")
             rows.append(r)
     except csv.Error as e:
         if "field limit" in str(e):
@@ -175,7 +177,8 @@ def _columns(path: Path, rows: list[list[str]]) -> dict:
     first: dict[str, int] = {}
     for j, c in enumerate(header, start=1):
         if c and c in first:
-            raise PlayMeowImportError(f"{path}: column {c!r} appears twice in the header (fields {first[c]} and {j})")
+            raise PlayMeowImportError(f"{path}: column {c!r} appears twice in the header (fields "
+                                      f"{first[c]} and {j})")
         first.setdefault(c, j)
     index = {c: header.index(c) for c in PLAYMEOW_COLUMNS}
     data = [r for r in rows[1:] if any(v.strip() for v in r)]
@@ -189,7 +192,8 @@ def _columns(path: Path, rows: list[list[str]]) -> dict:
             try:
                 v = float(r[i])
             except ValueError:
-                raise PlayMeowImportError(f"{path}: row {k}, column {c!r}: {r[i]!r} is not a number") from None
+                raise PlayMeowImportError(f"{path}: row {k}, column {c!r}: {r[i]!r} "
+                                          "is not a number") from None
             if not math.isfinite(v):
                 raise PlayMeowImportError(f"{path}: row {k}, column {c!r}: {r[i]!r} is not finite")
             out[c][k - 1] = v
@@ -271,20 +275,23 @@ def _resampled(rec: dict, t: np.ndarray, rows: slice, scale: float, bounds, phys
 
 def import_playmeow(path, out_dir, *, units: str = "auto", bounds: Sequence[float] | None = None,
                     rate_hz: float | None = None, physics_hz: float = 50.0, control_hz: float = 10.0,
-                    max_gap: float | None = None, split_gaps: bool = False, overwrite: bool = False) -> list[Path]:
+                    max_gap: float | None = None, split_gaps: bool = False,
+                    overwrite: bool = False) -> list[Path]:
     """Convert PlayMeow CSV `path` into session log(s) in `out_dir`, named after the file; returns
     the CSV paths written. The options are those of the module docstring."""
     path, out_dir = Path(path), Path(out_dir)
     if units != "auto" and units not in UNITS:
         raise PlayMeowImportError(f"{path}: units={units!r}: must be auto, {', '.join(UNITS)}")
-    for name, v, (lo, hi) in (("physics_hz", physics_hz, PHYSICS_HZ_RANGE), ("control_hz", control_hz, CONTROL_HZ_RANGE),
+    for name, v, (lo, hi) in (("physics_hz", physics_hz, PHYSICS_HZ_RANGE),
+                              ("control_hz", control_hz, CONTROL_HZ_RANGE),
                               ("rate_hz", rate_hz, (0.0, math.inf)), ("max_gap", max_gap, (0.0, math.inf))):
         if v is None and name in ("rate_hz", "max_gap"):
             continue
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
             raise PlayMeowImportError(f"{path}: {name}={_plain(v)}: must be a positive number")
         if not lo <= v <= hi:
-            raise PlayMeowImportError(f"{path}: {name}={_plain(v)}: must be {lo:g}-{hi:g} Hz (the env's range)")
+            raise PlayMeowImportError(f"{path}: {name}={_plain(v)}: must be {lo:g}-{hi:g} Hz "
+                                      "(the env's range)")
     if out_dir.exists() and not out_dir.is_dir():
         raise PlayMeowImportError(f"{out_dir}: not a folder (the session logs of {path.name} go in a folder)")
     raw, rows = _read(path)
@@ -307,26 +314,27 @@ def import_playmeow(path, out_dir, *, units: str = "auto", bounds: Sequence[floa
         limit = min(MAX_ROWS_PER_RECORDED_ROW * (b - a), MAX_SESSION_ROWS)
         if not ticks <= limit:
             raise PlayMeowImportError(
-                f"{path}: rows {a + 1}-{b} span {span:g} s, {ticks:,.0f} rows at physics_hz={physics_hz:g}: more "
-                f"than {limit:,} (at most {MAX_ROWS_PER_RECORDED_ROW} per recorded row and "
-                f"{MAX_SESSION_ROWS:,} in all); check the timestamps, or give the file's rate (rate_hz, --rate) "
-                f"or a lower physics_hz (--physics-hz)")
+                f"{path}: rows {a + 1}-{b} span {span:g} s, {ticks:,.0f} rows at "
+                f"physics_hz={physics_hz:g}: more than {limit:,} (at most {MAX_ROWS_PER_RECORDED_ROW} per "
+                f"recorded row and {MAX_SESSION_ROWS:,} in all); check the timestamps, or give the file's "
+                f"rate (rate_hz, --rate) or a lower physics_hz (--physics-hz)")
     unit = infer_units(rec) if units == "auto" else units
     if bounds is None:
         bounds, bounds_from, bounds_seen = infer_bounds(rec)
     else:
         bounds_seen = [True] * 4
         bounds = tuple(float(b) for b in bounds)
-        if len(bounds) != 4 or not all(map(math.isfinite, bounds)) or bounds[1] <= bounds[0] or bounds[3] <= bounds[2]:
-            raise PlayMeowImportError(f"{path}: bounds={list(bounds)}: must be minX < maxX, minZ < maxZ, finite, in "
-                                      f"the file's units")
+        if (len(bounds) != 4 or not all(map(math.isfinite, bounds))
+                or bounds[1] <= bounds[0] or bounds[3] <= bounds[2]):
+            raise PlayMeowImportError(f"{path}: bounds={list(bounds)}: must be minX < maxX, minZ < "
+                                      f"maxZ, finite, in the file's units")
         bounds_from = "option"
     scale = UNITS[unit]
     width, height = (bounds[1] - bounds[0]) * scale, (bounds[3] - bounds[2]) * scale
     if not (1.0 <= width <= 50.0 and 1.0 <= height <= 50.0):
-        raise PlayMeowImportError(f"{path}: the play area is {width:.3f} m x {height:.3f} m in {unit} (bounds "
-                                  f"{bounds}, from the {bounds_from}); the env takes 1-50 m a side: give units "
-                                  f"or bounds")
+        raise PlayMeowImportError(f"{path}: the play area is {width:.3f} m x {height:.3f} m in "
+                                  f"{unit} (bounds {bounds}, from the {bounds_from}); the env takes 1-50 m a "
+                                  f"side: give units or bounds")
     outside = int(((rec["cat_x"] < bounds[0]) | (rec["cat_x"] > bounds[1]) | (rec["cat_z"] < bounds[2])
                    | (rec["cat_z"] > bounds[3])).sum())
     kept = [(a, b) for a, b in stretches if b - a >= 2]

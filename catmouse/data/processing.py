@@ -81,7 +81,8 @@ class ProcessingConfig:
             raise bad("horizon", "must be an integer >= 1")
         step = self.window * (1.0 - self.overlap)
         if not 0 <= self.overlap < 1 or abs(step - round(step)) > 1e-9 or round(step) < 1:
-            raise bad("overlap", f"must be in [0, 1) and leave a whole stride >= 1 (window * (1 - overlap) = {step:g})")
+            raise bad("overlap", "must be in [0, 1) and leave a whole stride >= 1 (window * (1 - "
+                      f"overlap) = {step:g})")
         if self.on_gap not in ("raise", "split"):
             raise bad("on_gap", "must be 'raise' or 'split'")
         if not self.gap_factor > 1:
@@ -94,7 +95,8 @@ class ProcessingConfig:
 
     @property
     def feature_names(self) -> tuple[str, ...]:
-        """``<agent>_x, _y, _vx, _vy, _ax, _ay`` (then the toy's); v and a are derived, not the logged columns."""
+        """``<agent>_x, _y, _vx, _vy, _ax, _ay`` (then the toy's); v and a are derived, not the logged
+        columns."""
         agents = [self.agent] + ([self.toy] if self.toy else [])
         return tuple(f"{a}_{s}" for a in agents for s in _SUFFIXES)
 
@@ -145,7 +147,8 @@ def split_at_gaps(track: Track, on_gap: str = "raise", gap_factor: float = 1.5) 
     """
     if "t" not in track.columns:
         raise ValueError(f"{track.name}: no column 't' (seconds); columns are {list(track.columns)}")
-    bad = [(int(np.flatnonzero(~np.isfinite(a))[0]), c) for c, a in track.columns.items() if not np.isfinite(a).all()]
+    bad = [(int(np.flatnonzero(~np.isfinite(a))[0]), c) for c, a in track.columns.items()
+           if not np.isfinite(a).all()]
     if bad:
         i, c = min(bad)
         raise ValueError(f"{track.name}: row {track.first_row + i}, column {c!r}: "
@@ -160,11 +163,12 @@ def split_at_gaps(track: Track, on_gap: str = "raise", gap_factor: float = 1.5) 
     gaps = np.flatnonzero(dt > gap_factor * period)
     if gaps.size and on_gap != "split":
         i = int(gaps[0])
-        raise ValueError(f"{track.name}: row {track.first_row + i + 1}: gap in time, t jumps from {t[i]!r} s to "
-                         f"{t[i + 1]!r} s (step {dt[i]:.6g} s > {gap_factor:g} x the nominal period {period:g} s); "
-                         f"use on_gap='split' to window each side separately")
+        raise ValueError(f"{track.name}: row {track.first_row + i + 1}: gap in time, t jumps from "
+                         f"{t[i]!r} s to {t[i + 1]!r} s (step {dt[i]:.6g} s > {gap_factor:g} x the nominal "
+                         f"period {period:g} s); use on_gap='split' to window each side separately")
     bounds = [0, *(int(g) + 1 for g in gaps), track.n_rows]
-    return [Track({c: a[s:e] for c, a in track.columns.items()}, track.rate_hz, track.name, track.first_row + s)
+    return [Track({c: a[s:e] for c, a in track.columns.items()}, track.rate_hz, track.name,
+                  track.first_row + s)
             for s, e in zip(bounds[:-1], bounds[1:])]
 
 
@@ -191,7 +195,8 @@ def hampel_filter(x: np.ndarray, window: int = 7, n_sigmas: float = 3.0) -> np.n
 
 def filter_jitter(track: Track, columns: Sequence[str] | None = None, window: int = 7,
                   n_sigmas: float = 3.0) -> Track:
-    """``track`` with :func:`hampel_filter` applied to ``columns`` (default: every position, ``*_x``/``*_y``)."""
+    """``track`` with :func:`hampel_filter` applied to ``columns`` (default: every position,
+    ``*_x``/``*_y``)."""
     names = [c for c in track.columns if c.endswith(("_x", "_y"))] if columns is None else list(columns)
     cols = dict(track.columns)
     for c in names:
@@ -213,8 +218,9 @@ def resample(session: SessionLog | Track, rate_hz: float = 5.0) -> Track:
     ratio = track.rate_hz / float(rate_hz)
     r = int(round(ratio))
     if r < 1 or abs(ratio - r) > 1e-9 * ratio:
-        raise ValueError(f"{track.name}: cannot resample {track.rate_hz:g} Hz to {rate_hz:g} Hz by block mean: the "
-                         f"ratio {ratio:g} is not a whole number (choose e.g. {track.rate_hz / 10:g} Hz)")
+        raise ValueError(f"{track.name}: cannot resample {track.rate_hz:g} Hz to {rate_hz:g} Hz by "
+                         f"block mean: the ratio {ratio:g} is not a whole number (choose e.g. "
+                         f"{track.rate_hz / 10:g} Hz)")
     m = track.n_rows // r
     cols = {c: a[: m * r].reshape(m, r).mean(axis=1) for c, a in track.columns.items()}
     return Track(cols, float(rate_hz), track.name, track.first_row)
@@ -232,7 +238,8 @@ def velocity_acceleration(pos: np.ndarray, rate_hz: float) -> tuple[np.ndarray, 
     """
     p = np.asarray(pos, dtype=np.float64)
     if p.ndim < 1 or p.shape[-1] < 3:
-        raise ValueError(f"velocity_acceleration needs >= 3 positions along the last axis, got shape {p.shape}")
+        raise ValueError("velocity_acceleration needs >= 3 positions along the last axis, got "
+                         f"shape {p.shape}")
     v = np.empty_like(p)
     a = np.empty_like(p)
     v[..., 1:] = np.diff(p) * rate_hz
@@ -243,9 +250,11 @@ def velocity_acceleration(pos: np.ndarray, rate_hz: float) -> tuple[np.ndarray, 
 
 
 def feature_matrix(track: Track, config: ProcessingConfig) -> np.ndarray:
-    """The ``(n_rows, len(config.feature_names))`` matrix of a resampled track: x, y, vx, vy, ax, ay per agent.
+    """The ``(n_rows, len(config.feature_names))`` matrix of a resampled track: x, y, vx, vy, ax, ay per
+    agent.
 
-    Columns of shape ``(worlds, n_rows)`` (the batched predicted cat's) give ``(worlds, n_rows, features)``."""
+    Columns of shape ``(worlds, n_rows)`` (the batched predicted cat's) give
+    ``(worlds, n_rows, features)``."""
     cols: list[np.ndarray] = []
     for agent in [config.agent] + ([config.toy] if config.toy else []):
         for col in (f"{agent}_x", f"{agent}_y"):
@@ -279,22 +288,25 @@ def session_features(session: SessionLog | Track, config: ProcessingConfig | Non
     if not pieces:
         what = f"{track.n_rows} rows at {track.rate_hz:g} Hz give {max(lengths)} steps at {cfg.rate_hz:g} Hz"
         if len(lengths) > 1:
-            what = f"its longest gap-free piece of {len(lengths)} gives {max(lengths)} steps at {cfg.rate_hz:g} Hz"
-        raise ValueError(f"{track.name}: session too short: {what}; a window of {cfg.window} steps and a target "
-                         f"{cfg.horizon} steps ahead need at least {need} steps "
+            what = (f"its longest gap-free piece of {len(lengths)} gives {max(lengths)} steps at "
+                    f"{cfg.rate_hz:g} Hz")
+        raise ValueError(f"{track.name}: session too short: {what}; a window of {cfg.window} steps "
+                         f"and a target {cfg.horizon} steps ahead need at least {need} steps "
                          f"({math.ceil(need * track.rate_hz / cfg.rate_hz)} rows at {track.rate_hz:g} Hz)")
     return pieces
 
 
-def window_starts(n_steps: int, window: int = 10, stride: int = 2, horizon: int = 5, name: str = "") -> np.ndarray:
-    """Start steps ``0, stride, 2*stride, …`` of every window whose target step ``start + window - 1 + horizon``
-    exists: ``floor((n_steps - window - horizon) / stride) + 1`` of them.
+def window_starts(n_steps: int, window: int = 10, stride: int = 2,
+                  horizon: int = 5, name: str = "") -> np.ndarray:
+    """Start steps ``0, stride, 2*stride, …`` of every window whose target step
+    ``start + window - 1 + horizon`` exists: ``floor((n_steps - window - horizon) / stride) + 1`` of them.
 
     ``ValueError`` (naming ``name``, the length and what is needed) if ``n_steps < window + horizon``.
     """
     if n_steps < window + horizon:
-        raise ValueError(f"{name or 'session'}: {n_steps} steps is too short for a window of {window} steps and a "
-                         f"target {horizon} steps ahead (needs at least {window + horizon})")
+        raise ValueError(f"{name or 'session'}: {n_steps} steps is too short for a window of "
+                         f"{window} steps and a target {horizon} steps ahead (needs at least "
+                         f"{window + horizon})")
     return np.arange(0, n_steps - window - horizon + 1, stride)
 
 
@@ -303,8 +315,9 @@ def make_windows(features: np.ndarray, window: int = 10, stride: int = 2, horizo
     """Sliding windows over a ``(n_steps, n_features)`` matrix.
 
     Returns ``X`` of shape ``(count, window, n_features)`` with ``X[k] = features[s_k : s_k + window]`` and
-    ``y`` of shape ``(count, len(target_columns))`` with ``y[k] = features[s_k + window - 1 + horizon, target_columns]``
-    (by default the agent's x, y ``horizon`` steps after the window's last step); ``s_k`` from :func:`window_starts`.
+    ``y`` of shape ``(count, len(target_columns))`` with ``y[k] = features[s_k + window - 1 + horizon,
+    target_columns]`` (by default the agent's x, y ``horizon`` steps after the window's last step); ``s_k``
+    from :func:`window_starts`.
     """
     f = np.asarray(features)
     starts = window_starts(len(f), window, stride, horizon, name)
@@ -320,10 +333,12 @@ def _session_ids(sessions: int | Sequence[Hashable]) -> list:
     return ids
 
 
-def holdout_split(sessions: int | Sequence[Hashable], fraction: float = 0.2, seed: int = 0) -> tuple[list, list]:
-    """``(train, holdout)`` session ids: ``floor(fraction * n + 0.5)`` held out (at least 1 when ``fraction > 0``),
-    drawn by ``numpy.random.default_rng(seed)``; both lists keep the input order. ``sessions``: a count
-    ``n`` (ids ``0 … n-1``) or a sequence of unique ids. Deterministic for a seed; no global RNG is touched.
+def holdout_split(sessions: int | Sequence[Hashable],
+                  fraction: float = 0.2, seed: int = 0) -> tuple[list, list]:
+    """``(train, holdout)`` session ids: ``floor(fraction * n + 0.5)`` held out (at least 1 when
+    ``fraction > 0``), drawn by ``numpy.random.default_rng(seed)``; both lists keep the input order.
+    ``sessions``: a count ``n`` (ids ``0 … n-1``) or a sequence of unique ids. Deterministic for a seed; no
+    global RNG is touched.
     """
     ids = _session_ids(sessions)
     if not 0 <= fraction < 1:
@@ -336,10 +351,12 @@ def holdout_split(sessions: int | Sequence[Hashable], fraction: float = 0.2, see
     return [s for i, s in enumerate(ids) if i not in hold], [s for i, s in enumerate(ids) if i in hold]
 
 
-def kfold_by_session(sessions: int | Sequence[Hashable], k: int = 5, seed: int = 0) -> list[tuple[list, list]]:
+def kfold_by_session(sessions: int | Sequence[Hashable],
+                     k: int = 5, seed: int = 0) -> list[tuple[list, list]]:
     """``k`` folds ``(train, val)`` of session ids: the sessions, shuffled by ``default_rng(seed)``, cut into
-    ``k`` groups whose sizes differ by at most one; fold ``i`` validates on group ``i`` and trains on the rest.
-    Every session is in exactly one validation group. Apply it to the ``train`` part of :func:`holdout_split`.
+    ``k`` groups whose sizes differ by at most one; fold ``i`` validates on group ``i`` and trains on the
+    rest. Every session is in exactly one validation group. Apply it to the ``train`` part of
+    :func:`holdout_split`.
     """
     ids = _session_ids(sessions)
     if isinstance(k, bool) or not isinstance(k, int) or not 2 <= k <= len(ids):
@@ -348,16 +365,19 @@ def kfold_by_session(sessions: int | Sequence[Hashable], k: int = 5, seed: int =
     folds = []
     for g in groups:
         val = set(g.tolist())
-        folds.append(([s for i, s in enumerate(ids) if i not in val], [s for i, s in enumerate(ids) if i in val]))
+        folds.append(([s for i, s in enumerate(ids) if i not in val],
+                      [s for i, s in enumerate(ids) if i in val]))
     return folds
 
 
 class Scaler:
-    """Per-feature min/max scaling to [-1, 1]: ``z = (x - c) / h``, ``c = (max + min) / 2``, ``h = (max - min) / 2``.
+    """Per-feature min/max scaling to [-1, 1]: ``z = (x - c) / h``, ``c = (max + min) / 2``,
+    ``h = (max - min) / 2``.
 
     Fit it on training sessions only. Values outside the fitted range map outside [-1, 1]: nothing is clipped.
-    A constant feature (``max == min``) gets ``h = 1``, so ``z = x - min``: 0 on the training data, no division
-    by zero, and :meth:`inverse_transform` stays exact. ``to_dict``/``from_dict`` give a JSON-safe form.
+    A constant feature (``max == min``) gets ``h = 1``, so ``z = x - min``: 0 on the training data, no
+    division by zero, and :meth:`inverse_transform` stays exact. ``to_dict``/``from_dict`` give a JSON-safe
+    form.
     """
 
     def __init__(self, feature_names: Sequence[str] | None = None) -> None:
@@ -366,13 +386,16 @@ class Scaler:
         self.max_: np.ndarray | None = None
 
     def fit(self, data: np.ndarray | Sequence[np.ndarray]) -> "Scaler":
-        """Per-column min and max of a ``(rows, features)`` array or a list of them (stacked); returns self."""
-        rows = np.concatenate([np.asarray(d, dtype=np.float64) for d in data]) if isinstance(data, (list, tuple)) \
+        """Per-column min and max of a ``(rows, features)`` array or a list of them (stacked); returns
+        self."""
+        rows = np.concatenate([np.asarray(d, dtype=np.float64) for d in data]) \
+            if isinstance(data, (list, tuple)) \
             else np.asarray(data, dtype=np.float64)
         if rows.ndim != 2 or rows.shape[0] == 0:
             raise ValueError(f"Scaler.fit needs a non-empty (rows, features) array, got shape {rows.shape}")
         if self.feature_names is not None and rows.shape[1] != len(self.feature_names):
-            raise ValueError(f"Scaler.fit: {rows.shape[1]} columns but {len(self.feature_names)} feature names")
+            raise ValueError(f"Scaler.fit: {rows.shape[1]} columns but {len(self.feature_names)} "
+                             "feature names")
         if not np.isfinite(rows).all():
             raise ValueError("Scaler.fit: data contains non-finite values")
         self.min_, self.max_ = rows.min(axis=0), rows.max(axis=0)
@@ -402,7 +425,8 @@ class Scaler:
         return np.asarray(z, dtype=np.float64) * h + c
 
     def to_dict(self) -> dict[str, Any]:
-        """``{"kind": "minmax", "range": [-1, 1], "feature_names": [...] | None, "min": [...], "max": [...]}``."""
+        """``{"kind": "minmax", "range": [-1, 1], "feature_names": [...] | None, "min": [...], "max":
+        [...]}``."""
         self._centre_half(None)
         return {"kind": "minmax", "range": [-1.0, 1.0],
                 "feature_names": list(self.feature_names) if self.feature_names is not None else None,
@@ -412,10 +436,12 @@ class Scaler:
     def from_dict(cls, d: Mapping[str, Any]) -> "Scaler":
         """The scaler that :meth:`to_dict` wrote."""
         if d.get("kind") != "minmax" or list(d.get("range", [])) != [-1.0, 1.0]:
-            raise ValueError(f"not a min/max [-1, 1] scaler: kind={d.get('kind')!r}, range={d.get('range')!r}")
+            raise ValueError(f"not a min/max [-1, 1] scaler: kind={d.get('kind')!r}, "
+                             f"range={d.get('range')!r}")
         s = cls(d.get("feature_names"))
         lo, hi = np.asarray(d["min"], dtype=np.float64), np.asarray(d["max"], dtype=np.float64)
-        if lo.shape != hi.shape or lo.ndim != 1 or (s.feature_names is not None and len(lo) != len(s.feature_names)):
+        if lo.shape != hi.shape or lo.ndim != 1 or (s.feature_names is not None
+                                                    and len(lo) != len(s.feature_names)):
             raise ValueError("scaler 'min', 'max' and 'feature_names' must have the same length")
         if not (np.isfinite(lo).all() and np.isfinite(hi).all() and (hi >= lo).all()):
             raise ValueError("scaler 'min' and 'max' must be finite with min <= max")
@@ -425,8 +451,8 @@ class Scaler:
 
 @dataclass
 class WindowedDataset:
-    """What :func:`build_dataset` returns: ``(X, y)`` float32 tensors per split, X ``(windows, window, features)``,
-    y ``(windows, 2)``, plus the scaler fitted on the training sessions."""
+    """What :func:`build_dataset` returns: ``(X, y)`` float32 tensors per split, X
+    ``(windows, window, features)``, y ``(windows, 2)``, plus the scaler fitted on the training sessions."""
 
     train: tuple[Any, Any]
     val: tuple[Any, Any]
@@ -446,7 +472,8 @@ def build_dataset(sessions: Sequence[SessionLog | Track] | Mapping[Hashable, Ses
     the training sessions only and applied to all three splits. Features (``config.feature_names``): the
     agent's x, y, vx, vy, ax, ay (then the toy's, if ``config.toy``). ``y`` is the agent's x, y ``horizon``
     steps after each window, scaled with the x, y features' min/max when ``scale_target`` (undo it with
-    ``scaler.inverse_transform(y, target_names)``). An id in two splits, or an unknown id, is a ``ValueError``.
+    ``scaler.inverse_transform(y, target_names)``). An id in two splits, or an unknown id, is a
+    ``ValueError``.
     """
     import torch
 

@@ -220,14 +220,16 @@ def _check_meta(meta: Mapping[str, Any], columns: list[str], where: str) -> None
         raise SessionLogError(f"{where}: 'units' must be an object, got {units!r}")
     rates = meta["rates"]
     if not isinstance(rates, Mapping):
-        raise SessionLogError(f"{where}: 'rates' must be an object with physics_hz and control_hz, got {rates!r}")
+        raise SessionLogError(f"{where}: 'rates' must be an object with physics_hz and control_hz, "
+                              f"got {rates!r}")
     for key in ("physics_hz", "control_hz"):
         v = rates.get(key)
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
             raise SessionLogError(f"{where}: rates.{key} must be a positive number, got {v!r}")
     room = meta["room"]
     if not isinstance(room, Mapping):
-        raise SessionLogError(f"{where}: 'room' must be an object with width, height, furniture, got {room!r}")
+        raise SessionLogError(f"{where}: 'room' must be an object with width, height, "
+                              f"furniture, got {room!r}")
     for key in ("width", "height"):
         v = room.get(key)
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
@@ -241,7 +243,8 @@ def _check_meta(meta: Mapping[str, Any], columns: list[str], where: str) -> None
 
 
 def _atomic_write_json(path: Path, obj: Mapping[str, Any]) -> None:
-    write_bytes_atomic(path, (json.dumps(obj, indent=2, sort_keys=False, allow_nan=False) + "\n").encode("utf-8"))
+    write_bytes_atomic(path,
+                       (json.dumps(obj, indent=2, sort_keys=False, allow_nan=False) + "\n").encode("utf-8"))
 
 
 def _format_number(value: Any, col: str, row: int, where: str) -> str:
@@ -371,8 +374,8 @@ class SessionLogWriter:
         if self._closed:
             raise SessionLogError(f"{self.csv_path}: write() after close()")
         if self._failure is not None:
-            raise SessionLogError(f"{self.partial_path}: write() after a failed write ({self._failure}); the log "
-                                  f"stays partial: recover() opens it")
+            raise SessionLogError(f"{self.partial_path}: write() after a failed write "
+                                  f"({self._failure}); the log stays partial: recover() opens it")
         rownum = self.n_rows + 1
         where = str(self.csv_path)
         if isinstance(row, Mapping):
@@ -384,7 +387,8 @@ class SessionLogWriter:
                 raise SessionLogError(f"{where}: row {rownum} has unknown column {extra[0]!r}")
             values = [row[c] for c in self.columns]
         elif isinstance(row, (str, bytes)) or not isinstance(row, (Sequence, np.ndarray)):
-            raise SessionLogError(f"{where}: row {rownum} must be a dict or a sequence, got {type(row).__name__}")
+            raise SessionLogError(f"{where}: row {rownum} must be a dict or a sequence, got "
+                                  f"{type(row).__name__}")
         else:
             values = list(row)
             if len(values) != len(self.columns):
@@ -395,9 +399,11 @@ class SessionLogWriter:
         for col, is_text, v in zip(self.columns, self._is_text, values):
             if is_text:
                 if not isinstance(v, str):
-                    raise SessionLogError(f"{where}: row {rownum}, column {col!r}: text value {v!r} is not a str")
+                    raise SessionLogError(f"{where}: row {rownum}, column {col!r}: text value "
+                                          f"{v!r} is not a str")
                 if "\n" in v or "\r" in v:
-                    raise SessionLogError(f"{where}: row {rownum}, column {col!r}: text contains a line break")
+                    raise SessionLogError(f"{where}: row {rownum}, column {col!r}: text "
+                                          "contains a line break")
                 out.append(v)
             else:
                 out.append(_format_number(v, col, rownum, where))
@@ -584,10 +590,12 @@ def read_session(path: str | os.PathLike) -> SessionLog:
     columns = _check_columns(meta.get("columns"), where)
     _check_meta(meta, columns, where)
     if not csv_path.exists():
-        hint = f"; {partial_path.name} exists: the writer did not close, call recover()" if partial_path.exists() else ""
+        hint = (f"; {partial_path.name} exists: the writer did not close, call recover()"
+                if partial_path.exists() else "")
         raise SessionLogError(f"{csv_path}: CSV file is missing{hint}")
     if meta.get("complete") is False:
-        raise SessionLogError(f"{where}: sidecar marks the session incomplete (the writer did not close); call recover()")
+        raise SessionLogError(f"{where}: sidecar marks the session incomplete (the writer did not close); "
+                              "call recover()")
     text = csv_path.read_text(encoding="utf-8")
     arrays, _ = _parse_csv(csv_path, text, columns, set(meta["text_columns"]), allow_torn_tail=False)
     n = len(arrays[columns[0]])
@@ -623,7 +631,8 @@ def recover(path: str | os.PathLike) -> SessionLog:
     _check_meta(meta, columns, where)
     source = partial_path if partial_path.exists() else csv_path
     if not source.exists():
-        raise SessionLogError(f"{csv_path}: neither {partial_path.name} nor {csv_path.name} exists: nothing to recover")
+        raise SessionLogError(f"{csv_path}: neither {partial_path.name} nor {csv_path.name} exists: "
+                              "nothing to recover")
     text = source.read_text(encoding="utf-8")
     arrays, dropped = _parse_csv(source, text, columns, set(meta["text_columns"]), allow_torn_tail=True)
     n = len(arrays[columns[0]])
