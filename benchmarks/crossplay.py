@@ -256,15 +256,17 @@ def frozen_cat_task(base: Task, cat_run_dir) -> Task:
 
 
 def exploit_run(base: Task, cat_run_dir, out: Path, steps: int, seed: int, resume: bool, command,
-                quiet: bool = True) -> dict:
-    """A fresh PPO toy against the frozen cat of `cat_run_dir` (run seed `seed`), in
-    ``out/frozen_<algo>_cat/ppo/seed_<seed>``; the runner's result dict. A finished run is
-    skipped with `resume`; its checkpoints are removed once it is done."""
+                quiet: bool = True, overrides: dict | None = None, eval_episodes: int | None = None) -> dict:
+    """A fresh PPO toy against the frozen cat of `cat_run_dir` (run seed `seed`; PPO's defaults with
+    one torch thread, and `overrides`), in ``out/frozen_<algo>_cat/ppo/seed_<seed>``, evaluated on
+    `eval_episodes` (default: the task's) held-out seeds; the runner's result dict. A finished run
+    is skipped with `resume`; its checkpoints are removed once it is done."""
     from benchmarks.experiment import RunSpec, run_one
     task = frozen_cat_task(base, cat_run_dir)
     extra = {"eval_every": 0} if "eval_every" in {f.name for f in dataclasses.fields(RunSpec)} else {}
     spec = RunSpec(task=task.name, algo="ppo", seed=seed, out=str(out), steps=steps, name="ppo",
-                   overrides={"threads": 1}, eval_episodes=base.eval_episodes, quiet=quiet,
+                   overrides={"threads": 1, **(overrides or {})}, quiet=quiet,
+                   eval_episodes=base.eval_episodes if eval_episodes is None else eval_episodes,
                    command=list(command), **extra)
     spec = dataclasses.replace(spec, resume=resume and (spec.run_dir / "config.json").exists())
     res = run_one(spec, task=task)
