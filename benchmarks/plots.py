@@ -75,8 +75,10 @@ def comparison(path, tasks: dict):
     below it).
 
     `tasks`: task -> {run name: {"duration": (mean, lo, hi), "curve": (steps, mean, lo, hi),
+    "source": "held-out evaluation" (``eval_curve.csv``) or "training episodes" (the default),
     "static": why it does not learn from env steps, or None}}: a static run's curve is drawn as
-    its mean level. Colours come from a 20-colour cycle, the same for a run's bar and curve.
+    its mean level. Colours come from a 20-colour cycle, the same for a run's bar and curve. A
+    curve's legend entry says its source when the task's curves do not all share one.
     """
     plt = _plt()
     names = list(tasks)
@@ -96,16 +98,24 @@ def comparison(path, tasks: dict):
         ax.set_title(f"{task}: evaluation (mean, 95 % CI over seeds)", fontsize=10)
         ax = axes[r][1]
         top = max((max(d["curve"][0]) for d in algos.values() if len(d["curve"][0])), default=1.0)
+        sources = {d.get("source", "training episodes") for d in algos.values() if not d.get("static")}
         for i, (algo, d) in enumerate(algos.items()):
             steps, m, lo, hi = (np.asarray(v, dtype=float) for v in d["curve"])
             if d.get("static"):  # nothing learns from env steps: its mean level
                 ax.hlines(np.nanmean(m), 0, top, color=colour(i % 20), ls="--", lw=1.2,
                           label=f"{algo} ({d['static']})")
                 continue
-            ax.plot(steps, m, color=colour(i % 20), label=algo)
+            source = d.get("source", "training episodes")
+            ax.plot(steps, m, color=colour(i % 20), label=algo if len(sources) < 2 else f"{algo} ({source})",
+                    marker="o" if source == "held-out evaluation" else None, ms=3)
             ax.fill_between(steps, np.maximum(lo, 0.0), hi, color=colour(i % 20), alpha=0.2)
         ax.set_xlabel("env steps")
-        ax.set_ylabel("training episode duration (s)")
+        if sources == {"held-out evaluation"}:
+            ax.set_ylabel("held-out evaluation duration (s)")
+        elif sources == {"held-out evaluation", "training episodes"}:
+            ax.set_ylabel("episode duration (s)")
+        else:
+            ax.set_ylabel("training episode duration (s)")
         ax.set_ylim(bottom=0)
         ax.set_title(f"{task}: learning curve (mean, 95 % CI over seeds)", fontsize=10)
         ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.02, 0.5))  # beside the curves, not on them

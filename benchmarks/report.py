@@ -25,10 +25,12 @@ import argparse
 import json
 import math
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from benchmarks import stats
 from benchmarks.io import check_output, write_text_atomic
 from benchmarks.metrics import mean_band
 from benchmarks.results import COLUMNS, _num, aggregate, collect, fmt, learners_of
@@ -72,6 +74,27 @@ def curve(group) -> tuple:
     return (centres.tolist(), *mean_band(ys))
 
 
+def eval_curve(run_dirs, metric: str = "duration_s") -> tuple | None:
+    """(env steps, mean, lo, hi) over seeds of the periodic held-out evaluation (``eval_curve.csv``,
+    :mod:`benchmarks.experiment.curve`) when every run has one, else None. Each seed's points are
+    interpolated linearly onto the first seed's env steps (their points are the first episode
+    ends past the same multiples of ``eval_every``)."""
+    from benchmarks.experiment.curve import CURVE_FILE, read_curve
+    curves = [read_curve(Path(d) / CURVE_FILE) for d in run_dirs]
+    if not curves or any(c is None or not c.get("steps") for c in curves):
+        return None
+    x = np.asarray(curves[0]["steps"], dtype=float)
+    ys = np.array([np.interp(x, c["steps"], c[metric]) for c in curves])
+    return (x.tolist(), *mean_band(ys))
+
+
+def eval_curve_line(algo: str, c) -> str:
+    """The report's line on a learning curve from periodic held-out evaluation."""
+    steps, mean = c[0], c[1]
+    return (f"- {algo}: held-out evaluation duration {mean[0]:.1f} s at {steps[0]:,.0f} env steps → "
+            f"{mean[-1]:.1f} s at {steps[-1]:,.0f} (`eval_curve.csv`, mean over seeds).")
+
+
 def curve_line(algo: str, c) -> str:
     """The report's line on a learning curve: the mean training duration in the first and last
     bins of the steps where a training episode ended (none may end early in a long session)."""
@@ -84,7 +107,8 @@ def curve_line(algo: str, c) -> str:
     start = (f"in the first {pct} % of the steps" if i == 0 else f"in the {i * pct}–{(i + 1) * pct} % bin of the "
              "steps (the first in which a training episode of every seed ended)")
     end = "in the last" if j == len(centres) - 1 else f"in the {j * pct}–{(j + 1) * pct} % bin"
-    return f"- {algo}: training episode duration {mean[i]:.1f} s {start} → {mean[j]:.1f} s {end} (mean over seeds)."
+    return (f"- {algo}: training episode duration {mean[i]:.1f} s {start} → {mean[j]:.1f} s {end} (mean over seeds; "
+            "training episodes binned by the env step at which they ended).")
 
 
 STATIC = {"scripted": "no training", "bc": "learns from demonstrations, not env steps"}
@@ -94,6 +118,10 @@ SAMPLE_EFFICIENCY = ("ppo", "bc_ppo")
 (the run named ``ppo`` against every run of ``--algo bc_ppo``, whatever its ``--name``)."""
 BIN_STEPS = 50_000
 REACH = 0.95
+REACH_LEVELS = (0.90, 0.95)
+REACH_BINS = (50_000, 100_000)
+"""The levels (of PPO's final engagement) and bin widths at which the steps-to-reach difference is
+also given: a claim that holds at one setting only is not shown."""
 
 
 def read_episodes(run_dir: Path) -> list:
@@ -109,36 +137,259 @@ def read_episodes(run_dir: Path) -> list:
         return list(csv.DictReader(f))
 
 
-def engaged_curves(results: Path, task: str, algo: str, seeds) -> np.ndarray:
-    """(seeds, bins) mean engaged seconds (duration x engaged fraction) of the training episodes
-    that ended in each bin of :data:`BIN_STEPS` env steps (NaN where none did)."""
+@dataclass(frozen=True)
+class Claim:
+    """A sentence of the notes that compares two runs' evaluation on one metric.
+
+    ``a`` and ``b`` name an algorithm folder of the task, or ``"<task>/<folder>"`` of another,
+    with ``":<file>"`` for another evaluation file of its seed folders (``eval_vs_stalker.json``);
+    each seed contributes its evaluation mean of `metric`. ``kind``: ``"higher"`` (a's above b's),
+    ``"lower"`` (a's below b's) or ``"same"`` (the notes say the two do not differ; `sentence`
+    then names the pair: "no difference shown between <sentence>", or "<sentence> differ")."""
+
+    a: str
+    b: str
+    metric: str
+    sentence: str
+    kind: str = "higher"
+    unit: str = "s"
+
+
+CLAIMS = {
+    "cat_and_mouse-v0": (
+        Claim("mc_control", "qlearning", "duration_s", "MC control's and Q-learning's durations", "same"),
+        Claim("ippo", "qlearning", "duration_s", "IPPO's sessions last longer than Q-learning's"),
+        Claim("mappo", "qlearning", "duration_s", "MAPPO's sessions last longer than Q-learning's"),
+        Claim("mappo", "ippo", "duration_s", "MAPPO's and IPPO's durations (the centralised critic)", "same"),
+        Claim("dqn", "qlearning", "duration_s", "DQN's sessions are shorter than Q-learning's", "lower"),
+    ),
+    "cat_and_mouse-v1": (
+        Claim("qlearning", "cat_and_mouse-v0/qlearning", "duration_s", "Q-learning's duration with turns and without", "same"),
+        Claim("mc_control", "cat_and_mouse-v0/mc_control", "duration_s", "MC control's duration with turns and without",
+              "same"),
+    ),
+    "dot_vs_predicted_cat-v0": (
+        Claim("ppo:eval_vs_stalker.json", "playmeow_dot-v1/ppo", "duration_s",
+              "against the stalking cat, the dot trained on PredictedCat lasts less than PPO trained on it", "lower"),
+        Claim("ppo:eval_vs_stalker.json", "playmeow_dot-v1/scripted_circle", "duration_s",
+              "against the stalking cat, the dot trained on PredictedCat lasts longer than the circle"),
+    ),
+    "playmeow_dot-v1": (
+        Claim("mc_control", "scripted_circle", "duration_s", "MC control's dot keeps the cat playing longer than "
+              "the circle"),
+        Claim("qlearning", "scripted_circle", "duration_s", "Q-learning's dot keeps the cat playing longer than "
+              "the circle"),
+        Claim("mc_control", "scripted_random_walk", "engagement_s", "MC control's dot keeps the cat engaged longer "
+              "than the random walk (the most engaging scripted dot)"),
+        Claim("qlearning", "scripted_random_walk", "engagement_s", "Q-learning's dot keeps the cat engaged longer "
+              "than the random walk"),
+        Claim("ppo", "mc_control", "duration_s", "PPO's dot keeps the cat playing longer than MC control's"),
+        Claim("ppo", "mc_control", "engagement_s", "PPO's dot keeps the cat engaged longer than MC control's"),
+        Claim("ppo", "scripted_circle", "duration_s", "PPO's dot keeps the cat playing longer than the circle"),
+        Claim("ppo_epochs5", "ppo", "duration_s", "5 epochs' and 10 epochs' durations", "same"),
+        Claim("ppo_epochs5", "ppo", "engagement_s", "5 epochs' and 10 epochs' engaged seconds", "same"),
+        Claim("bc", "scripted_random_walk", "engagement_s", "the engaged seconds of the random walk and its clone",
+              "same"),
+        Claim("bc", "scripted_random_walk", "duration_s", "the random walk's clone has shorter sessions than it",
+              "lower"),
+        Claim("bc_circle", "scripted_circle", "duration_s", "the circle's clone has shorter sessions than it",
+              "lower"),
+        Claim("bc_circle_dart", "scripted_circle", "duration_s", "the durations of the circle and the clone of its noisy "
+              "(DART) demonstrations", "same"),
+        Claim("bc_circle_dart", "bc_circle", "duration_s", "DART's clone lasts longer than the clone of "
+              "noise-free demonstrations"),
+        Claim("bc_ppo_scale1", "ppo", "engagement_s", "BC→PPO (scale 1.0, 1M steps) ends more engaged than PPO "
+              "(2M steps)"),
+        Claim("bc_ppo_scale1", "ppo", "duration_s", "BC→PPO (scale 1.0, 1M steps) ends with longer sessions than "
+              "PPO (2M steps)"),
+        Claim("bc_ppo", "ppo", "engagement_s", "the engaged seconds of BC→PPO (scale 0.3) and PPO", "same"),
+    ),
+    "toy_vs_stalker-v0": (
+        Claim("qlearning", "scripted_random_walk", "duration_s", "Q-learning's toy keeps the cat playing longer "
+              "than the random walk"),
+        Claim("qlearning", "scripted_random_walk", "engagement_s", "Q-learning's toy keeps the cat engaged longer "
+              "than the random walk"),
+        Claim("mc_control", "scripted_random_walk", "duration_s", "MC control's toy keeps the cat playing longer "
+              "than the random walk"),
+        Claim("mc_control", "qlearning", "duration_s", "MC control's toy keeps the cat playing longer than "
+              "Q-learning's"),
+        Claim("scripted_run_away", "mc_control", "duration_s", "the run-away toy keeps the cat playing longer than "
+              "MC control's"),
+        Claim("ppo", "scripted_run_away", "duration_s", "PPO's toy keeps the cat playing longer than the run-away "
+              "toy"),
+        Claim("ppo", "scripted_run_away", "engagement_s", "PPO's toy keeps the cat engaged longer than the "
+              "run-away toy"),
+        Claim("ppo", "mc_control", "duration_s", "PPO's toy keeps the cat playing longer than MC control's"),
+    ),
+}
+"""The comparisons the task notes make, which the report computes (:func:`claim_lines`)."""
+
+
+@dataclass(frozen=True)
+class Reach:
+    """A sentence of the notes on how soon training gets somewhere: per seed, the env steps until a
+    bin of `bin_steps` first has a mean training-episode `value` (``duration`` or ``engaged``
+    seconds) of at least `level`; a's against b's over the seeds that reach it."""
+
+    a: str
+    b: str
+    value: str
+    level: float
+    bin_steps: int
+    sentence: str
+    kind: str = "lower"
+
+
+REACH_CLAIMS = {
+    "playmeow_dot-v1": (
+        Reach("ppo_epochs5", "ppo", "duration", 95.0, 100_000, "5 epochs take more env steps than 10 to training "
+              "sessions of 95 s (100,000-step bins)", "higher"),
+    ),
+}
+"""The notes' claims on steps to reach a level (besides the sample-efficiency section's)."""
+
+
+def side_values(results: Path, data: dict, task: str, side: str, metric: str) -> list:
+    """One number per seed of a :class:`Claim` side: the seed's evaluation mean of `metric`."""
+    where, _, file = side.partition(":")
+    other, _, folder = where.rpartition("/")
+    task = other or task
+    g = data.get(task, {}).get(folder)
+    if g is None:
+        return []
+    if not file:
+        return [_num(e["metrics"].get(metric, {}).get("mean")) for e in g["evals"]]
+    out = []
+    for seed in g["seeds"]:
+        path = results / task / folder / f"seed_{seed}" / file
+        if path.exists():
+            out.append(_num(json.loads(path.read_text())["metrics"][metric]["mean"]))
+    return out
+
+
+def claim_text(c: Claim, d: stats.Diff) -> str:
+    """The claim's sentence worded by its interval (:func:`benchmarks.stats.claim`)."""
+    if c.kind == "same":
+        text = stats.interval_text(d, c.unit)
+        return f"{c.sentence} differ ({text})" if d.excludes_zero else \
+            f"no difference shown between {c.sentence} ({text})"
+    return stats.claim(d, c.sentence, c.unit, higher_is_better=c.kind == "higher")
+
+
+def claim_lines(results: Path, data: dict, task: str) -> list:
+    """The task's :data:`CLAIMS`, each with Welch's interval of the difference over seeds."""
+    lines = []
+    for c in CLAIMS.get(task, ()):
+        a, b = (side_values(results, data, task, s, c.metric) for s in (c.a, c.b))
+        a, b = [v for v in a if math.isfinite(v)], [v for v in b if math.isfinite(v)]
+        if len(a) < 2 or len(b) < 2:
+            continue
+        d = stats.welch(a, b)
+        lines.append(f"- {claim_text(c, d)}; {c.metric}: {c.a} {d.mean_a:.3g}, {c.b} {d.mean_b:.3g} "
+                     f"({d.n_a} and {d.n_b} seeds).")
+    for r in REACH_CLAIMS.get(task, ()):
+        groups = data.get(task, {})
+        if not (groups.get(r.a, {}).get("seeds") and groups.get(r.b, {}).get("seeds")):
+            continue
+        value = {"duration": duration, "engaged": engaged}[r.value]
+        a, b = (first_reach(binned(results, task, x, groups[x]["seeds"], value, r.bin_steps), r.level, r.bin_steps)
+                for x in (r.a, r.b))
+        d = _welch_reach(a, b)
+        if d is not None:
+            per = "; ".join(f"{x}: " + ", ".join(f"{v:,}" if v is not None else "not reached" for v in steps)
+                            for x, steps in ((r.a, a), (r.b, b)))
+            lines.append(f"- {stats.claim(d, r.sentence, 'env steps', higher_is_better=r.kind == 'higher')}; "
+                         f"per seed {per}.")
+    if not lines:
+        return []
+    return ["### Claims and their intervals", "",
+            "Each comparison the notes make, with the difference of the seeds' evaluation means (a − b) and its "
+            "95 % Welch interval over seeds (`benchmarks.stats.welch`). A claim is written only where the "
+            "interval excludes 0; \"no difference shown\" is not a proof of equality.", "", *lines, ""]
+
+
+def binned(results: Path, task: str, algo: str, seeds, value, bin_steps: int = BIN_STEPS) -> np.ndarray:
+    """(seeds, bins) means of ``value(row)`` over the training episodes that ended in each bin of
+    `bin_steps` env steps (NaN where none did)."""
     runs = []
     for seed in seeds:
         rows = read_episodes(results / task / algo / f"seed_{seed}")
         steps = np.array([float(r["steps"]) for r in rows])
-        eng = np.array([float(r["duration_s"]) * float(r["engaged_fraction"]) for r in rows])
-        b = (np.maximum(steps - 1, 0) // BIN_STEPS).astype(int)
-        runs.append([eng[b == k].mean() if (b == k).any() else math.nan for k in range(b.max() + 1)])
+        v = np.array([value(r) for r in rows])
+        b = (np.maximum(steps - 1, 0) // bin_steps).astype(int)
+        runs.append([v[b == k].mean() if (b == k).any() else math.nan for k in range(b.max() + 1)])
     width = max(len(r) for r in runs)
     return np.array([r + [math.nan] * (width - len(r)) for r in runs])
 
 
+def engaged(row) -> float:
+    """A training episode's engaged seconds (duration × engaged fraction)."""
+    return float(row["duration_s"]) * float(row["engaged_fraction"])
+
+
+def duration(row) -> float:
+    return float(row["duration_s"])
+
+
+def engaged_curves(results: Path, task: str, algo: str, seeds, bin_steps: int = BIN_STEPS) -> np.ndarray:
+    """(seeds, bins) mean engaged seconds (duration x engaged fraction) of the training episodes
+    that ended in each bin of `bin_steps` env steps (NaN where none did)."""
+    return binned(results, task, algo, seeds, engaged, bin_steps)
+
+
+def first_reach(curves: np.ndarray, level: float, bin_steps: int) -> list:
+    """Per seed (row), the env steps at the end of the first bin whose mean reaches `level`, or None."""
+    out = []
+    for row in curves:
+        hit = np.flatnonzero(row >= level)
+        out.append(int((hit[0] + 1) * bin_steps) if len(hit) else None)
+    return out
+
+
 def sample_efficiency(results: Path, groups: dict, task: str) -> dict | None:
     """PPO's final engaged seconds (the mean of its seeds' last bin) and, per algorithm and seed,
-    the env steps until a bin's mean first reaches :data:`REACH` of it."""
+    the env steps until a bin's mean first reaches :data:`REACH` of it; ``welch``: per algorithm,
+    the Welch interval of its mean steps minus PPO's (over the seeds that reach it);
+    ``sensitivity``: the same difference at each level of :data:`REACH_LEVELS` and bin width of
+    :data:`REACH_BINS`."""
     base, other = SAMPLE_EFFICIENCY
     algos = [base] + sorted(a for a, g in groups.items() if g.get("seeds") and g["evals"][0].get("algo") == other)
     if not groups.get(base, {}).get("seeds") or len(algos) < 2:
         return None
-    curves = {a: engaged_curves(results, task, a, groups[a]["seeds"]) for a in algos}
-    final = float(np.nanmean([c[~np.isnan(c)][-1] for c in curves[base]]))
-    reach = {}
-    for a, c in curves.items():
-        reach[a] = []
-        for row in c:
-            hit = np.flatnonzero(row >= REACH * final)
-            reach[a].append(int((hit[0] + 1) * BIN_STEPS) if len(hit) else None)
-    return {"final": final, "curves": curves, "reach": reach}
+
+    def reach_at(level_of_final: float, bin_steps: int):
+        curves = {a: engaged_curves(results, task, a, groups[a]["seeds"], bin_steps) for a in algos}
+        final = float(np.nanmean([c[~np.isnan(c)][-1] for c in curves[base]]))
+        return curves, final, {a: first_reach(c, level_of_final * final, bin_steps) for a, c in curves.items()}
+
+    curves, final, reach = reach_at(REACH, BIN_STEPS)
+    welch_of = {a: _welch_reach(reach[a], reach[base]) for a in algos[1:]}
+    sensitivity = []
+    for level in REACH_LEVELS:
+        for bin_steps in REACH_BINS:
+            r = reach if (level, bin_steps) == (REACH, BIN_STEPS) else reach_at(level, bin_steps)[2]
+            sensitivity.append({"level": level, "bin_steps": bin_steps,
+                                "welch": {a: _welch_reach(r[a], r[base]) for a in algos[1:]}})
+    return {"final": final, "curves": curves, "reach": reach, "welch": welch_of, "sensitivity": sensitivity,
+            "earliest_full": earliest_full_episode(groups[base])}
+
+
+def _welch_reach(a: list, b: list):
+    """Welch's interval of mean steps to reach, over the seeds that reach it (None with fewer than two)."""
+    x, y = [v for v in a if v is not None], [v for v in b if v is not None]
+    return stats.welch(x, y) if len(x) >= 2 and len(y) >= 2 else None
+
+
+def earliest_full_episode(group) -> int | None:
+    """The env steps before which no full-length training episode can end on a batched learner:
+    ``num_envs × max_cycles`` (every world starts at step 0); None for a one-world learner."""
+    for cfg in group["configs"]:
+        run = cfg.get("run", {})
+        n = run.get("algo_config", {}).get("num_envs")
+        cycles = run.get("task", {}).get("env_config", {}).get("max_cycles")
+        if n and cycles:
+            return int(n) * int(cycles)
+    return None
 
 
 def sample_efficiency_lines(se: dict, groups: dict) -> list:
@@ -156,6 +407,29 @@ def sample_efficiency_lines(se: dict, groups: dict) -> list:
         per = ", ".join(f"{v:,}" if v is not None else "not reached" for v in r)
         mean = f"{np.mean(got):,.0f} ({len(got)} of {len(r)})" if got else "–"
         lines.append(f"| {a} | {budget:,} | {per} | {mean} |")
+    lines.append("")
+    for a, d in se.get("welch", {}).items():
+        if d is not None:
+            lines.append("- " + stats.claim(d, f"{a} reaches it in fewer env steps than {base} (Welch over the "
+                                            f"{d.n_a} and {d.n_b} seeds that reach it)", "env steps",
+                                            higher_is_better=False) + ".")
+    if se.get("sensitivity"):
+        algos = list(se["welch"])
+        lines += ["", f"The same difference (steps to reach, minus {base}'s; Welch over seeds, 95 % interval) at "
+                  "other levels and bin widths:", "",
+                  "| level | bin (env steps) | " + " | ".join(algos) + " |", "|---|---|" + "---|" * len(algos)]
+        for row in se["sensitivity"]:
+            cells = []
+            for a in algos:
+                d = row["welch"][a]
+                cells.append("–" if d is None else f"{d.diff:+,.0f} [{d.lo:,.0f}, {d.hi:,.0f}], p = {d.p:.2f}"
+                             + (" (fewer: shown)" if stats.shown(d, higher_is_better=False) else ""))
+            lines.append(f"| {100 * row['level']:.0f} % | {row['bin_steps']:,} | " + " | ".join(cells) + " |")
+    if se.get("earliest_full"):
+        lines += ["", f"With {se['earliest_full']:,} env steps before the first full-length training episode can "
+                  "end (the worlds × the time limit in steps), the bins before it hold only episodes that ended "
+                  "early, which makes fast starters look slow; a run's `eval_curve.csv` (periodic held-out "
+                  "evaluation), where there is one, has no such bias."]
     return lines + ["", "![sample efficiency](sample_efficiency.png)", ""]
 
 
@@ -206,12 +480,14 @@ def render(results: Path, data: dict, plots: dict, report_cmd: str, reference: b
         lines += table(groups) + [""]
         if task in plots:
             lines += [f"![{task}: final duration and learning curves]({plots[task]})", ""]
+        lines += claim_lines(results, data, task)
         se = (efficiency or {}).get(task)
         if se is not None:
             lines += [line.replace("(sample_efficiency.png)", f"({task}/sample_efficiency.png)")
                       for line in sample_efficiency_lines(se, groups)]
         for algo, g in groups.items():
-            line = curve_line(algo, curve(g))
+            ev_curve = eval_curve(results / task / algo / f"seed_{n}" for n in g["seeds"]) if g["seeds"] else None
+            line = eval_curve_line(algo, ev_curve) if ev_curve else curve_line(algo, curve(g))
             if line:
                 lines.append(line)
             if g["unfinished"]:
@@ -355,7 +631,9 @@ def main(argv=None) -> int:
             for a, g in groups.items():
                 if g["evals"]:
                     d = aggregate(g, "duration_s")
-                    fig[a] = {"duration": (d["mean"], *d["ci95"]), "curve": curve(g),
+                    ev_curve = eval_curve(results / task / a / f"seed_{n}" for n in g["seeds"])
+                    fig[a] = {"duration": (d["mean"], *d["ci95"]), "curve": ev_curve or curve(g),
+                              "source": "held-out evaluation" if ev_curve else "training episodes",
                               "static": STATIC.get(g["evals"][0].get("algo"))}
             if fig:
                 path = (out.parent / task / "comparison.png").resolve()

@@ -149,6 +149,9 @@ def bootstrap_diff(a, b, rng_seed: int = 0, n: int = 10000, paired: bool = False
 
 
 def _num(v: float, digits: int) -> str:
+    """`v` to `digits` significant figures; from 1,000 up with thousands separators and no exponent."""
+    if math.isfinite(v) and abs(v) >= 1000:
+        return f"{float(f'{v:.{digits}g}'):,.0f}"
     return f"{v:.{digits}g}"
 
 

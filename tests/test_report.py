@@ -167,8 +167,79 @@ def test_report_renders_the_predictor_against_its_guesses(tmp_path):
 def test_the_curve_line_skips_bins_in_which_no_training_episode_ended():
     nan = float("nan")
     assert report.curve_line("ppo", ([1, 2, 3, 4], [4.0, 5.0, 6.0, 7.0])) == (
-        "- ppo: training episode duration 4.0 s in the first 25 % of the steps → 7.0 s in the last (mean over seeds).")
+        "- ppo: training episode duration 4.0 s in the first 25 % of the steps → 7.0 s in the last (mean over seeds; "
+        "training episodes binned by the env step at which they ended).")
     line = report.curve_line("bc", ([1, 2, 3, 4], [nan, 5.0, 6.0, nan]))
     assert "5.0 s in the 25–50 % bin of the steps" in line and "→ 6.0 s in the 50–75 % bin" in line
     assert "nan" not in line
     assert report.curve_line("bc", ([1, 2], [nan, nan])) == ""
+
+
+def test_claims_are_worded_by_the_welch_interval_over_seeds(tmp_path, monkeypatch):
+    from scipy import stats as scipy_stats
+    task = "toy_vs_stalker-v0"
+    for seed, (a, b, c) in enumerate([(10.0, 5.0, 9.0), (12.0, 6.0, 14.0), (11.0, 5.5, 7.0)]):
+        write_run(tmp_path, task, "ppo", seed, a, 1.0)
+        write_run(tmp_path, task, "scripted_run_away", seed, b, 1.0)
+        write_run(tmp_path, task, "mc_control", seed, c, 1.0)
+    monkeypatch.setitem(report.CLAIMS, task, (
+        report.Claim("ppo", "scripted_run_away", "duration_s", "PPO lasts longer than run-away"),
+        report.Claim("mc_control", "scripted_run_away", "duration_s", "MC lasts longer than run-away"),
+        report.Claim("ppo", "mc_control", "duration_s", "PPO's and MC's durations", "same"),
+        report.Claim("ppo", "absent", "duration_s", "a folder that is not there is left out"),
+    ))
+    data = report.collect(tmp_path)
+    lines = report.claim_lines(tmp_path, data, task)
+    ref = scipy_stats.ttest_ind([10, 12, 11], [5, 6, 5.5], equal_var=False)
+    lo, hi = ref.confidence_interval(0.95)
+    assert lines[0] == "### Claims and their intervals"
+    body = [x for x in lines if x.startswith("- ")]
+    assert len(body) == 3
+    assert body[0].startswith(f"- PPO lasts longer than run-away (difference 5.5 s, 95 % interval [{lo:.3g}, {hi:.3g}]")
+    assert body[1].startswith("- not shown: MC lasts longer than run-away (difference 4.5 s")
+    assert body[2].startswith("- no difference shown between PPO's and MC's durations (difference 1 s")
+    assert report.main(["--results", str(tmp_path), "--no-plot"]) == 0
+    assert body[0] in (tmp_path / "README.md").read_text()
+
+
+def test_the_sample_efficiency_difference_has_its_interval_and_settings(tmp_path):
+    def episodes(algo, seed, engaged_by_bin):
+        write_run(tmp_path, "playmeow_dot-v1", algo, seed, 50.0, 1.0)
+        lines = ["episode,steps,duration_s,engaged_fraction"]
+        for k, e in enumerate(engaged_by_bin):  # one episode at the end of each 50k-step bin
+            lines.append(f"{k},{(k + 1) * 50_000},100.0,{e / 100.0}")
+        (tmp_path / "playmeow_dot-v1" / algo / f"seed_{seed}" / "episodes.csv").write_text("\n".join(lines) + "\n")
+
+    for seed, curve_ in enumerate([[10, 20, 40, 90], [10, 20, 30, 40, 90], [10, 20, 30, 90]]):
+        episodes("ppo", seed, curve_)
+    for seed, curve_ in enumerate([[90, 90], [10, 90, 90], [10, 20, 90]]):
+        episodes("bc_ppo", seed, curve_)
+    groups = report.collect(tmp_path)["playmeow_dot-v1"]
+    se = report.sample_efficiency(tmp_path, groups, "playmeow_dot-v1")
+    assert se["reach"] == {"ppo": [200_000, 250_000, 200_000], "bc_ppo": [50_000, 100_000, 150_000]}
+    d = se["welch"]["bc_ppo"]
+    assert d.diff == pytest.approx(100_000 - 650_000 / 3)
+    assert [(r["level"], r["bin_steps"]) for r in se["sensitivity"]] == [(0.9, 50_000), (0.9, 100_000),
+                                                                          (0.95, 50_000), (0.95, 100_000)]
+    assert se["sensitivity"][2]["welch"]["bc_ppo"] == d
+    text = "\n".join(report.sample_efficiency_lines(se, groups))
+    assert "bc_ppo reaches it in fewer env steps than ppo (Welch over the 3 and 3 seeds that reach it)" in text
+    assert "| 95 % | 100,000 |" in text
+
+
+def test_the_curve_comes_from_periodic_evaluation_when_every_seed_has_it(tmp_path):
+    from benchmarks.experiment.curve import CURVE_FILE
+    task = "toy_vs_stalker-v0"
+    header = "steps,episodes,wall_s,eval_s,n,duration_s\n"
+    for seed, pts in enumerate([[(100, 4.0), (200, 8.0)], [(110, 6.0), (210, 10.0)]]):
+        write_run(tmp_path, task, "ppo", seed, 10.0, 1.0)
+        rows = "".join(f"{s},1,1.0,0.1,10,{v}\n" for s, v in pts)
+        (tmp_path / task / "ppo" / f"seed_{seed}" / CURVE_FILE).write_text(header + rows)
+    dirs = [tmp_path / task / "ppo" / f"seed_{n}" for n in (0, 1)]
+    steps, m, lo, hi = report.eval_curve(dirs)
+    # seed 1 onto seed 0's steps: 6.0 at 100 (its first point, held), 6.0 + 0.9 * 4.0 = 9.6 at 200
+    assert steps == [100.0, 200.0] and m == pytest.approx([5.0, 8.8])
+    assert report.eval_curve(dirs + [tmp_path / "none"]) is None
+    assert report.main(["--results", str(tmp_path)]) == 0
+    text = (tmp_path / "README.md").read_text()
+    assert "- ppo: held-out evaluation duration 5.0 s at 100 env steps → 8.8 s at 200" in text

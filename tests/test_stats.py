@@ -99,6 +99,12 @@ def test_claim_wording():
     assert claim(up, "A is faster", higher_is_better=False).startswith("not shown: A is faster")
 
 
+def test_large_numbers_are_written_without_an_exponent():
+    d = welch([500_000.0, 650_000.0, 600_000.0], [700_000.0, 1_000_000.0, 850_000.0])
+    text = claim(d, "A is faster", unit="env steps", higher_is_better=False)
+    assert "difference -267,000 env steps" in text and "e+" not in text
+
+
 def test_doctests():
     failed, attempted = doctest.testmod(benchmarks.stats)
     assert failed == 0 and attempted > 0
