@@ -226,8 +226,8 @@ def _check_task(name: str) -> Task:
     if name not in TASKS:
         raise DemoError(f"unknown task {name!r}; known tasks: {', '.join(TASKS)}")
     if name not in demo_tasks():
-        raise DemoError(f"task {name!r} cannot be demonstrated: it needs the toy as its one learner and every cat "
-                        f"scripted; tasks that can: {', '.join(demo_tasks())}")
+        raise DemoError(f"task {name!r} cannot be demonstrated: it needs the toy as its one learner "
+                        f"and every cat scripted; tasks that can: {', '.join(demo_tasks())}")
     return get_task(name)
 
 
@@ -272,7 +272,8 @@ def _cat_policies(task: Task, config: EnvConfig) -> dict:
     pols = {}
     for agent, (name, params) in task.scripted.items():
         if name not in SCRIPTED_CATS:
-            raise DemoError(f"task {task.name}: scripted {agent}={name!r} is not one of {sorted(SCRIPTED_CATS)}")
+            raise DemoError(f"task {task.name}: scripted {agent}={name!r} is not one of "
+                            f"{sorted(SCRIPTED_CATS)}")
         pols[agent] = SCRIPTED_CATS[name](config, agent, **params)
     return pols
 
@@ -345,7 +346,8 @@ def record_demonstrations(folder, *, task: str = DEFAULT_TASK, expert: str | Non
     seeds = _check_seeds(seeds, episodes)
     if seeds is None:
         if expert is not None and episodes is None:
-            raise DemoError("an expert records a fixed set: give seeds (--seeds S ...) or episodes (--episodes N)")
+            raise DemoError("an expert records a fixed set: give seeds (--seeds S ...) or episodes "
+                            "(--episodes N)")
         if episodes is not None:
             seeds = list(range(episodes))
     if show is None:
@@ -452,8 +454,8 @@ def _seed(text: str) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
-        prog="python -m catmouse.demo", description=DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter,
-        epilog="examples:\n"
+        prog="python -m catmouse.demo", description=DESCRIPTION,
+        formatter_class=argparse.RawDescriptionHelpFormatter, epilog="examples:\n"
                "  python -m catmouse.demo --record demos/                  # a person, seeds 0, 1, 2, ...\n"
                "  python -m catmouse.demo --record demos/ --seeds 0 1 2    # a person, three sessions\n"
                "  python -m catmouse.demo --record demos/ --expert run_away --seeds 0 1 2 3  # reproducible\n"
@@ -487,7 +489,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         record_demonstrations(args.record, task=args.task, expert=args.expert, seeds=args.seeds,
                               episodes=args.episodes, name=args.name, overwrite=args.overwrite,
                               show=True if args.show else None, realtime=not args.no_realtime,
-                              max_seconds=args.max_seconds, noise=args.noise, on_session=lambda r: print(r.line(), flush=True))
+                              max_seconds=args.max_seconds, noise=args.noise,
+                              on_session=lambda r: print(r.line(), flush=True))
     except (DemoError, FileExistsError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

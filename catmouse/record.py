@@ -116,7 +116,8 @@ class SessionRecorder:
         cfg = env.config
         meta = {
             "rates": {"physics_hz": cfg.physics_hz, "control_hz": cfg.control_hz},
-            "room": {"width": cfg.room.width, "height": cfg.room.height, "furniture": furniture_json(w.shapes),
+            "room": {"width": cfg.room.width, "height": cfg.room.height,
+                     "furniture": furniture_json(w.shapes),
                      "keep_out": [list(map(list, p)) for p in cfg.room.keep_out]},
             "seed": None if seed is None else int(seed),
             "action_mode": cfg.action_mode, "toy": cfg.toy, "agents": self._agents,
@@ -132,7 +133,8 @@ class SessionRecorder:
         self.writer = SessionLogWriter(self.path, self.columns, meta, overwrite=self._overwrite,
                                        flush_every=self._flush_every)
         self._pending0 = [(w.x[i], w.y[i], w.vx[i], w.vy[i]) for i in range(len(self._agents))]
-        self._cat0 = [v for c in range(cfg.n_cats) for v in (w.tiredness[c], w.interest[c], bool(w.engaged[c]))]
+        self._cat0 = [v for c in range(cfg.n_cats)
+                      for v in (w.tiredness[c], w.interest[c], bool(w.engaged[c]))]
         self._tick = 0
         self._engaged = list(w.engaged)
         self._steps = 0
@@ -249,4 +251,5 @@ def replay_reset(log) -> dict:
     if not agents:
         raise ValueError(f"{log.path}: the sidecar has no 'agents' (not written by catmouse.record)")
     pos = {a: (float(log.columns[f"{a}_x"][0]), float(log.columns[f"{a}_y"][0])) for a in agents}
-    return {"seed": log.meta["seed"], "options": {"positions": pos, "headings": dict(log.meta.get("headings", {}))}}
+    return {"seed": log.meta["seed"], "options": {"positions": pos,
+                                                  "headings": dict(log.meta.get("headings", {}))}}

@@ -164,7 +164,8 @@ def save_episode(frames: Sequence[np.ndarray], path, fps: float = 10.0) -> Path:
         # One palette for the whole episode, from a few frames spread over it: mapping each frame
         # onto it costs ~1 ms, against ~30 ms for Pillow's per-frame median cut.
         arrs = [np.asarray(f, dtype=np.uint8) for f in frames]
-        sample = np.concatenate([arrs[i] for i in np.linspace(0, len(arrs) - 1, min(4, len(arrs))).astype(int)])
+        sample = np.concatenate([arrs[i] for i in
+                                 np.linspace(0, len(arrs) - 1, min(4, len(arrs))).astype(int)])
         palette = Image.fromarray(sample).quantize(colors=255, method=Image.Quantize.MEDIANCUT)
         imgs = [Image.fromarray(a).quantize(palette=palette, dither=Image.Dither.NONE) for a in arrs]
         imgs[0].save(tmp, save_all=True, append_images=imgs[1:], duration=int(round(1000 / fps)), loop=0)

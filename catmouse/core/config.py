@@ -56,7 +56,8 @@ class RoomConfig:
         if (not isinstance(self.random_count, tuple) or len(self.random_count) != 2
                 or not all(isinstance(c, Integral) and not isinstance(c, bool) for c in self.random_count)
                 or not 0 <= self.random_count[0] <= self.random_count[1] <= 20):
-            _fail(o, "random_count", self.random_count, "must be a (min, max) pair of integers, 0 <= min <= max <= 20")
+            _fail(o, "random_count", self.random_count, "must be a (min, max) pair of integers, 0 <= "
+                  "min <= max <= 20")
         if (not isinstance(self.random_size, tuple) or len(self.random_size) != 2
                 or not all(isinstance(c, Real) and math.isfinite(c) for c in self.random_size)
                 or not 0.3 <= self.random_size[0] <= self.random_size[1] <= min(self.width, self.height) / 2):
@@ -206,7 +207,8 @@ class RewardConfig:
         _check_real(o, "sedentary_speed", self.sedentary_speed, 0.0, 10.0)
         _check_real(o, "engaged_distance", self.engaged_distance, 0.0, 10.0)
         ad = self.appropriate_distance
-        if not (isinstance(ad, tuple) and len(ad) == 2 and all(isinstance(a, Real) for a in ad) and 0 <= ad[0] <= ad[1]):
+        if not (isinstance(ad, tuple) and len(ad) == 2 and all(isinstance(a, Real) for a in ad)
+                and 0 <= ad[0] <= ad[1]):
             _fail(o, "appropriate_distance", ad, "must be a (min, max) pair with 0 <= min <= max")
         _check_int(o, "session_target_steps", self.session_target_steps, 1)
         _check_real(o, "complete_interest", self.complete_interest, 0.0, 1.0)
@@ -231,8 +233,8 @@ class RewardConfig:
             # The authors' public code: other means, and a bump that ends the mouse's episode
             # (pair it with end_on_bump=True). Kept as a preset so the code can be reproduced.
             return cls(name="cat_and_mouse_code",
-                       cat={"alive": Gaussian(1, 1), "proximity": Gaussian(10, 3), "sedentary": Gaussian(-5, 1),
-                            "bump": Gaussian(0, 0)},
+                       cat={"alive": Gaussian(1, 1), "proximity": Gaussian(10, 3),
+                            "sedentary": Gaussian(-5, 1), "bump": Gaussian(0, 0)},
                        toy={"alive": Gaussian(1, 0.5), "proximity": Gaussian(5, 2),
                             "sedentary": Gaussian(-10, 5), "bump": Gaussian(-20, 1)})
         raise ValueError(f"rewards={name!r}: must be 'cat_and_mouse', 'playmeow', 'cat_and_mouse_code' "
@@ -353,7 +355,8 @@ class EnvConfig:
         # further than its radius plus half the thinnest obstacle (0.3 m / 2) in one physics tick.
         for name, body in (("cat_body", self.cat_body), ("toy_body", self.toy_body)):
             if body.v_max * self.dt_physics > body.radius + 0.15:
-                _fail(o, name, body, f"v_max * dt_physics exceeds radius + 0.15 m at physics_hz={self.physics_hz}")
+                _fail(o, name, body, "v_max * dt_physics exceeds radius + 0.15 m at "
+                      f"physics_hz={self.physics_hz}")
         if self.n_cats * 1.0 + 1 > self.room.width * self.room.height:
             _fail(o, "n_cats", self.n_cats, "too many cats for the room")
 
@@ -425,7 +428,8 @@ def config_from_jsonable(d: dict) -> EnvConfig:
         if isinstance(v, str):
             return v
         try:
-            return tuple(("box", s["x"], s["y"], s["w"], s["h"]) if "w" in s else ("circle", s["x"], s["y"], s["r"])
+            return tuple(("box", s["x"], s["y"], s["w"], s["h"]) if "w" in s
+                         else ("circle", s["x"], s["y"], s["r"])
                          for s in v)
         except (TypeError, KeyError):
             raise ValueError(f"{where}={v!r}: must be a layout name or a list of box/circle dicts") from None

@@ -24,5 +24,6 @@ def missing_rl(module: str, error: ModuleNotFoundError) -> ModuleNotFoundError:
     """The error for ``module`` imported without torch, torchrl or tensordict (``error``, raised by
     its module-level import of them): it names the ``rl`` extra. Raise it ``from error``."""
     missing = (error.name or "torch").partition(".")[0]
-    return ModuleNotFoundError(f"{module} needs {missing}, which the 'rl' extra installs: {install_hint('rl')}",
+    return ModuleNotFoundError(f"{module} needs {missing}, which the 'rl' extra installs: "
+                               f"{install_hint('rl')}",
                                name=error.name)

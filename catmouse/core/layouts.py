@@ -89,7 +89,8 @@ def coerce_shapes(items: Iterable) -> tuple:
             try:
                 shape = Box(*map(float, it[1:])) if it[0] == "box" else Circle(*map(float, it[1:]))
             except (TypeError, ValueError):
-                raise ValueError(f"layout[{i}]={it!r}: expected ('box', x, y, w, h) or ('circle', x, y, r)") from None
+                raise ValueError(f"layout[{i}]={it!r}: expected ('box', x, y, w, h) or "
+                                 "('circle', x, y, r)") from None
         if isinstance(shape, Box):
             vals = (shape.x, shape.y, shape.w, shape.h)
             ok = all(math.isfinite(v) for v in vals) and shape.w >= 0.3 and shape.h >= 0.3
@@ -99,8 +100,8 @@ def coerce_shapes(items: Iterable) -> tuple:
         else:
             raise ValueError(f"layout[{i}]={it!r}: not a Box, Circle or shape tuple")
         if not ok:
-            raise ValueError(f"layout[{i}]={it!r}: needs finite values, box sides >= 0.3 m, circle radius >= 0.15 m "
-                             "(thinner obstacles let fast bodies tunnel through at 50 Hz)")
+            raise ValueError(f"layout[{i}]={it!r}: needs finite values, box sides >= 0.3 m, circle "
+                             "radius >= 0.15 m (thinner obstacles let fast bodies tunnel through at 50 Hz)")
         out.append(shape)
     return tuple(out)
 
@@ -159,7 +160,8 @@ def occupancy(shapes: Sequence[Shape], width: float, height: float, inflate: flo
     if circles:
         c = np.array(circles, dtype=float)
         ddx, ddy = xs - c[:, 0, None], ys - c[:, 1, None]
-        occ |= ((ddx ** 2)[:, None, :] + (ddy ** 2)[:, :, None] <= ((c[:, 2] + inflate) ** 2)[:, None, None]).any(axis=0)
+        occ |= ((ddx ** 2)[:, None, :] + (ddy ** 2)[:, :, None]
+                <= ((c[:, 2] + inflate) ** 2)[:, None, None]).any(axis=0)
     return occ
 
 
@@ -256,5 +258,6 @@ def spawn_points(rng: np.random.Generator, width: float, height: float, radii: S
             out.append((x, y))
             break
         else:
-            raise ValueError(f"layout={layout_name!r}: no free floor to spawn {'mouse_0' if is_toy else f'cat_{i}'}")
+            raise ValueError(f"layout={layout_name!r}: no free floor to spawn "
+                             f"{'mouse_0' if is_toy else f'cat_{i}'}")
     return out

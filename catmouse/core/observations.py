@@ -263,8 +263,8 @@ def global_state_batch(st, rays: np.ndarray, p: Params) -> np.ndarray:
         out += [2.0 * st.x[:, j] / W - 1.0, 2.0 * st.y[:, j] / H - 1.0, st.vx[:, j] / vm, st.vy[:, j] / vm]
     for c in range(n):
         h = st.heading[:, c]
-        out += [np.cos(h), np.sin(h), 2.0 * st.tiredness[:, c] / p.threshold - 1.0, 2.0 * st.interest[:, c] - 1.0,
-                st.engaged[:, c].astype(np.float64)]
+        out += [np.cos(h), np.sin(h), 2.0 * st.tiredness[:, c] / p.threshold - 1.0,
+                2.0 * st.interest[:, c] - 1.0, st.engaged[:, c].astype(np.float64)]
     cols = np.stack(out, axis=1)
     return np.concatenate([cols, (rays * p.inv_diag2 - 1.0).reshape(len(cols), -1),
                            (2.0 * st.step / p.max_cycles - 1.0)[:, None]], axis=1)

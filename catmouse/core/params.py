@@ -100,10 +100,10 @@ class Params:
         draws = cat_g * n + toy_g
         room = cfg.room
         return cls(
-            config=cfg, n_cats=n, agents=cfg.agents, dt=cfg.dt, dt_physics=cfg.dt_physics, substeps=cfg.substeps,
-            width=room.width, height=room.height, diagonal=room.diagonal,
-            discrete=cfg.action_mode == "discrete", dot=cfg.toy == "dot", kinematic=cfg.obs.mode == "kinematic",
-            window=cfg.obs.window,
+            config=cfg, n_cats=n, agents=cfg.agents, dt=cfg.dt, dt_physics=cfg.dt_physics,
+            substeps=cfg.substeps, width=room.width, height=room.height, diagonal=room.diagonal,
+            discrete=cfg.action_mode == "discrete", dot=cfg.toy == "dot",
+            kinematic=cfg.obs.mode == "kinematic", window=cfg.obs.window,
             radius=tuple(b.radius for b in bodies), v_max=tuple(b.v_max for b in bodies),
             a_max=tuple(b.a_max for b in bodies), mass=tuple(b.mass for b in bodies),
             sedentary_speed=rw.sedentary_speed, proximity_cell=rw.proximity_cell,

@@ -87,7 +87,8 @@ def commands(p: Params, st: WorldState, actions: list) -> list[tuple[float, floa
     forces = []
     for i, act in enumerate(actions):
         if p.discrete:
-            st.level_x[i], st.level_y[i], tx, ty = discrete_table(p.v_max[i])[st.level_x[i], st.level_y[i], act]
+            st.level_x[i], st.level_y[i], tx, ty = (
+                discrete_table(p.v_max[i])[st.level_x[i], st.level_y[i], act])
         else:
             tx, ty = target_velocity_continuous(act[0], act[1], p.v_max[i])
         forces.append(control_force(st.vx[i], st.vy[i], tx, ty, p.dt, p.a_max[i], p.mass[i]))
@@ -277,8 +278,8 @@ def advance(st: WorldState, p: Params, samples: Sequence[float], boxes: tuple, c
     cat_terms = []
     k = len(p.cat_terms)
     for c in range(n):
-        r = cat_rules(p, st.heading[c], st.tiredness[c], st.since_engaged[c], st.interest[c], st.x[c], st.y[c],
-                      st.vx[c], st.vy[c], _level_zero(p, st, c), tx, ty)
+        r = cat_rules(p, st.heading[c], st.tiredness[c], st.since_engaged[c], st.interest[c], st.x[c],
+                      st.y[c], st.vx[c], st.vy[c], _level_zero(p, st, c), tx, ty)
         st.heading[c], st.tiredness[c], st.since_engaged[c], st.engaged[c] = (r.heading, r.tiredness,
                                                                               r.since_engaged, r.engaged)
         nearest = min(nearest, r.distance)

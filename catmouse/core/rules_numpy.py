@@ -64,9 +64,9 @@ def sedentary(speed: ArrayLike, level_zero: ArrayLike, threshold: float) -> np.n
     return (speed < threshold) | level_zero
 
 
-def cat_rules(p: Params, heading: ArrayLike, tiredness: ArrayLike, since_engaged: ArrayLike, interest: ArrayLike,
-              x: ArrayLike, y: ArrayLike, vx: ArrayLike, vy: ArrayLike, level_zero: ArrayLike, tx: ArrayLike,
-              ty: ArrayLike) -> CatStep:
+def cat_rules(p: Params, heading: ArrayLike, tiredness: ArrayLike, since_engaged: ArrayLike,
+              interest: ArrayLike, x: ArrayLike, y: ArrayLike, vx: ArrayLike, vy: ArrayLike,
+              level_zero: ArrayLike, tx: ArrayLike, ty: ArrayLike) -> CatStep:
     """:func:`catmouse.core.rules.cat_rules` for arrays of cats (see there for the rules)."""
     dx, dy = tx - x, ty - y
     dist = np.hypot(dx, dy)
@@ -115,7 +115,8 @@ def prohibited_count(x: np.ndarray, y: np.ndarray, p: Params, boxes: np.ndarray,
         count += in_polygon(x, y, poly)
     if p.dot:
         xb, yb = x[:, None], y[:, None]
-        count += ((boxes[..., 0] <= xb) & (xb <= boxes[..., 2]) & (boxes[..., 1] <= yb) & (yb <= boxes[..., 3])).sum(1)
+        count += ((boxes[..., 0] <= xb) & (xb <= boxes[..., 2])
+                  & (boxes[..., 1] <= yb) & (yb <= boxes[..., 3])).sum(1)
         count += ((xb - circles[..., 0]) ** 2 + (yb - circles[..., 1]) ** 2 <= circles[..., 2] ** 2).sum(1)
     return count
 
@@ -141,10 +142,12 @@ def advance(st, p: Params, samples: np.ndarray, boxes: np.ndarray, circles: np.n
     world's furniture (see :func:`prohibited_count`)."""
     n = p.n_cats
     tx, ty = st.x[:, n:], st.y[:, n:]
-    level_zero = (st.level_x[:, :n] == 0) & (st.level_y[:, :n] == 0) if p.discrete else np.zeros(st.heading.shape, bool)
+    level_zero = ((st.level_x[:, :n] == 0) & (st.level_y[:, :n] == 0) if p.discrete
+                  else np.zeros(st.heading.shape, bool))
     r = cat_rules(p, st.heading, st.tiredness, st.since_engaged, st.interest, st.x[:, :n], st.y[:, :n],
                   st.vx[:, :n], st.vy[:, :n], level_zero, tx, ty)
-    st.heading, st.tiredness, st.since_engaged, st.engaged = r.heading, r.tiredness, r.since_engaged, r.engaged
+    st.heading, st.tiredness, st.since_engaged, st.engaged = (r.heading, r.tiredness, r.since_engaged,
+                                                              r.engaged)
     catches = (r.caught & ~st.paw_on_toy).sum(1)
     st.paw_on_toy = r.caught
     k = len(p.cat_terms)
@@ -166,13 +169,14 @@ def advance(st, p: Params, samples: np.ndarray, boxes: np.ndarray, circles: np.n
         st.session_complete = st.session_complete | completes
         early = ((reason == 3) | (reason == 4)) & ~st.session_complete
         flags = {"engaged": any_engaged, "disengaged": ~any_engaged, "session_complete": completes,
-                 "early_end": early, "distance": p.dt * appropriate_distance(r.distance.min(1), *p.appropriate),
+                 "early_end": early,
+                 "distance": p.dt * appropriate_distance(r.distance.min(1), *p.appropriate),
                  "prohibited": st.prohibited}
     else:
         speed = np.hypot(st.vx[:, n], st.vy[:, n])
         toy_zero = (st.level_x[:, n] == 0) & (st.level_y[:, n] == 0) if p.discrete else False
-        flags = {"alive": 1, "proximity": r.near.any(1), "sedentary": sedentary(speed, toy_zero, p.sedentary_speed),
-                 "bump": st.toy_contact}
+        flags = {"alive": 1, "proximity": r.near.any(1),
+                 "sedentary": sedentary(speed, toy_zero, p.sedentary_speed), "bump": st.toy_contact}
     flags[CATCH_TERM] = catches
     toy_terms = gaussian_terms(p.toy_terms, flags, samples[:, k * n:])
     return BatchStep(cat_terms, toy_terms, reason, truncated)

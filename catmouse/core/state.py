@@ -24,7 +24,8 @@ class WorldState:
     engaged: list      # (n,) bool, engagement indicator of the last step
     since_engaged: list  # (n,) seconds since each cat was last engaged
     shapes: tuple      # furniture: Box / Circle
-    paw_on_toy: list = field(default_factory=list)  # (n,) bool: each cat's paw reached the toy at the last step (none at reset)
+    # (n,) bool: each cat's paw reached the toy at the last step (none at reset)
+    paw_on_toy: list = field(default_factory=list)
     step: int = 0      # env steps taken this episode
     engaged_steps: int = 0      # PlayMeow: steps of play counted towards completing the session
     session_complete: bool = False

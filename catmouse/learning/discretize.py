@@ -100,7 +100,8 @@ class Discretize:
         """The table index of one observation of this agent."""
         a = obs if type(obs) is np.ndarray else np.asarray(obs)
         if a.shape != self._shape:
-            raise ValueError(f"Discretize({self.agent}): observation of shape {a.shape}, expected {self._shape}")
+            raise ValueError(f"Discretize({self.agent}): observation of shape {a.shape}, expected "
+                             f"{self._shape}")
         v = a.tolist() if self._size == self._d else a[self._size - self._d:].tolist()
         if self._kin:
             return self._kinematic(v)

@@ -128,7 +128,8 @@ def read_q_tables(path) -> QTables:
     try:
         kw = discretize_kwargs(cfg)
     except (KeyError, TypeError, ValueError) as e:
-        raise ValueError(f"{path}: the discretiser's arguments are incomplete ({type(e).__name__}: {e})") from None
+        raise ValueError(f"{path}: the discretiser's arguments are incomplete "
+                         f"({type(e).__name__}: {e})") from None
     for agent, table in arrays.items():
         n = Discretize(env_config, agent, **kw).n
         if table.shape != (n, N_ACTIONS):
@@ -152,7 +153,8 @@ class QTablePolicy:
         self.disc = {a: Discretize(env_config, a, **discretize) for a in self.agents}
         for a, t in tables.items():
             if t.shape != (self.disc[a].n, N_ACTIONS):
-                raise ValueError(f"Q table for {a} has shape {t.shape}, expected {(self.disc[a].n, N_ACTIONS)}")
+                raise ValueError(f"Q table for {a} has shape {t.shape}, expected "
+                                 f"{(self.disc[a].n, N_ACTIONS)}")
         self.tables = {a: np.asarray(t).tolist() for a, t in tables.items()}
         self.eps = eval_epsilon
         self.values = ACTION_VECTORS if env_config.action_mode == "continuous" else range(N_ACTIONS)

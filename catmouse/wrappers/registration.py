@@ -43,9 +43,10 @@ def multi_learner_task(task: str, **_kwargs):
     learners = TASKS[task].learners
     raise MultiLearnerTaskError(
         f"catmouse/{task} has {len(learners)} learners ({', '.join(learners)}): it is a PettingZoo/TorchRL "
-        f"task, not a Gymnasium env (which controls one agent). Use catmouse.tasks.get_task({task!r}).make_env() "
-        f"(a PettingZoo ParallelEnv) or catmouse.torchrl.make_env({task!r}, num_envs) (TorchRL, the 'rl' extra); "
-        f"the single-learner Gymnasium ids are {', '.join(sorted(ENV_IDS))}")
+        "task, not a Gymnasium env (which controls one agent). Use "
+        f"catmouse.tasks.get_task({task!r}).make_env() (a PettingZoo ParallelEnv) or "
+        f"catmouse.torchrl.make_env({task!r}, num_envs) (TorchRL, the 'rl' extra); the single-learner "
+        f"Gymnasium ids are {', '.join(sorted(ENV_IDS))}")
 
 
 def register_envs() -> None:

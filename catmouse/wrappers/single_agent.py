@@ -67,7 +67,8 @@ def make_policy(config, agent: str, spec, params: dict | None = None):
     if params:
         raise ValueError(f"opponent_params[{agent!r}]: given for a ready policy instance")
     if not (hasattr(spec, "act") and hasattr(spec, "reset")):
-        raise ValueError(f"opponents[{agent!r}]={spec!r}: must be a behaviour name, a policy class or a policy")
+        raise ValueError(f"opponents[{agent!r}]={spec!r}: must be a behaviour name, a policy "
+                         "class or a policy")
     return spec
 
 
@@ -76,8 +77,8 @@ class SingleAgentEnv(gym.Env):
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 10}
 
-    def __init__(self, agent: str = "mouse_0", opponents: dict | None = None, opponent_params: dict | None = None,
-                 config=None, render_mode=None, **env_overrides):
+    def __init__(self, agent: str = "mouse_0", opponents: dict | None = None,
+                 opponent_params: dict | None = None, config=None, render_mode=None, **env_overrides):
         from catmouse.behaviours import ScriptedDriver
         if render_mode is not None:
             env_overrides["render_mode"] = render_mode

@@ -11,7 +11,8 @@ group ``g`` (``n_g`` agents, 1 here):
 | key | shape | dtype |
 |---|---|---|
 | ``(g, "observation")`` | ``[N, n_g, d_g]`` in [-1, 1] | float32 |
-| ``(g, "action")`` | discrete: ``[N, n_g]``, ``Categorical(9)``; continuous: ``[N, n_g, 2]`` in [-1, 1] | int64 / float32 |
+| ``(g, "action")``, discrete | ``[N, n_g]``, ``Categorical(9)`` | int64 |
+| ``(g, "action")``, continuous | ``[N, n_g, 2]`` in [-1, 1] | float32 |
 | ``(g, "reward")`` | ``[N, n_g, 1]`` | float32 |
 | ``(g, "done")``, ``(g, "terminated")``, ``(g, "truncated")`` | ``[N, n_g, 1]`` | bool |
 | ``"done"``, ``"terminated"``, ``"truncated"`` | ``[N, 1]`` | bool |
@@ -19,11 +20,11 @@ group ``g`` (``n_g`` agents, 1 here):
 
 Episodes end for all agents of a world together; TorchRL's ``_reset`` mask (``step_and_maybe_reset``,
 collectors, ``rollout``) starts new ones in the ended worlds. :meth:`CatMouseTorchEnv.pop_episodes`
-gives the figures of the episodes that ended since the last call (``catmouse.envs.batched.BatchEnv.pop_episodes``).
-Seeding: ``set_seed(s)`` (or ``seed=``) rebuilds the batch at the next reset from that seed; the
-run of a seed is deterministic (see ``catmouse.envs.batched`` for how it relates to the single env).
-:meth:`CatMouseTorchEnv.snapshot` and :meth:`~CatMouseTorchEnv.restore` save and restore the
-worlds mid-episode (the runner's checkpoints).
+gives the figures of the episodes that ended since the last call
+(``catmouse.envs.batched.BatchEnv.pop_episodes``). Seeding: ``set_seed(s)`` (or ``seed=``) rebuilds the batch
+at the next reset from that seed; the run of a seed is deterministic (see ``catmouse.envs.batched`` for how it
+relates to the single env). :meth:`CatMouseTorchEnv.snapshot` and :meth:`~CatMouseTorchEnv.restore` save and
+restore the worlds mid-episode (the runner's checkpoints).
 """
 
 from __future__ import annotations
@@ -55,8 +56,8 @@ class CatMouseTorchEnv(EnvBase):
 
     batch_locked = True
 
-    def __init__(self, task: Task | str, num_envs: int, seed: int = 0, device="cpu", state: bool | None = None,
-                 **batch_kwargs):
+    def __init__(self, task: Task | str, num_envs: int, seed: int = 0, device="cpu",
+                 state: bool | None = None, **batch_kwargs):
         task = get_task(task) if isinstance(task, str) else task
         if not isinstance(task, Task):
             raise ValueError(f"task={task!r}: must be a task name or a catmouse.tasks.Task")

@@ -17,7 +17,8 @@ from pettingzoo.utils.wrappers import BaseParallelWrapper
 from catmouse.envs.single import parallel_env
 from catmouse.core.rules import END_REASONS
 
-__all__ = ["END_REASONS", "NumericInfos", "ScriptedParallel", "numeric_info", "task_torchrl_env", "torchrl_env"]
+__all__ = ["END_REASONS", "NumericInfos", "ScriptedParallel", "numeric_info",
+           "task_torchrl_env", "torchrl_env"]
 
 
 def numeric_info(info: dict) -> dict:

@@ -34,8 +34,8 @@ class CatMouseVectorEnv(VectorEnv):
     def __init__(self, task: Task | str, num_envs: int, seed: int | None = 0, **batch_kwargs):
         task = get_task(task) if isinstance(task, str) else task
         if len(task.learners) != 1:
-            raise ValueError(f"task {task.name}: {len(task.learners)} agents learn; a Gymnasium vector env has one "
-                             "(use catmouse.torchrl.make_env for several)")
+            raise ValueError(f"task {task.name}: {len(task.learners)} agents learn; a Gymnasium "
+                             "vector env has one (use catmouse.torchrl.make_env for several)")
         self.task = task
         self.batch = BatchEnv(num_envs, seed=seed, scripted=dict(task.scripted), **task.env, **batch_kwargs)
         (self.agent,) = task.learners
@@ -55,7 +55,8 @@ class CatMouseVectorEnv(VectorEnv):
         returns ``(obs, infos)``."""
         if isinstance(seed, (list, tuple)):
             seed = seed[0]
-        obs = self.batch.reset(seed=seed if seed is not None else (self._seed if self.batch.st is None else None))
+        obs = self.batch.reset(seed=seed if seed is not None
+                               else (self._seed if self.batch.st is None else None))
         return obs[self.agent], {}
 
     def step(self, actions):
@@ -71,6 +72,7 @@ class CatMouseVectorEnv(VectorEnv):
         return out, rewards[self.agent].astype(np.float32), terminated, truncated, infos
 
 
-def make_vector_env(task: Task | str, num_envs: int, seed: int | None = 0, **batch_kwargs) -> CatMouseVectorEnv:
+def make_vector_env(task: Task | str, num_envs: int,
+                    seed: int | None = 0, **batch_kwargs) -> CatMouseVectorEnv:
     """A Gymnasium vector env of a one-learner task on `num_envs` batched worlds."""
     return CatMouseVectorEnv(task, num_envs, seed=seed, **batch_kwargs)
