@@ -42,9 +42,9 @@ from catmouse.turret.safety import CatFix, SafetyConfig, SafetyDecision, SafetyL
 
 __all__ = [
     "Arena", "BackendError", "Calibration", "CalibrationError", "CatFix", "FakeClock", "FitReport",
-    "GpiozeroBackend", "LearnedToy", "PigpioBackend", "RealClock", "RoomTransform", "SafetyConfig", "SafetyDecision",
-    "SafetyLayer", "ScriptedDot", "SerialBackend", "ServoBackend", "ServoKitBackend", "ServoMap",
-    "SessionBudget", "SimulatedServos", "TurretObservation", "TurretPose", "TurretRuntime", "Unreachable",
-    "aim", "fit_calibration", "fit_room_transform", "floor_hit", "load_calibration", "load_policy",
-    "save_calibration", "simulated_calibration",
+    "GpiozeroBackend", "LearnedToy", "PigpioBackend", "RealClock", "RoomTransform", "SafetyConfig",
+    "SafetyDecision", "SafetyLayer", "ScriptedDot", "SerialBackend", "ServoBackend", "ServoKitBackend",
+    "ServoMap", "SessionBudget", "SimulatedServos", "TurretObservation", "TurretPose", "TurretRuntime",
+    "Unreachable", "aim", "fit_calibration", "fit_room_transform", "floor_hit", "load_calibration",
+    "load_policy", "save_calibration", "simulated_calibration",
 ]

@@ -24,7 +24,8 @@ Serve the web console (live map, start/stop, emergency stop, calibration by clic
 catmouse.turret.console) with the same options as ``run``, plus ``--host``, ``--port``, ``--token``
 and ``--calibration-out``::
 
-    python -m catmouse.turret console --policy scripted:run_away --backend sim --cat-source sim --log runs/turret
+    python -m catmouse.turret console --policy scripted:run_away --backend sim --cat-source sim \\
+        --log runs/turret
 
 Fit a calibration from measured pairs (a CSV with columns ``pan,tilt,x,y``: the servo angles at
 which the dot sat on a floor mark, and the mark's room coordinates)::
@@ -96,8 +97,9 @@ def _make_source(spec: str, args, cal, cat_ids):
     kind, _, rest = spec.partition(":")
     if kind == "sim" and not rest:
         from catmouse.turret.sim_source import make_sim_source
-        return make_sim_source(args.hz, arena=(cal.arena.width, cal.arena.height), prohibited=cal.arena.prohibited,
-                               seed=args.seed, n_cats=len(cat_ids), cat=args.sim_cat, layout=args.sim_layout,
+        return make_sim_source(args.hz, arena=(cal.arena.width, cal.arena.height),
+                               prohibited=cal.arena.prohibited, seed=args.seed, n_cats=len(cat_ids),
+                               cat=args.sim_cat, layout=args.sim_layout,
                                max_seconds=(args.duration or 3600.0) + 10)
     if kind == "replay" and rest:
         from catmouse.turret.sources import ReplaySource
@@ -181,7 +183,8 @@ def _service(args, cal, initial, *, keys: bool, static: dict | None = None, name
                               duration=None if mode == "aim" else args.duration, on_tick=on_tick,
                               require_fit=mode == "play")
 
-    return TurretService(make_runtime, cal, initial, getattr(args, "calibration_out", "turret_calibration.json"),
+    return TurretService(make_runtime, cal, initial,
+                         getattr(args, "calibration_out", "turret_calibration.json"),
                          max_residual_m=args.max_residual, clock=parts[2].now, static=static)
 
 
@@ -190,7 +193,8 @@ def cmd_run(args) -> int:
     cal.require_fitted(args.max_residual)
     if args.fast:
         if args.backend != "sim" or not (args.cat_source == "sim" or args.cat_source.startswith("replay:")):
-            raise ValueError("--fast runs in simulated time: it needs --backend sim and a sim or replay: cat source")
+            raise ValueError("--fast runs in simulated time: it needs --backend sim and a sim or "
+                             "replay: cat source")
         if args.duration is None:
             raise ValueError("--fast needs --duration")
     service = _service(args, cal, cal, keys=not args.fast)
@@ -211,12 +215,14 @@ def cmd_console(args) -> int:
     from catmouse.turret.service import AIM_HOLD_S
 
     cal = initial = _calibration(args)
-    load_policy(args.policy, rng=np.random.default_rng(args.seed), dot_speed=args.dot_speed)  # fail now, not at Start
+    # fail now, not at Start
+    load_policy(args.policy, rng=np.random.default_rng(args.seed), dot_speed=args.dot_speed)
     w, h = cal.arena.width, cal.arena.height
     static = {"arena": [w, h], "prohibited": [[list(p) for p in poly] for poly in cal.arena.prohibited],
-              "turret": [cal.pose.x, cal.pose.y], "hz": args.hz, "cats": [f"cat_{i}" for i in range(args.cats)],
-              "policy": args.policy, "backend": args.backend, "cat_source": args.cat_source,
-              "duration": args.duration, "calibration_out": args.calibration_out, "aim_hold_s": AIM_HOLD_S}
+              "turret": [cal.pose.x, cal.pose.y], "hz": args.hz,
+              "cats": [f"cat_{i}" for i in range(args.cats)], "policy": args.policy, "backend": args.backend,
+              "cat_source": args.cat_source, "duration": args.duration,
+              "calibration_out": args.calibration_out, "aim_hold_s": AIM_HOLD_S}
     service = _service(args, cal, initial, keys=False, static=static,
                        name=args.name or time.strftime("console_%Y%m%d-%H%M%S"))
     web = WebProcess(service, args.host, args.port, args.token)
@@ -245,8 +251,8 @@ def cmd_console(args) -> int:
         for s, h in old.items():
             signal.signal(s, h)
     if lost:
-        print(f"error: the console's web process ended (exit code {web.exitcode}); the session ended: laser off, "
-              "servos home", file=sys.stderr)
+        print(f"error: the console's web process ended (exit code {web.exitcode}); the session "
+              "ended: laser off, servos home", file=sys.stderr)
         return 1
     print("console stopped: laser off, servos home", file=sys.stderr)
     return 0
@@ -264,7 +270,8 @@ def cmd_calibrate(args) -> int:
     except ValueError as e:
         raise CalibrationError(f"{args.pairs}: {e}") from None
     try:
-        cal = fit_calibration(angles, points, initial, level=args.quick, max_floor_error_m=args.max_floor_error)
+        cal = fit_calibration(angles, points, initial, level=args.quick,
+                              max_floor_error_m=args.max_floor_error)
     except CalibrationError as e:
         raise CalibrationError(f"{args.pairs}: no calibration written: {e}") from None
     save_calibration(cal, args.out)
@@ -347,16 +354,20 @@ def _backend_args(r: argparse.ArgumentParser) -> None:
                    help="servokit: PCA9685 channel of the tilt servo (default: %(default)s)")
     g.add_argument("--laser-channel", type=int, default=2,
                    help="servokit: PCA9685 channel switching the laser (default: %(default)s)")
-    g.add_argument("--i2c-address", default="0x40", help="servokit: the PCA9685's I2C address (default: %(default)s)")
+    g.add_argument("--i2c-address", default="0x40", help="servokit: the PCA9685's I2C address "
+                   "(default: %(default)s)")
     g.add_argument("--pan-pin", type=int, default=17,
                    help="pigpio/gpiozero: BCM GPIO of the pan servo (default: %(default)s)")
     g.add_argument("--tilt-pin", type=int, default=18,
                    help="pigpio/gpiozero: BCM GPIO of the tilt servo (default: %(default)s)")
     g.add_argument("--laser-pin", type=int, default=27,
                    help="pigpio/gpiozero: BCM GPIO switching the laser (default: %(default)s)")
-    g.add_argument("--pigpio-host", default="localhost", help="pigpio: the pigpiod host (default: %(default)s)")
-    g.add_argument("--pigpio-port", type=int, default=8888, help="pigpio: the pigpiod port (default: %(default)s)")
-    g.add_argument("--serial-port", default="/dev/ttyUSB0", help="serial: the ESP32's device (default: %(default)s)")
+    g.add_argument("--pigpio-host", default="localhost", help="pigpio: the pigpiod host "
+                   "(default: %(default)s)")
+    g.add_argument("--pigpio-port", type=int, default=8888, help="pigpio: the pigpiod port "
+                   "(default: %(default)s)")
+    g.add_argument("--serial-port", default="/dev/ttyUSB0", help="serial: the ESP32's device "
+                   "(default: %(default)s)")
     g.add_argument("--baud", type=int, default=115200, help="serial: baud rate (default: %(default)s)")
 
 
@@ -368,21 +379,24 @@ def _session_args(r: argparse.ArgumentParser, console: bool) -> None:
     r.add_argument("--backend", required=True, choices=sorted(BACKENDS), help="(required) the servo driver: "
                    "sim (simulated servos), servokit (PCA9685), pigpio, gpiozero, serial (ESP32)")
     r.add_argument("--cat-source", required=True, help="(required) where the cats' positions come from: sim "
-                   "(the simulator, --sim-cat), replay:FILE (a session log), udp:PORT (JSON datagrams), vive:PORT")
+                   "(the simulator, --sim-cat), replay:FILE (a session log), udp:PORT (JSON "
+                   "datagrams), vive:PORT")
     r.add_argument("--hz", type=float, default=50.0, help="control loop rate (Hz) (default: %(default)s)")
-    r.add_argument("--duration", type=float, default=None, help="session length in seconds (default: until stopped)")
+    r.add_argument("--duration", type=float, default=None, help="session length in seconds (default: "
+                   "until stopped)")
     r.add_argument("--log", default=None, help="directory for the session logs (default: none written)")
-    r.add_argument("--name", default=None, help="session log name (default: turret_<date-time>; the console's "
-                   "sessions are <name>_play1, <name>_aim1, ...)")
-    r.add_argument("--calibration", default=None, help="the calibration JSON (the console's fits start from it; "
-                   "default: the simulated turret's with --backend sim, else required)")
+    r.add_argument("--name", default=None, help="session log name (default: turret_<date-time>; "
+                   "the console's sessions are <name>_play1, <name>_aim1, ...)")
+    r.add_argument("--calibration", default=None, help="the calibration JSON (the console's fits "
+                   "start from it; default: the simulated turret's with --backend sim, else required)")
     r.add_argument("--max-residual", type=float, default=0.05,
                    help="refuse a calibration worse than this (m) (default: %(default)s)")
     r.add_argument("--safety", default=None, help="JSON file overriding SafetyConfig fields (default: none, "
                    "SafetyConfig's defaults)")
     r.add_argument("--state", default=None, help="session-budget state file (rest enforcement across runs; "
                    "default: none with --backend sim, else $XDG_STATE_HOME/catmouse/turret_session.json)")
-    r.add_argument("--cats", type=int, default=1, help="number of cats tracked, cat_0 ... (default: %(default)s)")
+    r.add_argument("--cats", type=int, default=1, help="number of cats tracked, cat_0 ... "
+                   "(default: %(default)s)")
     r.add_argument("--seed", type=int, default=0,
                    help="seed of the policy's and the simulated cat's draws (default: %(default)s)")
     r.add_argument("--dot-speed", type=float, default=4.0,
@@ -390,10 +404,11 @@ def _session_args(r: argparse.ArgumentParser, console: bool) -> None:
     if not console:
         r.add_argument("--fast", action="store_true", help="simulated time (sim backend, sim/replay source; "
                        "default: real time)")
-    r.add_argument("--rt-priority", type=int, default=None, help="run the loop under SCHED_FIFO at this priority "
-                   "(1-99, needs root/CAP_SYS_NICE) for less jitter (default: normal scheduling)")
-    r.add_argument("--sim-cat", default="stalker", help="the scripted cat of --cat-source sim (stalker, chaser, "
-                   "playmeow, greedy)" + " (default: %(default)s)")
+    r.add_argument("--rt-priority", type=int, default=None, help="run the loop under SCHED_FIFO at "
+                   "this priority (1-99, needs root/CAP_SYS_NICE) for less jitter (default: "
+                   "normal scheduling)")
+    r.add_argument("--sim-cat", default="stalker", help="the scripted cat of --cat-source sim "
+                   "(stalker, chaser, playmeow, greedy)" + " (default: %(default)s)")
     r.add_argument("--sim-layout", default="empty", choices=("empty", "living_room"),
                    help="the simulated room's furniture for --cat-source sim (the cat walks around it; the "
                    "turret knows none): living_room is the room the playmeow_dot-v1 dots trained in "
@@ -413,7 +428,8 @@ def build_parser() -> argparse.ArgumentParser:
     r = sub.add_parser("run", help="run a turret session")
     _session_args(r, console=False)
     r.set_defaults(func=cmd_run)
-    w = sub.add_parser("console", help="serve the web console: live map, start/stop, e-stop, calibration by clicks")
+    w = sub.add_parser("console", help="serve the web console: live map, start/stop, e-stop, "
+                       "calibration by clicks")
     _session_args(w, console=True)
     w.add_argument("--host", default="127.0.0.1", help="address to bind (default loopback; plain HTTP: bind "
                    "another only on a trusted network)")
@@ -437,7 +453,8 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--pan", type=float, required=True)
     a.add_argument("--tilt", type=float, required=True)
     a.add_argument("--laser", action="store_true", help="switch the laser on while holding (never at people)")
-    a.add_argument("--hold", type=float, default=10.0, help="seconds to hold (at most 30), then laser off and home")
+    a.add_argument("--hold", type=float, default=10.0, help="seconds to hold (at most 30), then "
+                   "laser off and home")
     a.add_argument("--calibration", default=None, help="to print where the dot should land")
     _backend_args(a)
     a.set_defaults(func=cmd_aim)

@@ -56,7 +56,8 @@ class BackendError(RuntimeError):
     """A backend that cannot run here: its library or its device is missing."""
 
 
-def pulse_width_us(angle: float, actuation_range: float = 180.0, min_us: float = 500.0, max_us: float = 2500.0) -> float:
+def pulse_width_us(angle: float, actuation_range: float = 180.0, min_us: float = 500.0,
+                   max_us: float = 2500.0) -> float:
     """The pulse width (µs) for a servo angle, linear over the actuation range."""
     return min_us + (max_us - min_us) * angle / actuation_range
 
@@ -128,7 +129,8 @@ class ServoBackend:
         if not (isinstance(actuation_range, (int, float)) and 0 < actuation_range <= 270):
             raise ValueError(f"actuation_range must be in (0, 270] deg, got {actuation_range!r}")
         if not (500 <= min_us < max_us <= 2500):
-            raise ValueError(f"pulse range must satisfy 500 <= min_us < max_us <= 2500, got {min_us!r}, {max_us!r}")
+            raise ValueError("pulse range must satisfy 500 <= min_us < max_us <= 2500, got "
+                             f"{min_us!r}, {max_us!r}")
         self.actuation_range = float(actuation_range)
         self.min_us, self.max_us = float(min_us), float(max_us)
         self.home_angles = self._check(*home)
@@ -266,7 +268,8 @@ class SimulatedServos(ServoBackend):
                  actuation_range: float = 180.0) -> None:
         super().__init__(home, actuation_range)
         if not (speed_dps > 0 and deadband >= 0 and update_hz > 0):
-            raise ValueError(f"SimulatedServos: bad speed/deadband/update rate {speed_dps!r}, {deadband!r}, {update_hz!r}")
+            raise ValueError(f"SimulatedServos: bad speed/deadband/update rate {speed_dps!r}, {deadband!r}, "
+                             f"{update_hz!r}")
         self.clock = clock
         self.speed_dps, self.deadband, self.period = float(speed_dps), float(deadband), 1.0 / update_hz
         self._pos = list(self.home_angles)
@@ -329,35 +332,40 @@ class ServoKitBackend(ServoBackend):
         super().__init__(home, actuation_range, min_us, max_us)
         chans = [c for c in (pan_channel, tilt_channel, laser_channel) if c is not None]
         if len(set(chans)) != len(chans) or not all(isinstance(c, int) and 0 <= c < channels for c in chans):
-            raise ValueError(f"servokit: channels must be distinct integers in 0..{channels - 1}, got {chans!r}")
+            raise ValueError(f"servokit: channels must be distinct integers in 0..{channels - 1}, "
+                             f"got {chans!r}")
         if laser_channel is None and laser_switch is None:
             raise ValueError("servokit: give laser_channel or laser_switch: the laser must be switchable")
         if kit is None:
             try:
                 from adafruit_servokit import ServoKit
             except ImportError as e:
-                raise BackendError(f"servokit: adafruit-circuitpython-servokit is not installed ({e}); {_INSTALL}") from None
+                raise BackendError("servokit: adafruit-circuitpython-servokit is not installed "
+                                   f"({e}); {_INSTALL}") from None
             except Exception as e:  # `import board` raises on unknown platforms
-                raise BackendError(f"servokit: the board library cannot run on this machine ({type(e).__name__}: {e})") from None
+                raise BackendError("servokit: the board library cannot run on this machine "
+                                   f"({type(e).__name__}: {e})") from None
             try:
                 kit = ServoKit(channels=channels, address=address)
             except (AttributeError, NotImplementedError, RuntimeError, OSError, ValueError) as e:
                 raise BackendError(
-                    f"servokit: no PCA9685 board found: ServoKit(channels={channels}, address={address:#x}) failed "
-                    f"with {type(e).__name__}: {e}. Run on a Raspberry Pi (or other Blinka board) with I2C enabled "
-                    "(sudo raspi-config -> Interface Options -> I2C) and the board wired to SDA/SCL; "
-                    "check it with `i2cdetect -y 1`.") from None
+                    f"servokit: no PCA9685 board found: ServoKit(channels={channels}, "
+                    f"address={address:#x}) failed with {type(e).__name__}: {e}. Run on a Raspberry Pi (or "
+                    "other Blinka board) with I2C enabled (sudo raspi-config -> Interface Options -> I2C) "
+                    "and the board wired to SDA/SCL; check it with `i2cdetect -y 1`.") from None
         self.kit = kit
         self.pan_channel, self.tilt_channel, self.laser_channel = pan_channel, tilt_channel, laser_channel
         for ch in (pan_channel, tilt_channel):
             kit.servo[ch].set_pulse_width_range(int(min_us), int(max_us))
-            kit.servo[ch].actuation_range = int(actuation_range) if float(actuation_range).is_integer() else actuation_range
+            kit.servo[ch].actuation_range = (int(actuation_range) if float(actuation_range).is_integer()
+                                             else actuation_range)
         self._laser_switch = laser_switch
         self._laser_pwm = None
         if laser_switch is None:
             pca = getattr(kit, "_pca", None)  # ServoKit exposes no public handle on its PCA9685
             if pca is None:
-                raise BackendError("servokit: this ServoKit has no PCA9685 handle for the laser channel; pass laser_switch")
+                raise BackendError("servokit: this ServoKit has no PCA9685 handle for the laser channel; "
+                                   "pass laser_switch")
             self._laser_pwm = pca.channels[laser_channel]
         self._write_laser(False)
 
@@ -389,9 +397,10 @@ class PigpioBackend(ServoBackend):
 
     name = "pigpio"
 
-    def __init__(self, pan_gpio: int = 17, tilt_gpio: int = 18, laser_gpio: int = 27, *, host: str = "localhost",
-                 port: int = 8888, pi: Any = None, home: tuple[float, float] = (90.0, 80.0),
-                 actuation_range: float = 180.0, min_us: float = 500.0, max_us: float = 2500.0) -> None:
+    def __init__(self, pan_gpio: int = 17, tilt_gpio: int = 18, laser_gpio: int = 27, *,
+                 host: str = "localhost", port: int = 8888, pi: Any = None,
+                 home: tuple[float, float] = (90.0, 80.0), actuation_range: float = 180.0,
+                 min_us: float = 500.0, max_us: float = 2500.0) -> None:
         super().__init__(home, actuation_range, min_us, max_us)
         pins = (pan_gpio, tilt_gpio, laser_gpio)
         if len(set(pins)) != 3 or not all(isinstance(p, int) and 0 <= p <= 53 for p in pins):
@@ -458,7 +467,8 @@ class GpiozeroBackend(ServoBackend):
         made = []
         try:
             kw = dict(min_angle=0, max_angle=actuation_range, min_pulse_width=min_us / 1e6,
-                      max_pulse_width=max_us / 1e6, frame_width=0.02, initial_angle=None, pin_factory=pin_factory)
+                      max_pulse_width=max_us / 1e6, frame_width=0.02, initial_angle=None,
+                      pin_factory=pin_factory)
             self._laser = DigitalOutputDevice(laser_pin, initial_value=False, pin_factory=pin_factory)
             made.append(self._laser)
             self._pan = AngularServo(pan_pin, **kw)
@@ -469,8 +479,9 @@ class GpiozeroBackend(ServoBackend):
             for dev in made:
                 dev.close()
             raise BackendError(
-                f"gpiozero: cannot open GPIO pins {pins} ({type(e).__name__}: {e}). On a Raspberry Pi install a pin "
-                "library (lgpio or pigpio); elsewhere set GPIOZERO_PIN_FACTORY=mock to simulate.") from None
+                f"gpiozero: cannot open GPIO pins {pins} ({type(e).__name__}: {e}). On a Raspberry Pi "
+                "install a pin library (lgpio or pigpio); elsewhere set "
+                "GPIOZERO_PIN_FACTORY=mock to simulate.") from None
 
     def _write_angles(self, pan: float, tilt: float) -> None:
         self._pan.angle = pan
@@ -501,8 +512,8 @@ class SerialBackend(ServoBackend):
 
     name = "serial"
 
-    def __init__(self, port: Any = "/dev/ttyUSB0", baudrate: int = 115200, *, home: tuple[float, float] = (90.0, 80.0),
-                 actuation_range: float = 180.0) -> None:
+    def __init__(self, port: Any = "/dev/ttyUSB0", baudrate: int = 115200, *,
+                 home: tuple[float, float] = (90.0, 80.0), actuation_range: float = 180.0) -> None:
         super().__init__(home, actuation_range)
         if isinstance(port, str):
             try:
@@ -513,7 +524,8 @@ class SerialBackend(ServoBackend):
                 port = serial.serial_for_url(port, baudrate=baudrate, timeout=0, write_timeout=0.05)
             except (serial.SerialException, ValueError, OSError) as e:
                 raise BackendError(f"serial: cannot open {port!r} ({e}); check the cable and the port name "
-                                   "(ls /dev/ttyUSB* /dev/ttyACM*) and that your user is in the dialout group") from None
+                                   "(ls /dev/ttyUSB* /dev/ttyACM*) and that your user is in the "
+                                   "dialout group") from None
         self.ser = port
         self._seq = 0
         self._decoder = protocol.FrameDecoder()

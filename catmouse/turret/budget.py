@@ -27,8 +27,9 @@ class SessionBudget:
     measure the time between runs.
     """
 
-    def __init__(self, limit_s: float = 1200.0, rest_s: float = 600.0, state_path: str | os.PathLike | None = None,
-                 wall_clock: Callable[[], float] = time.time, save_every_s: float = 5.0) -> None:
+    def __init__(self, limit_s: float = 1200.0, rest_s: float = 600.0,
+                 state_path: str | os.PathLike | None = None, wall_clock: Callable[[], float] = time.time,
+                 save_every_s: float = 5.0) -> None:
         self.limit_s, self.rest_s = float(limit_s), float(rest_s)
         self.state_path = None if state_path is None else Path(state_path)
         self.wall_clock = wall_clock
@@ -50,7 +51,8 @@ class SessionBudget:
                 else:
                     self.active_s = float(st.get("active_s", 0.0))
             except (ValueError, KeyError, TypeError, OSError) as e:
-                raise ValueError(f"session state file {self.state_path} is unreadable ({e}); delete it to start afresh") from None
+                raise ValueError(f"session state file {self.state_path} is unreadable ({e}); delete it "
+                                 "to start afresh") from None
 
     @property
     def resting(self) -> bool:

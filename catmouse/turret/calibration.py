@@ -45,7 +45,8 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from catmouse.turret.geometry import ServoMap, TurretPose, Unreachable, aim, aim_many, floor_hit, floor_hit_many
+from catmouse.turret.geometry import (ServoMap, TurretPose, Unreachable, aim, aim_many, floor_hit,
+                                      floor_hit_many)
 
 __all__ = [
     "CALIBRATION_SCHEMA_VERSION",
@@ -123,7 +124,8 @@ class Arena:
             try:
                 pts = tuple((float(p[0]), float(p[1])) for p in poly)
             except (TypeError, ValueError, IndexError):
-                raise CalibrationError(f"Arena.prohibited[{i}] must be a list of [x, y] vertices, got {poly!r}") from None
+                raise CalibrationError(f"Arena.prohibited[{i}] must be a list of [x, y] "
+                                       f"vertices, got {poly!r}") from None
             if len(pts) < 3 or not all(math.isfinite(c) for p in pts for c in p):
                 raise CalibrationError(f"Arena.prohibited[{i}] needs >= 3 finite vertices, got {poly!r}")
             area2 = sum(pts[k][0] * pts[k - 1][1] - pts[k - 1][0] * pts[k][1] for k in range(len(pts)))
@@ -259,14 +261,16 @@ class Calibration:
             ok &= (sp >= s.pan_min) & (sp <= s.pan_max) & (st >= s.tilt_min) & (st <= s.tilt_max)
         return sp, st, ok
 
-    def require_fitted(self, max_residual_m: float = 0.05, max_floor_error_m: float = MAX_FLOOR_ERROR_M) -> None:
+    def require_fitted(self, max_residual_m: float = 0.05,
+                       max_floor_error_m: float = MAX_FLOOR_ERROR_M) -> None:
         """Raise :class:`CalibrationError` unless the calibration was fitted well enough to run:
         fitted, its floor residual within ``max_residual_m``, and its promised worst floor error
         recorded and within ``max_floor_error_m``. A fit that recorded no floor error (a file
         from an older version, or a hand-written one) is refused; ``method == "simulated"``, the
         simulator's own exact calibration, is exempt."""
         if self.fit is None:
-            raise CalibrationError("turret is uncalibrated: fit a calibration first (python -m catmouse.turret calibrate)")
+            raise CalibrationError("turret is uncalibrated: fit a calibration first (python -m "
+                                   "catmouse.turret calibrate)")
         if not self.fit.rms_m <= max_residual_m:
             raise CalibrationError(
                 f"calibration residual {self.fit.rms_m:.3f} m exceeds the {max_residual_m:.3f} m threshold: "
@@ -275,11 +279,12 @@ class Calibration:
         if err is None and self.fit.method != "simulated":
             raise CalibrationError(
                 "the calibration records no promised floor error (fitted by an older version): refit it "
-                "from its pairs (python -m catmouse.turret calibrate PAIRS.csv --initial GUESS.json --out CAL.json)")
+                "from its pairs (python -m catmouse.turret calibrate PAIRS.csv --initial GUESS.json "
+                "--out CAL.json)")
         if err is not None and not err <= max_floor_error_m:
             raise CalibrationError(
-                f"calibration promises a worst floor error of {err:.3f} m, above the {max_floor_error_m:.3f} m "
-                "limit: add marks spread over the arena and refit")
+                f"calibration promises a worst floor error of {err:.3f} m, above the "
+                f"{max_floor_error_m:.3f} m limit: add marks spread over the arena and refit")
 
     # -- JSON ---------------------------------------------------------------------------------
     def to_dict(self) -> dict:
@@ -303,7 +308,8 @@ class Calibration:
             raise CalibrationError(f"{where}: 'kind' must be {_KIND!r}, got {d.get('kind')!r}")
         if d.get("schema_version") != CALIBRATION_SCHEMA_VERSION:
             raise CalibrationError(
-                f"{where}: schema_version is {d.get('schema_version')!r}, expected {CALIBRATION_SCHEMA_VERSION}")
+                f"{where}: schema_version is {d.get('schema_version')!r}, expected "
+                f"{CALIBRATION_SCHEMA_VERSION}")
 
         def sub(key: str, klass, required: bool = True):
             v = d.get(key)
@@ -398,7 +404,8 @@ def _check_marks(points: np.ndarray, arena: Arena) -> None:
     if close.size:
         a, b = int(i[close[0]]), int(j[close[0]])
         raise CalibrationError(
-            f"pairs {a + 1} and {b + 1} are the same mark ({d[a, b]:.3f} m apart): each pair needs its own mark")
+            f"pairs {a + 1} and {b + 1} are the same mark ({d[a, b]:.3f} m apart): each pair "
+            "needs its own mark")
     centred = points - points.mean(0)
     axes = np.linalg.svd(centred, full_matrices=False)[2]
     along, across = np.ptp(centred @ axes[0]), np.ptp(centred @ axes[1])
@@ -406,8 +413,8 @@ def _check_marks(points: np.ndarray, arena: Arena) -> None:
     if along < need:
         sx, sy = np.ptp(points, axis=0)
         raise CalibrationError(
-            f"the marks span only {sx:.2f} m × {sy:.2f} m of a {arena.width:.1f} × {arena.height:.1f} m arena: "
-            f"spread them over it (the farthest at least {need:.2f} m apart)")
+            f"the marks span only {sx:.2f} m × {sy:.2f} m of a {arena.width:.1f} × "
+            f"{arena.height:.1f} m arena: spread them over it (the farthest at least {need:.2f} m apart)")
     if across < MIN_MARK_WIDTH_FRACTION * along:
         off = float(np.abs(centred @ axes[1]).max())
         raise CalibrationError(
@@ -415,7 +422,8 @@ def _check_marks(points: np.ndarray, arena: Arena) -> None:
             "add marks off that line")
 
 
-def _residual_report(cal: Calibration, angles: np.ndarray, points: np.ndarray, method: str, **extra) -> FitReport:
+def _residual_report(cal: Calibration, angles: np.ndarray, points: np.ndarray,
+                     method: str, **extra) -> FitReport:
     pan, dep, ok = aim_many(cal.pose, points)
     sp, st = cal.servos.to_servo_many(pan, dep)
     da = np.stack([(sp - angles[:, 0] + 180.0) % 360.0 - 180.0, st - angles[:, 1]], 1)
@@ -592,22 +600,25 @@ def fit_calibration(
     cond = math.inf if not sv[-1] > 0 or not np.all(norms > 0) else float(sv[0] / sv[-1])
     if not cond <= MAX_CONDITION_NUMBER:
         weak = [model.names[k] for k in np.argsort(-np.abs(vt[-1]))[:2]]
-        misfit = (f"; the pairs also fit badly (residual σ {sigma_res:.2f}°): check them and the initial guess"
+        misfit = (f"; the pairs also fit badly (residual σ {sigma_res:.2f}°): check them and the "
+                  "initial guess"
                   if sigma_res > 2.0 * sigma_floor else "")
         raise CalibrationError(
-            f"ill-conditioned fit (condition number {cond:.3g} > {MAX_CONDITION_NUMBER:.0e}): the marks do not "
-            f"pin down {weak[0]} and {weak[1]}; spread them over the arena{misfit}")
+            f"ill-conditioned fit (condition number {cond:.3g} > {MAX_CONDITION_NUMBER:.0e}): the "
+            f"marks do not pin down {weak[0]} and {weak[1]}; spread them over the arena{misfit}")
 
     # ALGO LOGIC: parameter covariance sigma^2 (J^T J)^-1, through floor_hit to the arena
     inv_scaled = (vt.T / sv**2) @ vt
     cov = sigma**2 * inv_scaled / np.outer(norms, norms)
     pose, servos = model.unpack(v)
-    cal = replace(initial, pose=replace(pose, yaw=(pose.yaw + 180.0) % 360.0 - 180.0), servos=servos, fit=None)
+    cal = replace(initial, pose=replace(pose, yaw=(pose.yaw + 180.0) % 360.0 - 180.0),
+                  servos=servos, fit=None)
     err, at = _promised_floor_error(cal, model, v, cov)
     if not err <= limit:
         raise CalibrationError(
-            f"worst floor error over the arena {err:.3f} m > {limit:.3f} m limit (at ({at[0]:.2f}, {at[1]:.2f}) m, "
-            f"for {sigma:.2f}° of angle noise): add marks near there, or re-measure if the residual is large")
+            f"worst floor error over the arena {err:.3f} m > {limit:.3f} m limit (at ({at[0]:.2f}, "
+            f"{at[1]:.2f}) m, for {sigma:.2f}° of angle noise): add marks near there, or re-measure if the "
+            "residual is large")
     report = _residual_report(cal, a, p, "quick4" if level else "full",
                               floor_error_m=err, floor_error_at=at, sigma_deg=sigma)
     return replace(cal, fit=report)
@@ -622,7 +633,8 @@ def fit_room_transform(steamvr_xyz: Sequence[Sequence[float]], room_xy: Sequence
     v = np.asarray(steamvr_xyz, dtype=np.float64)
     r = np.asarray(room_xy, dtype=np.float64)
     if v.ndim != 2 or v.shape[1] != 3 or r.shape != (v.shape[0], 2) or v.shape[0] < 2:
-        raise CalibrationError(f"need >= 2 pairs of SteamVR (x, y, z) and room (x, y), got {v.shape} and {r.shape}")
+        raise CalibrationError(f"need >= 2 pairs of SteamVR (x, y, z) and room (x, y), got {v.shape} "
+                               f"and {r.shape}")
     if not (np.isfinite(v).all() and np.isfinite(r).all()):
         raise CalibrationError("room transform samples must be finite")
     uv = np.stack([v[:, 0], -v[:, 2]], 1)

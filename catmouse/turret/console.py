@@ -50,8 +50,9 @@ from pathlib import Path
 
 from catmouse.turret.service import AIM_HOLD_S, MAX_MESSAGE, SLOW_OPS, ConsoleConflict, pairs_csv_path
 
-__all__ = ["AIM_HOLD_S", "BODY_LIMIT", "MAX_EVENT_STREAMS", "ConsoleConflict", "Guard", "Refusals", "ServiceClient",
-           "ServiceUnavailable", "WebProcess", "connect", "is_loopback", "make_app", "new_token", "pairs_csv_path"]
+__all__ = ["AIM_HOLD_S", "BODY_LIMIT", "MAX_EVENT_STREAMS", "ConsoleConflict", "Guard", "Refusals",
+           "ServiceClient", "ServiceUnavailable", "WebProcess", "connect", "is_loopback", "make_app",
+           "new_token", "pairs_csv_path"]
 
 log = logging.getLogger("catmouse.turret.console")
 
@@ -102,7 +103,8 @@ class ServiceClient:
     MAX_REPLY = 1 << 20
 
     def __init__(self, fast, slow, timeout_s: float = 5.0, slow_timeout_s: float = 120.0) -> None:
-        self._ends = {False: (fast, threading.Lock(), timeout_s), True: (slow, threading.Lock(), slow_timeout_s)}
+        self._ends = {False: (fast, threading.Lock(), timeout_s),
+                      True: (slow, threading.Lock(), slow_timeout_s)}
         self.broken: str | None = None
 
     def call(self, op: str, **fields) -> dict:
@@ -169,7 +171,8 @@ class Refusals:
             self._unlogged += 1
 
     def summary(self) -> dict:
-        return {"total": self.total, "by_status": dict(self.by_status), "last": self.last, "last_short": self.last_short}
+        return {"total": self.total, "by_status": dict(self.by_status), "last": self.last,
+                "last_short": self.last_short}
 
 
 class RateLimit:
@@ -253,8 +256,8 @@ class Guard:
         self.refusals.add(status, error, scope.get("method", "?"), scope.get("path", "?"), who)
         body = json.dumps({"detail": {"field": field, "error": error}}).encode()
         await send({"type": "http.response.start", "status": status,
-                    "headers": [(b"content-type", b"application/json"), (b"content-length", str(len(body)).encode()),
-                                (b"connection", b"close")]})
+                    "headers": [(b"content-type", b"application/json"),
+                                (b"content-length", str(len(body)).encode()), (b"connection", b"close")]})
         await send({"type": "http.response.body", "body": body})
 
     async def __call__(self, scope, receive, send):
@@ -300,13 +303,15 @@ class Guard:
         if method == "POST":
             ctype = (one(b"content-type") or "").split(";")[0].strip().lower()
             if ctype != "application/json":
-                return await refuse(415, "Content-Type", f"Content-Type must be application/json, got {ctype!r}")
+                return await refuse(415, "Content-Type", "Content-Type must be application/json, "
+                                    f"got {ctype!r}")
         if mutating:
             length = one(b"content-length")
             if b"content-length" in headers and (length is None or not length.isdigit()):
                 return await refuse(400, "Content-Length", "a malformed Content-Length")
             if length is not None and int(length) > self.body_limit:
-                return await refuse(413, "body", f"a body of {length} bytes is over the {self.body_limit} limit")
+                return await refuse(413, "body", f"a body of {length} bytes is over the "
+                                    f"{self.body_limit} limit")
             chunks, n = [], 0
             end = time.monotonic() + BODY_TIMEOUT_S
             while True:
@@ -409,7 +414,8 @@ def make_app(client: ServiceClient, *, token: str, host: str, port: int, push_hz
     def on_floor(p: Point) -> Point:
         for name, v, hi in (("x", p.x, w), ("y", p.y, h)):
             if not 0.0 <= v <= hi:
-                raise HTTPException(422, {"field": name, "error": f"{name}={v!r} is off the floor (0..{hi} m)"})
+                raise HTTPException(422, {"field": name, "error": f"{name}={v!r} is off the "
+                                          f"floor (0..{hi} m)"})
         return p
 
     def do(op: str, **fields) -> dict:
@@ -421,7 +427,8 @@ def make_app(client: ServiceClient, *, token: str, host: str, port: int, push_hz
         errs = exc.errors()
         fields = [".".join(str(p) for p in e["loc"] if p != "body") or "body" for e in errs]
         msg = "; ".join(f"{f}: {e['msg']}" for f, e in zip(fields, errs))
-        return JSONResponse({"detail": {"field": fields[0] if fields else "body", "error": msg}}, status_code=422)
+        return JSONResponse({"detail": {"field": fields[0] if fields else "body", "error": msg}},
+                            status_code=422)
 
     @api.get("/")
     def index():
@@ -457,7 +464,8 @@ def make_app(client: ServiceClient, *, token: str, host: str, port: int, push_hz
                     yield f"data: {text}\n\n"
                 await asyncio.sleep(1.0 / push_hz)
 
-        return StreamingResponse(stream(), media_type="text/event-stream", headers={"Cache-Control": "no-cache"})
+        return StreamingResponse(stream(), media_type="text/event-stream",
+                                 headers={"Cache-Control": "no-cache"})
 
     @api.post("/api/start")
     def start(body: Empty | None = None):
@@ -539,7 +547,8 @@ def _uvicorn_config(app):
                           h11_max_incomplete_event_size=16 * 1024)
 
 
-def web_main(sock, fast, slow, host: str, port: int, token: str, push_hz: float, ready, parent_pid: int) -> None:
+def web_main(sock, fast, slow, host: str, port: int, token: str, push_hz: float,
+             ready, parent_pid: int) -> None:
     """The web process: uvicorn on ``sock``, a client of the runtime process over ``fast``/``slow``.
     Ctrl-C is the runtime process's to handle (it then ends this one); this one ends on SIGTERM,
     when the runtime process is gone, or when the channel breaks."""
@@ -599,8 +608,8 @@ class WebProcess:
         slow_s, self._slow_c = Pipe()
         self._service_ends = (fast_s, slow_s)
         self.proc = ctx.Process(target=web_main, name="turret-console-web", daemon=True,
-                                args=(self.sock, self._fast_c, self._slow_c, host, self.port, self.token, push_hz,
-                                      self._ready, os.getpid()))
+                                args=(self.sock, self._fast_c, self._slow_c, host, self.port, self.token,
+                                      push_hz, self._ready, os.getpid()))
 
     @property
     def url(self) -> str:

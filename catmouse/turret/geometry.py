@@ -187,7 +187,8 @@ def aim(pose: TurretPose, x: float, y: float, near: tuple[float, float] | None =
     return back if angle_distance(back, near) < angle_distance(front, near) else front
 
 
-def beam(pose: TurretPose, pan: float, depression: float) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+def beam(pose: TurretPose, pan: float,
+         depression: float) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
     """The beam for angles in degrees: ``(origin, unit direction)``, both in the room frame."""
     p, t = math.radians(pan), math.radians(depression)
     cp, sp, ct, st = math.cos(p), math.sin(p), math.cos(t), math.sin(t)
@@ -244,7 +245,8 @@ def aim_many(pose: TurretPose, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, 
         ok &= dd > abs(b)
         dep = np.arctan2(big_h, big_x) + np.arcsin(np.where(ok, b / np.where(ok, dd, 1.0), np.nan))
     pan_deg = np.degrees(pan)
-    pan_deg = np.where(pan_deg <= -180.0, pan_deg + 360.0, np.where(pan_deg > 180.0, pan_deg - 360.0, pan_deg))
+    pan_deg = np.where(pan_deg <= -180.0, pan_deg + 360.0,
+                       np.where(pan_deg > 180.0, pan_deg - 360.0, pan_deg))
     return np.where(ok, pan_deg, np.nan), np.where(ok, np.degrees(dep), np.nan), ok
 
 
@@ -299,7 +301,8 @@ class ServoMap:
     home_tilt: float = 80.0
 
     def __post_init__(self) -> None:
-        for name in ("pan_zero", "tilt_zero", "pan_min", "pan_max", "tilt_min", "tilt_max", "home_pan", "home_tilt"):
+        for name in ("pan_zero", "tilt_zero", "pan_min", "pan_max", "tilt_min", "tilt_max",
+                     "home_pan", "home_tilt"):
             object.__setattr__(self, name, _finite(f"ServoMap.{name}", getattr(self, name)))
         for name in ("pan_sign", "tilt_sign"):
             if getattr(self, name) not in (1, -1):
@@ -312,7 +315,8 @@ class ServoMap:
         if not self.pan_min <= self.home_pan <= self.pan_max:
             raise ValueError(f"ServoMap.home_pan must be within [pan_min, pan_max], got {self.home_pan!r}")
         if not self.tilt_min <= self.home_tilt <= self.tilt_max:
-            raise ValueError(f"ServoMap.home_tilt must be within [tilt_min, tilt_max], got {self.home_tilt!r}")
+            raise ValueError("ServoMap.home_tilt must be within [tilt_min, tilt_max], got "
+                             f"{self.home_tilt!r}")
 
     def to_servo(self, pan: float, depression: float) -> tuple[float, float]:
         """Servo angles for beam angles; pan is unwrapped (±360°) to the representation nearest
@@ -339,7 +343,8 @@ class ServoMap:
         return self.pan_min <= servo_pan <= self.pan_max and self.tilt_min <= servo_tilt <= self.tilt_max
 
     def clip(self, servo_pan: float, servo_tilt: float) -> tuple[float, float]:
-        return (min(max(servo_pan, self.pan_min), self.pan_max), min(max(servo_tilt, self.tilt_min), self.tilt_max))
+        return (min(max(servo_pan, self.pan_min), self.pan_max),
+                min(max(servo_tilt, self.tilt_min), self.tilt_max))
 
     def to_dict(self) -> dict:
         return {k: getattr(self, k) for k in (

@@ -52,8 +52,9 @@ from typing import Any, Callable, Protocol
 
 import numpy as np
 
-__all__ = ["TurretObservation", "Policy", "ScriptedDot", "AimPolicy", "BehaviourToy", "LearnedToy", "NetworkToy",
-           "SCRIPTED", "POLICY_NAMES", "DEPRECATED_NAMES", "load_policy", "policy_help", "unit_action"]
+__all__ = ["TurretObservation", "Policy", "ScriptedDot", "AimPolicy", "BehaviourToy", "LearnedToy",
+           "NetworkToy", "SCRIPTED", "POLICY_NAMES", "DEPRECATED_NAMES", "load_policy",
+           "policy_help", "unit_action"]
 
 
 @dataclass(frozen=True)
@@ -200,8 +201,8 @@ class _WorldFromObs:
         self._prev_target = (tx, ty)
         return WorldState(
             x=xs + [tx], y=ys + [ty], vx=vxs + [(tx - px) / obs.dt], vy=vys + [(ty - py) / obs.dt],
-            level_x=[0] * (n + 1), level_y=[0] * (n + 1), heading=heads, tiredness=[0.0] * n, interest=[1.0] * n,
-            engaged=[False] * n, since_engaged=[0.0] * n, shapes=())
+            level_x=[0] * (n + 1), level_y=[0] * (n + 1), heading=heads, tiredness=[0.0] * n,
+            interest=[1.0] * n, engaged=[False] * n, since_engaged=[0.0] * n, shapes=())
 
 
 def unit_action(vx: float, vy: float, speed: float) -> tuple[float, float]:
@@ -238,8 +239,9 @@ class BehaviourToy:
         hz = 1.0 / obs.dt
         self.ids = sorted(obs.cats)
         self._rebuild = _WorldFromObs(self.ids)
-        self.config = make_config(toy="dot", action_mode="continuous", control_hz=hz, physics_hz=hz, layout="empty",
-                                  n_cats=len(self.ids), room=RoomConfig(width=obs.arena[0], height=obs.arena[1]))
+        self.config = make_config(toy="dot", action_mode="continuous", control_hz=hz, physics_hz=hz,
+                                  layout="empty", n_cats=len(self.ids),
+                                  room=RoomConfig(width=obs.arena[0], height=obs.arena[1]))
         self.policy = SCRIPTED_TOYS[self.name](self.config, "mouse_0", **self.params)
         self.policy.reset(self.rng)
         self.vmax = self.config.toy_body.v_max
@@ -360,7 +362,8 @@ class _RebuiltToy:
 
         cfg, p = self.config, self.params
         if p.kinematic:
-            rays = [ray_distances(world.x[i], world.y[i], (), (), p.width, p.height) for i in range(cfg.n_cats + 1)]
+            rays = [ray_distances(world.x[i], world.y[i], (), (), p.width, p.height)
+                    for i in range(cfg.n_cats + 1)]
             flat = kinematic_all(world, rays, p)
         else:
             cats = self._cats
@@ -460,7 +463,8 @@ class LearnedToy(_RebuiltToy):
         q = _load_q_tables(self.path, self.agent)
         self.table_file, self.table, self.discretize_kwargs = q.path, q.tables[self.agent], q.discretize
         folder = q.path.parent
-        self.run_dir = self.path if self.path.is_dir() else (folder.parent if folder.name == "checkpoints" else folder)
+        self.run_dir = self.path if self.path.is_dir() else (
+            folder.parent if folder.name == "checkpoints" else folder)
         self.task_config = q.env_config
         self.algo, self.task_name, self.seed = q.meta.get("algo"), q.meta.get("task"), q.meta.get("seed")
         self._start(rng, dot_speed)
@@ -477,14 +481,14 @@ class LearnedToy(_RebuiltToy):
         return self.greedy.act({self.agent: obs})[self.agent]
 
     def describe(self) -> dict:
-        return {"policy": f"run:{self.path}", "run_dir": str(self.run_dir), "algo": self.algo, "seed": self.seed,
-                "task": self.task_name, "table": str(self.table_file)}
+        return {"policy": f"run:{self.path}", "run_dir": str(self.run_dir), "algo": self.algo,
+                "seed": self.seed, "task": self.task_name, "table": str(self.table_file)}
 
 
 class NetworkToy(_RebuiltToy):
     """A toy learned by a deep learner of the benchmark (``python -m benchmarks.run --algo
-    ppo|bc|bc_ppo|dqn|ippo|mappo``: the toy's network) driving the dot: ``--policy run:DIR`` for a run directory with
-    ``policy.pt``.
+    ppo|bc|bc_ppo|dqn|ippo|mappo``: the toy's network) driving the dot: ``--policy
+    run:DIR`` for a run directory with ``policy.pt``.
 
     **Loading.** ``policy.json`` describes the saved networks (``agents.nets.write_policy``): the
     algorithm, the toy's group and agent, the observation size, whether actions are continuous,
@@ -536,8 +540,9 @@ class NetworkToy(_RebuiltToy):
         self.algo, self.task_name, self.seed = d.get("algo"), d.get("task"), d.get("seed")
         self.obs_dim = loaded["obs_dim"]
         if action == "sample" and self.ensemble:
-            raise ValueError(f"--policy run:{self.path}: a behavioural-cloning run ({self.algo}) has no learned "
-                             "action scale to sample from; use #mean (what its evaluation plays)")
+            raise ValueError(f"--policy run:{self.path}: a behavioural-cloning run ({self.algo}) "
+                             "has no learned action scale to sample from; use #mean (what its "
+                             "evaluation plays)")
         evaluated_sampled = (not self.ensemble and "eval_deterministic" in d.get("config", {})
                              and not d["config"]["eval_deterministic"])
         self.action = action
@@ -554,11 +559,13 @@ class NetworkToy(_RebuiltToy):
 
         size = obs_size(self.params, cfg.n_cats) * cfg.obs.window
         if size != self.obs_dim:
-            trained = obs_size(Params.of(self.task_config), self.task_config.n_cats) * self.task_config.obs.window
-            raise ValueError(f"--policy run:{self.path}: the network takes observations of {self.obs_dim} values "
-                             f"({self.task_config.n_cats} cat(s), {self.task_config.obs.mode}, window "
-                             f"{self.task_config.obs.window}); with {cfg.n_cats} tracked cat(s) the rebuilt one has "
-                             f"{size}" + ("" if trained == self.obs_dim else f" (and its env config gives {trained})"))
+            trained = (obs_size(Params.of(self.task_config), self.task_config.n_cats)
+                       * self.task_config.obs.window)
+            raise ValueError(f"--policy run:{self.path}: the network takes observations of "
+                             f"{self.obs_dim} values ({self.task_config.n_cats} cat(s), "
+                             f"{self.task_config.obs.mode}, window {self.task_config.obs.window}); with "
+                             f"{cfg.n_cats} tracked cat(s) the rebuilt one has {size}"
+                             + ("" if trained == self.obs_dim else f" (and its env config gives {trained})"))
 
     def _reseed(self, seed: int) -> None:
         self.gen.manual_seed(int(seed))
@@ -584,8 +591,8 @@ class NetworkToy(_RebuiltToy):
             return int(net(x)[0].argmax())
 
     def describe(self) -> dict:
-        return {"policy": f"run:{self.path}", "run_dir": str(self.run_dir), "algo": self.algo, "seed": self.seed,
-                "task": self.task_name, "policy_file": str(self.policy_file),
+        return {"policy": f"run:{self.path}", "run_dir": str(self.run_dir), "algo": self.algo,
+                "seed": self.seed, "task": self.task_name, "policy_file": str(self.policy_file),
                 "action": "sampled" if self.stochastic else "mean"}
 
 
@@ -606,8 +613,8 @@ def _load_networks(path: Path, agent: str) -> dict:
         d = json.loads(desc_file.read_text())
         group = agent.rsplit("_", 1)[0]
         if d["agents"].get(group) != agent:
-            raise ValueError(f"it has networks for {sorted(d['agents'].values())} but none for the toy {agent}: "
-                             "a run of a different agent")
+            raise ValueError(f"it has networks for {sorted(d['agents'].values())} but none for the "
+                             f"toy {agent}: a run of a different agent")
         obs_dim, continuous = int(d["obs_dim"][group]), bool(d["continuous"])
         hidden, activation = [int(h) for h in d["hidden"]], d["activation"]
         ensemble = int(d.get("ensemble", 0))
@@ -633,7 +640,8 @@ def _load_networks(path: Path, agent: str) -> dict:
     try:
         states = torch.load(pt, map_location="cpu", weights_only=True)
     except Exception as e:  # a truncated or foreign file: torch raises many kinds
-        raise ValueError(f"{where}: {pt} is not a policy file torch can read: {type(e).__name__}: {e}") from None
+        raise ValueError(f"{where}: {pt} is not a policy file torch can read: "
+                         f"{type(e).__name__}: {e}") from None
     keys = [f"{group}.{k}" for k in range(ensemble)] if ensemble else [group]
     nets = []
     for key in keys:
@@ -645,15 +653,16 @@ def _load_networks(path: Path, agent: str) -> dict:
             layers += [nn.Linear(last, h), acts[activation]()]
             last = h
         layers.append(nn.Linear(last, 4 if continuous else 9))
-        net = nn.Sequential(nn.Sequential(*layers), NormalParamExtractor()) if continuous else nn.Sequential(*layers)
+        net = (nn.Sequential(nn.Sequential(*layers), NormalParamExtractor()) if continuous
+               else nn.Sequential(*layers))
         try:
             net.load_state_dict(states[key])
         except (RuntimeError, TypeError, AttributeError) as e:
             raise ValueError(f"{where}: {pt}: network {key!r} does not match {desc_file} (obs_dim {obs_dim}, "
                              f"hidden {hidden}, {'continuous' if continuous else 'discrete'}): {e}") from None
         nets.append(net.eval())
-    return {"run_dir": run_dir, "policy_file": pt, "nets": nets, "ensemble": ensemble, "env_config": env_config,
-            "description": d, "obs_dim": obs_dim}
+    return {"run_dir": run_dir, "policy_file": pt, "nets": nets, "ensemble": ensemble,
+            "env_config": env_config, "description": d, "obs_dim": obs_dim}
 
 
 def _load_q_tables(path: Path, agent: str):
@@ -667,14 +676,15 @@ def _load_q_tables(path: Path, agent: str):
     elif path.suffix == ".npz":
         table_file = path
     else:
-        raise ValueError(f"{where}: {path} is neither a run directory nor a .npz (tables.npz or checkpoints/step_*.npz)")
+        raise ValueError(f"{where}: {path} is neither a run directory nor a .npz (tables.npz or "
+                         "checkpoints/step_*.npz)")
     try:
         q = read_q_tables(table_file)
     except ValueError as e:
         raise ValueError(f"{where}: {e}") from None
     if agent not in q.tables:
-        raise ValueError(f"{where}: {table_file} has Q tables for {sorted(q.tables)} but none for the toy {agent}: "
-                         "a run of a different agent")
+        raise ValueError(f"{where}: {table_file} has Q tables for {sorted(q.tables)} but none for the "
+                         f"toy {agent}: a run of a different agent")
     return q
 
 
@@ -687,7 +697,8 @@ def _call_factory(factory: Callable, where: str, **kw) -> Policy:
         kw = {}
     policy = factory(**kw)
     if not callable(getattr(policy, "act", None)):
-        raise ValueError(f"policy {where}: the factory returned {type(policy).__name__}, which has no act(obs) method")
+        raise ValueError(f"policy {where}: the factory returned {type(policy).__name__}, which has no "
+                         "act(obs) method")
     return policy
 
 
@@ -710,9 +721,9 @@ POLICY_NAMES = {
     "builtin:figure8": "a figure eight every 12 s",
     "builtin:keep_away": "keeps about 0.8 m from the nearest cat, sliding along that circle",
     "builtin:wander": "a slow seeded random walk, turning back near the walls",
-    "run:DIR": "a toy learned by `python -m benchmarks.run`: tabular (qlearning, mc_control: DIR with tables.npz, "
-               "or a .npz) or deep (ppo, bc, bc_ppo, dqn: DIR with policy.pt); DIR#mean plays a deep policy's "
-               "mean action, DIR#sample samples it (default: as the run's evaluation)",
+    "run:DIR": "a toy learned by `python -m benchmarks.run`: tabular (qlearning, mc_control: DIR "
+               "with tables.npz, or a .npz) or deep (ppo, bc, bc_ppo, dqn: DIR with policy.pt); DIR#mean "
+               "plays a deep policy's mean action, DIR#sample samples it (default: as the run's evaluation)",
     "FILE.py": "a file defining make_policy(**kw)",
     "module:factory": "an importable factory",
 }
@@ -738,13 +749,15 @@ def canonical_policy(spec: str) -> str:
 
 
 def _load_run(rest: str, rng: np.random.Generator, dot_speed: float) -> Policy:
-    """``run:PATH[#mean|#sample]``: a tabular run (:class:`LearnedToy`) or a deep one (:class:`NetworkToy`)."""
+    """``run:PATH[#mean|#sample]``: a tabular run (:class:`LearnedToy`) or a deep one
+    (:class:`NetworkToy`)."""
     head, sep, tail = rest.rpartition("#")
     path, action = (head, tail) if sep and tail in NetworkToy.ACTIONS else (rest, None)
     where = f"--policy run:{rest}"
     if not path:
         raise ValueError("--policy run:DIR needs a run directory, "
-                         "e.g. run:results/toy_vs_stalker-v0/qlearning/seed_0 or run:results/playmeow_dot-v1/ppo/seed_0")
+                         "e.g. run:results/toy_vs_stalker-v0/qlearning/seed_0 or "
+                         "run:results/playmeow_dot-v1/ppo/seed_0")
     p = Path(path)
     if not p.exists():
         raise ValueError(f"{where}: {p} does not exist (give a run directory of `python -m benchmarks.run`, "
@@ -771,12 +784,13 @@ def _load_run(rest: str, rng: np.random.Generator, dot_speed: float) -> Policy:
     elif p.name in ("policy.pt", "policy.json"):
         deep = True
     else:
-        raise ValueError(f"{where}: {p} is neither a run directory nor a .npz (tables.npz or checkpoints/step_*.npz) "
-                         "nor a policy.pt")
+        raise ValueError(f"{where}: {p} is neither a run directory nor a .npz (tables.npz or "
+                         "checkpoints/step_*.npz) nor a policy.pt")
     if deep:
         return NetworkToy(p, rng=rng, dot_speed=dot_speed, action=action or "eval")
     if action is not None:
-        raise ValueError(f"{where}: #{action} is for a deep learner's policy; a Q table's toy plays its greedy action")
+        raise ValueError(f"{where}: #{action} is for a deep learner's policy; a Q table's toy plays its "
+                         "greedy action")
     return LearnedToy(p, rng=rng, dot_speed=dot_speed)
 
 
@@ -797,7 +811,8 @@ def load_policy(spec: str, *, rng: np.random.Generator, dot_speed: float = 4.0) 
         name = spec.split(":", 1)[1]
         if name not in SCRIPTED_TOY_NAMES:
             builtin = f" (builtin:{name} is a builtin dot)" if name in BUILTIN_NAMES else ""
-            raise ValueError(f"unknown scripted policy {name!r}; choose one of {list(SCRIPTED_TOY_NAMES)}{builtin}")
+            raise ValueError(f"unknown scripted policy {name!r}; choose one of "
+                             f"{list(SCRIPTED_TOY_NAMES)}{builtin}")
         if name not in _behaviour_toys():
             raise ValueError(f"--policy {spec} needs catmouse.behaviours, which does not import here; "
                              f"use a builtin:NAME dot ({', '.join(BUILTIN_NAMES)})")

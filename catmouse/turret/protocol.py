@@ -88,7 +88,8 @@ def _centideg(name: str, angle: float) -> int:
 
 
 def encode_set(seq: int, pan: float, tilt: float, laser: bool) -> bytes:
-    return encode(SET, seq, struct.pack(">HHB", _centideg("pan", pan), _centideg("tilt", tilt), 1 if laser else 0))
+    return encode(SET, seq, struct.pack(">HHB", _centideg("pan", pan),
+                                        _centideg("tilt", tilt), 1 if laser else 0))
 
 
 def decode_set(payload: bytes) -> tuple[float, float, bool]:

@@ -225,14 +225,16 @@ class HostWatchdog:
                 self._late = True
                 self.late_trips += 1
                 self._laser_off()
-                log.warning("turret loop late: no tick for %.0f ms: laser off until a tick runs on time", age * 1e3)
+                log.warning("turret loop late: no tick for %.0f ms: laser off until a "
+                            "tick runs on time", age * 1e3)
             if not self._tripped and age > self.timeout_s:
                 self._tripped = True
                 self.trips += 1
                 if self.on_trip is not None:
                     self.on_trip()
                 self._laser_off(home=True)
-                log.error("turret host watchdog: no loop tick for %.0f ms: laser off, servos home", self.timeout_s * 1e3)
+                log.error("turret host watchdog: no loop tick for %.0f ms: laser off, servos home",
+                          self.timeout_s * 1e3)
             if self.latched is not None and getattr(self.backend, "laser_state", False) and self.latched():
                 self._laser_off()
 
@@ -355,7 +357,8 @@ class TickView:
 def turret_columns(cat_ids: Sequence[str]) -> list[str]:
     """The runtime's log columns: the standard ones for the cats and ``mouse_0`` (the dot), the
     turret columns, and ``<cat>_tracked`` (1 when a fresh fix of that cat was in hand)."""
-    return standard_columns(list(cat_ids) + ["mouse_0"]) + list(TURRET_COLUMNS) + [f"{c}_tracked" for c in cat_ids]
+    return (standard_columns(list(cat_ids) + ["mouse_0"]) + list(TURRET_COLUMNS)
+            + [f"{c}_tracked" for c in cat_ids])
 
 
 class _CatView:
@@ -416,7 +419,8 @@ class TurretRuntime:
             calibration.require_fitted(max_residual_m)
         if not (isinstance(hz, (int, float)) and 1 <= hz <= 500):
             raise ValueError(f"hz must be within 1..500, got {hz!r}")
-        if duration is not None and not (isinstance(duration, (int, float)) and duration > 0 and math.isfinite(duration)):
+        if duration is not None and not (isinstance(duration, (int, float)) and duration > 0
+                                         and math.isfinite(duration)):
             raise ValueError(f"duration must be a positive number of seconds, got {duration!r}")
         if not (isinstance(dot_speed, (int, float)) and 0 < dot_speed <= 10):
             raise ValueError(f"dot_speed must be within (0, 10] m/s, got {dot_speed!r}")
@@ -487,7 +491,8 @@ class TurretRuntime:
         cal, backend, safety, clock = self.cal, self.backend, self.safety, self.clock
         guard = LaserGuard(backend, self.lock, on_stop=lambda s: self.request_stop(f"signal_{s}"),
                            on_estop=lambda s: safety.estop(f"signal_{s}"))
-        wd = HostWatchdog(backend, self.lock, safety.cfg.watchdog_s, on_trip=lambda: safety.estop("host_watchdog"),
+        wd = HostWatchdog(backend, self.lock, safety.cfg.watchdog_s,
+                          on_trip=lambda: safety.estop("host_watchdog"),
                           late_s=safety.cfg.late_periods * self.period, latched=lambda: safety.latched)
         # the gate of every laser-on write, checked under the backend lock (ServoBackend.laser)
         backend.add_interlock("latched", lambda: safety.latched)
@@ -560,7 +565,8 @@ class TurretRuntime:
                 # 2. policy
                 obs = TurretObservation(
                     t=t, dt=self.period, dot=last_dot, target=target, laser_on=laser_was,
-                    cats={c: (None if c not in tracked else (*tracked[c], *cats.vel[c])) for c in self.cat_ids},
+                    cats={c: (None if c not in tracked else (*tracked[c], *cats.vel[c]))
+                          for c in self.cat_ids},
                     arena=(w, h), dot_speed=self.dot_speed)
                 try:
                     action = self.policy.act(obs)
@@ -581,7 +587,8 @@ class TurretRuntime:
                     n = math.hypot(ax, ay)
                     if n > 1.0:
                         ax, ay = ax / n, ay / n
-                    want = (target[0] + ax * self.dot_speed * self.period, target[1] + ay * self.dot_speed * self.period)
+                    want = (target[0] + ax * self.dot_speed * self.period,
+                            target[1] + ay * self.dot_speed * self.period)
                 else:
                     want = (ax, ay)  # non-finite: the safety layer stops on it
 
@@ -609,7 +616,8 @@ class TurretRuntime:
                 dot = cal.floor_point(*actual)
                 if dot is not None:
                     if start > last_dot_t:
-                        dot_vel = ((dot[0] - last_dot[0]) / (start - last_dot_t), (dot[1] - last_dot[1]) / (start - last_dot_t))
+                        dot_vel = ((dot[0] - last_dot[0]) / (start - last_dot_t),
+                                   (dot[1] - last_dot[1]) / (start - last_dot_t))
                     last_dot, last_dot_t = dot, start
                 on_dot = getattr(self.source, "on_dot", None)
                 if on_dot is not None:
@@ -742,7 +750,8 @@ class TurretRuntime:
         }
         if getattr(self.source, "cat_state", None) is None:
             meta["unobserved_columns"] = [f"{c}_{k}" for c in self.cat_ids for k in ("tiredness", "interest")]
-            meta["engaged_estimate"] = "within 0.3 m of the dot, or moving toward it faster than 0.2 m/s within 45 deg"
+            meta["engaged_estimate"] = ("within 0.3 m of the dot, or moving toward it faster than 0.2 m/s "
+                                        "within 45 deg")
         meta.update(self.meta)
         return meta
 
@@ -777,4 +786,5 @@ class TurretRuntime:
             return True
         vx, vy = cats.vel[c]
         sp = math.hypot(vx, vy)
-        return sp > 0.2 and (vx * dx + vy * dy) / (sp * d) > math.cos(math.radians(45)) and (vx * dx + vy * dy) / d > 0.2
+        return (sp > 0.2 and (vx * dx + vy * dy) / (sp * d) > math.cos(math.radians(45))
+                and (vx * dx + vy * dy) / d > 0.2)

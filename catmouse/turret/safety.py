@@ -435,7 +435,8 @@ class SafetyLayer:
                 continue
             mg = cfg.cat_room_margin
             if not (-mg <= f.x <= a.width + mg and -mg <= f.y <= a.height + mg) or abs(f.t) > 1e12:
-                why.setdefault("invalid_fix", f"{f.id} at ({f.x:.3g}, {f.y:.3g}) t={f.t:.3g} is outside the room")
+                why.setdefault("invalid_fix", f"{f.id} at ({f.x:.3g}, {f.y:.3g}) t={f.t:.3g} is "
+                               "outside the room")
                 continue
             if f.received > now + 1e-6 or now - f.received > cfg.fix_fresh_s:
                 why.setdefault("stale_fix", f"{f.id} received at {f.received:.3f}, now {now:.3f}")
@@ -801,7 +802,8 @@ class SafetyLayer:
             if move > self.cfg.large_move_deg:
                 why["large_move"] = f"{move:.1f} deg to go"
 
-    def _limit_slew(self, desired: tuple[float, float], dt: float, why: dict[str, str]) -> tuple[float, float]:
+    def _limit_slew(self, desired: tuple[float, float], dt: float,
+                    why: dict[str, str]) -> tuple[float, float]:
         """This tick's command: from the last command toward ``desired``, at most ``max_slew_dps``
         · ``dt`` on each axis (``slew_limit``: the laser stays on), clipped to the servos' travel.
         Becomes the last command."""
@@ -888,7 +890,8 @@ class SafetyLayer:
         p = (cal.pose.x + big_x * ux - e * uy, cal.pose.y + big_x * uy + e * ux)
         return p if self.violation(p[0], p[1], heads) is None else None
 
-    def _sweep_blocked(self, start: tuple[float, float], end: tuple[float, float], heads: Sequence[_Head]) -> str:
+    def _sweep_blocked(self, start: tuple[float, float], end: tuple[float, float],
+                       heads: Sequence[_Head]) -> str:
         """Why the beam moving from ``start`` to ``end`` (servo deg) would cross a forbidden point
         ('' when it does not); the end point is always checked."""
         n = max(1, math.ceil(max(abs(end[0] - start[0]), abs(end[1] - start[1])) / self.cfg.sweep_step_deg))

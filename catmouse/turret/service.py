@@ -48,8 +48,8 @@ from catmouse.turret.calibration import Calibration, CalibrationError, fit_calib
 from catmouse.turret.policies import AimPolicy
 from catmouse.turret.runtime import TickView
 
-__all__ = ["AIM_HOLD_S", "MAX_MESSAGE", "OPS", "SLOW_OPS", "ConsoleConflict", "TurretService", "check_message",
-           "pairs_csv_path"]
+__all__ = ["AIM_HOLD_S", "MAX_MESSAGE", "OPS", "SLOW_OPS", "ConsoleConflict", "TurretService",
+           "check_message", "pairs_csv_path"]
 
 log = logging.getLogger("catmouse.turret.service")
 
@@ -198,7 +198,8 @@ class TurretService:
             if self.mode != "idle":
                 raise ConsoleConflict(f"cannot start: a {self.mode} session is running; stop it first")
             if self.latched:
-                raise ConsoleConflict(f"cannot start: the emergency stop is latched ({self.latched}); reset it first")
+                raise ConsoleConflict(f"cannot start: the emergency stop is latched ({self.latched}); "
+                                      "reset it first")
             self.mode = "starting"
             self._queue.put("play")
             self._changed()
@@ -264,7 +265,8 @@ class TurretService:
             cal = self.runtime.cal
             p = cal.floor_point(v.pan + dpan, v.tilt + dtilt)
             if p is None:
-                raise ValueError(f"jog to pan {v.pan + dpan:.2f}, tilt {v.tilt + dtilt:.2f}: the beam misses the floor")
+                raise ValueError(f"jog to pan {v.pan + dpan:.2f}, tilt {v.tilt + dtilt:.2f}: the beam "
+                                 "misses the floor")
             self.aim_policy.point = p
             self._aim_last = self.clock()
             self._changed()
@@ -408,7 +410,8 @@ class TurretService:
             return {
                 "seq": self._seq,
                 "mode": self.mode,
-                "latched": self.latched or (self.runtime.safety.latched if self.runtime is not None else None),
+                "latched": self.latched or (self.runtime.safety.latched
+                                            if self.runtime is not None else None),
                 "tick": tick,
                 "aim_point": self.aim_policy.point if self.mode == "aim" else None,
                 "calibration": {"pairs": [list(p) for p in self.pairs], "fit": fit, "saved": self.saved,
@@ -493,7 +496,8 @@ class TurretService:
     def attach(self, *conns) -> list[threading.Thread]:
         """Serve each of ``conns`` (pipe ends to the web process) on a daemon thread."""
         self._detaching = False
-        threads = [threading.Thread(target=self.serve_channel, args=(c,), name=f"turret-channel-{i}", daemon=True)
+        threads = [threading.Thread(target=self.serve_channel, args=(c,),
+                                    name=f"turret-channel-{i}", daemon=True)
                    for i, c in enumerate(conns)]
         for t in threads:
             t.start()
@@ -512,7 +516,8 @@ class TurretService:
             if rt is not None:
                 rt.request_stop("web_process_exit")
         self.event(f"the web process went away ({why}): "
-                   + ("ending the session: laser off, servos home" if rt is not None else "no session running"),
+                   + ("ending the session: laser off, servos home" if rt is not None
+                      else "no session running"),
                    logging.ERROR)
 
 

@@ -126,10 +126,12 @@ def make_sim_source(hz: float, *, arena: tuple[float, float], prohibited: tuple 
         from catmouse.core.config import RoomConfig
         from catmouse.envs.single import parallel_env
     except ImportError as e:
-        raise RuntimeError(f"the 'sim' cat source needs catmouse.env and its dependencies (pymunk): {e}") from None
+        raise RuntimeError("the 'sim' cat source needs catmouse.env and its dependencies "
+                           f"(pymunk): {e}") from None
     env = parallel_env(toy="dot", action_mode="continuous", control_hz=hz, physics_hz=hz, layout=layout,
                        n_cats=n_cats, max_cycles=max(1, int(round(max_seconds * hz))),
-                       room=RoomConfig(width=arena[0], height=arena[1], keep_out=tuple(prohibited)), **env_overrides)
+                       room=RoomConfig(width=arena[0], height=arena[1], keep_out=tuple(prohibited)),
+                       **env_overrides)
     if cat == "greedy":
         return SimCatSource(env, hz, None, seed)
     try:

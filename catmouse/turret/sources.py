@@ -83,7 +83,8 @@ def parse_json_fix(data: bytes, received: float, default_id: str = "cat_0") -> C
         if v is None:
             return CatFix(cid, math.nan, math.nan, math.nan, received, problem=f"missing {k!r}")
         if isinstance(v, bool) or not isinstance(v, (int, float)):
-            return CatFix(cid, math.nan, math.nan, math.nan, received, problem=f"{k!r} is not a number: {v!r}"[:80])
+            return CatFix(cid, math.nan, math.nan, math.nan, received,
+                          problem=f"{k!r} is not a number: {v!r}"[:80])
         try:
             vals.append(float(v))
         except OverflowError:
@@ -91,7 +92,8 @@ def parse_json_fix(data: bytes, received: float, default_id: str = "cat_0") -> C
     heading = obj.get("heading")
     if heading is not None:
         if isinstance(heading, bool) or not isinstance(heading, (int, float)):
-            return CatFix(cid, math.nan, math.nan, math.nan, received, problem=f"'heading' is not a number: {heading!r}"[:80])
+            return CatFix(cid, math.nan, math.nan, math.nan, received,
+                          problem=f"'heading' is not a number: {heading!r}"[:80])
         try:
             heading = float(heading)
         except OverflowError:
@@ -100,7 +102,8 @@ def parse_json_fix(data: bytes, received: float, default_id: str = "cat_0") -> C
     return CatFix(cid, vals[0], vals[1], vals[2], received, heading)
 
 
-def parse_vive_datagram(data: bytes, received: float, transform: RoomTransform, cat_id: str = "cat_0") -> CatFix:
+def parse_vive_datagram(data: bytes, received: float, transform: RoomTransform,
+                        cat_id: str = "cat_0") -> CatFix:
     """One ``udp_emitter.py`` datagram (7 native doubles) → a room-frame :class:`CatFix`."""
     size = struct.calcsize(VIVE_FORMAT)
     if len(data) != size:
@@ -152,7 +155,8 @@ class _UdpBase:
 class UdpSource(_UdpBase):
     """JSON fixes over UDP (see the module docstring)."""
 
-    def __init__(self, port: int, host: str = "127.0.0.1", default_id: str = "cat_0", max_per_read: int = 256) -> None:
+    def __init__(self, port: int, host: str = "127.0.0.1", default_id: str = "cat_0",
+                 max_per_read: int = 256) -> None:
         super().__init__(port, host, max_per_read)
         self.default_id = default_id
 
@@ -163,8 +167,8 @@ class UdpSource(_UdpBase):
 class ViveSource(_UdpBase):
     """triad_openvr ``udp_emitter.py`` datagrams (see the module docstring)."""
 
-    def __init__(self, port: int, transform: RoomTransform | None, host: str = "127.0.0.1", cat_id: str = "cat_0",
-                 max_per_read: int = 256) -> None:
+    def __init__(self, port: int, transform: RoomTransform | None, host: str = "127.0.0.1",
+                 cat_id: str = "cat_0", max_per_read: int = 256) -> None:
         if transform is None:
             raise ValueError("vive: the calibration has no room_transform (SteamVR -> room); fit one with "
                              "catmouse.turret.calibration.fit_room_transform and save it in the calibration")

@@ -164,7 +164,8 @@ class Turret:
 
     def status(self):
         flags = (1 if self.laser_on else 0) | (2 if self.tripped else 0) | (4 if self.estop else 0)
-        payload = struct.pack(">HHBB", int(round(self.pan * 100)), int(round(self.tilt * 100)), flags, self.last_seq)
+        payload = struct.pack(">HHBB", int(round(self.pan * 100)), int(round(self.tilt * 100)),
+                              flags, self.last_seq)
         return frame(STATUS, self.last_seq, payload)
 
 
