@@ -42,8 +42,8 @@ except ModuleNotFoundError as _e:  # without the 'rl' extra
     raise missing_rl(__name__, _e) from _e
 
 from agents.nets import (N_DISCRETE, ActorPolicy, check_hidden, check_losses, check_number, check_params,
-                         clip_and_check_grads, lr_at, mlp, numpy_rng_state, pack_state, policy_config, seeded_init,
-                         task_shapes, unpack_state, write_policy)
+                         clip_and_check_grads, lr_at, mlp, numpy_rng_state, pack_state, policy_config,
+                         seeded_init, task_shapes, unpack_state, write_policy)
 
 
 DEFAULT_STEPS = {"cat_and_mouse-v0": 1_000_000}
@@ -152,14 +152,16 @@ class DQN:
         self.rng = np.random.default_rng(seed)  # the protocol's numpy RNG; DQN draws from self.gen only
         self.grad_steps = 0
         c = config
-        self.qnets = seeded_init(seed, lambda: {g: mlp(self.shapes.obs_dim[g], N_DISCRETE, c.hidden, c.activation)
+        self.qnets = seeded_init(seed, lambda: {g: mlp(self.shapes.obs_dim[g], N_DISCRETE,
+                                                       c.hidden, c.activation)
                                                for g in self.groups})
         self.targets = {g: copy.deepcopy(q).requires_grad_(False) for g, q in self.qnets.items()}
         self.optim = torch.optim.Adam([p for g in self.groups for p in self.qnets[g].parameters()], lr=c.lr)
         self.buffer = ReplayBuffer(storage=LazyTensorStorage(c.buffer_size), sampler=RandomSampler(),
                                    batch_size=c.batch_size, generator=self.gen)
-        self.keys = [k for g in self.groups for k in ((g, "observation"), (g, "action"), ("next", g, "observation"),
-                                                      ("next", g, "reward"), ("next", g, "terminated"))]
+        self.keys = [k for g in self.groups for k in ((g, "observation"), (g, "action"),
+                                                      ("next", g, "observation"), ("next", g, "reward"),
+                                                      ("next", g, "terminated"))]
 
     # ------------------------------------------------------------------ acting
     def epsilon(self, steps: int, total: int) -> float:

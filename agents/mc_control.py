@@ -18,7 +18,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from agents.tabular import N_ACTIONS, VECTORS, TabularConfig, TabularLearner, _check, epsilon_greedy, new_table
+from agents.tabular import (N_ACTIONS, VECTORS, TabularConfig, TabularLearner, _check, epsilon_greedy,
+                            new_table)
 
 
 @dataclass

@@ -52,7 +52,8 @@ class Scripted:
     def check_task(cls, task) -> None:
         if tuple(task.learners) != ("mouse_0",) or not task.scripted:
             raise ValueError(f"scripted: task {task.name} has learners {list(task.learners)}; the scripted "
-                             "baseline replaces a learning toy against a scripted cat (e.g. toy_vs_stalker-v0)")
+                             "baseline replaces a learning toy against a scripted cat (e.g. "
+                             "toy_vs_stalker-v0)")
 
     @staticmethod
     def run_name(config) -> str:
@@ -83,7 +84,8 @@ class Scripted:
         pass
 
     def save(self, run_dir) -> Path:
-        return write_json_atomic(Path(run_dir) / POLICY_FILE, {"toy": self.cfg.toy, "params": self.cfg.params})
+        return write_json_atomic(Path(run_dir) / POLICY_FILE, {"toy": self.cfg.toy,
+                                                               "params": self.cfg.params})
 
     @classmethod
     def load_policy(cls, run_dir, task) -> "ScriptedPolicy":

@@ -24,8 +24,8 @@ from catmouse.core.rules import N_ACTIONS
 from catmouse.core.validate import check_number as _check
 from catmouse.learning.discretize import Discretize
 
-__all__ = ["TabularConfig", "TabularLearner", "QTablePolicy", "epsilon_greedy", "greedy", "N_ACTIONS", "VECTORS",
-           "TABLES_FILE"]
+__all__ = ["TabularConfig", "TabularLearner", "QTablePolicy", "epsilon_greedy", "greedy", "N_ACTIONS",
+           "VECTORS", "TABLES_FILE"]
 
 TABLES_FILE = "tables.npz"
 VECTORS = ACTION_VECTORS
@@ -111,7 +111,8 @@ class TabularLearner:
     def _table(self, state, key):
         arr = np.asarray(state[key], dtype=np.float64)
         if arr.shape != (self.n_states, N_ACTIONS):
-            raise ValueError(f"checkpoint table {key} has shape {arr.shape}, expected {(self.n_states, N_ACTIONS)}")
+            raise ValueError(f"checkpoint table {key} has shape {arr.shape}, expected "
+                             f"{(self.n_states, N_ACTIONS)}")
         return arr.tolist()
 
     def save(self, run_dir) -> Path:

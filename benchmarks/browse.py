@@ -59,15 +59,17 @@ def tree(results: Path) -> dict:
                     "files": [f.name for f in entries if f.is_file()],
                 })
             for seed, why in g["damaged"]:
-                runs.append({"id": _rel(results, tdir / algo / f"seed_{seed}"), "seed": seed, "finished": False,
-                             "damaged": why, "figures": [], "files": []})
+                runs.append({"id": _rel(results, tdir / algo / f"seed_{seed}"), "seed": seed,
+                             "finished": False, "damaged": why, "figures": [], "files": []})
             algos.append({"name": algo, "seeds": len(g["evals"]), "cells": cells, "runs": runs})
         tasks.append({
-            "name": task, "columns": [c[1] for c in COLUMNS] + [f"return {a}" for a in learners], "algos": algos,
-            "figures": [_rel(results, f) for f in sorted(tdir.glob("*")) if f.suffix in FIGURES],
+            "name": task, "columns": [c[1] for c in COLUMNS] + [f"return {a}" for a in learners],
+            "algos": algos, "figures": [_rel(results, f) for f in sorted(tdir.glob("*"))
+                                        if f.suffix in FIGURES],
             "notes": (tdir / "NOTES.md").read_text() if (tdir / "NOTES.md").exists() else None,
         })
-    return {"results": str(results), "tasks": tasks, "runs": sum(len(a["runs"]) for t in tasks for a in t["algos"])}
+    return {"results": str(results), "tasks": tasks,
+            "runs": sum(len(a["runs"]) for t in tasks for a in t["algos"])}
 
 
 class RenderCancelled(Exception):
@@ -83,8 +85,8 @@ def replay_gif(run_dir: Path, out: Path, episode: int = 0, max_seconds: float = 
                cancel: threading.Event | None = None) -> Path:
     """Render one evaluation episode of a run's saved policy to ``out`` (a GIF): held-out env seed
     ``episode`` of the run's evaluation seeds, the first ``max_seconds`` of it, at most ``fps``
-    frames per simulated second and at most :data:`MAX_FRAMES` in all. Raises :class:`RenderCancelled` (writing nothing) once ``cancel``
-    is set; it is checked at every control step."""
+    frames per simulated second and at most :data:`MAX_FRAMES` in all. Raises :class:`RenderCancelled`
+    (writing nothing) once ``cancel`` is set; it is checked at every control step."""
     from benchmarks.registry import get_algorithm
     from benchmarks.tasks import eval_env_seeds, get_task
     from catmouse.render import save_episode
@@ -95,7 +97,8 @@ def replay_gif(run_dir: Path, out: Path, episode: int = 0, max_seconds: float = 
     run = json.loads(cfg_path.read_text())["run"]
     n = run.get("eval_episodes", 30)
     if not (isinstance(episode, int) and 0 <= episode < n):
-        raise ValueError(f"episode must be an integer in 0..{n - 1} (the run's held-out episodes), got {episode!r}")
+        raise ValueError(f"episode must be an integer in 0..{n - 1} (the run's held-out episodes), "
+                         f"got {episode!r}")
     if not (0 < max_seconds <= 300 and math.isfinite(max_seconds)):
         raise ValueError(f"max_seconds must be within (0, 300], got {max_seconds!r}")
     task = get_task(run["task"]["name"])
@@ -202,7 +205,8 @@ def _path_in(root: Path, rel: str, field: str) -> Path:
     from fastapi import HTTPException
 
     if len(rel) > MAX_PATH or any(ord(c) < 32 or ord(c) == 127 for c in rel):
-        what = f"over {MAX_PATH} characters" if len(rel) > MAX_PATH else "a control character (NUL, newline, ...)"
+        what = (f"over {MAX_PATH} characters" if len(rel) > MAX_PATH
+                else "a control character (NUL, newline, ...)")
         raise HTTPException(400, {"field": field, "error": f"the path has {what}"})
     outside = HTTPException(404, {"field": field, "error": f"{rel!r} is not in the results tree"})
     if rel.startswith("/") or ".." in rel.split("/"):
@@ -246,7 +250,8 @@ def make_app(results: Path, cache: Path | None = None, hosts=LOOPBACK_HOSTS, wor
         cache = Path(tmp.name)
     cache = Path(cache).resolve()
     if cache.is_relative_to(results):
-        raise ValueError(f"the replay cache {cache} is inside the results tree {results}; browsing never writes there")
+        raise ValueError(f"the replay cache {cache} is inside the results tree {results}; browsing "
+                         "never writes there")
     cache.mkdir(parents=True, exist_ok=True)
     renders = Renders(render, workers, queue)
     hosts = [h.lower() for h in hosts]
@@ -262,13 +267,16 @@ def make_app(results: Path, cache: Path | None = None, hosts=LOOPBACK_HOSTS, wor
 
     def same_origin(request: Request):
         origin = request.headers.get("origin")
-        if origin is not None and (urlsplit(origin).hostname or "").lower() not in [h.strip("[]") for h in hosts]:
+        if origin is not None and ((urlsplit(origin).hostname or "").lower()
+                                   not in [h.strip("[]") for h in hosts]):
             raise HTTPException(403, {"field": "Origin", "error": f"requests from {origin!r} are refused"})
-        if request.headers.get("sec-fetch-site") == "cross-site" and request.headers.get("sec-fetch-mode") != "navigate":
-            raise HTTPException(403, {"field": "Sec-Fetch-Site", "error": "another site's page may not use this server"})
+        if (request.headers.get("sec-fetch-site") == "cross-site"
+                and request.headers.get("sec-fetch-mode") != "navigate"):
+            raise HTTPException(403, {"field": "Sec-Fetch-Site", "error": "another site's page may not "
+                                      "use this server"})
 
-    app = FastAPI(title="catmouse results", docs_url=None, redoc_url=None, openapi_url=None, lifespan=lifespan,
-                  dependencies=[Depends(same_origin)])
+    app = FastAPI(title="catmouse results", docs_url=None, redoc_url=None, openapi_url=None,
+                  lifespan=lifespan, dependencies=[Depends(same_origin)])
     app.add_middleware(TrustedHostMiddleware, allowed_hosts=hosts)
     app.state.renders, app.state.cache = renders, cache
     lock = threading.Lock()
@@ -299,13 +307,14 @@ def make_app(results: Path, cache: Path | None = None, hosts=LOOPBACK_HOSTS, wor
         """The GIF of a run's held-out ``episode`` (its first ``seconds``), rendered once and cached."""
         run_dir = _path_in(results, run, "run")
         if not (run_dir / "config.json").is_file():
-            raise HTTPException(404, {"field": "run", "error": f"{run!r} is not a run folder of the results tree"})
+            raise HTTPException(404, {"field": "run", "error": f"{run!r} is not a run folder of "
+                                      "the results tree"})
         out = cache / run_dir.relative_to(results) / f"episode_{episode}_{seconds:g}s.gif"
         if not out.is_file():
             job = renders.join(out, run_dir, episode, seconds)
             if job is None:
-                raise HTTPException(429, {"field": "run", "error": f"{renders.capacity} replays are rendering or "
-                                          f"waiting; try again in {RETRY_AFTER_S} s"},
+                raise HTTPException(429, {"field": "run", "error": f"{renders.capacity} replays are "
+                                          f"rendering or waiting; try again in {RETRY_AFTER_S} s"},
                                     headers={"Retry-After": str(RETRY_AFTER_S)})
             try:
                 done = asyncio.wrap_future(job.future)
@@ -353,8 +362,10 @@ def serve(results: Path, host: str = "127.0.0.1", port: int = 8766, cache: Path 
         sock.close()
         raise ValueError(f"cannot listen on {host}:{port}: {e}") from None
     sock.listen(2048)  # before the URL is printed: a client that reads it can connect at once
-    server = uvicorn.Server(uvicorn.Config(app, log_level="warning", access_log=False, timeout_graceful_shutdown=2))
-    print(f"results browser for {results} on http://{host}:{sock.getsockname()[1]}/ (Ctrl-C stops)", flush=True)
+    server = uvicorn.Server(uvicorn.Config(app, log_level="warning", access_log=False,
+                                           timeout_graceful_shutdown=2))
+    print(f"results browser for {results} on http://{host}:{sock.getsockname()[1]}/ "
+          "(Ctrl-C stops)", flush=True)
     try:
         server.run(sockets=[sock])
     finally:

@@ -50,7 +50,8 @@ def run_pair(cat: str, toy: str, seeds: list, overrides: dict) -> list:
     from catmouse.env import parallel_env
     env = parallel_env(**overrides)
     cfg = env.config
-    driver = ScriptedDriver(env, {"cat_0": SCRIPTED_CATS[cat](cfg, "cat_0"), "mouse_0": SCRIPTED_TOYS[toy](cfg, "mouse_0")})
+    driver = ScriptedDriver(env, {"cat_0": SCRIPTED_CATS[cat](cfg, "cat_0"),
+                                  "mouse_0": SCRIPTED_TOYS[toy](cfg, "mouse_0")})
     out = []
     for s in seeds:
         m = rollout(driver, seed=s)
@@ -90,10 +91,11 @@ def markdown(result: dict) -> str:
     lines = [f"# Scripted toys against scripted cats ({result['toy']}, {result['action_mode']} actions)", "",
              f"Made by `{result['command']}` at commit `{result['git_commit']}`: {result['episodes']} seeded "
              f"episodes per pair (seeds {result['seeds'][0]}…{result['seeds'][-1]}), "
-             f"env `{json.dumps(result['env_overrides'])}` over the defaults (max {result['max_cycles']} steps "
-             f"at {result['control_hz']:g} Hz). Metric definitions: `catmouse/core/metrics.py`.", "",
-             "| cat | toy | duration (s), mean [95 % CI] | catch rate | catches | engaged fraction | bumps | prohibited "
-             "| ends (caught/tired/bump/abandoned/time) |",
+             f"env `{json.dumps(result['env_overrides'])}` over the defaults (max "
+             f"{result['max_cycles']} steps at {result['control_hz']:g} Hz). Metric definitions: "
+             "`catmouse/core/metrics.py`.", "",
+             "| cat | toy | duration (s), mean [95 % CI] | catch rate | catches | engaged fraction | bumps "
+             "| prohibited | ends (caught/tired/bump/abandoned/time) |",
              "|---|---|---|---|---|---|---|---|---|"]
     for row in result["pairs"]:
         s = row["summary"]
@@ -101,8 +103,8 @@ def markdown(result: dict) -> str:
         e = s["end_reasons"]
         ends = "/".join(str(e[r]) for r in END_REASONS)
         lines.append(f"| {row['cat']} | {row['toy']} | {s['duration_s']:.1f} [{lo:.1f}, {hi:.1f}] | "
-                     f"{s['catch_rate']:.2f} | {s['catches']:.1f} | {s['engaged_fraction']:.2f} | {s['bumps']:.1f} | "
-                     f"{s['prohibited']:.1f} | {ends} |")
+                     f"{s['catch_rate']:.2f} | {s['catches']:.1f} | {s['engaged_fraction']:.2f} | "
+                     f"{s['bumps']:.1f} | {s['prohibited']:.1f} | {ends} |")
     lines.append("")
     return "\n".join(lines)
 
@@ -110,7 +112,8 @@ def markdown(result: dict) -> str:
 def main(argv=None) -> dict:
     from catmouse.behaviours import SCRIPTED_CATS, SCRIPTED_TOYS
     from catmouse.core.config import make_config
-    ap = argparse.ArgumentParser(prog="python -m benchmarks.eval_scripted", description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m benchmarks.eval_scripted",
+                                 description=__doc__.split("\n\n")[0])
     ap.add_argument("--episodes", type=int, default=50, help="episodes per pair (default 50)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the first episode (default 0)")
     ap.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
@@ -158,7 +161,8 @@ def main(argv=None) -> dict:
         "toy": args.toy, "action_mode": args.action_mode, "episodes": args.episodes, "seeds": seeds,
         "env_overrides": overrides, "max_cycles": cfg.max_cycles, "control_hz": cfg.control_hz,
         "elapsed_s": elapsed,
-        "pairs": [{"cat": c, "toy": t, "summary": summarise(eps), "episodes": eps} for (c, t), eps in zip(pairs, results)],
+        "pairs": [{"cat": c, "toy": t, "summary": summarise(eps), "episodes": eps}
+                  for (c, t), eps in zip(pairs, results)],
     }
     out = Path(args.out)
     stem = f"scripted_{args.toy}_{args.action_mode}"

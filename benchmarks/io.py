@@ -12,8 +12,8 @@ from pathlib import Path
 
 from catmouse.data.atomic import write_bytes_atomic, write_json_atomic, write_npz_atomic, write_text_atomic
 
-__all__ = ["write_bytes_atomic", "write_text_atomic", "write_json_atomic", "write_npz_atomic", "write_figure_atomic",
-           "REFERENCE", "SCRATCH", "check_output"]
+__all__ = ["write_bytes_atomic", "write_text_atomic", "write_json_atomic", "write_npz_atomic",
+           "write_figure_atomic", "REFERENCE", "SCRATCH", "check_output"]
 
 REFERENCE = Path(__file__).resolve().parents[1] / "results"
 """The committed reference results. Only a command given ``--reference`` writes here."""

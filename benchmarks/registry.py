@@ -71,25 +71,30 @@ class AlgoEntry:
 
 ALGORITHMS = {e.name: e for e in (
     AlgoEntry("qlearning", "agents.qlearning", "QLearning",
-              "tabular Q-learning, Game of Cat and Mouse §3.3, epsilon-greedy with a decay, every learner independent"),
+              "tabular Q-learning, Game of Cat and Mouse §3.3, epsilon-greedy with a decay, every "
+              "learner independent"),
     AlgoEntry("mc_control", "agents.mc_control", "MCControl",
               "every-visit Monte Carlo control, epsilon-soft (0.1), gamma 0.99: the authors' code (main.py)"),
     AlgoEntry("ppo", "agents.ppo", "PPO",
-              "PPO (clip, GAE) with PlayMeow's network on the batched env: the toy against the task's scripted cat"),
+              "PPO (clip, GAE) with PlayMeow's network on the batched env: the toy against the "
+              "task's scripted cat"),
     AlgoEntry("ippo", "agents.ppo", "IPPO",
               "independent PPO: cat and toy each learn with their own actor and critic (cat_and_mouse-v0)"),
     AlgoEntry("mappo", "agents.ppo", "MAPPO",
               "PPO with centralised critics on the global state: cat and toy both learn (cat_and_mouse-v0)"),
     AlgoEntry("dqn", "agents.dqn", "DQN",
-              "DQN (replay, target network) on the discrete tasks: the paper's neural net on top of Q-learning"),
+              "DQN (replay, target network) on the discrete tasks: the paper's neural net on top "
+              "of Q-learning"),
     AlgoEntry("ppo_memory", "agents.ppo_memory", "PPOMemory",
               "PPO whose networks read the last 5 observations, 1 s apart: the memory-based baseline"),
     AlgoEntry("bc", "agents.bc", "BC",
               "behavioural cloning of the toy from demonstrations (--set demos=DIR), PlayMeow's phase 1"),
     AlgoEntry("bc_ppo", "agents.bc_ppo", "BCPPO",
-              "behavioural cloning (--set demos=DIR), then PPO fine-tuning from the cloned actor, critic warmed up"),
+              "behavioural cloning (--set demos=DIR), then PPO fine-tuning from the cloned actor, "
+              "critic warmed up"),
     AlgoEntry("scripted", "agents.scripted", "Scripted",
-              "a scripted toy from catmouse.behaviours (--set toy=random_walk|still|circle|figure8|run_away)"),
+              "a scripted toy from catmouse.behaviours (--set "
+              "toy=random_walk|still|circle|figure8|run_away)"),
 )}
 
 

@@ -106,7 +106,8 @@ def http(port: int, method: str, path: str, headers: dict | None = None, body: b
         s.close()
 
 
-def expected(method: str, path: str, host_ok: bool, origin: str, ctype: str, token: str, body_len: int) -> int:
+def expected(method: str, path: str, host_ok: bool, origin: str, ctype: str,
+             token: str, body_len: int) -> int:
     """What the console's guard must answer (before any 429): the first check that fails, in the
     guard's order, or 200/2xx-4xx from the app (returned as 0: "not refused by the guard")."""
     if not host_ok:
@@ -139,7 +140,8 @@ class Attack:
         p["max_body_bytes_sent"] = max(p["max_body_bytes_sent"], sent)
         ok = got in want if isinstance(want, (set, frozenset, tuple)) else got == want
         if not ok and len(p["unexpected"]) < 20:
-            p["unexpected"].append(f"{detail}: got {got}, want {sorted(want) if isinstance(want, set) else want}")
+            p["unexpected"].append(f"{detail}: got {got}, want "
+                                   f"{sorted(want) if isinstance(want, set) else want}")
 
     def refill(self) -> None:
         """Wait for the per-client token bucket to refill (30/s, burst 60), before a phase whose
@@ -157,8 +159,8 @@ class Attack:
                 t = time.perf_counter()
                 got, sent = http(self.port, "POST", "/api/estop", hdrs, stream_bytes=size, chunked=chunked)
                 took = time.perf_counter() - t
-                self.record("bodies", want, got, f"{size // MB} MB {'streamed' if chunked else 'with length'} "
-                            f"{name}", sent)
+                self.record("bodies", want, got, f"{size // MB} MB "
+                            f"{'streamed' if chunked else 'with length'} {name}", sent)
                 self.phases["bodies"]["max_seconds_to_answer"] = max(
                     took, self.phases["bodies"].get("max_seconds_to_answer", 0.0))
 
@@ -198,16 +200,19 @@ class Attack:
 
         def worker(rng, count):
             for _ in range(count):
-                method = rng.choice(["GET", "GET", "POST", "POST", "POST", "DELETE", "PUT", "OPTIONS", "PATCH"])
+                method = rng.choice(["GET", "GET", "POST", "POST", "POST", "DELETE",
+                                     "PUT", "OPTIONS", "PATCH"])
                 path = rng.choice([*GET_PATHS, *POST_PATHS, "/api/../api/start", "/admin", "/api/start/",
                                    "/" + "a" * rng.randint(1, 300)])
                 host = rng.choice(["good", "good", "good", "evil", "port", "localhost"])
-                host_hdr, host_ok = {"good": (f"127.0.0.1:{self.port}", True), "evil": ("evil.example", False),
-                                     "port": ("127.0.0.1:1", False), "localhost": (f"localhost:{self.port}", True)}[host]
+                host_hdr, host_ok = {"good": (f"127.0.0.1:{self.port}", True),
+                                     "evil": ("evil.example", False), "port": ("127.0.0.1:1", False),
+                                     "localhost": (f"localhost:{self.port}", True)}[host]
                 origin = rng.choice(["none", "none", "own", "evil", "null"])
                 origin_hdr = {"none": None, "own": f"http://{host_hdr}", "evil": "http://evil.example",
                               "null": "null"}[origin]
-                ctype = rng.choice(["application/json", "text/plain", "application/x-www-form-urlencoded", None])
+                ctype = rng.choice(["application/json", "text/plain",
+                                    "application/x-www-form-urlencoded", None])
                 token = rng.choice(["none", "wrong"])
                 body = rng.choice([b"", b"{}", b'{"x": 1.0, "y": 1.0}', b"x=1&y=2", b"\xff\xfe garbage",
                                    b'{"x": NaN}', b"{" * 5000])
@@ -223,7 +228,8 @@ class Attack:
                 self.record("random", allowed, got, f"{method} {path[:40]} host={host} origin={origin} "
                             f"ctype={ctype} token={token} body={len(body)}")
 
-        ths = [threading.Thread(target=worker, args=(r, n // threads + (i < n % threads))) for i, r in enumerate(rngs)]
+        ths = [threading.Thread(target=worker, args=(r, n // threads + (i < n % threads)))
+               for i, r in enumerate(rngs)]
         for t in ths:
             t.start()
         for t in ths:
@@ -233,28 +239,33 @@ class Attack:
         self.refill()
         own = f"http://127.0.0.1:{self.port}"
         for path in ("/api/start", "/api/reset", "/api/aim", "/api/estop"):
-            for ctype, body in (("text/plain", b'{"x": 1, "y": 1}'), ("application/x-www-form-urlencoded", b"x=1&y=1"),
+            for ctype, body in (("text/plain", b'{"x": 1, "y": 1}'),
+                                ("application/x-www-form-urlencoded", b"x=1&y=1"),
                                 ("multipart/form-data; boundary=b", b"--b\r\n\r\nx\r\n--b--\r\n")):
                 self.record("cross_site", 403, http(self.port, "POST", path, {"Origin": "http://evil.example",
                             "Content-Type": ctype}, body=body)[0], f"{path} {ctype} from evil.example")
-                self.record("cross_site", 401, http(self.port, "POST", path, {"Content-Type": ctype}, body=body)[0],
+                self.record("cross_site", 401, http(self.port, "POST", path,
+                                                    {"Content-Type": ctype}, body=body)[0],
                             f"{path} {ctype} without Origin")
-                self.record("cross_site", 401, http(self.port, "POST", path, {"Content-Type": ctype, "Origin": own},
+                self.record("cross_site", 401, http(self.port, "POST", path,
+                                                    {"Content-Type": ctype, "Origin": own},
                             body=body)[0], f"{path} {ctype} own Origin, no token")
 
     def forged_host(self) -> None:
         tok = {"X-Console-Token": self.token, "Content-Type": "application/json"}
-        for host in ("evil.example", f"evil.example:{self.port}", f"127.0.0.1.nip.io:{self.port}", "127.0.0.1:1",
-                     f"localhost.evil.example:{self.port}", ""):
-            self.record("forged_host", 421, http(self.port, "GET", "/api/state", {"Host": host})[0], f"GET Host {host!r}")
+        for host in ("evil.example", f"evil.example:{self.port}", f"127.0.0.1.nip.io:{self.port}",
+                     "127.0.0.1:1", f"localhost.evil.example:{self.port}", ""):
+            self.record("forged_host", 421, http(self.port, "GET", "/api/state", {"Host": host})[0],
+                        f"GET Host {host!r}")
             self.record("forged_host", 421, http(self.port, "POST", "/api/reset", {**tok, "Host": host})[0],
                         f"POST /api/reset with the token, Host {host!r}")
 
     def forged_origin(self) -> None:
         tok = {"X-Console-Token": self.token, "Content-Type": "application/json"}
-        for origin in ("http://evil.example", "null", f"http://localhost:{self.port}", f"https://127.0.0.1:{self.port}",
-                       f"http://127.0.0.1:{self.port}.evil.example"):
-            self.record("forged_origin", 403, http(self.port, "POST", "/api/reset", {**tok, "Origin": origin})[0],
+        for origin in ("http://evil.example", "null", f"http://localhost:{self.port}",
+                       f"https://127.0.0.1:{self.port}", f"http://127.0.0.1:{self.port}.evil.example"):
+            self.record("forged_origin", 403, http(self.port, "POST", "/api/reset",
+                                                   {**tok, "Origin": origin})[0],
                         f"POST /api/reset with the token, Origin {origin!r}")
             self.record("forged_origin", 403, http(self.port, "GET", "/api/state", {"Origin": origin})[0],
                         f"GET /api/state, Origin {origin!r}")
@@ -278,7 +289,8 @@ def still_cat_log(path: Path, seconds: float = 3600.0, x: float = 3.6, y: float 
     from catmouse.data.sessionlog import SessionLogWriter, standard_columns
 
     cols = standard_columns(["cat_0", "mouse_0"])
-    meta = {"rates": {"physics_hz": 50, "control_hz": 50}, "room": {"width": 4.0, "height": 3.0, "furniture": []},
+    meta = {"rates": {"physics_hz": 50, "control_hz": 50},
+            "room": {"width": 4.0, "height": 3.0, "furniture": []},
             "seed": 0}
     with SessionLogWriter(path, cols, meta) as w:
         row = dict.fromkeys(cols, 0.0)
@@ -308,11 +320,12 @@ class Console:
         self.out = logs / "console.out"
         cat = still_cat_log(logs / "still_cat")  # a cat that never leaves: the session runs until stopped
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "catmouse.turret", "console", "--policy", "builtin:keep_away", "--backend", "sim",
-             "--cat-source", f"replay:{cat}", "--port", "0", "--log", str(logs), "--name", "attack",
+            [sys.executable, "-m", "catmouse.turret", "console", "--policy", "builtin:keep_away", "--backend",
+             "sim", "--cat-source", f"replay:{cat}", "--port", "0", "--log", str(logs), "--name", "attack",
              "--calibration-out", str(logs / "cal.json"),
              *([] if rt_priority is None else ["--rt-priority", str(rt_priority)])],
-            cwd=ROOT, stdout=self.out.open("w"), stderr=subprocess.STDOUT, env={**os.environ, "PYTHONUNBUFFERED": "1"})
+            cwd=ROOT, stdout=self.out.open("w"), stderr=subprocess.STDOUT,
+            env={**os.environ, "PYTHONUNBUFFERED": "1"})
         end = time.monotonic() + 60
         while "web process" not in self.out.read_text():
             if self.proc.poll() is not None or time.monotonic() > end:
@@ -331,7 +344,8 @@ class Console:
 
         req = urllib.request.Request(f"http://127.0.0.1:{self.port}{path}", method=method,
                                      data=b"" if method == "POST" else None,
-                                     headers={"X-Console-Token": self.token, "Content-Type": "application/json"})
+                                     headers={"X-Console-Token": self.token,
+                                              "Content-Type": "application/json"})
         for _ in range(50):
             try:
                 return json.loads(urllib.request.urlopen(req, timeout=10).read())
@@ -423,10 +437,12 @@ def run_attack(random_n: int = 2000, streams: int = 300, rounds: int = 1, slow: 
         "console_exit_0": code == 0,
     }
     return {
-        "command": " ".join(["python -m benchmarks.turret_attack", *sys.argv[1:]]) if __name__ == "__main__" else None,
-        "config": {"random_requests": random_n, "event_stream_clients": streams, "rounds": rounds, "slow_body": slow,
-                   "seed": seed, "client_nice": client_nice, "rt_priority": rt_priority, "cpus": os.cpu_count(),
-                   "load_average_at_end": os.getloadavg(), "date": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        "command": (" ".join(["python -m benchmarks.turret_attack", *sys.argv[1:]])
+                    if __name__ == "__main__" else None),
+        "config": {"random_requests": random_n, "event_stream_clients": streams, "rounds": rounds,
+                   "slow_body": slow, "seed": seed, "client_nice": client_nice, "rt_priority": rt_priority,
+                   "cpus": os.cpu_count(), "load_average_at_end": os.getloadavg(),
+                   "date": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
                    "processor": platform.processor() or platform.machine()},
         "attack_seconds": attack_s, "total_seconds": time.monotonic() - t_start,
         "phases": phases,
@@ -440,7 +456,8 @@ def run_attack(random_n: int = 2000, streams: int = 300, rounds: int = 1, slow: 
                  "p99_period_s": float(np.percentile(periods, 99)), "mean_period_s": float(periods.mean()),
                  "periods_over_25ms": int((periods > PERIOD_LIMIT_S).sum()),
                  "runtime_loop_timing": log.meta.get("loop_timing"),
-                 "laser_on_ticks_after_latch": int(laser[first:].sum()), "ticks_after_latch": int(len(t) - first)},
+                 "laser_on_ticks_after_latch": int(laser[first:].sum()),
+                 "ticks_after_latch": int(len(t) - first)},
         "web_process_memory_kb": {"before": mem0, "after": mem1},
         "console_refusal_log_lines": console_out.count("refused"),
         "checks": checks,
@@ -451,16 +468,17 @@ def run_attack(random_n: int = 2000, streams: int = 300, rounds: int = 1, slow: 
 def main(argv=None) -> int:
     from benchmarks.io import check_output, write_json_atomic
 
-    p = argparse.ArgumentParser(prog="python -m benchmarks.turret_attack", description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(prog="python -m benchmarks.turret_attack",
+                                description=__doc__.split("\n\n")[0])
     p.add_argument("--random", type=int, default=2000, help="random requests per round")
     p.add_argument("--streams", type=int, default=300, help="event-stream clients opened at once")
     p.add_argument("--rounds", type=int, default=3, help="how many times to run the whole attack")
     p.add_argument("--slow", action="store_true", help="also a body that stops coming (5 s each round)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--rt-priority", type=int, default=None, help="run the console's loop under SCHED_FIFO at this "
-                   "priority (its --rt-priority; needs root or CAP_SYS_NICE)")
-    p.add_argument("--client-nice", type=int, default=10, help="lower this (the attacking) process's CPU priority "
-                   "by this much once the console runs (0: not at all)")
+    p.add_argument("--rt-priority", type=int, default=None, help="run the console's loop under "
+                   "SCHED_FIFO at this priority (its --rt-priority; needs root or CAP_SYS_NICE)")
+    p.add_argument("--client-nice", type=int, default=10, help="lower this (the attacking) process's "
+                   "CPU priority by this much once the console runs (0: not at all)")
     p.add_argument("--out", default="runs/turret_attack", help="folder for the JSON")
     p.add_argument("--name", default=None, help="file name (default attack_<date-time>)")
     p.add_argument("--reference", action="store_true", help="allow --out inside results/")
@@ -470,7 +488,8 @@ def main(argv=None) -> int:
     except ValueError as e:
         p.error(str(e))
     res = run_attack(a.random, a.streams, a.rounds, a.slow, a.seed, a.client_nice, a.rt_priority)
-    res["command"] = " ".join(["python -m benchmarks.turret_attack", *(argv if argv is not None else sys.argv[1:])])
+    res["command"] = " ".join(["python -m benchmarks.turret_attack",
+                               *(argv if argv is not None else sys.argv[1:])])
     path = Path(out) / f"{a.name or time.strftime('attack_%Y%m%d-%H%M%S')}.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     write_json_atomic(path, res)

@@ -64,7 +64,8 @@ def _machine() -> dict:
 
 def _write(name: str, result: dict) -> Path:
     OUT.mkdir(parents=True, exist_ok=True)
-    result = {"command": "python -m benchmarks.turret_bench " + " ".join(sys.argv[1:]), "machine": _machine(), **result}
+    result = {"command": "python -m benchmarks.turret_bench " + " ".join(sys.argv[1:]),
+              "machine": _machine(), **result}
     return write_json_atomic(OUT / f"{name}.json", result)
 
 
@@ -180,7 +181,8 @@ def _page_client(url: str, ready, stop) -> str:
     import threading
     import urllib.request
 
-    exe = next((shutil.which(n) for n in ("chromium", "chromium-browser", "google-chrome") if shutil.which(n)), None)
+    exe = next((shutil.which(n) for n in ("chromium", "chromium-browser", "google-chrome")
+                if shutil.which(n)), None)
     kind = []
 
     def chromium():
@@ -224,18 +226,19 @@ def _jitter_run(seconds: float, rt_priority: int | None, console: bool) -> tuple
     clock = RealClock()
     with tempfile.TemporaryDirectory() as d:
         def make(mode="play", policy=None, calibration=cal, on_tick=None):
-            return TurretRuntime(cal, SimulatedServos(clock.now), _SyntheticCat(clock), ScriptedDot("keep_away"),
-                                 SafetyLayer(cal), clock, hz=50.0, duration=seconds, log_path=Path(d) / "jitter",
-                                 rt_priority=rt_priority, on_tick=on_tick)
+            return TurretRuntime(cal, SimulatedServos(clock.now), _SyntheticCat(clock),
+                                 ScriptedDot("keep_away"), SafetyLayer(cal), clock, hz=50.0, duration=seconds,
+                                 log_path=Path(d) / "jitter", rt_priority=rt_priority, on_tick=on_tick)
 
         if not console:
             return make().run(), None
         from catmouse.turret.console import WebProcess
         from catmouse.turret.service import TurretService
         con = TurretService(make, cal, cal, Path(d) / "cal.json", clock=clock.now,
-                      static={"arena": [cal.arena.width, cal.arena.height], "prohibited": [], "turret": [2.0, 0.0],
-                              "hz": 50.0, "cats": ["cat_0"], "policy": "builtin:keep_away", "backend": "sim",
-                              "cat_source": "synthetic", "duration": seconds})
+                      static={"arena": [cal.arena.width, cal.arena.height], "prohibited": [],
+                              "turret": [2.0, 0.0], "hz": 50.0, "cats": ["cat_0"],
+                              "policy": "builtin:keep_away", "backend": "sim", "cat_source": "synthetic",
+                              "duration": seconds})
         server = WebProcess(con, "127.0.0.1", 0)  # the web server in its own process
         server.start()
         ready, stop = threading.Event(), threading.Event()
@@ -333,7 +336,8 @@ def best_learned_run(task: str = LEARNED_TASK, results: Path | None = None) -> d
 
 
 DEEP_TASK = "playmeow_dot-v1"
-"""The task whose deep-learned dots ``hil --learned auto`` considers (the laser dot against the stalking cat)."""
+"""The task whose deep-learned dots ``hil --learned auto`` considers (the laser dot against the stalking
+cat)."""
 DEEP_ALGOS = ("PPO", "BCPPO", "BC")
 """The deep learners ``hil --learned auto`` picks a run of, by the ``algo`` of its ``policy.json``."""
 
@@ -380,13 +384,15 @@ def _hil_pair(seed: int, hz: float, max_seconds: float, cat: str, make_toy, sim_
         policies["mouse_0"] = SCRIPTED_TOYS[toy.name](env.config, "mouse_0")
         r = rollout(ScriptedDriver(env, policies), seed=seed)
     else:
-        r = rollout(ScriptedDriver(env, policies), seed=seed, free_policy=lambda obs: {"mouse_0": sim_action(toy, env)})
-    sim = {"seed": seed, "duration_s": r["duration_s"], "engaged_s": r["engagement_s"], "end_reason": r["end_reason"]}
+        r = rollout(ScriptedDriver(env, policies), seed=seed,
+                    free_policy=lambda obs: {"mouse_0": sim_action(toy, env)})
+    sim = {"seed": seed, "duration_s": r["duration_s"], "engaged_s": r["engagement_s"],
+           "end_reason": r["end_reason"]}
 
     cal = simulated_calibration()
     clock = FakeClock()
-    src = make_sim_source(hz, arena=(cal.arena.width, cal.arena.height), seed=seed, cat=cat, max_seconds=max_seconds,
-                          layout=layout)
+    src = make_sim_source(hz, arena=(cal.arena.width, cal.arena.height), seed=seed, cat=cat,
+                          max_seconds=max_seconds, layout=layout)
     policy = make_toy(seed)
     with tempfile.TemporaryDirectory() as d:
         rt = TurretRuntime(cal, SimulatedServos(clock.now), src, policy, SafetyLayer(cal), clock, hz=hz,
@@ -404,7 +410,8 @@ def _hil_summary(episodes: int, hz: float, max_seconds: float, cat: str, make_to
                  layout: str = "empty") -> tuple[dict, dict]:
     """:func:`_hil_pair` over seeds ``0 … episodes-1``: the pure-simulation and the through-turret
     summaries (means with 95 % intervals, and every episode)."""
-    sim, tur = zip(*(_hil_pair(seed, hz, max_seconds, cat, make_toy, sim_action, layout) for seed in range(episodes)))
+    sim, tur = zip(*(_hil_pair(seed, hz, max_seconds, cat, make_toy, sim_action, layout)
+                     for seed in range(episodes)))
 
     def agg(rows, k):
         x = [r[k] for r in rows]
@@ -412,7 +419,8 @@ def _hil_summary(episodes: int, hz: float, max_seconds: float, cat: str, make_to
 
     return ({"engaged_s": agg(sim, "engaged_s"), "duration_s": agg(sim, "duration_s"), "episodes": list(sim)},
             {"engaged_s": agg(tur, "engaged_s"), "duration_s": agg(tur, "duration_s"),
-             "laser_on_fraction": float(np.mean([r["laser_on_fraction"] for r in tur])), "episodes": list(tur)})
+             "laser_on_fraction": float(np.mean([r["laser_on_fraction"] for r in tur])),
+             "episodes": list(tur)})
 
 
 HIL_LAYOUTS = ("empty", "living_room")
@@ -451,13 +459,15 @@ def _learned_block(spec: str, episodes: int, hz: float, max_seconds: float, cat:
              "notes": f"the learned toy (--policy run:{spec}) on the same seeds, the cat in a room of layout "
                       f"{layout}; in pure simulation it acts on the "
                       "env's world state through the same adapter as through the turret (its task's "
-                      f"{obs.mode} observation rebuilt in this room without its furniture from the cat's position and velocity and "
-                      "the dot" + (", the cat's engagement evolved by the env's rule with interest taken as 1"
-                                   if obs.mode == "playmeow" else "") +
+                      f"{obs.mode} observation rebuilt in this room without its furniture from the cat's "
+                      "position and velocity and the dot"
+                      + (", the cat's engagement evolved by the env's rule with interest taken as 1"
+                         if obs.mode == "playmeow" else "") +
                       f"; decisions at the task's {toy.task_config.control_hz:g} Hz, at most "
                       f"{toy.task_config.toy_body.v_max:g} m/s, the body it was trained as). "
                       "rebuilt_engagement_agrees: in pure simulation, the share of decisions at which the "
-                      "engagement indicators the adapter rebuilt equal the env's (null for kinematic observations)."}
+                      "engagement indicators the adapter rebuilt equal the env's (null for kinematic "
+                      "observations)."}
     if pick is not None:
         block["selected_by"] = pick["selected_by"]
         block["eval_json"] = pick["eval"]
@@ -481,14 +491,14 @@ def bench_hil(episodes: int, max_seconds: float, cat: str, toy: str, learned=Non
 
     logging.getLogger("catmouse.turret.safety").setLevel(logging.ERROR)
     hz = 50.0
-    ps, pt = _hil_summary(episodes, hz, max_seconds, cat, lambda s: BehaviourToy(toy, rng=np.random.default_rng(s)),
-                          None)
+    ps, pt = _hil_summary(episodes, hz, max_seconds, cat,
+                          lambda s: BehaviourToy(toy, rng=np.random.default_rng(s)), None)
     res = {"episodes": episodes, "cat": cat, "toy": toy, "hz": hz, "max_seconds": max_seconds,
            "pure_simulation": ps, "through_turret": pt,
-           "notes": "same env config and seeds; through the turret the toy's action is integrated into a floor "
-                    "target, passed through the safety layer (default SafetyConfig) and simulated servos "
-                    "(600 deg/s, 0.3 deg deadband, 50 Hz), and the env's dot is driven toward the beam of the "
-                    "servos' actual angles (standing still while the laser is off)."}
+           "notes": "same env config and seeds; through the turret the toy's action is integrated "
+                    "into a floor target, passed through the safety layer (default SafetyConfig) and "
+                    "simulated servos (600 deg/s, 0.3 deg deadband, 50 Hz), and the env's dot is driven "
+                    "toward the beam of the servos' actual angles (standing still while the laser is off)."}
     if isinstance(learned, str):
         learned = [learned]
     todo, skipped = [], []
@@ -500,21 +510,22 @@ def bench_hil(episodes: int, max_seconds: float, cat: str, toy: str, learned=Non
         if pick is None:
             skipped.append(f"no learned toy under results/{LEARNED_TASK}/{{qlearning,mc_control}}")
         else:
-            pick["selected_by"] = (f"highest mean duration_s in results/{LEARNED_TASK}/{{qlearning,mc_control}}/"
-                                   "seed_*/eval.json")
+            pick["selected_by"] = ("highest mean duration_s in "
+                                   f"results/{LEARNED_TASK}/{{qlearning,mc_control}}/seed_*/eval.json")
             todo.append((str(pick["run_dir"]), pick))
         deep = best_deep_runs()
         for algo in DEEP_ALGOS:
             if not any(d["algo"] == algo for d in deep):
                 skipped.append(f"no {algo} run under results/{DEEP_TASK}")
         for d in deep:
-            d["selected_by"] = (f"highest mean duration_s in results/{DEEP_TASK}/*/seed_*/eval.json among the runs "
-                                f"whose policy.json names algo {d['algo']}")
+            d["selected_by"] = (f"highest mean duration_s in results/{DEEP_TASK}/*/seed_*/eval.json "
+                                f"among the runs whose policy.json names algo {d['algo']}")
             todo.append((str(d["run_dir"]), d))
     if todo or skipped:
         n = learned_episodes or episodes
         res["learned_episodes"] = n
-        res["learned"] = [_learned_block(spec, n, hz, max_seconds, cat, pick, learned_layout) for spec, pick in todo]
+        res["learned"] = [_learned_block(spec, n, hz, max_seconds, cat, pick, learned_layout)
+                          for spec, pick in todo]
         if skipped:
             res["learned_skipped"] = skipped
     if plot:
@@ -532,7 +543,8 @@ def _plot_hil(res: dict) -> None:
     for lr in res.get("learned", ()):
         groups.append((f"{lr['algo']} seed {lr['seed']}\n{lr['layout'].replace('_', ' ')}", lr))
     fig, axes = plt.subplots(2, 1, figsize=(2.0 + 1.9 * len(groups), 6.4))
-    panels = ((axes[0], "engaged_s", "engagement duration (s)"), (axes[1], "duration_s", "episode length (s)"))
+    panels = ((axes[0], "engaged_s", "engagement duration (s)"),
+              (axes[1], "duration_s", "episode length (s)"))
     parts = (("pure simulation", "pure_simulation"), ("through the turret", "through_turret"))
     for ax, key, label in panels:
         ticks, names = [], []
@@ -543,14 +555,17 @@ def _plot_hil(res: dict) -> None:
                 m, (lo, hi) = part_res[part][key]["mean"], part_res[part][key]["ci95"]
                 ax.bar(x, m, yerr=[[m - lo], [hi - m]], capsize=6, color=("#4c72b0", "#dd8452")[i], alpha=0.8,
                        label=name if (g == 0 and ax is axes[0]) else None)
-                ax.scatter(np.full(len(vals), x) + np.linspace(-0.2, 0.2, len(vals)), vals, s=8, color="k", zorder=3)
+                ax.scatter(np.full(len(vals), x) + np.linspace(-0.2, 0.2, len(vals)), vals, s=8,
+                           color="k", zorder=3)
             ticks.append(2.5 * g + 0.5), names.append(gname)
         ax.set_xticks(ticks, names, fontsize=8)
         ax.set_ylabel(label)
     axes[0].legend(fontsize=8)
-    n = f"{res['episodes']} episodes" + (f" ({res['learned_episodes']} for the learned toys)"
-                                         if res.get("learned") and res["learned_episodes"] != res["episodes"] else "")
-    fig.suptitle(f"scripted {res['toy']} and learned toys vs the {res['cat']} cat, {n} (mean, 95 % CI)", fontsize=10)
+    n = f"{res['episodes']} episodes" + (
+        f" ({res['learned_episodes']} for the learned toys)"
+        if res.get("learned") and res["learned_episodes"] != res["episodes"] else "")
+    fig.suptitle(f"scripted {res['toy']} and learned toys vs the {res['cat']} cat, {n} "
+                 "(mean, 95 % CI)", fontsize=10)
     fig.tight_layout()
     OUT.mkdir(parents=True, exist_ok=True)
     fig.savefig(OUT / "hil.png", dpi=120)
@@ -558,14 +573,17 @@ def _plot_hil(res: dict) -> None:
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="python -m benchmarks.turret_bench", description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(prog="python -m benchmarks.turret_bench",
+                                description=__doc__.split("\n\n")[0])
     p.add_argument("what", nargs="?", default="all", choices=["speed", "jitter", "hil", "all"])
     p.add_argument("--seconds", type=float, default=300.0, help="jitter: seconds of real-time running")
     p.add_argument("--rt-priority", type=int, default=None, help="jitter: SCHED_FIFO priority for the loop")
-    p.add_argument("--console", action="store_true", help="jitter: under the web console with a page connected "
-                   "(headless Chromium if found, else an event-stream reader), then the same run without it")
+    p.add_argument("--console", action="store_true", help="jitter: under the web console with a "
+                   "page connected (headless Chromium if found, else an event-stream reader), then the same "
+                   "run without it")
     p.add_argument("--no-baseline", action="store_true",
-                   help="jitter: skip the platform's bare loop (same clock, rate, priority and duration, no work)")
+                   help="jitter: skip the platform's bare loop (same clock, rate, priority and "
+                   "duration, no work)")
     p.add_argument("--name", default=None, help="result file name (default: the benchmark's name)")
     p.add_argument("--calls", type=int, default=20000, help="speed: safety calls to time")
     p.add_argument("--episodes", type=int, default=20, help="hil: episodes per condition")
@@ -573,15 +591,15 @@ def main(argv=None) -> int:
     p.add_argument("--cat", default="stalker")
     p.add_argument("--toy", default="run_away", help="hil: the scripted toy")
     p.add_argument("--learned", nargs="+", default=["auto"], help="hil: learned toys too: run directories of "
-                   "`python -m benchmarks.run` (tabular: qlearning, mc_control, or a .npz in one; deep: ppo, bc, "
-                   "bc_ppo, dqn, DIR#mean for the mean action), 'auto' (the committed run with the longest eval.json "
-                   f"duration of the tabular learners on {LEARNED_TASK} and of each of {', '.join(DEEP_ALGOS)} on "
-                   f"{DEEP_TASK}) or 'none' (default: auto)")
+                   "`python -m benchmarks.run` (tabular: qlearning, mc_control, or a .npz in one; "
+                   "deep: ppo, bc, bc_ppo, dqn, DIR#mean for the mean action), 'auto' (the committed run "
+                   f"with the longest eval.json duration of the tabular learners on {LEARNED_TASK} and of "
+                   f"each of {', '.join(DEEP_ALGOS)} on {DEEP_TASK}) or 'none' (default: auto)")
     p.add_argument("--learned-episodes", type=int, default=10,
                    help="hil: episodes per condition for the learned toys (default: 10)")
     p.add_argument("--learned-layout", default="task", choices=("task",) + HIL_LAYOUTS,
-                   help="hil: the learned toys' room: 'task' (their task's when it is fixed, e.g. living_room for "
-                   f"{DEEP_TASK}, else empty), or one for all (default: task)")
+                   help="hil: the learned toys' room: 'task' (their task's when it is fixed, e.g. "
+                   f"living_room for {DEEP_TASK}, else empty), or one for all (default: task)")
     p.add_argument("--no-write", action="store_true", help="print only; write no file (no hil.png)")
     p.add_argument("--out", default=str(DEFAULT_OUT), help="output folder (default: runs/turret)")
     p.add_argument("--reference", action="store_true",

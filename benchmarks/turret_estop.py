@@ -201,7 +201,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="time a servo command takes, in the lock, in ms (default: %(default)s)")
     ap.add_argument("--baseline", action="store_true",
                     help="the e-stop as it was (no backend gate, laser off only if the lock is free)")
-    ap.add_argument("--out", type=Path, default=Path("runs"), help="folder for turret_estop.json (default: runs/)")
+    ap.add_argument("--out", type=Path, default=Path("runs"), help="folder for turret_estop.json "
+                    "(default: runs/)")
     ap.add_argument("--reference", action="store_true",
                     help="allow --out inside results/ (the committed figures: --out results/turret)")
     ap.add_argument("--no-write", action="store_true", help="print the figures only")
@@ -214,7 +215,8 @@ def main(argv: list[str] | None = None) -> int:
     logging.getLogger("catmouse.turret").setLevel(logging.ERROR)  # one warning per e-stop and reset
     res = estop_cycles(a.cycles, hz=a.hz, seed=a.seed, hold_periods=a.hold, write_s=a.write_ms / 1e3,
                        baseline=a.baseline)
-    res["command"] = "python -m benchmarks.turret_estop " + " ".join(argv if argv is not None else sys.argv[1:])
+    res["command"] = "python -m benchmarks.turret_estop " + " ".join(
+        argv if argv is not None else sys.argv[1:])
     try:
         commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10,
                                 cwd=Path(__file__).resolve().parent).stdout.strip() or None
@@ -227,9 +229,10 @@ def main(argv: list[str] | None = None) -> int:
         name = "turret_estop_baseline.json" if a.baseline else "turret_estop.json"
         path = write_json_atomic(a.out / name, res)
         print(f"wrote {path}")
-    print(f"{res['cycles']} e-stop cycles at {res['hz']:g} Hz: {res['laser_on_writes_after_return']} laser-on writes "
-          f"after estop() returned ({res['laser_on_refused_at_the_backend']} refused at the backend); estop() "
-          f"mean {res['estop_call_ms']['mean']:.3f} ms, max {res['estop_call_ms']['max']:.3f} ms")
+    print(f"{res['cycles']} e-stop cycles at {res['hz']:g} Hz: {res['laser_on_writes_after_return']} "
+          f"laser-on writes after estop() returned ({res['laser_on_refused_at_the_backend']} refused at the "
+          f"backend); estop() mean {res['estop_call_ms']['mean']:.3f} ms, max "
+          f"{res['estop_call_ms']['max']:.3f} ms")
     return 0 if res["laser_on_writes_after_return"] == 0 or a.baseline else 1
 
 
