@@ -13,6 +13,10 @@ the diagonal's mean against the off-diagonal's (one number per pair) and the Wel
 their difference (:func:`benchmarks.stats.welch`). Written atomically: ``crossplay.json``,
 ``crossplay.md`` and the per-episode figures ``crossplay_episodes.npz``.
 
+Across algorithms (``... --algo-table --episodes 2``): each algorithm's toys against each
+algorithm's cats, toy seed s against cat seed s, on the same held-out episodes; per cell the mean
+over the seed pairs and its t interval (``algorithms.json``, ``algorithms.md``).
+
 Exploitability (``... --exploit --cat-seeds 0 1 2 --steps 200000 [--resume]``): for each
 algorithm and cat seed j, a fresh PPO toy (the runner's ``ppo``, run seed j) trains against cat j
 frozen (its final policy as a scripted cat: :class:`FrozenAgent` through
@@ -44,7 +48,8 @@ from benchmarks.io import check_output, write_json_atomic, write_npz_atomic, wri
 from benchmarks.registry import get_algorithm
 from benchmarks.tasks import Task, eval_env_seeds, get_task
 
-__all__ = ["PairPolicy", "FrozenAgent", "load_run", "crossplay", "frozen_cat_task", "exploit_run", "main"]
+__all__ = ["PairPolicy", "FrozenAgent", "load_run", "crossplay", "algorithm_table", "frozen_cat_task",
+           "exploit_run", "main"]
 
 METRICS = ("duration_s", "caught", "return_mouse_0", "return_cat_0")
 """Per-episode figures kept for every pair (``caught`` averages to the catch rate)."""
@@ -222,8 +227,7 @@ def run_crossplay(task: Task, algos, root: Path, out: Path, episodes: int, comma
            "provenance": provenance(command)}
     arrays = {}
     for algo in algos:
-        run_dirs = {int(p.name.split("_")[1]): p for p in sorted((root / algo).glob("seed_*"))
-                    if (p / "eval.json").exists()}
+        run_dirs = finished_runs(root, algo)
         if len(run_dirs) < 2:
             raise ValueError(f"--algos {algo}: {root / algo} holds {len(run_dirs)} finished runs; "
                              "cross-play needs 2")
@@ -241,6 +245,70 @@ def run_crossplay(task: Task, algos, root: Path, out: Path, episodes: int, comma
     write_npz_atomic(out / "crossplay_episodes.npz", metrics=np.array(METRICS), **arrays)
     write_json_atomic(out / "crossplay.json", doc)
     write_text_atomic(out / "crossplay.md", _cross_markdown(doc))
+    return doc
+
+
+def finished_runs(root: Path, algo: str) -> dict:
+    """Seed -> run folder of the finished runs (with ``eval.json``) in ``root/algo/seed_*``."""
+    return {int(p.name.split("_")[1]): p for p in sorted((root / algo).glob("seed_*"))
+            if (p / "eval.json").exists()}
+
+
+def algorithm_table(task: Task, dirs: dict, episodes: int) -> dict:
+    """Each algorithm's toys against each algorithm's cats (`dirs`: algorithm -> seed -> run
+    folder): toy seed s of one against cat seed s of the other (an algorithm against itself: its
+    own runs), on the first `episodes` held-out env seeds of every seed. Returns the per-cell
+    duration, catch rate and returns: the mean over the seed pairs with its t interval."""
+    algos = list(dirs)
+    seeds = sorted(set.intersection(*(set(d) for d in dirs.values())))
+    env_seeds = [e for s in seeds for e in eval_env_seeds(s, episodes)]
+    figures = np.zeros((len(algos), len(algos), len(seeds), len(env_seeds), len(METRICS)))
+    for a, toy in enumerate(algos):
+        for b, cat in enumerate(algos):
+            for k, s in enumerate(seeds):
+                own = load_run(dirs[toy][s])[0]
+                policy = own if a == b else PairPolicy(own, load_run(dirs[cat][s])[0])
+                figures[a, b, k] = _figures(play(task, policy, env_seeds))
+        print(f"algorithm table: {toy}'s toys done", flush=True)
+    means = figures.mean(axis=3)  # (toy algos, cat algos, seed pairs, metrics)
+    cells = {m: [[dataclasses.asdict(stats.mean_ci(means[a, b, :, k])) for b in range(len(algos))]
+                 for a in range(len(algos))] for k, m in enumerate(METRICS)}
+    return {"algos": algos, "seeds": seeds, "env_seeds": env_seeds, "cells": cells, "figures": figures}
+
+
+def _algorithm_markdown(doc: dict) -> str:
+    algos = doc["algos"]
+    lines = [f"# Algorithms against algorithms on {doc['task']}", "",
+             f"Each algorithm's toys (rows) against each algorithm's cats (columns): toy seed s against cat "
+             f"seed s, seeds {doc['seeds']}, on {len(doc['env_seeds'])} held-out episodes (the first "
+             f"{doc['episodes_per_seed']} evaluation seeds of each seed). Mean episode duration (s) over "
+             "the seed pairs, with its 95 % t interval over them; the diagonal is each algorithm's own "
+             "pairs.", "",
+             _command_line(doc), ""]
+    for m, title in (("duration_s", "duration (s)"), ("caught", "catch rate")):
+        lines += [f"## {title}", "", "| toy \\ cat | " + " | ".join(algos) + " |",
+                  "|---|" + "---|" * len(algos)]
+        for a, row in zip(algos, doc["cells"][m]):
+            lines.append(f"| {a} | " + " | ".join(f"{c['mean']:.3g} [{_g(c['lo'])}, {_g(c['hi'])}]"
+                                                   for c in row) + " |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def _g(v) -> str:
+    return "–" if v is None else f"{v:.3g}"
+
+
+def run_algorithm_table(task: Task, algos, root: Path, out: Path, episodes: int, command) -> dict:
+    from benchmarks.experiment.spec import provenance
+    res = algorithm_table(task, {a: finished_runs(root, a) for a in algos}, episodes)
+    doc = clean({"task": task.name, "episodes_per_seed": episodes, "metrics": list(METRICS),
+                 "provenance": provenance(command), **{k: v for k, v in res.items() if k != "figures"}})
+    out.mkdir(parents=True, exist_ok=True)
+    write_npz_atomic(out / "algorithms_episodes.npz", metrics=np.array(METRICS), algos=np.array(res["algos"]),
+                     figures=res["figures"])
+    write_json_atomic(out / "algorithms.json", doc)
+    write_text_atomic(out / "algorithms.md", _algorithm_markdown(doc))
     return doc
 
 
@@ -385,6 +453,9 @@ def main(argv=None) -> int:
     ap.add_argument("--episodes", type=int, default=None,
                     help="cross-play: held-out episodes of each run seed (default: the task's evaluation "
                     "episodes)")
+    ap.add_argument("--algo-table", action="store_true",
+                    help="instead: each algorithm's toys against each algorithm's cats (seed s against "
+                    "seed s)")
     ap.add_argument("--exploit", action="store_true",
                     help="train (or resume) the exploiters, then summarise them")
     ap.add_argument("--cat-seeds", type=int, nargs="+", default=[0, 1, 2],
@@ -413,6 +484,9 @@ def main(argv=None) -> int:
     _one_thread()
     command = ["python", "-m", "benchmarks.crossplay", *(sys.argv[1:] if argv is None else argv)]
     try:
+        if args.algo_table:
+            run_algorithm_table(task, args.algos, root, out, episodes, command)
+            return 0
         if not args.exploit:
             run_crossplay(task, args.algos, root, out, episodes, command)
             return 0

@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from benchmarks.crossplay import (METRICS, FrozenAgent, crossplay, exploit_run, frozen_cat_task, main,
-                                  summarize)
+from benchmarks.crossplay import (METRICS, FrozenAgent, algorithm_table, crossplay, exploit_run,
+                                  frozen_cat_task, main, summarize)
 from benchmarks.tasks import eval_env_seeds, get_task
 from catmouse.behaviours import SCRIPTED_CATS
 from catmouse.behaviours.batched import BATCHED_CATS
@@ -51,6 +51,18 @@ def test_crossplay_shape_and_diagonal_is_each_runs_own_evaluation():
     assert s["duration_s"]["diagonal_mean"] == pytest.approx((pairs[0, 0] + pairs[1, 1]) / 2)
     assert s["duration_s"]["off_diagonal_mean"] == pytest.approx((pairs[0, 1] + pairs[1, 0]) / 2)
     assert s["duration_s"]["difference"]["method"] == "welch"
+
+
+def test_algorithm_table_pairs_seed_with_seed_and_its_diagonal_is_the_own_runs():
+    dirs = {a: {s: RUNS / a / f"seed_{s}" for s in (0, 1)} for a in ("qlearning", "mc_control")}
+    res = algorithm_table(BASE, dirs, episodes=1)
+    assert res["figures"].shape == (2, 2, 2, 2, len(METRICS))
+    for k in (0, 1):  # qlearning against itself, seed k: its own evaluation's first episode on its seed
+        row = json.loads((dirs["qlearning"][k] / "eval.json").read_text())["per_episode"][0]
+        assert np.array_equal(res["figures"][0, 0, k, k], [float(row[m]) for m in METRICS])
+    cell = res["cells"]["duration_s"][0][1]  # qlearning's toys against mc_control's cats
+    assert cell["n"] == 2
+    assert cell["mean"] == pytest.approx(res["figures"][0, 1, :, :, 0].mean())
 
 
 def test_command_line_refuses_bad_arguments(tmp_path, capsys):
