@@ -4,7 +4,10 @@
 worlds of one env config (the overrides of ``catmouse.env.parallel_env``; a task's ``env``
 dict). It is the same game as :class:`catmouse.env.CatMouseEnv`, with one home for every rule:
 
-* physics: :class:`catmouse.core.physics.TiledWorlds`, every world a room tiled in one pymunk Space;
+* physics: :class:`catmouse.core.physics.TiledWorlds`, rooms tiled in one pymunk Space, each room
+  built often enough that the worlds spread over at least N tiles (``tile_per_world=True``, the
+  default; in a fixed room, a tile a world), so that a world's step costs no more at large N;
+  positions outside the physics are room-local;
 * actions to forces, cat rules, rewards and episode ends: :mod:`catmouse.core.rules_numpy` (the array
   twins of :mod:`catmouse.core.rules`; tests check them against each other);
 * observations and the global state: the array builders of :mod:`catmouse.core.observations`, range
