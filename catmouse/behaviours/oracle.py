@@ -1,0 +1,308 @@
+"""The oracle toy: the ceiling of a dot (or toy mouse) task, a reference rather than a baseline.
+
+:class:`OracleToy` reads the scripted cat's true internal state — its interest, habituation,
+phase, where it saw the toy last, the predictions it is checking the toy against — and plans to
+keep it engaged, by model-predictive control: at every step it rolls the *true* cat model (a
+clone of the cat policy, :func:`clone_policy`) forward from the true state for a set of
+candidate toy moves over a short horizon, scores each by the cat's engaged time, its interest
+and tiredness at the horizon's end and the habituation the play costs (so that a day of
+sessions is planned for, not only the next second), and plays the best move's first step.
+
+The rollout replaces the physics by a kinematic stand-in (:func:`kinematic_step`): each body
+tracks its commanded velocity with its acceleration capped at ``a_max`` (what
+:func:`catmouse.core.rules.control_force` asks of the physics), inside the walls, and a disc that
+furniture stops (the cat; a toy mouse) stays out of the furniture as its planner's occupancy grid
+says. Heading, engagement and tiredness are the env's own rules
+(:func:`catmouse.core.rules.cat_rules`).
+
+It needs the cat it plays with: ``OracleToy(config, cat=policy)``, where `policy` is the cat's
+policy in the same :class:`~catmouse.behaviours.driver.ScriptedDriver` (a
+:class:`~catmouse.behaviours.stalking.StalkingCat`, or a policy exposing its current one as ``.cat``,
+such as :class:`~catmouse.behaviours.population.PopulationCat`). The cat acts before the toy in
+every step and is reset before it (the driver's order: cats first). The oracle is not one of
+:data:`catmouse.behaviours.SCRIPTED_TOYS`: it cannot be built from a name alone.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from collections import deque
+from dataclasses import replace
+
+import numpy as np
+
+from catmouse.behaviours.control import Planner
+from catmouse.behaviours.stalking import Habituation
+from catmouse.behaviours.toys import _Toy
+from catmouse.core import rules
+from catmouse.core.params import Params
+from catmouse.core.state import WorldState
+from catmouse.core.validate import positive_number as _positive
+
+__all__ = ["OracleToy", "clone_policy", "kinematic_step"]
+
+
+def clone_policy(policy, rng: np.random.Generator | None = None):
+    """A copy of a scripted policy whose state can be stepped without touching the original's.
+
+    A shallow copy whose containers (deques, lists, dicts, a :class:`Habituation`) are copied one
+    level deep, and whose random generator is a copy in the same state (`rng`, given, is set to
+    that state and used, to save making one); what the policy only reads (its config, params,
+    planner) is shared. About a hundred times cheaper than ``copy.deepcopy``, which copies the
+    planner's grids too.
+    """
+    c = copy.copy(policy)
+    d = c.__dict__
+    for k, v in d.items():
+        if isinstance(v, deque):
+            d[k] = deque(v, v.maxlen)
+        elif isinstance(v, list):
+            d[k] = list(v)
+        elif isinstance(v, dict):
+            d[k] = dict(v)
+        elif isinstance(v, Habituation):
+            d[k] = replace(v, levels=dict(v.levels))
+        elif isinstance(v, np.random.Generator):
+            g = rng if rng is not None else np.random.Generator(type(v.bit_generator)())
+            g.bit_generator.state = v.bit_generator.state
+            d[k] = g
+    return c
+
+
+class _MemoPlanner(Planner):
+    """A :class:`Planner` that keeps the shortest-path tree of every goal cell it was asked for
+    (up to `keep`, the oldest dropped first): the rollouts of the candidates ask the cat's
+    planner for many nearby goals, where the cat's own planner keeps one."""
+
+    def __init__(self, shapes, width, height, radius, keep=512):
+        super().__init__(shapes, width, height, radius)
+        self._trees = {}
+        self._keep = keep
+
+    def _tree(self, goal_cell: int):
+        tree = self._trees.get(goal_cell)
+        if tree is None:
+            tree = super()._tree(goal_cell)
+            if len(self._trees) >= self._keep:
+                del self._trees[next(iter(self._trees))]
+            self._trees[goal_cell] = tree
+        return tree
+
+
+def _scratch_world(w: WorldState) -> WorldState:
+    """A copy of `w` for a rollout (its per-agent lists copied; the furniture shared)."""
+    return WorldState(x=list(w.x), y=list(w.y), vx=list(w.vx), vy=list(w.vy), level_x=list(w.level_x),
+                      level_y=list(w.level_y), heading=list(w.heading), tiredness=list(w.tiredness),
+                      interest=list(w.interest), engaged=list(w.engaged), since_engaged=list(w.since_engaged),
+                      shapes=w.shapes, paw_on_toy=list(w.paw_on_toy), step=w.step, toy_contact=w.toy_contact)
+
+
+def kinematic_step(x, y, vx, vy, tx, ty, dt, a_max, radius, width, height, planner=None):
+    """One control period of a disc that tracks the commanded velocity (tx, ty).
+
+    The velocity moves toward the command by at most ``a_max·dt``; the position by the mean of the
+    old and new velocities; the disc stays inside the walls and, given a `planner` (its
+    occupancy), out of the furniture, sliding along one axis when the other is blocked.
+
+    Returns:
+        (x, y, vx, vy) after the period.
+    """
+    ax, ay = (tx - vx) / dt, (ty - vy) / dt
+    a = math.hypot(ax, ay)
+    if a > a_max:
+        ax, ay = ax * a_max / a, ay * a_max / a
+    nvx, nvy = vx + ax * dt, vy + ay * dt
+    nx, ny = x + 0.5 * (vx + nvx) * dt, y + 0.5 * (vy + nvy) * dt
+    if nx < radius or nx > width - radius:
+        nx, nvx = min(max(nx, radius), width - radius), 0.0
+    if ny < radius or ny > height - radius:
+        ny, nvy = min(max(ny, radius), height - radius), 0.0
+    if planner is not None and planner.occupied(nx, ny):
+        if not planner.occupied(nx, y):
+            ny, nvy = y, 0.0
+        elif not planner.occupied(x, ny):
+            nx, nvx = x, 0.0
+        else:
+            nx, ny, nvx, nvy = x, y, 0.0, 0.0
+    return nx, ny, nvx, nvy
+
+
+class OracleToy(_Toy):
+    """Model-predictive control against the true cat model: the ceiling the suite normalises by.
+
+    Every step it clones the cat as it was before this step's decision, replays that decision on
+    the world (so the clone is the true cat, bit for bit), and for each candidate move — stop, or
+    a constant velocity in one of `directions` headings at each of `speeds` — rolls clone and
+    bodies forward `horizon` seconds (:func:`kinematic_step`, the env's cat rules). A rollout scores
+
+        engaged seconds + interest_weight·interest − tiredness_weight·tiredness/threshold
+        − habituation_weight·H − distance_weight·max(0, distance − engaged_distance)
+        − end_penalty·[the session ends]
+
+    (interest, tiredness, habituation H and the cat-toy distance at the horizon's end, or when the
+    session ends in it; the distance term draws a toy that the short horizon finds no engagement
+    for toward the cat, where engagement is);
+    the best candidate's first step is played. Deterministic: the rollouts draw from copies of the
+    cat's generator, and the oracle itself draws nothing.
+
+    Args:
+        cat: the cat policy to plan against (a :class:`StalkingCat`, or a policy whose ``.cat``
+            is one).
+        horizon: seconds each candidate is rolled forward.
+        speeds: toy speeds of the moving candidates, m/s (capped at the toy's v_max).
+        directions: headings of the moving candidates, evenly spaced.
+        interest_weight, tiredness_weight, habituation_weight: seconds of engagement that a unit
+            of interest, of relative tiredness and of habituation at the horizon's end are worth.
+        distance_weight: seconds a metre of cat-toy distance (beyond the env's engaged distance)
+            at the horizon's end costs.
+        end_penalty: seconds lost when the session ends (the cat walks away or tires) in a rollout.
+    """
+
+    def __init__(self, config, agent="mouse_0", *, cat, horizon=0.4, speeds=(0.6,), directions=8,
+                 interest_weight=10.0, tiredness_weight=10.0, habituation_weight=20.0, distance_weight=1.0,
+                 end_penalty=100.0):
+        super().__init__(config, agent)
+        o = type(self).__name__
+        if config.n_cats != 1:
+            raise ValueError(f"{o}: config.n_cats={config.n_cats}: the oracle plans against one cat")
+        self.horizon = _positive(o, "horizon", horizon)
+        self.horizon_steps = max(1, int(round(self.horizon / self.dt)))
+        try:
+            self.speeds = tuple(min(_positive(o, "speeds", s), self.v_max) for s in speeds)
+        except TypeError:
+            raise ValueError(f"{o}.speeds={speeds!r}: must be a sequence of positive speeds") from None
+        if not isinstance(directions, int) or isinstance(directions, bool) or directions < 1:
+            raise ValueError(f"{o}.directions={directions!r}: must be a positive integer")
+        self.directions = directions
+        self.interest_weight = _positive(o, "interest_weight", interest_weight, allow_zero=True)
+        self.tiredness_weight = _positive(o, "tiredness_weight", tiredness_weight, allow_zero=True)
+        self.habituation_weight = _positive(o, "habituation_weight", habituation_weight, allow_zero=True)
+        self.distance_weight = _positive(o, "distance_weight", distance_weight, allow_zero=True)
+        self.end_penalty = _positive(o, "end_penalty", end_penalty, allow_zero=True)
+        if not (hasattr(cat, "cat") or _is_cat_model(cat)):
+            raise ValueError(f"{o}.cat={cat!r}: must be a scripted cat with an interest model "
+                             "(a StalkingCat, or a policy whose .cat is one)")
+        if getattr(cat, "config", config) != config:
+            raise ValueError(f"{o}.cat: built for another env config than the toy's")
+        self._p = Params.of(config)
+        self._cat_policy = cat
+        self._before = None
+        self._cat_planner = None
+        self._scratch_rng = None
+        self.plans = 0
+        """Decisions planned this episode."""
+        self.resyncs = 0
+        """Steps this episode at which the replayed cat differed from the true one (0 when the cat
+        acts before the toy, as in the driver)."""
+        moves = [(0.0, 0.0)]
+        for s in self.speeds:
+            for j in range(directions):
+                th = 2 * math.pi * j / directions
+                moves.append((s * math.cos(th), s * math.sin(th)))
+        self.moves = tuple(moves)
+        """The candidate toy velocities (m/s): stop, then every speed × heading."""
+
+    # ------------------------------------------------------------------ the cat
+    @property
+    def cat(self):
+        """The cat model planned against (``cat_policy.cat`` where the policy wraps one)."""
+        return _inner_cat(self._cat_policy)
+
+    def _reset(self):
+        if not _is_cat_model(self.cat):
+            raise ValueError(f"OracleToy: the cat policy's current cat {self.cat!r} is not a scripted cat "
+                             "with an interest model (reset the cat before the toy)")
+        self._before = clone_policy(self.cat)  # the cat is reset before the toy (the driver's order)
+        self.plans = 0
+
+    # ------------------------------------------------------------------ planning
+    def _clone(self, cat):
+        """A rollout's copy of `cat`, on the memoising planner and the scratch generator."""
+        c = clone_policy(cat, self._scratch_rng)
+        c._planner = self._cat_planner
+        return c
+
+    def desired_velocity(self, world):
+        cat = self.cat
+        memo = self._cat_planner
+        if memo is None or (memo.shapes is not world.shapes and memo.shapes != tuple(world.shapes)):
+            self._cat_planner = _MemoPlanner(world.shapes, self.config.room.width, self.config.room.height,
+                                             cat.radius)
+        kind = None if cat.rng is None else type(cat.rng.bit_generator)
+        scratch = self._scratch_rng
+        if kind is not None and (scratch is None or type(scratch.bit_generator) is not kind):
+            self._scratch_rng = np.random.Generator(kind())
+        w = _scratch_world(world)
+        base = self._before
+        replayed = False
+        if base is not None and base.rng is not None:
+            base._planner = self._cat_planner
+            cvx, cvy = base.desired_velocity(w)  # this step's decision of the true cat, replayed
+            replayed = base.interest == cat.interest and base.phase == cat.phase
+        if not replayed:  # no state from before the cat's decision (or out of step): start from now
+            self.resyncs += base is not None
+            base = clone_policy(cat)
+            cvx, cvy = world.vx[0], world.vy[0]
+        self._before = clone_policy(cat)
+        best, best_score = (0.0, 0.0), -math.inf
+        for move in self.moves:
+            score = self._rollout(self._clone(base), _scratch_world(w), cvx, cvy, move)
+            if score > best_score + 1e-12:
+                best, best_score = move, score
+        self.plans += 1
+        return best
+
+    def _cat_command(self, cat, vx, vy):
+        """The velocity the cat's desired (vx, vy) commands (its action mode's)."""
+        a = cat.to_action(vx, vy)
+        if cat.discrete:
+            return rules.target_velocity_discrete(cat._level[0], cat._level[1], cat.v_max)
+        return rules.target_velocity_continuous(float(a[0]), float(a[1]), cat.v_max)
+
+    def _rollout(self, cat, w, cvx, cvy, move) -> float:
+        p = self._p
+        n = 0
+        dt = self.dt
+        toy_planner = self.planner(w) if not p.dot else None
+        cat_planner = cat.planner(w)
+        if cat_planner.occupied(w.x[n], w.y[n]):
+            cat_planner = None
+        engaged = 0.0
+        ended = False
+        tvx, tvy = move
+        for k in range(self.horizon_steps):
+            if k > 0:
+                cvx, cvy = cat.desired_velocity(w)
+            cx, cy = self._cat_command(cat, cvx, cvy)
+            interest = min(max(float(cat.interest), 0.0), 1.0)
+            w.x[n], w.y[n], w.vx[n], w.vy[n] = kinematic_step(
+                w.x[n], w.y[n], w.vx[n], w.vy[n], cx, cy, dt, p.a_max[n], p.radius[n], p.width, p.height,
+                cat_planner)
+            t = 1
+            w.x[t], w.y[t], w.vx[t], w.vy[t] = kinematic_step(
+                w.x[t], w.y[t], w.vx[t], w.vy[t], tvx, tvy, dt, p.a_max[t], p.radius[t], p.width, p.height,
+                toy_planner)
+            r = rules.cat_rules(p, w.heading[n], w.tiredness[n], w.since_engaged[n], interest, w.x[n], w.y[n],
+                                w.vx[n], w.vy[n], False, w.x[t], w.y[t])
+            w.heading[n], w.tiredness[n], w.since_engaged[n], w.engaged[n] = (r.heading, r.tiredness,
+                                                                              r.since_engaged, r.engaged)
+            w.interest[n] = interest
+            engaged += dt * r.engaged
+            if r.abandoned or r.tired:
+                ended = True
+                break
+        h = cat.habituation.level if cat.habituation is not None else 0.0
+        far = max(0.0, math.hypot(w.x[t] - w.x[n], w.y[t] - w.y[n]) - p.engaged_distance)
+        return (engaged + self.interest_weight * min(max(float(cat.interest), 0.0), 1.0)
+                - self.tiredness_weight * w.tiredness[n] / p.threshold - self.habituation_weight * h
+                - self.distance_weight * far - self.end_penalty * ended)
+
+
+def _is_cat_model(policy) -> bool:
+    return hasattr(policy, "interest") and hasattr(policy, "phase") and getattr(policy, "role", None) == "cat"
+
+
+def _inner_cat(policy):
+    """The cat model of a policy: ``policy.cat`` where it wraps one (a population's current cat)."""
+    return getattr(policy, "cat", policy)
