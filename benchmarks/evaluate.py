@@ -38,7 +38,9 @@ def clean(obj):
 def play(task, policy, env_seeds) -> list:
     """One per-episode metrics row per env seed (see ``catmouse.core.metrics``)."""
     env = task.make_env()
-    stepper = RecordEpisodeStatistics(task.make_stepper(env, policy.scripted_agents()), behaviour=True)
+    # a days task is evaluated against its held-out cats (Task.eval_scripted)
+    scripted = {**task.eval_scripted, **policy.scripted_agents()}
+    stepper = RecordEpisodeStatistics(task.make_stepper(env, scripted), behaviour=True)
     rows = []
     for s in env_seeds:
         obs, _ = stepper.reset(seed=s)

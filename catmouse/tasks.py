@@ -19,6 +19,17 @@ Gymnasium versions its envs.
 | ``cat_vs_random_toy-v0`` | the env's defaults | ``cat_0`` | ``mouse_0``: ``random_walk`` | a cat learning to hunt a Cheerble-like toy |
 | ``dot_vs_predicted_cat-v0`` | as ``playmeow_dot-v1`` | ``mouse_0`` | ``cat_0``: ``predicted`` (:data:`PREDICTOR`) | PlayMeow's phase 2: a toy trained against a cat model learned from recordings |
 | ``dot_vs_playmeow_cat-v0`` | continuous, toy ``dot``, ``playmeow`` observations (window 10) and rewards, 5 Hz decisions, random furniture | ``mouse_0`` | ``cat_0``: ``playmeow`` | PlayMeow's training setup: its own simulated cat, at its 5 Hz |
+| ``playmeow_days-v0`` | as ``playmeow_dot-v1`` | ``mouse_0`` | ``cat_0``: ``population`` (train cats; evaluated on the held-out cats) | issue 24: the dot against a population of cats over days of 5 sessions (5-minute rests), habituation per motion motif carried from session to session |
+| ``mouse_days-v0`` | as ``toy_vs_stalker-v0`` | ``mouse_0`` | ``cat_0``: ``population`` (train cats; evaluated on the held-out cats) | issue 24: the rolling toy likewise |
+
+The days tasks (:data:`DAYS`): every episode is one session of a day; the cat
+(:class:`catmouse.behaviours.population.PopulationCat`, batched
+:class:`~catmouse.behaviours.batched.BatchPopulationCat`) draws one of the 12 train cats of
+:data:`catmouse.behaviours.population.POPULATION_V0` at each day's start, and its habituation
+fades a repeated trick over the day's sessions. :attr:`Task.eval_scripted` swaps in the 4
+held-out cats for the final evaluation (each in turn, ``draw="cycle"``), whose
+``eval_episodes`` are a whole number of days (8 days: each held-out cat twice); the primary score
+is the engaged time per day (``engagement_s`` summed over a day's sessions).
 
 All keep the env's defaults otherwise: a 4 × 3 m room, 10 Hz decisions on 50 Hz physics,
 ``max_cycles=1000`` (100 s). Retired: ``playmeow_dot-v0``, whose dot ended the session when caught
@@ -49,6 +60,9 @@ class Task:
     """Default training budget in env steps (the runner's ``--steps``)."""
     eval_episodes: int = 30
     """Episodes of the final evaluation, on held-out env seeds."""
+    eval_scripted: dict = field(default_factory=dict)
+    """Agent -> (behaviour, params) that replace :attr:`scripted` in the final evaluation (the
+    held-out cats of a days task); empty: evaluated against the training opponents."""
 
     @property
     def config(self) -> EnvConfig:
@@ -89,8 +103,11 @@ class Task:
     def describe(self) -> dict:
         """What defines the task's results, as recorded in a run's ``config.json`` (the full env
         config is added by the runner)."""
-        return {"name": self.name, "env_overrides": self.env, "learners": list(self.learners),
-                "scripted": {a: {"behaviour": n, "params": p} for a, (n, p) in self.scripted.items()}}
+        out = {"name": self.name, "env_overrides": self.env, "learners": list(self.learners),
+               "scripted": {a: {"behaviour": n, "params": p} for a, (n, p) in self.scripted.items()}}
+        if self.eval_scripted:
+            out["eval_scripted"] = {a: {"behaviour": n, "params": p} for a, (n, p) in self.eval_scripted.items()}
+        return out
 
 
 TOY_VS_STALKER_TOY = dict(CAT_AND_MOUSE_MOUSE, alive=Gaussian(5.0, 1.0), proximity=Gaussian(0.0, 0.0))
@@ -110,6 +127,12 @@ PREDICTOR = "results/predictor/predictor.pt"
 PREDICTOR_SHA256 = "534484a517b68232752d6cb856c56ac7a04fd9e886548647de909ac5f634132d"
 
 _PLAYMEOW_DOT = dict(action_mode="continuous", toy="dot", obs_mode="playmeow", rewards="playmeow", window=10)
+
+DAYS = dict(sessions=5, rest_s=300.0, per_motif=True, population="v0")
+"""A day of the days tasks: 5 sessions with 5-minute rests (Hall, Bradshaw & Robinson 2002;
+owners' bouts, Strickler & Shull 2014), habituation per motion motif, the cats of POPULATION_V0."""
+_TRAIN_CATS = ("population", dict(DAYS, cats="train", draw="random"))
+_HELDOUT_CATS = ("population", dict(DAYS, cats="heldout", draw="cycle"))
 
 TASKS = {t.name: t for t in (
     Task("cat_and_mouse-v0",
@@ -148,6 +171,20 @@ TASKS = {t.name: t for t in (
          "PlayMeow's training setup: a laser dot with PlayMeow's observations (window 10) and rewards "
          "against PlayMeow's own simulated cat, decisions at 5 Hz, random furniture.",
          env=dict(_PLAYMEOW_DOT, control_hz=5), learners=("mouse_0",), scripted={"cat_0": ("playmeow", {})}),
+    Task("playmeow_days-v0",
+         "Issue 24: playmeow_dot-v1's laser dot against a population of stalking cats over days: each "
+         "episode is one session of a day of 5 (5-minute rests); a day's cat is one of the 12 train cats "
+         "and tires of a repeated trick (habituation per motion motif) over the day. Evaluated on the 4 "
+         "held-out cats, a whole number of days.",
+         env=dict(_PLAYMEOW_DOT, layout="living_room"), learners=("mouse_0",),
+         scripted={"cat_0": _TRAIN_CATS}, eval_scripted={"cat_0": _HELDOUT_CATS}, steps=1_000_000,
+         eval_episodes=40),
+    Task("mouse_days-v0",
+         "Issue 24: toy_vs_stalker-v0's rolling toy against the population of cats over days, as "
+         "playmeow_days-v0: trained on the train cats, evaluated on the held-out ones.",
+         env=dict(_GAME, end_on_bump=False, rewards=RewardConfig(name="toy_vs_stalker", toy=TOY_VS_STALKER_TOY)),
+         learners=("mouse_0",), scripted={"cat_0": _TRAIN_CATS}, eval_scripted={"cat_0": _HELDOUT_CATS},
+         steps=600_000, eval_episodes=40),
 )}
 
 

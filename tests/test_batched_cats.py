@@ -451,7 +451,15 @@ def test_bad_arguments_raise_value_errors_naming_them():
     with pytest.raises(ValueError, match="no_such_field"):
         BatchStalkingCat(cfg, 4, lay, no_such_field=1.0)
     with pytest.raises(ValueError, match="habituation"):
-        BatchStalkingCat(cfg, 4, lay, habituation=Habituation())
+        BatchStalkingCat(cfg, 4, lay, habituation="yes")
+    with pytest.raises(ValueError, match="per_motif"):
+        BatchStalkingCat(cfg, 4, lay, habituation=[Habituation(), Habituation(per_motif=True)] * 2)
+    with pytest.raises(ValueError, match="params"):
+        BatchStalkingCat(cfg, 4, lay, params=[StalkingParams()] * 3)
+    with pytest.raises(ValueError, match="predict_horizon"):
+        BatchStalkingCat(cfg, 4, lay, params=[StalkingParams()] * 3 + [StalkingParams(predict_horizon=2.0)])
+    with pytest.raises(ValueError, match="rest_s"):
+        BatchStalkingCat(cfg, 4, lay, habituation=Habituation(), rest_s=-1.0)
     with pytest.raises(ValueError, match="params"):
         BatchStalkingCat(cfg, 4, lay, params=StalkingParams(), walk_speed=0.5)
     with pytest.raises(ValueError, match="speed"):

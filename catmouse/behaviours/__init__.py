@@ -13,7 +13,9 @@ env with ``env.set_interest`` before every step.
 
 Cats (:data:`SCRIPTED_CATS`): ``chaser`` (:class:`ChaserCat`), ``stalker`` (:class:`StalkingCat`,
 parameters :class:`StalkingParams`), ``playmeow`` (:class:`PlayMeowCat`), ``predicted`` (:class:`PredictedCat`: moved by a
-trained cat-motion predictor); :class:`ReplayCat` follows a recorded session. Toys (:data:`SCRIPTED_TOYS`): ``still``, ``random_walk``, ``circle``,
+trained cat-motion predictor), ``population`` (:class:`PopulationCat`: days of sessions with a cat of
+:data:`POPULATION_V0`, :mod:`catmouse.behaviours.population`); :class:`ReplayCat` follows a recorded
+session. Toys (:data:`SCRIPTED_TOYS`): ``still``, ``random_walk``, ``circle``,
 ``figure8``, ``run_away``.
 """
 
@@ -22,11 +24,13 @@ from catmouse.behaviours.cats import (ChaserCat, Habituation, PlayMeowCat, Repla
                                       StalkingParams)
 from catmouse.behaviours.driver import ScriptedDriver, rollout
 from catmouse.behaviours.external import ExternalPolicy
+from catmouse.behaviours.population import POPULATION_V0, PopulationCat
 from catmouse.behaviours.predicted import PredictedCat
 from catmouse.behaviours.toys import CircleToy, Figure8Toy, RandomWalkToy, RunAwayToy, StillToy
 
 SCRIPTED_CATS: dict = {"chaser": ChaserCat, "stalker": StalkingCat, "playmeow": PlayMeowCat,
-                       "predicted": PredictedCat, "external": ExternalPolicy}
+                       "predicted": PredictedCat, "external": ExternalPolicy,
+                       "population": PopulationCat}
 """Scripted cats by name (``ReplayCat`` needs a log, so it is not listed; ``predicted`` needs its
 ``model``, a trained predictor: ``{"model": "runs/predictor/predictor.pt"}``; ``external`` its
 ``policy``, a callable: :mod:`catmouse.behaviours.external`)."""
@@ -37,4 +41,4 @@ SCRIPTED_TOYS: dict = {"still": StillToy, "random_walk": RandomWalkToy, "circle"
 
 __all__ = ["ScriptedPolicy", "ChaserCat", "StalkingCat", "StalkingParams", "Habituation", "PlayMeowCat",
            "ReplayCat", "PredictedCat", "StillToy", "RandomWalkToy", "CircleToy", "Figure8Toy", "RunAwayToy",
-           "ScriptedDriver", "rollout", "SCRIPTED_CATS", "SCRIPTED_TOYS"]
+           "ScriptedDriver", "rollout", "SCRIPTED_CATS", "SCRIPTED_TOYS", "PopulationCat", "POPULATION_V0"]

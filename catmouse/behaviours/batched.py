@@ -31,7 +31,14 @@ Where the batched cats differ from the single ones, and why:
   (:class:`catmouse.behaviours.planner.BatchPlanner`; its module says how). Where the straight line
   is clear both planners head for the goal itself, so there the batched cats match the single ones
   (tests check it); elsewhere the routes may differ, both going around the furniture.
-* **Habituation** is not batched (``habituation=`` raises ``ValueError``).
+* **A cat per world.** :class:`BatchStalkingCat` takes one :class:`StalkingParams` for every
+  world or a sequence of ``n_worlds`` of them (then every field is an (N,) array, ``params`` a
+  view of them; ``predict_horizon`` must be the same in all); with one, the arrays are scalars
+  and the cat is exactly the one-parameter-set cat it always was.
+* **Habituation** (:class:`~catmouse.behaviours.stalking.Habituation`, per toy or per motion
+  motif) is batched with the same equations: ``habit`` (N, 1) or (N, 7) holds every world's
+  levels, a world's sessions are its episodes, ``rest_s`` the rest between two of them.
+  :class:`BatchPopulationCat` plays days of sessions, a cat of the population per world.
 * Floats: numpy's ``hypot`` and ``arctan2`` may differ from ``math``'s in the last bit, so interest
   and velocities agree with the single cats to float rounding, decisions away from their thresholds.
 """
@@ -45,13 +52,15 @@ import numpy as np
 
 from catmouse.behaviours.external import BatchExternalPolicy
 from catmouse.behaviours.planner import BatchPlanner, OccupancyGrids, Sight, _layouts
-from catmouse.behaviours.stalking import StalkingParams
+from catmouse.behaviours.population import check_day, get_population
+from catmouse.behaviours.stalking import (MOTIF_SPEEDS, MOTIF_TURN, MOTIFS, WOBBLE_TAU, Habituation,
+                                          StalkingParams)
 from catmouse.core import rules
 from catmouse.core.config import EnvConfig
 from catmouse.data.processing import Track, feature_matrix
 
 __all__ = ["velocity_to_action", "Sight", "OccupancyGrids", "BatchPlanner", "BatchChaserCat", "BatchStalkingCat",
-           "BatchPlayMeowCat", "BATCHED_CATS", "PHASES"]
+           "BatchPlayMeowCat", "BatchPopulationCat", "BATCHED_CATS", "PHASES", "motifs_of", "rebound"]
 
 # --------------------------------------------------------------------------- actions
 _LEVELS = np.array([(lx, ly) for ly in range(-rules.MAX_LEVEL, rules.MAX_LEVEL + 1)
@@ -150,14 +159,18 @@ class _BatchCat:
         self._started = np.zeros(N, dtype=bool)
 
     # ------------------------------------------------------------------ protocol
-    def reset(self, mask, rng: np.random.Generator) -> None:
-        """Start a new episode in the worlds where `mask` (N,) is True."""
+    def _checked_mask(self, mask, rng) -> np.ndarray:
         if not isinstance(rng, np.random.Generator):
             raise ValueError(f"{type(self).__name__}.reset(rng={rng!r}): rng must be a numpy Generator")
         mask = np.asarray(mask)
         if mask.shape != (self.n_worlds,) or mask.dtype != bool:
             raise ValueError(f"{type(self).__name__}.reset: mask must be a ({self.n_worlds},) bool array, "
                              f"got {mask.dtype} {mask.shape}")
+        return mask
+
+    def reset(self, mask, rng: np.random.Generator) -> None:
+        """Start a new episode in the worlds where `mask` (N,) is True."""
+        mask = self._checked_mask(mask, rng)
         self._started |= mask
         for r in self._residual:
             r[mask] = 0.0
@@ -311,6 +324,43 @@ class BatchPlayMeowCat(_BatchCat):
         return vx, vy
 
 
+_SCALAR_FIELDS = tuple(f.name for f in fields(StalkingParams) if f.name != "prey_speed")
+"""The rows of a per-world parameter table (``prey_speed`` adds two: its min and max)."""
+
+
+def param_table(params) -> np.ndarray:
+    """(F, N) float64: each field of the N :class:`StalkingParams` a row (the :data:`_SCALAR_FIELDS`,
+    then ``prey_speed``'s min and max)."""
+    rows = [[getattr(q, name) for q in params] for name in _SCALAR_FIELDS]
+    rows += [[q.prey_speed[0] for q in params], [q.prey_speed[1] for q in params]]
+    return np.array(rows, dtype=np.float64)
+
+
+class WorldParams:
+    """The fields of :class:`StalkingParams`, each an (N,) array (views of the rows of a
+    :func:`param_table`); ``prey_speed`` a pair of arrays."""
+
+    def __init__(self, table: np.ndarray):
+        for j, name in enumerate(_SCALAR_FIELDS):
+            setattr(self, name, table[j])
+        self.prey_speed = (table[-2], table[-1])
+
+
+def motifs_of(speed, turn_rate, still_below) -> np.ndarray:
+    """:func:`catmouse.behaviours.stalking.motif_of` for arrays: (N,) int64 indices in :data:`MOTIFS`."""
+    k = np.where(speed < MOTIF_SPEEDS[0], 1, np.where(speed < MOTIF_SPEEDS[1], 3, 5))
+    k = k + (np.abs(turn_rate) >= MOTIF_TURN)
+    return np.where(speed < still_below, 0, k).astype(np.int64)
+
+
+def rebound(hab: np.ndarray, seconds: float) -> np.ndarray:
+    """:meth:`Habituation.rebound` of a rest of `seconds` for every world: `hab` (6, N), the rows of
+    ``Habituation.PARAMS`` (rate, boredom, short, tau_short, tau_fade, tau_long)."""
+    _, _, short, tau_short, tau_fade, tau_long = hab
+    r = short * (1 - np.exp(-seconds / tau_short)) * np.exp(-seconds / tau_fade)
+    return np.minimum(1.0, r + (1 - np.exp(-seconds / tau_long)))
+
+
 class BatchStalkingCat(_PlanningCat):
     """:class:`catmouse.behaviours.stalking.StalkingCat` on arrays: the same phases (``phase``, (N,)
     indices into :data:`PHASES`), perception (``reaction_time`` late, only while no furniture
@@ -318,16 +368,23 @@ class BatchStalkingCat(_PlanningCat):
     world at once. Per-world histories live in ring buffers indexed by the act count (all worlds
     step together; a world's entries older than its reset are masked by its step count).
 
-    Args: ``params`` (a :class:`StalkingParams`) or its fields as keyword arguments; habituation
-    is not batched (``habituation=`` raises ``ValueError``). ``pounces`` counts pounces this episode.
+    Args:
+        params: a :class:`StalkingParams` for every world, or a sequence of ``n_worlds`` of them (a
+            cat per world; or its fields as keyword arguments).
+        habituation: None, a :class:`~catmouse.behaviours.stalking.Habituation` (its parameters and
+            ``per_motif`` for every world, each world starting from its levels for its toy), or a
+            sequence of ``n_worlds`` of them (the same ``per_motif`` in all).
+        rest_s: seconds of rest between two sessions (episodes) of a world: each reset but a
+            world's first multiplies its levels by ``1 − rebound(rest_s)`` (0: back to back).
+
+    ``pounces`` counts pounces this episode; with habituation, ``habit`` (N, 1 or 7) holds the
+    levels (per motif: in :data:`MOTIFS` order) and ``motif`` (N,) the toy's motif at the last step.
     """
 
     def __init__(self, config, n_worlds, layouts, agent="cat_0", params: StalkingParams | None = None,
-                 habituation=None, **param_fields):
+                 habituation=None, rest_s: float = 0.0, **param_fields):
         super().__init__(config, n_worlds, layouts, agent)
-        if habituation is not None:
-            raise ValueError(f"BatchStalkingCat.habituation={habituation!r}: habituation is not batched; "
-                             "use the single StalkingCat")
+        N = self.n_worlds
         if params is None:
             known = {f.name for f in fields(StalkingParams)}
             for k in param_fields:
@@ -336,22 +393,35 @@ class BatchStalkingCat(_PlanningCat):
             params = StalkingParams(**param_fields)
         elif param_fields:
             raise ValueError("BatchStalkingCat: give either params or its fields, not both")
-        if not isinstance(params, StalkingParams):
-            raise ValueError(f"BatchStalkingCat.params={params!r}: must be a StalkingParams")
-        self.params = params
+        self._ptable = None
+        if isinstance(params, (list, tuple)):
+            if len(params) != N or not all(isinstance(q, StalkingParams) for q in params):
+                raise ValueError(f"BatchStalkingCat.params: a sequence must hold {N} StalkingParams (one a "
+                                 f"world), got {len(params)} items")
+            self._params = params[0]
+            self._ptable = param_table(params)
+        elif not isinstance(params, StalkingParams):
+            raise ValueError(f"BatchStalkingCat.params={params!r}: must be a StalkingParams or a sequence "
+                             "of them")
+        else:
+            self._params = params
         self.sight = Sight(self.layouts)
         dt = self.dt
-        self.sprint_speed = min(params.sprint_speed, self.v_max)
-        self.delay_steps = int(round(params.reaction_time / dt))
-        self.horizon_steps = max(1, int(round(params.predict_horizon / dt)))
+        self.horizon_steps = max(1, int(round(self._params.predict_horizon / dt)))
         self._half_window = max(1, int(round(0.5 / dt)))
-        self._hist_len = max(self.delay_steps + 1, 2)
         self._path_len = int(round(15.0 / dt))
-        N = self.n_worlds
-        self.interest = np.full(N, params.initial_interest)
+        self._derive()
+        self._hist_len = int(np.max(self._hist_lens))
+        self.rest_s = float(rest_s)
+        if not (math.isfinite(self.rest_s) and self.rest_s >= 0):
+            raise ValueError(f"BatchStalkingCat.rest_s={rest_s!r}: must be a non-negative number of seconds")
+        self._set_habituation(habituation)
+        p = self.params
+        self.interest = np.full(N, p.initial_interest, dtype=np.float64)
         self.phase = np.full(N, STALK, dtype=np.int64)
         self.predictable = np.zeros(N, dtype=bool)
         self.pounces = np.zeros(N, dtype=np.int64)
+        self.turn_rate = np.zeros(N)                  # rad/s: how fast the toy's heading turned
         self._timer = np.zeros(N)
         self._sprint_for = np.zeros(N)
         self._seen = np.zeros((N, 4))
@@ -359,6 +429,7 @@ class BatchStalkingCat(_PlanningCat):
         self._since_moved = np.full(N, np.inf)
         self._still_for = np.zeros(N)
         self._aim = np.zeros((N, 2))
+        self._wobble = np.zeros(N)                    # rad: an erratic cat's heading wobble
         self._step = np.zeros(N, dtype=np.int64)      # acts since each world's reset
         self._err = np.full((N, 2), np.nan)           # smoothed errors of the two predictors
         self._hist = np.zeros((self._hist_len, N, 4))  # the toy's recent states (reaction delay)
@@ -371,16 +442,75 @@ class BatchStalkingCat(_PlanningCat):
         self._scratch = {}                            # reused work arrays (a dict: no episode state)
 
     @property
+    def params(self):
+        """The :class:`StalkingParams` of every world, or (a cat per world) a :class:`WorldParams`
+        of (N,) arrays."""
+        return self._params if self._ptable is None else WorldParams(self._ptable)
+
+    def _derive(self) -> None:
+        """What follows from the parameters: sprint speed, reaction delay (steps) and its ring's length."""
+        p = self.params
+        if self._ptable is None:
+            self.sprint_speed = min(p.sprint_speed, self.v_max)
+            self.delay_steps = int(round(p.reaction_time / self.dt))
+            self._hist_lens = max(self.delay_steps + 1, 2)
+            return
+        if np.any(np.rint(p.predict_horizon / self.dt) != self.horizon_steps):
+            horizons = sorted(set(p.predict_horizon.tolist()))
+            raise ValueError(f"BatchStalkingCat.params: predict_horizon={horizons}: must be the same in "
+                             "every world")
+        self.sprint_speed = np.minimum(p.sprint_speed, self.v_max)
+        self.delay_steps = np.rint(p.reaction_time / self.dt).astype(np.int64)
+        self._hist_lens = np.maximum(self.delay_steps + 1, 2)
+
+    def _set_habituation(self, habituation) -> None:
+        N = self.n_worlds
+        self._hab = None
+        if habituation is None:
+            return
+        habs = list(habituation) if isinstance(habituation, (list, tuple)) else [habituation] * N
+        if len(habs) != N or not all(isinstance(h, Habituation) for h in habs):
+            raise ValueError(f"BatchStalkingCat.habituation={habituation!r}: must be a Habituation or a "
+                             f"sequence of {N} of them")
+        if len({h.per_motif for h in habs}) != 1:
+            raise ValueError("BatchStalkingCat.habituation: per_motif must be the same in every world")
+        self.per_motif = habs[0].per_motif
+        self._hab = np.array([[getattr(h, k) for h in habs] for k in Habituation.PARAMS], dtype=np.float64)
+        K = len(MOTIFS) if self.per_motif else 1
+        self.habit = np.array([[h.levels.get(h._key(k), 0.0) for k in range(K)] for h in habs],
+                              dtype=np.float64)
+        self.motif = np.zeros(N, dtype=np.int64)
+        self._played = np.zeros(N, dtype=bool)        # a world has had a session (the next one rests first)
+
+    @property
+    def appetite(self) -> np.ndarray:
+        """(N,) ``1 − H`` (per motif: ``1 − max(H)``), what a session starts from; 1 without
+        habituation."""
+        if self._hab is None:
+            return np.ones(self.n_worlds)
+        return 1.0 - self.habit.max(axis=1)
+
+    @property
     def phase_names(self) -> list:
         return [PHASES[k] for k in self.phase]
 
     def _reset(self, mask):
         p = self.params
-        self.interest[mask] = p.initial_interest
+        init = p.initial_interest if self._ptable is None else p.initial_interest[mask]
+        if self._hab is not None:  # the rest since the world's last session, then its appetite
+            rest = mask & self._played
+            if rest.any():
+                self.habit[rest] *= (1.0 - rebound(self._hab[:, rest], self.rest_s))[:, None]
+            self._played[mask] = True
+            app = self.appetite[mask]
+            init = np.where(app < 1, np.minimum(init, 0.2 + (init - 0.2) * app), init)
+            self.motif[mask] = 0
+        self.interest[mask] = init
         self.phase[mask] = STALK
         self.predictable[mask] = False
         self.pounces[mask] = 0
-        for a in (self._timer, self._sprint_for, self._still_for):
+        self.turn_rate[mask] = 0.0
+        for a in (self._timer, self._sprint_for, self._still_for, self._wobble):
             a[mask] = 0.0
         self._since_moved[mask] = np.inf
         self._has_seen[mask] = False
@@ -388,16 +518,25 @@ class BatchStalkingCat(_PlanningCat):
         self._err[mask] = np.nan
 
     # ------------------------------------------------------------------ perception
-    def _perceive(self, layout, cx, cy, toy):
-        """The toy as the cat sees it (reaction_time late); returns whether it is in sight."""
+    def _perceive(self, layout, cx, cy, toy, rng):
+        """The toy as the cat sees it (reaction_time late, off by perception_noise); returns
+        whether it is in sight."""
         M, g = self._hist_len, self._clock
         self._hist[g % M] = toy
-        count = np.minimum(self._step + 1, M)
+        count = np.minimum(self._step + 1, self._hist_lens)
         lag = np.where(count > self.delay_steps, count - 1, 0)
         seen = self._hist[(g - lag) % M, np.arange(self.n_worlds)]
         vis = self.sight.visible(layout, cx, cy, seen[:, 0], seen[:, 1])
         first = ~vis & ~self._has_seen
-        self._seen = np.where(vis[:, None], seen, self._seen)
+        noise = self.params.perception_noise
+        if np.any(noise > 0):
+            z = rng.standard_normal((self.n_worlds, 2))
+            noisy = seen.copy()
+            noisy[:, 0] += noise * z[:, 0]
+            noisy[:, 1] += noise * z[:, 1]
+            self._seen = np.where(vis[:, None], noisy, self._seen)
+        else:
+            self._seen = np.where(vis[:, None], seen, self._seen)
         self._seen[first] = np.column_stack([seen[first, :2], np.zeros((int(first.sum()), 2))])
         self._has_seen[:] = True
         return vis
@@ -423,6 +562,8 @@ class BatchStalkingCat(_PlanningCat):
         cn = np.hypot(cvx, cvy)
         v = cn / m
         w = np.arctan2(np.sin(h2 - h1), np.cos(h2 - h1)) / m
+        with np.errstate(invalid="ignore"):
+            self.turn_rate = np.where(made(k), w / self.dt, 0.0)
         # h steps at constant speed and turn rate; cumulative sums add in the single cat's order
         hh = np.cumsum(np.vstack([h2 + w * m / 2, np.broadcast_to(w, (h, len(w)))]), axis=0)[1:]
         px = np.cumsum(np.vstack([x, v * np.cos(hh)]), axis=0)[-1]
@@ -469,7 +610,7 @@ class BatchStalkingCat(_PlanningCat):
         self._path[:, g % P + P] = sample
         return np.fmin(self._err[:, 0], self._err[:, 1])
 
-    def _update_interest(self, layout, cx, cy, x, y, vx, vy, vis):
+    def _update_interest(self, layout, cx, cy, x, y, vx, vy, vis, engaged):
         p, dt = self.params, self.dt
         speed = np.hypot(vx, vy)
         err = self._prediction_error(x, y)
@@ -498,7 +639,21 @@ class BatchStalkingCat(_PlanningCat):
         bonus = np.where(vis, bonus, 0.0)
         self._since_moved = np.where(vis & moving, 0.0, since_h)
         self._still_for = np.where(vis, np.where(moving, 0.0, self._still_for + dt), self._still_for)
-        self.interest = np.minimum(1.0, np.maximum(0.0, self.interest + (gain * dt + bonus) * 1.0 - loss * dt))
+        if self._hab is None:
+            interest = self.interest + (gain * dt + bonus) * 1.0 - loss * dt
+            self.interest = np.minimum(1.0, np.maximum(0.0, interest))
+            return
+        # habituation: the appetite for the motif the toy shows, then engaged play feeds it
+        rows = np.arange(self.n_worlds)
+        self.motif = motifs_of(speed, self.turn_rate, p.prey_speed[0])
+        col = self.motif if self.per_motif else np.zeros(self.n_worlds, dtype=np.int64)
+        app = 1.0 - self.habit[rows, col]
+        rate, boredom = self._hab[0], self._hab[1]
+        loss = loss + boredom * (1.0 - app)
+        interest = self.interest + (gain * dt + bonus) * app - loss * dt
+        self.interest = np.minimum(1.0, np.maximum(0.0, interest))
+        h = self.habit[rows, col]
+        self.habit[rows, col] = np.where(engaged, 1.0 - (1.0 - h) * np.exp(-rate * dt), h)
 
     # ------------------------------------------------------------------ behaviour
     def desired_velocity(self, st, rng):
@@ -508,8 +663,8 @@ class BatchStalkingCat(_PlanningCat):
         layout = np.asarray(st.layout)
         x, y = st.x[:, i], st.y[:, i]
         toy = np.column_stack([st.x[:, t], st.y[:, t], st.vx[:, t], st.vy[:, t]])
-        vis = self._perceive(layout, x, y, toy)
-        self._update_interest(layout, x, y, toy[:, 0], toy[:, 1], toy[:, 2], toy[:, 3], vis)
+        vis = self._perceive(layout, x, y, toy, rng)
+        self._update_interest(layout, x, y, toy[:, 0], toy[:, 1], toy[:, 2], toy[:, 3], vis, st.engaged[:, i])
         self._step += 1
         self._clock += 1
         sx, sy, svx, svy = self._seen.T
@@ -589,19 +744,21 @@ class BatchStalkingCat(_PlanningCat):
         k = np.nonzero(pounce)[0]
         if k.size:
             z = rng.standard_normal((k.size, 2))
-            lead = p.pounce_lead * (dist[k] / max(self.sprint_speed, 1e-9) + p.reaction_time)
-            aim_x = sx[k] + svx[k] * lead + p.pounce_error * z[:, 0]
-            aim_y = sy[k] + svy[k] * lead + p.pounce_error * z[:, 1]
+            q = p if self._ptable is None else WorldParams(self._ptable[:, k])
+            sprint = self.sprint_speed if self._ptable is None else self.sprint_speed[k]
+            lead = q.pounce_lead * (dist[k] / np.maximum(sprint, 1e-9) + q.reaction_time)
+            aim_x = sx[k] + svx[k] * lead + q.pounce_error * z[:, 0]
+            aim_y = sy[k] + svy[k] * lead + q.pounce_error * z[:, 1]
             self._aim[k, 0] = np.minimum(np.maximum(aim_x, r), self.width - r)
             self._aim[k, 1] = np.minimum(np.maximum(aim_y, r), self.height - r)
             self.pounces[k] += 1
             ph[k] = POUNCE
-            timer[k] = p.pounce_time
+            timer[k] = q.pounce_time
             ex, ey = self._aim[k, 0] - x[k], self._aim[k, 1] - y[k]
             rest = np.hypot(ex, ey)
             ok = rest >= 1e-9
             rs = np.where(ok, rest, 1.0)
-            v = np.minimum(self.sprint_speed, rs / dt)
+            v = np.minimum(sprint, rs / dt)
             vx[k] = np.where(ok, v * ex / rs, 0.0)
             vy[k] = np.where(ok, v * ey / rs, 0.0)
         rows = np.nonzero(need)[0]
@@ -609,7 +766,78 @@ class BatchStalkingCat(_PlanningCat):
             vx[rows], vy[rows] = self.head_for(layout[rows], x[rows], y[rows], gx[rows], gy[rows], speed[rows],
                                                arrive[rows])
         self.phase, self._timer, self._sprint_for = ph, timer, sprint_for
+        e = p.erratic
+        if np.any(e > 0):  # the heading wobble (StalkingCat.desired_velocity), but a leap's
+            decay = math.exp(-dt / WOBBLE_TAU)
+            self._wobble = decay * self._wobble + e * math.sqrt(1.0 - decay * decay) * rng.standard_normal(N)
+            c, s = np.cos(self._wobble), np.sin(self._wobble)
+            turn = ph != POUNCE
+            vx, vy = np.where(turn, c * vx - s * vy, vx), np.where(turn, s * vx + c * vy, vy)
         return vx, vy
+
+
+class BatchPopulationCat(BatchStalkingCat):
+    """:class:`catmouse.behaviours.population.PopulationCat` on arrays: every world plays days of
+    sessions with a cat of its own. At a world's day start it draws a cat of the set with the
+    `rng` given to :meth:`reset` (``draw="cycle"``: world w on day d plays cat (w + d) mod
+    len(set)) and fresh habituation; between two sessions its habituation rests ``rest_s``.
+
+    ``cat_id`` (N,) indexes ``names``; ``day`` and ``session`` (N,) count from 0; :meth:`episode_columns`
+    gives the rows' ``cat``, ``day`` and ``session``.
+    """
+
+    def __init__(self, config, n_worlds, layouts, agent="cat_0", cats="train", sessions=5, rest_s=300.0,
+                 draw="random", per_motif=True, population="v0"):
+        pop = get_population(population)
+        self.names = pop.names(cats)
+        sessions, rest_s, draw, per_motif = check_day(sessions, rest_s, draw, per_motif)
+        members = [pop[n] for n in self.names]
+        super().__init__(config, n_worlds, layouts, agent, params=members[0].params,
+                         habituation=members[0].new_habituation(per_motif), rest_s=rest_s)
+        self.sessions, self.draw = sessions, draw
+        self._ptable = param_table([members[0].params] * self.n_worlds)  # a cat per world from here on
+        self._set_params = param_table([m.params for m in members])          # (F, cats of the set)
+        habs = [m.new_habituation(per_motif) for m in members]
+        self._set_hab = np.array([[getattr(h, k) for h in habs] for k in Habituation.PARAMS])
+        horizon = self._set_params[_SCALAR_FIELDS.index("predict_horizon")]
+        if np.any(np.rint(horizon / self.dt) != self.horizon_steps):
+            raise ValueError(f"BatchPopulationCat: cats={cats!r}: their predict_horizon must be the same")
+        self._derive()
+        delay = int(np.max(np.rint(self._set_params[_SCALAR_FIELDS.index("reaction_time")] / self.dt)))
+        self._hist_len = max(self._hist_len, delay + 1)   # room for the slowest cat of the set
+        self._hist = np.zeros((self._hist_len, self.n_worlds, 4))
+        N = self.n_worlds
+        self.cat_id = np.full(N, -1, dtype=np.int64)
+        self.day = np.full(N, -1, dtype=np.int64)
+        self.session = np.full(N, -1, dtype=np.int64)
+
+    def reset(self, mask, rng: np.random.Generator) -> None:
+        mask = self._checked_mask(mask, rng)
+        self.session[mask] += 1
+        new = np.flatnonzero(mask & ((self.day < 0) | (self.session >= self.sessions)))
+        if new.size:
+            self.day[new] += 1
+            self.session[new] = 0
+            C = len(self.names)
+            ids = rng.integers(C, size=new.size) if self.draw == "random" else (new + self.day[new]) % C
+            self.cat_id[new] = ids
+            self._ptable[:, new] = self._set_params[:, ids]
+            self._hab[:, new] = self._set_hab[:, ids]
+            self.habit[new] = 0.0
+            self._played[new] = False
+            self._derive()
+        super().reset(mask, rng)
+
+    @property
+    def cat_names(self) -> list:
+        """Each world's cat's name (None before its first reset)."""
+        return [self.names[k] if k >= 0 else None for k in self.cat_id.tolist()]
+
+    def episode_columns(self, worlds) -> dict:
+        """The columns of the rows of `worlds` (indices): ``cat``, ``day``, ``session``."""
+        worlds = np.asarray(worlds, dtype=np.int64)
+        return {"cat": [self.names[k] for k in self.cat_id[worlds].tolist()],
+                "day": self.day[worlds].tolist(), "session": self.session[worlds].tolist()}
 
 
 class BatchPredictedCat(_BatchCat):
@@ -657,6 +885,7 @@ class BatchPredictedCat(_BatchCat):
 
 
 BATCHED_CATS: dict = {"stalker": BatchStalkingCat, "playmeow": BatchPlayMeowCat, "chaser": BatchChaserCat,
-                      "predicted": BatchPredictedCat, "external": BatchExternalPolicy}
+                      "predicted": BatchPredictedCat, "external": BatchExternalPolicy,
+                      "population": BatchPopulationCat}
 """The batched scripted cats, keyed as :data:`catmouse.behaviours.SCRIPTED_CATS` (``predicted``
 needs ``model``, a trained predictor)."""

@@ -22,7 +22,27 @@ import numpy as np
 from catmouse.behaviours.base import _Cat
 from catmouse.behaviours.control import inside_furniture, visible
 
-__all__ = ["StalkingCat", "StalkingParams", "Habituation"]
+__all__ = ["StalkingCat", "StalkingParams", "Habituation", "MOTIFS", "motif_of"]
+
+MOTIFS = ("still", "slow", "slow_turning", "brisk", "brisk_turning", "fast", "fast_turning")
+"""The toy's motion motifs (``Habituation(per_motif=True)``): still (slower than the cat's
+``prey_speed[0]``), else its speed slow (under 0.5 m/s), brisk (under 1.0 m/s) or fast, each
+going straight or turning (its heading turning at 0.5 rad/s or more)."""
+MOTIF_SPEEDS = (0.5, 1.0)
+"""m/s: the slow | brisk | fast bounds of :data:`MOTIFS`."""
+MOTIF_TURN = 0.5
+"""rad/s: a toy turning at least this fast is ``turning``."""
+WOBBLE_TAU = 1.0
+"""s: the correlation time of an erratic cat's heading wobble (``StalkingParams.erratic``)."""
+
+
+def motif_of(speed: float, turn_rate: float, still_below: float) -> int:
+    """The index in :data:`MOTIFS` of a toy moving at `speed` (m/s) with its heading turning at
+    `turn_rate` (rad/s), for a cat that sees anything slower than `still_below` as still."""
+    if speed < still_below:
+        return 0
+    k = 1 if speed < MOTIF_SPEEDS[0] else (3 if speed < MOTIF_SPEEDS[1] else 5)
+    return k + int(abs(turn_rate) >= MOTIF_TURN)
 
 
 @dataclass(frozen=True)
@@ -105,6 +125,15 @@ class StalkingParams:
     walk_away_below: float = 0.3
     """Under this interest the cat turns away and leaves; the env ends the episode ``abandoned``
     once interest falls under its ``abandon_below`` (0.2)."""
+    # personality (0 keeps the cat exactly as before: no random draws)
+    perception_noise: float = 0.0
+    """Standard deviation (m) of the toy's position as the cat sees it, per axis and step: the
+    cat stalks, sprints at and pounces on where it believes the toy is. Its interest follows the
+    toy's true motion."""
+    erratic: float = 0.0
+    """Standard deviation (rad) of a slow wobble of the cat's heading (an Ornstein-Uhlenbeck
+    angle, correlation time :data:`WOBBLE_TAU` = 1 s) turning every velocity it wants but a leap's:
+    0 is a cat that goes straight for its goal, 0.5 one that meanders."""
 
     def __post_init__(self):
         for f in fields(self):
@@ -144,6 +173,14 @@ class Habituation:
     With the defaults play rebounds strongly after a 5-minute break (rebound 0.57), less after
     25–45 minutes (0.40–0.37) — the paper's finding — and is back to fresh after a day.
     Habituation is per toy (a dict by toy name), so a changed toy restores play.
+
+    With ``per_motif=True`` it is per toy *and* motion motif (:data:`MOTIFS`: still, or slow,
+    brisk or fast, straight or turning; keys ``"<toy>/<motif>"``): the cat tires of a trick, not
+    of the toy. While it plays, its appetite is ``1 − H`` of the motif the toy shows at that step,
+    and only that motif's ``H`` grows; a session starts at the appetite ``1 − max(H)`` over the
+    motifs (the stalest trick sets the mood). So a toy that repeats one motion (a fixed circle)
+    fades faster over a day's sessions than one that varies its play. The default
+    (``per_motif=False``) is the per-toy model above.
     """
 
     rate: float = 0.0064
@@ -154,26 +191,43 @@ class Habituation:
     tau_long: float = 10800.0
     toy: str = "toy"
     levels: dict = field(default_factory=dict)
+    per_motif: bool = False
+
+    PARAMS = ("rate", "boredom", "short", "tau_short", "tau_fade", "tau_long")
+    """The fields that make a cat's habituation (the batched cat holds them per world)."""
 
     def __post_init__(self):
-        for name in ("rate", "boredom", "short", "tau_short", "tau_fade", "tau_long"):
+        for name in self.PARAMS:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
                 raise ValueError(f"Habituation.{name}={v!r}: must be a positive number")
+        if not isinstance(self.per_motif, bool):
+            raise ValueError(f"Habituation.per_motif={self.per_motif!r}: must be True or False")
+
+    def _key(self, motif: int) -> str:
+        return f"{self.toy}/{MOTIFS[motif]}" if self.per_motif else self.toy
 
     @property
     def level(self) -> float:
-        """H for the current toy, 0 (fresh) … 1 (fully habituated)."""
+        """H for the current toy, 0 (fresh) … 1 (fully habituated); per motif, the largest."""
+        if self.per_motif:
+            return max(self.levels.get(self._key(k), 0.0) for k in range(len(MOTIFS)))
         return self.levels.get(self.toy, 0.0)
 
     @property
     def appetite(self) -> float:
+        """``1 − level``: what a session starts from."""
         return 1.0 - self.level
 
-    def play(self, seconds: float) -> None:
-        """Account `seconds` of engaged play with the current toy."""
-        h = self.level
-        self.levels[self.toy] = 1.0 - (1.0 - h) * math.exp(-self.rate * seconds)
+    def appetite_for(self, motif: int) -> float:
+        """The appetite while the toy shows `motif` (an index in :data:`MOTIFS`; per toy: any)."""
+        return 1.0 - self.levels.get(self._key(motif), 0.0)
+
+    def play(self, seconds: float, motif: int = 0) -> None:
+        """Account `seconds` of engaged play with the current toy (showing `motif`, per motif)."""
+        key = self._key(motif)
+        h = self.levels.get(key, 0.0)
+        self.levels[key] = 1.0 - (1.0 - h) * math.exp(-self.rate * seconds)
 
     def rebound(self, seconds: float) -> float:
         s = float(seconds)
@@ -222,7 +276,12 @@ class StalkingCat(_Cat):
     a constant speed-and-turn-rate extrapolation (a fixed circle, a straight line) and the
     toy's own earlier motion from the nearest earlier point of its path heading the same way (a
     repeated route such as a figure-8). With a :class:`Habituation`, gains are scaled by its
-    appetite and engaged time feeds it.
+    appetite and engaged time feeds it (per motif: ``motif`` is the toy's :data:`MOTIFS` index
+    at the last step, from its speed and ``turn_rate``).
+
+    Personality: with ``perception_noise`` > 0 the toy's position as seen is off by that much
+    (two normal draws a step); with ``erratic`` > 0 a heading wobble turns the cat's velocity
+    (one draw a step). At 0 (the defaults) neither draws, and the cat is exactly the plain one.
 
     Args:
         params: a :class:`StalkingParams` (or its fields as keyword arguments).
@@ -271,6 +330,9 @@ class StalkingCat(_Cat):
         self._pending = deque()       # (due step, predicted x, y)
         self._err = [None, None]   # smoothed errors of the two predictors
         self.predictable = False    # the toy's motion was predictable at the last step
+        self.turn_rate = 0.0        # rad/s: how fast the toy's heading turned (0.5 s chords)
+        self.motif = 0              # the toy's motion motif at the last step (an index in MOTIFS)
+        self._wobble = 0.0          # rad: an erratic cat's heading wobble
         self._step = 0
 
     # ------------------------------------------------------------------ perception
@@ -278,7 +340,12 @@ class StalkingCat(_Cat):
         t, i = self.toy_index, self.index
         self._toy_hist.append((world.x[t], world.y[t], world.vx[t], world.vy[t]))
         tx, ty, tvx, tvy = self._toy_hist[0] if len(self._toy_hist) > self.delay_steps else self._toy_hist[-1]
+        noise = self.params.perception_noise
+        if noise > 0:
+            zx, zy = self.rng.standard_normal(2)
         if visible(world.shapes, world.x[i], world.y[i], tx, ty):
+            if noise > 0:
+                tx, ty = tx + noise * float(zx), ty + noise * float(zy)
             self._seen = (tx, ty, tvx, tvy)
             return True
         if self._seen is None:
@@ -307,6 +374,7 @@ class StalkingCat(_Cat):
             h1, h2 = math.atan2(y1 - y0, x1 - x0), math.atan2(y - y1, x - x1)
             v = math.hypot(x - x1, y - y1) / m
             w = math.atan2(math.sin(h2 - h1), math.cos(h2 - h1)) / m
+            self.turn_rate = w / self.dt
             px, py, hh = x, y, h2 + w * m / 2
             for _ in range(h):
                 hh += w
@@ -342,7 +410,10 @@ class StalkingCat(_Cat):
         speed = math.hypot(vx, vy)
         err = self._prediction_error(x, y)
         self.predictable = err is not None and err < p.predict_tolerance
-        app = 1.0 if self.habituation is None else self.habituation.appetite
+        hab = self.habituation
+        if hab is not None:
+            self.motif = motif_of(speed, self.turn_rate, p.prey_speed[0])
+        app = 1.0 if hab is None else hab.appetite_for(self.motif)
         dx, dy = x - world.x[i], y - world.y[i]
         d = max(math.hypot(dx, dy), 1e-9)
         moving = speed >= p.prey_speed[0]
@@ -375,14 +446,26 @@ class StalkingCat(_Cat):
                 loss = p.loss_predictable
             else:
                 gain = p.gain_prey_motion
-        if self.habituation is not None:
-            loss += self.habituation.boredom * (1.0 - app)
+        if hab is not None:
+            loss += hab.boredom * (1.0 - app)
         self.interest = min(1.0, max(0.0, self.interest + (gain * dt + bonus) * app - loss * dt))
-        if self.habituation is not None and world.engaged[i]:
-            self.habituation.play(dt)
+        if hab is not None and world.engaged[i]:
+            hab.play(dt, self.motif)
 
     # ------------------------------------------------------------------ behaviour
     def desired_velocity(self, world):
+        vx, vy = self._hunt(world)
+        e = self.params.erratic
+        if e > 0:  # the heading wobble, an Ornstein-Uhlenbeck angle of standard deviation e
+            decay = math.exp(-self.dt / WOBBLE_TAU)
+            z = float(self.rng.standard_normal())
+            self._wobble = decay * self._wobble + e * math.sqrt(1.0 - decay * decay) * z
+            if self.phase != "pounce":
+                c, s = math.cos(self._wobble), math.sin(self._wobble)
+                vx, vy = c * vx - s * vy, s * vx + c * vy
+        return vx, vy
+
+    def _hunt(self, world):
         p = self.params
         i = self.index
         vis = self._perceive(world)

@@ -293,4 +293,7 @@ class RecordEpisodeStatistics:
             extra = {"path_m": [self.path],
                      "path_efficiency": [onsets / self.path if self.path > 1e-9 else math.nan],
                      "response_latency_s": [response_latency(events, self.toy_v[0], self.toy_v[1], self.dt)]}
+        for pol in getattr(self.stepper, "policies", {}).values():  # the population cat: cat, day, session
+            if hasattr(pol, "episode_columns"):
+                extra = {**(extra or {}), **{k: [v] for k, v in pol.episode_columns().items()}}
         return self.ledger.rows([0], [self.length], [end_reason], extra=extra)[0]

@@ -554,9 +554,12 @@ class BatchEnv:
         st = self.st
         self._ledger.add(rewards, st.bumps, st.prohibited, st.catches, st.engaged.any(axis=1))
         ended = np.flatnonzero(reason)
-        if len(ended):
+        if len(ended):  # a scripted policy may add columns (the population cat: cat, day, session)
+            extra = {k: v for pol in self.scripted.values() if hasattr(pol, "episode_columns")
+                     for k, v in pol.episode_columns(ended).items()}
             self._finished += self._ledger.rows(ended, st.step[ended].tolist(),
-                                                [END_REASONS[r] for r in reason[ended].tolist()], world=True)
+                                                [END_REASONS[r] for r in reason[ended].tolist()], world=True,
+                                                extra=extra)
 
     def pop_episodes(self) -> list:
         """The figures of the episodes that finished since the last call (see the docstring)."""
