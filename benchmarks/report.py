@@ -31,6 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks import stats
+from benchmarks.experiment.curve import STATIC  # the algorithms that do not learn from env steps
 from benchmarks.io import check_output, write_text_atomic
 from benchmarks.metrics import mean_band
 from benchmarks.results import COLUMNS, _num, aggregate, collect, fmt, learners_of
@@ -107,12 +108,10 @@ def curve_line(algo: str, c) -> str:
     start = (f"in the first {pct} % of the steps" if i == 0 else f"in the {i * pct}–{(i + 1) * pct} % bin of the "
              "steps (the first in which a training episode of every seed ended)")
     end = "in the last" if j == len(centres) - 1 else f"in the {j * pct}–{(j + 1) * pct} % bin"
-    return (f"- {algo}: training episode duration {mean[i]:.1f} s {start} → {mean[j]:.1f} s {end} (mean over seeds; "
-            "training episodes binned by the env step at which they ended).")
+    return (f"- {algo}: training episode duration {mean[i]:.1f} s {start} → {mean[j]:.1f} s {end} (mean over "
+            "seeds; training episodes binned by the env step at which they ended).")
 
 
-STATIC = {"scripted": "no training", "bc": "learns from demonstrations, not env steps"}
-"""The algorithms whose training episodes do not learn from env steps: the figure draws their level."""
 SAMPLE_EFFICIENCY = ("ppo", "bc_ppo")
 """Where a task has both, the report compares how fast their training episodes' engagement grows
 (the run named ``ppo`` against every run of ``--algo bc_ppo``, whatever its ``--name``)."""
@@ -155,71 +154,75 @@ class Claim:
     unit: str = "s"
 
 
+C = Claim
 CLAIMS = {
     "cat_and_mouse-v0": (
-        Claim("mc_control", "qlearning", "duration_s", "MC control's and Q-learning's durations", "same"),
-        Claim("ippo", "qlearning", "duration_s", "IPPO's sessions last longer than Q-learning's"),
-        Claim("mappo", "qlearning", "duration_s", "MAPPO's sessions last longer than Q-learning's"),
-        Claim("mappo", "ippo", "duration_s", "MAPPO's and IPPO's durations (the centralised critic)", "same"),
-        Claim("dqn", "qlearning", "duration_s", "DQN's sessions are shorter than Q-learning's", "lower"),
+        C("mc_control", "qlearning", "duration_s", "MC control's and Q-learning's durations", "same"),
+        C("ippo", "qlearning", "duration_s", "IPPO's sessions last longer than Q-learning's"),
+        C("mappo", "qlearning", "duration_s", "MAPPO's sessions last longer than Q-learning's"),
+        C("mappo", "ippo", "duration_s", "MAPPO's and IPPO's durations (the centralised critic)", "same"),
+        C("dqn", "qlearning", "duration_s", "DQN's sessions are shorter than Q-learning's", "lower"),
     ),
     "cat_and_mouse-v1": (
-        Claim("qlearning", "cat_and_mouse-v0/qlearning", "duration_s", "Q-learning's duration with turns and without", "same"),
-        Claim("mc_control", "cat_and_mouse-v0/mc_control", "duration_s", "MC control's duration with turns and without",
-              "same"),
+        C("qlearning", "cat_and_mouse-v0/qlearning", "duration_s",
+          "Q-learning's duration with turns and without", "same"),
+        C("mc_control", "cat_and_mouse-v0/mc_control", "duration_s",
+          "MC control's duration with turns and without", "same"),
     ),
     "dot_vs_predicted_cat-v0": (
-        Claim("ppo:eval_vs_stalker.json", "playmeow_dot-v1/ppo", "duration_s",
-              "against the stalking cat, the dot trained on PredictedCat lasts less than PPO trained on it", "lower"),
-        Claim("ppo:eval_vs_stalker.json", "playmeow_dot-v1/scripted_circle", "duration_s",
-              "against the stalking cat, the dot trained on PredictedCat lasts longer than the circle"),
+        C("ppo:eval_vs_stalker.json", "playmeow_dot-v1/ppo", "duration_s",
+          "against the stalking cat, the dot trained on PredictedCat lasts less than PPO trained on it",
+          "lower"),
+        C("ppo:eval_vs_stalker.json", "playmeow_dot-v1/scripted_circle", "duration_s",
+          "against the stalking cat, the dot trained on PredictedCat lasts longer than the circle"),
     ),
     "playmeow_dot-v1": (
-        Claim("mc_control", "scripted_circle", "duration_s", "MC control's dot keeps the cat playing longer than "
-              "the circle"),
-        Claim("qlearning", "scripted_circle", "duration_s", "Q-learning's dot keeps the cat playing longer than "
-              "the circle"),
-        Claim("mc_control", "scripted_random_walk", "engagement_s", "MC control's dot keeps the cat engaged longer "
-              "than the random walk (the most engaging scripted dot)"),
-        Claim("qlearning", "scripted_random_walk", "engagement_s", "Q-learning's dot keeps the cat engaged longer "
-              "than the random walk"),
-        Claim("ppo", "mc_control", "duration_s", "PPO's dot keeps the cat playing longer than MC control's"),
-        Claim("ppo", "mc_control", "engagement_s", "PPO's dot keeps the cat engaged longer than MC control's"),
-        Claim("ppo", "scripted_circle", "duration_s", "PPO's dot keeps the cat playing longer than the circle"),
-        Claim("ppo_epochs5", "ppo", "duration_s", "5 epochs' and 10 epochs' durations", "same"),
-        Claim("ppo_epochs5", "ppo", "engagement_s", "5 epochs' and 10 epochs' engaged seconds", "same"),
-        Claim("bc", "scripted_random_walk", "engagement_s", "the engaged seconds of the random walk and its clone",
-              "same"),
-        Claim("bc", "scripted_random_walk", "duration_s", "the random walk's clone has shorter sessions than it",
-              "lower"),
-        Claim("bc_circle", "scripted_circle", "duration_s", "the circle's clone has shorter sessions than it",
-              "lower"),
-        Claim("bc_circle_dart", "scripted_circle", "duration_s", "the durations of the circle and the clone of its noisy "
-              "(DART) demonstrations", "same"),
-        Claim("bc_circle_dart", "bc_circle", "duration_s", "DART's clone lasts longer than the clone of "
-              "noise-free demonstrations"),
-        Claim("bc_ppo_scale1", "ppo", "engagement_s", "BC→PPO (scale 1.0, 1M steps) ends more engaged than PPO "
-              "(2M steps)"),
-        Claim("bc_ppo_scale1", "ppo", "duration_s", "BC→PPO (scale 1.0, 1M steps) ends with longer sessions than "
-              "PPO (2M steps)"),
-        Claim("bc_ppo", "ppo", "engagement_s", "the engaged seconds of BC→PPO (scale 0.3) and PPO", "same"),
+        C("mc_control", "scripted_circle", "duration_s",
+          "MC control's dot keeps the cat playing longer than the circle"),
+        C("qlearning", "scripted_circle", "duration_s",
+          "Q-learning's dot keeps the cat playing longer than the circle"),
+        C("mc_control", "scripted_random_walk", "engagement_s",
+          "MC control's dot keeps the cat engaged longer than the random walk (the most engaging "
+          "scripted dot)"),
+        C("qlearning", "scripted_random_walk", "engagement_s",
+          "Q-learning's dot keeps the cat engaged longer than the random walk"),
+        C("ppo", "mc_control", "duration_s", "PPO's dot keeps the cat playing longer than MC control's"),
+        C("ppo", "mc_control", "engagement_s", "PPO's dot keeps the cat engaged longer than MC control's"),
+        C("ppo", "scripted_circle", "duration_s", "PPO's dot keeps the cat playing longer than the circle"),
+        C("ppo_epochs5", "ppo", "duration_s", "5 epochs' and 10 epochs' durations", "same"),
+        C("ppo_epochs5", "ppo", "engagement_s", "5 epochs' and 10 epochs' engaged seconds", "same"),
+        C("bc", "scripted_random_walk", "engagement_s",
+          "the engaged seconds of the random walk and its clone", "same"),
+        C("bc", "scripted_random_walk", "duration_s", "the random walk's clone has shorter sessions than it",
+          "lower"),
+        C("bc_circle", "scripted_circle", "duration_s", "the circle's clone has shorter sessions than it",
+          "lower"),
+        C("bc_circle_dart", "scripted_circle", "duration_s",
+          "the durations of the circle and the clone of its noisy (DART) demonstrations", "same"),
+        C("bc_circle_dart", "bc_circle", "duration_s",
+          "DART's clone lasts longer than the clone of noise-free demonstrations"),
+        C("bc_ppo_scale1", "ppo", "engagement_s",
+          "BC→PPO (scale 1.0, 1M steps) ends more engaged than PPO (2M steps)"),
+        C("bc_ppo_scale1", "ppo", "duration_s",
+          "BC→PPO (scale 1.0, 1M steps) ends with longer sessions than PPO (2M steps)"),
+        C("bc_ppo", "ppo", "engagement_s", "the engaged seconds of BC→PPO (scale 0.3) and PPO", "same"),
     ),
     "toy_vs_stalker-v0": (
-        Claim("qlearning", "scripted_random_walk", "duration_s", "Q-learning's toy keeps the cat playing longer "
-              "than the random walk"),
-        Claim("qlearning", "scripted_random_walk", "engagement_s", "Q-learning's toy keeps the cat engaged longer "
-              "than the random walk"),
-        Claim("mc_control", "scripted_random_walk", "duration_s", "MC control's toy keeps the cat playing longer "
-              "than the random walk"),
-        Claim("mc_control", "qlearning", "duration_s", "MC control's toy keeps the cat playing longer than "
-              "Q-learning's"),
-        Claim("scripted_run_away", "mc_control", "duration_s", "the run-away toy keeps the cat playing longer than "
-              "MC control's"),
-        Claim("ppo", "scripted_run_away", "duration_s", "PPO's toy keeps the cat playing longer than the run-away "
-              "toy"),
-        Claim("ppo", "scripted_run_away", "engagement_s", "PPO's toy keeps the cat engaged longer than the "
-              "run-away toy"),
-        Claim("ppo", "mc_control", "duration_s", "PPO's toy keeps the cat playing longer than MC control's"),
+        C("qlearning", "scripted_random_walk", "duration_s",
+          "Q-learning's toy keeps the cat playing longer than the random walk"),
+        C("qlearning", "scripted_random_walk", "engagement_s",
+          "Q-learning's toy keeps the cat engaged longer than the random walk"),
+        C("mc_control", "scripted_random_walk", "duration_s",
+          "MC control's toy keeps the cat playing longer than the random walk"),
+        C("mc_control", "qlearning", "duration_s",
+          "MC control's toy keeps the cat playing longer than Q-learning's"),
+        C("scripted_run_away", "mc_control", "duration_s",
+          "the run-away toy keeps the cat playing longer than MC control's"),
+        C("ppo", "scripted_run_away", "duration_s",
+          "PPO's toy keeps the cat playing longer than the run-away toy"),
+        C("ppo", "scripted_run_away", "engagement_s",
+          "PPO's toy keeps the cat engaged longer than the run-away toy"),
+        C("ppo", "mc_control", "duration_s", "PPO's toy keeps the cat playing longer than MC control's"),
     ),
 }
 """The comparisons the task notes make, which the report computes (:func:`claim_lines`)."""
@@ -242,8 +245,9 @@ class Reach:
 
 REACH_CLAIMS = {
     "playmeow_dot-v1": (
-        Reach("ppo_epochs5", "ppo", "duration", 95.0, 100_000, "5 epochs take more env steps than 10 to training "
-              "sessions of 95 s (100,000-step bins)", "higher"),
+        Reach("ppo_epochs5", "ppo", "duration", 95.0, 100_000,
+              "5 epochs take more env steps than 10 to training sessions of 95 s (100,000-step bins)",
+              "higher"),
     ),
 }
 """The notes' claims on steps to reach a level (besides the sample-efficiency section's)."""
@@ -292,8 +296,8 @@ def claim_lines(results: Path, data: dict, task: str) -> list:
         if not (groups.get(r.a, {}).get("seeds") and groups.get(r.b, {}).get("seeds")):
             continue
         value = {"duration": duration, "engaged": engaged}[r.value]
-        a, b = (first_reach(binned(results, task, x, groups[x]["seeds"], value, r.bin_steps), r.level, r.bin_steps)
-                for x in (r.a, r.b))
+        a, b = (first_reach(binned(results, task, x, groups[x]["seeds"], value, r.bin_steps), r.level,
+                            r.bin_steps) for x in (r.a, r.b))
         d = _welch_reach(a, b)
         if d is not None:
             per = "; ".join(f"{x}: " + ", ".join(f"{v:,}" if v is not None else "not reached" for v in steps)
@@ -303,9 +307,10 @@ def claim_lines(results: Path, data: dict, task: str) -> list:
     if not lines:
         return []
     return ["### Claims and their intervals", "",
-            "Each comparison the notes make, with the difference of the seeds' evaluation means (a − b) and its "
-            "95 % Welch interval over seeds (`benchmarks.stats.welch`). A claim is written only where the "
-            "interval excludes 0; \"no difference shown\" is not a proof of equality.", "", *lines, ""]
+            "Each comparison the notes make, with the difference of the seeds' evaluation means (a − b) "
+            "and its 95 % Welch interval over seeds (`benchmarks.stats.welch`). A claim is written only "
+            "where the interval excludes 0; \"no difference shown\" is not a proof of equality.", "", *lines,
+            ""]
 
 
 def binned(results: Path, task: str, algo: str, seeds, value, bin_steps: int = BIN_STEPS) -> np.ndarray:
@@ -360,7 +365,8 @@ def sample_efficiency(results: Path, groups: dict, task: str) -> dict | None:
     def reach_at(level_of_final: float, bin_steps: int):
         curves = {a: engaged_curves(results, task, a, groups[a]["seeds"], bin_steps) for a in algos}
         final = float(np.nanmean([c[~np.isnan(c)][-1] for c in curves[base]]))
-        return curves, final, {a: first_reach(c, level_of_final * final, bin_steps) for a, c in curves.items()}
+        reach = {a: first_reach(c, level_of_final * final, bin_steps) for a, c in curves.items()}
+        return curves, final, reach
 
     curves, final, reach = reach_at(REACH, BIN_STEPS)
     welch_of = {a: _welch_reach(reach[a], reach[base]) for a in algos[1:]}
@@ -410,14 +416,15 @@ def sample_efficiency_lines(se: dict, groups: dict) -> list:
     lines.append("")
     for a, d in se.get("welch", {}).items():
         if d is not None:
-            lines.append("- " + stats.claim(d, f"{a} reaches it in fewer env steps than {base} (Welch over the "
-                                            f"{d.n_a} and {d.n_b} seeds that reach it)", "env steps",
-                                            higher_is_better=False) + ".")
+            sentence = (f"{a} reaches it in fewer env steps than {base} (Welch over the {d.n_a} and {d.n_b} "
+                        "seeds that reach it)")
+            lines.append("- " + stats.claim(d, sentence, "env steps", higher_is_better=False) + ".")
     if se.get("sensitivity"):
         algos = list(se["welch"])
-        lines += ["", f"The same difference (steps to reach, minus {base}'s; Welch over seeds, 95 % interval) at "
-                  "other levels and bin widths:", "",
-                  "| level | bin (env steps) | " + " | ".join(algos) + " |", "|---|---|" + "---|" * len(algos)]
+        lines += ["", f"The same difference (steps to reach, minus {base}'s; Welch over seeds, 95 % "
+                  "interval) at other levels and bin widths:", "",
+                  "| level | bin (env steps) | " + " | ".join(algos) + " |",
+                  "|---|---|" + "---|" * len(algos)]
         for row in se["sensitivity"]:
             cells = []
             for a in algos:
@@ -426,10 +433,10 @@ def sample_efficiency_lines(se: dict, groups: dict) -> list:
                              + (" (fewer: shown)" if stats.shown(d, higher_is_better=False) else ""))
             lines.append(f"| {100 * row['level']:.0f} % | {row['bin_steps']:,} | " + " | ".join(cells) + " |")
     if se.get("earliest_full"):
-        lines += ["", f"With {se['earliest_full']:,} env steps before the first full-length training episode can "
-                  "end (the worlds × the time limit in steps), the bins before it hold only episodes that ended "
-                  "early, which makes fast starters look slow; a run's `eval_curve.csv` (periodic held-out "
-                  "evaluation), where there is one, has no such bias."]
+        lines += ["", f"With {se['earliest_full']:,} env steps before the first full-length training episode "
+                  "can end (the worlds × the time limit in steps), the bins before it hold only episodes "
+                  "that ended early, which makes fast starters look slow; a run's `eval_curve.csv` (periodic "
+                  "held-out evaluation), where there is one, has no such bias."]
     return lines + ["", "![sample efficiency](sample_efficiency.png)", ""]
 
 
@@ -486,7 +493,8 @@ def render(results: Path, data: dict, plots: dict, report_cmd: str, reference: b
             lines += [line.replace("(sample_efficiency.png)", f"({task}/sample_efficiency.png)")
                       for line in sample_efficiency_lines(se, groups)]
         for algo, g in groups.items():
-            ev_curve = eval_curve(results / task / algo / f"seed_{n}" for n in g["seeds"]) if g["seeds"] else None
+            dirs = [results / task / algo / f"seed_{n}" for n in g["seeds"]]
+            ev_curve = eval_curve(dirs) if dirs else None
             line = eval_curve_line(algo, ev_curve) if ev_curve else curve_line(algo, curve(g))
             if line:
                 lines.append(line)

@@ -193,9 +193,10 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--checkpoint-every", type=int, help="env steps between checkpoints (default: a tenth of --steps)")
     ap.add_argument("--eval-episodes", type=int, help="evaluation episodes on held-out seeds (default: the task's)")
     ap.add_argument("--eval-every", type=int, help="env steps between the points of the learning curve from held-out "
-                    "evaluation, eval_curve.csv (default: --checkpoint-every's interval; 0: none)")
-    ap.add_argument("--curve-episodes", type=int, default=10,
-                    help="held-out episodes at each point of eval_curve.csv (default: 10)")
+                    "evaluation, eval_curve.csv (default: --checkpoint-every's interval; none for scripted and bc; "
+                    "0: none)")
+    ap.add_argument("--curve-episodes", type=int,
+                    help="held-out episodes at each point of eval_curve.csv (default: 10; 5 for a batched learner)")
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
     return ap
 

@@ -108,3 +108,14 @@ def test_periodic_evaluation_leaves_a_batched_learner_unchanged(tmp_path):
         assert (a / name).read_bytes() == (b / name).read_bytes(), name
     steps = read_curve(a / CURVE_FILE)["steps"]
     assert steps == [512.0, 1024.0, 1536.0]  # at the batch ends (256 frames) that reach 512 and 1024, the end
+
+
+def test_a_scripted_run_has_no_curve_unless_asked(tmp_path):
+    kw = dict(task="toy_vs_stalker-v0", algo="scripted", seed=0, steps=300, eval_episodes=1, quiet=True,
+              overrides={"toy": "circle"})
+    run_one(RunSpec(out=str(tmp_path / "default"), **kw))
+    run_one(RunSpec(out=str(tmp_path / "asked"), eval_every=150, **kw))
+    default, asked = (tmp_path / d / "toy_vs_stalker-v0" for d in ("default", "asked"))
+    assert not list(default.glob(f"*/seed_0/{CURVE_FILE}"))
+    (curve,) = asked.glob(f"*/seed_0/{CURVE_FILE}")
+    assert read_curve(curve)["n"][0] == 10.0  # a one-world learner's default episodes a point

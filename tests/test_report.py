@@ -167,8 +167,8 @@ def test_report_renders_the_predictor_against_its_guesses(tmp_path):
 def test_the_curve_line_skips_bins_in_which_no_training_episode_ended():
     nan = float("nan")
     assert report.curve_line("ppo", ([1, 2, 3, 4], [4.0, 5.0, 6.0, 7.0])) == (
-        "- ppo: training episode duration 4.0 s in the first 25 % of the steps → 7.0 s in the last (mean over seeds; "
-        "training episodes binned by the env step at which they ended).")
+        "- ppo: training episode duration 4.0 s in the first 25 % of the steps → 7.0 s in the last (mean over "
+        "seeds; training episodes binned by the env step at which they ended).")
     line = report.curve_line("bc", ([1, 2, 3, 4], [nan, 5.0, 6.0, nan]))
     assert "5.0 s in the 25–50 % bin of the steps" in line and "→ 6.0 s in the 50–75 % bin" in line
     assert "nan" not in line
@@ -195,7 +195,8 @@ def test_claims_are_worded_by_the_welch_interval_over_seeds(tmp_path, monkeypatc
     assert lines[0] == "### Claims and their intervals"
     body = [x for x in lines if x.startswith("- ")]
     assert len(body) == 3
-    assert body[0].startswith(f"- PPO lasts longer than run-away (difference 5.5 s, 95 % interval [{lo:.3g}, {hi:.3g}]")
+    assert body[0].startswith(
+        f"- PPO lasts longer than run-away (difference 5.5 s, 95 % interval [{lo:.3g}, {hi:.3g}]")
     assert body[1].startswith("- not shown: MC lasts longer than run-away (difference 4.5 s")
     assert body[2].startswith("- no difference shown between PPO's and MC's durations (difference 1 s")
     assert report.main(["--results", str(tmp_path), "--no-plot"]) == 0
@@ -208,7 +209,8 @@ def test_the_sample_efficiency_difference_has_its_interval_and_settings(tmp_path
         lines = ["episode,steps,duration_s,engaged_fraction"]
         for k, e in enumerate(engaged_by_bin):  # one episode at the end of each 50k-step bin
             lines.append(f"{k},{(k + 1) * 50_000},100.0,{e / 100.0}")
-        (tmp_path / "playmeow_dot-v1" / algo / f"seed_{seed}" / "episodes.csv").write_text("\n".join(lines) + "\n")
+        run_dir = tmp_path / "playmeow_dot-v1" / algo / f"seed_{seed}"
+        (run_dir / "episodes.csv").write_text("\n".join(lines) + "\n")
 
     for seed, curve_ in enumerate([[10, 20, 40, 90], [10, 20, 30, 40, 90], [10, 20, 30, 90]]):
         episodes("ppo", seed, curve_)
@@ -223,7 +225,8 @@ def test_the_sample_efficiency_difference_has_its_interval_and_settings(tmp_path
                                                                           (0.95, 50_000), (0.95, 100_000)]
     assert se["sensitivity"][2]["welch"]["bc_ppo"] == d
     text = "\n".join(report.sample_efficiency_lines(se, groups))
-    assert "bc_ppo reaches it in fewer env steps than ppo (Welch over the 3 and 3 seeds that reach it)" in text
+    assert "bc_ppo reaches it in fewer env steps than ppo (Welch over the 3 and 3 seeds that reach it)" \
+        in text
     assert "| 95 % | 100,000 |" in text
 
 

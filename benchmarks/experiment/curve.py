@@ -2,9 +2,12 @@
 
 Every ``eval_every`` env steps of training (default: the checkpoint interval, so ten points a
 run) and once at the end, the current policy — saved by the learner to a scratch folder and
-reloaded as the final evaluation reloads it — plays ``episodes`` episodes (default 10) on the
-env seeds :func:`curve_env_seeds`, disjoint from every training seed and from the final
-evaluation's (``benchmarks.tasks``). One row per point:
+reloaded as the final evaluation reloads it — plays ``episodes`` episodes on the env seeds
+:func:`curve_env_seeds`, disjoint from every training seed and from the final evaluation's
+(``benchmarks.tasks``). By default 10 episodes for a one-world learner and 5 for a batched one,
+whose env steps cost a fraction of a single-env evaluation step: so the evaluations stay within
+about a tenth of a run's time. The algorithms of :data:`STATIC`, whose policy does not learn from
+env steps, have none unless ``eval_every`` asks. One row per point:
 
 ``steps, episodes``
     env steps and training episodes done when the policy was taken;
@@ -42,6 +45,12 @@ CURVE_SEED_BASE = 3_000_000_000
 """Point episode i of run seed s uses env seed CURVE_SEED_BASE + s * 1000 + i: above every training
 seed (s * 1_000_000 + k, s < 2000) and the final evaluation's (2_000_000_000 + s * 1000 + i)."""
 DEFAULT_EPISODES = 10
+"""Episodes a point of a one-world learner (tabular, DQN-free runs of whole episodes)."""
+DEFAULT_EPISODES_BATCHED = 5
+"""Episodes a point of a batched learner (PPO and its family, DQN)."""
+STATIC = {"scripted": "no training", "bc": "learns from demonstrations, not env steps"}
+"""The algorithms whose policy does not learn from env steps (the report draws their level, and
+the runner gives them no periodic evaluation unless asked)."""
 
 
 def curve_env_seeds(seed: int, n: int) -> list:

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks.evaluate import clean, evaluate
-from benchmarks.experiment.curve import EvalCurve
+from benchmarks.experiment.curve import DEFAULT_EPISODES, DEFAULT_EPISODES_BATCHED, STATIC, EvalCurve
 from benchmarks.experiment.rows import csv_columns, format_rows, parse_rows
 from benchmarks.experiment.session import Session
 from benchmarks.experiment.spec import (CKPT_DIR, DamagedCheckpointWarning, Prepared, RunError, RunSpec, _Damaged,
@@ -225,12 +225,17 @@ class Run:
 
     def make_curve(self) -> EvalCurve | None:
         """The periodic evaluation: a new run's from the spec (``eval_every`` None: the checkpoint
-        interval; 0: none), a resumed run's as its ``config.json`` recorded it (none for a folder
+        interval, none for the algorithms of ``STATIC``; 0: none), a resumed run's as its ``config.json`` recorded it (none for a folder
         made before it existed), its rows up to the checkpoint kept."""
         p, spec = self.p, self.p.spec
         if p.state == "new":
-            every = self.every if spec.eval_every is None else spec.eval_every
-            return EvalCurve(self, every, spec.curve_episodes) if every else None
+            if spec.eval_every is None:
+                every = 0 if spec.algo in STATIC else self.every
+            else:
+                every = spec.eval_every
+            batched = batch_frames(p.learner_cls, p.config) is not None
+            episodes = spec.curve_episodes or (DEFAULT_EPISODES_BATCHED if batched else DEFAULT_EPISODES)
+            return EvalCurve(self, every, episodes) if every else None
         settings = json.loads((self.dir / "config.json").read_text()).get("eval_curve")
         if not settings:
             return None

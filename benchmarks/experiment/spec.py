@@ -50,8 +50,8 @@ class RunSpec:
     """Env steps between checkpoints (default: a tenth of the budget)."""
     eval_every: int | None = None
     """Env steps between the points of ``eval_curve.csv`` (default: the checkpoint interval; 0: none)."""
-    curve_episodes: int = 10
-    """Held-out episodes at each point of ``eval_curve.csv``."""
+    curve_episodes: int | None = None
+    """Held-out episodes at each point of ``eval_curve.csv`` (default: 10, a batched learner's 5)."""
     keep_checkpoints: int = 2
     resume: bool = False
     quiet: bool = False
@@ -203,7 +203,7 @@ def prepare(spec: RunSpec, task=None) -> Prepared:
         raise RunError(f"--eval-episodes={n_eval}: must be in 1..1000")
     if spec.eval_every is not None and spec.eval_every < 0:
         raise RunError(f"--eval-every={spec.eval_every}: must be at least 0 (0: no periodic evaluation)")
-    if not 1 <= spec.curve_episodes <= 1000:
+    if spec.curve_episodes is not None and not 1 <= spec.curve_episodes <= 1000:
         raise RunError(f"--curve-episodes={spec.curve_episodes}: must be in 1..1000")
     if spec.seed < 0 or spec.seed > 1999:
         raise RunError(f"--seeds: seed {spec.seed} must be in 0..1999 (env seeds are derived from it)")
