@@ -247,6 +247,10 @@ class ActorPolicy:
     policy's distribution (tanh of the Gaussian; the categorical) from a generator seeded by
     ``reset(seed)``, so an evaluation episode is a function of its seed. Runs on CPU."""
 
+    both_actions = False
+    """Whether both ways of acting are the trained policy, so that ``benchmarks.evaluate`` reports
+    both: PPO's actor (sampled, or its mean action) yes; DQN's Q-net (greedy only) no."""
+
     def __init__(self, nets: dict, agents: dict, continuous: bool, stochastic: bool = False):
         self.nets = nets
         self.agents = agents

@@ -378,9 +378,11 @@ class PPO:
 
     @classmethod
     def load_policy(cls, run_dir, task) -> "ActorPolicy":
-        """The saved actors; they sample their actions unless the run's ``eval_deterministic``."""
+        """The saved actors; they sample their actions unless the run's ``eval_deterministic``, and
+        can act the other way too (``both_actions``: the evaluation reports both)."""
         policy = ActorPolicy.load(run_dir)
         policy.stochastic = not read_policy(run_dir)[1]["config"].get("eval_deterministic", False)
+        policy.both_actions = True
         return policy
 
 

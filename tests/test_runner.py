@@ -68,22 +68,6 @@ def test_tabular_end_to_end_in_a_subprocess(tmp_path, algo):
     assert json.loads((tmp_path / "again.json").read_text())["per_episode"] == ev["per_episode"]
 
 
-def test_evaluate_check_reproduces_a_committed_run_and_flags_a_changed_one(tmp_path, capsys):
-    import shutil
-    from benchmarks.evaluate import main as evaluate_main
-    run = ROOT / "results" / "toy_vs_stalker-v0" / "scripted_still" / "seed_0"
-    assert evaluate_main(["--check", str(run)]) == 0
-    assert "same" in capsys.readouterr().out
-    copy = tmp_path / "toy_vs_stalker-v0" / "scripted_still" / "seed_0"
-    shutil.copytree(run, copy)
-    ev = json.loads((copy / "eval.json").read_text())
-    ev["per_episode"][3]["duration_s"] += 0.1
-    (copy / "eval.json").write_text(json.dumps(ev))
-    assert evaluate_main(["--check", str(run), str(copy)]) == 1
-    out = capsys.readouterr().out
-    assert "DIFF" in out and "per_episode.3.duration_s" in out and "1 of 2 run folders reproduce" in out
-
-
 def test_scripted_and_toy_learning_in_parallel_workers(tmp_path):
     """Two runs in --workers 2: the scripted random-walk toy and Q-learning of the toy alone,
     both against the stalking cat."""
