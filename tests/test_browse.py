@@ -74,7 +74,8 @@ def client(app, **kw):
 
 
 def written(root: Path) -> list:
-    return sorted(p.relative_to(root).as_posix() for p in root.rglob("*") if p.is_file() and not p.is_symlink())
+    return sorted(p.relative_to(root).as_posix() for p in root.rglob("*")
+                  if p.is_file() and not p.is_symlink())
 
 
 FILES = {  # /files/<this>: the status
@@ -122,8 +123,8 @@ def test_replay_of_a_bad_run_path_is_a_4xx_and_renders_nothing(tree, tmp_path):
         nul = c.get("/api/replay?run=task-v0%00").json()
         missing = c.get("/api/replay").status_code
         bad_numbers = [c.get("/api/replay", params={"run": RUN, **q}).status_code for q in
-                       ({"episode": -1}, {"episode": 1000}, {"episode": "x"}, {"seconds": "nan"}, {"seconds": "inf"},
-                        {"seconds": 0}, {"seconds": 301})]
+                       ({"episode": -1}, {"episode": 1000}, {"episode": "x"}, {"seconds": "nan"},
+                        {"seconds": "inf"}, {"seconds": 0}, {"seconds": 301})]
     assert got == bad_runs(tree)
     assert got_raw == 404 and missing == 422 and bad_numbers == [422] * 7
     assert nul["detail"] == {"field": "run", "error": "the path has a control character (NUL, newline, ...)"}
@@ -171,7 +172,8 @@ def test_forged_host_and_foreign_origin_are_refused(tree, tmp_path):
         embedded = c.get("/api/replay", params={"run": RUN},
                          headers={"Sec-Fetch-Site": "cross-site", "Sec-Fetch-Mode": "no-cors"})
         link = c.get("/", headers={"Sec-Fetch-Site": "cross-site", "Sec-Fetch-Mode": "navigate"})
-    assert (ok.status_code, ipv6.status_code, own_origin.status_code, link.status_code) == (200, 200, 200, 200)
+    assert (ok.status_code, ipv6.status_code,
+            own_origin.status_code, link.status_code) == (200, 200, 200, 200)
     assert (rebound.status_code, rebound.text) == (400, "Invalid host header")
     assert empty_host.status_code == 400
     assert origin.status_code == 403 and origin.json()["detail"]["field"] == "Origin"
@@ -252,7 +254,8 @@ def test_a_render_is_cancelled_when_its_client_leaves(tree, tmp_path):
         socks = []
         for episode in (0, 1):  # the first renders, the second waits in the queue
             s = socket.create_connection((host, int(port)), timeout=10)
-            s.sendall(f"GET /api/replay?run={RUN}&episode={episode} HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n".encode())
+            s.sendall(f"GET /api/replay?run={RUN}&episode={episode} HTTP/1.1\r\nHost: "
+                      "127.0.0.1\r\n\r\n".encode())
             socks.append(s)
         assert render.started.get(timeout=30) == 0
         until(lambda: renders.active == 2, "one render and one queued")
@@ -289,7 +292,8 @@ def test_real_replay_of_a_committed_run_and_an_unfinished_one(tmp_path, monkeypa
     gif.write_bytes(r.content)
     with Image.open(gif) as im:
         assert im.format == "GIF" and im.n_frames > 5
-    assert bad.status_code == 422 and "cannot replay cat_and_mouse-v0/qlearning/seed_1" in bad.json()["detail"]["error"]
+    assert (bad.status_code == 422 and "cannot replay "
+            "cat_and_mouse-v0/qlearning/seed_1" in bad.json()["detail"]["error"])
     monkeypatch.setattr(browse, "MAX_FRAMES", 5)  # 2 s at 10 Hz: every 4th step, 6 frames at most
     with Image.open(replay_gif(run, tmp_path / "few.gif", 0, 2.0)) as im:
         assert 2 <= im.n_frames <= 6
@@ -303,7 +307,8 @@ def test_real_replay_of_a_committed_run_and_an_unfinished_one(tmp_path, monkeypa
 def test_serve_refuses_a_cache_inside_the_results_tree(tree, capsys):
     from benchmarks import report
 
-    assert report.main(["--serve", "--results", str(tree), "--port", "0", "--cache", str(tree / "replays")]) == 2
+    assert report.main(["--serve", "--results", str(tree), "--port", "0", "--cache",
+                        str(tree / "replays")]) == 2
     assert f"the replay cache {tree / 'replays'} is inside the results tree {tree}" in capsys.readouterr().err
     assert not (tree / "replays").exists()
 

@@ -57,7 +57,8 @@ def test_noise_pushes_the_expert_off_its_path_and_logs_what_it_meant(tmp_path, c
         assert (tmp_path / "a" / n).read_bytes() == (tmp_path / "b" / n).read_bytes(), n
     clean, noisy = read_session(tmp_path / "clean" / "c_seed3"), read_session(tmp_path / "a" / "c_seed3")
     assert "mouse_0_intended_ax" not in clean.columns and "noise" not in clean.meta
-    assert noisy.meta["noise"] == 0.3 and noisy.meta["units"]["mouse_0_intended_ay"] == "1 (normalised, x v_max)"
+    assert (noisy.meta["noise"] == 0.3 and noisy.meta["units"]["mouse_0_intended_ay"] == "1 (normalised, x "
+            "v_max)")
     played = np.stack([noisy.column("mouse_0_ax"), noisy.column("mouse_0_ay")], axis=1)
     meant = np.stack([noisy.column("mouse_0_intended_ax"), noisy.column("mouse_0_intended_ay")], axis=1)
     assert np.abs(played).max() <= 1.0
@@ -214,6 +215,6 @@ def test_bad_seeds_are_refused(tmp_path):
 def test_module_runs_and_documents_its_options():
     out = subprocess.run([sys.executable, "-m", "catmouse.demo", "--help"], capture_output=True, text=True,
                          check=True).stdout
-    for opt in ("--record", "--task", "--expert", "--show", "--seeds", "--episodes", "--max-seconds", "--name",
-                "--overwrite", "--no-realtime"):
+    for opt in ("--record", "--task", "--expert", "--show", "--seeds", "--episodes", "--max-seconds",
+                "--name", "--overwrite", "--no-realtime"):
         assert opt in out

@@ -5,7 +5,8 @@ import importlib
 
 import pytest
 
-MODULES = ["catmouse.envs.single", "catmouse.envs.batched", "catmouse.wrappers.single_agent", "catmouse.tasks"]
+MODULES = ["catmouse.envs.single", "catmouse.envs.batched",
+           "catmouse.wrappers.single_agent", "catmouse.tasks"]
 
 
 @pytest.mark.parametrize("name", MODULES)

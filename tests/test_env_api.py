@@ -197,10 +197,12 @@ def test_the_feature_table_names_what_the_builders_write(cfg):
         else:
             for c in range(n):
                 assert o[f"cat_{c}.dy"] == pytest.approx((st.y[c] - st.y[n]) / H, abs=1e-6)
-            assert o["bound_x"] == pytest.approx(min(max(4 * min(st.x[n], W - st.x[n]) / W - 1, -1), 1), abs=1e-6)
+            assert o["bound_x"] == pytest.approx(min(max(4 * min(st.x[n], W - st.x[n]) / W - 1, -1), 1),
+                                                 abs=1e-6)
     names = state_features(p)
     s = dict(zip(names, e.state().tolist()))
-    assert len(names) == e.state_space.shape[0] and s["mouse_0.x"] == pytest.approx(2 * st.x[n] / W - 1, abs=1e-6)
+    assert (len(names) == e.state_space.shape[0]
+            and s["mouse_0.x"] == pytest.approx(2 * st.x[n] / W - 1, abs=1e-6))
 
 
 def test_render_fps_follows_the_control_rate():

@@ -121,12 +121,15 @@ def test_bad_reset_options():
 
 
 def test_no_global_rng_in_the_library():
-    pattern = re.compile(r"np\.random\.(seed|rand|randn|randint|random|normal|uniform|choice|shuffle|permutation)\b"
-                         r"|(?<![\w.])random\.(random|randint|randrange|choice|choices|shuffle|uniform|gauss|sample|"
-                         r"seed|getrandbits)\(|^\s*from random import|torch\.manual_seed",
+    pattern = re.compile(r"np\.random\.(seed|rand|randn|randint|random|normal|uniform|choice|shuffle|"
+                         r"permutation)\b"
+                         r"|(?<![\w.])random\.(random|randint|randrange|choice|choices|shuffle|uniform|gauss|"
+                         r"sample|seed|getrandbits)\(|^\s*from random import|torch\.manual_seed",
                          re.M)
-    samples = "random.seed(1)\nx = random.random()\nself.rng.random()\nrng = random.Random(3)\nnp.random.rand(2)\n"
-    assert [m.group(0) for m in pattern.finditer(samples)] == ["random.seed(", "random.random(", "np.random.rand"]
+    samples = ("random.seed(1)\nx = random.random()\nself.rng.random()\nrng = random.Random(3)\n"
+               "np.random.rand(2)\n")
+    assert ([m.group(0) for m in pattern.finditer(samples)]
+            == ["random.seed(", "random.random(", "np.random.rand"])
     root = Path(__file__).resolve().parents[1] / "catmouse"
     hits = [f"{p}:{m.group(0)}" for p in root.rglob("*.py") for m in pattern.finditer(p.read_text())]
     assert hits == []

@@ -23,7 +23,8 @@ def in_room(env):
         assert 0.0 <= x <= W and 0.0 <= y <= H
 
 
-@pytest.mark.parametrize("cfg", [dict(), dict(toy="dot", action_mode="continuous"), dict(n_cats=3, turn_taking=True),
+@pytest.mark.parametrize("cfg", [dict(), dict(toy="dot", action_mode="continuous"),
+                                 dict(n_cats=3, turn_taking=True),
                                  dict(layout="living_room", action_mode="continuous", n_cats=2)])
 def test_long_random_rollouts_stay_finite_and_inside(cfg):
     e = parallel_env(max_cycles=500, **cfg)
@@ -35,7 +36,8 @@ def test_long_random_rollouts_stay_finite_and_inside(cfg):
         acts = {}
         for a in e.agents:
             sp = e.action_space(a)
-            acts[a] = int(rng.integers(9)) if hasattr(sp, "n") else np.sign(rng.uniform(-1, 1, 2)).astype(np.float32)
+            acts[a] = (int(rng.integers(9)) if hasattr(sp, "n")
+                       else np.sign(rng.uniform(-1, 1, 2)).astype(np.float32))
         e.step(acts)
         in_room(e)
 
@@ -108,7 +110,8 @@ def test_the_episode_space_is_a_real_pymunk_space():
     assert [h.shape.collision_type for h in hits] == [P.FURNITURE]
     assert hits[0].shape.bb.contains_vect((cx, cy))
     # a segment across the room from the left wall's face hits the furniture or the right wall first
-    hit = space.segment_query_first((0.01, 0.3), (3.99, 0.3), 0.0, pymunk.ShapeFilter(mask=P.WALL | P.FURNITURE))
+    hit = space.segment_query_first((0.01, 0.3), (3.99, 0.3), 0.0,
+                                    pymunk.ShapeFilter(mask=P.WALL | P.FURNITURE))
     assert hit is not None and hit.shape.collision_type in (P.WALL, P.FURNITURE)
     # the agents move their bodies, and their shapes follow
     z = {a: 4 for a in e.agents}

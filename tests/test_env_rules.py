@@ -23,7 +23,8 @@ def test_greedy_cat_catches_a_still_toy():
     e = parallel_env(action_mode="continuous", layout="empty")
     e.reset(seed=0, options={"positions": {"cat_0": (0.5, 0.5), "mouse_0": (3.5, 2.5)}})
     for step in range(1, 100):
-        obs, rew, term, trunc, info = e.step({"cat_0": greedy_continuous(e), "mouse_0": np.zeros(2, np.float32)})
+        obs, rew, term, trunc, info = e.step({"cat_0": greedy_continuous(e),
+                                              "mouse_0": np.zeros(2, np.float32)})
         if term["cat_0"]:
             break
     assert info["cat_0"]["end_reason"] == "caught" and info["mouse_0"]["end_reason"] == "caught"
@@ -43,7 +44,8 @@ def test_a_laser_dot_cannot_be_caught_a_catch_is_an_event():
     e.reset(seed=0, options={"positions": {"cat_0": (0.5, 0.5), "mouse_0": (2.0, 1.5)}})
     catches, on = [], []
     while e.agents:
-        _, rew, term, trunc, info = e.step({"cat_0": greedy_continuous(e), "mouse_0": np.zeros(2, np.float32)})
+        _, rew, term, trunc, info = e.step({"cat_0": greedy_continuous(e),
+                                            "mouse_0": np.zeros(2, np.float32)})
         catches.append(info["mouse_0"]["catches"])
         on.append(e.world.paw_on_toy[0])
         assert info["mouse_0"]["reward_terms"]["catch"] == -1.0 * catches[-1]
@@ -67,10 +69,12 @@ def test_a_toy_mouse_caught_ends_the_episode_with_one_catch():
 def test_one_head_keep_out_for_the_simulator_and_the_turret():
     from catmouse.core.config import HEAD_KEEP_OUT
     from catmouse.turret.safety import SafetyConfig
-    assert parallel_env(toy="dot").config.head_keep_out == SafetyConfig().keepout_radius == HEAD_KEEP_OUT == 0.20
+    assert (parallel_env(toy="dot").config.head_keep_out == SafetyConfig().keepout_radius
+            == HEAD_KEEP_OUT == 0.20)
     # a dot 0.15 m ahead of the head (0.27 m from the cat's centre, beyond the catch) is a head hit
     e = parallel_env(toy="dot", action_mode="continuous", layout="empty")
-    e.reset(seed=0, options={"positions": {"cat_0": (1.0, 1.5), "mouse_0": (1.27, 1.5)}, "headings": {"cat_0": 0.0}})
+    e.reset(seed=0, options={"positions": {"cat_0": (1.0, 1.5), "mouse_0": (1.27, 1.5)},
+                             "headings": {"cat_0": 0.0}})
     _, _, _, _, info = e.step({a: np.zeros(2, np.float32) for a in e.agents})
     assert info["mouse_0"]["prohibited"] == 1 and info["mouse_0"]["catches"] == 0
 
@@ -121,7 +125,8 @@ def test_toy_driven_into_a_wall_gets_the_bump_term():
     e.reset(seed=0, options={"positions": {"cat_0": (3.5, 1.5), "mouse_0": (0.3, 1.5)}})
     bumped = []
     for _ in range(20):
-        _, _, term, _, info = e.step({"cat_0": np.zeros(2, np.float32), "mouse_0": np.array([-1, 0], np.float32)})
+        _, _, term, _, info = e.step({"cat_0": np.zeros(2, np.float32),
+                                      "mouse_0": np.array([-1, 0], np.float32)})
         bumped.append(info["mouse_0"]["reward_terms"]["bump"])
     assert bumped[0] == 0.0  # 0.26 m from the wall: not there yet
     assert any(b < 0 for b in bumped)
@@ -133,7 +138,8 @@ def test_end_on_bump_ends_the_session():
     e = parallel_env(layout=[("box", 2.0, 1.5, 0.6, 0.6)], action_mode="continuous", end_on_bump=True)
     e.reset(seed=0, options={"positions": {"cat_0": (3.5, 0.4), "mouse_0": (1.3, 1.5)}})
     for _ in range(30):
-        _, _, term, _, info = e.step({"cat_0": np.zeros(2, np.float32), "mouse_0": np.array([1, 0], np.float32)})
+        _, _, term, _, info = e.step({"cat_0": np.zeros(2, np.float32),
+                                      "mouse_0": np.array([1, 0], np.float32)})
         if term["mouse_0"]:
             break
     assert info["mouse_0"]["end_reason"] == "bump" and info["mouse_0"]["bumps"] >= 1
@@ -169,7 +175,8 @@ def test_step_dicts_for_three_cats():
             assert term[a] is False and trunc[a] is (t == 4)
         for c in range(3):
             assert set(info[f"cat_{c}"]) == {"reward_terms", "end_reason", "tiredness", "engaged", "interest"}
-            assert (info[f"cat_{c}"]["tiredness"], info[f"cat_{c}"]["engaged"], info[f"cat_{c}"]["interest"]) == (
+            assert (info[f"cat_{c}"]["tiredness"], info[f"cat_{c}"]["engaged"],
+                    info[f"cat_{c}"]["interest"]) == (
                 e.world.tiredness[c], e.world.engaged[c], e.world.interest[c])
         assert (info["mouse_0"]["bumps"], info["mouse_0"]["contact"], info["mouse_0"]["prohibited"]) == (
             e.world.bumps, e.world.toy_contact, e.world.prohibited)
@@ -201,7 +208,8 @@ def test_reward_term_statistics_match_the_table():
 
 def test_playmeow_terms_for_the_toy():
     e = parallel_env(rewards="playmeow", toy="dot", action_mode="continuous", layout="empty")
-    e.reset(seed=0, options={"positions": {"cat_0": (1.0, 1.5), "mouse_0": (1.5, 1.5)}, "headings": {"cat_0": 0.0}})
+    e.reset(seed=0, options={"positions": {"cat_0": (1.0, 1.5), "mouse_0": (1.5, 1.5)},
+                             "headings": {"cat_0": 0.0}})
     zero = np.zeros(2, np.float32)
     _, rew, _, _, info = e.step({"cat_0": zero, "mouse_0": zero})
     t = info["mouse_0"]["reward_terms"]

@@ -51,15 +51,15 @@ GROUPS = {
         ("hook", dict(layout="living_room", max_cycles=300)),
         ("stalker", dict(end_on_bump=False)),
         ("stalker", dict(action_mode="continuous", layout="living_room", max_cycles=400)),
-        ("playmeow_cat", dict(action_mode="continuous", toy="mouse", layout="living_room", obs_mode="playmeow",
-                              rewards="playmeow", window=10, control_hz=5)),
+        ("playmeow_cat", dict(action_mode="continuous", toy="mouse", layout="living_room",
+                              obs_mode="playmeow", rewards="playmeow", window=10, control_hz=5)),
     ],
     "dot": [
-        ("random", dict(action_mode="continuous", toy="dot", obs_mode="playmeow", rewards="playmeow", window=10,
-                        layout="living_room")),
+        ("random", dict(action_mode="continuous", toy="dot", obs_mode="playmeow", rewards="playmeow",
+                        window=10, layout="living_room")),
         ("random", dict(toy="dot", n_cats=2, layout="random", room="keep_out")),
-        ("stalker", dict(action_mode="continuous", toy="dot", obs_mode="playmeow", rewards="playmeow", window=10,
-                         layout="living_room")),
+        ("stalker", dict(action_mode="continuous", toy="dot", obs_mode="playmeow", rewards="playmeow",
+                         window=10, layout="living_room")),
         ("playmeow_cat", dict(action_mode="continuous", toy="dot", layout="living_room", obs_mode="playmeow",
                               rewards="playmeow", window=10, control_hz=5)),
     ],
@@ -111,7 +111,8 @@ def _play(h, kind, kw, seed):
     driver = None
     if kind == "stalker":
         toy = RunAwayToy(env.config) if seed % 2 else RandomWalkToy(env.config)
-        driver = ScriptedDriver(env, {"cat_0": StalkingCat(env.config)} if kw.get("action_mode") == "continuous"
+        driver = ScriptedDriver(env, {"cat_0": StalkingCat(env.config)}
+                                if kw.get("action_mode") == "continuous"
                                 else {"cat_0": StalkingCat(env.config), "mouse_0": toy})
     elif kind == "playmeow_cat":
         driver = ScriptedDriver(env, {"cat_0": PlayMeowCat(env.config)})

@@ -31,8 +31,8 @@ for m in [m for m in sys.modules if m.partition(".")[0] in ("torch", "torchrl", 
 
 
 def _run(code: str, *args: str, timeout: float = 300) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-c", BLOCK + code, *args], cwd=ROOT, capture_output=True, text=True,
-                          timeout=timeout)
+    return subprocess.run([sys.executable, "-c", BLOCK + code, *args], cwd=ROOT, capture_output=True,
+                          text=True, timeout=timeout)
 
 
 def test_the_env_tasks_and_gym_ids_need_no_torch():
@@ -58,8 +58,8 @@ print("OK", steps)
 ''')
     assert r.returncode == 0, r.stderr[-2000:]
     assert "OK" in r.stdout
-    assert f"IMPORTERROR catmouse.wrappers.torchrl needs torch, which the 'rl' extra installs: {install_hint('rl')}" \
-        in r.stdout, r.stdout
+    assert (f"IMPORTERROR catmouse.wrappers.torchrl needs torch, which the 'rl' extra installs: "
+            f"{install_hint('rl')}" in r.stdout), r.stdout
 
 
 @pytest.mark.parametrize("module", ["catmouse.learning.predictor", "agents.ppo", "agents.dqn", "agents.bc"])
@@ -88,7 +88,8 @@ def test_gym_make_of_a_two_learner_task_says_where_it_lives(env_id):
         gym.make(env_id)
     msg = str(e.value)
     assert "2 learners" in msg and "PettingZoo/TorchRL" in msg
-    assert f"catmouse.tasks.get_task({task!r}).make_env()" in msg and f"catmouse.torchrl.make_env({task!r}" in msg
+    assert (f"catmouse.tasks.get_task({task!r}).make_env()" in msg
+            and f"catmouse.torchrl.make_env({task!r}" in msg)
     assert "catmouse/toy_vs_stalker-v0" in msg
 
 
@@ -99,7 +100,8 @@ def test_the_calls_the_two_learner_error_names_exist():
 
 
 def test_the_install_hint_works_from_the_registry_and_a_clone():
-    assert install_hint("turret") == "pip install 'catmouse-bench[turret]' (from a clone: pip install -e '.[turret]')"
+    assert install_hint("turret") == ("pip install 'catmouse-bench[turret]' "
+                                      "(from a clone: pip install -e '.[turret]')")
 
 
 def test_a_deep_learner_without_torch_is_a_usage_error_naming_the_extra(tmp_path):

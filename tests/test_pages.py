@@ -93,13 +93,14 @@ class Served:
 
 
 def _console(tmp_path, *extra, cat_source="sim", policy="builtin:keep_away"):
-    return Served(["catmouse.turret", "console", "--policy", policy, "--backend", "sim", "--cat-source", cat_source,
-                   "--log", str(tmp_path / "logs"), "--name", "c", "--port", "0",
+    return Served(["catmouse.turret", "console", "--policy", policy, "--backend", "sim", "--cat-source",
+                   cat_source, "--log", str(tmp_path / "logs"), "--name", "c", "--port", "0",
                    "--calibration-out", str(tmp_path / "cal.json"), *extra], tmp_path, "console")
 
 
 def _text_is(page, sel, text, timeout=20_000):
-    page.wait_for_function("([s, t]) => document.querySelector(s).textContent === t", arg=[sel, text], timeout=timeout)
+    page.wait_for_function("([s, t]) => document.querySelector(s).textContent === t",
+                           arg=[sel, text], timeout=timeout)
 
 
 def test_console_estop_turns_the_laser_off_next_tick_until_reset(browser, tmp_path):
@@ -111,7 +112,8 @@ def test_console_estop_turns_the_laser_off_next_tick_until_reset(browser, tmp_pa
         bare = srv.url.split("?")[0]
         try:
             urllib.request.urlopen(urllib.request.Request(bare + "api/start", method="POST", data=b"",
-                                                          headers={"Content-Type": "application/json"}), timeout=10)
+                                                          headers={"Content-Type": "application/json"}),
+                                   timeout=10)
             raise AssertionError("a start without the token was accepted on loopback")
         except urllib.error.HTTPError as e:
             assert e.code == 401
@@ -170,7 +172,8 @@ def test_console_calibration_by_clicks_round_trips_to_the_cli_file(browser, tmp_
 
     cat = still_cat_log(tmp_path / "still_cat", seconds=300.0)
     srv = _console(tmp_path, cat_source=f"replay:{cat}", policy="builtin:still")
-    points = [(0.5, 0.5), (3.6, 0.5), (2.0, 1.5), (0.5, 2.7), (3.8, 1.9), (2.9, 2.9)]  # spread: a fit that passes
+    # spread: a fit that passes
+    points = [(0.5, 0.5), (3.6, 0.5), (2.0, 1.5), (0.5, 2.7), (3.8, 1.9), (2.9, 2.9)]
     try:
         page = browser.new_page(viewport={"width": 1100, "height": 900})
         page.goto(srv.url)
@@ -228,7 +231,8 @@ def test_console_off_loopback_refuses_requests_without_the_token(browser, tmp_pa
         page.wait_for_function("() => document.querySelector('#error').textContent.startsWith('401')")
         assert page.inner_text("#mode") == "idle" and page.inner_text("#latched") == "none"
         req = urllib.request.Request(bare + "api/start", method="POST", data=b"",
-                                     headers={"X-Console-Token": srv.token, "Content-Type": "application/json"})
+                                     headers={"X-Console-Token": srv.token,
+                                              "Content-Type": "application/json"})
         assert json.loads(urllib.request.urlopen(req, timeout=10).read())["ok"] is True
         _text_is(page, "#mode", "play")
         page.goto(local)  # with the token: it acts
@@ -237,7 +241,8 @@ def test_console_off_loopback_refuses_requests_without_the_token(browser, tmp_pa
         _text_is(page, "#mode", "idle")
         # refusals are counted apart, not in the page's event list
         _text_is(page, "#refused", "2 (last: 401 POST /api/estop)")
-        assert page.get_attribute("#refused", "title").startswith("refused POST /api/estop from 127.0.0.1: 401 no token")
+        assert page.get_attribute("#refused", "title").startswith("refused POST /api/estop from "
+                                                                  "127.0.0.1: 401 no token")
         assert "refused" not in page.inner_text("#events")
     finally:
         assert srv.close() == 0
@@ -251,7 +256,8 @@ def test_results_page_shows_every_run_and_plays_a_replay(browser, tmp_path):
 
     results = ROOT / "results"
     runs = sorted(p.parent.relative_to(results).as_posix() for p in results.glob("*/*/seed_*/config.json"))
-    srv = Served(["benchmarks.report", "--serve", "--results", str(results), "--port", "0"], tmp_path, "browse")
+    srv = Served(["benchmarks.report", "--serve", "--results", str(results), "--port", "0"], tmp_path,
+                 "browse")
     try:
         page = browser.new_page(viewport={"width": 1300, "height": 950})
         page.goto(srv.url)
@@ -267,7 +273,8 @@ def test_results_page_shows_every_run_and_plays_a_replay(browser, tmp_path):
         cells = [c.inner_text() for c in rows[1].query_selector_all("td")]
         assert cells[0] == want["algos"][0]["name"] and cells[2] == want["algos"][0]["cells"]["duration (s)"]
         assert "±" in cells[2]
-        page.wait_for_function("() => [...document.querySelectorAll('#view img')].every(i => i.complete && i.naturalWidth > 0)")
+        page.wait_for_function("() => [...document.querySelectorAll('#view img')].every(i => i.complete && "
+                               "i.naturalWidth > 0)")
         page.screenshot(path=str(_shots(tmp_path) / "results_task.png"))
         # a run: curves, config, eval, and a replay
         page.click("details.task:has-text('cat_and_mouse-v0') details.algo:has-text('qlearning') > summary")
@@ -276,7 +283,8 @@ def test_results_page_shows_every_run_and_plays_a_replay(browser, tmp_path):
         page.wait_for_function("() => document.querySelector('#config').textContent.includes('qlearning')")
         page.wait_for_function("() => document.querySelector('#eval').textContent.includes('duration_s')")
         page.wait_for_function("() => [...document.querySelectorAll('img.curve')].length > 0 && "
-                               "[...document.querySelectorAll('img.curve')].every(i => i.complete && i.naturalWidth > 0)")
+                               "[...document.querySelectorAll('img.curve')].every(i => i.complete && "
+                               "i.naturalWidth > 0)")
         page.fill("#seconds", "10")
         page.click("#replay")
         page.wait_for_function("() => { const i = document.querySelector('#replay-gif'); "
@@ -289,10 +297,12 @@ def test_results_page_shows_every_run_and_plays_a_replay(browser, tmp_path):
             assert im.format == "GIF" and im.n_frames > 20  # it plays: many frames
         # a bad replay request names the field
         try:
-            urllib.request.urlopen(srv.url + "api/replay?run=cat_and_mouse-v0/qlearning/seed_0&episode=5000", timeout=30)
+            urllib.request.urlopen(srv.url + "api/replay?run=cat_and_mouse-v0/qlearning/seed_0&episode=5000",
+                                   timeout=30)
             raise AssertionError("episode=5000 was accepted")
         except urllib.error.HTTPError as e:
             assert e.code == 422 and "episode" in e.read().decode()
     finally:
         srv.close()
-    assert not any(results.rglob("*.gif.tmp*")) and not any(results.rglob("episode_*.gif"))  # results/ untouched
+    # results/ untouched
+    assert not any(results.rglob("*.gif.tmp*")) and not any(results.rglob("episode_*.gif"))

@@ -22,8 +22,8 @@ from catmouse.env import parallel_env
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("catmouse", "agents", "benchmarks")
 SHIM = ROOT / "catmouse" / "core" / "pymunk_shim.py"
-PRIVATE = ("_space", "_locked", "_body", "_bodies", "_shapes", "_handlers", "_bodies_to_check", "_removed_shapes",
-           "_add_later", "_remove_later", "_post_step_callbacks")
+PRIVATE = ("_space", "_locked", "_body", "_bodies", "_shapes", "_handlers", "_bodies_to_check",
+           "_removed_shapes", "_add_later", "_remove_later", "_post_step_callbacks")
 """Private attributes of pymunk's Space and Body (read as ``obj._name`` of another object)."""
 
 
@@ -63,7 +63,8 @@ def _findings(path) -> list:
 @pytest.mark.parametrize("pkg", PACKAGES)
 def test_no_code_generated_at_runtime_and_no_private_pymunk(pkg):
     """Anywhere but the one documented shim, catmouse/core/pymunk_shim.py."""
-    found = [f"{path.relative_to(ROOT)}:{f}" for path in sorted((ROOT / pkg).rglob("*.py")) for f in _findings(path)
+    found = [f"{path.relative_to(ROOT)}:{f}" for path in sorted((ROOT / pkg).rglob("*.py"))
+             for f in _findings(path)
              if path != SHIM]
     assert found == []
 
@@ -72,8 +73,8 @@ def test_the_shim_is_small_and_uses_only_what_it_documents():
     text = SHIM.read_text()
     assert len(text.splitlines()) < 100
     used = {f.split(": ")[1] for f in _findings(SHIM)}
-    assert used == {"_chipmunk", "_body", "_space", "_locked", "_bodies_to_check", "_removed_shapes", "_add_later",
-                    "_remove_later", "_post_step_callbacks"}
+    assert used == {"_chipmunk", "_body", "_space", "_locked", "_bodies_to_check", "_removed_shapes",
+                    "_add_later", "_remove_later", "_post_step_callbacks"}
 
 
 def _twin_spaces():
@@ -136,12 +137,14 @@ def test_the_check_finds_what_it_looks_for(tmp_path):
     """The check above is not vacuous: it flags each pattern, and not the same words in strings,
     comments, method names or an object's own attributes."""
     bad = tmp_path / "bad.py"
-    bad.write_text('"exec( in a string"  # eval( in a comment\nx = eval("1")\nfrom pymunk._chipmunk import lib\n'
-                   'import ast\nc = space._space\nself._space = 1\nre.compile("x")\nexec(src)\n')
+    bad.write_text('"exec( in a string"  # eval( in a comment\nx = eval("1")\n'
+                   'from pymunk._chipmunk import lib\nimport ast\nc = space._space\nself._space = 1\n'
+                   're.compile("x")\nexec(src)\n')
     assert _findings(bad) == ["2: eval(", "3: _chipmunk", "4: import ast", "5: _space", "8: exec("]
 
 
-@pytest.mark.parametrize("pkg,forbidden", [("catmouse", ("agents", "benchmarks")), ("agents", ("benchmarks",))])
+@pytest.mark.parametrize("pkg,forbidden", [("catmouse", ("agents", "benchmarks")),
+                                           ("agents", ("benchmarks",))])
 def test_packages_depend_one_way(pkg, forbidden):
     """catmouse <- agents <- benchmarks: no import back up, not even inside a function."""
     pattern = re.compile(rf"^\s*(from|import)\s+({'|'.join(forbidden)})\b", re.M)
@@ -158,8 +161,8 @@ LAYERS = {
     "catmouse.behaviours": 3,
     "catmouse.envs": 4,
     "catmouse.tasks": 5,
-    "catmouse.wrappers": 6, "catmouse.record": 6, "catmouse.demo": 6, "catmouse.env": 6, "catmouse.torchrl": 6,
-    "catmouse.turret": 7,
+    "catmouse.wrappers": 6, "catmouse.record": 6, "catmouse.demo": 6, "catmouse.env": 6,
+    "catmouse.torchrl": 6, "catmouse.turret": 7,
     "catmouse": 8, "catmouse._moved": 8,
 }
 """Each top-level module or folder of catmouse -> its layer, bottom (0) to top, as ARCHITECTURE.md
@@ -286,7 +289,8 @@ def test_a_profiler_sees_the_rules_run_from_step():
         env.step({a: np.zeros(2, np.float32) for a in env.agents})
     finally:
         sys.setprofile(None)
-    for fn in (R.cat_rules, R.advance, R.commands, R.control_force, R.target_velocity_continuous, R.clip_norm):
+    for fn in (R.cat_rules, R.advance, R.commands, R.control_force,
+               R.target_velocity_continuous, R.clip_norm):
         assert fn.__code__ in seen, fn.__name__
 
 
@@ -343,8 +347,8 @@ def _margins(p, a, one):
 def test_numpy_cat_rules_agree_with_the_float_rules(h, x, y, tx, ty, vx, vy, tiredness, since, interest,
                                                     level_zero, dot, n):
     p = PARAMS[dot]
-    args = dict(heading=h, tiredness=tiredness, since_engaged=since, interest=interest, x=x, y=y, vx=vx, vy=vy,
-                level_zero=level_zero, tx=tx, ty=ty)
+    args = dict(heading=h, tiredness=tiredness, since_engaged=since, interest=interest, x=x, y=y, vx=vx,
+                vy=vy, level_zero=level_zero, tx=tx, ty=ty)
     one = R.cat_rules(p, **args)
     # on a threshold itself the last bit of numpy's hypot or cos may decide either way
     assume(all(abs(m) > 1e-9 for m in _margins(p, args, one)))
@@ -367,16 +371,17 @@ def test_numpy_rules_agree_with_the_float_rules_on_many_random_cats():
     n = 20_000
     for dot in (False, True):
         p = PARAMS[dot]
-        a = dict(heading=rng.uniform(-4, 4, n), tiredness=rng.uniform(0, 60, n), since_engaged=rng.uniform(0, 5, n),
-                 interest=rng.uniform(0, 1, n), x=rng.uniform(0, 4, n), y=rng.uniform(0, 3, n),
-                 vx=rng.choice([0.0, 0.01, 1.0], n) * rng.uniform(-3, 3, n),
+        a = dict(heading=rng.uniform(-4, 4, n), tiredness=rng.uniform(0, 60, n),
+                 since_engaged=rng.uniform(0, 5, n), interest=rng.uniform(0, 1, n), x=rng.uniform(0, 4, n),
+                 y=rng.uniform(0, 3, n), vx=rng.choice([0.0, 0.01, 1.0], n) * rng.uniform(-3, 3, n),
                  vy=rng.choice([0.0, 0.01, 1.0], n) * rng.uniform(-3, 3, n), level_zero=rng.random(n) < 0.3)
         a["tx"] = a["x"] + rng.choice([0.1, 0.5, 2.0], n) * rng.uniform(-1, 1, n)
         a["ty"] = a["y"] + rng.choice([0.1, 0.5, 2.0], n) * rng.uniform(-1, 1, n)
         many = RN.cat_rules(p, **a)
         mismatches = 0
         for k in range(n):
-            one = R.cat_rules(p, **{key: (bool(v[k]) if key == "level_zero" else float(v[k])) for key, v in a.items()})
+            one = R.cat_rules(p, **{key: (bool(v[k]) if key == "level_zero" else float(v[k]))
+                                    for key, v in a.items()})
             for name, want in one._asdict().items():
                 got = getattr(many, name)[k]
                 if isinstance(want, float):
@@ -406,15 +411,18 @@ def test_numpy_actions_to_forces_agree_with_the_float_rules(vx, vy, tx, ty, ax, 
 
 def test_numpy_terms_and_sedentary_agree_with_the_float_rules():
     keys = ("alive", "proximity", "sedentary", "bump")
-    flags = {"alive": 1, "proximity": np.array([True, False]), "sedentary": np.array([False, True]), "bump": 0}
+    flags = {"alive": 1, "proximity": np.array([True, False]),
+             "sedentary": np.array([False, True]), "bump": 0}
     samples = np.array([[5.0, -8.0, -5.0, -0.0], [4.0, 7.0, -6.0, 1.0]])
     got = RN.gaussian_terms(keys, flags, samples)
     for row in range(2):
-        want = R.gaussian_terms(keys, {k: (v[row] if isinstance(v, np.ndarray) else v) for k, v in flags.items()},
+        want = R.gaussian_terms(keys, {k: (v[row] if isinstance(v, np.ndarray) else v)
+                                       for k, v in flags.items()},
                                 samples[row].tolist())
         assert {k: float(v[row]) for k, v in got.items()} == want
     assert str(got["bump"][0]) == "0.0"  # never -0.0
     speeds = np.array([0.0, 0.04, 0.06, 1.0])
     zero = np.array([False, False, True, False])
-    assert RN.sedentary(speeds, zero, 0.05).tolist() == [R.sedentary(s, z, 0.05) for s, z in zip(speeds, zero)]
+    assert RN.sedentary(speeds, zero, 0.05).tolist() == [R.sedentary(s, z, 0.05)
+                                                         for s, z in zip(speeds, zero)]
     assert RN.appropriate_distance(np.array([0.1, 0.5, 1.5]), 0.2, 1.0).tolist() == [False, True, False]

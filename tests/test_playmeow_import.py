@@ -68,7 +68,8 @@ def test_import_round_trips_axes_units_room_and_motion(tmp_path):
     s = log.meta["source"]
     assert s["units"] == "cm" and s["bounds_from"] == "distance_to_boundary columns"
     assert s["bounds"] == pytest.approx(BOUNDS_CM, abs=1e-9)
-    assert log.meta["room"]["width"] == pytest.approx(2.11) and log.meta["room"]["height"] == pytest.approx(2.03)
+    assert (log.meta["room"]["width"] == pytest.approx(2.11)
+            and log.meta["room"]["height"] == pytest.approx(2.03))
     assert log.meta["rates"] == {"physics_hz": 50.0, "control_hz": 10.0}
     t = log.column("t")
     span = rows[-1][0] - rows[0][0]
@@ -76,7 +77,8 @@ def test_import_round_trips_axes_units_room_and_motion(tmp_path):
     np.testing.assert_allclose(np.diff(t), 0.02, atol=1e-12)
     # Unity X -> room x, Unity Z -> room y, both from the play area's least corner, in metres
     s0 = rows[0][0] - 3.0  # the log's t = 0 is the first row's timestamp
-    np.testing.assert_allclose(log.column("cat_0_x"), (-150.0 + CAT_V * (t + s0) - BOUNDS_CM[0]) / 100, atol=1e-9)
+    np.testing.assert_allclose(log.column("cat_0_x"), (-150.0 + CAT_V * (t + s0) - BOUNDS_CM[0]) / 100,
+                               atol=1e-9)
     np.testing.assert_allclose(log.column("cat_0_y"), (120.0 - BOUNDS_CM[2]) / 100, atol=1e-9)
     assert s["bounds_seen"] == [True] * 4
     assert s["outside_room_rows"] == 0
@@ -106,7 +108,8 @@ def test_units_and_room_from_options_and_from_metres(tmp_path):
     (out,) = import_playmeow(src, tmp_path / "out", units="m", bounds=(-2.0, 1.0, 0.0, 2.5), overwrite=True)
     log = read_session(out)
     assert log.meta["source"]["bounds_from"] == "option" and log.meta["source"]["units_from"] == "option"
-    assert log.meta["room"]["width"] == pytest.approx(3.0) and log.meta["room"]["height"] == pytest.approx(2.5)
+    assert (log.meta["room"]["width"] == pytest.approx(3.0)
+            and log.meta["room"]["height"] == pytest.approx(2.5))
     assert log.column("cat_0_x")[0] == pytest.approx(rows[0][1] + 2.0)
     assert log.meta["source"]["bounds_seen"] == [True] * 4
 
@@ -138,9 +141,11 @@ def test_a_bound_the_dot_never_came_near_is_the_tightest_the_rows_allow_and_flag
 
 
 def test_a_given_rate_replaces_the_timestamps(tmp_path):
-    (out,) = import_playmeow(write_csv(tmp_path / "r.csv", playmeow_rows(n=31)), tmp_path / "out", rate_hz=10.0)
+    (out,) = import_playmeow(write_csv(tmp_path / "r.csv", playmeow_rows(n=31)),
+                             tmp_path / "out", rate_hz=10.0)
     log = read_session(out)
-    assert log.meta["source"]["rate_from"] == "option" and log.meta["source"]["rate_hz"] == pytest.approx(10.0)
+    assert (log.meta["source"]["rate_from"] == "option"
+            and log.meta["source"]["rate_hz"] == pytest.approx(10.0))
     assert log.column("t")[-1] == pytest.approx(3.0)
 
 
@@ -206,7 +211,8 @@ def test_replay_cat_follows_an_imported_session(tmp_path):
     env = parallel_env(action_mode="continuous", layout="empty",
                        room=RoomConfig(width=room["width"], height=room["height"]),
                        catch_distance=0.01, max_cycles=50)
-    d = ScriptedDriver(env, {"cat_0": ReplayCat(env.config, "cat_0", log=log), "mouse_0": StillToy(env.config)})
+    d = ScriptedDriver(env, {"cat_0": ReplayCat(env.config, "cat_0", log=log),
+                             "mouse_0": StillToy(env.config)})
     d.reset(**replay_reset(log))
     xs, ys = log.column("cat_0_x"), log.column("cat_0_y")
     worst, k = 0.0, 0
@@ -223,7 +229,8 @@ def test_replay_cat_follows_an_imported_session(tmp_path):
 
 
 def _refused(src, out, match, **options):
-    """import_playmeow(src) raises PlayMeowImportError matching `match`, allocating under 20 MB, writing nothing."""
+    """import_playmeow(src) raises PlayMeowImportError matching `match`, allocating under 20 MB, writing
+    nothing."""
     tracemalloc.start()
     try:
         with pytest.raises(PlayMeowImportError, match=match) as e:
@@ -241,11 +248,12 @@ def test_a_field_over_the_limit_is_refused_naming_the_file_line_and_column(tmp_p
     rows = playmeow_rows()
     rows[3][2] = "1" * 200_000  # past the csv module's own limit (131,072), which would raise _csv.Error
     src = write_csv(tmp_path / "long.csv", rows)
-    _refused(src, tmp_path / "out", rf"^{re.escape(str(src))}: line 5: a field of more than 131,072 characters, "
-                                    rf"more than the 1,000 a field may have$")
+    _refused(src, tmp_path / "out", rf"^{re.escape(str(src))}: line 5: a field of more than "
+                                    rf"131,072 characters, more than the 1,000 a field may have$")
     rows[3][2] = "1" * 2_000
     write_csv(src, rows)
-    _refused(src, tmp_path / "out", r"long\.csv: line 5, column 'cat_y': 2,000 characters, more than the 1,000")
+    _refused(src, tmp_path / "out", r"long\.csv: line 5, column 'cat_y': 2,000 characters, more "
+             r"than the 1,000")
     assert main(["import-playmeow", str(src), "--out", str(tmp_path / "out")]) == 2
 
 
@@ -261,11 +269,12 @@ def test_timestamps_a_billion_seconds_apart_are_refused_before_resampling(tmp_pa
 
 
 def test_the_resampled_length_is_bounded_in_all_and_per_recorded_row(tmp_path):
-    src = write_csv(tmp_path / "r.csv", playmeow_rows(n=31))  # ~3.3 s: 3.3 * 1000 + 1 rows, more than 31 * 100
-    _refused(src, tmp_path / "out", r"r\.csv: rows 1-31 span 3\.3\d* s, 3,3\d\d rows at physics_hz=1000: more than "
-                                    r"3,100", physics_hz=1000.0)
-    _refused(src, tmp_path / "out", r"r\.csv: rows 1-31 span 3e\+06 s, 150,000,001 rows at physics_hz=50: more "
-                                    r"than 3,100", rate_hz=1e-5)
+    # ~3.3 s: 3.3 * 1000 + 1 rows, more than 31 * 100
+    src = write_csv(tmp_path / "r.csv", playmeow_rows(n=31))
+    _refused(src, tmp_path / "out", r"r\.csv: rows 1-31 span 3\.3\d* s, 3,3\d\d rows at "
+                                    r"physics_hz=1000: more than 3,100", physics_hz=1000.0)
+    _refused(src, tmp_path / "out", r"r\.csv: rows 1-31 span 3e\+06 s, 150,000,001 rows at "
+                                    r"physics_hz=50: more than 3,100", rate_hz=1e-5)
 
 
 @pytest.mark.parametrize("option, value, match", [
@@ -295,8 +304,8 @@ def test_out_an_existing_file_is_a_clear_error(tmp_path, capsys):
     not_a_folder.write_text("x")
     assert main(["import-playmeow", str(src), "--out", str(not_a_folder)]) == 2
     assert capsys.readouterr().err == f"error: {not_a_folder}: --out is a file, not a folder\n"
-    with pytest.raises(PlayMeowImportError, match=rf"^{re.escape(str(not_a_folder))}: not a folder \(the session "
-                                                  rf"logs of rec\.csv go in a folder\)$"):
+    with pytest.raises(PlayMeowImportError, match=rf"^{re.escape(str(not_a_folder))}: not a folder "
+                                                  rf"\(the session logs of rec\.csv go in a folder\)$"):
         import_playmeow(src, not_a_folder)
     assert not_a_folder.read_text() == "x"
 
@@ -305,8 +314,9 @@ def test_utf16_input_is_refused_naming_the_file_and_the_encoding(tmp_path, capsy
     text = write_csv(tmp_path / "u8.csv", playmeow_rows()).read_text()
     src = tmp_path / "u16.csv"
     src.write_text(text, encoding="utf-16")  # what Excel's "Unicode text" export writes
-    msg = _refused(src, tmp_path / "out", rf"^{re.escape(str(src))}: not UTF-8 text: it is UTF-16 \(it starts "
-                                          r"with a UTF-16 byte-order mark\); PlayMeow writes UTF-8")
+    msg = _refused(src, tmp_path / "out", rf"^{re.escape(str(src))}: not UTF-8 text: it is "
+                                          r"UTF-16 \(it starts with a UTF-16 byte-order mark\); "
+                                          r"PlayMeow writes UTF-8")
     assert main(["import-playmeow", str(src), "--out", str(tmp_path / "out")]) == 2
     assert capsys.readouterr().err == f"error: {msg}\n"
     src.write_bytes(text.encode("utf-8").replace(b"timestamp", b"t\xe9mestamp"))  # Latin-1, no BOM
@@ -326,7 +336,8 @@ def test_time_going_backwards_prints_the_numbers_as_the_file_has_them(tmp_path):
     rows[9][0] = 5.0
     rows[8][0] = 7.25
     src = write_csv(tmp_path / "back.csv", rows)
-    _refused(src, tmp_path / "out", r"back\.csv: row 10, column 'timestamp': 5\.0 does not come after row 9's 7\.25$")
+    _refused(src, tmp_path / "out", r"back\.csv: row 10, column 'timestamp': 5\.0 does not come after "
+             r"row 9's 7\.25$")
 
 
 # ---- interrupted or failing imports leave a partial log that recover opens ----------------------
@@ -334,7 +345,8 @@ def test_time_going_backwards_prints_the_numbers_as_the_file_has_them(tmp_path):
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _cli(args, *, preexec_fn=None, code="from catmouse.data.__main__ import main; sys.exit(main(sys.argv[1:]))"):
+def _cli(args, *, preexec_fn=None, code="from catmouse.data.__main__ import main; "
+         "sys.exit(main(sys.argv[1:]))"):
     return subprocess.run([sys.executable, "-c", "import sys\n" + code, *map(str, args)], cwd=ROOT,
                           capture_output=True, text=True, timeout=120, preexec_fn=preexec_fn,
                           env=dict(os.environ, PYTHONPATH=str(ROOT)))
@@ -365,12 +377,13 @@ def test_sigint_mid_import_leaves_a_partial_log_that_recover_opens(tmp_path):
     proc = _cli(["import-playmeow", src, "--out", tmp_path / "out"], code=_SIGINT_AT_ROW)
     partial = tmp_path / "out" / "big.csv.partial"
     assert proc.returncode == 130, proc.stderr
-    assert proc.stderr == (f"error: {src}: interrupted; left partial: {partial} (python -m catmouse.data recover "
-                           f"opens it)\n")
+    assert proc.stderr == (f"error: {src}: interrupted; left partial: {partial} (python -m "
+                           f"catmouse.data recover opens it)\n")
     assert not (tmp_path / "out" / "big.csv").exists()
     sidecar = json.loads((tmp_path / "out" / "big.json").read_text())
     assert sidecar["complete"] is False and sidecar["ended_by"] == "KeyboardInterrupt"
-    with pytest.raises(SessionLogError, match="big.csv.partial exists: the writer did not close, call recover"):
+    with pytest.raises(SessionLogError, match="big.csv.partial exists: the writer did not "
+                       "close, call recover"):
         read_session(tmp_path / "out" / "big")
     proc = _cli(["recover", partial])
     assert proc.returncode == 0, proc.stderr
@@ -392,8 +405,8 @@ def test_a_file_size_limit_mid_import_leaves_a_partial_log_that_recover_opens(tm
     proc = _cli(["import-playmeow", src, "--out", tmp_path / "out"], preexec_fn=limit_files)
     partial = tmp_path / "out" / "big.csv.partial"
     assert proc.returncode == 1, proc.stderr
-    assert proc.stderr == (f"error: {partial}: File too large; the session log is left partial, recover() opens "
-                           f"the rows written\n")
+    assert proc.stderr == (f"error: {partial}: File too large; the session log is left partial, "
+                           f"recover() opens the rows written\n")
     assert partial.stat().st_size == 200_000 and not (tmp_path / "out" / "big.csv").exists()
     sidecar = json.loads((tmp_path / "out" / "big.json").read_text())
     assert sidecar["complete"] is False and sidecar["write_error"] == "[Errno 27] File too large"

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from catmouse.core import rules, rules_numpy
-from catmouse.core.polygons import closest_on_edge, edge_distance, edge_distance_many, in_polygon, in_polygon_many
+from catmouse.core.polygons import (closest_on_edge, edge_distance, edge_distance_many, in_polygon,
+                                    in_polygon_many)
 from catmouse.turret import safety
 
 SQUARE = ((0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0))
@@ -34,10 +35,12 @@ def test_scalar_and_array_agree(poly):
     rng = np.random.default_rng(23)
     pts = _points(poly, rng)
     x, y = pts[:, 0], pts[:, 1]
-    assert in_polygon_many(x, y, poly).tolist() == [in_polygon(a, b, poly) for a, b in zip(x.tolist(), y.tolist())]
+    assert in_polygon_many(x, y, poly).tolist() == [in_polygon(a, b, poly)
+                                                    for a, b in zip(x.tolist(), y.tolist())]
     d = edge_distance_many(x, y, poly)
     # numpy's hypot may differ from math.hypot in the last bit
-    np.testing.assert_allclose(d, [edge_distance(a, b, poly) for a, b in zip(x.tolist(), y.tolist())], rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(d, [edge_distance(a, b, poly) for a, b in zip(x.tolist(), y.tolist())],
+                               rtol=1e-12, atol=1e-15)
 
 
 def test_boundary_rule():
@@ -45,7 +48,8 @@ def test_boundary_rule():
     # even-odd by a ray toward +x: the left and bottom edges count as inside, right and top not
     assert in_polygon(0.0, 0.5, SQUARE) and in_polygon(0.5, 0.0, SQUARE)
     assert not in_polygon(1.0, 0.5, SQUARE) and not in_polygon(0.5, 1.0, SQUARE)
-    assert in_polygon(0.75, 1.0, ARROW) and not in_polygon(1.5, 1.0, ARROW) and not in_polygon(0.25, 1.0, ARROW)  # notches
+    assert (in_polygon(0.75, 1.0, ARROW) and not in_polygon(1.5, 1.0, ARROW)
+            and not in_polygon(0.25, 1.0, ARROW))  # notches
     assert in_polygon_many(np.array([0.0, 1.0]), np.array([0.5, 0.5]), SQUARE).tolist() == [True, False]
 
 

@@ -35,10 +35,11 @@ def _session(n_rows, amplitude=1.0, phase=0.0, t=None, path=None):
     t = np.arange(n_rows) / 50.0 if t is None else np.asarray(t, dtype=np.float64)
     cols = {
         "t": t,
-        "cat_0_x": 2.0 + amplitude * np.cos(0.5 * t + phase), "cat_0_y": 1.5 + amplitude * np.sin(0.5 * t + phase),
-        "cat_0_vx": -0.5 * amplitude * np.sin(0.5 * t + phase), "cat_0_vy": 0.5 * amplitude * np.cos(0.5 * t + phase),
-        "mouse_0_x": np.full(n_rows, 1.0), "mouse_0_y": np.full(n_rows, 1.0),
-        "mouse_0_vx": np.zeros(n_rows), "mouse_0_vy": np.zeros(n_rows),
+        "cat_0_x": 2.0 + amplitude * np.cos(0.5 * t + phase),
+        "cat_0_y": 1.5 + amplitude * np.sin(0.5 * t + phase),
+        "cat_0_vx": -0.5 * amplitude * np.sin(0.5 * t + phase),
+        "cat_0_vy": 0.5 * amplitude * np.cos(0.5 * t + phase), "mouse_0_x": np.full(n_rows, 1.0),
+        "mouse_0_y": np.full(n_rows, 1.0), "mouse_0_vx": np.zeros(n_rows), "mouse_0_vy": np.zeros(n_rows),
         "events": np.array([""] * n_rows),
     }
     return SessionLog(meta=dict(META), columns=cols, path=path)
@@ -49,11 +50,12 @@ def _write(tmp_path, name, log):
     cols = standard_columns(["cat_0", "mouse_0"])
     with SessionLogWriter(tmp_path / name, cols, {k: META[k] for k in ("rates", "room", "seed")}) as w:
         for i in range(log.n_rows):
-            w.write({c: (log.columns[c][i] if c in log.columns else (0.0 if c != "events" else "")) for c in cols})
+            w.write({c: (log.columns[c][i] if c in log.columns else (0.0 if c != "events" else ""))
+                     for c in cols})
     return read_session(tmp_path / name)
 
 
-# -- resampling -----------------------------------------------------------------------------------------------
+# -- resampling ----------------------------------------------------------------------------------------------
 
 
 def test_resample_block_mean_of_ramp_and_sine():
@@ -75,7 +77,7 @@ def test_resample_block_mean_of_ramp_and_sine():
         resample(log, 7.0)
 
 
-# -- jitter filter --------------------------------------------------------------------------------------------
+# -- jitter filter -------------------------------------------------------------------------------------------
 
 
 def test_hampel_removes_spike_and_keeps_smooth_signals():
@@ -90,13 +92,14 @@ def test_hampel_removes_spike_and_keeps_smooth_signals():
     spiky[200] += 0.3  # tracker jitter: 30 cm off for one row
     spiky[300] -= 0.3
     out = hampel_filter(spiky)
-    step = np.abs(np.diff(smooth)).max()  # a replaced sample is a neighbour's value: off by a step or two at most
+    # a replaced sample is a neighbour's value: off by a step or two at most
+    step = np.abs(np.diff(smooth)).max()
     assert abs(out[200] - smooth[200]) <= 2 * step and abs(out[300] - smooth[300]) <= 2 * step < 0.3 / 10
     others = np.r_[0:200, 201:300, 301:500]
     assert np.array_equal(out[others], smooth[others])
 
 
-# -- derivatives ----------------------------------------------------------------------------------------------
+# -- derivatives ---------------------------------------------------------------------------------------------
 
 
 def test_velocity_acceleration_of_a_quadratic():
@@ -110,7 +113,7 @@ def test_velocity_acceleration_of_a_quadratic():
         velocity_acceleration(p[:2], rate)
 
 
-# -- windows --------------------------------------------------------------------------------------------------
+# -- windows -------------------------------------------------------------------------------------------------
 
 
 @pytest.mark.parametrize("n", [15, 16, 17, 18, 50, 51])
@@ -140,7 +143,7 @@ def test_windows_of_a_session_and_config():
         ProcessingConfig(on_gap="skip")
 
 
-# -- splits ---------------------------------------------------------------------------------------------------
+# -- splits --------------------------------------------------------------------------------------------------
 
 
 def test_splits_by_session_do_not_leak():
@@ -175,7 +178,7 @@ def test_splits_touch_no_global_rng():
     assert np.array_equal(np.random.get_state()[1], before)
 
 
-# -- scaling --------------------------------------------------------------------------------------------------
+# -- scaling -------------------------------------------------------------------------------------------------
 
 
 def test_scaler_fitted_on_training_sessions_only():
@@ -216,7 +219,7 @@ def test_scaler_round_trip_and_constant_feature():
         Scaler().transform(data)
 
 
-# -- errors and gaps ------------------------------------------------------------------------------------------
+# -- errors and gaps -----------------------------------------------------------------------------------------
 
 
 def test_too_short_session_names_it(tmp_path):

@@ -140,8 +140,8 @@ def test_state_dict_round_trip_continues_the_rng():
     assert other.rng.random() == ql.rng.random()
 
 
-@pytest.mark.parametrize("field,value", [("alpha", 0.0), ("alpha", 1.5), ("gamma", -0.1), ("eps_end", math.nan),
-                                         ("sectors", 0)])
+@pytest.mark.parametrize("field,value", [("alpha", 0.0), ("alpha", 1.5), ("gamma", -0.1),
+                                         ("eps_end", math.nan), ("sectors", 0)])
 def test_bad_config_names_the_field(field, value):
     with pytest.raises(ValueError, match=field):
         QLearningConfig(**{field: value}).validate()

@@ -55,7 +55,8 @@ def test_rows_match_the_env_step_by_step(tmp_path):
     states = [(list(env.world.x), list(env.world.y), list(env.world.tiredness), list(env.world.interest))]
     while env.agents:
         d.step()
-        states.append((list(env.world.x), list(env.world.y), list(env.world.tiredness), list(env.world.interest)))
+        states.append((list(env.world.x), list(env.world.y), list(env.world.tiredness),
+                       list(env.world.interest)))
     log = read_session(tmp_path / "lock")
     m = env.config.substeps
     for k, (x, y, tired, interest) in enumerate(states):
@@ -82,7 +83,8 @@ def test_record_then_replay_reproduces_the_cat_path(tmp_path, mode, turn_taking)
         d.step()
     out = read_session(tmp_path / "replayed")
     assert out.n_rows == log.n_rows
-    err = np.hypot(out.column("cat_0_x") - log.column("cat_0_x"), out.column("cat_0_y") - log.column("cat_0_y"))
+    err = np.hypot(out.column("cat_0_x") - log.column("cat_0_x"),
+                   out.column("cat_0_y") - log.column("cat_0_y"))
     assert err.max() < 1e-3
     assert np.array_equal(out.column("cat_0_x"), log.column("cat_0_x"))  # in fact exactly
     assert out.meta["end_reason"] == log.meta["end_reason"]
@@ -246,7 +248,8 @@ def test_labels_add_the_intended_actions_after_the_played_ones(tmp_path, mode):
         np.testing.assert_array_equal(log.column("mouse_0_action")[step_rows], played)
         assert log.meta["units"]["mouse_0_intended_action"].startswith("index")
     else:
-        np.testing.assert_allclose(log.column("mouse_0_intended_ax")[step_rows], np.asarray(meant)[:, 0], rtol=1e-6)
+        np.testing.assert_allclose(log.column("mouse_0_intended_ax")[step_rows],
+                                   np.asarray(meant)[:, 0], rtol=1e-6)
         np.testing.assert_allclose(log.column("mouse_0_ax")[step_rows], np.asarray(played)[:, 0], rtol=1e-6)
     assert not np.array_equal(np.asarray(meant), np.asarray(played))
     with pytest.raises(ValueError, match="labels: 'mouse_9' is not an agent"):

@@ -22,7 +22,8 @@ from catmouse.data.sessionlog import (
 
 META = {
     "rates": {"physics_hz": 50, "control_hz": 10},
-    "room": {"width": 4.0, "height": 3.0, "furniture": [{"kind": "box", "x": 1.0, "y": 1.0, "w": 0.5, "h": 0.4}]},
+    "room": {"width": 4.0, "height": 3.0,
+             "furniture": [{"kind": "box", "x": 1.0, "y": 1.0, "w": 0.5, "h": 0.4}]},
     "seed": 7,
 }
 
@@ -257,7 +258,8 @@ def test_recover_reopens_a_log_finalised_over_a_truncated_file(tmp_path):
     _write(tmp_path / "o", ["t", "events"], [{"t": i / 50, "events": ""} for i in range(4)])
     csv_path, json_path, _ = session_paths(tmp_path / "o")
     csv_path.write_text(csv_path.read_text()[:-3])  # row 4 torn
-    with pytest.raises(SessionLogError, match=r"o\.csv: row 4 is truncated .*recover\(\) keeps the rows before it"):
+    with pytest.raises(SessionLogError, match=r"o\.csv: row 4 is truncated .*recover\(\) keeps the "
+                       r"rows before it"):
         read_session(tmp_path / "o")
     log = recover(tmp_path / "o")
     assert log.n_rows == 3
@@ -280,7 +282,8 @@ def test_refuses_to_overwrite(tmp_path):
     "meta, match",
     [
         ({"room": META["room"], "seed": 0}, "missing the required key 'rates'"),
-        (dict(META, rates={"physics_hz": 0, "control_hz": 10}), r"rates\.physics_hz must be a positive number, got 0"),
+        (dict(META, rates={"physics_hz": 0, "control_hz": 10}), r"rates\.physics_hz must be a positive "
+         r"number, got 0"),
         (dict(META, room={"width": 4.0, "height": -1, "furniture": []}), r"room\.height .* got -1"),
         (dict(META, room={"width": 4.0, "height": 3.0}), r"room\.furniture must be a list"),
         (dict(META, seed="7"), "seed must be an integer or null, got '7'"),
@@ -348,7 +351,8 @@ def test_unparseable_sidecar(good_log):
 def test_wrong_schema_version(good_log):
     csv_path, json_path, _ = good_log
     _edit_sidecar(json_path, schema_version=SCHEMA_VERSION + 1)
-    with pytest.raises(SessionLogError, match=rf"g\.json: schema_version is {SCHEMA_VERSION + 1}, this reader expects {SCHEMA_VERSION}"):
+    with pytest.raises(SessionLogError, match=rf"g\.json: schema_version is {SCHEMA_VERSION + 1}, this "
+                       rf"reader expects {SCHEMA_VERSION}"):
         read_session(csv_path)
 
 
@@ -365,7 +369,8 @@ def test_missing_column_in_csv(good_log):
     csv_path, _, _ = good_log
     lines = csv_path.read_text().splitlines()
     csv_path.write_text("\n".join(",".join(l.split(",")[:1] + l.split(",")[2:]) for l in lines) + "\n")
-    with pytest.raises(SessionLogError, match=r"g\.csv: header is missing column 'cat_0_x' listed in the sidecar"):
+    with pytest.raises(SessionLogError, match=r"g\.csv: header is missing column 'cat_0_x' listed "
+                       r"in the sidecar"):
         read_session(csv_path)
 
 
@@ -374,7 +379,8 @@ def test_missing_value_in_a_row(good_log):
     lines = csv_path.read_text().splitlines()
     lines[3] = ",".join(lines[3].split(",")[:2])  # data row 3 loses cat_0_y and events
     csv_path.write_text("\n".join(lines) + "\n")
-    with pytest.raises(SessionLogError, match=r"g\.csv: row 3 has 2 values, expected 4 \(first missing column 'cat_0_y'\)"):
+    with pytest.raises(SessionLogError, match=r"g\.csv: row 3 has 2 values, expected 4 \(first missing "
+                       r"column 'cat_0_y'\)"):
         read_session(csv_path)
 
 
@@ -410,7 +416,8 @@ def test_truncated_at_a_line_boundary(good_log):
     csv_path, _, _ = good_log
     lines = csv_path.read_text().splitlines(keepends=True)
     csv_path.write_text("".join(lines[:-1]))  # row 4 gone entirely
-    with pytest.raises(SessionLogError, match=r"has 3 data rows but the sidecar says n_rows=4 \(row 4 onwards is missing"):
+    with pytest.raises(SessionLogError, match=r"has 3 data rows but the sidecar says n_rows=4 \(row 4 "
+                       r"onwards is missing"):
         read_session(csv_path)
 
 
@@ -426,7 +433,8 @@ def test_recover_still_rejects_defects_in_the_middle(tmp_path):
     w.write([0.0, 1.0, ""])
     with open(w.partial_path, "a") as f:
         f.write("0.02,nan,\n0.04,1.0,\n")
-    with pytest.raises(SessionLogError, match=r"d\.csv\.partial: row 2, column 'cat_0_x': 'nan' is not finite"):
+    with pytest.raises(SessionLogError, match=r"d\.csv\.partial: row 2, column 'cat_0_x': 'nan' "
+                       r"is not finite"):
         recover(tmp_path / "d")
 
 

@@ -47,7 +47,8 @@ def test_the_gym_env_plays_the_runners_task(env_id):
             gobs, grew, gterm, gtrunc, ginfo = genv.step(act)
             obs, rew, term, trunc, infos = stepper.step({agent: act})
             assert np.array_equal(gobs, obs[agent]) and grew == rew[agent]
-            assert (gterm, gtrunc, ginfo["end_reason"]) == (term[agent], trunc[agent], infos[agent]["end_reason"])
+            assert (gterm, gtrunc, ginfo["end_reason"]) == (term[agent], trunc[agent],
+                                                            infos[agent]["end_reason"])
             if gterm or gtrunc:
                 break
 

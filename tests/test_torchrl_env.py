@@ -31,7 +31,8 @@ def test_torchrl_wrapper_passes_check_env_specs(kw):
 
 
 def test_numeric_info_codes():
-    info = {"reward_terms": {"alive": 5.0, "bump": 0.0}, "end_reason": "caught", "engaged": True, "tiredness": 3.0}
+    info = {"reward_terms": {"alive": 5.0, "bump": 0.0}, "end_reason": "caught",
+            "engaged": True, "tiredness": 3.0}
     assert numeric_info(info) == {"r_alive": 5.0, "r_bump": 0.0, "end_reason": END_REASONS.index("caught"),
                                   "engaged": 1.0, "tiredness": 3.0}
 

@@ -6,7 +6,8 @@ import math
 import pytest
 
 from catmouse.core import config, validate
-from catmouse.core.validate import check_bool, check_choice, check_int, check_number, check_real, positive_number
+from catmouse.core.validate import (check_bool, check_choice, check_int, check_number, check_real,
+                                    positive_number)
 
 
 def _msg(fn, *args, **kw):
@@ -17,7 +18,8 @@ def _msg(fn, *args, **kw):
 
 def test_callers_use_the_one_home():
     from catmouse.behaviours import toys
-    assert config._check_real is check_real and config._check_int is check_int and config._fail is validate.fail
+    assert (config._check_real is check_real and config._check_int is check_int
+            and config._fail is validate.fail)
     assert config._check_choice is check_choice and config._check_bool is check_bool
     assert toys._positive is positive_number
     pytest.importorskip("torch")

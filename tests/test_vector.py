@@ -26,7 +26,8 @@ def test_vector_env_spaces_steps_and_same_step_autoreset(task):
             done = term | trunc
             assert infos["_final_obs"].tolist() == done.tolist()
             assert len(infos["episode"]) == int(done.sum())
-            assert not np.array_equal(infos["final_obs"][done], obs[done])  # a new episode's first observation
+            # a new episode's first observation
+            assert not np.array_equal(infos["final_obs"][done], obs[done])
             ended += int(done.sum())
     assert ended > 0
 

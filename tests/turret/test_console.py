@@ -18,7 +18,8 @@ from fastapi.testclient import TestClient  # noqa: E402
 from catmouse.turret import __main__ as cli  # noqa: E402
 from catmouse.turret import service as service_mod  # noqa: E402
 from catmouse.turret.backends import SimulatedServos  # noqa: E402
-from catmouse.turret.calibration import load_calibration, save_calibration, simulated_calibration  # noqa: E402
+from catmouse.turret.calibration import (load_calibration, save_calibration,  # noqa: E402
+                                         simulated_calibration)
 from catmouse.turret.console import Guard, connect, is_loopback, make_app, pairs_csv_path  # noqa: E402
 from catmouse.turret.policies import ScriptedDot  # noqa: E402
 from catmouse.turret.runtime import FakeClock, RealClock, TurretRuntime  # noqa: E402
@@ -43,9 +44,10 @@ def _service(tmp_path, duration=None):
     made = []
 
     def make_runtime(mode, policy, calibration, on_tick):
-        rt = TurretRuntime(calibration, SimulatedServos(clock.now), StillCat(), policy or ScriptedDot("circle"),
-                           SafetyLayer(calibration), clock, duration=duration, log_path=tmp_path / f"s{len(made)}",
-                           on_tick=on_tick, require_fit=mode == "play", preposition_s=0.3)
+        rt = TurretRuntime(calibration, SimulatedServos(clock.now), StillCat(),
+                           policy or ScriptedDot("circle"), SafetyLayer(calibration), clock,
+                           duration=duration, log_path=tmp_path / f"s{len(made)}", on_tick=on_tick,
+                           require_fit=mode == "play", preposition_s=0.3)
         made.append((mode, rt))
         return rt
 
@@ -108,7 +110,8 @@ def test_bad_requests_name_the_field_and_start_nothing(tmp_path):
     r = c.post("/api/stop")
     assert r.status_code == 409 and "no session" in r.json()["detail"]["error"]
     r = c.post("/api/fit", json={"quick": True})
-    assert r.status_code == 422 and r.json()["detail"]["field"] == "pairs" and "at least 4" in r.json()["detail"]["error"]
+    assert (r.status_code == 422 and r.json()["detail"]["field"] == "pairs"
+            and "at least 4" in r.json()["detail"]["error"])
     r = c.post("/api/save")
     assert r.status_code == 409 and "fit" in r.json()["detail"]["error"]
     r = c.post("/api/jog", json={"dpan": 1.0})
@@ -135,8 +138,10 @@ def test_the_channel_checks_every_message(tmp_path):
         assert reply["error"]["field"] == field and text in reply["error"]["message"], (msg, reply)
     assert made == [] and svc._queue.empty() and svc.aim_policy.point is None
     assert check_message({"op": "aim", "x": 1, "y": 2.5}) == ("aim", {"x": 1.0, "y": 2.5})
-    assert svc.handle({"op": "stop"})["error"] == {"kind": "conflict", "field": None, "message": "no session is running"}
-    # over a real pipe: a message over MAX_MESSAGE is not read; the channel is given up (as a lost web process)
+    assert svc.handle({"op": "stop"})["error"] == {"kind": "conflict", "field": None,
+                                                   "message": "no session is running"}
+    # over a real pipe: a message over MAX_MESSAGE is not read; the channel is given up (as a lost web
+    # process)
     client = connect(svc)
     assert client.call("estop")["data"] == {"latched": "estop:console"}
     conn = client._ends[False][0]
@@ -176,7 +181,8 @@ def test_the_guard_refuses_before_the_body_and_counts_refusals_apart(tmp_path):
     assert svc.events == type(svc.events)(maxlen=30)  # refusals do not push the page's events out
     snap = c.get("/api/state").json()
     assert snap["refused"]["total"] == len(cases) + 1
-    assert snap["refused"]["by_status"] == {"401": 2, "415": 2, "421": 3, "403": 2, "413": 2, "405": 1, "404": 1}
+    assert snap["refused"]["by_status"] == {"401": 2, "415": 2, "421": 3, "403": 2,
+                                            "413": 2, "405": 1, "404": 1}
     # the page's own origin is fine, and localhost on a loopback bind
     r = c.post("/api/estop", headers={**tok, "origin": "http://localhost:8765", "host": "localhost:8765"})
     assert r.status_code == 200 and svc.latched == "estop:console"
@@ -189,7 +195,8 @@ def test_the_rate_limit_spares_the_estop(tmp_path):
     codes = [c.get("/api/state").status_code for _ in range(8)]
     assert codes[:5] == [200] * 5 and codes[5:] == [429] * 3
     assert c.post("/api/start").status_code == 429  # even with the token
-    assert [c.post("/api/estop").status_code for _ in range(5)] == [200] * 5 and svc.latched == "estop:console"
+    assert ([c.post("/api/estop").status_code for _ in range(5)] == [200] * 5
+            and svc.latched == "estop:console")
     assert c.post("/api/estop", headers={"X-Console-Token": "wrong"}).status_code == 429
 
 
@@ -238,7 +245,8 @@ def test_estop_latches_across_sessions_until_reset(running, tmp_path):
 def test_calibration_pairs_fit_and_save_like_the_cli(running, tmp_path):
     svc, made = running
     c = _client(svc)
-    points = [(0.5, 0.5), (3.6, 0.5), (2.0, 1.5), (0.5, 2.7), (3.8, 1.9), (2.9, 2.9)]  # spread: a fit that passes
+    # spread: a fit that passes
+    points = [(0.5, 0.5), (3.6, 0.5), (2.0, 1.5), (0.5, 2.7), (3.8, 1.9), (2.9, 2.9)]
     for x, y in points:
         assert c.post("/api/aim", json={"x": x, "y": y}).status_code == 200
         _wait(lambda: svc.mode == "aim" and svc._view is not None and svc._view.settled
@@ -262,7 +270,8 @@ def test_calibration_pairs_fit_and_save_like_the_cli(running, tmp_path):
     guess = tmp_path / "guess.json"
     save_calibration(simulated_calibration(), guess)
     out = tmp_path / "cli.json"
-    code = cli.main(["calibrate", str(pairs_csv_path(tmp_path / "cal.json")), "--initial", str(guess), "--out", str(out)])
+    code = cli.main(["calibrate", str(pairs_csv_path(tmp_path / "cal.json")), "--initial",
+                     str(guess), "--out", str(out)])
     assert code == 0
     assert out.read_bytes() == (tmp_path / "cal.json").read_bytes()
     assert load_calibration(out).fit.rms_m == fit["rms_m"]
@@ -280,7 +289,8 @@ def test_a_fit_the_calibration_refuses_is_a_422_naming_why(tmp_path, monkeypatch
     svc.pairs = [(10.0, -30.0, 1.0, 1.0)] * 6
     r = _client(svc).post("/api/fit", json={"quick": False})
     assert r.status_code == 422
-    assert r.json()["detail"] == {"field": "pairs", "error": "the marks are collinear: the pose is not determined"}
+    assert r.json()["detail"] == {"field": "pairs", "error": "the marks are collinear: the pose is "
+                                  "not determined"}
     assert svc.fitted is None
 
 
@@ -319,8 +329,8 @@ def test_tick_view_matches_the_log(tmp_path):
     cal = simulated_calibration()
     clock = FakeClock()
     views = []
-    rt = TurretRuntime(cal, SimulatedServos(clock.now), StillCat(), ScriptedDot("circle"), SafetyLayer(cal), clock,
-                       duration=2.0, log_path=tmp_path / "s", on_tick=views.append)
+    rt = TurretRuntime(cal, SimulatedServos(clock.now), StillCat(), ScriptedDot("circle"), SafetyLayer(cal),
+                       clock, duration=2.0, log_path=tmp_path / "s", on_tick=views.append)
     rt.run()
     log = read_session(tmp_path / "s")
     assert len(views) == log.n_rows == 100
@@ -345,8 +355,8 @@ class _Command:
         root = Path(__file__).resolve().parents[2]
         self.out = tmp_path / "out.txt"
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "catmouse.turret", "console", "--policy", "builtin:keep_away", "--backend", "sim",
-             "--cat-source", "sim", "--port", "0", "--log", str(tmp_path), "--name", "c",
+            [sys.executable, "-m", "catmouse.turret", "console", "--policy", "builtin:keep_away", "--backend",
+             "sim", "--cat-source", "sim", "--port", "0", "--log", str(tmp_path), "--name", "c",
              "--calibration-out", str(tmp_path / "cal.json"), *extra],
             cwd=root, stdout=self.out.open("w"), stderr=subprocess.STDOUT,
             env={**os.environ, "PYTHONUNBUFFERED": "1"}, preexec_fn=preexec_fn)
@@ -415,7 +425,8 @@ def test_the_web_process_dying_ends_the_session_and_the_command(tmp_path):
 
 
 def test_console_command_refuses_bad_options_before_serving(tmp_path, capsys):
-    base = ["console", "--backend", "sim", "--cat-source", "sim", "--calibration-out", str(tmp_path / "c.json")]
+    base = ["console", "--backend", "sim", "--cat-source", "sim", "--calibration-out",
+            str(tmp_path / "c.json")]
     assert cli.main([*base, "--policy", "builtin:keep_away", "--port", "99999"]) == 2
     assert "cannot listen on 127.0.0.1:99999" in capsys.readouterr().err
     assert cli.main([*base, "--policy", "nope:x", "--port", "0"]) == 2

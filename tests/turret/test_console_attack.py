@@ -28,8 +28,9 @@ def test_an_attack_on_loopback_is_refused_and_never_delays_a_tick(tmp_path):
     # docs/turret.md advises for a busy host): the 25 ms bound is the loop's, and on a machine
     # shared with other work a normal-priority loop can wake late whatever the console does.
     rt = ["--rt-priority", "20"] if _fifo_allowed() else []
-    proc = subprocess.run([sys.executable, "-m", "benchmarks.turret_attack", "--rounds", "1", "--out", str(tmp_path),
-                           "--name", "attack", *rt], cwd=ROOT, capture_output=True, text=True, timeout=180)
+    proc = subprocess.run([sys.executable, "-m", "benchmarks.turret_attack", "--rounds", "1", "--out",
+                           str(tmp_path), "--name", "attack", *rt], cwd=ROOT, capture_output=True,
+                          text=True, timeout=180)
     assert (tmp_path / "attack.json").exists(), proc.stdout + proc.stderr
     res = json.loads((tmp_path / "attack.json").read_text())
     ph = res["phases"]
@@ -42,7 +43,8 @@ def test_an_attack_on_loopback_is_refused_and_never_delays_a_tick(tmp_path):
     assert ph["forged_origin"]["by_status"] == {"403": 10}
     streams = ph["streams"]
     assert streams["requests"] == 300 and streams["served"] <= 16
-    assert set(streams["by_status"]) <= {"200", "503", "429"} and streams["by_status"]["200"] == streams["served"]
+    assert (set(streams["by_status"]) <= {"200", "503", "429"}
+            and streams["by_status"]["200"] == streams["served"])
     assert ph["random"]["requests"] == 2000
     e = res["estop_during_attack"]
     assert e["n"] > 10 and e["statuses"] == {"200": e["n"]}

@@ -116,8 +116,8 @@ def test_servokit_with_an_injected_kit():
 def test_servokit_real_constructor_fails_clearly_here():
     """No PCA9685 here: ``ServoKit(channels=16)`` raises AttributeError from ``board``, which the
     backend turns into one clear line (or, without the library, says how to install it)."""
-    with pytest.raises(BackendError, match="servokit: (no PCA9685 board found|adafruit-circuitpython-servokit "
-                                           "is not installed)") as e:
+    with pytest.raises(BackendError, match="servokit: (no PCA9685 board "
+                                           "found|adafruit-circuitpython-servokit is not installed)") as e:
         ServoKitBackend()
     assert e.value.__cause__ is None and e.value.__suppress_context__
     try:
@@ -179,12 +179,14 @@ def test_pigpio_refuses_out_of_range_pulse_widths():
 
 
 def test_pigpio_not_connected_fails_clearly():
-    with pytest.raises(BackendError, match="not connected to the pigpio daemon at localhost:8888: start it with `sudo pigpiod`"):
+    with pytest.raises(BackendError, match="not connected to the pigpio daemon at localhost:8888: start it "
+                       "with `sudo pigpiod`"):
         PigpioBackend(pi=_FakePi(connected=False))
 
 
 def test_pigpio_real_constructor_fails_clearly_here(capsys):
-    with pytest.raises(BackendError, match="pigpio: (not connected to the pigpio daemon|the pigpio library is not installed)"):
+    with pytest.raises(BackendError, match="pigpio: (not connected to the pigpio daemon|the pigpio library "
+                       "is not installed)"):
         PigpioBackend(port=1)  # nothing listens there
     assert "%%%" not in capsys.readouterr().out  # pigpio's banner is swallowed
 
@@ -267,7 +269,8 @@ def test_serial_backend_reads_device_status():
     port.read(port.in_waiting)
     port.write(protocol.encode(protocol.STATUS, 9, struct.pack(">HHBB", 9000, 4500, 0b011, 7)))
     b.poll()
-    assert b.status == {"pan": 90.0, "tilt": 45.0, "laser_on": True, "watchdog_tripped": True, "estop": False, "seq": 7}
+    assert b.status == {"pan": 90.0, "tilt": 45.0, "laser_on": True, "watchdog_tripped": True,
+                        "estop": False, "seq": 7}
 
 
 def test_decoder_resyncs_and_rejects_corruption():
@@ -310,7 +313,8 @@ def test_interlocks_refuse_laser_on_and_write_it_as_off():
     assert writes == [False, True] and b.laser_state is True and b.last_refusal is None
     b.add_interlock("broken", lambda: 1 / 0)  # an interlock that cannot answer refuses
     b.laser(True)
-    assert b.laser_state is False and b.last_refusal == "broken: interlock broken failed: ZeroDivisionError: division by zero"
+    assert (b.laser_state is False and b.last_refusal == "broken: interlock broken failed: "
+            "ZeroDivisionError: division by zero")
     b.remove_interlock("broken")
     b.laser(True)
     assert b.laser_state is True and b.laser_refusals == 2

@@ -7,7 +7,8 @@ from benchmarks import turret_bench
 
 def test_speed_and_jitter_tiny(tmp_path, monkeypatch):
     res = turret_bench.bench_speed(calls=300)
-    assert res["nominal"]["calls"] == 200 and res["nominal"]["reasons"].keys() <= {"slew_limit", "large_move"}  # from home
+    # from home
+    assert res["nominal"]["calls"] == 200 and res["nominal"]["reasons"].keys() <= {"slew_limit", "large_move"}
     assert "keepout" in res["intervention"]["reasons"]
     res = turret_bench.bench_jitter(0.3)
     assert res["loop_timing"]["ticks"] > 0 and res["loop_timing"]["host_watchdog_trips"] == 0
@@ -60,7 +61,8 @@ def test_hil_tiny_with_learned_toys(tmp_path, monkeypatch):
     res = turret_bench.bench_hil(episodes=2, max_seconds=2.0, cat="stalker", toy="run_away",
                                  learned=[str(pick["run_dir"]), f"{ppo['run_dir']}#mean"], learned_episodes=2)
     tab, deep = res["learned"]
-    assert tab["run_dir"] == str(pick["run_dir"]) and (tab["layout"], tab["obs_mode"]) == ("empty", "kinematic")
+    assert (tab["run_dir"] == str(pick["run_dir"])
+            and (tab["layout"], tab["obs_mode"]) == ("empty", "kinematic"))
     assert tab["rebuilt_engagement_agrees"] is None
     assert deep["run_dir"] == str(ppo["run_dir"]) and deep["algo"] == "PPO" and deep["action"] == "mean"
     assert (deep["layout"], deep["obs_mode"]) == ("living_room", "playmeow")

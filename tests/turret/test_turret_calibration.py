@@ -193,12 +193,12 @@ DEGENERATE = {  # name: (marks, the angles' true marks, the reason)
                   r"the marks span only 0\.02 m × 0\.01 m of a 4\.0 × 3\.0 m arena"),
     "a cluster and one far mark": ([(2.0 + 0.01 * i, 1.5) for i in range(5)] + [(3.5, 2.6)], None,
                                    r"the marks are nearly collinear"),
-    "on an arc around the turret": (ARC, None, r"ill-conditioned fit \(condition number 2\.76e\+03 > 1e\+03\): "
-                                    r"the marks do not pin down tilt_zero and height"),
-    "one far outlier": (OFF_BY_30CM, POINTS[:6], r"pair 5's residual 0\.30 m is an outlier: the other 5 pairs fit "
-                        r"to 0\.00° without it"),
-    "a gross blunder": (POINTS + [(3.0, 2.9)], POINTS + [POINTS[0]], r"pair 9's residual 3\.26 m is an outlier: "
-                        r"the other 8 pairs fit to 0\.00° without it"),
+    "on an arc around the turret": (ARC, None, r"ill-conditioned fit \(condition number "
+                                    r"2\.76e\+03 > 1e\+03\): the marks do not pin down tilt_zero and height"),
+    "one far outlier": (OFF_BY_30CM, POINTS[:6], r"pair 5's residual 0\.30 m is an outlier: the "
+                        r"other 5 pairs fit to 0\.00° without it"),
+    "a gross blunder": (POINTS + [(3.0, 2.9)], POINTS + [POINTS[0]], r"pair 9's residual 3\.26 m "
+                        r"is an outlier: the other 8 pairs fit to 0\.00° without it"),
     "half the arena": ([(0.4, 0.6), (1.8, 0.6), (0.5, 2.7), (1.8, 2.7), (1.0, 1.5), (1.5, 2.0)], None,
                        r"worst floor error over the arena 0\.154 m > 0\.080 m limit \(at \(4\.00, 3\.00\) m, "
                        r"for 0\.14° of angle noise\)"),
@@ -251,7 +251,8 @@ def test_the_promise_is_saved_and_required(tmp_path):
     assert d["fit"]["floor_error_m"] == cal.fit.floor_error_m and d["fit"]["floor_error_at"] == [0.0, 3.0]
     assert load_calibration(tmp_path / "cal.json") == cal
     cal.require_fitted(0.05)
-    with pytest.raises(CalibrationError, match=r"promises a worst floor error of 0\.066 m, above the 0\.050 m limit"):
+    with pytest.raises(CalibrationError, match=r"promises a worst floor error of 0\.066 m, above the "
+                       r"0\.050 m limit"):
         cal.require_fitted(0.05, max_floor_error_m=0.05)
     # a file from a fit that recorded no promise (an older version) loads, but does not run
     for k in ("floor_error_m", "floor_error_at", "sigma_deg"):
@@ -259,8 +260,8 @@ def test_the_promise_is_saved_and_required(tmp_path):
     (tmp_path / "old.json").write_text(json.dumps(d))
     old = load_calibration(tmp_path / "old.json")
     assert old.fit.floor_error_m is None
-    with pytest.raises(CalibrationError, match=r"records no promised floor error \(fitted by an older version\): "
-                       r"refit it"):
+    with pytest.raises(CalibrationError, match=r"records no promised floor error \(fitted by an "
+                       r"older version\): refit it"):
         old.require_fitted()
     # the simulator's own calibration is exact by construction
     simulated_calibration().require_fitted()
@@ -272,7 +273,8 @@ def test_the_promise_is_saved_and_required(tmp_path):
 
 
 def _pairs_csv(path, angles, marks):
-    rows = ["pan,tilt,x,y"] + [",".join(repr(float(v)) for v in (*a, x, y)) for a, (x, y) in zip(angles, marks)]
+    rows = ["pan,tilt,x,y"] + [",".join(repr(float(v)) for v in (*a, x, y))
+                               for a, (x, y) in zip(angles, marks)]
     path.write_text("\n".join(rows) + "\n")
     return path
 
@@ -299,12 +301,15 @@ def test_cli_calibrate_in_a_subprocess(tmp_path):
     good = _pairs_csv(tmp_path / "good.csv", _measure(truth, POINTS, np.random.default_rng(0)), POINTS)
     bad = _pairs_csv(tmp_path / "bad.csv", *_degenerate("identical")[:2])
     cmd = [sys.executable, "-m", "catmouse.turret", "calibrate", "--initial", str(tmp_path / "guess.json")]
-    ok = subprocess.run(cmd + [str(good), "--out", str(tmp_path / "good.json")], cwd=ROOT, capture_output=True,
-                        text=True)
+    ok = subprocess.run(cmd + [str(good), "--out", str(tmp_path / "good.json")], cwd=ROOT,
+                        capture_output=True, text=True)
     assert ok.returncode == 0, ok.stderr
-    assert json.loads(ok.stdout)["fit"]["floor_error_m"] == load_calibration(tmp_path / "good.json").fit.floor_error_m
-    no = subprocess.run(cmd + [str(bad), "--out", str(tmp_path / "bad.json")], cwd=ROOT, capture_output=True, text=True)
-    assert no.returncode == 2 and "pairs 1 and 2 are the same mark" in no.stderr and "Traceback" not in no.stderr
+    assert (json.loads(ok.stdout)["fit"]["floor_error_m"]
+            == load_calibration(tmp_path / "good.json").fit.floor_error_m)
+    no = subprocess.run(cmd + [str(bad), "--out", str(tmp_path / "bad.json")], cwd=ROOT,
+                        capture_output=True, text=True)
+    assert (no.returncode == 2 and "pairs 1 and 2 are the same mark" in no.stderr
+            and "Traceback" not in no.stderr)
     assert not (tmp_path / "bad.json").exists()
 
 
@@ -314,7 +319,8 @@ def test_cli_calibrate_max_floor_error(tmp_path, capsys):
     truth = _truth()
     save_calibration(_guess(truth), tmp_path / "guess.json")
     good = _pairs_csv(tmp_path / "good.csv", _measure(truth, POINTS, np.random.default_rng(0)), POINTS)
-    base = ["calibrate", str(good), "--initial", str(tmp_path / "guess.json"), "--out", str(tmp_path / "cal.json")]
+    base = ["calibrate", str(good), "--initial", str(tmp_path / "guess.json"), "--out",
+            str(tmp_path / "cal.json")]
     assert cli.main(base + ["--max-floor-error", "0.05"]) == 2  # more than these 8 marks can promise
     assert "worst floor error over the arena 0.066 m > 0.050 m limit" in capsys.readouterr().err
     assert not (tmp_path / "cal.json").exists()
@@ -326,7 +332,8 @@ def _console_service(tmp_path):
     """The console's runtime service (no sessions) on the tape-measured guess of the true turret."""
     service = pytest.importorskip("catmouse.turret.service")
     truth = _truth()
-    return service, service.TurretService(lambda *a: None, _guess(truth), _guess(truth), tmp_path / "cal.json")
+    return service, service.TurretService(lambda *a: None, _guess(truth), _guess(truth),
+                                          tmp_path / "cal.json")
 
 
 def _console_pairs(angles, marks) -> list:

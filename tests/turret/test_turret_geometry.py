@@ -97,7 +97,8 @@ def test_level_mount_matches_the_offset_formulas():
     big_x = math.sqrt(rho**2 - e**2)
     pan, dep = aim(pose, x, y)
     assert pan == pytest.approx(math.degrees(phi - math.asin(e / rho)), abs=1e-12)
-    assert dep == pytest.approx(math.degrees(math.atan2(h, big_x) + math.asin(b / math.hypot(big_x, h))), abs=1e-12)
+    assert dep == pytest.approx(math.degrees(math.atan2(h, big_x) + math.asin(b / math.hypot(big_x, h))),
+                                abs=1e-12)
 
 
 def test_simple_cases_are_exact():
@@ -144,7 +145,8 @@ def test_pose_validation(kw, match):
 
 def test_vectorised_matches_scalar():
     rng = np.random.default_rng(3)
-    pose = TurretPose(2.0, 0.0, 1.2, yaw=90.0, pitch=5.0, roll=-3.0, lateral_offset=0.01, vertical_offset=0.02)
+    pose = TurretPose(2.0, 0.0, 1.2, yaw=90.0, pitch=5.0, roll=-3.0, lateral_offset=0.01,
+                      vertical_offset=0.02)
     xy = np.column_stack([rng.uniform(0, 4, 200), rng.uniform(0.3, 3, 200)])
     pan, dep, ok = aim_many(pose, xy)
     assert ok.all()

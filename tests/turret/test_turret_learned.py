@@ -136,7 +136,8 @@ def test_discrete_index_to_dot_action_mapping():
     assert toy.params == Params.of(toy.config)  # the env's derived values, for the turret's room
     vmax = toy.toy_vmax
     assert vmax == 1.5
-    cases = [((0, 0), 8, (1, 1)), ((1, 1), 8, (2, 2)), ((2, 2), 8, (2, 2)), ((2, 0), 3, (1, 0)), ((-2, 1), 0, (-2, 0))]
+    cases = [((0, 0), 8, (1, 1)), ((1, 1), 8, (2, 2)), ((2, 2), 8, (2, 2)), ((2, 0), 3, (1, 0)),
+             ((-2, 1), 0, (-2, 0))]
     for level, idx, new in cases:
         toy.level = level
         toy.greedy.act = lambda obs, idx=idx: {"mouse_0": idx}
@@ -165,8 +166,8 @@ def test_decides_at_the_tasks_rate_and_stays_in_bounds():
     target = (2.0, 1.5)
     for k in range(40):
         obs = TurretObservation(t=k * 0.02, dt=0.02, dot=target, target=target, laser_on=True,
-                                cats={"cat_0": (1.0 + 0.02 * k, 1.2, 1.0, 0.0), "cat_1": None}, arena=(4.0, 3.0),
-                                dot_speed=4.0)
+                                cats={"cat_0": (1.0 + 0.02 * k, 1.2, 1.0, 0.0), "cat_1": None},
+                                arena=(4.0, 3.0), dot_speed=4.0)
         before = toy.last_action, toy._tick
         a = toy.act(obs)
         decisions += before[1] % toy.every == 0
@@ -272,7 +273,8 @@ def test_error_an_old_table_file_without_its_run_config(tmp_path):
 
 
 def test_error_a_scripted_run_has_no_tables():
-    with pytest.raises(ValueError, match=r"has no tables.npz or policy.pt \(a scripted toy's run \(scripted\): "
+    with pytest.raises(ValueError, match=r"has no tables.npz or policy.pt \(a scripted toy's run "
+                                         r"\(scripted\): "
                                          "use --policy scripted:NAME"):
         _load(f"run:{RESULTS / 'scripted_run_away' / 'seed_0'}")
 
@@ -297,7 +299,8 @@ def test_a_self_describing_table_file_loads_without_its_run_folder(tmp_path):
 
 def test_error_table_shape_does_not_match_the_discretiser(tmp_path):
     d = _fake_run(tmp_path, tables={"mouse_0": np.zeros((100, 9))})
-    with pytest.raises(ValueError, match=r"mouse_0 has shape \(100, 9\), but its discretiser .* has 7200 states"):
+    with pytest.raises(ValueError, match=r"mouse_0 has shape \(100, 9\), but its discretiser .* "
+                       r"has 7200 states"):
         _load(f"run:{d}")
     with np.load(RUNS[0] / TABLES_FILE) as z:
         real = z["mouse_0"]
@@ -325,7 +328,8 @@ def test_error_a_run_for_another_agent(tmp_path):
 def test_a_playmeow_q_table_loads_now(tmp_path):
     """A Q table learned on PlayMeow observations loads (the turret rebuilds them, engagement included)."""
     playmeow = json.loads(json.dumps(jsonable(make_config(**{**TASK.env, "obs_mode": "playmeow"}))))
-    d = _fake_run(tmp_path, edit=_set(["task", "env_config"], playmeow), tables={"mouse_0": np.zeros((768, 9))})
+    d = _fake_run(tmp_path, edit=_set(["task", "env_config"], playmeow),
+                  tables={"mouse_0": np.zeros((768, 9))})
     toy = _load(f"run:{d}")
     assert isinstance(toy, LearnedToy) and toy.task_config.obs.mode == "playmeow"
 
@@ -336,8 +340,8 @@ def test_a_playmeow_q_table_loads_now(tmp_path):
 
 DOT = ROOT / "results" / "playmeow_dot-v1"
 DOT_TASK = get_task("playmeow_dot-v1")
-DOT_RUNS = [("ppo", DOT / "ppo" / "seed_0"), ("bc_ppo", DOT / "bc_ppo" / "seed_0"), ("bc", DOT / "bc" / "seed_0"),
-            ("qlearning", DOT / "qlearning" / "seed_0")]
+DOT_RUNS = [("ppo", DOT / "ppo" / "seed_0"), ("bc_ppo", DOT / "bc_ppo" / "seed_0"),
+            ("bc", DOT / "bc" / "seed_0"), ("qlearning", DOT / "qlearning" / "seed_0")]
 
 
 def _dot_env():
@@ -434,10 +438,12 @@ def test_a_ppo_dot_through_turret_observations():
     target, actions = (2.0, 1.5), []
     for k in range(25):
         obs = TurretObservation(t=k * 0.02, dt=0.02, dot=target, target=target, laser_on=True,
-                                cats={"cat_0": (1.0, 1.5 + 0.01 * k, 0.0, 0.5)}, arena=(4.0, 3.0), dot_speed=2.0)
+                                cats={"cat_0": (1.0, 1.5 + 0.01 * k, 0.0, 0.5)},
+                                arena=(4.0, 3.0), dot_speed=2.0)
         a = toy.act(obs)
         if k == 0:
-            assert toy._cats.heading == [math.atan2(0.5, 0.0)] and toy._cats.engaged == [False]  # moving north
+            # moving north
+            assert toy._cats.heading == [math.atan2(0.5, 0.0)] and toy._cats.engaged == [False]
         actions.append(a)
         target = (target[0] + a[0] * 2.0 * 0.02, target[1] + a[1] * 2.0 * 0.02)
     assert toy.every == 5 and all(actions[i] == actions[i - i % 5] for i in range(25))
@@ -484,8 +490,8 @@ def test_errors_of_a_deep_run(tmp_path):
     with pytest.raises(ValueError, match=r"policy.pt has no network 'mouse.5'"):
         _load(f"run:{d}")
     toy = _load(f"run:{ppo}/policy.pt")  # the file names its run
-    with pytest.raises(ValueError, match=r"takes observations of 80 values \(1 cat\(s\), playmeow, window 10\); "
-                                         r"with 2 tracked cat\(s\) the rebuilt one has 140"):
+    with pytest.raises(ValueError, match=r"takes observations of 80 values \(1 cat\(s\), playmeow, "
+                                         r"window 10\); with 2 tracked cat\(s\) the rebuilt one has 140"):
         toy.prepare((4.0, 3.0), 2, 0.02)
 
 
@@ -496,9 +502,9 @@ def test_loading_a_deep_run_imports_torch_but_no_env_learners_or_runner():
     import sys
 
     code = ("import sys; from catmouse.turret.policies import load_policy; import numpy as np; "
-            f"toy = load_policy('run:{DOT_RUNS[0][1]}', rng=np.random.default_rng(0)); toy.prepare((4.0, 3.0), 1, 0.02); "
-            "bad = [m for m in ('pymunk', 'catmouse.envs.single', 'catmouse.core.physics', 'pettingzoo', 'agents', 'benchmarks') "
-            "if m in sys.modules]; print(bad, 'torch' in sys.modules)")
+            f"toy = load_policy('run:{DOT_RUNS[0][1]}', rng=np.random.default_rng(0)); toy.prepare((4.0, "
+            "3.0), 1, 0.02); bad = [m for m in ('pymunk', 'catmouse.envs.single', 'catmouse.core.physics', "
+            "'pettingzoo', 'agents', 'benchmarks') if m in sys.modules]; print(bad, 'torch' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
                          env=dict(os.environ, PYTHONPATH=str(ROOT)), timeout=120)
     assert out.returncode == 0, out.stderr
@@ -531,11 +537,11 @@ def test_every_scripted_and_builtin_name_loads_and_means_one_policy():
         p = _load(f"builtin:{name}")
         assert isinstance(p, ScriptedDot) and p.kind == name and f"builtin:{name}" in POLICY_NAMES
     with pytest.raises(ValueError, match=r"unknown scripted policy 'keep_away'; choose one of \['still', "
-                                         r"'random_walk', 'circle', 'figure8', 'run_away'\] \(builtin:keep_away is "
-                                         r"a builtin dot\)"):
+                                         r"'random_walk', 'circle', 'figure8', 'run_away'\] "
+                                         r"\(builtin:keep_away is a builtin dot\)"):
         _load("scripted:keep_away")
-    with pytest.raises(ValueError, match=r"unknown builtin policy 'run_away'; choose one of \['still', 'circle', "
-                                         r"'figure8', 'keep_away', 'wander'\]"):
+    with pytest.raises(ValueError, match=r"unknown builtin policy 'run_away'; choose one of "
+                                         r"\['still', 'circle', 'figure8', 'keep_away', 'wander'\]"):
         _load("builtin:run_away")
 
 
@@ -561,7 +567,8 @@ def test_run_help_lists_every_policy_name_and_every_option_has_help_and_a_defaul
             continue
         opt = "/".join(action.option_strings)
         assert action.help, f"{opt} has no help text"
-        assert action.required or "default" in action.help, f"{opt}: the help names no default: {action.help!r}"
+        assert (action.required
+                or "default" in action.help), f"{opt}: the help names no default: {action.help!r}"
     with pytest.raises(SystemExit):
         cli.main(["run", "--help"])
     text = " ".join(capsys.readouterr().out.split())

@@ -29,13 +29,15 @@ ROOT = Path(__file__).resolve().parents[2]
 
 def _cat_log(path, seconds=30.0):
     cols = standard_columns(["cat_0", "mouse_0"])
-    meta = {"rates": {"physics_hz": 50, "control_hz": 10}, "room": {"width": 4.0, "height": 3.0, "furniture": []},
+    meta = {"rates": {"physics_hz": 50, "control_hz": 10},
+            "room": {"width": 4.0, "height": 3.0, "furniture": []},
             "seed": 0}
     with SessionLogWriter(path, cols, meta) as w:
         for i in range(int(seconds * 50)):
             t = i / 50
             row = dict.fromkeys(cols, 0.0)
-            row.update(t=t, cat_0_x=2.0 + 1.2 * math.cos(0.3 * t), cat_0_y=1.5 + 0.9 * math.sin(0.3 * t), events="")
+            row.update(t=t, cat_0_x=2.0 + 1.2 * math.cos(0.3 * t),
+                       cat_0_y=1.5 + 0.9 * math.sin(0.3 * t), events="")
             w.write(row)
     return Path(str(path) + ".csv")
 
@@ -47,7 +49,8 @@ def _runtime(tmp_path, policy="builtin:keep_away", duration=20.0, source=None, b
     backend = backend or SimulatedServos(clock.now, home=(cal.servos.home_pan, cal.servos.home_tilt))
     pol = policy if not isinstance(policy, str) else load_policy(policy, rng=np.random.default_rng(0))
     safety = SafetyLayer(cal, SafetyConfig())
-    rt = TurretRuntime(cal, backend, src, pol, safety, clock, duration=duration, log_path=tmp_path / "session", **kw)
+    rt = TurretRuntime(cal, backend, src, pol, safety, clock, duration=duration,
+                       log_path=tmp_path / "session", **kw)
     return rt, backend, safety
 
 
@@ -60,25 +63,30 @@ def test_session_in_simulated_time_writes_the_log(tmp_path):
     assert list(log.columns) == turret_columns(["cat_0"])
     assert log.n_rows == 1000
     assert np.allclose(log.column("t"), np.arange(1000) * 0.02, atol=1e-9)
-    assert log.meta["end_reason"] == "duration" and log.meta["turret_calibration"]["kind"] == "catmouse.turret.calibration"
+    assert (log.meta["end_reason"] == "duration"
+            and log.meta["turret_calibration"]["kind"] == "catmouse.turret.calibration")
     # the last row may show the laser on; the sidecar says when it went off, after the last tick
-    assert log.meta["laser_off_t"] == pytest.approx(20.0, abs=1e-9) and log.column("t")[-1] < log.meta["laser_off_t"]
+    assert (log.meta["laser_off_t"] == pytest.approx(20.0, abs=1e-9)
+            and log.column("t")[-1] < log.meta["laser_off_t"])
     timing = log.meta["loop_timing"]
     assert timing["ticks"] == 1000 and timing["missed_deadlines"] == 0 and timing["realtime"] is False
     assert timing["max_period_s"] == pytest.approx(0.02, abs=1e-9)
     cal = simulated_calibration()  # the commanded angles respect the limits; the actual ones lag behind
-    assert (log.column("pan_cmd") >= cal.servos.pan_min).all() and (log.column("pan_cmd") <= cal.servos.pan_max).all()
-    assert (log.column("tilt_cmd") >= cal.servos.tilt_min).all() and (log.column("tilt_cmd") <= cal.servos.tilt_max).all()
+    assert ((log.column("pan_cmd") >= cal.servos.pan_min).all()
+            and (log.column("pan_cmd") <= cal.servos.pan_max).all())
+    assert ((log.column("tilt_cmd") >= cal.servos.tilt_min).all()
+            and (log.column("tilt_cmd") <= cal.servos.tilt_max).all())
     lag = np.abs(log.column("pan_cmd") - log.column("pan"))
     assert lag.max() > 0.1  # the simulated servos really lag
     assert log.column("laser_on").mean() > 0.9
     # the runaway dot keeps away from the cat; never inside the keep-out while the laser is on
     on = log.column("laser_on") == 1
-    d = np.hypot(log.column("cat_0_x") - log.column("mouse_0_x"), log.column("cat_0_y") - log.column("mouse_0_y"))
+    d = np.hypot(log.column("cat_0_x") - log.column("mouse_0_x"),
+                 log.column("cat_0_y") - log.column("mouse_0_y"))
     assert d[on].min() >= 0.3
     reasons = {r for s in log.column("safety") for r in s.split(";") if r}
-    assert reasons <= {"slew_limit", "keepout", "beam_over_head", "beam_blocked", "out_of_range", "outside_arena",
-                       "hold_pan"}  # only moves and blanking: no invalid input, no stop
+    assert reasons <= {"slew_limit", "keepout", "beam_over_head", "beam_blocked", "out_of_range",
+                       "outside_arena", "hold_pan"}  # only moves and blanking: no invalid input, no stop
     assert log.column("cat_0_tracked")[0] == 1  # this tick's fix is in hand on the first row
 
 
@@ -231,15 +239,16 @@ def test_cli_fast_run_and_refusals(tmp_path, capsys):
     assert rc == 2 and "servokit: " in err and "Traceback" not in err  # no board here (or no library)
     rc = cli.main(["run", "--policy", "scripted:nope", "--backend", "sim", "--cat-source", "udp:0"])
     assert rc == 2 and "unknown scripted policy 'nope'" in capsys.readouterr().err
-    rc = cli.main(["run", "--policy", "scripted:circle", "--backend", "sim", "--cat-source", "udp:0", "--fast",
-                   "--duration", "1"])
+    rc = cli.main(["run", "--policy", "scripted:circle", "--backend", "sim", "--cat-source", "udp:0",
+                   "--fast", "--duration", "1"])
     assert rc == 2 and "--fast runs in simulated time" in capsys.readouterr().err
 
 
 def test_cli_calibrate(tmp_path, capsys):
     truth = simulated_calibration()
     pts = [(0.5, 0.8), (3.5, 0.8), (0.6, 2.6), (3.4, 2.6), (2.0, 1.5), (1.2, 2.0), (2.8, 1.1)]
-    rows = ["pan,tilt,x,y"] + [f"{a[0]!r},{a[1]!r},{x},{y}" for (x, y) in pts for a in [truth.angles_for(x, y)]]
+    rows = ["pan,tilt,x,y"] + [f"{a[0]!r},{a[1]!r},{x},{y}" for (x, y) in pts
+                               for a in [truth.angles_for(x, y)]]
     (tmp_path / "pairs.csv").write_text("\n".join(rows) + "\n")
     save_calibration(replace(truth, fit=None), tmp_path / "guess.json")
     rc = cli.main(["calibrate", str(tmp_path / "pairs.csv"), "--initial", str(tmp_path / "guess.json"),
@@ -283,8 +292,8 @@ def test_sigterm_ends_a_real_time_session_cleanly(tmp_path):
 def test_importing_the_turret_loads_no_physics_env_or_hardware():
     code = ("import sys, catmouse.turret, catmouse.turret.__main__, catmouse.turret.sim_source, "
             "catmouse.turret.runtime, catmouse.turret.sources; "
-            "bad = [m for m in ('pymunk', 'catmouse.envs.single', 'pettingzoo', 'torch', 'board', 'adafruit_servokit', "
-            "'pigpio', 'gpiozero', 'serial') if m in sys.modules]; print(bad)")
+            "bad = [m for m in ('pymunk', 'catmouse.envs.single', 'pettingzoo', 'torch', 'board', "
+            "'adafruit_servokit', 'pigpio', 'gpiozero', 'serial') if m in sys.modules]; print(bad)")
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
                          env=dict(os.environ, PYTHONPATH=str(ROOT)), timeout=60)
     assert out.returncode == 0, out.stderr
@@ -295,8 +304,8 @@ def test_loading_a_learned_toy_loads_no_physics_env_learners_or_runner():
     run = ROOT / "results" / "toy_vs_stalker-v0" / "qlearning" / "seed_0"
     code = ("import sys; from catmouse.turret.policies import LearnedToy; "
             f"toy = LearnedToy({str(run)!r}); toy.prepare((4.0, 3.0), 1, 0.1); "
-            "bad = [m for m in ('pymunk', 'catmouse.envs.single', 'catmouse.core.physics', 'pettingzoo', 'torch', 'agents', 'benchmarks') if m in sys.modules]; "
-            "print(bad)")
+            "bad = [m for m in ('pymunk', 'catmouse.envs.single', 'catmouse.core.physics', 'pettingzoo', "
+            "'torch', 'agents', 'benchmarks') if m in sys.modules]; print(bad)")
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
                          env=dict(os.environ, PYTHONPATH=str(ROOT)), timeout=60)
     assert out.returncode == 0, out.stderr
@@ -323,7 +332,8 @@ def test_hardware_in_the_loop_with_the_simulator(tmp_path, cat):
     src.read = read_and_note
     backend = SimulatedServos(clock.now)
     policy = load_policy("scripted:run_away", rng=np.random.default_rng(3))
-    rt = TurretRuntime(cal, backend, src, policy, SafetyLayer(cal), clock, duration=10.0, log_path=tmp_path / "hil")
+    rt = TurretRuntime(cal, backend, src, policy, SafetyLayer(cal), clock, duration=10.0,
+                       log_path=tmp_path / "hil")
     summary = rt.run()
     log = read_session(tmp_path / "hil")
     assert summary.ticks == log.n_rows > 10
@@ -338,7 +348,8 @@ def test_hardware_in_the_loop_with_the_simulator(tmp_path, cat):
     # when the beam leaves a wall it was held at (lit there: up to ~0.7 m behind for a few ticks)
     beam = np.stack([log.column("mouse_0_x"), log.column("mouse_0_y")], axis=1)
     gap = np.hypot(*(np.array(env_dots[1:]) - beam[:-1]).T)[log.column("laser_on")[:-1] == 1]
-    assert len(gap) > 100 and np.median(gap) < 0.25 and np.quantile(gap, 0.9) < 0.75  # a dot left behind: metres
+    # a dot left behind: metres
+    assert len(gap) > 100 and np.median(gap) < 0.25 and np.quantile(gap, 0.9) < 0.75
 
 
 def test_behaviour_toy_adapter_and_builtin_prefix():
@@ -360,8 +371,10 @@ def test_behaviour_toy_adapter_and_builtin_prefix():
 def test_no_global_rng_in_the_turret_or_the_session_log():
     import re
 
-    files = list((ROOT / "catmouse" / "turret").rglob("*.py")) + [ROOT / "catmouse" / "data" / "sessionlog.py"]
-    pat = re.compile(r"np\.random\.(?!default_rng|Generator)\w+|^\s*import random|^\s*from random import", re.M)
+    files = (list((ROOT / "catmouse" / "turret").rglob("*.py"))
+             + [ROOT / "catmouse" / "data" / "sessionlog.py"])
+    pat = re.compile(r"np\.random\.(?!default_rng|Generator)\w+|^\s*import random|^\s*from "
+                     r"random import", re.M)
     hits = [f"{f.name}: {m.group(0)}" for f in files for m in pat.finditer(f.read_text())]
     assert hits == []
 
@@ -381,7 +394,8 @@ def test_cli_aim_and_room_transform(tmp_path, capsys):
     from catmouse.turret.calibration import load_calibration
 
     tf = load_calibration(tmp_path / "cal.json").room_transform
-    assert (tf.theta, tf.tx, tf.ty) == pytest.approx((0.0, 1.0, 1.0), abs=1e-9) and tf.floor_y == pytest.approx(0.01)
+    assert ((tf.theta, tf.tx, tf.ty) == pytest.approx((0.0, 1.0, 1.0), abs=1e-9)
+            and tf.floor_y == pytest.approx(0.01))
 
 
 # ---- the e-stop always wins; the watchdog on missed ticks; actions that are not numbers ----------

@@ -56,7 +56,8 @@ def check_invariants(cal, cfg, d, cats):
     dot = cal.floor_point(d.pan, d.tilt)
     assert dot is not None
     m = cfg.arena_margin
-    assert m - 1e-9 <= dot[0] <= cal.arena.width - m + 1e-9 and m - 1e-9 <= dot[1] <= cal.arena.height - m + 1e-9
+    assert (m - 1e-9 <= dot[0] <= cal.arena.width - m + 1e-9
+            and m - 1e-9 <= dot[1] <= cal.arena.height - m + 1e-9)
     for poly in cal.arena.prohibited:
         assert not point_in_polygon(dot[0], dot[1], poly)
     bp, bd = cal.servos.to_beam(d.pan, d.tilt)
@@ -65,9 +66,11 @@ def check_invariants(cal, cfg, d, cats):
         if heading is None:
             hx, hy, extra = cx, cy, cfg.head_offset
         else:
-            hx, hy, extra = cx + cfg.head_offset * math.cos(heading), cy + cfg.head_offset * math.sin(heading), 0.0
+            hx, hy, extra = (cx + cfg.head_offset * math.cos(heading),
+                             cy + cfg.head_offset * math.sin(heading), 0.0)
         assert math.hypot(dot[0] - hx, dot[1] - hy) >= cfg.keepout_radius + extra - 1e-9
-        assert segment_sphere_distance(origin, (dot[0], dot[1], 0.0), (hx, hy, cfg.head_height)) >= cfg.head_radius + extra - 1e-9
+        assert segment_sphere_distance(origin, (dot[0], dot[1], 0.0),
+                                       (hx, hy, cfg.head_height)) >= cfg.head_radius + extra - 1e-9
 
 
 coords = st.floats(-0.5, 4.5)
@@ -75,16 +78,18 @@ garbage = st.one_of(
     st.floats(allow_nan=True, allow_infinity=True),
     st.sampled_from([1e6, -1e9, 1e300, float("nan"), float("inf")]),
 )
-poses = st.builds(TurretPose, x=st.floats(0.0, 4.0), y=st.sampled_from([0.0, 3.0]), height=st.floats(0.8, 2.0),
-                  yaw=st.floats(-180, 180), pitch=st.floats(-10, 10), roll=st.floats(-10, 10),
-                  lateral_offset=st.floats(-0.03, 0.03), vertical_offset=st.floats(-0.03, 0.03))
+poses = st.builds(TurretPose, x=st.floats(0.0, 4.0), y=st.sampled_from([0.0, 3.0]),
+                  height=st.floats(0.8, 2.0), yaw=st.floats(-180, 180), pitch=st.floats(-10, 10),
+                  roll=st.floats(-10, 10), lateral_offset=st.floats(-0.03, 0.03),
+                  vertical_offset=st.floats(-0.03, 0.03))
 
 
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow], derandomize=True)
 @given(
     pose=poses,
     zones=st.booleans(),
-    cats=st.lists(st.tuples(st.floats(0.2, 3.8), st.floats(0.2, 2.8), st.one_of(st.none(), st.floats(-3.2, 3.2))),
+    cats=st.lists(st.tuples(st.floats(0.2, 3.8), st.floats(0.2, 2.8),
+                            st.one_of(st.none(), st.floats(-3.2, 3.2))),
                   min_size=1, max_size=2),
     targets=st.lists(st.tuples(coords, coords), min_size=3, max_size=12),
 )
@@ -132,7 +137,8 @@ def test_property_laser_is_off_whenever_an_input_is_invalid(cat, target, plan, j
         elif kind == "inf_target":
             tgt = (target[0], float("-inf"))
         elif kind == "huge_target":
-            tgt = (1e6 if not (isinstance(junk, float) and math.isfinite(junk) and abs(junk) > 200) else junk, 1.0)
+            tgt = (1e6 if not (isinstance(junk, float) and math.isfinite(junk) and abs(junk) > 200) else junk,
+                   1.0)
         elif kind == "text_target":
             tgt = ("1.0", 2.0)
         elif kind == "none_target":
@@ -205,7 +211,8 @@ def test_keepout_moves_the_dot_to_the_nearest_allowed_point():
         t = k * DT
         d2 = layer2.step(t, (2.0, 1.5), [fix(t, 2.0, 1.5, heading=math.pi)])
     head = (2.0 - cfg.head_offset, 1.5)
-    assert math.hypot(d2.target[0] - head[0], d2.target[1] - head[1]) == pytest.approx(cfg.keepout_radius, abs=1e-4)
+    assert math.hypot(d2.target[0] - head[0],
+                      d2.target[1] - head[1]) == pytest.approx(cfg.keepout_radius, abs=1e-4)
 
 
 def test_beam_passes_over_the_cat():
@@ -305,7 +312,8 @@ def test_estop_latches_until_reset():
     layer.reset()
     d = run(layer, 2.0, (1.0, 1.0), t0=2.24)
     assert d.laser_on and layer.latched is None
-    assert [i.reason for i in layer.interventions if i.reason in ("estop:key", "reset")] == ["estop:key", "reset"]
+    assert [i.reason for i in layer.interventions
+            if i.reason in ("estop:key", "reset")] == ["estop:key", "reset"]
 
 
 def test_tracker_jump_latches():
@@ -497,7 +505,8 @@ def test_margins_grow_by_the_calibrations_promised_floor_error():
     cal = simulated_calibration()
     plain = SafetyLayer(cal)
     assert plain.floor_error_m == 0.0
-    fit = FitReport("full", 8, 0.01, 0.02, 0.1, 0.2, floor_error_m=0.06, floor_error_at=(4.0, 3.0), sigma_deg=0.2)
+    fit = FitReport("full", 8, 0.01, 0.02, 0.1, 0.2, floor_error_m=0.06,
+                    floor_error_at=(4.0, 3.0), sigma_deg=0.2)
     wide = SafetyLayer(replace(cal, fit=fit))
     cfg = wide.cfg
     assert wide.floor_error_m == 0.06

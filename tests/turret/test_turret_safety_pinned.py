@@ -31,7 +31,8 @@ def scenarios():
     cat = (3.0, 2.0)
 
     def ticks(n, target, t0=0.0, cat=cat, heading=None, **kw):
-        return [("step", dict(now=t0 + k * 0.02, target=target, fixes=[fix(t0 + k * 0.02, *cat, heading)], **kw))
+        return [("step", dict(now=t0 + k * 0.02, target=target, fixes=[fix(t0 + k * 0.02, *cat, heading)],
+                              **kw))
                 for k in range(n)]
 
     out = {}
@@ -41,14 +42,16 @@ def scenarios():
     out["keepout"] = (SafetyLayer(CAL, SafetyConfig(max_slew_dps=5000.0, large_move_deg=180.0)),
                       ticks(3, (3.0, 2.1), heading=math.pi / 2))
     # a zone with the calibration's floor error: margins grown
-    out["zone_floor_error"] = (SafetyLayer(ZONED_FIT, SafetyConfig(max_slew_dps=5000.0, large_move_deg=180.0)),
+    out["zone_floor_error"] = (SafetyLayer(ZONED_FIT,
+                                           SafetyConfig(max_slew_dps=5000.0, large_move_deg=180.0)),
                                ticks(3, (0.8, 1.85), cat=(3.2, 0.8)))
     # below the turret: the pan is held
     out["hold_pan"] = (SafetyLayer(CAL, SafetyConfig(max_slew_dps=5000.0, large_move_deg=180.0)),
                        ticks(2, (2.0, 1.0)) + ticks(2, (2.0, 0.05), t0=0.04))
     # the beam passes over the cat (cat between turret and target), and the sweep across it
     out["beam_over_head"] = (SafetyLayer(CAL, SafetyConfig(max_slew_dps=5000.0, large_move_deg=180.0)),
-                             ticks(2, (2.0, 2.2), cat=(2.0, 1.0)) + ticks(2, (1.0, 0.6), t0=0.04, cat=(2.0, 1.0))
+                             ticks(2, (2.0, 2.2), cat=(2.0, 1.0))
+                             + ticks(2, (1.0, 0.6), t0=0.04, cat=(2.0, 1.0))
                              + ticks(2, (3.0, 0.6), t0=0.08, cat=(2.0, 1.0)))
     # out of range, outside the arena
     out["outside"] = (SafetyLayer(CAL, SafetyConfig(max_slew_dps=5000.0, large_move_deg=180.0)),
@@ -56,8 +59,10 @@ def scenarios():
     # watchdog, bad feedback, a non-bool laser request, a clock going back
     lay = SafetyLayer(CAL)
     out["inputs"] = (lay, ticks(2, (1.5, 1.5))
-                     + [("step", dict(now=0.04, target=(1.5, 1.5), fixes=[fix(0.04, *cat)], command_time=-0.6)),
-                        ("step", dict(now=0.06, target=(1.5, 1.5), fixes=[fix(0.06, *cat)], current=("a", 1))),
+                     + [("step", dict(now=0.04, target=(1.5, 1.5),
+                                      fixes=[fix(0.04, *cat)], command_time=-0.6)),
+                        ("step", dict(now=0.06, target=(1.5, 1.5),
+                                      fixes=[fix(0.06, *cat)], current=("a", 1))),
                         ("step", dict(now=0.08, target=(1.5, 1.5), fixes=[fix(0.08, *cat)], laser="yes")),
                         ("step", dict(now=0.07, target=(1.5, 1.5), fixes=[fix(0.09, *cat, received=0.07)])),
                         ("step", dict(now=0.10, target=None, fixes=[fix(0.10, *cat)])),
@@ -98,7 +103,8 @@ def run_all():
     return got
 
 
-EXPECTED = {'beam_over_head': [(90.0, 80.0, True, (2.0, 2.2), (1.99, 0.2268237760284442), ('slew_limit',), False),
+EXPECTED = {'beam_over_head': [(90.0, 80.0, True, (2.0, 2.2), (1.99, 0.2268237760284442),
+                                ('slew_limit',), False),
                     (89.73956374175258,
                      28.953665847575145,
                      False,

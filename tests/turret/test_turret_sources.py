@@ -54,7 +54,8 @@ def test_udp_json_fixes_and_garbage():
         src.close()
     assert len(fixes) == 10
     f0, f1 = fixes[0], fixes[1]
-    assert (f0.id, f0.t, f0.x, f0.y, f0.received, f0.heading, f0.problem) == ("cat_0", 1.5, 1.0, 2.0, 10.0, None, "")
+    assert (f0.id, f0.t, f0.x, f0.y, f0.received,
+            f0.heading, f0.problem) == ("cat_0", 1.5, 1.0, 2.0, 10.0, None, "")
     assert (f1.id, f1.heading) == ("cat_1", 0.5)
     problems = [f.problem for f in fixes[2:]]
     assert problems[0].startswith("not a JSON datagram")
@@ -107,7 +108,8 @@ def test_udp_port_errors():
 
 def _write_log(path, n=100):
     cols = standard_columns(["cat_0", "mouse_0"])
-    meta = {"rates": {"physics_hz": 50, "control_hz": 10}, "room": {"width": 4.0, "height": 3.0, "furniture": []},
+    meta = {"rates": {"physics_hz": 50, "control_hz": 10},
+            "room": {"width": 4.0, "height": 3.0, "furniture": []},
             "seed": 0}
     with SessionLogWriter(path, cols, meta) as w:
         for i in range(n):
@@ -168,7 +170,8 @@ def test_firmware_parses_host_frames_and_has_its_own_watchdog(firmware):
     p = firmware.Parser()
     corrupt = bytearray(protocol.encode_set(2, 10, 10, True))
     corrupt[-1] ^= 1
-    stream = b"junk" + protocol.encode_set(1, 45.5, 30.25, True) + bytes(corrupt) + protocol.encode(protocol.PING, 3)
+    stream = (b"junk" + protocol.encode_set(1, 45.5, 30.25, True) + bytes(corrupt)
+              + protocol.encode(protocol.PING, 3))
     frames = p.feed(stream)
     assert [f[0] for f in frames] == [protocol.SET, protocol.PING] and p.errors == 1
     for f in frames:
