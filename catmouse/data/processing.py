@@ -210,8 +210,8 @@ def resample(session: SessionLog | Track, rate_hz: float = 5.0) -> Track:
     """Resample every numeric column from the session's rate to ``rate_hz`` by block mean.
 
     With ``r = source_hz / rate_hz`` (must be a whole number: 50 / 5 = 10, else ``ValueError``), output row
-    ``k`` is the mean of input rows ``k*r … k*r + r - 1``: an anti-aliasing box filter. ``t`` is averaged too,
-    so it is the block's centre (0.09 s for the first block at 50 -> 5 Hz), where a linear signal's block
+    ``k`` is the mean of input rows ``k*r … k*r + r - 1``: an anti-aliasing box filter. ``t`` is averaged
+    too, so it is the block's centre (0.09 s for the first block at 50 -> 5 Hz), where a linear signal's block
     mean is exact. A trailing incomplete block (``n_rows % r`` rows) is dropped.
     """
     track = as_track(session)

@@ -147,7 +147,8 @@ class ServoBackend:
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
                 raise ValueError(f"{self.name}: {name} angle must be a finite number, got {v!r}")
             if not 0.0 <= v <= self.actuation_range:
-                raise ValueError(f"{self.name}: {name} angle {v!r} is outside 0–{self.actuation_range:g} deg")
+                raise ValueError(f"{self.name}: {name} angle {v!r} is outside "
+                                 f"0–{self.actuation_range:g} deg")
         return float(pan), float(tilt)
 
     def pulse_us(self, angle: float) -> float:
