@@ -1,0 +1,103 @@
+"""benchmarks.suite: the normalised score, its interval, and the suite command on a tiny day."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from benchmarks import suite
+
+
+def test_normalised():
+    assert suite.normalised(5.0, 2.0, 8.0) == 0.5
+    assert suite.normalised(2.0, 2.0, 8.0) == 0.0
+    assert suite.normalised(8.0, 2.0, 8.0) == 1.0
+    assert suite.normalised(11.0, 2.0, 8.0) == 1.5  # above the ceiling: the oracle must get stronger
+    assert suite.normalised(0.0, 2.0, 8.0) == pytest.approx(-1 / 3)
+    with pytest.raises(ValueError, match="ceiling=2.0 must be above floor=2.0"):
+        suite.normalised(1.0, 2.0, 2.0)
+    with pytest.raises(ValueError, match="policy=nan"):
+        suite.normalised(math.nan, 2.0, 8.0)
+
+
+def test_normalised_score_of_means_and_its_interval():
+    floor = [10.0, 20.0, 30.0, 40.0]
+    ceiling = [110.0, 220.0, 330.0, 440.0]
+    # each day halfway: every resample of the days gives 0.5 exactly
+    half = [f + 0.5 * (c - f) for f, c in zip(floor, ceiling)]
+    s = suite.normalised_score(half, floor, ceiling, n=500)
+    assert s["score"] == pytest.approx(0.5) and s["lo"] == pytest.approx(0.5) and s["hi"] == pytest.approx(0.5)
+    assert (s["days"], s["resamples"]) == (4, 500)
+    # the score is that of the means, not the mean of the days' scores
+    p = [10.0, 20.0, 30.0, 440.0]
+    s = suite.normalised_score(p, floor, ceiling, rng_seed=3, n=2000)
+    assert s["score"] == pytest.approx((np.mean(p) - 25.0) / (275.0 - 25.0))
+    assert s["lo"] < s["score"] < s["hi"]
+    assert s == suite.normalised_score(p, floor, ceiling, rng_seed=3, n=2000)  # seeded
+    g = np.random.default_rng(0)
+    f12, c12 = g.uniform(0, 10, 12), g.uniform(50, 60, 12)
+    p12 = g.uniform(10, 40, 12)
+    assert (suite.normalised_score(p12, f12, c12, rng_seed=3)["lo"]
+            != suite.normalised_score(p12, f12, c12, rng_seed=4)["lo"])
+    with pytest.raises(ValueError, match="same days"):
+        suite.normalised_score([1.0, 2.0], floor, ceiling)
+    with pytest.raises(ValueError, match="floor must be a non-empty"):
+        suite.normalised_score(p, [1.0, math.nan, 2.0, 3.0], ceiling)
+    with pytest.raises(ValueError, match="n=0"):
+        suite.normalised_score(p, floor, ceiling, n=0)
+
+
+def test_day_rows():
+    sessions = [dict(engagement_s=10.0, duration_s=50.0, response_latency_s=0.2, engagements=4, path_m=8.0,
+                     tiredness=12.0),
+                dict(engagement_s=5.0, duration_s=20.0, response_latency_s=math.nan, engagements=1, path_m=2.0,
+                     tiredness=20.0)]
+    d = suite.day_rows(sessions)
+    assert d == {"engaged_s": 15.0, "duration_s": 70.0, "latency_s": 0.2, "path_efficiency": 0.5,
+                 "tiredness": 16.0, "sessions": 2}
+
+
+def _tiny(out, *extra):
+    return ["--task", "playmeow_days-v0", "--days-train", "1", "--days-heldout", "2", "--sessions", "2",
+            "--max-cycles", "15", "--toys", "still", "--out", str(out), "--quiet", *extra]
+
+
+def test_suite_command_writes_its_table_and_resumes(tmp_path):
+    result = suite.main(_tiny(tmp_path))
+    data = json.loads((tmp_path / "suite.json").read_text())
+    table = (tmp_path / "suite.md").read_text()
+    assert [r["name"] for r in data["rows"]] == ["random_walk", "oracle", "still"]
+    assert data["command"].startswith("python -m benchmarks.suite --task playmeow_days-v0")
+    assert data["command"] in table and "| `oracle` |" in table
+    rows = {r["name"]: r for r in result["rows"]}
+    for cats, days in (("train", 1), ("heldout", 2)):
+        assert [d["cat"] for d in rows["oracle"][f"{cats}_days"]] == [
+            d["cat"] for d in rows["still"][f"{cats}_days"]]  # the same cats on the same days
+        assert len(rows["oracle"][f"{cats}_days"]) == days
+        assert all(d["sessions"] == 2 and d["duration_s"] <= 3.0 for d in rows["still"][f"{cats}_days"])
+        assert rows["random_walk"][f"{cats}_normalised"]["score"] == 0.0
+        if rows["oracle"][cats]["engaged_s"] > rows["random_walk"][cats]["engaged_s"]:
+            assert rows["oracle"][f"{cats}_normalised"]["score"] == 1.0
+    assert {d["cat"] for d in rows["oracle"]["heldout_days"]} <= {"Miso", "Nox", "Olive", "Pip"}
+    # a second call reads the parts back instead of playing again
+    parts = sorted(p.name for p in (tmp_path / "parts").iterdir())
+    assert len(parts) == 6
+    stamps = {p: (tmp_path / "parts" / p).stat().st_mtime_ns for p in parts}
+    again = suite.main(_tiny(tmp_path))
+    assert {p: (tmp_path / "parts" / p).stat().st_mtime_ns for p in parts} == stamps
+    assert (json.dumps(again["rows"], default=str, sort_keys=True)
+            == json.dumps(result["rows"], default=str, sort_keys=True))
+
+
+def test_suite_command_refuses_bad_input(tmp_path, capsys):
+    for argv, message in (
+            (["--task", "playmeow_dot-v1", "--out", str(tmp_path)], "not a days task"),
+            (["--task", "playmeow_days-v0", "--toys", "laser", "--out", str(tmp_path)], "'laser' is not one of"),
+            (["--task", "playmeow_days-v0", "--days-heldout", "0", "--out", str(tmp_path)], "--days-heldout 0"),
+            (["--task", "playmeow_days-v0", "--runs", str(tmp_path)], "not a run folder"),
+            (["--task", "playmeow_days-v0", "--out", str(suite.ROOT / "results" / "suite" / "x")], "--reference")):
+        with pytest.raises(SystemExit) as e:
+            suite.main(argv)
+        assert e.value.code == 2
+        assert message in capsys.readouterr().err
