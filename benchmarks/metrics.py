@@ -17,10 +17,21 @@ counts how the episodes ended.
 
 Learning curve
 --------------
-``episodes.csv`` is the learning curve: every metric of a training episode against the
-``episode`` number and the cumulative env ``steps`` at its end. ``eval.json`` adds
-``learning_curve``: the means of ``duration_s`` and ``return_<agent>`` over training episodes in
-20 equal bins of env steps, so curves of several seeds line up.
+``eval_curve.csv`` (:mod:`benchmarks.experiment.curve`) is the learning curve: the policy of the
+moment, evaluated every ``--eval-every`` env steps on held-out env seeds of its own, every metric
+above averaged over those episodes. The report and its figure use it where every seed of a run
+has one. ``episodes.csv`` holds every metric of a training episode against the ``episode``
+number and the cumulative env ``steps`` at its end; ``eval.json`` adds ``learning_curve``: the
+means of ``duration_s`` and ``return_<agent>`` over training episodes in 20 equal bins of env
+steps, so curves of several seeds line up. Training episodes are a biased curve: a bin holds the
+episodes that *ended* in it, so on N batched worlds no full-length episode ends before
+N × ``max_cycles`` steps and the early bins hold only the episodes that ended early.
+
+Comparisons (``benchmarks.stats``)
+----------------------------------
+A comparison of two algorithms takes one number per seed (its evaluation mean) and gives Welch's
+95 % interval of the difference of the means; a claim that one beats the other is written only
+where that interval excludes 0 (:func:`benchmarks.stats.claim`).
 
 Across seeds (``python -m benchmarks.report``)
 ----------------------------------------------

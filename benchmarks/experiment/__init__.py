@@ -24,6 +24,11 @@ The run folder ``<out>/<task>/<algo>/seed_<n>/`` (``<algo>`` is ``--name`` when 
     :class:`DamagedCheckpointWarning` and recorded in ``config.json``'s ``resumed`` entry.
 ``tables.npz`` (tabular) / the learner's policy files
     the final policy, which the evaluation reloads.
+``eval_curve.csv``
+    the learning curve from periodic evaluation: every ``--eval-every`` env steps (default: the
+    checkpoint interval; none for scripted and bc) the current policy on held-out env seeds of
+    its own (10 episodes a point, a batched learner's 5), as :mod:`~benchmarks.experiment.curve`
+    describes; it does not change training.
 ``eval.json``
     the final evaluation on held-out env seeds (every metric with its 95 % interval, every
     episode) and the learning curve in 20 step bins. Written last: its presence marks a finished run.
@@ -45,6 +50,7 @@ written), :mod:`~benchmarks.experiment.rows` (``episodes.csv``), :mod:`~benchmar
 (what a learner's ``train`` sees) and :mod:`~benchmarks.experiment.run` (the stages).
 """
 
+from benchmarks.experiment.curve import CURVE_FILE, EvalCurve, curve_env_seeds, read_curve
 from benchmarks.experiment.rows import _digits, csv_columns, csv_row, format_rows, parse_rows
 from benchmarks.experiment.run import Run, _Never, run_one
 from benchmarks.experiment.session import Session
@@ -52,7 +58,7 @@ from benchmarks.experiment.spec import (CKPT_DIR, DOT_ONLY, PACKAGES, DamagedChe
                                         RunSpec, _Damaged, batch_frames, build_config, checkpoints, comparable,
                                         latest_checkpoint, normalise, parse_value, prepare, provenance)
 
-__all__ = ["CKPT_DIR", "DOT_ONLY", "PACKAGES", "DamagedCheckpointWarning", "Prepared", "Run", "RunError", "RunSpec",
-           "Session", "batch_frames", "build_config", "checkpoints", "comparable", "csv_columns", "csv_row",
-           "format_rows", "latest_checkpoint", "normalise", "parse_rows", "parse_value", "prepare", "provenance",
-           "run_one"]
+__all__ = ["CKPT_DIR", "CURVE_FILE", "DOT_ONLY", "PACKAGES", "DamagedCheckpointWarning", "EvalCurve", "Prepared",
+           "Run", "RunError", "RunSpec", "Session", "batch_frames", "build_config", "checkpoints", "comparable",
+           "csv_columns", "csv_row", "curve_env_seeds", "format_rows", "latest_checkpoint", "normalise",
+           "parse_rows", "parse_value", "prepare", "provenance", "read_curve", "run_one"]
