@@ -27,7 +27,7 @@ def test_normalised_score_of_means_and_its_interval():
     # each day halfway: every resample of the days gives 0.5 exactly
     half = [f + 0.5 * (c - f) for f, c in zip(floor, ceiling)]
     s = suite.normalised_score(half, floor, ceiling, n=500)
-    assert s["score"] == pytest.approx(0.5) and s["lo"] == pytest.approx(0.5) and s["hi"] == pytest.approx(0.5)
+    assert (s["score"], s["lo"], s["hi"]) == pytest.approx((0.5, 0.5, 0.5))
     assert (s["days"], s["resamples"]) == (4, 500)
     # the score is that of the means, not the mean of the days' scores
     p = [10.0, 20.0, 30.0, 440.0]
@@ -49,10 +49,10 @@ def test_normalised_score_of_means_and_its_interval():
 
 
 def test_day_rows():
-    sessions = [dict(engagement_s=10.0, duration_s=50.0, response_latency_s=0.2, engagements=4, path_m=8.0,
-                     tiredness=12.0),
-                dict(engagement_s=5.0, duration_s=20.0, response_latency_s=math.nan, engagements=1, path_m=2.0,
-                     tiredness=20.0)]
+    sessions = [dict(engagement_s=10.0, duration_s=50.0, response_latency_s=0.2, engagements=4,
+                     path_m=8.0, tiredness=12.0),
+                dict(engagement_s=5.0, duration_s=20.0, response_latency_s=math.nan, engagements=1,
+                     path_m=2.0, tiredness=20.0)]
     d = suite.day_rows(sessions)
     assert d == {"engaged_s": 15.0, "duration_s": 70.0, "latency_s": 0.2, "path_efficiency": 0.5,
                  "tiredness": 16.0, "sessions": 2}
@@ -91,12 +91,14 @@ def test_suite_command_writes_its_table_and_resumes(tmp_path):
 
 
 def test_suite_command_refuses_bad_input(tmp_path, capsys):
+    out = ["--out", str(tmp_path)]
+    days = ["--task", "playmeow_days-v0"]
     for argv, message in (
-            (["--task", "playmeow_dot-v1", "--out", str(tmp_path)], "not a days task"),
-            (["--task", "playmeow_days-v0", "--toys", "laser", "--out", str(tmp_path)], "'laser' is not one of"),
-            (["--task", "playmeow_days-v0", "--days-heldout", "0", "--out", str(tmp_path)], "--days-heldout 0"),
-            (["--task", "playmeow_days-v0", "--runs", str(tmp_path)], "not a run folder"),
-            (["--task", "playmeow_days-v0", "--out", str(suite.ROOT / "results" / "suite" / "x")], "--reference")):
+            (["--task", "playmeow_dot-v1", *out], "not a days task"),
+            ([*days, "--toys", "laser", *out], "'laser' is not one of"),
+            ([*days, "--days-heldout", "0", *out], "--days-heldout 0"),
+            ([*days, "--runs", str(tmp_path)], "not a run folder"),
+            ([*days, "--out", str(suite.ROOT / "results" / "suite" / "x")], "--reference")):
         with pytest.raises(SystemExit) as e:
             suite.main(argv)
         assert e.value.code == 2
