@@ -240,12 +240,15 @@ def run_crossplay(task: Task, algos, root: Path, out: Path, episodes: int, comma
             "diagonal_differences": {str(s): d[:5] for s, d in res["diagonal"].items()}}
         arrays[algo] = res["figures"]
         print(f"{algo}: {len(run_dirs)}x{len(run_dirs)} pairs in {res['seconds']:.0f} s", flush=True)
-    doc = clean(doc)
+        _write_crossplay(out, clean(doc), arrays)  # after each algorithm: a stopped run keeps the ones done
+    return clean(doc)
+
+
+def _write_crossplay(out: Path, doc: dict, arrays: dict) -> None:
     out.mkdir(parents=True, exist_ok=True)
     write_npz_atomic(out / "crossplay_episodes.npz", metrics=np.array(METRICS), **arrays)
     write_json_atomic(out / "crossplay.json", doc)
     write_text_atomic(out / "crossplay.md", _cross_markdown(doc))
-    return doc
 
 
 def finished_runs(root: Path, algo: str) -> dict:
