@@ -380,9 +380,9 @@ def main(argv=None) -> dict:
 
 
 def _run_name(run_dir) -> str:
-    """``<algo folder>/<seed folder>`` of a run folder."""
+    """``<task folder>/<algo folder>/<seed folder>`` of a run folder (the task it trained on)."""
     p = Path(run_dir).resolve()
-    return f"{p.parent.name}/{p.name}"
+    return f"{p.parent.parent.name}/{p.parent.name}/{p.name}"
 
 
 if __name__ == "__main__":

@@ -49,7 +49,7 @@ def test_oracle_actions_are_valid(mode, kind):
     env = parallel_env(action_mode=mode, toy=kind, layout="living_room", max_cycles=40)
     driver, _, _ = _driver(env, OracleToy)
     positions, _ = _session(env, driver, seed=3, steps=40)  # asserts every action is in the space
-    assert len(positions) == 40
+    assert len(positions) == 40 or env.world.paw_on_toy[0]  # a toy mouse may be caught
 
 
 def test_oracle_does_not_touch_the_cat():
@@ -147,4 +147,4 @@ def test_oracle_bad_input():
     other = parallel_env(toy="mouse")
     with pytest.raises(ValueError, match="another env config"):
         OracleToy(other.config, cat=cat)
-    np.testing.assert_equal(len(OracleToy(env.config, cat=cat).moves), 1 + 8)
+    assert [len(m) for m in OracleToy(env.config, cat=cat).moves] == [1 + 12, 1 + 12]

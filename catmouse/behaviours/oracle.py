@@ -133,12 +133,13 @@ class OracleToy(_Toy):
 
     Every step it clones the cat as it was before this step's decision, replays that decision on
     the world (so the clone is the true cat, bit for bit), and for each candidate move — stop, or
-    a constant velocity in one of `directions` headings at each of `speeds` — rolls clone and
+    a constant velocity in one of `directions` headings at each of `speeds` (a slow, a brisk and a
+    fast one: a cat that habituates per motion motif tires of one speed) — rolls clone and
     bodies forward `horizon` seconds (:func:`kinematic_step`, the env's cat rules). A rollout scores
 
         engaged seconds + interest_weight·interest − tiredness_weight·tiredness/threshold
         − habituation_weight·H − distance_weight·max(0, distance − engaged_distance)
-        − end_penalty·[the session ends]
+        − end_penalty·[the session ends: abandoned, tired, a toy mouse caught]
 
     (interest, tiredness, habituation H and the cat-toy distance at the horizon's end, or when the
     session ends in it; the distance term draws a toy that the short horizon finds no engagement
@@ -156,12 +157,15 @@ class OracleToy(_Toy):
             of interest, of relative tiredness and of habituation at the horizon's end are worth.
         distance_weight: seconds a metre of cat-toy distance (beyond the env's engaged distance)
             at the horizon's end costs.
-        end_penalty: seconds lost when the session ends (the cat walks away or tires) in a rollout.
+        end_penalty: seconds lost when the session ends in a rollout (the cat walks away or tires, or
+            catches a toy mouse).
+        stagger: turn the candidates' headings by half their spacing every other step (twice the
+            headings over two steps at the cost of one set).
     """
 
-    def __init__(self, config, agent="mouse_0", *, cat, horizon=0.4, speeds=(0.6,), directions=8,
+    def __init__(self, config, agent="mouse_0", *, cat, horizon=0.4, speeds=(0.3, 0.75, 1.2), directions=4,
                  interest_weight=10.0, tiredness_weight=10.0, habituation_weight=20.0, distance_weight=1.0,
-                 end_penalty=100.0):
+                 end_penalty=100.0, stagger=True):
         super().__init__(config, agent)
         o = type(self).__name__
         if config.n_cats != 1:
@@ -195,13 +199,20 @@ class OracleToy(_Toy):
         self.resyncs = 0
         """Steps this episode at which the replayed cat differed from the true one (0 when the cat
         acts before the toy, as in the driver)."""
-        moves = [(0.0, 0.0)]
-        for s in self.speeds:
-            for j in range(directions):
-                th = 2 * math.pi * j / directions
-                moves.append((s * math.cos(th), s * math.sin(th)))
-        self.moves = tuple(moves)
-        """The candidate toy velocities (m/s): stop, then every speed × heading."""
+        if not isinstance(stagger, bool):
+            raise ValueError(f"{o}.stagger={stagger!r}: must be True or False")
+        self.stagger = stagger
+        sets = []
+        for half in (0.0, 0.5):
+            moves = [(0.0, 0.0)]
+            for s in self.speeds:
+                for j in range(directions):
+                    th = 2 * math.pi * (j + half) / directions
+                    moves.append((s * math.cos(th), s * math.sin(th)))
+            sets.append(tuple(moves))
+        self.moves = tuple(sets)
+        """The candidate toy velocities (m/s): stop, then every speed × heading; two sets, the
+        second's headings turned by half their spacing (played on odd steps with `stagger`)."""
 
     # ------------------------------------------------------------------ the cat
     @property
@@ -246,7 +257,7 @@ class OracleToy(_Toy):
             cvx, cvy = world.vx[0], world.vy[0]
         self._before = clone_policy(cat)
         best, best_score = (0.0, 0.0), -math.inf
-        for move in self.moves:
+        for move in self.moves[self.plans % 2 if self.stagger else 0]:
             score = self._rollout(self._clone(base), _scratch_world(w), cvx, cvy, move)
             if score > best_score + 1e-12:
                 best, best_score = move, score
@@ -289,7 +300,7 @@ class OracleToy(_Toy):
                                                                               r.since_engaged, r.engaged)
             w.interest[n] = interest
             engaged += dt * r.engaged
-            if r.abandoned or r.tired:
+            if r.abandoned or r.tired or (r.caught and not p.dot):  # a toy mouse caught ends it too
                 ended = True
                 break
         h = cat.habituation.level if cat.habituation is not None else 0.0
