@@ -405,6 +405,8 @@ def main(argv=None) -> int:
                     "differs")
     ap.add_argument("--strict", action="store_true",
                     help="with --check: episodes on another path are a difference")
+    ap.add_argument("--save", metavar="DIR",
+                    help="with --check: also write each evaluation here (DIR/<task>/<run>/seed_<n>.json)")
     ap.add_argument("--rewrite", action="store_true",
                     help="evaluate each folder again and replace its eval.json's evaluation (env_seeds, "
                     "policy, metrics, per_episode), recording the command and commit; inside results/ with "
@@ -418,11 +420,13 @@ def main(argv=None) -> int:
     if many and (args.task or args.episodes or args.actions or args.out):
         ap.error("--check and --rewrite reproduce the run's own evaluation: they take no --task, --episodes, "
                  "--actions or --out")
-    if args.strict and not args.check:
-        ap.error("--strict goes with --check")
+    if (args.strict or args.save) and not args.check:
+        ap.error("--strict and --save go with --check")
     try:
         if args.out:
             check_output(args.out, args.reference, "--out", folder=False)
+        if args.save:
+            check_output(args.save, args.reference, "--save")
         if args.rewrite:
             for run_dir in args.run_dir:
                 check_output(run_dir, args.reference, "--rewrite")
@@ -453,6 +457,8 @@ def main(argv=None) -> int:
             print(f"error: {e}", file=sys.stderr)
             return 2
         counts[kind] += 1
+        if args.save:
+            write_json_atomic(Path(args.save, *Path(run_dir).resolve().parts[-3:]).with_suffix(".json"), now)
         if args.rewrite:
             rewrite(run_dir, now, ["python", "-m", "benchmarks.evaluate", *argv])
             lines.append("eval.json rewritten")

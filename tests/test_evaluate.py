@@ -80,6 +80,13 @@ def test_a_fresh_run_checks_identical(tiny_run, capsys):
     assert "1 of 1 run folders reproduce their eval.json (1 identical, 0 within tolerance)" in out
 
 
+def test_save_writes_what_the_check_evaluated(tiny_run, tmp_path):
+    assert main(["--check", str(tiny_run), "--save", str(tmp_path / "saved")]) == 0
+    saved = json.loads((tmp_path / "saved" / TASK / "qlearning" / "seed_0.json").read_text())
+    recorded = json.loads((tiny_run / "eval.json").read_text())
+    assert saved["per_episode"] == recorded["per_episode"] and saved["metrics"] == recorded["metrics"]
+
+
 def test_float_noise_is_within_tolerance_and_exits_0(run, capsys):
     ev = edit(run, lambda ev: ev["per_episode"][1].update(path_m=ev["per_episode"][1]["path_m"] * (1 + 3e-6)))
     assert main(["--check", str(run)]) == 0
@@ -172,7 +179,7 @@ def test_rewrite_inside_results_needs_reference_and_options_are_checked(capsys):
     for argv, message in [(["--rewrite", str(committed)], "--rewrite"),
                           (["--check", "--rewrite", str(committed)], "not both"),
                           (["--check", "--episodes", "2", str(committed)], "take no --task, --episodes"),
-                          (["--strict", str(committed)], "--strict goes with --check"),
+                          (["--strict", str(committed)], "--strict and --save go with --check"),
                           ([str(committed)] * 2, "several run folders need --check or --rewrite")]:
         with pytest.raises(SystemExit) as e:
             main(argv)
