@@ -330,8 +330,8 @@ def main(argv=None) -> dict:
     days = {"train": args.days_train, "heldout": args.days_heldout}
     parts = Path(out) / "parts"
     played = {}
-    for name, entry, run_dir in entries:
-        for cats in CAT_SETS:
+    for cats in ("heldout", "train"):  # the held-out cats first: the primary score
+        for name, entry, run_dir in entries:
             key = {"task": task.name, "entry": name, "run": None if run_dir is None else str(run_dir),
                    "cats": cats, "days": days[cats], "seed": args.seed, "sessions": args.sessions,
                    "max_cycles": args.max_cycles, "git_commit": commit}
