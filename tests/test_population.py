@@ -321,6 +321,21 @@ def test_a_cat_per_world_matches_single_cats_with_those_params():
     _lockstep(cfg, singles, batch, 120, sessions=2, rest_s=300.0)
 
 
+def test_single_and_batched_agree_in_distribution_for_a_cat():
+    """The parity harness on one held-out cat, whole days of short sessions: the batch's episode
+    figures agree with the single env's (95 % intervals overlap)."""
+    from benchmarks import parity
+    task = get_task("playmeow_days-v0")
+    task = dataclasses.replace(task, env=dict(task.env, max_cycles=150))
+    out = parity.population_parity([task], ["Pip"], episodes=10, num_envs=2)
+    entry = out["playmeow_days-v0/Pip"]
+    assert entry["single_episodes"] == entry["batched_episodes"] == 10
+    for key in ("duration_s", "engaged_fraction", "catches"):
+        assert entry[key]["intervals_overlap"], (key, entry[key])
+    with pytest.raises(ValueError, match="no population cat"):
+        parity.population_parity(["playmeow_dot-v1"], "train", 5, 1)
+
+
 def test_one_params_per_world_is_the_scalar_cat_bit_for_bit():
     cfg = make_config(layout="living_room", toy="dot", action_mode="continuous")
     N = 16

@@ -24,7 +24,6 @@ STILL_LONG = frozenset({
     "benchmarks/experiment/run.py",
     "benchmarks/experiment/session.py",
     "benchmarks/experiment/spec.py",
-    "benchmarks/parity.py",
     "benchmarks/plots.py",
     "benchmarks/predict.py",
     "benchmarks/report.py",
