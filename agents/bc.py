@@ -223,8 +223,8 @@ def clone(net, demos: Demonstrations, train_sessions, val_sessions, cfg: BCConfi
 class BCPolicy:
     """The fold clones as one policy: ``act(obs)`` gives the mean of their actions (continuous) or
     the action most of them pick (discrete); :meth:`decide` also says how much they differ. It acts
-    one way only (no ``both_actions``): the clones learn the action's mean (the squared error of
-    tanh(loc)), never a spread to sample from."""
+    one way only (no ``both_actions``): a continuous clone learns the mean action (the squared error
+    of tanh(loc)), never a spread to sample from, and the discrete ones vote."""
 
     kind = "deterministic"
 
