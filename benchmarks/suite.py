@@ -2,7 +2,8 @@
 play with the train cats and with the held-out cats, normalised between floor and ceiling.
 
 ``python -m benchmarks.suite --task TASK [--runs RUN_DIR ...] [--days-train 12] [--days-heldout 8]
-[--out runs/suite/TASK] [--reference]``
+[--out runs/suite/TASK] [--reference]``; ``python -m benchmarks.suite --oracle-speed`` times the
+oracle (:func:`oracle_speed`).
 
 ``TASK`` is a days task: its scripted cat is the ``population`` cat
 (:class:`catmouse.behaviours.population.PopulationCat`), each episode one session of a day. Every
@@ -282,12 +283,42 @@ def _floats(obj):
     return obj
 
 
+def oracle_speed(task_name: str = "playmeow_dot-v1", seeds=(1000, 1001),
+                 max_cycles: int | None = None) -> list:
+    """The oracle's cost: one whole session per seed of `task_name` (its stalking cat), timed.
+
+    Returns one dict per seed: ``decisions`` (the oracle's), ``cpu_s`` (this process's CPU time,
+    env steps included), ``wall_s``, ``engaged_s`` and ``duration_s``. The budget (issue 24): a
+    100 s session, 1000 decisions, in at most 10 s.
+    """
+    from catmouse.behaviours import ScriptedDriver, StalkingCat
+    from catmouse.behaviours.oracle import OracleToy
+    from catmouse.core.metrics import RecordEpisodeStatistics
+    from catmouse.tasks import get_task
+    env = get_task(task_name).make_env(**({} if max_cycles is None else {"max_cycles": max_cycles}))
+    out = []
+    for seed in seeds:
+        cat = StalkingCat(env.config, "cat_0")
+        toy = OracleToy(env.config, cat=cat)
+        recorder = RecordEpisodeStatistics(ScriptedDriver(env, {"cat_0": cat, "mouse_0": toy}))
+        recorder.reset(seed=seed)
+        c0, w0 = time.process_time(), time.perf_counter()
+        while env.agents:
+            recorder.step(None)
+        cpu, wall = time.process_time() - c0, time.perf_counter() - w0
+        out.append({"task": task_name, "seed": seed, "decisions": toy.plans, "cpu_s": cpu, "wall_s": wall,
+                    "engaged_s": recorder.episode["engagement_s"],
+                    "duration_s": recorder.episode["duration_s"]})
+    env.close()
+    return out
+
+
 # --------------------------------------------------------------------------- the command
 def main(argv=None) -> dict:
     from catmouse.behaviours import SCRIPTED_TOYS
     from catmouse.tasks import get_task
     ap = argparse.ArgumentParser(prog="python -m benchmarks.suite", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--task", required=True, help="a days task (playmeow_days-v0, mouse_days-v0)")
+    ap.add_argument("--task", help="a days task (playmeow_days-v0, mouse_days-v0)")
     ap.add_argument("--runs", nargs="*", default=[],
                     help="learned run folders (results/<task>/<algo>/seed_k)")
     ap.add_argument("--toys", nargs="*", default=None,
@@ -303,7 +334,15 @@ def main(argv=None) -> dict:
     ap.add_argument("--reference", action="store_true",
                     help="allow --out inside results/ (the committed table)")
     ap.add_argument("--quiet", action="store_true")
+    ap.add_argument("--oracle-speed", action="store_true",
+                    help="only time the oracle: a whole playmeow_dot-v1 session on two seeds (prints JSON)")
     args = ap.parse_args(argv)
+    if args.oracle_speed:
+        timing = oracle_speed()
+        print(json.dumps(timing, indent=1))
+        return {"oracle_speed": timing}
+    if args.task is None:
+        ap.error("--task is required (a days task: playmeow_days-v0, mouse_days-v0)")
     try:
         task = get_task(args.task)
         population_cat(task, task.config, "train")

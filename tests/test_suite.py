@@ -103,3 +103,9 @@ def test_suite_command_refuses_bad_input(tmp_path, capsys):
             suite.main(argv)
         assert e.value.code == 2
         assert message in capsys.readouterr().err
+
+
+def test_oracle_speed_times_whole_sessions():
+    (row,) = suite.oracle_speed(seeds=(0,), max_cycles=12)
+    assert row["decisions"] == 12 and row["duration_s"] == pytest.approx(1.2)
+    assert row["cpu_s"] > 0 and row["wall_s"] > 0 and 0 <= row["engaged_s"] <= 1.2
