@@ -190,3 +190,116 @@ def test_a_pinned_predictor_file_is_checked(tmp_path, trained):
         PredictedCat(cfg, model=tmp_path / "p.pt", sha256="0" * 64)
     with pytest.raises(ValueError, match="no predictor file"):
         PredictedCat(cfg, model=tmp_path / "none.pt", sha256=digest)
+
+
+def still(k, seconds=30.0):
+    """A cat sitting still at its own spot, watching a still dot: the last position is right."""
+    t = np.arange(int(seconds * 50)) / 50.0
+    cx, cy = 0.6 + 0.27 * k, 0.5 + 0.19 * (k % 7)
+    cols = {"t": t, "cat_0_x": np.full(t.shape, cx), "cat_0_y": np.full(t.shape, cy),
+            "mouse_0_x": np.full(t.shape, 3.4 - 0.2 * k), "mouse_0_y": np.full(t.shape, 2.5 - 0.1 * k)}
+    return SessionLog(meta=dict(META), columns=cols)
+
+
+def test_relative_inputs_see_the_same_window_wherever_the_cat_is(trained):
+    _, ds, _, _ = trained
+    from catmouse.learning.predictor import _scaler_xy
+    m = CatMotionPredictor(CFG.window, 12, (16,), seed=1, inputs="relative", scaler_xy=_scaler_xy(ds))
+    X = ds.scaler.inverse_transform(ds.train[0][:8].double().numpy())
+    shifted = X.copy()
+    shifted[..., [0, 6]] += 0.3  # the cat and the dot 0.3 m further right, 0.2 m further up
+    shifted[..., [1, 7]] += 0.2
+    with torch.no_grad():
+        a, b = (ds.scaler.inverse_transform(m(torch.as_tensor(ds.scaler.transform(w), dtype=torch.float32))
+                                            .double().numpy(), ds.target_names) for w in (X, shifted))
+    np.testing.assert_allclose(b - a, np.tile([0.3, 0.2], (8, 1)), atol=1e-5)  # the same move from there
+    with pytest.raises(ValueError, match="inputs='polar'"):
+        CatMotionPredictor(CFG.window, 12, inputs="polar")
+    with pytest.raises(ValueError, match="PredictorTraining.loss='l1'"):
+        PredictorTraining(loss="l1")
+
+
+def test_a_gated_relative_predictor_keeps_a_still_cat_exactly_where_it_is():
+    logs = [circling(k, 20.0) for k in range(4)] + [still(k, 20.0) for k in range(6)]
+    ds = build_dataset(logs, train=[0, 1, 2, 4, 5, 6, 7], val=[3, 8], holdout=[9], config=CFG)
+    model, _ = train_predictor(ds, PredictorTraining(hidden=(16, 16), max_epochs=20, patience=5, seed=3,
+                                                     inputs="relative", gate_m=0.05))
+    X, y = predict.session_windows(logs, [9], CFG)[0]  # a still cat at a spot no training cat sat on
+    with torch.no_grad():
+        z = torch.as_tensor(ds.scaler.transform(X), dtype=torch.float32)
+        stays = model.heads(z)[1]
+        pred = ds.scaler.inverse_transform(model(z).double().numpy(), ds.target_names)
+    assert (stays > 0).all()  # the gate says: it stays
+    np.testing.assert_allclose(pred, X[:, -1, :2], atol=1e-5)  # so the prediction is its last position
+    assert errors_m(pred, y).max() < 1e-5
+    Xc, yc = predict.session_windows(logs, [3], CFG)[0]  # a circling cat: the gate lets it move
+    with torch.no_grad():
+        assert (model.heads(torch.as_tensor(ds.scaler.transform(Xc), dtype=torch.float32))[1] <= 0).float().mean() > 0.9
+
+
+def test_a_version_1_predictor_file_still_loads():
+    p = load_predictor("results/predictor/predictor.pt")  # pinned by dot_vs_predicted_cat-v0
+    assert p.model.inputs == "absolute" and p.info["fold"] == 0
+
+
+def rows(diffs_last, diffs_cv, kinds, cats):
+    return [{"session": f"s{i}", "cat": c, "toy": "still" if k == "still" else "circle", "kind": k,
+             "predictor": 0.5, "last_position": 0.5 - d, "constant_velocity": 0.5 - e}
+            for i, (d, e, k, c) in enumerate(zip(diffs_last, diffs_cv, kinds, cats))]
+
+
+def test_the_paired_table_is_the_mean_of_per_session_differences_with_a_bootstrap_interval():
+    r = rows([-0.1, -0.1, -0.1, 0.2, -0.2], [-0.3, -0.1, -0.2, -0.2, -0.2],
+             ["moving", "moving", "moving", "still", "still"], ["a", "a", "b", "b", "c"])
+    t = predict.paired_table(r, seed=0)
+    lp, cv = t["last_position"], t["constant_velocity"]
+    assert list(lp) == ["overall", "still", "moving", "cat a", "cat b", "cat c"]
+    assert [lp[g]["n"] for g in lp] == [5, 2, 3, 2, 2, 1]
+    assert lp["overall"]["diff_m"] == pytest.approx(-0.06) and lp["overall"]["predictor_m"] == 0.5
+    assert lp["overall"]["guess_m"] == pytest.approx(0.56) and lp["overall"]["verdict"] == "not shown"
+    assert lp["moving"]["ci95"] == pytest.approx([-0.1, -0.1]) and lp["moving"]["verdict"] == "beats"
+    assert lp["still"]["diff_m"] == pytest.approx(0.0) and lp["still"]["ci95"] == pytest.approx([-0.2, 0.2])
+    assert lp["cat c"] == {"n": 1, "verdict": "too few sessions"}
+    assert cv["overall"]["diff_m"] == pytest.approx(-0.2) and cv["overall"]["verdict"] == "beats"
+    lo, hi = cv["overall"]["ci95"]
+    assert -0.3 <= lo < -0.2 < hi <= -0.1  # the resampled means of {-0.3, -0.1, -0.2, -0.2, -0.2}
+    assert lp["overall"]["claim"].startswith("not shown: the predictor beats the last-position guess")
+    assert predict.paired_table(r, seed=0) == t and predict.paired_table(r, seed=1) != t  # seeded
+    worse = predict.paired_table(rows([0.1, 0.2, 0.15], [0.1, 0.1, 0.1], ["moving"] * 3, "aaa"))
+    assert worse["last_position"]["overall"]["verdict"] == "loses"
+
+
+def stalker_sets():
+    """Two stalking cats to train on and one held out (the population's stand-in)."""
+    from catmouse.behaviours.stalking import StalkingCat
+
+    def cat(**kw):
+        return lambda config, agent: StalkingCat(config, agent, **kw)
+    return {"slow": cat(walk_speed=0.5), "quick": cat(walk_speed=0.9)}, {"calm": cat(crouch_time=1.0)}
+
+
+def test_the_benchmark_by_cat_writes_the_paired_table_and_is_deterministic(tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(predict, "population_sets", stalker_sets)
+    argv = ["--cats", "population", "--toys", "circle", "still", "--per-toy", "2", "--holdout-per-toy", "2",
+            "--folds", "2", "--max-epochs", "2", "--inputs", "relative", "--loss", "distance"]
+    assert predict.main([*argv, "--out", str(tmp_path / "a")]) == 0
+    m = json.loads((tmp_path / "a" / "metrics.json").read_text())
+    assert m["cats"] == {"train": ["slow", "quick"], "holdout": ["calm"]} and m["sessions"] == 12
+    assert m["holdout_sessions"] == [f"calm_{t}_seed{s}.csv" for t in ("circle", "still") for s in (10000, 10001)]
+    assert m["training"]["inputs"] == "relative" and m["training"]["loss"] == "distance"
+    assert [r["kind"] for r in m["per_session"]] == ["moving", "moving", "still", "still"]
+    lp = m["paired"]["last_position"]
+    assert set(lp) == {"overall", "still", "moving", "cat calm"} and lp["overall"]["n"] == 4  # (keys sorted)
+    diffs = [r["predictor"] - r["last_position"] for r in m["per_session"]]
+    assert lp["overall"]["diff_m"] == pytest.approx(np.mean(diffs))
+    assert lp["overall"]["verdict"] in ("beats", "loses", "not shown")
+    notes = (tmp_path / "a" / "NOTES.md").read_text()
+    assert "| overall | 4 |" in notes and "held-out cats: calm" in notes and " ".join(m["command"]) in notes
+    assert (tmp_path / "a" / "predictor.png").stat().st_size > 10_000
+    assert load_predictor(tmp_path / "a" / "predictor.pt").model.inputs == "relative"
+    assert predict.main([*argv, "--out", str(tmp_path / "b")]) == 0
+    again = json.loads((tmp_path / "b" / "metrics.json").read_text())
+    for key in ("per_session", "paired", "folds", "holdout_error_m"):
+        assert again[key] == m[key]
+    a, b = (torch.load(tmp_path / d / "predictor.pt", weights_only=True)["state_dict"] for d in "ab")
+    assert all(torch.equal(a[k], b[k]) for k in a)

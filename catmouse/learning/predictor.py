@@ -46,7 +46,11 @@ __all__ = ["PredictorTraining", "CatMotionPredictor", "Predictor", "train_predic
            "save_predictor", "load_predictor"]
 
 FORMAT = "catmouse-cat-motion-predictor"
-VERSION = 1
+VERSION = 2
+"""Version 2 adds ``inputs`` and ``gate`` (a file without them, version 1, is an ``"absolute"`` model
+without a gate)."""
+INPUTS = ("absolute", "relative")
+LOSSES = ("mse", "distance")
 
 
 @dataclass
@@ -57,22 +61,64 @@ class PredictorTraining(EarlyStopping):
     hidden: tuple = (128, 256, 128)
     """Hidden layer sizes (ReLU after each)."""
     seed: int = 0
+    inputs: str = "absolute"
+    """What the network sees (:data:`INPUTS`): ``"absolute"``, the scaled window as it is (PlayMeow's, the
+    model of ``results/predictor``); ``"relative"``, every position as an offset from the cat's last
+    position (a cat that sits still sees zeros, wherever it sits), velocities and accelerations as
+    they are."""
+    loss: str = "mse"
+    """What training minimises (:data:`LOSSES`): ``"mse"``, the mean squared error in scaled units
+    (PlayMeow's); ``"distance"``, the mean distance in metres, the error the predictor is measured by
+    (its minimiser is the spatial median of where the cat may be: a cat that stays put most of the
+    time is predicted to stay)."""
+    gate_m: float = 0.0
+    """0: no gate. Above 0: the network has a gate, a third output trained (binary cross-entropy) to say
+    whether the cat will be within ``gate_m`` metres of its last position ``horizon`` steps on; where it
+    says so, the prediction is the last position itself, and the displacement is learned on the other
+    windows only (a hurdle model: a sitting cat is predicted to sit, exactly)."""
 
     def __post_init__(self):
         self.check("PredictorTraining")
         if not all(isinstance(h, int) and h > 0 for h in self.hidden):
             raise ValueError(f"PredictorTraining.hidden={self.hidden!r}: must be positive integers")
+        if self.inputs not in INPUTS:
+            raise ValueError(f"PredictorTraining.inputs={self.inputs!r}: must be one of {INPUTS}")
+        if self.loss not in LOSSES:
+            raise ValueError(f"PredictorTraining.loss={self.loss!r}: must be one of {LOSSES}")
+        if isinstance(self.gate_m, bool) or not isinstance(self.gate_m, (int, float)) or not 0 <= self.gate_m < 1:
+            raise ValueError(f"PredictorTraining.gate_m={self.gate_m!r}: must be a number of metres in [0, 1)")
 
 
 class CatMotionPredictor(nn.Module):
-    """``(batch, window, features)`` scaled windows -> ``(batch, 2)`` scaled positions (see the module)."""
+    """``(batch, window, features)`` scaled windows -> ``(batch, 2)`` scaled positions (see the module).
 
-    def __init__(self, window: int, n_features: int, hidden=(128, 256, 128), seed: int = 0):
+    With ``inputs="relative"`` the network sees every position (the cat's and, if the window has
+    them, the toy's x, y: columns 6, 7) as its offset from the cat's last position, in the cat's
+    scaled units; `position_scale` is then the half-ranges ``(h_x, h_y)`` of the scaler's cat x and
+    y (the toy's positions are unscaled by `toy_scale`, its ``(c_x, c_y, h_x, h_y)``), kept as buffers
+    so that the saved file carries them.
+
+    With ``gate=True`` the last layer has a third output, the logit of "the cat stays" (see
+    :attr:`PredictorTraining.gate_m`): where it is above 0 the model returns the last position itself."""
+
+    def __init__(self, window: int, n_features: int, hidden=(128, 256, 128), seed: int = 0,
+                 inputs: str = "absolute", scaler_xy=None, gate: bool = False):
         super().__init__()
+        if inputs not in INPUTS:
+            raise ValueError(f"CatMotionPredictor.inputs={inputs!r}: must be one of {INPUTS}")
         self.window, self.n_features, self.hidden = int(window), int(n_features), tuple(int(h) for h in hidden)
+        self.inputs, self.gate = inputs, bool(gate)
+        if inputs == "relative":
+            # centre and half-range of the positions' columns (cat x, y, then toy x, y if any), to metres
+            n_pos = 4 if self.n_features >= 8 else 2
+            xy = torch.zeros(2, n_pos) if scaler_xy is None else torch.as_tensor(scaler_xy, dtype=torch.float32)
+            if xy.shape != (2, n_pos):
+                raise ValueError(f"CatMotionPredictor: scaler_xy of shape {tuple(xy.shape)}, expected (2, {n_pos})")
+            self.register_buffer("xy_centre", xy[0].clone())
+            self.register_buffer("xy_half", xy[1].clone())
         g = torch.Generator().manual_seed(int(seed))
         layers, last = [], self.window * self.n_features
-        for h in [*self.hidden, 2]:
+        for h in [*self.hidden, 3 if self.gate else 2]:
             lin = nn.utils.skip_init(nn.Linear, last, h)  # initialised below from g, not the global RNG
             bound = 1.0 / math.sqrt(last)  # torch's default for nn.Linear
             with torch.no_grad():
@@ -86,7 +132,29 @@ class CatMotionPredictor(nn.Module):
         if x.ndim != 3 or x.shape[1:] != (self.window, self.n_features):
             raise ValueError(f"CatMotionPredictor: input of shape {tuple(x.shape)}, expected "
                              f"(batch, {self.window}, {self.n_features})")
-        return x[:, -1, :2] + self.net(x.flatten(1))
+        move, stays = self.heads(x)
+        if stays is not None:
+            move = move * (stays <= 0).unsqueeze(-1)  # the gate: a cat judged to stay stays, exactly
+        return x[:, -1, :2] + move
+
+    def heads(self, x: torch.Tensor) -> tuple:
+        """``(move, stays)``: the scaled displacement ``(batch, 2)`` and, with a gate, the logit of "the
+        cat stays" ``(batch,)`` (else None)."""
+        out = self.net(self.features(x).flatten(1))
+        return (out[:, :2], out[:, 2]) if self.gate else (out, None)
+
+    def features(self, x: torch.Tensor) -> torch.Tensor:
+        """What the network sees of the scaled windows `x` (see ``inputs``)."""
+        if self.inputs == "absolute":
+            return x
+        c, h = self.xy_centre, self.xy_half
+        cat_m = x[..., :2] * h[:2] + c[:2]
+        last = cat_m[:, -1:, :]
+        parts = [(cat_m - last) / h[:2], x[..., 2:6]]
+        if len(c) == 4:
+            toy_m = x[..., 6:8] * h[2:] + c[2:]
+            parts += [(toy_m - last) / h[:2], x[..., 8:]]
+        return torch.cat(parts, dim=-1)
 
 
 @dataclass
@@ -112,19 +180,67 @@ def _loss(model, X, y, batch=4096) -> float:
                      / max(1, y.numel()))
 
 
-def train_predictor(ds: WindowedDataset, training: PredictorTraining | None = None, log=None):
+def train_predictor(ds: WindowedDataset, training: PredictorTraining | None = None, log=None, weights=None):
     """Train on ``ds.train``, early-stopped on ``ds.val``; returns ``(model, history)`` with the best
     epoch's weights. ``history``: one dict per epoch (train and validation loss, learning rate).
-    `log`, if given, is called with each epoch's dict."""
+    `log`, if given, is called with each epoch's dict. `weights`, if given, is ``(train, val)``: one
+    weight per window of ``ds.train`` and of ``ds.val`` (e.g. one over the number of windows of its
+    session, so that a short session counts as much as a long one, as in a per-session comparison);
+    the losses are then weighted means."""
     tr = training or PredictorTraining()
     X, y = ds.train
     Xv, yv = ds.val
     if len(X) == 0 or len(Xv) == 0:
         raise ValueError(f"train_predictor: {len(X)} training and {len(Xv)} validation windows; both need some")
-    model = CatMotionPredictor(X.shape[1], X.shape[2], tr.hidden, tr.seed)
-    history = train_early_stopping(model, lambda m, xb, yb: ((m(xb) - yb) ** 2).mean(), X, y,
-                                   lambda m: _loss(m, Xv, yv), tr, tr.seed + 1, "train_predictor", log)
+    model = CatMotionPredictor(X.shape[1], X.shape[2], tr.hidden, tr.seed, tr.inputs, _scaler_xy(ds), tr.gate_m > 0)
+    if tr.loss == "mse" and weights is None and not model.gate:  # PlayMeow's
+        history = train_early_stopping(model, lambda m, xb, yb: ((m(xb) - yb) ** 2).mean(), X, y,
+                                       lambda m: _loss(m, Xv, yv), tr, tr.seed + 1, "train_predictor", log)
+        return model, history
+    half = torch.as_tensor(ds.scaler._centre_half(ds.target_names)[1], dtype=torch.float32)
+
+    def err(pred, target):  # one value per window
+        if tr.loss == "mse":
+            return ((pred - target) ** 2).mean(-1)
+        return _distance(pred, target, half)
+
+    w, wv = (torch.ones(len(X)), torch.ones(len(Xv))) if weights is None else (
+        torch.as_tensor(np.asarray(a, dtype=np.float64), dtype=torch.float32) for a in weights)
+    if w.shape != (len(X),) or wv.shape != (len(Xv),) or not (torch.isfinite(w).all() and torch.isfinite(wv).all()
+                                                            and (w > 0).all() and (wv > 0).all()):
+        raise ValueError(f"train_predictor: weights must be ({len(X)},) and ({len(Xv)},) positive numbers, got "
+                         f"{tuple(w.shape)} and {tuple(wv.shape)}")
+    w = w / w.mean()
+    stays = (torch.hypot(*((y - X[:, -1, :2]) * half).T) < tr.gate_m).float()  # all 0 without a gate
+    yw = torch.stack([y[:, 0], y[:, 1], w, stays], dim=1)  # each window's weight and label ride with its target
+
+    def step_loss(m, xb, yb):
+        target, wb, label = yb[:, :2], yb[:, 2], yb[:, 3]
+        move, logit = m.heads(xb)
+        loss = (1 - label) * err(xb[:, -1, :2] + move, target)  # the displacement: where the cat moves
+        if logit is not None:
+            loss = loss + nn.functional.binary_cross_entropy_with_logits(logit, label, reduction="none")
+        return (wb * loss).mean()
+
+    def val_loss(m):  # the weighted mean error of the predictions themselves (the gate applied)
+        with torch.no_grad():
+            total = sum((wv[i:i + 4096] * err(m(Xv[i:i + 4096]), yv[i:i + 4096])).sum()
+                        for i in range(0, len(Xv), 4096))
+        return float(total / wv.sum())
+
+    history = train_early_stopping(model, step_loss, X, yw, val_loss, tr, tr.seed + 1, "train_predictor", log)
     return model, history
+
+
+def _scaler_xy(ds: WindowedDataset) -> np.ndarray:
+    """``(2, n)``: centre and half-range of the position columns (cat x, y; the toy's if any)."""
+    names = [n for n in ds.feature_names if n.endswith(("_x", "_y"))]
+    return np.stack(ds.scaler._centre_half(names))
+
+
+def _distance(pred: torch.Tensor, y: torch.Tensor, half: torch.Tensor) -> torch.Tensor:
+    """Distance in metres between scaled positions (a small floor keeps its gradient finite at 0)."""
+    return torch.sqrt((((pred - y) * half) ** 2).sum(-1) + 1e-8)
 
 
 def guesses(X_scaled, scaler: Scaler, config: ProcessingConfig) -> dict:
@@ -145,7 +261,8 @@ def save_predictor(path, model: CatMotionPredictor, ds: WindowedDataset, info: d
     import io
 
     blob = {"format": FORMAT, "version": VERSION, "window": model.window, "n_features": model.n_features,
-            "hidden": list(model.hidden), "state_dict": model.state_dict(), "processing": asdict(ds.config),
+            "hidden": list(model.hidden), "inputs": model.inputs, "gate": model.gate,
+            "state_dict": model.state_dict(), "processing": asdict(ds.config),
             "scaler": ds.scaler.to_dict(), "info": dict(info or {})}
     buf = io.BytesIO()
     torch.save(blob, buf)
@@ -164,9 +281,10 @@ def load_predictor(path) -> Predictor:
     kind = blob.get("format") if isinstance(blob, dict) else type(blob).__name__
     if kind != FORMAT:
         raise ValueError(f"{path}: not a cat-motion predictor file (format {kind!r})")
-    if blob.get("version") != VERSION:
-        raise ValueError(f"{path}: predictor file version {blob.get('version')!r}, this code reads {VERSION}")
-    model = CatMotionPredictor(blob["window"], blob["n_features"], blob["hidden"])
+    if blob.get("version") not in (1, VERSION):
+        raise ValueError(f"{path}: predictor file version {blob.get('version')!r}, this code reads 1 to {VERSION}")
+    model = CatMotionPredictor(blob["window"], blob["n_features"], blob["hidden"],
+                               inputs=blob.get("inputs", "absolute"), gate=blob.get("gate", False))
     model.load_state_dict(blob["state_dict"])
     model.eval()
     cfg = ProcessingConfig(**blob["processing"])
