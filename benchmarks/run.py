@@ -108,6 +108,23 @@ def _algo_help(name: str) -> list:
     return lines
 
 
+def _population_lines() -> list:
+    """The cats of the days tasks (catmouse.behaviours.population: its docstring has every axis,
+    range and source)."""
+    from catmouse.behaviours.population import POPULATION_V0 as pop
+    lines = _wrap(f"the cat population {pop.version} of the *_days tasks (train on the train cats, scored "
+                  "on the held-out ones; every axis, its range and source: "
+                  "catmouse/behaviours/population.py):", "")
+    lines.append(f"  {'name':6s} {'set':8s} {'walk':>5s} {'sprint':>6s} {'react':>6s} {'init':>5s} "
+                 f"{'noise':>6s} {'erratic':>7s} {'hab rate':>8s} {'rest':>5s}")
+    for c in pop.cats:
+        p = c.params
+        lines.append(f"  {c.name:6s} {c.set:8s} {p.walk_speed:5.3f} {p.sprint_speed:6.2f} "
+                     f"{p.reaction_time:6.3f} {p.initial_interest:5.3f} {p.perception_noise:6.3f} "
+                     f"{p.erratic:7.3f} {c.habituation[0]:8.4f} {c.habituation[2]:5.3f}")
+    return lines
+
+
 def _epilog(algos=()) -> str:
     """The help after the options: with `algos` (``--algo NAME --help``) their sections, else
     the algorithms, the tasks and the default budgets (this imports every learner)."""
@@ -124,6 +141,7 @@ def _epilog(algos=()) -> str:
     for n, t in TASKS.items():
         lines.append(f"  {n:24s} learners {', '.join(t.learners)}")
         lines += _wrap(t.description, f"  {'':24s} ")
+    lines += [""] + _population_lines()
     lines += [""] + _wrap("default --steps (env steps of training) of each task and algorithm, the budget a run "
                           "gets without --steps (-: the algorithm cannot run the task):", "")
     lines += _budget_table(classes)

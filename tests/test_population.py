@@ -427,3 +427,12 @@ def test_the_gymnasium_view_of_a_days_task_plays_sessions():
         seen.append((cat.day, cat.session))
     assert isinstance(cat, PopulationCat) and cat.names == POPULATION_V0.train
     assert seen == [(0, 0), (0, 1), (0, 2)]
+
+
+def test_the_runner_help_shows_the_population_table():
+    from benchmarks import run
+    text = "\n".join(run._population_lines())  # run._epilog() adds these lines (it loads every learner: slow)
+    assert "catmouse/behaviours/population.py" in text
+    for cat in POPULATION_V0.cats:
+        row = next(line for line in text.splitlines() if line.split()[:2] == [cat.name, cat.set])
+        assert float(row.split()[2]) == pytest.approx(cat.params.walk_speed, abs=5e-4)
