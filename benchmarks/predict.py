@@ -5,22 +5,32 @@ and compare with two guesses, the last position and constant velocity, on sessio
 in training. The steps:
 
 1. **Sessions.** ``--sessions DIR``: every session log in DIR (the simulator's, the turret's,
-   PlayMeow's imports). By default the task's scripted cat (``playmeow_dot-v1``: the stalking
-   cat) is recorded against every scripted toy, ``--per-toy`` seeds each (seeds 0, 1, …), into a
-   temporary folder that is removed afterwards.
-2. **Splits by session** (``catmouse.data``): 20 % held out, 5-fold cross-validation on the rest.
-3. **Training**, one model per fold (``catmouse.learning.predictor``: PlayMeow's network and settings, early
-   stopping on the fold's validation sessions; features: the cat's and the dot's x, y, vx, vy,
-   ax, ay, scaled on the fold's training sessions).
-4. **Measure** on the held-out sessions: the error in metres 1 s ahead of each fold's model and of
-   the two guesses; each figure is the mean over held-out sessions of the session's mean error,
-   with a 95 % Student-t interval across sessions.
+   PlayMeow's imports). Else recorded against every scripted toy, ``--per-toy`` seeds each, into a
+   temporary folder that is removed afterwards: with ``--cats task`` (the default) the task's
+   scripted cat (``playmeow_dot-v1``: the stalking cat, seeds 0, 1, ...); with ``--cats population``
+   each train cat of the population (:mod:`catmouse.behaviours.population`, seeds 0, 1, ...) and
+   each held-out cat (``--holdout-per-toy`` seeds from 10000), one fresh day per session. The
+   sidecar names the ``cat`` and the ``toy_policy``.
+2. **Splits by session** (``catmouse.data``): ``--cats task``: 20 % held out at random;
+   ``--cats population``: the held-out cats' sessions held out (a cat never seen in training).
+   Then ``--folds``-fold cross-validation by session on the rest.
+3. **Training**, one model per fold (``catmouse.learning.predictor``: PlayMeow's network and
+   settings, early stopping on the fold's validation sessions; features: the cat's and the dot's
+   x, y, vx, vy, ax, ay, scaled on the fold's training sessions; ``--inputs``, ``--loss``,
+   ``--gate-m``, ``--weigh``: the options for still cats, PlayMeow's by default).
+4. **Measure** on the held-out sessions, with the fold model of the best validation loss: each
+   session's mean error in metres 1 s ahead of the model and of the two guesses; the mean over
+   sessions with a 95 % Student-t interval; and the **paired comparison** (:func:`paired_table`):
+   per session the model's error minus a guess's, the mean of those differences with a 95 %
+   paired bootstrap interval over sessions (:func:`benchmarks.stats.bootstrap_diff`, seeded by
+   ``--seed``), overall, by kind of session (``still``: the still toy; ``moving``: the others) and
+   by cat. The verdict is ``beats`` only where the interval lies below 0.
 
-Writes into ``--out`` (default ``runs/predictor``; ``results/predictor`` with ``--reference``):
-``metrics.json`` (the figures, the command, the sessions), ``predictor.pt`` (the fold model with
-the best validation loss: ``catmouse.learning.predictor.load_predictor``, ``PredictedCat(model=...)``) and
-``predictor.png`` (errors and learning curves).
-"""
+Writes into ``--out`` (default ``runs/predictor``; inside ``results/`` only with ``--reference``):
+``metrics.json`` (the figures, the paired table, one row per held-out session, the command, the
+sessions), ``NOTES.md`` (the table in words, from those numbers), ``predictor.pt`` (that model:
+``catmouse.learning.predictor.load_predictor``, ``PredictedCat(model=...)``) and ``predictor.png``
+(the paired differences and the learning curves)."""
 
 from __future__ import annotations
 
@@ -60,10 +70,10 @@ def record_sessions(task_name: str, toys, per_toy: int, folder: Path, cats=None,
         for toy in toys:
             for seed in range(first_seed, first_seed + per_toy):
                 cat = make(env.config, cat_agent)
-                stem = f"{toy}_seed{seed}" if len(cats) == 1 and name == cat_name else f"{name}_{toy}_seed{seed}"
-                path = folder / stem
-                record_session(env, {cat_agent: cat, "mouse_0": SCRIPTED_TOYS[toy](env.config)}, path, seed=seed,
-                               meta={"demonstrator": f"expert:{toy}", "task": task_name, "cat": name,
+                own = len(cats) == 1 and name == cat_name  # the task's cat: the names of before
+                path = folder / (f"{toy}_seed{seed}" if own else f"{name}_{toy}_seed{seed}")
+                record_session(env, {cat_agent: cat, "mouse_0": SCRIPTED_TOYS[toy](env.config)}, path,
+                               seed=seed, meta={"demonstrator": f"expert:{toy}", "task": task_name, "cat": name,
                                      "toy_policy": toy})
                 logs.append(read_session(path))
     return logs
@@ -172,7 +182,8 @@ def plot(path: Path, paired: dict, histories: list) -> None:
     for k, (guess, colour) in enumerate(zip(GUESSES, ["#d95f02", "#7570b3"])):
         rows = [paired[guess][g] for g in names]
         y = np.arange(len(names)) + (k - 0.5) * 0.3
-        err = np.array([[r["diff_m"] - r["ci95"][0] for r in rows], [r["ci95"][1] - r["diff_m"] for r in rows]])
+        err = np.array([[r["diff_m"] - r["ci95"][0] for r in rows],
+                        [r["ci95"][1] - r["diff_m"] for r in rows]])
         a.errorbar([r["diff_m"] for r in rows], y, xerr=err, fmt="o", capsize=4, color=colour,
                    label=f"predictor − {guess.replace('_', ' ')}")
     a.axvline(0, color="k", lw=0.8)
@@ -203,7 +214,8 @@ def notes_text(m: dict) -> str:
              f"- **Sessions**: {m['sessions']} ({len(m['train_sessions'])} to train on, "
              f"{len(m['holdout_sessions'])} held out); cats to train on: {', '.join(m['cats']['train'])}; "
              f"held-out cats: {', '.join(m['cats']['holdout'])}; toys: {', '.join(m['toys'])}.",
-             f"- **Model**: inputs `{t['inputs']}`, loss `{t['loss']}`, every {t['weigh']} weighed alike, gate {t['gate_m']:g} m, hidden {t['hidden']}, "
+             f"- **Model**: inputs `{t['inputs']}`, loss `{t['loss']}`, every {t['weigh']} weighed alike, "
+             f"gate {t['gate_m']:g} m, hidden {t['hidden']}, "
              f"{len(m['folds'])} folds by session, fold {m['best_fold']}'s model (the best validation loss) "
              "is `predictor.pt`.",
              f"- **Measure**: per held-out session, the mean error (m) {m['horizon_s']:g} s ahead of the "
@@ -276,36 +288,42 @@ def main(argv=None) -> int:
     ap.add_argument("--sessions", type=Path, help="session logs to learn from (default: record the task's cat)")
     ap.add_argument("--task", default="playmeow_dot-v1", help="task whose scripted cat is recorded")
     ap.add_argument("--cats", choices=("task", "population"), default="task",
-                    help="task: the task's scripted cat, sessions held out at random (--holdout); population: "
-                    "the population's train cats to train on, its held-out cats held out")
+                    help="task: the task's scripted cat, sessions held out at random (--holdout); "
+                    "population: the population's train cats to train on, its held-out cats held out")
     ap.add_argument("--toys", nargs="+", default=sorted(SCRIPTED_TOYS), choices=sorted(SCRIPTED_TOYS),
                     help="the scripted toys the cat is recorded against")
-    ap.add_argument("--per-toy", type=int, default=16, help="sessions recorded per cat and toy (seeds 0, 1, ...)")
+    ap.add_argument("--per-toy", type=int, default=16,
+                    help="sessions recorded per cat and toy (seeds 0, 1, ...)")
     ap.add_argument("--holdout-per-toy", type=int, default=4,
-                    help=f"with --cats population: sessions per held-out cat and toy (seeds {HOLDOUT_SEED}, ...)")
+                    help=f"with --cats population: sessions per held-out cat and toy "
+                    f"(seeds {HOLDOUT_SEED}, ...)")
     ap.add_argument("--folds", type=int, default=5, help="cross-validation folds")
-    ap.add_argument("--holdout", type=float, default=0.2, help="with --cats task: fraction of sessions held out")
+    ap.add_argument("--holdout", type=float, default=0.2,
+                    help="with --cats task: fraction of sessions held out")
     ap.add_argument("--inputs", choices=INPUTS, default="absolute",
                     help="what the network sees: the scaled window (absolute, PlayMeow's) or positions as "
                     "offsets from the cat's last one (relative)")
     ap.add_argument("--loss", choices=LOSSES, default="mse",
-                    help="what training minimises: scaled squared error (mse, PlayMeow's) or metres (distance)")
+                    help="what training minimises: scaled squared error (mse, PlayMeow's) or metres "
+                    "(distance)")
     ap.add_argument("--gate-m", type=float, default=0.0,
-                    help="0: no gate; else the network also learns whether the cat stays within this many metres "
-                    "of its last position, and predicts exactly the last position where it says so")
+                    help="0: no gate; else the network also learns whether the cat stays within this many "
+                    "metres of its last position, and predicts exactly the last position where it says so")
     ap.add_argument("--weigh", choices=("window", "session"), default="window",
                     help="the training loss weighs every window alike (window, PlayMeow's) or every session "
-                    "alike (session: a short session, such as a cat that walks away from a still toy, counts as "
-                    "much as a long one, as in the per-session comparison)")
+                    "alike (session: a short session, such as a cat that walks away from a still toy, "
+                    "counts as much as a long one, as in the per-session comparison)")
     ap.add_argument("--max-epochs", type=int, default=200, help="epochs at most per fold (early stopping)")
-    ap.add_argument("--seed", type=int, default=0, help="seed of the splits, of training and of the bootstrap")
+    ap.add_argument("--seed", type=int, default=0,
+                    help="seed of the splits, of training and of the bootstrap")
     ap.add_argument("--out", type=Path, help="output folder (default runs/predictor)")
-    ap.add_argument("--reference", action="store_true", help="allow --out inside results/ (results/predictor_v1)")
+    ap.add_argument("--reference", action="store_true",
+                    help="allow --out inside results/ (results/predictor_v1)")
     args = ap.parse_args(argv)
     if (args.per_toy < 1 or args.holdout_per_toy < 1 or args.folds < 2 or not 0 < args.holdout < 1
             or args.max_epochs < 1):
-        ap.error("--per-toy >= 1, --holdout-per-toy >= 1, --folds >= 2, 0 < --holdout < 1 and --max-epochs >= 1 "
-                 "are needed")
+        ap.error("--per-toy >= 1, --holdout-per-toy >= 1, --folds >= 2, 0 < --holdout < 1 and "
+                 "--max-epochs >= 1 are needed")
     out = args.out or SCRATCH / "predictor"
     try:
         check_output(out, args.reference)
@@ -327,8 +345,8 @@ def main(argv=None) -> int:
     infos = [session_info(log, i) for i, log in enumerate(logs)]
     train_ids, hold_ids = split_sessions(args, logs, infos)
     if len(train_ids) < args.folds or not hold_ids:
-        print(f"error: {len(train_ids)} training sessions for {args.folds} folds and {len(hold_ids)} held out",
-              file=sys.stderr)
+        print(f"error: {len(train_ids)} training sessions for {args.folds} folds and {len(hold_ids)} "
+              "held out", file=sys.stderr)
         return 2
     folds, histories, best = [], [], None
     try:
@@ -365,7 +383,8 @@ def main(argv=None) -> int:
     save_predictor(Path(out) / "predictor.pt", model, ds, info)
     metrics = {
         "command": info["command"], "provenance": made_by, "horizon_s": cfg.horizon / cfg.rate_hz,
-        "processing": asdict(cfg), "training": {**asdict(training), "hidden": list(training.hidden), "weigh": args.weigh},
+        "processing": asdict(cfg), "training": {**asdict(training), "hidden": list(training.hidden),
+                                                "weigh": args.weigh},
         "sessions": len(logs), "toys": list(args.toys),
         "cats": {"train": list(dict.fromkeys(infos[i]["cat"] for i in train_ids)),
                  "holdout": list(dict.fromkeys(infos[i]["cat"] for i in hold_ids))},

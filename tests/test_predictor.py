@@ -10,7 +10,7 @@ import torch
 from benchmarks import predict
 from catmouse.behaviours import ScriptedDriver, StillToy
 from catmouse.behaviours.predicted import PredictedCat
-from catmouse.data import ProcessingConfig, SessionLog, build_dataset
+from catmouse.data import ProcessingConfig, Scaler, SessionLog, build_dataset
 from catmouse.env import parallel_env
 from catmouse.learning.predictor import (CatMotionPredictor, PredictorTraining, errors_m, guesses, load_predictor,
                                 save_predictor, train_predictor)
@@ -219,7 +219,7 @@ def test_relative_inputs_see_the_same_window_wherever_the_cat_is(trained):
         PredictorTraining(loss="l1")
 
 
-def test_a_gated_relative_predictor_keeps_a_still_cat_exactly_where_it_is():
+def test_a_gated_relative_predictor_keeps_a_still_cat_exactly_where_it_is(tmp_path):
     logs = [circling(k, 20.0) for k in range(4)] + [still(k, 20.0) for k in range(6)]
     ds = build_dataset(logs, train=[0, 1, 2, 4, 5, 6, 7], val=[3, 8], holdout=[9], config=CFG)
     model, _ = train_predictor(ds, PredictorTraining(hidden=(16, 16), max_epochs=20, patience=5, seed=3,
@@ -234,7 +234,15 @@ def test_a_gated_relative_predictor_keeps_a_still_cat_exactly_where_it_is():
     assert errors_m(pred, y).max() < 1e-5
     Xc, yc = predict.session_windows(logs, [3], CFG)[0]  # a circling cat: the gate lets it move
     with torch.no_grad():
-        assert (model.heads(torch.as_tensor(ds.scaler.transform(Xc), dtype=torch.float32))[1] <= 0).float().mean() > 0.9
+        zc = torch.as_tensor(ds.scaler.transform(Xc), dtype=torch.float32)
+        assert (model.heads(zc)[1] <= 0).float().mean() > 0.9
+    save_predictor(tmp_path / "g.pt", model, ds)
+    loaded = load_predictor(tmp_path / "g.pt")  # the gate and the offsets' scale travel in the file
+    assert loaded.model.gate and loaded.model.inputs == "relative"
+    with torch.no_grad():
+        circling_pred = ds.scaler.inverse_transform(model(zc).double().numpy(), ds.target_names)
+    np.testing.assert_allclose(loaded.predict_m(np.concatenate([X, Xc])), np.concatenate([pred, circling_pred]),
+                               atol=1e-5)
 
 
 def test_a_version_1_predictor_file_still_loads():
@@ -285,7 +293,8 @@ def test_the_benchmark_by_cat_writes_the_paired_table_and_is_deterministic(tmp_p
     assert predict.main([*argv, "--out", str(tmp_path / "a")]) == 0
     m = json.loads((tmp_path / "a" / "metrics.json").read_text())
     assert m["cats"] == {"train": ["slow", "quick"], "holdout": ["calm"]} and m["sessions"] == 12
-    assert m["holdout_sessions"] == [f"calm_{t}_seed{s}.csv" for t in ("circle", "still") for s in (10000, 10001)]
+    assert m["holdout_sessions"] == [f"calm_{t}_seed{s}.csv" for t in ("circle", "still")
+                                     for s in (10000, 10001)]
     assert m["training"]["inputs"] == "relative" and m["training"]["loss"] == "distance"
     assert [r["kind"] for r in m["per_session"]] == ["moving", "moving", "still", "still"]
     lp = m["paired"]["last_position"]
@@ -303,3 +312,21 @@ def test_the_benchmark_by_cat_writes_the_paired_table_and_is_deterministic(tmp_p
         assert again[key] == m[key]
     a, b = (torch.load(tmp_path / d / "predictor.pt", weights_only=True)["state_dict"] for d in "ab")
     assert all(torch.equal(a[k], b[k]) for k in a)
+
+
+def test_the_benchmark_names_a_bad_training_option_before_recording(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        predict.main(["--gate-m", "2", "--out", str(tmp_path / "o")])
+    assert "PredictorTraining.gate_m=2.0: must be a number of metres in [0, 1)" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
+    with pytest.raises(ValueError, match=r"weights must be \(3,\) and \(2,\) positive numbers"):
+        train_predictor(SimpleDataset(), weights=(np.ones(3), np.zeros(2)))
+
+
+class SimpleDataset:
+    """Just what train_predictor reads before it checks its weights."""
+    train = (torch.zeros(3, CFG.window, 12), torch.zeros(3, 2))
+    val = (torch.zeros(2, CFG.window, 12), torch.zeros(2, 2))
+    feature_names = CFG.feature_names
+    target_names = CFG.feature_names[:2]
+    scaler = Scaler(CFG.feature_names).fit(np.stack([np.zeros(12), np.ones(12)]))

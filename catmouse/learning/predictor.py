@@ -8,6 +8,13 @@ window's last step, in the same scaled units. The network is PlayMeow's (hidden 
 position: ``output = last position + net(window)`` (so it starts from the last-position guess
 and learns the motion).
 
+Options for cats that sit still (issue 24; the defaults are PlayMeow's, as above, and the model of
+``results/predictor``), in :class:`PredictorTraining`: ``inputs="relative"`` (the network sees the
+positions as offsets from the cat's last one, so a sitting cat looks the same wherever it sits),
+``loss="distance"`` (metres, the measure itself), ``gate_m`` (a hurdle gate: a third output trained
+to say "the cat stays within ``gate_m`` m"; where it says so the prediction is the last position
+itself) and per-window ``weights`` in :func:`train_predictor` (e.g. every session alike).
+
 Two guesses to beat, computed from the same windows (:func:`guesses`): the **last position**
 (the cat stays where it is) and **constant velocity** (it keeps the velocity of the last step,
 ``p + v * horizon / rate``).
@@ -85,8 +92,9 @@ class PredictorTraining(EarlyStopping):
             raise ValueError(f"PredictorTraining.inputs={self.inputs!r}: must be one of {INPUTS}")
         if self.loss not in LOSSES:
             raise ValueError(f"PredictorTraining.loss={self.loss!r}: must be one of {LOSSES}")
-        if isinstance(self.gate_m, bool) or not isinstance(self.gate_m, (int, float)) or not 0 <= self.gate_m < 1:
-            raise ValueError(f"PredictorTraining.gate_m={self.gate_m!r}: must be a number of metres in [0, 1)")
+        g = self.gate_m
+        if isinstance(g, bool) or not isinstance(g, (int, float)) or not 0 <= g < 1:
+            raise ValueError(f"PredictorTraining.gate_m={g!r}: must be a number of metres in [0, 1)")
 
 
 class CatMotionPredictor(nn.Module):
@@ -111,9 +119,11 @@ class CatMotionPredictor(nn.Module):
         if inputs == "relative":
             # centre and half-range of the positions' columns (cat x, y, then toy x, y if any), to metres
             n_pos = 4 if self.n_features >= 8 else 2
-            xy = torch.zeros(2, n_pos) if scaler_xy is None else torch.as_tensor(scaler_xy, dtype=torch.float32)
+            xy = (torch.zeros(2, n_pos) if scaler_xy is None
+                  else torch.as_tensor(scaler_xy, dtype=torch.float32))
             if xy.shape != (2, n_pos):
-                raise ValueError(f"CatMotionPredictor: scaler_xy of shape {tuple(xy.shape)}, expected (2, {n_pos})")
+                raise ValueError(f"CatMotionPredictor: scaler_xy of shape {tuple(xy.shape)}, "
+                                 f"expected (2, {n_pos})")
             self.register_buffer("xy_centre", xy[0].clone())
             self.register_buffer("xy_half", xy[1].clone())
         g = torch.Generator().manual_seed(int(seed))
@@ -192,7 +202,8 @@ def train_predictor(ds: WindowedDataset, training: PredictorTraining | None = No
     Xv, yv = ds.val
     if len(X) == 0 or len(Xv) == 0:
         raise ValueError(f"train_predictor: {len(X)} training and {len(Xv)} validation windows; both need some")
-    model = CatMotionPredictor(X.shape[1], X.shape[2], tr.hidden, tr.seed, tr.inputs, _scaler_xy(ds), tr.gate_m > 0)
+    model = CatMotionPredictor(X.shape[1], X.shape[2], tr.hidden, tr.seed, tr.inputs, _scaler_xy(ds),
+                               gate=tr.gate_m > 0)
     if tr.loss == "mse" and weights is None and not model.gate:  # PlayMeow's
         history = train_early_stopping(model, lambda m, xb, yb: ((m(xb) - yb) ** 2).mean(), X, y,
                                        lambda m: _loss(m, Xv, yv), tr, tr.seed + 1, "train_predictor", log)
@@ -206,13 +217,14 @@ def train_predictor(ds: WindowedDataset, training: PredictorTraining | None = No
 
     w, wv = (torch.ones(len(X)), torch.ones(len(Xv))) if weights is None else (
         torch.as_tensor(np.asarray(a, dtype=np.float64), dtype=torch.float32) for a in weights)
-    if w.shape != (len(X),) or wv.shape != (len(Xv),) or not (torch.isfinite(w).all() and torch.isfinite(wv).all()
-                                                            and (w > 0).all() and (wv > 0).all()):
-        raise ValueError(f"train_predictor: weights must be ({len(X)},) and ({len(Xv)},) positive numbers, got "
-                         f"{tuple(w.shape)} and {tuple(wv.shape)}")
+    good = [a.shape == (n,) and bool(torch.isfinite(a).all() and (a > 0).all())
+            for a, n in ((w, len(X)), (wv, len(Xv)))]
+    if not all(good):
+        raise ValueError(f"train_predictor: weights must be ({len(X)},) and ({len(Xv)},) positive numbers, "
+                         f"got {tuple(w.shape)} and {tuple(wv.shape)}")
     w = w / w.mean()
     stays = (torch.hypot(*((y - X[:, -1, :2]) * half).T) < tr.gate_m).float()  # all 0 without a gate
-    yw = torch.stack([y[:, 0], y[:, 1], w, stays], dim=1)  # each window's weight and label ride with its target
+    yw = torch.stack([y[:, 0], y[:, 1], w, stays], dim=1)  # each window's weight and label ride with it
 
     def step_loss(m, xb, yb):
         target, wb, label = yb[:, :2], yb[:, 2], yb[:, 3]
@@ -282,7 +294,8 @@ def load_predictor(path) -> Predictor:
     if kind != FORMAT:
         raise ValueError(f"{path}: not a cat-motion predictor file (format {kind!r})")
     if blob.get("version") not in (1, VERSION):
-        raise ValueError(f"{path}: predictor file version {blob.get('version')!r}, this code reads 1 to {VERSION}")
+        raise ValueError(f"{path}: predictor file version {blob.get('version')!r}, "
+                         f"this code reads 1 to {VERSION}")
     model = CatMotionPredictor(blob["window"], blob["n_features"], blob["hidden"],
                                inputs=blob.get("inputs", "absolute"), gate=blob.get("gate", False))
     model.load_state_dict(blob["state_dict"])
