@@ -258,7 +258,13 @@ class TiledWorlds:
         space.add(*[shape for (ox, oy), r in zip(self.origins.tolist(), self.tile_room.tolist())
                     for shape in _room(space, width, height, layouts[r], ox, oy)])
         n_agents = len(radii)
-        self.tile = self.tiles_of(np.arange(n_worlds), np.zeros(n_worlds, dtype=np.int64))
+        worlds = np.arange(n_worlds)
+        # The bodies are built in tiles of their own where there are enough (tile_per_world): pymunk's
+        # tree of moving shapes never rebalances, and one built from N boxes at one place stays deep
+        # (at N = 4096 worlds of 4096 rooms a tick cost about 12 times as much). They are placed in
+        # their episodes' tiles before the first tick.
+        rooms = worlds % len(layouts) if tile_per_world else np.zeros(n_worlds, dtype=np.int64)
+        self.tile = self.tiles_of(worlds, rooms)
         """(N,) the tile each world's bodies are in."""
         cat_filter, toy_filter = _filters(toy_passes_furniture, cats_collide)
         self.bodies = []
