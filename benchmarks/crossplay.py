@@ -221,12 +221,26 @@ def _cross_markdown(doc: dict) -> str:
     return "\n".join(lines)
 
 
-def run_crossplay(task: Task, algos, root: Path, out: Path, episodes: int, command) -> dict:
+def run_crossplay(task: Task, algos, root: Path, out: Path, episodes: int, command,
+                  resume: bool = False) -> dict:
+    """The cross-play table of `algos` into `out`; with `resume`, the algorithms that `out` holds
+    already (same task and episodes) are kept, not played again, and the others added."""
     from benchmarks.experiment.spec import provenance
     doc = {"task": task.name, "episodes_per_seed": episodes, "metrics": list(METRICS), "algorithms": {},
            "provenance": provenance(command)}
     arrays = {}
+    if resume and (out / "crossplay.json").exists():
+        old = json.loads((out / "crossplay.json").read_text())
+        if (old["task"], old["episodes_per_seed"]) != (task.name, episodes):
+            raise ValueError(f"--resume: {out / 'crossplay.json'} is of {old['task']} with --episodes "
+                             f"{old['episodes_per_seed']}, not {task.name} with {episodes}")
+        with np.load(out / "crossplay_episodes.npz") as z:
+            arrays = {a: z[a] for a in old["algorithms"]}
+        doc = dict(old, resumed=old.get("resumed", []) + [provenance(command)])
     for algo in algos:
+        if algo in doc["algorithms"]:
+            print(f"{algo}: kept from {out / 'crossplay.json'}", flush=True)
+            continue
         run_dirs = finished_runs(root, algo)
         if len(run_dirs) < 2:
             raise ValueError(f"--algos {algo}: {root / algo} holds {len(run_dirs)} finished runs; "
@@ -235,8 +249,9 @@ def run_crossplay(task: Task, algos, root: Path, out: Path, episodes: int, comma
         doc["episodes_per_pair"] = len(res["env_seeds"])
         doc["env_seeds"] = res["env_seeds"]
         doc["algorithms"][algo] = {
-            "seeds": res["seeds"], "runs": {s: p.as_posix() for s, p in run_dirs.items()},
+            "seeds": res["seeds"], "runs": {str(s): p.as_posix() for s, p in run_dirs.items()},
             "metrics": summarize(res), "seconds": round(res["seconds"], 1),
+            "git_commit": (doc.get("resumed") or [doc["provenance"]])[-1]["git_commit"],
             "diagonal_differences": {str(s): d[:5] for s, d in res["diagonal"].items()}}
         arrays[algo] = res["figures"]
         print(f"{algo}: {len(run_dirs)}x{len(run_dirs)} pairs in {res['seconds']:.0f} s", flush=True)
@@ -428,8 +443,8 @@ def _exploit_markdown(doc: dict) -> str:
 
 
 def _command_line(doc) -> str:
-    prov = doc["provenance"]
-    return f"Command: `{' '.join(prov['command'])}` at `{prov['git_commit']}`."
+    return "; ".join(f"Command: `{' '.join(p['command'])}` at `{p['git_commit']}`"
+                     for p in [doc["provenance"], *doc.get("resumed", [])]) + "."
 
 
 def _f(v) -> str:
@@ -465,7 +480,8 @@ def main(argv=None) -> int:
                     help="exploit: the cats to exploit")
     ap.add_argument("--steps", type=int, default=200_000, help="exploit: PPO's env steps against each cat")
     ap.add_argument("--resume", action="store_true",
-                    help="exploit: continue unfinished runs, skip finished ones")
+                    help="exploit: continue unfinished runs, skip finished ones; cross-play: keep the "
+                    "algorithms the output holds, add the others")
     ap.add_argument("--summary-only", action="store_true", help="exploit: only summarise the finished runs")
     ap.add_argument("--reference", action="store_true", help="allow --out inside results/")
     args = ap.parse_args(argv)
@@ -491,7 +507,7 @@ def main(argv=None) -> int:
             run_algorithm_table(task, args.algos, root, out, episodes, command)
             return 0
         if not args.exploit:
-            run_crossplay(task, args.algos, root, out, episodes, command)
+            run_crossplay(task, args.algos, root, out, episodes, command, resume=args.resume)
             return 0
         if not args.summary_only:  # cat seed by cat seed: a stopped session leaves every algorithm some cats
             for j in args.cat_seeds:

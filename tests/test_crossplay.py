@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from benchmarks.crossplay import (METRICS, FrozenAgent, algorithm_table, crossplay, exploit_run,
-                                  frozen_cat_task, main, summarize)
+                                  frozen_cat_task, main, run_crossplay, summarize)
 from benchmarks.tasks import eval_env_seeds, get_task
 from catmouse.behaviours import SCRIPTED_CATS
 from catmouse.behaviours.batched import BATCHED_CATS
@@ -51,6 +51,29 @@ def test_crossplay_shape_and_diagonal_is_each_runs_own_evaluation():
     assert s["duration_s"]["diagonal_mean"] == pytest.approx((pairs[0, 0] + pairs[1, 1]) / 2)
     assert s["duration_s"]["off_diagonal_mean"] == pytest.approx((pairs[0, 1] + pairs[1, 0]) / 2)
     assert s["duration_s"]["difference"]["method"] == "welch"
+
+
+def test_crossplay_files_and_resume_keep_the_algorithms_done(tmp_path):
+    root = tmp_path / "runs"
+    for algo in ("qlearning", "mc_control"):
+        for s in (0, 1):
+            (root / algo).mkdir(parents=True, exist_ok=True)
+            (root / algo / f"seed_{s}").symlink_to(RUNS / algo / f"seed_{s}")
+    out = tmp_path / "out"
+    first = run_crossplay(BASE, ["qlearning"], root, out, 1, ["first"])
+    assert list(first["algorithms"]) == ["qlearning"] and first["episodes_per_pair"] == 2
+    with np.load(out / "crossplay_episodes.npz") as z:
+        q = z["qlearning"]
+    doc = run_crossplay(BASE, ["qlearning", "mc_control"], root, out, 1, ["second"], resume=True)
+    assert list(doc["algorithms"]) == ["qlearning", "mc_control"]
+    assert doc["algorithms"]["qlearning"] == first["algorithms"]["qlearning"]
+    assert [p["command"] for p in [doc["provenance"], *doc["resumed"]]] == [["first"], ["second"]]
+    with np.load(out / "crossplay_episodes.npz") as z:
+        assert np.array_equal(z["qlearning"], q) and z["mc_control"].shape == (2, 2, 2, len(METRICS))
+    assert json.loads((out / "crossplay.json").read_text()) == doc
+    assert "## mc_control" in (out / "crossplay.md").read_text()
+    with pytest.raises(ValueError, match="--episodes 1, not cat_and_mouse-v0 with 2"):
+        run_crossplay(BASE, ["qlearning"], root, out, 2, ["third"], resume=True)
 
 
 def test_algorithm_table_pairs_seed_with_seed_and_its_diagonal_is_the_own_runs():
