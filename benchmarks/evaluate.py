@@ -24,14 +24,15 @@ listed, not compared. Each folder is one of:
 * ``identical``: every compared value is equal;
 * ``within tolerance``: some floats differ, none by more than the tolerance. That is float noise:
   the policy's float32 network gives the last bit differently on another CPU (another BLAS or
-  libm kernel, another SIMD width), and summed over an episode's steps that stays below
-  ``RTOL`` (seen: up to 1.2e-6 on 100 s paths); an episode whose events change (a bump, a catch,
-  one step more) moves its figures by 1e-4 or more;
-* ``another path``: float noise, and some episodes that went another way (an integer, a string
-  or a float beyond the tolerance differs; each is named with its env seed and the first
-  such key). A chaotic episode amplifies the noise into another story; the policy and the code
-  are the ones recorded. The metrics are then compared with those of the recorded rows instead
-  (a metric that does not follow from its rows is a difference);
+  libm kernel, another SIMD width), and over most episodes that stays below ``RTOL`` (seen on
+  PlayMeow dots checked off their CPU: 1e-7 to 1.2e-6 on 100 s paths);
+* ``another path``: float noise, and some episodes that went another way: an event differs (an
+  integer or a string: a bump, a catch, one step more), or, with the same events, a float drifted
+  beyond the tolerance (seen: a 100 s path of 128 m, 8.5e-5). Each is named with its env seed and
+  the first event that differs, else the first float with its relative difference. A chaotic
+  episode amplifies the noise into another story; the policy and the code are the ones recorded.
+  The metrics are then compared with those of the recorded rows instead (a metric that does not
+  follow from its rows is a difference);
 * ``differs``: the run does not reproduce: other env seeds, other episodes, a missing key, a
   metric beyond the tolerance with every row within it, or episodes on another path with no float
   noise anywhere (bits equal elsewhere: something in the code changed, not the last bit).
@@ -207,8 +208,8 @@ def _check_same_spaces(trained: dict, task) -> None:
 # --------------------------------------------------------------------------- the check
 RTOL = 1e-5
 """The relative tolerance of a float (of the larger of the two; of a metric's largest of mean
-and interval bounds). Float noise from another CPU's kernels stays below it (the module's
-docstring says why); an episode whose events change moves its figures by 1e-4 or more."""
+and interval bounds). Float noise from another CPU's kernels stays below it over most episodes
+(the module's docstring says what was seen); a larger drift is reported as another path."""
 ATOL = 1e-9
 """The absolute tolerance added to it, for values at 0."""
 IDENTICAL, CLOSE, OTHER_PATH, DIFFERS = "identical", "within tolerance", "another path", "differs"
@@ -252,6 +253,14 @@ def _relative(leaf) -> float:
 def _largest(worst, leaves):
     """The leaf of the largest relative difference among `worst` (or None) and `leaves`."""
     return max([d for d in (worst, *leaves) if d is not None], key=_relative, default=None)
+
+
+def _drift(leaf) -> str:
+    """For a float beyond the tolerance with no event differing: its relative difference."""
+    _, _, a, b = leaf
+    if isinstance(a, float) and _number(b):
+        return f" (relative {_relative(leaf):.1e}; no event differs)"
+    return ""
 
 
 def _leaf_text(leaf) -> str:
@@ -320,7 +329,7 @@ def classify(recorded: dict, now: dict) -> tuple:
     if recorded.get("policy") not in (None, now.get("policy", recorded.get("policy"))):
         differs.append(f"policy: {recorded['policy']!r} there, {now['policy']!r} here")
     path_lines = [f"episode {i} (env seed {seed}){'' if key == 'per_episode' else ' of ' + key}: "
-                  f"{leaf[0].rsplit('.', 1)[-1]} {leaf[2]!r} there, {leaf[3]!r} here"
+                  f"{leaf[0].rsplit('.', 1)[-1]} {leaf[2]!r} there, {leaf[3]!r} here" + _drift(leaf)
                   for key, i, seed, leaf in paths]
     tail = [f"metrics added since, not compared: {', '.join(added)}"] if added else []
     if differs:

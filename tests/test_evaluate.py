@@ -109,6 +109,18 @@ def test_an_episode_on_another_path_is_named_and_exits_3_or_1_with_strict(run, c
     assert main(["--check", "--strict", str(run)]) == 1
 
 
+def test_a_float_drifted_beyond_tolerance_with_the_same_events_is_another_path(run, capsys):
+    def drift(ev):
+        ev["per_episode"][0]["path_m"] *= 1 + 1e-4
+        ev["per_episode"][1]["path_m"] *= 1 + 3e-6  # noise elsewhere
+        ev["metrics"] = summarize_episodes(ev["per_episode"], agents())
+    ev = edit(run, drift)
+    assert main(["--check", str(run)]) == 3
+    out = capsys.readouterr().out
+    assert f"episode 0 (env seed {ev['env_seeds'][0]}): path_m {ev['per_episode'][0]['path_m']!r} there" in out
+    assert "(relative 1.0e-04; no event differs)" in out
+
+
 def test_another_path_without_float_noise_differs(run, capsys):
     edit(run, lambda ev: another_path(ev, noise=False))
     assert main(["--check", str(run)]) == 1
