@@ -25,14 +25,15 @@ listed, not compared. Each folder is one of:
 * ``within tolerance``: some floats differ, none by more than the tolerance. That is float noise:
   the policy's float32 network gives the last bit differently on another CPU (another BLAS or
   libm kernel, another SIMD width), and over most episodes that stays below ``RTOL`` (seen on
-  PlayMeow dots checked off their CPU: 1e-7 to 1.2e-6 on 100 s paths);
+  four PlayMeow dot folders checked off their CPU: a median episode's largest difference 1e-8 to
+  2e-7);
 * ``another path``: float noise, and some episodes that went another way: an event differs (an
   integer or a string: a bump, a catch, one step more), or, with the same events, a float drifted
-  beyond the tolerance (seen: a 100 s path of 128 m, 8.5e-5). Each is named with its env seed and
-  the first event that differs, else the first float with its relative difference. A chaotic
-  episode amplifies the noise into another story; the policy and the code are the ones recorded.
-  The metrics are then compared with those of the recorded rows instead (a metric that does not
-  follow from its rows is a difference);
+  beyond the tolerance (seen: 1 to 3 episodes in 30, by 1.8e-5 to 6e-3). Each is named with its
+  env seed and the first event that differs, else the first float with its relative difference.
+  A chaotic episode amplifies the noise into another story; the policy and the code are the ones
+  recorded. The metrics are then compared with those of the recorded rows instead (a metric that
+  does not follow from its rows is a difference);
 * ``differs``: the run does not reproduce: other env seeds, other episodes, a missing key, a
   metric beyond the tolerance with every row within it, or episodes on another path with no float
   noise anywhere (bits equal elsewhere: something in the code changed, not the last bit).
