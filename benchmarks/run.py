@@ -214,7 +214,8 @@ def parser() -> argparse.ArgumentParser:
                     "evaluation, eval_curve.csv (default: --checkpoint-every's interval; none for scripted and bc; "
                     "0: none)")
     ap.add_argument("--curve-episodes", type=int,
-                    help="held-out episodes at each point of eval_curve.csv (default: 10; 5 for a batched learner)")
+                    help="held-out episodes at each point of eval_curve.csv (default: 10, a batched learner's 5, "
+                    "fewer where a tenth of --steps is less than the points' episodes at the time limit)")
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
     return ap
 

@@ -71,7 +71,8 @@ def test_periodic_evaluation_leaves_training_unchanged(tmp_path, algo):
 
 def test_resumed_curve_continues_as_an_uninterrupted_one(tmp_path):
     full = run_one(RunSpec(out=str(tmp_path / "a"), algo="qlearning", curve_episodes=3, **KW))
-    part = run_one(RunSpec(out=str(tmp_path / "b"), algo="qlearning", curve_episodes=3, **KW), stop=StopAfter(70))
+    part = run_one(RunSpec(out=str(tmp_path / "b"), algo="qlearning", curve_episodes=3, **KW),
+                   stop=StopAfter(70))
     assert part["status"] == "interrupted" and 700 < part["steps"] < 1050
     run_b = _dir(tmp_path / "b")
     assert len(read_curve(run_b / CURVE_FILE)["steps"]) == 2  # its points before the stop
@@ -95,7 +96,7 @@ def test_bad_curve_settings_are_refused(tmp_path):
 TINY_PPO = {"num_envs": 16, "rollout_len": 16, "minibatch_size": 128, "epochs": 2, "hidden": [32, 32]}
 
 
-@pytest.mark.slow  # two PPO runs and their single-env evaluations: about a minute and a half on a busy machine
+@pytest.mark.slow  # two PPO runs and their single-env evaluations: a minute and a half on a busy machine
 def test_periodic_evaluation_leaves_a_batched_learner_unchanged(tmp_path):
     pytest.importorskip("torchrl")
     kw = dict(task="toy_vs_stalker-v0", algo="ppo", seed=0, steps=1536, eval_episodes=1, checkpoint_every=512,
@@ -118,4 +119,12 @@ def test_a_scripted_run_has_no_curve_unless_asked(tmp_path):
     default, asked = (tmp_path / d / "toy_vs_stalker-v0" for d in ("default", "asked"))
     assert not list(default.glob(f"*/seed_0/{CURVE_FILE}"))
     (curve,) = asked.glob(f"*/seed_0/{CURVE_FILE}")
-    assert read_curve(curve)["n"][0] == 10.0  # a one-world learner's default episodes a point
+    # 2 points of 10 episodes up to 1,000 steps would be far over a tenth of 300 steps: 1 a point, as asked
+    assert read_curve(curve)["n"] == [1.0, 1.0]
+
+
+def test_a_budget_too_small_for_a_curve_gets_none_by_default(tmp_path):
+    run_one(RunSpec(out=str(tmp_path), algo="qlearning", **KW))  # 1,500 steps: under 10 points x 1 x 1,000
+    run_dir = _dir(tmp_path)
+    assert not (run_dir / CURVE_FILE).exists()
+    assert json.loads((run_dir / "config.json").read_text())["eval_curve"] is None

@@ -27,8 +27,8 @@ The run folder ``<out>/<task>/<algo>/seed_<n>/`` (``<algo>`` is ``--name`` when 
 ``eval_curve.csv``
     the learning curve from periodic evaluation: every ``--eval-every`` env steps (default: the
     checkpoint interval; none for scripted and bc) the current policy on held-out env seeds of
-    its own (10 episodes a point, a batched learner's 5), as :mod:`~benchmarks.experiment.curve`
-    describes; it does not change training.
+    its own (10 episodes a point, a batched learner's 5, fewer on a small budget), as
+    :mod:`~benchmarks.experiment.curve` describes; it does not change training.
 ``eval.json``
     the final evaluation on held-out env seeds (every metric with its 95 % interval, every
     episode) and the learning curve in 20 step bins. Written last: its presence marks a finished run.

@@ -5,9 +5,11 @@ run) and once at the end, the current policy — saved by the learner to a scrat
 reloaded as the final evaluation reloads it — plays ``episodes`` episodes on the env seeds
 :func:`curve_env_seeds`, disjoint from every training seed and from the final evaluation's
 (``benchmarks.tasks``). By default 10 episodes for a one-world learner and 5 for a batched one,
-whose env steps cost a fraction of a single-env evaluation step: so the evaluations stay within
-about a tenth of a run's time. The algorithms of :data:`STATIC`, whose policy does not learn from
-env steps, have none unless ``eval_every`` asks. One row per point:
+whose env steps cost a fraction of a single-env evaluation step, and never more than keep the
+points' episodes, all run to the time limit, within :data:`CURVE_SHARE` of the budget's env
+steps (a budget too small for one episode a point gets no curve unless ``eval_every`` asks): so
+the evaluations stay within about a tenth of a run's time. The algorithms of :data:`STATIC`,
+whose policy does not learn from env steps, have none unless ``eval_every`` asks. One row per point:
 
 ``steps, episodes``
     env steps and training episodes done when the policy was taken;
@@ -45,9 +47,12 @@ CURVE_SEED_BASE = 3_000_000_000
 """Point episode i of run seed s uses env seed CURVE_SEED_BASE + s * 1000 + i: above every training
 seed (s * 1_000_000 + k, s < 2000) and the final evaluation's (2_000_000_000 + s * 1000 + i)."""
 DEFAULT_EPISODES = 10
-"""Episodes a point of a one-world learner (tabular, DQN-free runs of whole episodes)."""
+"""Episodes a point of a one-world learner (the tabular learners, which train in whole episodes)."""
 DEFAULT_EPISODES_BATCHED = 5
 """Episodes a point of a batched learner (PPO and its family, DQN)."""
+CURVE_SHARE = 0.1
+"""The default episodes a point are capped so that all points' episodes, at the time limit, are
+at most this share of the training budget's env steps."""
 STATIC = {"scripted": "no training", "bc": "learns from demonstrations, not env steps"}
 """The algorithms whose policy does not learn from env steps (the report draws their level, and
 the runner gives them no periodic evaluation unless asked)."""
@@ -110,7 +115,8 @@ class EvalCurve:
         return self.run.dir / CURVE_FILE
 
     def settings(self) -> dict:
-        return {"every": self.every, "episodes": len(self.seeds), "env_seeds": [self.seeds[0], self.seeds[-1]]}
+        return {"every": self.every, "episodes": len(self.seeds),
+                "env_seeds": [self.seeds[0], self.seeds[-1]]}
 
     def resume(self, steps: int, wall0: float) -> None:
         """Keep the rows up to `steps` (the checkpoint resumed), continue after them."""

@@ -14,7 +14,8 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks.evaluate import clean, evaluate
-from benchmarks.experiment.curve import DEFAULT_EPISODES, DEFAULT_EPISODES_BATCHED, STATIC, EvalCurve
+from benchmarks.experiment.curve import (CURVE_SHARE, DEFAULT_EPISODES, DEFAULT_EPISODES_BATCHED, STATIC,
+                                         EvalCurve)
 from benchmarks.experiment.rows import csv_columns, format_rows, parse_rows
 from benchmarks.experiment.session import Session
 from benchmarks.experiment.spec import (CKPT_DIR, DamagedCheckpointWarning, Prepared, RunError, RunSpec, _Damaged,
@@ -225,7 +226,10 @@ class Run:
 
     def make_curve(self) -> EvalCurve | None:
         """The periodic evaluation: a new run's from the spec (``eval_every`` None: the checkpoint
-        interval, none for the algorithms of ``STATIC``; 0: none), a resumed run's as its ``config.json`` recorded it (none for a folder
+        interval, none for the algorithms of ``STATIC``; 0: none; ``curve_episodes`` None: the
+        default episodes a point, at most what keeps every point's episodes, run to the time limit,
+        within ``CURVE_SHARE`` of the budget's env steps, and no curve by default where that is
+        none), a resumed run's as its ``config.json`` recorded it (none for a folder
         made before it existed), its rows up to the checkpoint kept."""
         p, spec = self.p, self.p.spec
         if p.state == "new":
@@ -233,9 +237,19 @@ class Run:
                 every = 0 if spec.algo in STATIC else self.every
             else:
                 every = spec.eval_every
-            batched = batch_frames(p.learner_cls, p.config) is not None
-            episodes = spec.curve_episodes or (DEFAULT_EPISODES_BATCHED if batched else DEFAULT_EPISODES)
-            return EvalCurve(self, every, episodes) if every else None
+            if not every:
+                return None
+            episodes = spec.curve_episodes
+            if episodes is None:  # the default, within a tenth of the budget even if every episode runs full
+                batched = batch_frames(p.learner_cls, p.config) is not None
+                points = -(-p.steps // every)
+                cap = int(CURVE_SHARE * p.steps // (points * p.task.config.max_cycles))
+                episodes = min(DEFAULT_EPISODES_BATCHED if batched else DEFAULT_EPISODES, cap)
+                if episodes < 1:
+                    if spec.eval_every is None:
+                        return None  # a budget too small for a curve
+                    episodes = 1
+            return EvalCurve(self, every, episodes)
         settings = json.loads((self.dir / "config.json").read_text()).get("eval_curve")
         if not settings:
             return None
