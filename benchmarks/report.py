@@ -427,7 +427,8 @@ def sample_efficiency_lines(se: dict, groups: dict) -> list:
     if se.get("sensitivity"):
         algos = list(se["welch"])
         lines += ["", f"The same difference (steps to reach, minus {base}'s; Welch over seeds, 95 % "
-                  "interval) at other levels and bin widths:", "",
+                  "interval) at other levels and bin widths; a difference whose interval excludes 0 at some "
+                  "settings only is not shown:", "",
                   "| level | bin (env steps) | " + " | ".join(algos) + " |",
                   "|---|---|" + "---|" * len(algos)]
         for row in se["sensitivity"]:
@@ -435,7 +436,7 @@ def sample_efficiency_lines(se: dict, groups: dict) -> list:
             for a in algos:
                 d = row["welch"][a]
                 cells.append("–" if d is None else f"{d.diff:+,.0f} [{d.lo:,.0f}, {d.hi:,.0f}], p = {d.p:.2f}"
-                             + (" (fewer: shown)" if stats.shown(d, higher_is_better=False) else ""))
+                             + (" (excludes 0)" if d.excludes_zero else ""))
             lines.append(f"| {100 * row['level']:.0f} % | {row['bin_steps']:,} | " + " | ".join(cells) + " |")
     if se.get("earliest_full"):
         lines += ["", f"With {se['earliest_full']:,} env steps before the first full-length training episode "
