@@ -385,7 +385,8 @@ def test_help_shows_the_default_budget_the_runner_uses_for_every_task_and_algori
             assert cell == runner._compact(cls.default_steps(get_task(task))), (task, algo)
     assert not any(tmp_path.iterdir())
     text = " ".join(r.stdout.split())
-    assert "ppo, ippo, mappo, bc_ppo to whole batches of 256 worlds x 32 steps = 8,192 env steps" in text
+    assert ("ppo, ippo, mappo, ppo_memory, bc_ppo to whole batches of 256 worlds x 32 steps = 8,192 env steps"
+            in text)
     assert "dqn to whole batches of 64 worlds x 16 steps = 1,024 env steps" in text
     assert "qlearning, mc_control, bc, scripted to whole episodes" in text
     assert "--algo NAME --help" in text
