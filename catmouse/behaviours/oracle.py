@@ -159,13 +159,16 @@ class OracleToy(_Toy):
             at the horizon's end costs.
         end_penalty: seconds lost when the session ends in a rollout (the cat walks away or tires, or
             catches a toy mouse).
+        keep_away, near_weight: a toy mouse (which a catch ends) pays `near_weight` seconds a
+            metre closer to the cat than `keep_away` m at the horizon's end (out of pounce range),
+            and its distance term counts from ``keep_away + 0.5`` m; a dot (never caught) neither.
         stagger: turn the candidates' headings by half their spacing every other step (twice the
             headings over two steps at the cost of one set).
     """
 
     def __init__(self, config, agent="mouse_0", *, cat, horizon=0.4, speeds=(0.3, 0.75, 1.2), directions=4,
                  interest_weight=10.0, tiredness_weight=10.0, habituation_weight=20.0, distance_weight=1.0,
-                 end_penalty=100.0, stagger=True):
+                 end_penalty=100.0, stagger=True, keep_away=0.9, near_weight=20.0):
         super().__init__(config, agent)
         o = type(self).__name__
         if config.n_cats != 1:
@@ -183,6 +186,8 @@ class OracleToy(_Toy):
         self.tiredness_weight = _positive(o, "tiredness_weight", tiredness_weight, allow_zero=True)
         self.habituation_weight = _positive(o, "habituation_weight", habituation_weight, allow_zero=True)
         self.distance_weight = _positive(o, "distance_weight", distance_weight, allow_zero=True)
+        self.keep_away = _positive(o, "keep_away", keep_away, allow_zero=True)
+        self.near_weight = _positive(o, "near_weight", near_weight, allow_zero=True)
         self.end_penalty = _positive(o, "end_penalty", end_penalty, allow_zero=True)
         if not (hasattr(cat, "cat") or _is_cat_model(cat)):
             raise ValueError(f"{o}.cat={cat!r}: must be a scripted cat with an interest model "
@@ -304,10 +309,13 @@ class OracleToy(_Toy):
                 ended = True
                 break
         h = cat.habituation.level if cat.habituation is not None else 0.0
-        far = max(0.0, math.hypot(w.x[t] - w.x[n], w.y[t] - w.y[n]) - p.engaged_distance)
+        d = math.hypot(w.x[t] - w.x[n], w.y[t] - w.y[n])
+        keep = 0.0 if p.dot else self.keep_away
+        far = max(0.0, d - (p.engaged_distance if p.dot else max(p.engaged_distance, keep + 0.5)))
+        near = max(0.0, keep - d)
         return (engaged + self.interest_weight * min(max(float(cat.interest), 0.0), 1.0)
                 - self.tiredness_weight * w.tiredness[n] / p.threshold - self.habituation_weight * h
-                - self.distance_weight * far - self.end_penalty * ended)
+                - self.distance_weight * far - self.near_weight * near - self.end_penalty * ended)
 
 
 def _is_cat_model(policy) -> bool:
