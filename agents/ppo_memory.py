@@ -121,6 +121,7 @@ class PPOMemory(PPO):
         cfg = read_policy(run_dir)[1]["config"]
         inner = ActorPolicy.load(run_dir)
         inner.stochastic = not cfg.get("eval_deterministic", False)
+        inner.both_actions = True  # as PPO's: the evaluation reports sampled and mean actions
         return HistoryPolicy(inner, cfg["frames"], cfg["stride"])
 
 
@@ -143,6 +144,10 @@ class HistoryPolicy:
     @stochastic.setter
     def stochastic(self, value: bool) -> None:
         self.inner.stochastic = bool(value)
+
+    @property
+    def both_actions(self) -> bool:
+        return self.inner.both_actions
 
     def scripted_agents(self) -> dict:
         return {}

@@ -24,6 +24,7 @@ class _Echo:
     agents = {"mouse": "mouse_0"}
     kind = "deterministic"
     stochastic = False
+    both_actions = True
 
     def reset(self, seed):
         pass
@@ -36,6 +37,9 @@ def test_the_saved_policy_reads_the_history_training_read():
     """Observations 1, 2, 3, ... through HistoryPolicy: the first fills the ring; then the
     history is every 2nd of the last 5, as in training; a reset starts a fresh ring."""
     policy = HistoryPolicy(_Echo(), frames=3, stride=2)
+    assert policy.both_actions and not policy.stochastic  # the evaluation plays it both ways
+    policy.stochastic = True
+    assert policy.inner.stochastic is True
     policy.reset(0)
     seen = [policy.act({"mouse_0": np.array([float(t), -float(t)])})["mouse_0"] for t in range(1, 7)]
     assert seen[0].tolist() == [1, -1, 1, -1, 1, -1]
