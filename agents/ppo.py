@@ -59,9 +59,11 @@ from agents.nets import (ActorPolicy, build_actor, read_policy, check_hidden, ch
                          task_shapes, unpack_state, write_policy)
 
 
-DEFAULT_STEPS = {"playmeow_dot-v1": 2_000_000, "toy_vs_stalker-v0": 3_000_000, "cat_and_mouse-v0": 1_000_000}
+DEFAULT_STEPS = {"playmeow_dot-v1": 2_000_000, "toy_vs_stalker-v0": 3_000_000, "cat_and_mouse-v0": 1_000_000,
+                 "playmeow_days-v0": 2_000_000, "mouse_days-v0": 3_000_000}
 """PPO's training budgets (env steps) where the task's own (sized for the tabular learners) does not
-fit: longer on the two toy tasks (about 8 and 11 minutes a seed here), shorter on ``cat_and_mouse-v0``,
+fit: longer on the toy tasks (about 8 and 11 minutes a seed here; the days tasks as their single-cat
+twins ``playmeow_dot-v1`` and ``toy_vs_stalker-v0``), shorter on ``cat_and_mouse-v0``,
 where two networks learn at about 2,600 frames/s (1M steps: about 6 minutes, two runs at once).
 How these were chosen: CHANGELOG.md, ``agents/ppo.py``."""
 
