@@ -117,7 +117,8 @@ def test_a_float_drifted_beyond_tolerance_with_the_same_events_is_another_path(r
     ev = edit(run, drift)
     assert main(["--check", str(run)]) == 3
     out = capsys.readouterr().out
-    assert f"episode 0 (env seed {ev['env_seeds'][0]}): path_m {ev['per_episode'][0]['path_m']!r} there" in out
+    first = ev["per_episode"][0]
+    assert f"episode 0 (env seed {ev['env_seeds'][0]}): path_m {first['path_m']!r} there" in out
     assert "(relative 1.0e-04; no event differs)" in out
 
 
