@@ -4,8 +4,8 @@ import math
 
 import pytest
 
-from catmouse.behaviours import (ChaserCat, CircleToy, Habituation, RandomWalkToy, ScriptedDriver,
-                                 StalkingCat, rollout)
+from catmouse.behaviours import (ChaserCat, CircleToy, Habituation, PopulationCat, RandomWalkToy, RunAwayToy,
+                                 ScriptedDriver, StalkingCat, rollout)
 from catmouse.behaviours.oracle import OracleToy, clone_policy, kinematic_step
 from catmouse.env import parallel_env
 from catmouse.tasks import get_task
@@ -97,6 +97,46 @@ def test_oracle_plans_for_habituation():
     assert m["engagement_s"] > 3.0
 
 
+def _mouse_days(max_cycles):
+    env = get_task("mouse_days-v0").make_env(max_cycles=max_cycles)
+    name, params = get_task("mouse_days-v0").scripted["cat_0"]
+    return env, PopulationCat(env.config, "cat_0", **dict(params, draw="cycle"))
+
+
+def test_mouse_oracle_is_deterministic_and_plans_every_other_step_when_safe():
+    runs = []
+    for _ in range(2):
+        env, cat = _mouse_days(40)
+        toy = OracleToy(env.config, cat=cat)
+        assert toy.mouse and toy.mouse_steps == 15 and toy.horizon_steps == 4
+        assert [len(m) for m in toy.moves] == [1 + 4, 1 + 4]  # stop and 4 headings at the top speed
+        driver = ScriptedDriver(env, {"cat_0": cat, "mouse_0": toy})
+        positions, _ = _session(env, driver, seed=3, steps=40)
+        runs.append(positions)
+        assert toy.resyncs == 0 and sorted(toy._shadows) == ["circle", "run_away"]
+        assert len(positions) / 2 <= toy.plans < len(positions)  # every step only in the DANGER phases
+    assert runs[0] == runs[1]
+    every = OracleToy(env.config, cat=cat, mouse_replan=1, mouse_policies=())
+    driver = ScriptedDriver(env, {"cat_0": cat, "mouse_0": every})
+    positions, _ = _session(env, driver, seed=3, steps=10)
+    assert every.plans == len(positions) and every._shadows.keys() == {"run_away"}  # the tail only
+
+
+def test_mouse_oracle_outlasts_run_away():
+    """On four seeded 10 s sessions with the days task's train cats the oracle keeps the cat
+    engaged far longer than run-away, and is caught no sooner."""
+    got = {}
+    for cls in (RunAwayToy, OracleToy):
+        env, cat = _mouse_days(100)
+        toy = OracleToy(env.config, cat=cat) if cls is OracleToy else cls(env.config)
+        driver = ScriptedDriver(env, {"cat_0": cat, "mouse_0": toy})
+        rows = [rollout(driver, seed=s) for s in range(4)]
+        got[cls.__name__] = (sum(r["engagement_s"] for r in rows), sum(r["duration_s"] for r in rows))
+    (o_eng, o_dur), (r_eng, r_dur) = got["OracleToy"], got["RunAwayToy"]
+    assert o_eng > 1.3 * r_eng and o_eng > r_eng + 2.0, got
+    assert o_dur >= r_dur, got
+
+
 def test_clone_policy_steps_like_the_original_and_apart_from_it():
     env = get_task("playmeow_dot-v1").make_env()
     cat = StalkingCat(env.config, "cat_0", habituation=Habituation())
@@ -147,3 +187,11 @@ def test_oracle_bad_input():
     with pytest.raises(ValueError, match="another env config"):
         OracleToy(other.config, cat=cat)
     assert [len(m) for m in OracleToy(env.config, cat=cat).moves] == [1 + 12, 1 + 12]
+    mouse = get_task("toy_vs_stalker-v0").make_env()
+    mcat = StalkingCat(mouse.config, "cat_0")
+    for field, value in (("mouse_horizon", 0.2), ("mouse_policies", "run_away"),
+                         ("mouse_policies", ("laser",)),
+                         ("mouse_tail", "still"), ("catch_margin", -0.1), ("mouse_speeds", (0.0,)),
+                         ("mouse_replan", 0)):
+        with pytest.raises(ValueError, match=field):
+            OracleToy(mouse.config, cat=mcat, **{field: value})

@@ -15,6 +15,11 @@ furniture stops (the cat; a toy mouse) stays out of the furniture as its planner
 says. Heading, engagement and tiredness are the env's own rules
 (:func:`catmouse.core.rules.cat_rules`).
 
+A toy mouse (which a catch ends) is planned further ahead (``mouse_horizon``, 1.5 s: a pounce is
+seen coming): each held move is continued by the run-away toy, the scripted toys' own next moves
+are candidates too, a rollout counts a catch within a margin of the catch distance, and it plans
+every other step unless the cat crouches, sprints or pounces. A dot's planning is unchanged.
+
 It needs the cat it plays with: ``OracleToy(config, cat=policy)``, where `policy` is the cat's
 policy in the same :class:`~catmouse.behaviours.driver.ScriptedDriver` (a
 :class:`~catmouse.behaviours.stalking.StalkingCat`, or a policy exposing its current one as ``.cat``,
@@ -32,15 +37,23 @@ from dataclasses import replace
 
 import numpy as np
 
+from catmouse.behaviours.base import velocity_to_action
 from catmouse.behaviours.control import Planner
 from catmouse.behaviours.stalking import Habituation
-from catmouse.behaviours.toys import _Toy
+from catmouse.behaviours.toys import CircleToy, RandomWalkToy, RunAwayToy, _Toy
 from catmouse.core import rules
 from catmouse.core.params import Params
 from catmouse.core.state import WorldState
 from catmouse.core.validate import positive_number as _positive
 
-__all__ = ["OracleToy", "clone_policy", "kinematic_step"]
+__all__ = ["OracleToy", "clone_policy", "kinematic_step", "MOUSE_POLICIES"]
+
+MOUSE_POLICIES = {"run_away": RunAwayToy, "circle": CircleToy, "random_walk": RandomWalkToy}
+"""The scripted toys whose own moves are a toy mouse's candidates too (``mouse_policies``)."""
+DANGER = ("crouch", "sprint", "pounce")
+"""The cat's phases in which a toy mouse plans every step (a pounce may be coming)."""
+SHADOW_SEED = 0
+"""The seed of the private generator of the oracle's shadow toys (reset with each session)."""
 
 
 def clone_policy(policy, rng: np.random.Generator | None = None):
@@ -151,7 +164,9 @@ class OracleToy(_Toy):
         cat: the cat policy to plan against (a :class:`StalkingCat`, or a policy whose ``.cat``
             is one).
         horizon: seconds each candidate is rolled forward.
-        speeds: toy speeds of the moving candidates, m/s (capped at the toy's v_max).
+        speeds: toy speeds of the moving candidates of a dot, m/s (capped at the toy's v_max).
+        mouse_speeds: those of a toy mouse (default its top speed: the rest of the horizon, the
+            tail toy's, adjusts the speed).
         directions: headings of the moving candidates, evenly spaced.
         interest_weight, tiredness_weight, habituation_weight: seconds of engagement that a unit
             of interest, of relative tiredness and of habituation at the horizon's end are worth.
@@ -164,11 +179,32 @@ class OracleToy(_Toy):
             and its distance term counts from ``keep_away + 0.5`` m; a dot (never caught) neither.
         stagger: turn the candidates' headings by half their spacing every other step (twice the
             headings over two steps at the cost of one set).
+        mouse_horizon: a toy mouse's rollouts run this many seconds (at least `horizon`): a
+            candidate move is held for `horizon`, then the `mouse_tail` toy plays on, so that a
+            pounce (crouch 0.3-1 s, launch, a 0.4 s leap) is seen coming. A dot's rollouts run
+            `horizon` (the dot is never caught).
+        mouse_policies: names of :data:`MOUSE_POLICIES` whose own moves are a toy mouse's candidates
+            too, each stepped on a copy of a shadow toy (one per name, stepped with the session
+            from a private generator seeded :data:`SHADOW_SEED`) for the whole mouse horizon: the
+            planner is at least as good as each of them over the horizon where its model is right.
+        catch_margin: a toy mouse's rollout counts a catch within the env's catch distance plus this
+            many metres (the kinematic stand-in is a centimetre or two off the physics a step).
+        mouse_tail: the name in :data:`MOUSE_POLICIES` that plays on after a held move (None:
+            the move is held to the horizon's end).
+
+        mouse_replan: a toy mouse plans every this many steps while the cat is in none of the
+            :data:`DANGER` phases (every step in them), and between its plans plays on the move it
+            chose (held, or its toy's next ones): the longer rollouts within the cost budget.
+
+    A toy mouse in discrete action mode is rolled out on the velocity levels its moves command
+    (:func:`~catmouse.behaviours.base.velocity_to_action`, one level a step), as the env moves it.
     """
 
     def __init__(self, config, agent="mouse_0", *, cat, horizon=0.4, speeds=(0.3, 0.75, 1.2), directions=4,
                  interest_weight=10.0, tiredness_weight=10.0, habituation_weight=20.0, distance_weight=1.0,
-                 end_penalty=100.0, stagger=True, keep_away=0.9, near_weight=20.0):
+                 end_penalty=100.0, stagger=True, keep_away=0.9, near_weight=20.0, mouse_horizon=1.5,
+                 mouse_policies=("run_away", "circle"), mouse_tail="run_away", catch_margin=0.15,
+                 mouse_speeds=None, mouse_replan=2):
         super().__init__(config, agent)
         o = type(self).__name__
         if config.n_cats != 1:
@@ -207,6 +243,15 @@ class OracleToy(_Toy):
         if not isinstance(stagger, bool):
             raise ValueError(f"{o}.stagger={stagger!r}: must be True or False")
         self.stagger = stagger
+        self.mouse = config.toy != "dot"
+        """A toy mouse (which a catch ends), planned with the mouse options; a dot without them."""
+        if self.mouse:
+            mouse_speeds = (self.v_max,) if mouse_speeds is None else mouse_speeds
+            try:
+                self.speeds = tuple(min(_positive(o, "mouse_speeds", s), self.v_max) for s in mouse_speeds)
+            except TypeError:
+                raise ValueError(f"{o}.mouse_speeds={mouse_speeds!r}: must be a sequence of positive "
+                                 "speeds") from None
         sets = []
         for half in (0.0, 0.5):
             moves = [(0.0, 0.0)]
@@ -216,6 +261,25 @@ class OracleToy(_Toy):
                     moves.append((s * math.cos(th), s * math.sin(th)))
             sets.append(tuple(moves))
         self.moves = tuple(sets)
+        self.mouse_horizon = _positive(o, "mouse_horizon", mouse_horizon)
+        if self.mouse_horizon < self.horizon:
+            raise ValueError(f"{o}.mouse_horizon={mouse_horizon!r}: must be at least horizon={horizon!r}")
+        self.mouse_steps = max(1, int(round(self.mouse_horizon / self.dt)))
+        if isinstance(mouse_policies, str) or not all(isinstance(n, str) for n in mouse_policies):
+            raise ValueError(f"{o}.mouse_policies={mouse_policies!r}: must be a sequence of names of "
+                             f"{sorted(MOUSE_POLICIES)}")
+        for n in (*mouse_policies, *(() if mouse_tail is None else (mouse_tail,))):
+            if n not in MOUSE_POLICIES:
+                field = "mouse_tail" if n == mouse_tail else "mouse_policies"
+                raise ValueError(f"{o}.{field}: {n!r} is not one of {sorted(MOUSE_POLICIES)}")
+        self.mouse_policies = tuple(dict.fromkeys(mouse_policies))
+        self.mouse_tail = mouse_tail
+        self._shadows = {}
+        self.catch_margin = _positive(o, "catch_margin", catch_margin, allow_zero=True)
+        if not isinstance(mouse_replan, int) or isinstance(mouse_replan, bool) or mouse_replan < 1:
+            raise ValueError(f"{o}.mouse_replan={mouse_replan!r}: must be a positive integer")
+        self.mouse_replan = mouse_replan
+        self._held, self._since_plan = None, 0
         """The candidate toy velocities (m/s): stop, then every speed × heading; two sets, the
         second's headings turned by half their spacing (played on odd steps with `stagger`)."""
 
@@ -231,6 +295,15 @@ class OracleToy(_Toy):
                              "with an interest model (reset the cat before the toy)")
         self._before = clone_policy(self.cat)  # the cat is reset before the toy (the driver's order)
         self.plans = 0
+        self._shadows = {}
+        self._held, self._since_plan = None, 0
+        if self.mouse:
+            tail = () if self.mouse_tail is None else (self.mouse_tail,)
+            names = dict.fromkeys((*self.mouse_policies, *tail))
+            for n in names:
+                toy = MOUSE_POLICIES[n](self.config, self.agent)
+                toy.reset(np.random.default_rng(SHADOW_SEED))
+                self._shadows[n] = toy
 
     # ------------------------------------------------------------------ planning
     def _clone(self, cat):
@@ -249,6 +322,13 @@ class OracleToy(_Toy):
         scratch = self._scratch_rng
         if kind is not None and (scratch is None or type(scratch.bit_generator) is not kind):
             self._scratch_rng = np.random.Generator(kind())
+        if (self.mouse and self._held is not None and self._since_plan < self.mouse_replan
+                and cat.phase not in DANGER):
+            self._since_plan += 1  # a toy mouse between its plans: the held move, or its toy's next
+            self._before = clone_policy(cat)
+            outs = {name: shadow.desired_velocity(world) for name, shadow in self._shadows.items()}
+            kind, move = self._held
+            return outs[move] if kind == "toy" else move
         w = _scratch_world(world)
         base = self._before
         replayed = False
@@ -262,11 +342,20 @@ class OracleToy(_Toy):
             cvx, cvy = world.vx[0], world.vy[0]
         self._before = clone_policy(cat)
         best, best_score = (0.0, 0.0), -math.inf
+        held = None
         for move in self.moves[self.plans % 2 if self.stagger else 0]:
             score = self._rollout(self._clone(base), _scratch_world(w), cvx, cvy, move)
             if score > best_score + 1e-12:
-                best, best_score = move, score
+                best, best_score, held = move, score, ("move", move)
+        for name in self.mouse_policies if self.mouse else ():  # a mouse's toys, from their shadows' state
+            toy = clone_policy(self._shadows[name])
+            score = self._rollout(self._clone(base), _scratch_world(w), cvx, cvy, None, toy)
+            if score > best_score + 1e-12:
+                best, best_score, held = toy.first_move, score, ("toy", name)
+        for shadow in self._shadows.values():  # the shadows step with the session
+            shadow.desired_velocity(world)
         self.plans += 1
+        self._held, self._since_plan = held, 1
         return best
 
     def _cat_command(self, cat, vx, vy):
@@ -276,7 +365,9 @@ class OracleToy(_Toy):
             return rules.target_velocity_discrete(cat._level[0], cat._level[1], cat.v_max)
         return rules.target_velocity_continuous(float(a[0]), float(a[1]), cat.v_max)
 
-    def _rollout(self, cat, w, cvx, cvy, move) -> float:
+    def _rollout(self, cat, w, cvx, cvy, move, toy=None) -> float:
+        """The score of holding `move` (then the tail toy, for a mouse) or of playing `toy` (a
+        copy of a shadow toy, whose first desired velocity is left in ``toy.first_move``)."""
         p = self._p
         n = 0
         dt = self.dt
@@ -286,18 +377,37 @@ class OracleToy(_Toy):
             cat_planner = None
         engaged = 0.0
         ended = False
-        tvx, tvy = move
-        for k in range(self.horizon_steps):
+        steps = self.horizon_steps
+        if self.mouse:
+            steps = self.mouse_steps
+            level, residual = self._level, self._residual
+        if move is not None:
+            tvx, tvy = move
+        for k in range(steps):
             if k > 0:
                 cvx, cvy = cat.desired_velocity(w)
             cx, cy = self._cat_command(cat, cvx, cvy)
+            if self.mouse:
+                if toy is None and k == self.horizon_steps and self.mouse_tail is not None:
+                    toy = clone_policy(self._shadows[self.mouse_tail])
+                if toy is not None:
+                    tvx, tvy = toy.desired_velocity(w)
+                    if k == 0:
+                        toy.first_move = (tvx, tvy)
+                if self.discrete:  # the levels the move commands, one level a step
+                    _, level, residual = velocity_to_action(True, self.v_max, level, tvx, tvy, residual)
+                    mx, my = rules.target_velocity_discrete(level[0], level[1], self.v_max)
+                else:
+                    mx, my = rules.clip_norm(tvx, tvy, self.v_max)
+            else:
+                mx, my = tvx, tvy
             interest = min(max(float(cat.interest), 0.0), 1.0)
             w.x[n], w.y[n], w.vx[n], w.vy[n] = kinematic_step(
                 w.x[n], w.y[n], w.vx[n], w.vy[n], cx, cy, dt, p.a_max[n], p.radius[n], p.width, p.height,
                 cat_planner)
             t = 1
             w.x[t], w.y[t], w.vx[t], w.vy[t] = kinematic_step(
-                w.x[t], w.y[t], w.vx[t], w.vy[t], tvx, tvy, dt, p.a_max[t], p.radius[t], p.width, p.height,
+                w.x[t], w.y[t], w.vx[t], w.vy[t], mx, my, dt, p.a_max[t], p.radius[t], p.width, p.height,
                 toy_planner)
             r = rules.cat_rules(p, w.heading[n], w.tiredness[n], w.since_engaged[n], interest, w.x[n], w.y[n],
                                 w.vx[n], w.vy[n], False, w.x[t], w.y[t])
@@ -305,7 +415,8 @@ class OracleToy(_Toy):
                                                                               r.since_engaged, r.engaged)
             w.interest[n] = interest
             engaged += dt * r.engaged
-            if r.abandoned or r.tired or (r.caught and not p.dot):  # a toy mouse caught ends it too
+            caught = self.mouse and r.distance <= p.catch_distance + self.catch_margin
+            if r.abandoned or r.tired or caught:  # a toy mouse caught ends it too
                 ended = True
                 break
         h = cat.habituation.level if cat.habituation is not None else 0.0
