@@ -287,9 +287,11 @@ def oracle_speed(task_name: str = "playmeow_dot-v1", seeds=(1000, 1001),
                  max_cycles: int | None = None) -> list:
     """The oracle's cost: one whole session per seed of `task_name` (its stalking cat), timed.
 
-    Returns one dict per seed: ``decisions`` (the oracle's), ``cpu_s`` (this process's CPU time,
-    env steps included), ``wall_s``, ``engaged_s`` and ``duration_s``. The budget (issue 24): a
-    100 s session, 1000 decisions, in at most 10 s.
+    Returns one dict per seed: ``decisions`` (the oracle's planned ones), ``cpu_s`` (this process's
+    CPU time, env steps included), ``wall_s``, ``engaged_s``, ``duration_s`` and ``cpu_per_100s``
+    (CPU seconds per 100 s played: a toy mouse's session may end early, caught). The budget
+    (issue 24): a 100 s session, 1000 steps, in at most 10 s. A toy-mouse task
+    (``toy_vs_stalker-v0``) times the oracle's mouse planning.
     """
     from catmouse.behaviours import ScriptedDriver, StalkingCat
     from catmouse.behaviours.oracle import OracleToy
@@ -308,7 +310,8 @@ def oracle_speed(task_name: str = "playmeow_dot-v1", seeds=(1000, 1001),
         cpu, wall = time.process_time() - c0, time.perf_counter() - w0
         out.append({"task": task_name, "seed": seed, "decisions": toy.plans, "cpu_s": cpu, "wall_s": wall,
                     "engaged_s": recorder.episode["engagement_s"],
-                    "duration_s": recorder.episode["duration_s"]})
+                    "duration_s": recorder.episode["duration_s"],
+                    "cpu_per_100s": 100.0 * cpu / max(recorder.episode["duration_s"], 1e-9)})
     env.close()
     return out
 
@@ -335,10 +338,11 @@ def main(argv=None) -> dict:
                     help="allow --out inside results/ (the committed table)")
     ap.add_argument("--quiet", action="store_true")
     ap.add_argument("--oracle-speed", action="store_true",
-                    help="only time the oracle: a whole playmeow_dot-v1 session on two seeds (prints JSON)")
+                    help="only time the oracle: a whole session on two seeds of playmeow_dot-v1, or of --task "
+                         "(a task with the stalking cat, e.g. toy_vs_stalker-v0); prints JSON")
     args = ap.parse_args(argv)
     if args.oracle_speed:
-        timing = oracle_speed()
+        timing = oracle_speed(args.task or "playmeow_dot-v1")
         print(json.dumps(timing, indent=1))
         return {"oracle_speed": timing}
     if args.task is None:

@@ -109,3 +109,8 @@ def test_oracle_speed_times_whole_sessions():
     (row,) = suite.oracle_speed(seeds=(0,), max_cycles=12)
     assert row["decisions"] == 12 and row["duration_s"] == pytest.approx(1.2)
     assert row["cpu_s"] > 0 and row["wall_s"] > 0 and 0 <= row["engaged_s"] <= 1.2
+    assert row["cpu_per_100s"] == pytest.approx(100 * row["cpu_s"] / row["duration_s"])
+    (mouse,) = suite.oracle_speed("toy_vs_stalker-v0", seeds=(0,), max_cycles=12)
+    # a toy mouse plans every other step while the cat does not crouch, sprint or pounce
+    steps = round(mouse["duration_s"] / 0.1)
+    assert mouse["task"] == "toy_vs_stalker-v0" and steps / 2 <= mouse["decisions"] <= steps <= 12
