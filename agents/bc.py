@@ -1,4 +1,5 @@
-"""Behavioural cloning of a toy from demonstrations (PlayMeow's phase 1): ``python -m benchmarks.run --algo bc``.
+"""Behavioural cloning of a toy from demonstrations (PlayMeow's phase 1):
+``python -m benchmarks.run --algo bc``.
 
 The demonstrations are session logs (``python -m catmouse.demo --record DIR``, by a person or
 ``--expert NAME``), given as ``--set demos=DIR``. A session log holds positions and actions, not
@@ -51,8 +52,8 @@ except ModuleNotFoundError as _e:  # without the 'rl' extra
     from catmouse.core.extras import missing_rl
     raise missing_rl(__name__, _e) from _e
 
-from agents.nets import (N_DISCRETE, build_actor, check_hidden, check_number, pack_state, policy_config, read_policy,
-                         seeded_init, task_shapes, unpack_state, write_policy)
+from agents.nets import (N_DISCRETE, build_actor, check_hidden, check_number, pack_state, policy_config,
+                         read_policy, seeded_init, task_shapes, unpack_state, write_policy)
 from catmouse.learning.supervised import EarlyStopping, train_early_stopping
 
 DEMO_STEPS = 10_000
@@ -100,7 +101,8 @@ class BCConfig(EarlyStopping):
         if self.expert:
             from catmouse.behaviours import SCRIPTED_TOYS
             if self.expert not in SCRIPTED_TOYS:
-                raise ValueError(f"{o}.expert={self.expert!r}: not a scripted toy; one of {sorted(SCRIPTED_TOYS)}")
+                raise ValueError(f"{o}.expert={self.expert!r}: not a scripted toy; one of "
+                                 f"{sorted(SCRIPTED_TOYS)}")
         check_number(o, "observe_fraction", self.observe_fraction, 0.0, 1.0)
         check_number(o, "autonomy_fraction", self.autonomy_fraction, self.observe_fraction, 1.0)
         check_number(o, "disengaged_s", self.disengaged_s, 0.0, 1e6, lo_open=True)
@@ -142,22 +144,26 @@ def replay_session(task, log) -> tuple:
 
     where = str(log.path)
     if "env_config" not in log.meta:
-        raise ValueError(f"{where}: the sidecar has no env_config (not recorded by catmouse.record / catmouse.demo)")
+        raise ValueError(f"{where}: the sidecar has no env_config (not recorded by catmouse.record / "
+                         "catmouse.demo)")
     cfg = config_from_jsonable(log.meta["env_config"])
     diff = _config_differences(replace(cfg, max_cycles=task.config.max_cycles, render_mode=None),
                                replace(task.config, render_mode=None))
     if diff:
-        raise ValueError(f"{where}: recorded with another env config than task {task.name}'s: " + "; ".join(diff[:4]))
+        raise ValueError(f"{where}: recorded with another env config than task "
+                         f"{task.name}'s: " + "; ".join(diff[:4]))
     toy, cats = task.learners[0], list(cfg.cats)
     if list(task.scripted) != cats:
-        raise ValueError(f"task {task.name}: behavioural cloning needs every cat scripted and the toy learning")
+        raise ValueError(f"task {task.name}: behavioural cloning needs every cat scripted and "
+                         "the toy learning")
     env = parallel_env(replace(cfg, render_mode=None))
     driver = ScriptedDriver(env, {c: ReplayCat(env.config, c, log=log, mode="actions") for c in cats})
     obs, _ = driver.reset(**replay_reset(log))
     cols = action_columns([toy], cfg.action_mode)
     acts = np.stack([log.column(c) for c in cols], axis=1)
     wanted = intended_columns([toy], cfg.action_mode)
-    labels = np.stack([log.column(c) for c in wanted], axis=1) if all(c in log.columns for c in wanted) else acts
+    labels = (np.stack([log.column(c) for c in wanted], axis=1) if all(c in log.columns for c in wanted)
+              else acts)
     xs, ys = log.column(f"{toy}_x"), log.column(f"{toy}_y")
     m = cfg.substeps
     n_steps = int(log.meta.get("steps", (log.n_rows - 1) // m))
@@ -188,15 +194,16 @@ def load_demonstrations(task, folder) -> Demonstrations:
         raise ValueError(f"demos={str(folder)!r}: no such folder")
     paths = sorted(p for p in folder.glob("*.csv") if p.with_suffix(".json").exists())
     if len(paths) < 2:
-        raise ValueError(f"demos={str(folder)!r}: {len(paths)} session log(s) there; cloning needs at least 2 "
-                         "(one to validate on)")
+        raise ValueError(f"demos={str(folder)!r}: {len(paths)} session log(s) there; cloning "
+                         "needs at least 2 (one to validate on)")
     obs, acts, sess = [], [], []
     for i, p in enumerate(paths):
         o, a = replay_session(task, read_session(p))
         obs.append(o)
         acts.append(a)
         sess.append(np.full(len(o), i))
-    return Demonstrations(np.concatenate(obs), np.concatenate(acts), np.concatenate(sess), [p.name for p in paths])
+    return Demonstrations(np.concatenate(obs), np.concatenate(acts), np.concatenate(sess),
+                          [p.name for p in paths])
 
 
 def cloning_loss(net, obs, actions, continuous: bool) -> torch.Tensor:
@@ -217,7 +224,8 @@ def clone(net, demos: Demonstrations, train_sessions, val_sessions, cfg: BCConfi
     X, y = torch.as_tensor(demos.obs[tr]), torch.as_tensor(demos.actions[tr], dtype=dtype)
     Xv, yv = torch.as_tensor(demos.obs[va]), torch.as_tensor(demos.actions[va], dtype=dtype)
     return train_early_stopping(net, lambda m, xb, yb: cloning_loss(m, xb, yb, continuous), X, y,
-                                lambda m: cloning_loss(m, Xv, yv, continuous).item(), cfg, seed, "behavioural cloning")
+                                lambda m: cloning_loss(m, Xv, yv, continuous).item(), cfg, seed,
+                                "behavioural cloning")
 
 
 class BCPolicy:
@@ -237,7 +245,8 @@ class BCPolicy:
         ((group, agent),) = cfg["agents"].items()
         nets = []
         for k in range(cfg["ensemble"]):
-            net = build_actor(cfg["obs_dim"][group], cfg["continuous"], tuple(cfg["hidden"]), cfg["activation"])
+            net = build_actor(cfg["obs_dim"][group], cfg["continuous"],
+                              tuple(cfg["hidden"]), cfg["activation"])
             net.load_state_dict(states[f"{group}.{k}"])
             nets.append(net.eval())
         return cls(nets, agent, cfg["continuous"])
@@ -293,7 +302,8 @@ class Responsibility:
             return -1.0
         if f >= c.autonomy_fraction:
             return float("inf")
-        return self.reference * (f - c.observe_fraction) / max(1e-12, c.autonomy_fraction - c.observe_fraction)
+        return (self.reference * (f - c.observe_fraction)
+                / max(1e-12, c.autonomy_fraction - c.observe_fraction))
 
     def choose(self, steps: int, disagreement: float, engaged: bool) -> bool:
         """True: the clone plays this step; False: the expert does."""
@@ -321,7 +331,8 @@ class BC:
     @classmethod
     def check_task(cls, task) -> None:
         if len(task.learners) != 1 or task.learners[0] != "mouse_0":
-            raise ValueError(f"behavioural cloning clones the toy; task {task.name} has learners {task.learners}")
+            raise ValueError(f"behavioural cloning clones the toy; task {task.name} has learners "
+                             f"{task.learners}")
 
     @classmethod
     def default_steps(cls, task) -> int:
@@ -365,13 +376,15 @@ class BC:
         acts, dis = zip(*(self.policy().decide(o) for o in demos.obs[mask]))  # the ensemble's, step by step
         with torch.no_grad():
             X = torch.as_tensor(demos.obs[mask])
-            y = torch.as_tensor(demos.actions[mask], dtype=torch.float32 if self.shapes.continuous else torch.int64)
+            y = torch.as_tensor(demos.actions[mask],
+                                dtype=torch.float32 if self.shapes.continuous else torch.int64)
             held_loss = [cloning_loss(net, X, y, self.shapes.continuous).item() for net in self.nets]
         if self.shapes.continuous:
             ensemble = float(((np.stack(acts) - demos.actions[mask]) ** 2).mean())
         else:
             ensemble = float(np.mean(np.array(acts) != demos.actions[mask]))
-        self.report = {"sessions": len(names), "steps": int(len(demos.obs)), "holdout": [names[i] for i in held],
+        self.report = {"sessions": len(names), "steps": int(len(demos.obs)),
+                       "holdout": [names[i] for i in held],
                        "cv_val_loss": float(np.mean([f["val_loss"] for f in folds])),
                        "holdout_loss": held_loss, "holdout_loss_ensemble": ensemble,
                        "ensemble_metric": "mse" if self.shapes.continuous else "error rate",
@@ -391,7 +404,8 @@ class BC:
         protocol = expert = None
         if cfg.expert:
             from catmouse.behaviours import SCRIPTED_TOYS
-            protocol = Responsibility(cfg, self.budget, self.report["disagreement_p90"], env.config.control_hz)
+            protocol = Responsibility(cfg, self.budget, self.report["disagreement_p90"],
+                                      env.config.control_hz)
             expert = SCRIPTED_TOYS[cfg.expert](env.config, self.agent)
         while not session.done:
             seed = session.env_seed(session.episodes)
@@ -462,7 +476,8 @@ def plot_responsibility(run_dir: Path, cfg: BCConfig, budget: int | None = None)
     total = budget or max(steps.max(), 1.0)
     fig, ax = plt.subplots(figsize=(7, 3.5))
     ax.plot(steps, share, ".-", color="#d95f02")
-    for f, label, y in ((0.0, "expert plays", 1.04), (cfg.observe_fraction, "clone takes its confident steps", 0.96),
+    for f, label, y in ((0.0, "expert plays", 1.04),
+                        (cfg.observe_fraction, "clone takes its confident steps", 0.96),
                         (cfg.autonomy_fraction, "clone plays, expert steps in", 1.04)):
         ax.axvline(f * total, color="grey", ls="--")
         ax.text(f * total, y, " " + label, fontsize=8)

@@ -154,5 +154,6 @@ class BCPPO(PPO):
 
     def save(self, run_dir):
         from catmouse.data.atomic import write_json_atomic
-        write_json_atomic(Path(run_dir) / "bc_history.json", {"epochs": self.bc_history, "sessions": self.bc_sessions})
+        write_json_atomic(Path(run_dir) / "bc_history.json", {"epochs": self.bc_history,
+                                                              "sessions": self.bc_sessions})
         return super().save(run_dir)

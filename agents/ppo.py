@@ -54,9 +54,9 @@ except ModuleNotFoundError as _e:  # without the 'rl' extra
     from catmouse.core.extras import missing_rl
     raise missing_rl(__name__, _e) from _e
 
-from agents.nets import (ActorPolicy, build_actor, read_policy, check_hidden, check_losses, check_number, check_params,
-                         clip_and_check_grads, lr_at, mlp, numpy_rng_state, pack_state, policy_config, seeded_init,
-                         task_shapes, unpack_state, write_policy)
+from agents.nets import (ActorPolicy, build_actor, read_policy, check_hidden, check_losses, check_number,
+                         check_params, clip_and_check_grads, lr_at, mlp, numpy_rng_state, pack_state,
+                         policy_config, seeded_init, task_shapes, unpack_state, write_policy)
 
 
 DEFAULT_STEPS = {"playmeow_dot-v1": 2_000_000, "toy_vs_stalker-v0": 3_000_000, "cat_and_mouse-v0": 1_000_000,
@@ -173,8 +173,8 @@ class PPO:
     @classmethod
     def check_task(cls, task) -> None:
         if len(task.learners) < cls.min_learners:
-            raise ValueError(f"{cls.__name__} needs a task where cat and toy both learn (e.g. cat_and_mouse-v0); "
-                             f"task {task.name} has learners {list(task.learners)}")
+            raise ValueError(f"{cls.__name__} needs a task where cat and toy both learn (e.g. "
+                             f"cat_and_mouse-v0); task {task.name} has learners {list(task.learners)}")
         if not task.learners:
             raise ValueError(f"{cls.__name__}: task {task.name} has no learning agent")
 
@@ -201,11 +201,11 @@ class PPO:
         self.rng = np.random.default_rng(seed)
         self.updates = 0
         c = config
-        nets = seeded_init(seed, lambda: {g: (build_actor(self.shapes.obs_dim[g], self.shapes.continuous, c.hidden,
-                                                          c.activation),
+        nets = seeded_init(seed, lambda: {g: (build_actor(self.shapes.obs_dim[g], self.shapes.continuous,
+                                                          c.hidden, c.activation),
                                               build_critic(self.shapes.state_dim if self.centralised_critic
-                                                           else self.shapes.obs_dim[g], c.hidden, c.activation,
-                                                           self.centralised_critic))
+                                                           else self.shapes.obs_dim[g], c.hidden,
+                                                           c.activation, self.centralised_critic))
                                           for g in self.groups})
         self.actor_nets = {g: a for g, (a, _) in nets.items()}
         self.critic_nets = {g: v for g, (_, v) in nets.items()}
@@ -214,16 +214,18 @@ class PPO:
             self.actors[g] = self._actor(g, self.actor_nets[g])
             critic = ValueOperator(self.critic_nets[g], in_keys=["state"] if self.centralised_critic
                                    else [(g, self.obs_key)], out_keys=[(g, "state_value")])
-            keys = dict(advantage=(g, "advantage"), value_target=(g, "value_target"), value=(g, "state_value"),
-                        reward=(g, "reward"), done=(g, "done"), terminated=(g, "terminated"))
+            keys = dict(advantage=(g, "advantage"), value_target=(g, "value_target"),
+                        value=(g, "state_value"), reward=(g, "reward"), done=(g, "done"),
+                        terminated=(g, "terminated"))
             loss = ClipPPOLoss(self.actors[g], critic, clip_epsilon=c.clip_epsilon,
-                               entropy_coeff=c.entropy_coef, critic_coeff=c.critic_coef, loss_critic_type="l2",
-                               normalize_advantage=c.normalize_advantage)
+                               entropy_coeff=c.entropy_coef, critic_coeff=c.critic_coef,
+                               loss_critic_type="l2", normalize_advantage=c.normalize_advantage)
             loss.set_keys(action=(g, "action"), sample_log_prob=(g, "action_log_prob"), **keys)
             gae = GAE(gamma=c.gamma, lmbda=c.gae_lambda, value_network=critic, average_gae=False)
             gae.set_keys(**keys)
             self.losses[g], self.gaes[g] = loss, gae
-        self.optim = torch.optim.Adam([p for g in self.groups for net in (self.actor_nets[g], self.critic_nets[g])
+        self.optim = torch.optim.Adam([p for g in self.groups
+                                       for net in (self.actor_nets[g], self.critic_nets[g])
                                        for p in net.parameters()], lr=c.lr)
         self._named = {f"{g}.{kind}": list(net.named_parameters())
                        for g in self.groups for kind, net in (("actor", self.actor_nets[g]),
@@ -305,7 +307,8 @@ class PPO:
             order = torch.from_numpy(self.rng.permutation(n))
             for start in range(0, n, c.minibatch_size):
                 mb = flat[order[start:start + c.minibatch_size]]
-                where = f"at update {self.updates} (env step {steps}), epoch {epoch}, minibatch {start // c.minibatch_size}"
+                where = (f"at update {self.updates} (env step {steps}), epoch {epoch}, "
+                         f"minibatch {start // c.minibatch_size}")
                 # ALGO LOGIC: the PPO losses per group (torchrl's ClipPPOLoss): probability ratio
                 # exp(new log-prob - old log-prob); surrogate objective clipped at 1 +- clip_epsilon
                 # (loss_objective); l2 value loss against the GAE targets x critic_coef (loss_critic);

@@ -14,9 +14,6 @@ LIMIT = 110
 """The longest line allowed, in characters (``str`` length of the line without its newline)."""
 
 STILL_LONG = frozenset({
-    "agents/bc.py",
-    "agents/bc_ppo.py",
-    "agents/ppo.py",
     "benchmarks/batch_speed.py",
     "benchmarks/experiment/__init__.py",
     "benchmarks/experiment/rows.py",
