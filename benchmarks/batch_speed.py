@@ -182,7 +182,8 @@ def peers(tasks, num_envs, steps: int, rounds: int) -> dict:
     systems = {f"catmouse {t.name}": (lambda n, t=t: batched_steps_per_second(t, n, steps)[0]) for t in tasks}
     systems[VMAS] = lambda n: vmas_steps_per_second(vmas, n, steps)
     if jaxmarl is None:
-        print(f"JaxMARL is not installed: no {JAXMARL} row (no extra of catmouse's has it: pip install jaxmarl)")
+        print(f"JaxMARL is not installed: no {JAXMARL} row (no extra of catmouse's has it: pip "
+              "install jaxmarl)")
     else:
         systems[JAXMARL] = lambda n: jaxmarl_steps_per_second(jaxmarl, n, steps)
     runs = {name: {str(n): [] for n in num_envs} for name in systems}
@@ -195,8 +196,9 @@ def peers(tasks, num_envs, steps: int, rounds: int) -> dict:
     import torch
 
     medians = {name: {n: statistics.median(v) for n, v in by_n.items()} for name, by_n in runs.items()}
-    out = {"rounds": rounds, "steps": steps, "num_envs": list(num_envs), "torch_threads": torch.get_num_threads(),
-           "steps_per_second": medians, "rounds_steps_per_second": runs, "times": {}}
+    out = {"rounds": rounds, "steps": steps, "num_envs": list(num_envs),
+           "torch_threads": torch.get_num_threads(), "steps_per_second": medians,
+           "rounds_steps_per_second": runs, "times": {}}
     print(f"medians of {rounds} interleaved rounds, env steps/s (a ratio: the median of the rounds' ratios)")
     for n in map(str, num_envs):
         print(f"N = {n}")
@@ -264,10 +266,12 @@ def main(argv=None):
         print(f"{task.name:20s} single env {single:10,.0f} steps/s")
         for n in args.num_envs:
             v, share = rows[task.name, n]
-            entry["batched"][str(n)] = {"steps_per_second": v, "times_single": v / single, "physics_share": share,
-                                        "physics_us": 1e6 * share / v, "rest_us": 1e6 * (1 - share) / v}
-            print(f"{'':20s} N = {n:<6d}  {v:10,.0f} steps/s  ({v / single:5.1f}x the single env); per env step "
-                  f"{1e6 * share / v:.2f} us in pymunk, {1e6 * (1 - share) / v:.2f} us in the rest")
+            entry["batched"][str(n)] = {"steps_per_second": v, "times_single": v / single,
+                                        "physics_share": share, "physics_us": 1e6 * share / v,
+                                        "rest_us": 1e6 * (1 - share) / v}
+            print(f"{'':20s} N = {n:<6d}  {v:10,.0f} steps/s  ({v / single:5.1f}x the single env); "
+                  f"per env step {1e6 * share / v:.2f} us in pymunk, {1e6 * (1 - share) / v:.2f} "
+                  "us in the rest")
         target = TARGETS.get(task.name)
         if target is not None and 256 in args.num_envs:
             v, share = rows[task.name, 256]
@@ -275,7 +279,8 @@ def main(argv=None):
             entry["target"] = {"num_envs": 256, "steps_per_second": target, "met": met,
                                "budget_us": 1e6 / target}
             print(f"{'':20s} target at N = 256: >= {target:,} steps/s: {'met' if met else 'NOT met'} "
-                  f"(a budget of {1e6 / target:.2f} us per env step; pymunk alone takes {1e6 * share / v:.2f})")
+                  f"(a budget of {1e6 / target:.2f} us per env step; pymunk alone takes "
+                  f"{1e6 * share / v:.2f})")
         out["tasks"][task.name] = entry
     out["measured_on"] = load_at_end(info)
     if args.json:

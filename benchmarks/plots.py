@@ -57,7 +57,8 @@ def curves(path, columns: dict, learners, title: str, max_duration_s: float):
         tag = a + ("" if a in learners else " (scripted)")
         ax.plot(ep, avg, lw=0.3, alpha=0.25, color=c)
         ax.plot(ep, moving_average(avg, w), lw=1.8, color=c, label=f"{tag}: moving average")
-        ax.plot(ep, np.cumsum(avg) / np.arange(1, n + 1), lw=1.2, ls="--", color=c, label=f"{tag}: running mean")
+        ax.plot(ep, np.cumsum(avg) / np.arange(1, n + 1), lw=1.2, ls="--", color=c,
+                label=f"{tag}: running mean")
     ax.set_xlabel("episode")
     ax.set_ylabel("average reward per step")
     ax.set_title("Figure 3: average reward")
@@ -135,7 +136,8 @@ def sample_efficiency(path, task: str, se: dict, bin_steps: int, reach: float):
         m, lo, hi = mean_band(c)
         ax.plot(x, m, color=f"C{i}", label=f"{algo} ({c.shape[0]} seeds)")
         ax.fill_between(x, lo, hi, color=f"C{i}", alpha=0.2)
-    ax.axhline(reach * se["final"], color="grey", ls="--", lw=1, label=f"{100 * reach:.0f} % of ppo's final level")
+    ax.axhline(reach * se["final"], color="grey", ls="--", lw=1,
+               label=f"{100 * reach:.0f} % of ppo's final level")
     ax.set_xlabel("env steps")
     ax.set_ylabel("engaged seconds per training episode")
     ax.set_ylim(bottom=0)

@@ -73,8 +73,8 @@ def record_sessions(task_name: str, toys, per_toy: int, folder: Path, cats=None,
                 own = len(cats) == 1 and name == cat_name  # the task's cat: the names of before
                 path = folder / (f"{toy}_seed{seed}" if own else f"{name}_{toy}_seed{seed}")
                 record_session(env, {cat_agent: cat, "mouse_0": SCRIPTED_TOYS[toy](env.config)}, path,
-                               seed=seed, meta={"demonstrator": f"expert:{toy}", "task": task_name, "cat": name,
-                                     "toy_policy": toy})
+                               seed=seed, meta={"demonstrator": f"expert:{toy}", "task": task_name,
+                                                "cat": name, "toy_policy": toy})
                 logs.append(read_session(path))
     return logs
 
@@ -281,11 +281,13 @@ HOLDOUT_SEED = 10_000
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m benchmarks.predict",
-                                 description="Train PlayMeow's cat-motion predictor (1 s ahead) by session-level "
-                                 "cross-validation and compare it, session by session, with the last-position "
-                                 "and constant-velocity guesses on held-out sessions.",
-                                 epilog="Steps and outputs: see the module docstring (benchmarks/predict.py).")
-    ap.add_argument("--sessions", type=Path, help="session logs to learn from (default: record the task's cat)")
+                                 description="Train PlayMeow's cat-motion predictor (1 s ahead) by "
+                                 "session-level cross-validation and compare it, session by session, with "
+                                 "the last-position and constant-velocity guesses on held-out sessions.",
+                                 epilog="Steps and outputs: see the module docstring "
+                                 "(benchmarks/predict.py).")
+    ap.add_argument("--sessions", type=Path, help="session logs to learn from (default: record "
+                    "the task's cat)")
     ap.add_argument("--task", default="playmeow_dot-v1", help="task whose scripted cat is recorded")
     ap.add_argument("--cats", choices=("task", "population"), default="task",
                     help="task: the task's scripted cat, sessions held out at random (--holdout); "
@@ -350,7 +352,8 @@ def main(argv=None) -> int:
         return 2
     folds, histories, best = [], [], None
     try:
-        held_windows = session_windows(logs, hold_ids, cfg)  # the same for every fold: only the scaler differs
+        # the same for every fold: only the scaler differs
+        held_windows = session_windows(logs, hold_ids, cfg)
         datasets = [(tr, va, build_dataset(logs, tr, va, hold_ids, cfg))
                     for tr, va in kfold_by_session(train_ids, args.folds, args.seed)]
         weights = [(session_weights(logs, tr, cfg), session_weights(logs, va, cfg)) if args.weigh == "session"
@@ -398,9 +401,9 @@ def main(argv=None) -> int:
     plot(Path(out) / "predictor.png", paired, histories)
     f = figures
     print(f"held-out error 1 s ahead ({len(hold_ids)} sessions, fold {k_best}'s model): predictor "
-          f"{f['predictor']['mean']:.3f} m [{f['predictor']['ci95'][0]:.3f}, {f['predictor']['ci95'][1]:.3f}], "
-          f"constant velocity {f['constant_velocity']['mean']:.3f} m, last position "
-          f"{f['last_position']['mean']:.3f} m -> {out}")
+          f"{f['predictor']['mean']:.3f} m [{f['predictor']['ci95'][0]:.3f}, "
+          f"{f['predictor']['ci95'][1]:.3f}], constant velocity {f['constant_velocity']['mean']:.3f} m, "
+          f"last position {f['last_position']['mean']:.3f} m -> {out}")
     for g in ("overall", "still", "moving"):
         r = paired["last_position"].get(g)
         if r and "diff_m" in r:

@@ -61,7 +61,8 @@ def _rounding(classes: dict) -> str:
         if per is None:
             episodic.append(name)
         else:
-            batched.setdefault(f"{cfg.num_envs} worlds x {cfg.rollout_len} steps = {per:,} env steps", []).append(name)
+            batched.setdefault(f"{cfg.num_envs} worlds x {cfg.rollout_len} steps = "
+                               f"{per:,} env steps", []).append(name)
     parts = [", ".join(f"{', '.join(names)} to whole batches of {size}" for size, names in batched.items())
              + " (their default num_envs and rollout_len; --set changes them)"] if batched else []
     parts += [f"{', '.join(episodic)} to whole episodes"] if episodic else []
@@ -142,12 +143,13 @@ def _epilog(algos=()) -> str:
         lines.append(f"  {n:24s} learners {', '.join(t.learners)}")
         lines += _wrap(t.description, f"  {'':24s} ")
     lines += [""] + _population_lines()
-    lines += [""] + _wrap("default --steps (env steps of training) of each task and algorithm, the budget a run "
-                          "gets without --steps (-: the algorithm cannot run the task):", "")
+    lines += [""] + _wrap("default --steps (env steps of training) of each task and algorithm, the "
+                          "budget a run gets without --steps (-: the algorithm cannot run the task):", "")
     lines += _budget_table(classes)
     lines += [""] + _wrap(_rounding(classes), "")
-    lines += ["", "example:", "  python -m benchmarks.run --algo qlearning --task toy_vs_stalker-v0 --seeds 0 1 2 3 4 "
-              "--workers 2   # into runs/", "  python -m benchmarks.run --algo ppo --help   # PPO's arguments",
+    lines += ["", "example:", "  python -m benchmarks.run --algo qlearning --task toy_vs_stalker-v0 "
+              "--seeds 0 1 2 3 4 --workers 2   # into runs/",
+              "  python -m benchmarks.run --algo ppo --help   # PPO's arguments",
               "  python -m benchmarks.report   # runs/README.md"]
     return "\n".join(lines)
 
@@ -186,17 +188,18 @@ class _Parser(argparse.ArgumentParser):
 def parser() -> argparse.ArgumentParser:
     ap = _Parser(prog="python -m benchmarks.run", description=__doc__.split("\n\n")[0], add_help=False,
                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("-h", "--help", action=_Help, help="show this help: the algorithms, the tasks and the default "
-                    "--steps of each; with --algo NAME, NAME's --set arguments and defaults")
+    ap.add_argument("-h", "--help", action=_Help, help="show this help: the algorithms, the tasks "
+                    "and the default --steps of each; with --algo NAME, NAME's --set arguments and defaults")
     ap.add_argument("--algo", nargs="+", required=True, choices=list(ALGORITHMS), metavar="ALGO",
                     help=f"one or more of: {', '.join(ALGORITHMS)}")
     ap.add_argument("--task", nargs="+", default=["cat_and_mouse-v0"], choices=list(TASKS), metavar="TASK",
                     help=f"one or more of: {', '.join(TASKS)} (default: cat_and_mouse-v0)")
     ap.add_argument("--seeds", nargs="+", type=int, default=[0], help="run seeds (default: 0)")
-    ap.add_argument("--steps", type=int, help="training env steps per run (default: the algorithm's for the task, "
-                    "in the table below), rounded up to whole batches (deep RL) or episodes (the others)")
-    ap.add_argument("--out", default=str(SCRATCH), help="results root (default: runs); results/ holds the committed "
-                    "reference results and needs --reference")
+    ap.add_argument("--steps", type=int, help="training env steps per run (default: the algorithm's "
+                    "for the task, in the table below), rounded up to whole batches (deep RL) or "
+                    "episodes (the others)")
+    ap.add_argument("--out", default=str(SCRATCH), help="results root (default: runs); results/ holds "
+                    "the committed reference results and needs --reference")
     ap.add_argument("--reference", action="store_true",
                     help="allow --out inside results/ (to make or extend the reference results)")
     ap.add_argument("--name", help="folder name under the task instead of the algorithm's (one --algo only)")
@@ -208,14 +211,17 @@ def parser() -> argparse.ArgumentParser:
                     "anything else is passed to ray.init(address=...)")
     ap.add_argument("--resume", action="store_true",
                     help="continue unfinished runs from their latest checkpoint; skip finished ones")
-    ap.add_argument("--checkpoint-every", type=int, help="env steps between checkpoints (default: a tenth of --steps)")
-    ap.add_argument("--eval-episodes", type=int, help="evaluation episodes on held-out seeds (default: the task's)")
-    ap.add_argument("--eval-every", type=int, help="env steps between the points of the learning curve from held-out "
-                    "evaluation, eval_curve.csv (default: --checkpoint-every's interval; none for scripted and bc; "
-                    "0: none)")
+    ap.add_argument("--checkpoint-every", type=int, help="env steps between checkpoints (default: a "
+                    "tenth of --steps)")
+    ap.add_argument("--eval-episodes", type=int, help="evaluation episodes on held-out seeds "
+                    "(default: the task's)")
+    ap.add_argument("--eval-every", type=int, help="env steps between the points of the learning curve "
+                    "from held-out evaluation, eval_curve.csv (default: --checkpoint-every's interval; none "
+                    "for scripted and bc; 0: none)")
     ap.add_argument("--curve-episodes", type=int,
-                    help="held-out episodes at each point of eval_curve.csv (default: 10, a batched learner's 5, "
-                    "fewer where a tenth of --steps is less than the points' episodes at the time limit)")
+                    help="held-out episodes at each point of eval_curve.csv (default: 10, a batched "
+                    "learner's 5, fewer where a tenth of --steps is less than the points' episodes at "
+                    "the time limit)")
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
     return ap
 

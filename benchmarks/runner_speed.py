@@ -33,13 +33,14 @@ from benchmarks.tasks import get_task
 
 def train_steps_per_second(task, steps: int, seed: int = 0) -> float:
     with tempfile.TemporaryDirectory() as tmp:
-        res = run_one(RunSpec(task=task.name, algo="qlearning", seed=seed, out=tmp, steps=steps, eval_episodes=1,
-                              checkpoint_every=10 * steps, quiet=True), task=task)
+        res = run_one(RunSpec(task=task.name, algo="qlearning", seed=seed, out=tmp, steps=steps,
+                              eval_episodes=1, checkpoint_every=10 * steps, quiet=True), task=task)
         return res["steps_per_s"]
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m benchmarks.runner_speed", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="python -m benchmarks.runner_speed",
+                                 description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=200_000, help="env steps per measurement (default 200,000)")
     ap.add_argument("--repeats", type=int, default=2, help="measurements per figure; the best is reported")
     add_json_output(ap, "results/runner_speed.json")
@@ -50,10 +51,13 @@ def main(argv=None) -> int:
     task = get_task("cat_and_mouse-v0")
     default = replace(task, name="cat_and_mouse-v0/no-end-on-bump", env=dict(task.env, end_on_bump=False))
     rows = {}
-    pairs = [(f"env alone, default config ({default.name})", lambda: steps_per_second(default.make_env, args.steps)),
-             (f"Q-learning, cat and toy learning, {default.name}", lambda: train_steps_per_second(default, args.steps)),
+    pairs = [(f"env alone, default config ({default.name})",
+              lambda: steps_per_second(default.make_env, args.steps)),
+             (f"Q-learning, cat and toy learning, {default.name}",
+              lambda: train_steps_per_second(default, args.steps)),
              (f"env alone, {task.name}", lambda: steps_per_second(task.make_env, args.steps)),
-             (f"Q-learning, cat and toy learning, {task.name}", lambda: train_steps_per_second(task, args.steps))]
+             (f"Q-learning, cat and toy learning, {task.name}",
+              lambda: train_steps_per_second(task, args.steps))]
     print(f"{len(pairs) * args.repeats} measurements of {args.steps:,} env steps each; a line as each ends",
           flush=True)
     print(f"  {describe(info)}", flush=True)
@@ -62,8 +66,8 @@ def main(argv=None) -> int:
             t0 = time.perf_counter()
             v = f()
             rows[name] = max(rows.get(name, 0.0), v)
-            print(f"  round {r + 1}/{args.repeats}: {name}: {v:,.0f} steps/s ({time.perf_counter() - t0:.0f} s)",
-                  flush=True)
+            print(f"  round {r + 1}/{args.repeats}: {name}: {v:,.0f} steps/s "
+                  f"({time.perf_counter() - t0:.0f} s)", flush=True)
     for name, v in rows.items():
         print(f"{name:62s} {v:10,.0f} steps/s", flush=True)
     names = list(rows)

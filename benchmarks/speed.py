@@ -39,7 +39,8 @@ def _actions(env, n, rng):
         acts = {}
         for a in env.possible_agents:
             sp = env.action_space(a)
-            acts[a] = int(rng.integers(sp.n)) if hasattr(sp, "n") else rng.uniform(-1, 1, sp.shape).astype(np.float32)
+            acts[a] = (int(rng.integers(sp.n)) if hasattr(sp, "n")
+                       else rng.uniform(-1, 1, sp.shape).astype(np.float32))
         out.append(acts)
     return out
 
@@ -105,7 +106,8 @@ class BarePymunk:
             for b, f in zip(self.bodies, forces):
                 b.force = f
             self.space.step(0.02)
-        obs = {a: np.array((*b.position, *b.velocity), dtype=np.float32) for a, b in zip(self.agents, self.bodies)}
+        obs = {a: np.array((*b.position, *b.velocity), dtype=np.float32)
+               for a, b in zip(self.agents, self.bodies)}
         self.t += 1
         done = self.t >= 1000
         if done:

@@ -12,7 +12,8 @@ from __future__ import annotations
 
 from catmouse.tasks import TASKS, Task, get_task
 
-__all__ = ["TASKS", "Task", "get_task", "train_env_seed", "eval_env_seeds", "TRAIN_SEED_STRIDE", "EVAL_SEED_BASE"]
+__all__ = ["TASKS", "Task", "get_task", "train_env_seed", "eval_env_seeds",
+           "TRAIN_SEED_STRIDE", "EVAL_SEED_BASE"]
 
 TRAIN_SEED_STRIDE = 1_000_000
 """Training episode k of seed s uses env seed s * TRAIN_SEED_STRIDE + k (k < TRAIN_SEED_STRIDE)."""

@@ -106,7 +106,8 @@ def optimisation_frames_per_second(task, repeats: int = 3, seed: int = 0, **conf
         t0 = time.perf_counter()
         for _ in range(c.epochs):
             for start in range(0, n, c.minibatch_size):
-                loss = sum(net(inputs[obs][start:start + c.minibatch_size]).square().mean() for net, obs in nets)
+                loss = sum(net(inputs[obs][start:start + c.minibatch_size]).square().mean()
+                           for net, obs in nets)
                 optim.zero_grad(set_to_none=True)
                 loss.backward()
                 optim.step()
@@ -125,8 +126,8 @@ def sb3_frames_per_second(task, frames: int, n_envs: int, seed: int = 0, epochs:
 
     import catmouse  # noqa: F401  (registers the Gymnasium ids)
     vec = make_vec_env(lambda: gym.make(task.gym_id), n_envs=n_envs, seed=seed)
-    model = SB3PPO("MlpPolicy", vec, n_steps=512, batch_size=minibatch_size, n_epochs=epochs, learning_rate=3e-4,
-                   seed=seed,
+    model = SB3PPO("MlpPolicy", vec, n_steps=512, batch_size=minibatch_size, n_epochs=epochs,
+                   learning_rate=3e-4, seed=seed,
                    policy_kwargs=dict(net_arch=[128, 256, 128]), device="cpu", verbose=0)
     model.learn(total_timesteps=n_envs * 512)  # the set-up and a first batch, untimed
     before = model.num_timesteps
@@ -138,10 +139,13 @@ def sb3_frames_per_second(task, frames: int, n_envs: int, seed: int = 0, epochs:
 def main(argv=None):
     ap = argparse.ArgumentParser(prog="python -m benchmarks.train_speed", description=__doc__.splitlines()[0],
                                  formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    ap.add_argument("--task", default="playmeow_dot-v1", help="a task with one learner (SB3 trains one agent)")
+    ap.add_argument("--task", default="playmeow_dot-v1", help="a task with one learner (SB3 "
+                    "trains one agent)")
     ap.add_argument("--frames", type=int, default=300_000, help="frames of the batched PPO")
-    ap.add_argument("--wrapper-frames", type=int, default=8_192, help="frames of PPO through PettingZooWrapper")
-    ap.add_argument("--wrapper-envs", type=int, default=8, help="single envs in the PettingZooWrapper SerialEnv")
+    ap.add_argument("--wrapper-frames", type=int, default=8_192, help="frames of PPO through "
+                    "PettingZooWrapper")
+    ap.add_argument("--wrapper-envs", type=int, default=8, help="single envs in the "
+                    "PettingZooWrapper SerialEnv")
     ap.add_argument("--sb3-frames", type=int, default=40_960, help="frames of SB3's PPO")
     ap.add_argument("--sb3-envs", type=int, default=4, help="envs of SB3's DummyVecEnv")
     add_json_output(ap, REFERENCE_JSON)
@@ -169,10 +173,12 @@ def main(argv=None):
     env_alone, _ = batched_steps_per_second(task, default.num_envs, max(args.frames // 2, default.num_envs))
     ceiling = 1.0 / (1.0 / opt + 1.0 / env_alone)
     print(f"{'  its optimisation alone (plain torch, random inputs)':52s} {opt:10,.0f} frames/s", flush=True)
-    print(f"{f'  the batched env alone ({default.num_envs} worlds)':52s} {env_alone:10,.0f} frames/s", flush=True)
+    print(f"{f'  the batched env alone ({default.num_envs} worlds)':52s} "
+          f"{env_alone:10,.0f} frames/s", flush=True)
     print(f"{'  ceiling: the two in sequence, nothing else':52s} {ceiling:10,.0f} frames/s", flush=True)
     fast_label = ", ".join(f"{k}={v}" for k, v in FAST.items())
-    rows["ppo_batched_fast"] = ppo_frames_per_second(task, args.frames, lambda n: make_env(task, n, seed=0), **FAST)
+    rows["ppo_batched_fast"] = ppo_frames_per_second(task, args.frames,
+                                                     lambda n: make_env(task, n, seed=0), **FAST)
     print(f"{'  the same with ' + fast_label:52s} {rows['ppo_batched_fast']:10,.0f} frames/s", flush=True)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -201,11 +207,13 @@ def main(argv=None):
     met = rows["ppo_batched"] >= TARGET
     out["default_config_ceiling"] = {"optimisation_alone": opt, "env_alone": env_alone, "ceiling": ceiling,
                                      "ppo_batched_of_ceiling": rows["ppo_batched"] / ceiling}
-    out["target"] = {"frames_per_second": TARGET, "met": met, "met_fast_config": rows["ppo_batched_fast"] >= TARGET,
+    out["target"] = {"frames_per_second": TARGET, "met": met,
+                     "met_fast_config": rows["ppo_batched_fast"] >= TARGET,
                      "within_default_ceiling": ceiling >= TARGET}
-    print(f"target: batched PPO >= {TARGET:,} frames/s: {'met' if met else 'NOT met'} with the default config, "
-          f"{'met' if rows['ppo_batched_fast'] >= TARGET else 'NOT met'} with {fast_label}; the default config's "
-          f"ceiling here is {ceiling:,.0f} (PPO reaches {rows['ppo_batched'] / ceiling:.0%} of it)")
+    print(f"target: batched PPO >= {TARGET:,} frames/s: {'met' if met else 'NOT met'} with the "
+          f"default config, {'met' if rows['ppo_batched_fast'] >= TARGET else 'NOT met'} with {fast_label}; "
+          f"the default config's ceiling here is {ceiling:,.0f} (PPO reaches "
+          f"{rows['ppo_batched'] / ceiling:.0%} of it)")
     out["measured_on"] = load_at_end(info)
     if args.json:
         write_json_atomic(args.json, out)

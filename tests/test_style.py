@@ -14,20 +14,6 @@ LIMIT = 110
 """The longest line allowed, in characters (``str`` length of the line without its newline)."""
 
 STILL_LONG = frozenset({
-    "benchmarks/batch_speed.py",
-    "benchmarks/experiment/__init__.py",
-    "benchmarks/experiment/rows.py",
-    "benchmarks/experiment/run.py",
-    "benchmarks/experiment/session.py",
-    "benchmarks/experiment/spec.py",
-    "benchmarks/plots.py",
-    "benchmarks/predict.py",
-    "benchmarks/report.py",
-    "benchmarks/run.py",
-    "benchmarks/runner_speed.py",
-    "benchmarks/speed.py",
-    "benchmarks/tasks.py",
-    "benchmarks/train_speed.py",
     "catmouse/_moved.py",
     "catmouse/behaviours/__init__.py",
     "catmouse/behaviours/base.py",

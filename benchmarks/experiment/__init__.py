@@ -54,11 +54,12 @@ from benchmarks.experiment.curve import CURVE_FILE, EvalCurve, curve_env_seeds, 
 from benchmarks.experiment.rows import _digits, csv_columns, csv_row, format_rows, parse_rows
 from benchmarks.experiment.run import Run, _Never, run_one
 from benchmarks.experiment.session import Session
-from benchmarks.experiment.spec import (CKPT_DIR, DOT_ONLY, PACKAGES, DamagedCheckpointWarning, Prepared, RunError,
-                                        RunSpec, _Damaged, batch_frames, build_config, checkpoints, comparable,
-                                        latest_checkpoint, normalise, parse_value, prepare, provenance)
+from benchmarks.experiment.spec import (CKPT_DIR, DOT_ONLY, PACKAGES, DamagedCheckpointWarning, Prepared,
+                                        RunError, RunSpec, _Damaged, batch_frames, build_config, checkpoints,
+                                        comparable, latest_checkpoint, normalise, parse_value,
+                                        prepare, provenance)
 
-__all__ = ["CKPT_DIR", "CURVE_FILE", "DOT_ONLY", "PACKAGES", "DamagedCheckpointWarning", "EvalCurve", "Prepared",
-           "Run", "RunError", "RunSpec", "Session", "batch_frames", "build_config", "checkpoints", "comparable",
-           "csv_columns", "csv_row", "curve_env_seeds", "format_rows", "latest_checkpoint", "normalise",
-           "parse_rows", "parse_value", "prepare", "provenance", "read_curve", "run_one"]
+__all__ = ["CKPT_DIR", "CURVE_FILE", "DOT_ONLY", "PACKAGES", "DamagedCheckpointWarning", "EvalCurve",
+           "Prepared", "Run", "RunError", "RunSpec", "Session", "batch_frames", "build_config", "checkpoints",
+           "comparable", "csv_columns", "csv_row", "curve_env_seeds", "format_rows", "latest_checkpoint",
+           "normalise", "parse_rows", "parse_value", "prepare", "provenance", "read_curve", "run_one"]

@@ -11,7 +11,8 @@ def csv_columns(agents, extras) -> dict:
     """The columns of ``episodes.csv`` in order, each with the format of its values."""
     cols = {"episode": "d", "steps": "d", "length": "d", "duration_s": ".1f"}
     cols.update({f"return_{a}": ".4f" for a in agents})
-    cols.update({"end_reason": "s", "bumps": "d", "prohibited": "d", "catches": "d", "engaged_fraction": ".4f"})
+    cols.update({"end_reason": "s", "bumps": "d", "prohibited": "d", "catches": "d",
+                 "engaged_fraction": ".4f"})
     cols.update({x: ".4f" for x in extras})
     return cols
 
@@ -52,7 +53,8 @@ def parse_rows(columns: dict, text: str, where, limit: int) -> list:
         try:
             if len(values) != len(columns):
                 raise ValueError(f"{len(values)} fields, expected {len(columns)}")
-            rows.append({k: (kinds.get(f, float)(v) if v != "" else None) for (k, f), v in zip(columns.items(), values)})
+            rows.append({k: (kinds.get(f, float)(v) if v != "" else None)
+                         for (k, f), v in zip(columns.items(), values)})
         except ValueError as e:
             raise RunError(f"{where}, line {line}: {e}") from None
     return rows

@@ -18,8 +18,9 @@ from benchmarks.experiment.curve import (CURVE_SHARE, DEFAULT_EPISODES, DEFAULT_
                                          EvalCurve)
 from benchmarks.experiment.rows import csv_columns, format_rows, parse_rows
 from benchmarks.experiment.session import Session
-from benchmarks.experiment.spec import (CKPT_DIR, DamagedCheckpointWarning, Prepared, RunError, RunSpec, _Damaged,
-                                        batch_frames, checkpoints, latest_checkpoint, prepare, provenance)
+from benchmarks.experiment.spec import (CKPT_DIR, DamagedCheckpointWarning, Prepared, RunError, RunSpec,
+                                        _Damaged, batch_frames, checkpoints, latest_checkpoint,
+                                        prepare, provenance)
 from benchmarks.io import write_json_atomic, write_npz_atomic, write_text_atomic
 from benchmarks.metrics import learning_curve
 from catmouse.core.metrics import RecordEpisodeStatistics
@@ -134,7 +135,8 @@ class Run:
             skipped = {"skipped": self.skipped} if self.skipped else {}
             doc.setdefault("resumed", []).append({"from": self.resumed_from.name, **skipped,
                                                   **{k: v for k, v in provenance(self.p.spec.command).items()
-                                                     if k in ("git_commit", "git_dirty", "command", "started")}})
+                                                     if k in ("git_commit", "git_dirty",
+                                                              "command", "started")}})
         write_json_atomic(path, doc)
 
     # ---------------------------------------------------------------- stages
@@ -209,8 +211,8 @@ class Run:
             raise
         except FloatingPointError as e:  # a NaN or inf in a loss or a parameter: nothing more is written
             last = latest_checkpoint(self.dir)
-            raise RunError(f"{spec.label}: training stopped at {session.steps:,} env steps: {e}. The last good "
-                           f"checkpoint is kept: {last}") from e
+            raise RunError(f"{spec.label}: training stopped at {session.steps:,} env steps: {e}. "
+                           f"The last good checkpoint is kept: {last}") from e
         finally:
             if self.bar is not None:
                 self.bar.close()
@@ -268,8 +270,9 @@ class Run:
         policy = p.learner_cls.load_policy(self.dir, p.task)
         ev = evaluate(p.task, policy, spec.seed, p.eval_episodes)
         cols = self.curve_columns()
-        ev["learning_curve"] = learning_curve(cols["steps"], {k: cols[k] for k in
-                                              ["duration_s"] + [f"return_{a}" for a in self.env.possible_agents]},
+        ev["learning_curve"] = learning_curve(cols["steps"],
+                                              {k: cols[k] for k in ["duration_s"]
+                                               + [f"return_{a}" for a in self.env.possible_agents]},
                                               p.steps)
         ev.update({"task": spec.task, "algo": spec.algo, "name": spec.name or spec.algo, "seed": spec.seed,
                    "train_steps": session.steps, "train_episodes": session.episodes,
@@ -291,14 +294,16 @@ class Run:
 
     def curve_columns(self) -> dict:
         """The numeric columns of the rows as arrays, and the agents."""
-        out = {k: np.asarray([r[k] for r in self.rows], dtype=float) for k in self.columns if k != "end_reason"}
+        out = {k: np.asarray([r[k] for r in self.rows], dtype=float) for k in self.columns
+               if k != "end_reason"}
         out["agents"] = list(self.env.possible_agents)
         return out
 
     def _timing(self, segment) -> dict:
         path = self.dir / "timing.json"
         old = json.loads(path.read_text()) if path.exists() else {"segments": []}
-        old["segments"] = [s for s in old.get("segments", []) if s["end_steps"] <= segment["start_steps"]] + [segment]
+        old["segments"] = [s for s in old.get("segments", [])
+                           if s["end_steps"] <= segment["start_steps"]] + [segment]
         old["machine"] = {"python": platform.python_version(), "cpu_count": os.cpu_count()}
         return old
 

@@ -62,7 +62,8 @@ class Session:
         row = {"episode": self.episodes, "steps": self.steps}
         row.update({k: stats[k] for k in ("length", "duration_s")})
         row.update({f"return_{a}": stats[f"return_{a}"] for a in self.env.possible_agents})
-        row.update({k: stats[k] for k in ("end_reason", "bumps", "prohibited", "catches", "engaged_fraction")})
+        row.update({k: stats[k] for k in ("end_reason", "bumps", "prohibited",
+                                          "catches", "engaged_fraction")})
         row.update(zip(self.run.p.learner_cls.csv_extras, extras))
         self.run.rows.append(csv_row(self.run.columns, row))
         self.episodes += 1
@@ -98,7 +99,8 @@ class Session:
         if self.run.bar is not None:
             for stats in rows:
                 self._remember(stats)
-            self.run.bar.update(int(frames) - self._shown)  # the rest of the batch (all of it without collected())
+            # the rest of the batch (all of it without collected())
+            self.run.bar.update(int(frames) - self._shown)
             self._shown = 0
             self._post()
         if self.run.stop.is_set():

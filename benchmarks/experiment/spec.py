@@ -143,8 +143,8 @@ def provenance(command) -> dict:
             versions[p] = metadata.version(p)
         except metadata.PackageNotFoundError:
             pass
-    return {"git_commit": commit, "git_dirty": dirty, "packages": versions, "python": platform.python_version(),
-            "platform": platform.platform(), "command": list(command),
+    return {"git_commit": commit, "git_dirty": dirty, "packages": versions,
+            "python": platform.python_version(), "platform": platform.platform(), "command": list(command),
             "started": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")}
 
 
@@ -208,8 +208,8 @@ def prepare(spec: RunSpec, task=None) -> Prepared:
     if spec.seed < 0 or spec.seed > 1999:
         raise RunError(f"--seeds: seed {spec.seed} must be in 0..1999 (env seeds are derived from it)")
     identity = normalise({"task": dict(task.describe(), env_config=task.config), "algo": spec.algo,
-                          "name": spec.name or spec.algo, "algo_config": cfg, "seed": spec.seed, "steps": steps,
-                          "eval_episodes": n_eval})
+                          "name": spec.name or spec.algo, "algo_config": cfg, "seed": spec.seed,
+                          "steps": steps, "eval_episodes": n_eval})
     run_dir = spec.run_dir
     cfg_path = run_dir / "config.json"
     state, ckpt = "new", None
