@@ -46,10 +46,12 @@ class MovedModuleFinder(importlib.abc.MetaPathFinder, importlib.abc.Loader):
 
     def create_module(self, spec):
         new = MOVED[spec.name]
-        warnings.warn(f"{spec.name} moved to {new}; import it from there (the old path goes in the next release)",
+        warnings.warn(f"{spec.name} moved to {new}; import it from there (the old path goes in the "
+                      "next release)",
                       DeprecationWarning, stacklevel=2)  # the importer (warnings skips importlib's frames)
         module = importlib.import_module(new)
-        spec.loader_state = module.__spec__  # importlib sets module.__spec__ to this alias spec: put it back below
+        # importlib sets module.__spec__ to this alias spec: put it back below
+        spec.loader_state = module.__spec__
         return module
 
     def exec_module(self, module):

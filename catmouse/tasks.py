@@ -106,7 +106,8 @@ class Task:
         out = {"name": self.name, "env_overrides": self.env, "learners": list(self.learners),
                "scripted": {a: {"behaviour": n, "params": p} for a, (n, p) in self.scripted.items()}}
         if self.eval_scripted:
-            out["eval_scripted"] = {a: {"behaviour": n, "params": p} for a, (n, p) in self.eval_scripted.items()}
+            out["eval_scripted"] = {a: {"behaviour": n, "params": p}
+                                    for a, (n, p) in self.eval_scripted.items()}
         return out
 
 
@@ -147,7 +148,8 @@ TASKS = {t.name: t for t in (
          "The toy mouse learns to keep a scripted stalking cat playing (its interest model decides when "
          "it walks away): +N(5, 1) a step, no proximity reward, bumps and standing still cost reward, a "
          "bump does not end the session.",
-         env=dict(_GAME, end_on_bump=False, rewards=RewardConfig(name="toy_vs_stalker", toy=TOY_VS_STALKER_TOY)),
+         env=dict(_GAME, end_on_bump=False, rewards=RewardConfig(name="toy_vs_stalker",
+                                                                 toy=TOY_VS_STALKER_TOY)),
          learners=("mouse_0",), scripted={"cat_0": ("stalker", {})}, steps=600_000, eval_episodes=50),
     Task("playmeow_dot-v1",
          "PlayMeow: a laser dot with continuous actions, PlayMeow observations (window 10) and rewards, "
@@ -182,7 +184,8 @@ TASKS = {t.name: t for t in (
     Task("mouse_days-v0",
          "Issue 24: toy_vs_stalker-v0's rolling toy against the population of cats over days, as "
          "playmeow_days-v0: trained on the train cats, evaluated on the held-out ones.",
-         env=dict(_GAME, end_on_bump=False, rewards=RewardConfig(name="toy_vs_stalker", toy=TOY_VS_STALKER_TOY)),
+         env=dict(_GAME, end_on_bump=False, rewards=RewardConfig(name="toy_vs_stalker",
+                                                                 toy=TOY_VS_STALKER_TOY)),
          learners=("mouse_0",), scripted={"cat_0": _TRAIN_CATS}, eval_scripted={"cat_0": _HELDOUT_CATS},
          steps=600_000, eval_episodes=40),
 )}

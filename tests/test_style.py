@@ -14,22 +14,7 @@ LIMIT = 110
 """The longest line allowed, in characters (``str`` length of the line without its newline)."""
 
 STILL_LONG = frozenset({
-    "catmouse/_moved.py",
-    "catmouse/behaviours/__init__.py",
-    "catmouse/behaviours/base.py",
-    "catmouse/behaviours/batched.py",
-    "catmouse/behaviours/cats.py",
-    "catmouse/behaviours/planner.py",
     "catmouse/behaviours/population.py",
-    "catmouse/behaviours/predicted.py",
-    "catmouse/behaviours/stalking.py",
-    "catmouse/behaviours/toys.py",
-    "catmouse/core/metrics.py",
-    "catmouse/core/physics.py",
-    "catmouse/core/pymunk_shim.py",
-    "catmouse/envs/batched.py",
-    "catmouse/envs/single.py",
-    "catmouse/learning/predictor.py",
     "catmouse/tasks.py",
     "tests/test_batch.py",
     "tests/test_batched_cats.py",

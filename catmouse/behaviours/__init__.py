@@ -12,10 +12,10 @@ with an interest model exposes ``policy.interest`` (0…1); :class:`ScriptedDriv
 env with ``env.set_interest`` before every step.
 
 Cats (:data:`SCRIPTED_CATS`): ``chaser`` (:class:`ChaserCat`), ``stalker`` (:class:`StalkingCat`,
-parameters :class:`StalkingParams`), ``playmeow`` (:class:`PlayMeowCat`), ``predicted`` (:class:`PredictedCat`: moved by a
-trained cat-motion predictor), ``population`` (:class:`PopulationCat`: days of sessions with a cat of
-:data:`POPULATION_V0`, :mod:`catmouse.behaviours.population`); :class:`ReplayCat` follows a recorded
-session. Toys (:data:`SCRIPTED_TOYS`): ``still``, ``random_walk``, ``circle``,
+parameters :class:`StalkingParams`), ``playmeow`` (:class:`PlayMeowCat`), ``predicted``
+(:class:`PredictedCat`: moved by a trained cat-motion predictor), ``population`` (:class:`PopulationCat`: days
+of sessions with a cat of :data:`POPULATION_V0`, :mod:`catmouse.behaviours.population`); :class:`ReplayCat`
+follows a recorded session. Toys (:data:`SCRIPTED_TOYS`): ``still``, ``random_walk``, ``circle``,
 ``figure8``, ``run_away``.
 """
 

@@ -48,7 +48,8 @@ def fixed_shapes(config: EnvConfig) -> tuple:
     return tuple(config.layout)
 
 
-_LEVELS = tuple((lx, ly) for ly in range(-rules.MAX_LEVEL, rules.MAX_LEVEL + 1) for lx in range(-rules.MAX_LEVEL, rules.MAX_LEVEL + 1))
+_LEVELS = tuple((lx, ly) for ly in range(-rules.MAX_LEVEL, rules.MAX_LEVEL + 1)
+                for lx in range(-rules.MAX_LEVEL, rules.MAX_LEVEL + 1))
 
 
 @functools.lru_cache(maxsize=64)
@@ -113,7 +114,8 @@ class ScriptedPolicy:
             raise ValueError(f"agent={agent!r}: not an agent of this config {config.agents}")
         is_cat = agent in config.cats
         if self.role == "cat" and not is_cat:
-            raise ValueError(f"agent={agent!r}: {type(self).__name__} is a cat policy; give it one of {config.cats}")
+            raise ValueError(f"agent={agent!r}: {type(self).__name__} is a cat policy; give it one of "
+                             f"{config.cats}")
         if self.role == "toy" and is_cat:
             raise ValueError(f"agent={agent!r}: {type(self).__name__} is a toy policy; give it 'mouse_0'")
         self.config = config
@@ -161,8 +163,8 @@ class ScriptedPolicy:
     # ------------------------------------------------------------------ helpers
     def to_action(self, vx: float, vy: float):
         """The action commanding (vx, vy) m/s (and the tracked level updated)."""
-        action, self._level, self._residual = velocity_to_action(self.discrete, self.v_max, self._level, vx, vy,
-                                                                  self._residual)
+        action, self._level, self._residual = velocity_to_action(self.discrete, self.v_max, self._level,
+                                                                 vx, vy, self._residual)
         return action
 
     def world_of(self, x) -> WorldState:
@@ -189,7 +191,8 @@ class ScriptedPolicy:
                              f"(this config has {cfg.obs.mode!r}); pass the WorldState (env.world)")
         if a.shape != (self._obs_dim,):
             raise ValueError(f"{name}.act: observation for {self.agent!r} has shape {a.shape}, "
-                             f"expected ({self._obs_dim},) (window {cfg.obs.window} x {self._obs_dim // cfg.obs.window})")
+                             f"expected ({self._obs_dim},) (window {cfg.obs.window} x "
+                             f"{self._obs_dim // cfg.obs.window})")
         if not np.all(np.isfinite(a)):
             raise ValueError(f"{name}.act: observation for {self.agent!r} has non-finite values")
         d = self._obs_dim // cfg.obs.window

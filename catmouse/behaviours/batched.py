@@ -9,7 +9,8 @@ velocity levels)::
 
     cat = BatchStalkingCat(config, n_worlds, layouts)   # layouts: tuple of layouts (tuples of Box/Circle)
     cat.reset(mask, rng)                                # (N,) bool: the worlds that start an episode
-    actions = cat.act(st, rng)                          # st: the batched state (catmouse.envs.batched.BatchState)
+    actions = cat.act(st, rng)                          # st: the batched state
+                                                        # (catmouse.envs.batched.BatchState)
     cat.interest                                        # (N,) float64, 0..1
 
 ``st`` has the attributes of :class:`catmouse.core.state.WorldState` as arrays over worlds (``x, y, vx,
@@ -59,8 +60,9 @@ from catmouse.core import rules
 from catmouse.core.config import EnvConfig
 from catmouse.data.processing import Track, feature_matrix
 
-__all__ = ["velocity_to_action", "Sight", "OccupancyGrids", "BatchPlanner", "BatchChaserCat", "BatchStalkingCat",
-           "BatchPlayMeowCat", "BatchPopulationCat", "BATCHED_CATS", "PHASES", "motifs_of", "rebound"]
+__all__ = ["velocity_to_action", "Sight", "OccupancyGrids", "BatchPlanner", "BatchChaserCat",
+           "BatchStalkingCat", "BatchPlayMeowCat", "BatchPopulationCat", "BATCHED_CATS", "PHASES",
+           "motifs_of", "rebound"]
 
 # --------------------------------------------------------------------------- actions
 _LEVELS = np.array([(lx, ly) for ly in range(-rules.MAX_LEVEL, rules.MAX_LEVEL + 1)
@@ -138,7 +140,8 @@ class _BatchCat:
         if not isinstance(config, EnvConfig):
             raise ValueError(f"{name}: config={config!r} must be the env's EnvConfig")
         if config.n_cats != 1:
-            raise ValueError(f"{name}: EnvConfig.n_cats={config.n_cats}: the batched cats support one cat only")
+            raise ValueError(f"{name}: EnvConfig.n_cats={config.n_cats}: the batched cats "
+                             "support one cat only")
         if agent != "cat_0":
             raise ValueError(f"{name}: agent={agent!r}: the batched cats act for 'cat_0' only")
         if isinstance(n_worlds, bool) or not isinstance(n_worlds, (int, np.integer)) or n_worlds < 1:
@@ -248,10 +251,12 @@ class BatchPlayMeowCat(_BatchCat):
         super().__init__(config, n_worlds, layouts, agent)
         lo, hi = (float(v) for v in speed_range)
         if not (0 <= lo <= hi and math.isfinite(hi)):
-            raise ValueError(f"BatchPlayMeowCat.speed_range={speed_range!r}: must be (min, max) with 0 <= min <= max")
+            raise ValueError(f"BatchPlayMeowCat.speed_range={speed_range!r}: must be (min, max) with 0 "
+                             "<= min <= max")
         step_seconds = float(step_seconds)
         if not (math.isfinite(step_seconds) and step_seconds > 0):
-            raise ValueError(f"BatchPlayMeowCat.step_seconds={step_seconds!r}: must be a positive number of seconds")
+            raise ValueError(f"BatchPlayMeowCat.step_seconds={step_seconds!r}: must be a positive "
+                             "number of seconds")
         self.step_seconds = step_seconds
         self.speed_range = (lo / step_seconds, hi / step_seconds)
         self.engagement_threshold = float(engagement_threshold)
@@ -275,7 +280,8 @@ class BatchPlayMeowCat(_BatchCat):
                                  np.maximum(0.0, self.interest - 0.01))
         interest = self.interest
         pos = dist > 0
-        ux, uy = np.where(pos, dx / np.where(pos, dist, 1.0), 0.0), np.where(pos, dy / np.where(pos, dist, 1.0), 0.0)
+        ux, uy = (np.where(pos, dx / np.where(pos, dist, 1.0), 0.0),
+                  np.where(pos, dy / np.where(pos, dist, 1.0), 0.0))
         m = 0.25 + r
         near_x = (x < m) | (x > W - m)
         near_y = (y < m) | (y > H - m)
@@ -290,8 +296,10 @@ class BatchPlayMeowCat(_BatchCat):
         s = lo + (hi - lo) * u[:, 1]
         caught_vx, caught_vy = np.cos(a) * s, np.sin(a) * s
         # steer at the dot, with noise, off the walls
-        rx = (np.where(x - r < 0.25, 1.0 - (x - r) / 0.25, 0.0) - np.where(W - x - r < 0.25, 1.0 - (W - x - r) / 0.25, 0.0))
-        ry = (np.where(y - r < 0.25, 1.0 - (y - r) / 0.25, 0.0) - np.where(H - y - r < 0.25, 1.0 - (H - y - r) / 0.25, 0.0))
+        rx = (np.where(x - r < 0.25, 1.0 - (x - r) / 0.25, 0.0)
+              - np.where(W - x - r < 0.25, 1.0 - (W - x - r) / 0.25, 0.0))
+        ry = (np.where(y - r < 0.25, 1.0 - (y - r) / 0.25, 0.0)
+              - np.where(H - y - r < 0.25, 1.0 - (H - y - r) / 0.25, 0.0))
         rf = np.where(interest > 0.7, 0.7 + 0.3 * u[:, 2], 0.3 + 0.4 * u[:, 2])
         wr = np.where(corner, 1.5, np.where(near, 1.0, 0.0))
         wd = np.where(corner, 0.5, np.where(near, 0.7, rf))
@@ -389,7 +397,8 @@ class BatchStalkingCat(_PlanningCat):
             known = {f.name for f in fields(StalkingParams)}
             for k in param_fields:
                 if k not in known:
-                    raise ValueError(f"BatchStalkingCat: {k}={param_fields[k]!r} is not a StalkingParams field")
+                    raise ValueError(f"BatchStalkingCat: {k}={param_fields[k]!r} is not a "
+                                     "StalkingParams field")
             params = StalkingParams(**param_fields)
         elif param_fields:
             raise ValueError("BatchStalkingCat: give either params or its fields, not both")
@@ -630,7 +639,8 @@ class BatchStalkingCat(_PlanningCat):
         else:
             out_of_reach = np.zeros(self.n_worlds, dtype=bool)
         loss_v = np.select([out_of_reach, ~moving, speed > p.prey_speed[1], toward, self.predictable],
-                           [p.loss_out_of_reach, p.loss_still, p.loss_too_fast, p.loss_toward, p.loss_predictable],
+                           [p.loss_out_of_reach, p.loss_still, p.loss_too_fast,
+                            p.loss_toward, p.loss_predictable],
                            0.0)
         gain_v = np.where(out_of_reach | ~moving | (speed > p.prey_speed[1]) | toward | self.predictable,
                           0.0, p.gain_prey_motion)
@@ -739,7 +749,8 @@ class BatchStalkingCat(_PlanningCat):
         ph = np.where(chase, SPRINT, ph)
         sprint_for = np.where(chase, 0.0, sprint_for)
         head(chase, sx, sy, self.sprint_speed, False)
-        head(m & ~crouch & ~chase, sx, sy, np.where(dist > p.stalk_distance, p.walk_speed, p.stalk_speed), True)
+        head(m & ~crouch & ~chase, sx, sy, np.where(dist > p.stalk_distance, p.walk_speed, p.stalk_speed),
+             True)
         # launch the pounces: a leap at the toy's predicted place, give or take pounce_error
         k = np.nonzero(pounce)[0]
         if k.size:
@@ -763,8 +774,8 @@ class BatchStalkingCat(_PlanningCat):
             vy[k] = np.where(ok, v * ey / rs, 0.0)
         rows = np.nonzero(need)[0]
         if rows.size:
-            vx[rows], vy[rows] = self.head_for(layout[rows], x[rows], y[rows], gx[rows], gy[rows], speed[rows],
-                                               arrive[rows])
+            vx[rows], vy[rows] = self.head_for(layout[rows], x[rows], y[rows], gx[rows], gy[rows],
+                                               speed[rows], arrive[rows])
         self.phase, self._timer, self._sprint_for = ph, timer, sprint_for
         e = p.erratic
         if np.any(e > 0):  # the heading wobble (StalkingCat.desired_velocity), but a leap's
@@ -850,7 +861,8 @@ class BatchPredictedCat(_BatchCat):
         super().__init__(config, n_worlds, layouts, agent)
         from catmouse.behaviours.predicted import PredictedCat
 
-        single = PredictedCat(config, agent, model=model, sha256=sha256)  # the checks, the predictor, the sizes
+        # the checks, the predictor, the sizes
+        single = PredictedCat(config, agent, model=model, sha256=sha256)
         self.predictor = single.predictor
         self.per_sample, self.samples, self.horizon_s = single.per_sample, single.samples, single.horizon_s
         self.history = np.zeros((self.n_worlds, self.samples * self.per_sample, 4))

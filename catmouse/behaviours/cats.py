@@ -76,10 +76,12 @@ class PlayMeowCat(_Cat):
         super().__init__(config, agent)
         lo, hi = (float(v) for v in speed_range)
         if not (0 <= lo <= hi and math.isfinite(hi)):
-            raise ValueError(f"PlayMeowCat.speed_range={speed_range!r}: must be (min, max) with 0 <= min <= max")
+            raise ValueError(f"PlayMeowCat.speed_range={speed_range!r}: must be (min, max) with 0 "
+                             "<= min <= max")
         step_seconds = float(step_seconds)
         if not (math.isfinite(step_seconds) and step_seconds > 0):
-            raise ValueError(f"PlayMeowCat.step_seconds={step_seconds!r}: must be a positive number of seconds")
+            raise ValueError(f"PlayMeowCat.step_seconds={step_seconds!r}: must be a positive "
+                             "number of seconds")
         self.step_seconds = step_seconds
         self.speed_range = (lo / step_seconds, hi / step_seconds)
         self.engagement_threshold = float(engagement_threshold)
@@ -206,7 +208,8 @@ class ReplayCat(_Cat):
         if (abs(float(rates["physics_hz"]) - config.physics_hz) > 1e-9
                 or abs(float(rates["control_hz"]) - config.control_hz) > 1e-9):
             raise ValueError(f"{where}: recorded at physics_hz={rates['physics_hz']}, control_hz="
-                             f"{rates['control_hz']}; this config has {config.physics_hz}, {config.control_hz}")
+                             f"{rates['control_hz']}; this config has {config.physics_hz}, "
+                             f"{config.control_hz}")
         if mode not in ("auto", "actions", "track"):
             raise ValueError(f"ReplayCat.mode={mode!r}: must be 'auto', 'actions' or 'track'")
         cols = log.columns
@@ -217,7 +220,8 @@ class ReplayCat(_Cat):
                              f"action_mode={config.action_mode!r}")
         self.mode = "actions" if (mode != "track" and has_actions) else "track"
         if not (isinstance(start_row, int) and 0 <= start_row < log.n_rows):
-            raise ValueError(f"ReplayCat.start_row={start_row!r}: must be a row of the log (0..{log.n_rows - 1})")
+            raise ValueError(f"ReplayCat.start_row={start_row!r}: must be a row of the log "
+                             f"(0..{log.n_rows - 1})")
         self.log = log
         self.start_row = start_row
         self.m = config.substeps * (2 if config.turn_taking else 1)

@@ -81,7 +81,8 @@ class Sight:
 
     def __init__(self, layouts):
         self.layouts = _layouts(layouts)
-        self.boxes, self.box_ok = _padded([[s.bounds for s in lay if isinstance(s, Box)] for lay in self.layouts], 4)
+        self.boxes, self.box_ok = _padded([[s.bounds for s in lay if isinstance(s, Box)]
+                                           for lay in self.layouts], 4)
         self.circles, self.circle_ok = _padded([[(s.x, s.y, s.r) for s in lay if isinstance(s, Circle)]
                                                 for lay in self.layouts], 3)
 
@@ -111,7 +112,8 @@ class Sight:
         t0 = np.zeros(b.shape[:2])
         t1 = np.ones(b.shape[:2])
         miss = np.zeros(b.shape[:2], dtype=bool)
-        for p, q in ((-dx, ax - b[..., 0]), (dx, b[..., 2] - ax), (-dy, ay - b[..., 1]), (dy, b[..., 3] - ay)):
+        for p, q in ((-dx, ax - b[..., 0]), (dx, b[..., 2] - ax), (-dy, ay - b[..., 1]),
+                     (dy, b[..., 3] - ay)):
             flat = p == 0.0
             miss |= flat & (q < 0.0)
             t = q / np.where(flat, 1.0, p)
@@ -120,7 +122,8 @@ class Sight:
         hit_b = ~miss & (t0 <= t1) & self.box_ok[layout] & ~skip_b
         c = self.circles[layout]
         L2 = dx * dx + dy * dy
-        t = np.where(L2 == 0.0, 0.0, np.maximum(0.0, np.minimum(1.0, ((c[..., 0] - ax) * dx + (c[..., 1] - ay) * dy)
+        t = np.where(L2 == 0.0, 0.0,
+                     np.maximum(0.0, np.minimum(1.0, ((c[..., 0] - ax) * dx + (c[..., 1] - ay) * dy)
                                                            / np.where(L2 == 0.0, 1.0, L2))))
         px, py = ax + t * dx - c[..., 0], ay + t * dy - c[..., 1]
         hit_c = (px * px + py * py <= c[..., 2] * c[..., 2]) & self.circle_ok[layout] & ~skip_c
@@ -175,7 +178,8 @@ def _octagons(shapes, inflate: float) -> list:
     for s in shapes:
         x0, y0, x1, y1, rho = _inflated(s, inflate)
         d = rho * _SQRT2
-        rows.append((x0 - rho, y0 - rho, x0 + y0 - d, x0 - y1 - d, x1 + rho, y1 + rho, x1 + y1 + d, x1 - y0 + d))
+        rows.append((x0 - rho, y0 - rho, x0 + y0 - d, x0 - y1 - d, x1 + rho, y1 + rho,
+                     x1 + y1 + d, x1 - y0 + d))
     return rows
 
 
@@ -249,7 +253,8 @@ class BatchPlanner(OccupancyGrids):
             v = np.array(_octagon_vertices(lay, inflate + node_gap)).reshape(-1, 2)
             if len(v):
                 keep = (self._in_room(v[:, 0], v[:, 1], 0.0)
-                        & ~self._inside(self.lo[i], self.hi[i], self.shape_ok[i], v[:, 0], v[:, 1]).any(axis=-1))
+                        & ~self._inside(self.lo[i], self.hi[i], self.shape_ok[i], v[:, 0], v[:, 1])
+                        .any(axis=-1))
                 v = v[keep]
             nodes.append([tuple(p) for p in v])
         self.nodes, self.node_ok = _padded(nodes, 2)
@@ -376,7 +381,8 @@ class BatchPlanner(OccupancyGrids):
             return np.cumsum(n.reshape(K, ny, nx + 1), axis=-1)[..., :nx] > 0           # (K, ny, nx)
 
         inside, meets = union(in_lo, in_hi), union(nd_lo, nd_hi)
-        pack = lambda m: np.packbits(m.transpose(1, 2, 0), axis=-1)  # noqa: E731  (K, ny, nx) -> (ny, nx, bytes)
+        # (K, ny, nx) -> (ny, nx, bytes)
+        pack = lambda m: np.packbits(m.transpose(1, 2, 0), axis=-1)  # noqa: E731
         return touch, pack(~meets), pack(inside)
 
     def _hidden(self, layout, cell, x, y, ok, exact):
@@ -400,8 +406,8 @@ class BatchPlanner(OccupancyGrids):
         """Floyd–Warshall over the nodes of layout `i` that see each other: (distances, next node)."""
         K = self.node_ok.shape[1]
         p, ok = self.nodes[i], self.node_ok[i]
-        hits = _segment_hits(p[:, None, 0], p[:, None, 1], p[None, :, 0], p[None, :, 1], self.lo[i], self.hi[i],
-                             self.shape_ok[i])
+        hits = _segment_hits(p[:, None, 0], p[:, None, 1], p[None, :, 0], p[None, :, 1], self.lo[i],
+                             self.hi[i], self.shape_ok[i])
         edge = ~hits & ok[:, None] & ok[None, :]
         d = np.where(edge, np.hypot(p[:, None, 0] - p[None, :, 0], p[:, None, 1] - p[None, :, 1]), np.inf)
         np.fill_diagonal(d, np.where(ok, 0.0, np.inf))
@@ -475,7 +481,8 @@ class BatchPlanner(OccupancyGrids):
         ends_x = np.concatenate([s_x[rows], g_x[rows]])
         ends_y = np.concatenate([s_y[rows], g_y[rows]])
         hidden = self._hidden(np.concatenate([lb, lb]), np.concatenate([cs[rows], cg[rows]]), ends_x, ends_y,
-                              np.concatenate([ok[rows], ok[rows]]), np.concatenate([exact[rows], exact[rows]]))
+                              np.concatenate([ok[rows], ok[rows]]),
+                              np.concatenate([exact[rows], exact[rows]]))
         ends_x, ends_y = ends_x[:, None], ends_y[:, None]
         m = rows.size
         seen_s, seen_g = nok & ~hidden[:m], nok & ~hidden[m:]

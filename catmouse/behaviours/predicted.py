@@ -49,11 +49,13 @@ class PredictedCat(_Cat):
                 try:
                     digest = hashlib.sha256(Path(model).read_bytes()).hexdigest()
                 except FileNotFoundError:
-                    raise ValueError(f"PredictedCat: no predictor file {model} (from {Path.cwd()}); run from the "
-                                     "repository's folder, or make it with python -m benchmarks.predict") from None
+                    raise ValueError(f"PredictedCat: no predictor file {model} (from {Path.cwd()}); "
+                                     "run from the repository's folder, or make it with "
+                                     "python -m benchmarks.predict") from None
                 if digest != sha256:
-                    raise ValueError(f"PredictedCat: {model} has SHA-256 {digest}, not the {sha256} asked for: "
-                                     "the predictor was retrained; a task on it needs a new version")
+                    raise ValueError(f"PredictedCat: {model} has SHA-256 {digest}, not the "
+                                     f"{sha256} asked for: the predictor was retrained; a task on it needs "
+                                     "a new version")
             model = load_predictor(model)
         self.predictor = model
         if not isinstance(self.predictor, Predictor):
@@ -64,8 +66,8 @@ class PredictedCat(_Cat):
         per = config.control_hz / p.rate_hz
         self.per_sample = int(round(per))
         if self.per_sample < 1 or abs(per - self.per_sample) > 1e-9:
-            raise ValueError(f"PredictedCat: the env's control rate ({config.control_hz:g} Hz) must be a whole "
-                             f"multiple of the predictor's rate ({p.rate_hz:g} Hz)")
+            raise ValueError(f"PredictedCat: the env's control rate ({config.control_hz:g} Hz) "
+                             f"must be a whole multiple of the predictor's rate ({p.rate_hz:g} Hz)")
         self.samples = p.window + 2  # two more for the first rows' differences
         self.horizon_s = p.horizon / p.rate_hz
         self._history = []

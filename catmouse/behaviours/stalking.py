@@ -144,7 +144,8 @@ class StalkingParams:
                     raise ValueError(f"StalkingParams.{f.name}={v!r}: must be a finite non-negative number")
         if not (isinstance(self.prey_speed, tuple) and len(self.prey_speed) == 2
                 and self.prey_speed[0] < self.prey_speed[1]):
-            raise ValueError(f"StalkingParams.prey_speed={self.prey_speed!r}: must be a (min, max) pair, min < max")
+            raise ValueError(f"StalkingParams.prey_speed={self.prey_speed!r}: must be a (min, max) "
+                             "pair, min < max")
         for name in ("initial_interest", "walk_away_below"):
             if getattr(self, name) > 1.0:
                 raise ValueError(f"StalkingParams.{name}={getattr(self, name)!r}: must be in [0, 1]")
@@ -164,9 +165,9 @@ class Habituation:
     call :meth:`rest` between sessions (none: back to back) and :meth:`change_toy` for a new toy.
     The cat's appetite for the current toy is ``1 − H``: it scales the interest gains and the
     interest a session starts with (``0.2 + (initial − 0.2)·appetite``), and interest ebbs by a
-    further ``boredom·H`` per second, so a saturated cat barely plays. ``H`` grows while the cat is engaged, ``dH/dt = rate·(1 − H)`` (three back-to-back
-    sessions of about two minutes of play leave almost none); a rest of ``s`` seconds multiplies
-    it by ``1 − rebound(s)``, where::
+    further ``boredom·H`` per second, so a saturated cat barely plays. ``H`` grows while the cat is engaged,
+    ``dH/dt = rate·(1 − H)`` (three back-to-back sessions of about two minutes of play leave almost none); a
+    rest of ``s`` seconds multiplies it by ``1 − rebound(s)``, where::
 
         rebound(s) = min(1, short·(1 − e^(−s/τ_short))·e^(−s/τ_fade) + (1 − e^(−s/τ_long)))
 
@@ -315,7 +316,8 @@ class StalkingCat(_Cat):
         p = self.params
         app = 1.0 if self.habituation is None else self.habituation.appetite
         floor = 0.2
-        self.interest = min(p.initial_interest, floor + (p.initial_interest - floor) * app) if app < 1 else p.initial_interest
+        self.interest = (min(p.initial_interest, floor + (p.initial_interest - floor) * app) if app < 1
+                         else p.initial_interest)
         self.phase = "stalk"
         self._timer = 0.0
         self._seen = None            # (x, y, vx, vy) of the toy as last seen

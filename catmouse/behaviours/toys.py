@@ -110,7 +110,8 @@ class RandomWalkToy(_Toy):
             # bounce: a random heading among those whose way ahead is free, away from the obstacle
             for _ in range(16):
                 h = float(rng.uniform(-math.pi, math.pi))
-                if math.cos(h) * ux + math.sin(h) * uy < 0.3 and not self.blocked(world, math.cos(h), math.sin(h)):
+                if (math.cos(h) * ux + math.sin(h) * uy < 0.3
+                        and not self.blocked(world, math.cos(h), math.sin(h))):
                     break
             self._heading = h
             ux, uy = math.cos(h), math.sin(h)
@@ -198,7 +199,8 @@ class Figure8Toy(_Toy):
         if self._phase is None:
             ph = np.linspace(0, 2 * math.pi, 360, endpoint=False)
             cx, cy = self.centre
-            d = (cx + self.a * np.sin(ph) - world.x[i]) ** 2 + (cy + self.b * np.sin(2 * ph) - world.y[i]) ** 2
+            d = ((cx + self.a * np.sin(ph) - world.x[i]) ** 2
+                 + (cy + self.b * np.sin(2 * ph) - world.y[i]) ** 2)
             self._phase = float(ph[int(np.argmin(d))])
         self._phase += self.omega * self.dt
         px, py, vx, vy = self.reference(self._phase)
@@ -251,7 +253,8 @@ class RunAwayToy(_Toy):
             ux, uy = 1.0, 0.0
         else:
             ux, uy = (world.x[i] - world.x[c]) / d, (world.y[i] - world.y[c]) / d
-        threat = min(1.0, max(self.cruise, (self.alert_distance - d) / (self.alert_distance - self.keep_away)))
+        threat = min(1.0,
+                     max(self.cruise, (self.alert_distance - d) / (self.alert_distance - self.keep_away)))
         st = self.speed * threat
         radial = min(max(3.0 * (self.keep_away - d), -0.4 * st), self.speed)
         for _ in range(2):

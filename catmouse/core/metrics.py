@@ -170,7 +170,8 @@ class EpisodeLedger:
         for j, a in enumerate(self.agents):
             if a in rewards:
                 r = np.asarray(rewards[a], dtype=np.float64)
-                self.returns[:, j] = np.add.accumulate(np.concatenate([self.returns[None, :, j], r]), axis=0)[-1]
+                self.returns[:, j] = np.add.accumulate(np.concatenate([self.returns[None, :, j], r]),
+                                                       axis=0)[-1]
         c = self.counts
         c["bumps"] += np.sum(bumps, axis=0, dtype=np.int64)
         c["prohibited"] += np.sum(prohibited, axis=0, dtype=np.int64)
@@ -193,8 +194,9 @@ class EpisodeLedger:
         engaged = c["engaged"][worlds].tolist()
         cols = {"world": worlds.tolist()} if world else {}
         cols.update({"length": n, "duration_s": [k * dt for k in n], "end_reason": list(end_reasons),
-                     "caught": [int(r == "caught") for r in end_reasons], "catches": c["catches"][worlds].tolist(),
-                     "bumps": c["bumps"][worlds].tolist(), "prohibited": c["prohibited"][worlds].tolist(),
+                     "caught": [int(r == "caught") for r in end_reasons],
+                     "catches": c["catches"][worlds].tolist(), "bumps": c["bumps"][worlds].tolist(),
+                     "prohibited": c["prohibited"][worlds].tolist(),
                      "engaged_fraction": [e / max(k, 1) for e, k in zip(engaged, n)],
                      "engagement_s": [e * dt for e in engaged], "engagements": c["onsets"][worlds].tolist()})
         cols.update(extra or {})
@@ -240,7 +242,8 @@ class RecordEpisodeStatistics:
     def reset(self, seed=None, options=None):
         out = self.stepper.reset(seed=seed, options=options)
         self.length = 0
-        self._steps = ([], [], [], [], {a: [] for a in self.agents})  # bumps, prohibited, catches, engaged, rewards
+        # bumps, prohibited, catches, engaged, rewards
+        self._steps = ([], [], [], [], {a: [] for a in self.agents})
         if self.behaviour:
             st, n = self.env.world, len(self.cats)
             self.path = 0.0

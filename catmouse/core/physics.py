@@ -63,8 +63,8 @@ def _room(space, width: float, height: float, shapes, ox: float = 0.0, oy: float
     for s in shapes:
         if isinstance(s, Box):
             x0, y0, x1, y1 = s.bounds
-            shape = pymunk.Poly(space.static_body, [(ox + x0, oy + y0), (ox + x1, oy + y0), (ox + x1, oy + y1),
-                                                    (ox + x0, oy + y1)])
+            shape = pymunk.Poly(space.static_body, [(ox + x0, oy + y0), (ox + x1, oy + y0),
+                                                    (ox + x1, oy + y1), (ox + x0, oy + y1)])
         else:
             shape = pymunk.Circle(space.static_body, s.r, (ox + s.x, oy + s.y))
         shape.filter, shape.collision_type = pymunk.ShapeFilter(categories=FURNITURE), FURNITURE
@@ -105,7 +105,8 @@ class World:
         n = len(radii)
         self.bodies = []
         for i, (rad, m, pos) in enumerate(zip(radii, masses, positions)):
-            self.bodies.append(_disc(space, rad, m, pos, (toy_filter, TOY) if i == n - 1 else (cat_filter, CAT)))
+            self.bodies.append(_disc(space, rad, m, pos, (toy_filter, TOY) if i == n - 1
+                                     else (cat_filter, CAT)))
         self._handles = [shim.handle(b) for b in self.bodies]
         self.toy_contact = False  # the toy touched a wall or furniture since the flag was cleared
         self.toy_bumps = 0        # new toy contacts since the counter was cleared
@@ -331,7 +332,8 @@ class TiledWorlds:
 
     def _toy_separate(self, arbiter, space, data):
         toy, other, k = self._contact(arbiter)
-        if k is not None and self._open.pop((toy, other), None) == self._episode[k]:  # not a contact of an earlier episode
+        # not a contact of an earlier episode
+        if k is not None and self._open.pop((toy, other), None) == self._episode[k]:
             self._touching[k] -= 1
 
     def clear_events(self) -> None:
@@ -346,7 +348,8 @@ class TiledWorlds:
         the last row is the static body's)."""
         self._buf.clear()
         self._pb.get_space_bodies(self.space, self._state_fields, self._buf)
-        return self._np.frombuffer(self._buf.float_buf(), dtype=self._np.float64).reshape(-1, self._stride).copy()
+        return self._np.frombuffer(self._buf.float_buf(),
+                                   dtype=self._np.float64).reshape(-1, self._stride).copy()
 
     def _write(self, rec) -> None:
         buf = self._pb.Buffer()

@@ -79,12 +79,14 @@ def _probe() -> None:
 try:
     from pymunk._chipmunk import lib as _lib
 
-    _set_force, _get_position, _get_velocity = _lib.cpBodySetForce, _lib.cpBodyGetPosition, _lib.cpBodyGetVelocity
+    _set_force, _get_position, _get_velocity = (_lib.cpBodySetForce, _lib.cpBodyGetPosition,
+                                                _lib.cpBodyGetVelocity)
     _space_step = _lib.cpSpaceStep
     set_force = _set_force
     """``set_force(h, force)``: ``body.force = force`` for the body of handle `h` (chipmunk's
     ``cpBodySetForce`` itself: no Python frame in the tick loop)."""
     _probe()
 except (ImportError, AttributeError) as e:  # pragma: no cover - only with an untested pymunk
-    raise ImportError(f"catmouse.core.pymunk_shim: pymunk {pymunk.version} no longer has what catmouse's tick loop "
-                      f"calls ({e}); catmouse is tested with pymunk {_TESTED}.x: pip install 'pymunk~={_TESTED}.0'") from e
+    raise ImportError(f"catmouse.core.pymunk_shim: pymunk {pymunk.version} no longer has what "
+                      f"catmouse's tick loop calls ({e}); catmouse is tested with pymunk {_TESTED}.x: "
+                      f"pip install 'pymunk~={_TESTED}.0'") from e

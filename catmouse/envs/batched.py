@@ -127,7 +127,8 @@ class BatchState:
                    since_engaged=np.zeros(c, f), paw_on_toy=np.zeros(c, b), layout=np.zeros(n_worlds, i),
                    step=np.zeros(n_worlds, i), engaged_steps=np.zeros(n_worlds, i),
                    session_complete=np.zeros(n_worlds, b), toy_contact=np.zeros(n_worlds, b),
-                   bumps=np.zeros(n_worlds, i), prohibited=np.zeros(n_worlds, i), catches=np.zeros(n_worlds, i))
+                   bumps=np.zeros(n_worlds, i), prohibited=np.zeros(n_worlds, i),
+                   catches=np.zeros(n_worlds, i))
 
 
 def furniture_arrays(layouts) -> tuple:
@@ -280,7 +281,8 @@ class BatchEnv:
         self._rays = None
         self._spawn_rays = None
         if self._spawns is not None and p.kinematic:  # each room's episodes start from its spawn points
-            self._spawn_rays = self._rays_of(np.arange(len(self.layouts)), self._spawns[:, :, 0], self._spawns[:, :, 1])
+            self._spawn_rays = self._rays_of(np.arange(len(self.layouts)), self._spawns[:, :, 0],
+                                             self._spawns[:, :, 1])
         self.scripted = {}
         for a, (name, params) in self._scripted_spec.items():
             if a in cfg.cats:
@@ -288,7 +290,8 @@ class BatchEnv:
             else:
                 from catmouse.behaviours.batched_toys import BATCHED_TOYS as table
             if name not in table:
-                raise ValueError(f"scripted[{a!r}]={name!r}: not one of the batched behaviours {sorted(table)}")
+                raise ValueError(f"scripted[{a!r}]={name!r}: not one of the batched behaviours "
+                                 f"{sorted(table)}")
             self.scripted[a] = table[name](cfg, N, self.layouts, agent=a, **params)
 
     # ------------------------------------------------------------------ snapshots
@@ -301,10 +304,11 @@ class BatchEnv:
             raise ValueError("snapshot() before reset(): call reset() first")
         phys = self.physics
         state = {"format": 1, "seed": self._seed, "layouts": self.layouts, "spawns": self._spawns,
-                 "rng": self.rng.bit_generator.state, "st": {f.name: getattr(self.st, f.name) for f in fields(BatchState)},
+                 "rng": self.rng.bit_generator.state, "st": {f.name: getattr(self.st, f.name)
+                                                             for f in fields(BatchState)},
                  "hist": self._hist, "done": self._done, "returns": self._ledger.returns,
-                 "ep": self._ledger.counts, "prev_engaged": self._ledger.prev_engaged, "finished": self._finished,
-                 "bodies": phys.read(), "touching": phys.touching,
+                 "ep": self._ledger.counts, "prev_engaged": self._ledger.prev_engaged,
+                 "finished": self._finished, "bodies": phys.read(), "touching": phys.touching,
                  "policies": {a: _episode_state(pol) for a, pol in self.scripted.items()}}
         return pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL)
 
@@ -465,7 +469,8 @@ class BatchEnv:
         for a in actions:
             if a not in self.free_agents:
                 why = "it follows a script" if a in self.scripted else "not an agent of this env"
-                raise ValueError(f"action for agent {a!r}: {why} (agents that take actions: {self.free_agents})")
+                raise ValueError(f"action for agent {a!r}: {why} (agents that take actions: "
+                                 f"{self.free_agents})")
         N = self.num_envs
         out = []
         for a in self.agents:
@@ -478,19 +483,21 @@ class BatchEnv:
                 raise ValueError(f"no action for agent {a!r}")
             if self.params.discrete:
                 if act.shape != (N,) or act.dtype.kind not in "iu":
-                    raise ValueError(f"actions for agent {a!r}: shape {act.shape} dtype {act.dtype}, expected ({N},) "
-                                     f"integers in 0..{N_ACTIONS - 1}")
+                    raise ValueError(f"actions for agent {a!r}: shape {act.shape} dtype {act.dtype}, "
+                                     f"expected ({N},) integers in 0..{N_ACTIONS - 1}")
                 bad = (act < 0) | (act >= N_ACTIONS)
             else:
                 if act.shape != (N, 2) or act.dtype.kind != "f":
-                    raise ValueError(f"actions for agent {a!r}: shape {act.shape} dtype {act.dtype}, expected ({N}, 2) "
-                                     "floats in [-1, 1]")
+                    raise ValueError(f"actions for agent {a!r}: shape {act.shape} dtype {act.dtype}, "
+                                     f"expected ({N}, 2) floats in [-1, 1]")
                 act = act.astype(np.float64)
                 bad = ~((act >= -1.0) & (act <= 1.0)).all(axis=1)  # NaN fails both
             if bad.any():
                 k = int(np.flatnonzero(bad)[0])
-                raise ValueError(f"action for agent {a!r} in world {k}: {act[k].tolist()!r} is outside its space "
-                                 f"({'Discrete(9)' if self.params.discrete else 'Box(-1, 1, (2,))'}) or not finite")
+                raise ValueError(f"action for agent {a!r} in world {k}: {act[k].tolist()!r} is "
+                                 "outside its space "
+                                 f"({'Discrete(9)' if self.params.discrete else 'Box(-1, 1, (2,))'}) "
+                                 "or not finite")
             out.append(act)
         return out
 
@@ -515,7 +522,8 @@ class BatchEnv:
             raise ValueError("step() before reset(): call reset() first")
         if self._done.any():
             k = int(np.flatnonzero(self._done)[0])
-            raise ValueError(f"world {k} has ended: call reset_worlds(mask) for the ended worlds before step()")
+            raise ValueError(f"world {k} has ended: call reset_worlds(mask) for the ended worlds "
+                             "before step()")
         p, st = self.params, self.st
         acts = self._actions(actions)
         self._push_interest()
@@ -543,9 +551,9 @@ class BatchEnv:
         self._record(rewards, reason)
         self._done = terminated | truncated
         info = {"end_reason": reason, "reward_terms": {"cats": res.cat_terms, "toy": res.toy_terms},
-                "tiredness": st.tiredness.copy(), "engaged": st.engaged.copy(), "interest": st.interest.copy(),
-                "bumps": st.bumps.copy(), "contact": st.toy_contact.copy(), "prohibited": st.prohibited.copy(),
-                "catches": st.catches.copy()}
+                "tiredness": st.tiredness.copy(), "engaged": st.engaged.copy(),
+                "interest": st.interest.copy(), "bumps": st.bumps.copy(), "contact": st.toy_contact.copy(),
+                "prohibited": st.prohibited.copy(), "catches": st.catches.copy()}
         return self._obs(), rewards, terminated, truncated, info
 
     def _record(self, rewards, reason) -> None:
@@ -597,7 +605,8 @@ class BatchEnv:
 
     def _obs(self) -> dict:
         N = self.num_envs
-        return {a: self._hist[:, :, i:j].reshape(N, -1).copy() for a, (i, j) in zip(self.agents, self._slices)}
+        return {a: self._hist[:, :, i:j].reshape(N, -1).copy()
+                for a, (i, j) in zip(self.agents, self._slices)}
 
     def state(self) -> np.ndarray:
         """(N, s) float32: every world's global state (``catmouse.core.observations.state_features``)."""

@@ -153,7 +153,8 @@ class CatMouseEnv(ParallelEnv):
     ``("box", x, y, w, h)`` / ``("circle", x, y, r)``). ``turn_taking=True`` moves the cats for a
     whole control period with the toy held still, then the toy with the cats held (Game of Cat and
     Mouse's turns); the rules (catches, rewards, ends) are applied once both have moved, as in the
-    authors' code (its ``Environment.run``: the cat's turn, the mouse's turn, then the checks). A bad value raises ``ValueError`` naming the field and the value.
+    authors' code (its ``Environment.run``: the cat's turn, the mouse's turn, then the checks). A bad value
+    raises ``ValueError`` naming the field and the value.
 
     ``reset(seed=None, options=None)``: ``options={"positions": {agent: (x, y)}, "headings":
     {cat: radians}}`` places agents (checked against the room and the furniture; a random layout
@@ -213,7 +214,8 @@ class CatMouseEnv(ParallelEnv):
         self.world = None
         """The :class:`catmouse.core.state.WorldState` of the running episode."""
         self.physics = None
-        """The :class:`catmouse.core.physics.World` of the running episode (its ``space`` is a pymunk Space)."""
+        """The :class:`catmouse.core.physics.World` of the running episode (its ``space`` is a pymunk
+        Space)."""
         self._renderer = None
         self.on_substep = None
         """Optional ``f(env, bodies)`` called after every physics tick with ``[(x, y, vx, vy)]`` per
@@ -237,7 +239,8 @@ class CatMouseEnv(ParallelEnv):
         fixed = () if cfg.layout == "empty" else (
             living_room(W, H) if cfg.layout == "living_room" else
             None if cfg.layout == "random" else cfg.layout)
-        opts = options or {}  # other keys are ignored, as Gymnasium's envs do (PettingZoo's API test passes some)
+        # other keys are ignored, as Gymnasium's envs do (PettingZoo's API test passes some)
+        opts = options or {}
         positions = spawn_points(rng, W, H, p.radius, n, cfg.spawn_separation, fixed or (), cfg.layout)
         if "positions" in opts:
             positions = self._placed(opts["positions"], positions, fixed or ())
@@ -359,8 +362,8 @@ class CatMouseEnv(ParallelEnv):
                     except TypeError:
                         act = -1
                 if not 0 <= act <= last:
-                    raise ValueError(f"action for agent {a!r}={actions[a]!r}: must be an integer in 0..{last} "
-                                     f"(Discrete({rules.N_ACTIONS}))")
+                    raise ValueError(f"action for agent {a!r}={actions[a]!r}: must be an integer "
+                                     f"in 0..{last} (Discrete({rules.N_ACTIONS}))")
                 out.append(act)
             else:
                 try:

@@ -62,8 +62,8 @@ LOSSES = ("mse", "distance")
 
 @dataclass
 class PredictorTraining(EarlyStopping):
-    """How the predictor is trained: PlayMeow's settings (:class:`catmouse.learning.supervised.EarlyStopping`),
-    the network and the seed."""
+    """How the predictor is trained: PlayMeow's settings
+    (:class:`catmouse.learning.supervised.EarlyStopping`), the network and the seed."""
 
     hidden: tuple = (128, 256, 128)
     """Hidden layer sizes (ReLU after each)."""
@@ -114,7 +114,8 @@ class CatMotionPredictor(nn.Module):
         super().__init__()
         if inputs not in INPUTS:
             raise ValueError(f"CatMotionPredictor.inputs={inputs!r}: must be one of {INPUTS}")
-        self.window, self.n_features, self.hidden = int(window), int(n_features), tuple(int(h) for h in hidden)
+        self.window, self.n_features, self.hidden = (int(window), int(n_features),
+                                                     tuple(int(h) for h in hidden))
         self.inputs, self.gate = inputs, bool(gate)
         if inputs == "relative":
             # centre and half-range of the positions' columns (cat x, y, then toy x, y if any), to metres
@@ -186,7 +187,8 @@ class Predictor:
 
 def _loss(model, X, y, batch=4096) -> float:
     with torch.no_grad():
-        return float(sum(((model(X[i:i + batch]) - y[i:i + batch]) ** 2).sum() for i in range(0, len(X), batch))
+        return float(sum(((model(X[i:i + batch]) - y[i:i + batch]) ** 2).sum()
+                         for i in range(0, len(X), batch))
                      / max(1, y.numel()))
 
 
@@ -201,7 +203,8 @@ def train_predictor(ds: WindowedDataset, training: PredictorTraining | None = No
     X, y = ds.train
     Xv, yv = ds.val
     if len(X) == 0 or len(Xv) == 0:
-        raise ValueError(f"train_predictor: {len(X)} training and {len(Xv)} validation windows; both need some")
+        raise ValueError(f"train_predictor: {len(X)} training and {len(Xv)} validation windows; "
+                         "both need some")
     model = CatMotionPredictor(X.shape[1], X.shape[2], tr.hidden, tr.seed, tr.inputs, _scaler_xy(ds),
                                gate=tr.gate_m > 0)
     if tr.loss == "mse" and weights is None and not model.gate:  # PlayMeow's
@@ -260,7 +263,8 @@ def guesses(X_scaled, scaler: Scaler, config: ProcessingConfig) -> dict:
     ``constant_velocity`` (the last step's velocity kept for ``horizon / rate_hz`` seconds)."""
     X = scaler.inverse_transform(np.asarray(X_scaled, dtype=np.float64))
     last = X[:, -1, :2]
-    return {"last_position": last, "constant_velocity": last + X[:, -1, 2:4] * (config.horizon / config.rate_hz)}
+    return {"last_position": last,
+            "constant_velocity": last + X[:, -1, 2:4] * (config.horizon / config.rate_hz)}
 
 
 def errors_m(pred_m: np.ndarray, y_m: np.ndarray) -> np.ndarray:
