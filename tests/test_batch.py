@@ -60,10 +60,11 @@ def random_states(p: Params, n_worlds: int, rng, layouts):
 def world_state(st: BatchState, k: int, layouts) -> WorldState:
     """World k of a BatchState as the single env's WorldState."""
     w = WorldState(x=st.x[k].tolist(), y=st.y[k].tolist(), vx=st.vx[k].tolist(), vy=st.vy[k].tolist(),
-                   level_x=st.level_x[k].tolist(), level_y=st.level_y[k].tolist(), heading=st.heading[k].tolist(),
-                   tiredness=st.tiredness[k].tolist(), interest=st.interest[k].tolist(),
-                   engaged=st.engaged[k].tolist(), since_engaged=st.since_engaged[k].tolist(),
-                   shapes=layouts[st.layout[k]], paw_on_toy=st.paw_on_toy[k].tolist(), step=int(st.step[k]),
+                   level_x=st.level_x[k].tolist(), level_y=st.level_y[k].tolist(),
+                   heading=st.heading[k].tolist(), tiredness=st.tiredness[k].tolist(),
+                   interest=st.interest[k].tolist(), engaged=st.engaged[k].tolist(),
+                   since_engaged=st.since_engaged[k].tolist(), shapes=layouts[st.layout[k]],
+                   paw_on_toy=st.paw_on_toy[k].tolist(), step=int(st.step[k]),
                    engaged_steps=int(st.engaged_steps[k]), session_complete=bool(st.session_complete[k]),
                    toy_contact=bool(st.toy_contact[k]))
     return w
@@ -135,7 +136,8 @@ def test_step_rules_equal_the_single_rules(overrides):
         assert st.since_engaged[k].tolist() == pytest.approx(w.since_engaged, abs=1e-12)
         assert st.engaged[k].tolist() == w.engaged
         assert st.paw_on_toy[k].tolist() == w.paw_on_toy
-        assert (int(st.prohibited[k]), int(st.catches[k]), int(st.engaged_steps[k]), bool(st.session_complete[k])) \
+        assert (int(st.prohibited[k]), int(st.catches[k]), int(st.engaged_steps[k]),
+                bool(st.session_complete[k])) \
             == (w.prohibited, w.catches, w.engaged_steps, w.session_complete)
 
 
@@ -218,7 +220,8 @@ def test_worlds_stay_in_their_rooms_and_start_on_free_floor():
     assert (np.hypot(st.x[:, 0] - st.x[:, 1], st.y[:, 0] - st.y[:, 1]) >= env.config.spawn_separation).all()
     rng = np.random.default_rng(0)
     for _ in range(100):
-        _, _, term, trunc, _ = env.step({"cat_0": rng.integers(9, size=64), "mouse_0": rng.integers(9, size=64)})
+        _, _, term, trunc, _ = env.step({"cat_0": rng.integers(9, size=64),
+                                         "mouse_0": rng.integers(9, size=64)})
         for i, r in enumerate(p.radius):
             assert (st.x[:, i] >= r - 0.011).all() and (st.x[:, i] <= p.width - r + 0.011).all()
             assert (st.y[:, i] >= r - 0.011).all() and (st.y[:, i] <= p.height - r + 0.011).all()
@@ -267,7 +270,8 @@ def test_bad_actions_name_the_agent_and_the_world():
         disc.step({"cat_0": np.array([0, 9, 0]), "mouse_0": np.zeros(3, dtype=np.int64)})
     for kwargs, field in ((dict(num_envs=0), "num_envs"), (dict(num_envs=2, layout_pool=0), "layout_pool"),
                           (dict(num_envs=2, turn_taking=True), "turn_taking"),
-                          (dict(num_envs=2, scripted={"mouse_0": ("run_away", {})}), "not one of the batched"),
+                          (dict(num_envs=2, scripted={"mouse_0": ("run_away", {})}),
+                           "not one of the batched"),
                           (dict(num_envs=2, scripted={"dog_0": ("still", {})}), "not an agent")):
         with pytest.raises(ValueError, match=field):
             BatchEnv(**kwargs).reset()

@@ -11,8 +11,8 @@ import pytest
 from catmouse.core import rules as R
 from catmouse.behaviours import ChaserCat, Habituation, StalkingCat, StalkingParams
 from catmouse.behaviours.base import velocity_to_action as scalar_velocity_to_action
-from catmouse.behaviours.batched import (BATCHED_CATS, PHASES, BatchChaserCat, BatchPlayMeowCat, BatchStalkingCat,
-                                         velocity_to_action)
+from catmouse.behaviours.batched import (BATCHED_CATS, PHASES, BatchChaserCat, BatchPlayMeowCat,
+                                         BatchStalkingCat, velocity_to_action)
 from catmouse.behaviours.control import Planner, visible
 from catmouse.behaviours.planner import BatchPlanner, Sight
 from catmouse.core.config import make_config
@@ -35,11 +35,14 @@ def state(cat_xy, toy_xy, toy_v, layout, level=None):
     N = len(cat_xy)
     lx = np.zeros((N, 2), dtype=np.int64) if level is None else level[0]
     ly = np.zeros((N, 2), dtype=np.int64) if level is None else level[1]
-    return SimpleNamespace(x=np.column_stack([cat_xy[:, 0], toy_xy[:, 0]]), y=np.column_stack([cat_xy[:, 1], toy_xy[:, 1]]),
-                           vx=np.column_stack([np.zeros(N), toy_v[:, 0]]), vy=np.column_stack([np.zeros(N), toy_v[:, 1]]),
-                           level_x=lx, level_y=ly, heading=np.zeros((N, 1)), tiredness=np.zeros((N, 1)),
-                           since_engaged=np.zeros((N, 1)), interest=np.ones((N, 1)), engaged=np.zeros((N, 1), bool),
-                           layout=np.zeros(N, dtype=np.int64), step=np.zeros(N, dtype=np.int64))
+    return SimpleNamespace(x=np.column_stack([cat_xy[:, 0], toy_xy[:, 0]]),
+                           y=np.column_stack([cat_xy[:, 1], toy_xy[:, 1]]),
+                           vx=np.column_stack([np.zeros(N), toy_v[:, 0]]),
+                           vy=np.column_stack([np.zeros(N), toy_v[:, 1]]), level_x=lx, level_y=ly,
+                           heading=np.zeros((N, 1)), tiredness=np.zeros((N, 1)),
+                           since_engaged=np.zeros((N, 1)), interest=np.ones((N, 1)),
+                           engaged=np.zeros((N, 1), bool), layout=np.zeros(N, dtype=np.int64),
+                           step=np.zeros(N, dtype=np.int64))
 
 
 def world(st, w, shapes):
@@ -133,7 +136,8 @@ def test_planner_paths_go_around_furniture_and_reach_the_goal(which):
         assert ((x >= r) & (x <= W - r) & (y >= r) & (y <= H - r)).all()
         if np.allclose(x, gx, atol=1e-9) and np.allclose(y, gy, atol=1e-9):
             break
-    assert np.allclose(x, gx, atol=1e-9) and np.allclose(y, gy, atol=1e-9), np.nonzero(np.hypot(x - gx, y - gy) > 1e-9)
+    assert np.allclose(x, gx, atol=1e-9) and np.allclose(y, gy, atol=1e-9), \
+        np.nonzero(np.hypot(x - gx, y - gy) > 1e-9)
     assert detours > 0  # some lines were blocked: the paths went round
 
 
@@ -358,7 +362,8 @@ def test_playmeow_follows_its_rules():
 
 # --------------------------------------------------------------------------- protocol
 def _cats(cfg, N, layouts):
-    return [BatchStalkingCat(cfg, N, layouts), BatchPlayMeowCat(cfg, N, layouts), BatchChaserCat(cfg, N, layouts)]
+    return [BatchStalkingCat(cfg, N, layouts), BatchPlayMeowCat(cfg, N, layouts),
+            BatchChaserCat(cfg, N, layouts)]
 
 
 @pytest.mark.parametrize("mode", MODES)
@@ -415,7 +420,8 @@ def test_reset_mask_resets_only_the_masked_worlds():
     a.reset(mask, np.random.default_rng(0))
     assert np.all(a.interest[mask] == a.params.initial_interest)
     assert np.all(a.phase[mask] == PHASES.index("stalk"))
-    assert np.array_equal(a.interest[~mask], before[0][~mask]) and np.array_equal(a.phase[~mask], before[1][~mask])
+    assert (np.array_equal(a.interest[~mask], before[0][~mask])
+            and np.array_equal(a.phase[~mask], before[1][~mask]))
     # after the reset: the masked worlds act as a fresh cat's, the others as an un-reset twin's
     twin = BatchStalkingCat(cfg, N, ((),), **kw)
     twin.reset(np.ones(N, dtype=bool), np.random.default_rng(0))
@@ -482,4 +488,5 @@ def test_bad_arguments_raise_value_errors_naming_them():
         c.reset(np.ones(4, dtype=bool), 0)
     c.reset(np.ones(4, dtype=bool), np.random.default_rng(0))
     with pytest.raises(ValueError, match="st.x"):
-        c.act(state(np.full((3, 2), 1.0), np.full((3, 2), 2.0), np.zeros((3, 2)), ()), np.random.default_rng(0))
+        c.act(state(np.full((3, 2), 1.0), np.full((3, 2), 2.0), np.zeros((3, 2)), ()),
+              np.random.default_rng(0))

@@ -95,10 +95,11 @@ def test_bc_needs_its_demonstrations(tmp_path):
 
 
 @pytest.mark.parametrize("algo,steps,extra", [("bc", 600, ["max_epochs=3", "hidden=[32,32]", "folds=2"]),
-                                              ("bc_ppo", 4800, TINY_PPO + ["bc_max_epochs=3", "warmup_batches=1"])])
+                                              ("bc_ppo", 4800,
+                                               TINY_PPO + ["bc_max_epochs=3", "warmup_batches=1"])])
 def test_bc_and_bc_ppo_end_to_end_in_a_subprocess(tmp_path, demos, algo, steps, extra):
-    r = cli("--algo", algo, "--task", TASK.name, "--steps", str(steps), "--eval-episodes", "2", "--out", str(tmp_path),
-            "--quiet", "--set", f"demos={demos}", *extra, timeout=300)
+    r = cli("--algo", algo, "--task", TASK.name, "--steps", str(steps), "--eval-episodes", "2", "--out",
+            str(tmp_path), "--quiet", "--set", f"demos={demos}", *extra, timeout=300)
     assert r.returncode == 0, r.stderr
     run_dir = tmp_path / TASK.name / algo / "seed_0"
     cfg, rows, ev = check_run_folder(run_dir, ["mouse_0"], tables=False)
@@ -158,9 +159,9 @@ def test_the_responsibility_protocol_hands_over_step_by_step():
 
 
 def test_bc_with_an_expert_follows_the_protocol_and_plots_it(tmp_path, demos):
-    r = cli("--algo", "bc", "--task", TASK.name, "--steps", "3000", "--eval-episodes", "2", "--out", str(tmp_path),
-            "--quiet", "--set", f"demos={demos}", "max_epochs=3", "hidden=[32,32]", "folds=2", "expert=circle",
-            "observe_fraction=0.4", "autonomy_fraction=0.6", timeout=300)
+    r = cli("--algo", "bc", "--task", TASK.name, "--steps", "3000", "--eval-episodes", "2", "--out",
+            str(tmp_path), "--quiet", "--set", f"demos={demos}", "max_epochs=3", "hidden=[32,32]", "folds=2",
+            "expert=circle", "observe_fraction=0.4", "autonomy_fraction=0.6", timeout=300)
     assert r.returncode == 0, r.stderr
     run_dir = tmp_path / TASK.name / "bc" / "seed_0"
     rows = list(csv.DictReader((run_dir / "episodes.csv").open()))

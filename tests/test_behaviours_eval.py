@@ -6,8 +6,8 @@ from benchmarks.eval_scripted import main
 
 
 def test_eval_scripted_writes_the_table(tmp_path):
-    res = main(["--episodes", "3", "--workers", "1", "--cats", "chaser", "stalker", "--toys", "still", "run_away",
-                "--out", str(tmp_path)])
+    res = main(["--episodes", "3", "--workers", "1", "--cats", "chaser", "stalker", "--toys", "still",
+                "run_away", "--out", str(tmp_path)])
     data = json.loads((tmp_path / "scripted_mouse_discrete.json").read_text())
     md = (tmp_path / "scripted_mouse_discrete.md").read_text()
     assert data["command"].startswith("python -m benchmarks.eval_scripted --episodes 3")

@@ -22,7 +22,8 @@ class SittingCat(ScriptedPolicy):
         return 0.0, 0.0
 
 
-def trajectory(toy, mode, steps, cat_pos=(0.3, 0.3), toy_pos=(2.6, 1.5), layout="empty", seed=0, toy_kind="mouse"):
+def trajectory(toy, mode, steps, cat_pos=(0.3, 0.3), toy_pos=(2.6, 1.5), layout="empty",
+               seed=0, toy_kind="mouse"):
     env = parallel_env(action_mode=mode, layout=layout, toy=toy_kind, catch_distance=0.01, max_cycles=steps)
     pol = toy(env.config) if isinstance(toy, type) else toy
     d = ScriptedDriver(env, {"cat_0": SittingCat(env.config, "cat_0"), "mouse_0": pol})
@@ -182,7 +183,8 @@ def test_driver_seeding_is_deterministic_and_leaves_the_env_rng_alone():
     b = rollout(d, seed=4)
     assert a == b
     # seedless resets after a seeded one continue deterministically
-    d2 = ScriptedDriver(parallel_env(), {"cat_0": ChaserCat(env1.config), "mouse_0": RandomWalkToy(env1.config)})
+    d2 = ScriptedDriver(parallel_env(), {"cat_0": ChaserCat(env1.config),
+                                         "mouse_0": RandomWalkToy(env1.config)})
     d.reset(seed=9)
     d2.reset(seed=9)
     assert rollout(d) == rollout(d2)
@@ -229,7 +231,8 @@ def test_noisy_policy_plays_noise_keeps_the_intended_action_and_the_policys_own_
     for _ in range(200):
         meant_by_plain = plain.act(env.world)
         a = noisy.act(env.world)
-        assert np.array_equal(np.asarray(noisy.intended), np.asarray(meant_by_plain))  # same draws as without noise
+        # same draws as without noise
+        assert np.array_equal(np.asarray(noisy.intended), np.asarray(meant_by_plain))
         played.append(a)
         meant.append(noisy.intended)
     played, meant = np.asarray(played), np.asarray(meant)

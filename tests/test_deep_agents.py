@@ -43,7 +43,8 @@ class PointChase(EnvBase):
             rew[g] = Composite(reward=Unbounded(shape=(n, 1, 1)), shape=(n, 1))
             done[g] = Composite({k: Categorical(2, shape=(n, 1, 1), dtype=torch.bool)
                                  for k in ("done", "terminated", "truncated")}, shape=(n, 1))
-        self.observation_spec = Composite(**obs, state=Bounded(-1.0, 1.0, shape=(n, self.state_dim)), shape=(n,))
+        self.observation_spec = Composite(**obs, state=Bounded(-1.0, 1.0, shape=(n, self.state_dim)),
+                                          shape=(n,))
         self.action_spec = Composite(**act, shape=(n,))
         self.reward_spec = Composite(**rew, shape=(n,))
         self.done_spec = Composite(**done, **{k: Categorical(2, shape=(n, 1), dtype=torch.bool)
@@ -76,7 +77,8 @@ class PointChase(EnvBase):
     def _reset(self, td):
         mask = torch.ones(self.batch_size, dtype=torch.bool)
         if td is not None:
-            masks = [td.get(k).reshape(self.batch_size[0], -1).any(-1) for k in self.reset_keys if k in td.keys(True)]
+            masks = [td.get(k).reshape(self.batch_size[0], -1).any(-1) for k in self.reset_keys
+                     if k in td.keys(True)]
             if masks:
                 mask = torch.stack(masks).any(0)
         self._place(mask)
@@ -98,8 +100,8 @@ class PointChase(EnvBase):
         trunc = (self.t >= self.max_steps).unsqueeze(-1) & ~term
         out = self._observe()
         for i, g in enumerate(self.groups):
-            out[g].update(reward=-dist[:, i, None, None], done=(term | trunc)[:, None], terminated=term[:, None],
-                          truncated=trunc[:, None])
+            out[g].update(reward=-dist[:, i, None, None], done=(term | trunc)[:, None],
+                          terminated=term[:, None], truncated=trunc[:, None])
         out.update(done=term | trunc, terminated=term, truncated=trunc)
         return TensorDict(out, self.batch_size)
 
@@ -218,7 +220,8 @@ def test_ppo_default_network_is_playmeows():
 
 
 @pytest.mark.parametrize("field,value", [("num_envs", 0), ("lr", -1.0), ("gamma", 1.5), ("hidden", ()),
-                                         ("activation", "sigmoid"), ("epochs", 1.5), ("normalize_advantage", 1)])
+                                         ("activation", "sigmoid"), ("epochs", 1.5),
+                                         ("normalize_advantage", 1)])
 def test_ppo_config_errors_name_the_field(field, value):
     from agents.ppo import PPOConfig
     with pytest.raises(ValueError, match=f"PPOConfig.{field}="):
@@ -390,7 +393,8 @@ def test_dqn_training_is_deterministic_and_resumes_exactly(task):
     from agents.dqn import DQN
     torch.manual_seed(1)
     full, s = train(DQN, task, 6 * 128, seed=3, every=256, **SMALL_DQN)
-    assert len(s.checkpoints) == 2 and len(s.rows) == 6 and np.isnan(s.rows[0][0]) and np.isfinite(s.rows[-1][0])
+    assert (len(s.checkpoints) == 2 and len(s.rows) == 6 and np.isnan(s.rows[0][0])
+            and np.isfinite(s.rows[-1][0]))
     torch.manual_seed(2)
     again, _ = train(DQN, task, 6 * 128, seed=3, every=256, **SMALL_DQN)
     assert same(params(full), params(again))

@@ -55,7 +55,8 @@ def deep_files(run_dir):
 
 
 @pytest.mark.parametrize("algo,task,tiny", [("ppo", "toy_vs_stalker-v0", TINY_PPO),
-                                            ("ppo_memory", "toy_vs_stalker-v0", TINY_PPO + ["frames=3", "stride=2"]),
+                                            ("ppo_memory", "toy_vs_stalker-v0",
+                                             TINY_PPO + ["frames=3", "stride=2"]),
                                             ("dqn", "cat_and_mouse-v0", TINY_DQN)])
 def test_deep_resume_equals_uninterrupted(tmp_path, algo, task, tiny):
     """Interrupted after a checkpoint mid-episode (the worlds' state is in it), then resumed: the
@@ -95,7 +96,8 @@ def test_a_nan_in_a_loss_stops_the_run_and_keeps_the_checkpoint(tmp_path, monkey
         return out
 
     monkeypatch.setattr(ClipPPOLoss, "forward", poisoned)
-    with pytest.raises(RunError, match=r"training stopped at .*loss term mouse\.loss_objective is nan.*checkpoint"):
+    with pytest.raises(RunError, match=r"training stopped at .*loss term mouse\.loss_objective is "
+                       r"nan.*checkpoint"):
         run_one(RunSpec(**kw))
     run_dir = tmp_path / "toy_vs_stalker-v0" / "ppo" / "seed_0"
     ckpts = sorted((run_dir / "checkpoints").glob("step_*.npz"))
@@ -115,8 +117,8 @@ def test_a_nan_in_a_loss_stops_the_run_and_keeps_the_checkpoint(tmp_path, monkey
     ("ppo", "toy_vs_stalker-v0", TINY_PPO, 16, 256),
     ("dqn", "cat_and_mouse-v0", TINY_DQN, 16, 128),
 ])
-def test_the_progress_bar_moves_from_the_first_steps_and_changes_no_result(tmp_path, monkeypatch, algo, task, tiny,
-                                                                          per_step, per_batch):
+def test_the_progress_bar_moves_from_the_first_steps_and_changes_no_result(tmp_path, monkeypatch, algo, task,
+                                                                           tiny, per_step, per_batch):
     """A batched learner's bar moves after each step of its worlds (16 frames), long before its
     first batch ends; it ends at the budget rounded up to whole batches; the files of the run
     equal a --quiet run's byte for byte."""

@@ -96,7 +96,8 @@ def test_recorder_adds_up_an_episode():
             rec.step({})
     row = rec.episode
     assert rec.episodes == 2
-    assert (row["length"], row["end_reason"], row["bumps"], row["prohibited"], row["catches"]) == (3, "cat_tired", 3, 3, 2)
+    assert (row["length"], row["end_reason"], row["bumps"],
+            row["prohibited"], row["catches"]) == (3, "cat_tired", 3, 3, 2)
     assert (row["return_cat_0"], row["return_cat_1"], row["return_mouse_0"]) == (1.5, 3.0, 3.0)
     assert row["engaged_fraction"] == 2 / 3 and row["engagements"] == 2 and row["caught"] == 0
     assert row["duration_s"] == pytest.approx(0.3) and "path_m" not in row

@@ -56,7 +56,8 @@ def test_training_rings_refill_where_an_episode_ended():
     from catmouse.tasks import TASKS
     from catmouse.torchrl import make_env
     task = TASKS["toy_vs_stalker-v0"]
-    cfg = PPOMemoryConfig(num_envs=4, rollout_len=40, minibatch_size=64, epochs=1, hidden=(8,), frames=3, stride=2)
+    cfg = PPOMemoryConfig(num_envs=4, rollout_len=40, minibatch_size=64, epochs=1,
+                          hidden=(8,), frames=3, stride=2)
     learner = PPOMemory(task, cfg, seed=0)
     env = make_env(task, 4, seed=0)
     try:

@@ -12,8 +12,8 @@ from catmouse.behaviours import ScriptedDriver, StillToy
 from catmouse.behaviours.predicted import PredictedCat
 from catmouse.data import ProcessingConfig, Scaler, SessionLog, build_dataset
 from catmouse.env import parallel_env
-from catmouse.learning.predictor import (CatMotionPredictor, PredictorTraining, errors_m, guesses, load_predictor,
-                                save_predictor, train_predictor)
+from catmouse.learning.predictor import (CatMotionPredictor, PredictorTraining, errors_m, guesses,
+                                         load_predictor, save_predictor, train_predictor)
 
 META = {"rates": {"physics_hz": 50, "control_hz": 10}, "room": {"width": 4.0, "height": 3.0, "furniture": []}}
 CFG = ProcessingConfig(toy="mouse_0")
@@ -21,7 +21,8 @@ SMALL = PredictorTraining(hidden=(32, 32), max_epochs=40, patience=5, seed=3)
 
 
 def circling(k, seconds=40.0):
-    """A cat circling at its own speed and radius (curved paths: constant velocity overshoots), a still dot."""
+    """A cat circling at its own speed and radius (curved paths: constant velocity overshoots), a still
+    dot."""
     t = np.arange(int(seconds * 50)) / 50.0
     w, r = 0.6 + 0.15 * (k % 5), 0.5 + 0.1 * (k % 4)
     cols = {"t": t, "cat_0_x": 2.0 + r * np.cos(w * t + k), "cat_0_y": 1.5 + r * np.sin(w * t + k),
@@ -117,8 +118,8 @@ def test_predicted_cat_watches_then_moves_by_the_predictor(tmp_path, trained):
 
 def test_benchmark_writes_its_files_and_guards_results(tmp_path, capsys):
     out = tmp_path / "pred"
-    assert predict.main(["--toys", "circle", "run_away", "--per-toy", "3", "--folds", "2", "--max-epochs", "2",
-                         "--out", str(out)]) == 0
+    assert predict.main(["--toys", "circle", "run_away", "--per-toy", "3", "--folds", "2",
+                         "--max-epochs", "2", "--out", str(out)]) == 0
     m = json.loads((out / "metrics.json").read_text())
     assert m["sessions"] == 6 and len(m["holdout_sessions"]) == 1 and len(m["folds"]) == 2
     assert m["horizon_s"] == 1.0 and m["provenance"]["git_commit"]
@@ -172,8 +173,10 @@ def test_the_batched_predicted_cat_moves_as_the_single_one(tmp_path, trained):
 
 def test_benchmark_names_a_session_too_short_for_a_window(tmp_path, capsys):
     from catmouse.demo import record_demonstrations
-    record_demonstrations(tmp_path / "short", expert="circle", seeds=[0, 1, 2, 3], max_seconds=1.0, realtime=False)
-    assert predict.main(["--sessions", str(tmp_path / "short"), "--folds", "2", "--out", str(tmp_path / "o")]) == 2
+    record_demonstrations(tmp_path / "short", expert="circle", seeds=[0, 1, 2, 3],
+                          max_seconds=1.0, realtime=False)
+    assert predict.main(["--sessions", str(tmp_path / "short"), "--folds", "2",
+                         "--out", str(tmp_path / "o")]) == 2
     assert "demo_seed" in capsys.readouterr().err  # the file, its length and what a window needs
     assert predict.main(["--sessions", str(tmp_path / "nowhere"), "--out", str(tmp_path / "o")]) == 2
     assert "no session logs" in capsys.readouterr().err
@@ -241,8 +244,8 @@ def test_a_gated_relative_predictor_keeps_a_still_cat_exactly_where_it_is(tmp_pa
     assert loaded.model.gate and loaded.model.inputs == "relative"
     with torch.no_grad():
         circling_pred = ds.scaler.inverse_transform(model(zc).double().numpy(), ds.target_names)
-    np.testing.assert_allclose(loaded.predict_m(np.concatenate([X, Xc])), np.concatenate([pred, circling_pred]),
-                               atol=1e-5)
+    np.testing.assert_allclose(loaded.predict_m(np.concatenate([X, Xc])),
+                               np.concatenate([pred, circling_pred]), atol=1e-5)
 
 
 def test_a_version_1_predictor_file_still_loads():

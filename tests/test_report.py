@@ -16,7 +16,8 @@ def write_run(root, task, algo, seed, duration, ret, latency=None, name=None):
     """A run folder ``root/task/<name or algo>/seed_<seed>`` as the runner writes it."""
     d = root / task / (name or algo) / f"seed_{seed}"
     d.mkdir(parents=True)
-    cfg = {"run": {"task": {"name": task, "learners": ["mouse_0"]}, "seed": seed}, "task_description": "a fixture task",
+    cfg = {"run": {"task": {"name": task, "learners": ["mouse_0"]}, "seed": seed},
+           "task_description": "a fixture task",
            "provenance": {"command": ["python", "-m", "benchmarks.run", "--algo", algo, "--seeds", "0", "1"],
                           "git_commit": "abc123", "git_dirty": False}, "resumed": []}
     (d / "config.json").write_text(json.dumps(cfg))
@@ -41,7 +42,8 @@ def test_two_seeds_aggregate(tmp_path):
     data = report.collect(tmp_path)
     g = data["toy_vs_stalker-v0"]["qlearning"]
     d = report.aggregate(g, "duration_s")
-    # two seeds: mean 12, sd = 2*sqrt(2), t(0.975, 1) = 12.706: half-width 12.706 * 2*sqrt(2) / sqrt(2) = 25.41
+    # two seeds: mean 12, sd = 2*sqrt(2), t(0.975, 1) = 12.706:
+    # half-width 12.706 * 2*sqrt(2) / sqrt(2) = 25.41
     assert d["mean"] == pytest.approx(12.0)
     assert d["n"] == 2
     assert (d["ci95"][1] - d["ci95"][0]) / 2 == pytest.approx(12.7062 * 2.0, rel=1e-4)
@@ -88,25 +90,30 @@ def test_report_renders_the_batched_speed_training_speed_and_parity(tmp_path):
 
     from benchmarks.report import batched_sections
     (tmp_path / "speed").mkdir()
-    (tmp_path / "speed" / "batch.json").write_text(_json.dumps({"command": "python -m benchmarks.batch_speed", "tasks": {
-        "playmeow_dot-v1": {"single_env": 3000.0, "batched": {"256": {"steps_per_second": 42000.0, "times_single": 14.0,
-                                                                          "physics_us": 6.0, "rest_us": 17.81}},
-                            "target": {"num_envs": 256, "steps_per_second": 150000, "met": False}}}}))
+    (tmp_path / "speed" / "batch.json").write_text(_json.dumps({
+        "command": "python -m benchmarks.batch_speed", "tasks": {
+            "playmeow_dot-v1": {"single_env": 3000.0,
+                                "batched": {"256": {"steps_per_second": 42000.0, "times_single": 14.0,
+                                                    "physics_us": 6.0, "rest_us": 17.81}},
+                                "target": {"num_envs": 256, "steps_per_second": 150000, "met": False}}}}))
     (tmp_path / "speed" / "train.json").write_text(_json.dumps({"command": "python -m benchmarks.train_speed",
                                                                "task": "playmeow_dot-v1",
                                                                "frames_per_second": {"ppo_batched": 4467.0},
                                                                "default_config_ceiling": {
-                                                                   "ceiling": 9000.0, "optimisation_alone": 12000.0,
-                                                                   "env_alone": 36000.0, "ppo_batched_of_ceiling": 0.4963}}))
-    (tmp_path / "speed" / "parity.json").write_text(_json.dumps({"command": "python -m benchmarks.parity",
-                                                                "toy": "random_walk", "episodes": 512, "tasks": {
-        "toy_vs_stalker-v0": {"cat": "stalker", "duration_s": {"single": [7.5, 0.5], "batched": [7.2, 0.5],
-                                                               "intervals_overlap": True}}}}))
+                                                                   "ceiling": 9000.0,
+                                                                   "optimisation_alone": 12000.0,
+                                                                   "env_alone": 36000.0,
+                                                                   "ppo_batched_of_ceiling": 0.4963}}))
+    (tmp_path / "speed" / "parity.json").write_text(_json.dumps({
+        "command": "python -m benchmarks.parity", "toy": "random_walk", "episodes": 512, "tasks": {
+            "toy_vs_stalker-v0": {"cat": "stalker",
+                                  "duration_s": {"single": [7.5, 0.5], "batched": [7.2, 0.5],
+                                                 "intervals_overlap": True}}}}))
     text = "\n".join(batched_sections(tmp_path))
     assert "| playmeow_dot-v1 | 3,000 | 256 | 42,000 | 14.0 | 6.00 + 17.81 | ≥ 150,000: not met |" in text
     assert "| ppo_batched | 4,467 |" in text
-    assert ("ceiling here: 9,000 frames/s, its optimisation alone (12,000 frames/s, plain torch) and the batched "
-            "env alone (36,000) in sequence; ppo_batched reaches 50% of it.") in text
+    assert ("ceiling here: 9,000 frames/s, its optimisation alone (12,000 frames/s, plain torch) and the "
+            "batched env alone (36,000) in sequence; ppo_batched reaches 50% of it.") in text
     assert "| toy_vs_stalker-v0 | duration_s | 7.500 ± 0.500 | 7.200 ± 0.500 | yes |" in text
     assert batched_sections(tmp_path / "none") == []
 
@@ -118,7 +125,8 @@ def test_sample_efficiency_counts_the_steps_until_ppos_final_engagement(tmp_path
         for k, e in enumerate(engaged_by_bin):  # two episodes in each 50k-step bin, both engaged e seconds
             for j, steps in enumerate((k * 50_000 + 20_000, k * 50_000 + 50_000)):
                 lines.append(f"{2 * k + j},{steps},100.0,{e / 100.0}")
-        (tmp_path / task / (name or algo) / f"seed_{seed}" / "episodes.csv").write_text("\n".join(lines) + "\n")
+        (tmp_path / task / (name or algo) / f"seed_{seed}" / "episodes.csv").write_text(
+            "\n".join(lines) + "\n")
 
     task = "playmeow_dot-v1"
     episodes(task, "ppo", 0, [10, 40, 70, 80, 90])
@@ -140,7 +148,8 @@ def test_sample_efficiency_counts_the_steps_until_ppos_final_engagement(tmp_path
     assert report.main(["--results", str(tmp_path)]) == 0
     assert (tmp_path / task / "sample_efficiency.png").read_bytes()[:4] == b"\x89PNG"
     assert "### Sample efficiency: bc_ppo against ppo" in (tmp_path / "README.md").read_text()
-    episodes(task, "bc_ppo", 0, [86, 90], name="scale1")  # a variant of --algo bc_ppo under --name: compared too
+    # a variant of --algo bc_ppo under --name: compared too
+    episodes(task, "bc_ppo", 0, [86, 90], name="scale1")
     episodes(task, "bc", 0, [88, 90], name="bc_ppo_like")  # a run whose name says bc_ppo but is not: left out
     groups = report.collect(tmp_path)[task]
     se = report.sample_efficiency(tmp_path, groups, task)
@@ -154,21 +163,23 @@ def test_report_renders_the_predictor_against_its_guesses(tmp_path):
     write_run(tmp_path, "toy_vs_stalker-v0", "qlearning", 0, 10.0, 100.0)
     (tmp_path / "predictor").mkdir()
     err = {n: {"mean": m, "ci95": [m - 0.02, m + 0.02], "n": 16} for n, m in
-           (("predictor", 0.3), ("constant_velocity", 0.4), ("last_position", 0.25), ("predictor_over_folds", 0.31))}
+           (("predictor", 0.3), ("constant_velocity", 0.4), ("last_position", 0.25),
+            ("predictor_over_folds", 0.31))}
     (tmp_path / "predictor" / "metrics.json").write_text(json.dumps(
         {"command": ["python", "-m", "benchmarks.predict"], "sessions": 80, "holdout_sessions": ["a"] * 16,
          "horizon_s": 1.0, "best_fold": 2, "folds": [{}] * 5, "holdout_error_m": err}))
     assert report.main(["--results", str(tmp_path), "--no-plot"]) == 0
     text = (tmp_path / "README.md").read_text()
     assert "| predictor | 0.300 ± 0.020 |" in text and "| constant velocity | 0.400 ± 0.020 |" in text
-    assert "80 sessions, 16 held out" in text and "Over the 5 folds' models the predictor's error is 0.310 m" in text
+    assert ("80 sessions, 16 held out" in text and "Over the 5 folds' models the predictor's "
+            "error is 0.310 m" in text)
 
 
 def test_the_curve_line_skips_bins_in_which_no_training_episode_ended():
     nan = float("nan")
     assert report.curve_line("ppo", ([1, 2, 3, 4], [4.0, 5.0, 6.0, 7.0])) == (
-        "- ppo: training episode duration 4.0 s in the first 25 % of the steps → 7.0 s in the last (mean over "
-        "seeds; training episodes binned by the env step at which they ended).")
+        "- ppo: training episode duration 4.0 s in the first 25 % of the steps → 7.0 s in the "
+        "last (mean over seeds; training episodes binned by the env step at which they ended).")
     line = report.curve_line("bc", ([1, 2, 3, 4], [nan, 5.0, 6.0, nan]))
     assert "5.0 s in the 25–50 % bin of the steps" in line and "→ 6.0 s in the 50–75 % bin" in line
     assert "nan" not in line

@@ -23,8 +23,8 @@ ENV = dict(os.environ, PYTHONPATH=str(ROOT))
 
 
 def cli(*args, timeout=120, **kw):
-    return subprocess.run([sys.executable, "-m", "benchmarks.run", *args], cwd=ROOT, env=ENV, capture_output=True,
-                          text=True, timeout=timeout, **kw)
+    return subprocess.run([sys.executable, "-m", "benchmarks.run", *args], cwd=ROOT, env=ENV,
+                          capture_output=True, text=True, timeout=timeout, **kw)
 
 
 def check_run_folder(run_dir: Path, learners, agents=("cat_0", "mouse_0"), tables=True):
@@ -71,13 +71,14 @@ def test_tabular_end_to_end_in_a_subprocess(tmp_path, algo):
 def test_scripted_and_toy_learning_in_parallel_workers(tmp_path):
     """Two runs in --workers 2: the scripted random-walk toy and Q-learning of the toy alone,
     both against the stalking cat."""
-    r = cli("--algo", "qlearning", "scripted", "--task", "toy_vs_stalker-v0", "--steps", "600", "--eval-episodes",
-            "2", "--out", str(tmp_path), "--workers", "2", "--quiet")
+    r = cli("--algo", "qlearning", "scripted", "--task", "toy_vs_stalker-v0", "--steps", "600",
+            "--eval-episodes", "2", "--out", str(tmp_path), "--workers", "2", "--quiet")
     assert r.returncode == 0, r.stderr
     base = tmp_path / "toy_vs_stalker-v0"
     check_run_folder(base / "qlearning" / "seed_0", ["mouse_0"])
     check_run_folder(base / "scripted_random_walk" / "seed_0", [], tables=False)
-    assert json.loads((base / "scripted_random_walk" / "seed_0" / "scripted.json").read_text())["toy"] == "random_walk"
+    assert json.loads((base / "scripted_random_walk" / "seed_0" / "scripted.json")
+                      .read_text())["toy"] == "random_walk"
 
 
 class StopAfter:
@@ -109,7 +110,8 @@ def test_resume_equals_uninterrupted(tmp_path, algo):
     run_b = tmp_path / "b" / "cat_and_mouse-v0" / algo / "seed_3"
     assert not (run_b / "eval.json").exists()
     # a crash after the checkpoint: episodes.csv ahead of it must be cut back on resume
-    (run_b / "episodes.csv").write_text((run_b / "episodes.csv").read_text() + "999,1,1,0.1,0,0,caught,0,0,0,0,0\n")
+    (run_b / "episodes.csv").write_text((run_b / "episodes.csv").read_text()
+                                        + "999,1,1,0.1,0,0,caught,0,0,0,0,0\n")
     again = run_one(RunSpec(out=str(tmp_path / "b"), resume=True, **kw))
     assert again["status"] == "done"
     a = files_of(tmp_path / "a" / "cat_and_mouse-v0" / algo / "seed_3")
@@ -141,8 +143,8 @@ def damage_checkpoint(path: Path, how: str) -> str:
 @pytest.mark.parametrize("how", ["truncated", "empty", "wrong_shape"])
 def test_resume_falls_back_from_a_damaged_latest_checkpoint(tmp_path, how):
     from benchmarks.experiment import DamagedCheckpointWarning
-    kw = dict(task="cat_and_mouse-v0", algo="qlearning", seed=3, steps=3000, eval_episodes=2, checkpoint_every=700,
-              quiet=True)
+    kw = dict(task="cat_and_mouse-v0", algo="qlearning", seed=3, steps=3000, eval_episodes=2,
+              checkpoint_every=700, quiet=True)
     assert run_one(RunSpec(out=str(tmp_path / "a"), **kw))["status"] == "done"
     assert run_one(RunSpec(out=str(tmp_path / "b"), **kw), stop=StopAfter(60))["status"] == "interrupted"
     run_b = tmp_path / "b" / "cat_and_mouse-v0" / "qlearning" / "seed_3"
@@ -160,12 +162,13 @@ def test_resume_falls_back_from_a_damaged_latest_checkpoint(tmp_path, how):
         np.testing.assert_array_equal(a[1][k], b[1][k])
     assert a[2] == b[2]
     (resumed,) = json.loads((run_b / "config.json").read_text())["resumed"]
-    assert resumed["from"] == previous.name and len(resumed["skipped"]) == 1 and str(latest) in resumed["skipped"][0]
+    assert (resumed["from"] == previous.name and len(resumed["skipped"]) == 1
+            and str(latest) in resumed["skipped"][0])
 
 
 def test_resume_with_every_checkpoint_damaged_is_an_error_naming_them(tmp_path, capsys):
-    base = ["--algo", "qlearning", "--steps", "300", "--eval-episodes", "1", "--out", str(tmp_path), "--quiet",
-            "--checkpoint-every", "100"]
+    base = ["--algo", "qlearning", "--steps", "300", "--eval-episodes", "1", "--out", str(tmp_path),
+            "--quiet", "--checkpoint-every", "100"]
     run_dir = tmp_path / "cat_and_mouse-v0" / "qlearning" / "seed_0"
     assert runner.main(base) == 0
     (run_dir / "eval.json").unlink()
@@ -182,10 +185,11 @@ def test_resume_with_every_checkpoint_damaged_is_an_error_naming_them(tmp_path, 
 
 
 def test_ctrl_c_writes_what_is_done_and_resume_finishes(tmp_path):
-    args = ["--algo", "qlearning", "--steps", "15000", "--eval-episodes", "2", "--out", str(tmp_path), "--quiet"]
+    args = ["--algo", "qlearning", "--steps", "15000", "--eval-episodes", "2", "--out",
+            str(tmp_path), "--quiet"]
     run_dir = tmp_path / "cat_and_mouse-v0" / "qlearning" / "seed_0"
-    p = subprocess.Popen([sys.executable, "-m", "benchmarks.run", *args], cwd=ROOT, env=ENV, stdout=subprocess.PIPE,
-                         stderr=subprocess.PIPE, text=True)
+    p = subprocess.Popen([sys.executable, "-m", "benchmarks.run", *args], cwd=ROOT, env=ENV,
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     t0 = time.time()
     while not list((run_dir / "checkpoints").glob("step_*.npz")) and time.time() - t0 < 60:
         time.sleep(0.05)
@@ -213,7 +217,8 @@ def test_unknown_algorithm_and_task_exit_non_zero(tmp_path):
 def test_help_lists_algorithms_and_tasks():
     r = cli("--help")
     assert r.returncode == 0
-    for name in ("qlearning", "mc_control", "scripted", "cat_and_mouse-v0", "toy_vs_stalker-v0", "playmeow_dot-v1"):
+    for name in ("qlearning", "mc_control", "scripted", "cat_and_mouse-v0",
+                 "toy_vs_stalker-v0", "playmeow_dot-v1"):
         assert name in r.stdout
 
 
@@ -271,8 +276,8 @@ def test_committed_runs_of_env_v0_still_match_their_tasks(capsys):
     task's run: --resume skips it, and nothing is written."""
     results = ROOT / "results"
     before = snapshot(results / "toy_vs_stalker-v0" / "qlearning")
-    args = ["--algo", "qlearning", "--task", "toy_vs_stalker-v0", "--seeds", "0", "--out", str(results), "--reference",
-            "--resume", "--quiet"]
+    args = ["--algo", "qlearning", "--task", "toy_vs_stalker-v0", "--seeds", "0", "--out", str(results),
+            "--reference", "--resume", "--quiet"]
     assert runner.main(args) == 0
     assert "complete (skipped)" in capsys.readouterr().out
     assert snapshot(results / "toy_vs_stalker-v0" / "qlearning") == before
@@ -281,7 +286,8 @@ def test_committed_runs_of_env_v0_still_match_their_tasks(capsys):
 
 
 def test_resume_without_checkpoint_is_an_error(tmp_path, capsys):
-    base = ["--algo", "qlearning", "--steps", "300", "--eval-episodes", "1", "--out", str(tmp_path), "--quiet"]
+    base = ["--algo", "qlearning", "--steps", "300", "--eval-episodes", "1", "--out",
+            str(tmp_path), "--quiet"]
     run_dir = tmp_path / "cat_and_mouse-v0" / "qlearning" / "seed_0"
     assert runner.main(base) == 0
     (run_dir / "eval.json").unlink()
@@ -319,9 +325,9 @@ def test_rows_in_memory_are_the_rows_episodes_csv_gives_back(episodes):
     rounded to the CSV's decimals, so a resumed run's rows (read back) equal an uninterrupted one's."""
     from benchmarks.experiment import csv_columns, csv_row, format_rows, parse_rows
     cols = csv_columns(["cat_0", "mouse_0"], ("epsilon",))
-    rows = [csv_row(cols, {"episode": i, "steps": 10 * i, "length": n, "duration_s": n * 0.1, "return_cat_0": r,
-                           "return_mouse_0": -r / 3, "end_reason": e, "bumps": 1, "prohibited": 0, "catches": 2,
-                           "engaged_fraction": f, "epsilon": f / 2})
+    rows = [csv_row(cols, {"episode": i, "steps": 10 * i, "length": n, "duration_s": n * 0.1,
+                           "return_cat_0": r, "return_mouse_0": -r / 3, "end_reason": e, "bumps": 1,
+                           "prohibited": 0, "catches": 2, "engaged_fraction": f, "epsilon": f / 2})
             for i, (n, r, f, e) in enumerate(episodes)]
     text = format_rows(cols, rows)
     assert text.splitlines()[0].split(",") == list(cols)
@@ -329,7 +335,8 @@ def test_rows_in_memory_are_the_rows_episodes_csv_gives_back(episodes):
 
 
 def test_repeated_set_options_add_up_instead_of_replacing_each_other():
-    args = runner.parser().parse_args(["--algo", "bc", "--set", "demos=runs/d", "threads=1", "--set", "lr=0.01"])
+    args = runner.parser().parse_args(["--algo", "bc", "--set", "demos=runs/d",
+                                       "threads=1", "--set", "lr=0.01"])
     assert args.overrides == ["demos=runs/d", "threads=1", "lr=0.01"]
     assert runner.parser().parse_args(["--algo", "bc"]).overrides == []  # the default list is not shared
 
@@ -338,7 +345,8 @@ def test_evaluate_on_another_task_with_the_same_spaces_and_refuses_other_spaces(
     from benchmarks.evaluate import main as evaluate_main
     ppo = ROOT / "results" / "playmeow_dot-v1" / "ppo" / "seed_0"
     out = tmp_path / "vs_playmeow_cat.json"
-    assert evaluate_main([str(ppo), "--task", "dot_vs_playmeow_cat-v0", "--episodes", "2", "--out", str(out)]) == 0
+    assert evaluate_main([str(ppo), "--task", "dot_vs_playmeow_cat-v0", "--episodes", "2",
+                          "--out", str(out)]) == 0
     ev = json.loads(out.read_text())
     assert len(ev["per_episode"]) == 2 and ev["metrics"]["duration_s"]["n"] == 2
     still = ROOT / "results" / "toy_vs_stalker-v0" / "scripted_still" / "seed_0"
@@ -399,7 +407,8 @@ def _algo_help(capsys, *argv) -> str:
     return capsys.readouterr().out
 
 
-@pytest.mark.parametrize("algo", ["qlearning", "mc_control", "ppo", "ippo", "mappo", "dqn", "bc", "bc_ppo", "scripted"])
+@pytest.mark.parametrize("algo", ["qlearning", "mc_control", "ppo", "ippo", "mappo", "dqn", "bc",
+                                  "bc_ppo", "scripted"])
 def test_algo_help_lists_every_set_argument_with_its_type_default_and_docstring(capsys, algo):
     import dataclasses
     from benchmarks.registry import field_docs, get_algorithm
@@ -426,7 +435,8 @@ def test_ppo_help_shows_epochs_its_default_and_docstring_in_either_order(capsys)
         lines = _algo_help(capsys, *argv).splitlines()
         i = lines.index(f"    epochs: int = {PPOConfig().epochs}")
         assert lines[i + 1].strip().startswith("Passes over each batch")
-        assert "    cat_and_mouse-v0            1,000,000" in lines and "    playmeow_dot-v1             2,000,000" in lines
+        assert ("    cat_and_mouse-v0            1,000,000" in lines
+                and "    playmeow_dot-v1             2,000,000" in lines)
     assert "    learning_starts: int = 5000" in lines  # dqn's too
 
 

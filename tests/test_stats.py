@@ -91,7 +91,8 @@ def test_claim_wording():
     up = welch([5.0, 6.0, 7.0], [1.0, 2.0, 3.0])
     assert claim(up, "A beats B") == "A beats B (difference 4, 95 % interval [1.73, 6.27], Welch p = 0.008)"
     flat = welch([3.0, 4.0, 5.0], [1.0, 2.0, 3.0])
-    assert claim(flat, "A beats B", unit="s").startswith("not shown: A beats B (difference 2 s, 95 % interval [")
+    assert claim(flat, "A beats B", unit="s").startswith("not shown: A beats B (difference 2 s, "
+                                                         "95 % interval [")
     # steps to reach a level: lower is better, so a negative interval shows "faster"
     down = welch([1.0, 2.0, 3.0], [5.0, 6.0, 7.0])
     assert shown(down, higher_is_better=False) and not shown(down)

@@ -14,21 +14,8 @@ LIMIT = 110
 """The longest line allowed, in characters (``str`` length of the line without its newline)."""
 
 STILL_LONG = frozenset({
-    "catmouse/behaviours/population.py",
-    "catmouse/tasks.py",
-    "tests/test_batch.py",
-    "tests/test_batched_cats.py",
-    "tests/test_bc.py",
-    "tests/test_behaviours_eval.py",
-    "tests/test_behaviours_toys.py",
-    "tests/test_deep_agents.py",
-    "tests/test_deep_runner.py",
-    "tests/test_metrics.py",
-    "tests/test_ppo_memory.py",
-    "tests/test_predictor.py",
-    "tests/test_report.py",
-    "tests/test_runner.py",
-    "tests/test_stats.py",
+    "catmouse/behaviours/population.py",  # markdown table rows in the module docstring
+    "catmouse/tasks.py",  # markdown table rows in the module docstring
 })
 """Files (paths relative to the repository root) still allowed lines over :data:`LIMIT`."""
 
