@@ -338,8 +338,8 @@ def main(argv=None) -> dict:
                     help="allow --out inside results/ (the committed table)")
     ap.add_argument("--quiet", action="store_true")
     ap.add_argument("--oracle-speed", action="store_true",
-                    help="only time the oracle: a whole session on two seeds of playmeow_dot-v1, or of --task "
-                         "(a task with the stalking cat, e.g. toy_vs_stalker-v0); prints JSON")
+                    help="only time the oracle: a whole session on two seeds of playmeow_dot-v1, or of "
+                         "--task (a task with the stalking cat, e.g. toy_vs_stalker-v0); prints JSON")
     args = ap.parse_args(argv)
     if args.oracle_speed:
         timing = oracle_speed(args.task or "playmeow_dot-v1")
