@@ -21,8 +21,8 @@ SMALL = PredictorTraining(hidden=(32, 32), max_epochs=40, patience=5, seed=3)
 
 
 def circling(k, seconds=40.0):
-    """A cat circling at its own speed and radius (curved paths: constant velocity overshoots), a still
-    dot."""
+    """A cat circling at its own speed and radius (curved paths: constant velocity overshoots),
+    a still dot."""
     t = np.arange(int(seconds * 50)) / 50.0
     w, r = 0.6 + 0.15 * (k % 5), 0.5 + 0.1 * (k % 4)
     cols = {"t": t, "cat_0_x": 2.0 + r * np.cos(w * t + k), "cat_0_y": 1.5 + r * np.sin(w * t + k),

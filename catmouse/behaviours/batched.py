@@ -749,8 +749,8 @@ class BatchStalkingCat(_PlanningCat):
         ph = np.where(chase, SPRINT, ph)
         sprint_for = np.where(chase, 0.0, sprint_for)
         head(chase, sx, sy, self.sprint_speed, False)
-        head(m & ~crouch & ~chase, sx, sy, np.where(dist > p.stalk_distance, p.walk_speed, p.stalk_speed),
-             True)
+        head(m & ~crouch & ~chase, sx, sy,
+             np.where(dist > p.stalk_distance, p.walk_speed, p.stalk_speed), True)
         # launch the pounces: a leap at the toy's predicted place, give or take pounce_error
         k = np.nonzero(pounce)[0]
         if k.size:

@@ -105,8 +105,8 @@ class World:
         n = len(radii)
         self.bodies = []
         for i, (rad, m, pos) in enumerate(zip(radii, masses, positions)):
-            self.bodies.append(_disc(space, rad, m, pos, (toy_filter, TOY) if i == n - 1
-                                     else (cat_filter, CAT)))
+            self.bodies.append(_disc(space, rad, m, pos,
+                                     (toy_filter, TOY) if i == n - 1 else (cat_filter, CAT)))
         self._handles = [shim.handle(b) for b in self.bodies]
         self.toy_contact = False  # the toy touched a wall or furniture since the flag was cleared
         self.toy_bumps = 0        # new toy contacts since the counter was cleared
