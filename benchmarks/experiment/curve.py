@@ -103,7 +103,7 @@ class EvalCurve:
         self.run = run
         self.every = int(every)
         self.seeds = curve_env_seeds(run.p.spec.seed, episodes)
-        self.columns = curve_columns(run.env.possible_agents)
+        self.columns = curve_columns(run.agents)
         self.rows = []
         self.next_point = self.every
         self.eval_seconds = 0.0  # this segment's, left out of wall_s

@@ -111,7 +111,8 @@ class Run:
                 counters = self.load_checkpoint(path)
             except _Damaged as e:
                 self.skipped.append(str(e))
-                self.env.close()
+                if self.env is not None:
+                    self.env.close()
                 self.build()  # a fresh learner: the failed load may have changed part of it
                 continue
             self.resumed_from = path
@@ -171,9 +172,15 @@ class Run:
         """The learner, the env and the stepper it trains on (recorded), and the run folder."""
         p = self.p
         self.learner = p.learner_cls(p.task, p.config, p.spec.seed)
-        self.env = p.task.make_env()
-        self.stepper = RecordEpisodeStatistics(p.task.make_stepper(self.env, self.learner.scripted_agents()))
-        self.columns = csv_columns(self.env.possible_agents, p.learner_cls.csv_extras)
+        self.config = p.task.config
+        self.agents = list(self.config.agents)
+        if getattr(p.learner_cls, "batched", False):  # it steps its own worlds (Session.make_env)
+            self.env = self.stepper = None
+        else:
+            self.env = p.task.make_env()
+            stepper = p.task.make_stepper(self.env, self.learner.scripted_agents())
+            self.stepper = RecordEpisodeStatistics(stepper)
+        self.columns = csv_columns(self.agents, p.learner_cls.csv_extras)
         self.dir.mkdir(parents=True, exist_ok=True)
 
     def restore(self) -> Session:
@@ -272,7 +279,7 @@ class Run:
         cols = self.curve_columns()
         ev["learning_curve"] = learning_curve(cols["steps"],
                                               {k: cols[k] for k in ["duration_s"]
-                                               + [f"return_{a}" for a in self.env.possible_agents]},
+                                               + [f"return_{a}" for a in self.agents]},
                                               p.steps)
         ev.update({"task": spec.task, "algo": spec.algo, "name": spec.name or spec.algo, "seed": spec.seed,
                    "train_steps": session.steps, "train_episodes": session.episodes,
@@ -283,7 +290,7 @@ class Run:
     def plot(self, session):
         from benchmarks.plots import curves
         spec = self.p.spec
-        cfg = self.env.config
+        cfg = self.config
         curves(self.dir / "curves.png", self.curve_columns(), self.p.task.learners,
                f"{spec.task} · {spec.name or spec.algo} · seed {spec.seed} · {session.steps:,} steps",
                cfg.max_cycles * cfg.dt)
@@ -296,7 +303,7 @@ class Run:
         """The numeric columns of the rows as arrays, and the agents."""
         out = {k: np.asarray([r[k] for r in self.rows], dtype=float) for k in self.columns
                if k != "end_reason"}
-        out["agents"] = list(self.env.possible_agents)
+        out["agents"] = list(self.agents)
         return out
 
     def _timing(self, segment) -> dict:

@@ -13,7 +13,9 @@ class Session:
     """What a learner's ``train`` sees: the stepper, the budget, and ``end_episode``.
 
     ``stepper`` is wrapped in :class:`catmouse.core.metrics.RecordEpisodeStatistics`: the episode's
-    figures for ``episodes.csv`` come from it, so a learner keeps no books of its own.
+    figures for ``episodes.csv`` come from it, so a learner keeps no books of its own. A batched
+    learner has no stepper and no single env (both None): it steps its own worlds
+    (:meth:`make_env`) and hands their episodes over with :meth:`end_batch`.
     """
 
     def __init__(self, run, stepper, env, steps=0, episodes=0):
@@ -25,9 +27,10 @@ class Session:
         self.episodes = episodes
         self.stop_requested = False
         self._learners = list(run.p.task.learners)
+        self._agents = list(run.agents)
         self._recent = deque(maxlen=100)
         self._next_post = 0.0
-        self._recorded = stepper.episodes
+        self._recorded = stepper.episodes if stepper is not None else 0
         self.batch_env = None
         """The env of a batched learner (:meth:`make_env`)."""
         self._shown = 0
@@ -61,7 +64,7 @@ class Session:
         """One row of ``episodes.csv`` (``steps``: the session's env steps when it was logged)."""
         row = {"episode": self.episodes, "steps": self.steps}
         row.update({k: stats[k] for k in ("length", "duration_s")})
-        row.update({f"return_{a}": stats[f"return_{a}"] for a in self.env.possible_agents})
+        row.update({f"return_{a}": stats[f"return_{a}"] for a in self._agents})
         row.update({k: stats[k] for k in ("end_reason", "bumps", "prohibited",
                                           "catches", "engaged_fraction")})
         row.update(zip(self.run.p.learner_cls.csv_extras, extras))
