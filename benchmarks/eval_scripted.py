@@ -109,6 +109,12 @@ def markdown(result: dict) -> str:
     return "\n".join(lines)
 
 
+NEEDS_PARAMETERS = ("predicted", "external")
+"""Scripted cats that cannot be built from their name alone (a trained model; a callable)."""
+DEFAULT_CATS = ("chaser", "stalker", "playmeow", "population")
+"""The cats a bare ``python -m benchmarks.eval_scripted`` plays: every other one."""
+
+
 def main(argv=None) -> dict:
     from catmouse.behaviours import SCRIPTED_CATS, SCRIPTED_TOYS
     from catmouse.core.config import make_config
@@ -120,7 +126,9 @@ def main(argv=None) -> dict:
     ap.add_argument("--toy", choices=("mouse", "dot"), default="mouse")
     ap.add_argument("--action-mode", choices=("discrete", "continuous"), default="discrete")
     ap.add_argument("--max-cycles", type=int, default=None, help="override max_cycles (steps per episode)")
-    ap.add_argument("--cats", nargs="*", default=None, help=f"subset of {sorted(SCRIPTED_CATS)}")
+    ap.add_argument("--cats", nargs="*", default=None,
+                    help=f"subset of {sorted(SCRIPTED_CATS)} (default: those that need no parameters: "
+                         f"{', '.join(DEFAULT_CATS)})")
     ap.add_argument("--toys", nargs="*", default=None, help=f"subset of {sorted(SCRIPTED_TOYS)}")
     ap.add_argument("--out", default=str(SCRATCH / "scripted"), help="output folder (default: runs/scripted)")
     ap.add_argument("--reference", action="store_true",
@@ -132,7 +140,7 @@ def main(argv=None) -> dict:
         check_output(args.out, args.reference)
     except ValueError as e:
         ap.error(str(e))
-    cats = args.cats or list(SCRIPTED_CATS)
+    cats = args.cats or list(DEFAULT_CATS)
     toys = args.toys or list(SCRIPTED_TOYS)
     for c in cats:
         if c not in SCRIPTED_CATS:

@@ -31,3 +31,19 @@ def test_eval_scripted_refuses_the_reference_folder_unasked(capsys):
     with pytest.raises(SystemExit):
         main(["--episodes", "1", "--out", str(REFERENCE / "scripted")])
     assert "--reference" in capsys.readouterr().err
+
+
+def test_the_default_cats_are_every_scripted_cat_that_builds_from_its_name():
+    from benchmarks.eval_scripted import DEFAULT_CATS, NEEDS_PARAMETERS
+    from catmouse.behaviours import SCRIPTED_CATS
+    from catmouse.core.config import make_config
+    assert sorted(DEFAULT_CATS + NEEDS_PARAMETERS) == sorted(SCRIPTED_CATS)
+    cfg = make_config()
+    for name in DEFAULT_CATS:
+        SCRIPTED_CATS[name](cfg, "cat_0")
+    for name in NEEDS_PARAMETERS:
+        try:
+            SCRIPTED_CATS[name](cfg, "cat_0")
+        except ValueError:
+            continue
+        raise AssertionError(f"{name} builds without parameters: it belongs in DEFAULT_CATS")
