@@ -53,12 +53,7 @@ class Session:
         self.steps += stats["length"]
         self._log(stats, extras)
         self._progress(stats)
-        if self.run.stop.is_set():
-            self.stop_requested = True
-        if self.run.curve is not None:  # before the checkpoint: a checkpoint's steps have their point
-            self.run.curve.due(self)
-        if self.steps >= self.run.next_checkpoint and not self.done:
-            self.run.checkpoint(self)
+        self._after_steps()
 
     def _log(self, stats: dict, extras) -> None:
         """One row of ``episodes.csv`` (``steps``: the session's env steps when it was logged)."""
@@ -106,9 +101,14 @@ class Session:
             self.run.bar.update(int(frames) - self._shown)
             self._shown = 0
             self._post()
+        self._after_steps()
+
+    def _after_steps(self) -> None:
+        """After an episode or a batch: a stop asked for, the learning curve's point when one is
+        due (before the checkpoint: a checkpoint's steps have their point), the checkpoint."""
         if self.run.stop.is_set():
             self.stop_requested = True
-        if self.run.curve is not None:  # before the checkpoint: a checkpoint's steps have their point
+        if self.run.curve is not None:
             self.run.curve.due(self)
         if self.steps >= self.run.next_checkpoint and not self.done:
             self.run.checkpoint(self)
