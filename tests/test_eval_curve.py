@@ -9,19 +9,9 @@ import pytest
 from benchmarks.experiment import RunSpec, run_one
 from benchmarks.experiment.curve import CURVE_FILE, curve_env_seeds, read_curve
 from benchmarks.tasks import eval_env_seeds, train_env_seed
+from tests.test_runner import StopAfter
 
 KW = dict(task="cat_and_mouse-v0", seed=3, steps=1500, eval_episodes=2, checkpoint_every=350, quiet=True)
-
-
-class StopAfter:
-    """A Ctrl-C that arrives after `n` episodes (the runner polls it once per episode)."""
-
-    def __init__(self, n):
-        self.n = n
-
-    def is_set(self):
-        self.n -= 1
-        return self.n < 0
 
 
 def _dir(root, algo="qlearning"):
