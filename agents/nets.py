@@ -26,6 +26,7 @@ except ModuleNotFoundError as _e:  # without the 'rl' extra
     raise missing_rl(__name__, _e) from _e
 
 from catmouse.core.validate import check_number  # agents/ configs import it from here
+from catmouse.core.validate import check_choice, fail, is_int
 
 ACTIVATIONS = {"relu": nn.ReLU, "tanh": nn.Tanh, "elu": nn.ELU}
 N_DISCRETE = 9
@@ -225,11 +226,9 @@ def lr_at(lr: float, lr_end: float, steps: int, total: int) -> float:
 
 
 def check_hidden(owner, hidden, activation) -> None:
-    if (not isinstance(hidden, (tuple, list)) or not hidden
-            or not all(isinstance(h, int) and not isinstance(h, bool) and h >= 1 for h in hidden)):
-        raise ValueError(f"{owner}.hidden={hidden!r}: must be a non-empty sequence of integers >= 1")
-    if activation not in ACTIVATIONS:
-        raise ValueError(f"{owner}.activation={activation!r}: must be one of {sorted(ACTIVATIONS)}")
+    if not isinstance(hidden, (tuple, list)) or not hidden or not all(is_int(h, lo=1) for h in hidden):
+        fail(owner, "hidden", hidden, "must be a non-empty sequence of integers >= 1")
+    check_choice(owner, "activation", activation, sorted(ACTIVATIONS))
 
 
 def build_actor(obs_dim: int, continuous: bool, hidden, activation) -> nn.Module:

@@ -22,6 +22,7 @@ from catmouse.learning.qtable import (ACTION_VECTORS, QTablePolicy, discretize_k
                              write_q_tables)
 from catmouse.core.rules import N_ACTIONS
 from catmouse.core.validate import check_number as _check
+from catmouse.core.validate import fail, is_int
 from catmouse.learning.discretize import Discretize
 
 __all__ = ["TabularConfig", "TabularLearner", "QTablePolicy", "epsilon_greedy", "greedy", "N_ACTIONS",
@@ -151,6 +152,6 @@ class TabularConfig:
         _check(owner, "gamma", self.gamma, 0.0, 1.0)
         _check(owner, "eval_epsilon", self.eval_epsilon, 0.0, 1.0)
         _check(owner, "q_init", self.q_init, -1e9, 1e9)
-        if isinstance(self.sectors, bool) or not isinstance(self.sectors, int) or self.sectors < 1:
-            raise ValueError(f"{owner}.sectors={self.sectors!r}: must be an integer >= 1")
+        if not is_int(self.sectors, lo=1):
+            fail(owner, "sectors", self.sectors, "must be an integer >= 1")
         _check(owner, "obstacle_near", self.obstacle_near, 0.0, 10.0)

@@ -81,13 +81,13 @@ habituation carried over; then the next day starts. Both register as ``"populati
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from catmouse.behaviours.base import ScriptedPolicy
 from catmouse.behaviours.stalking import Habituation, StalkingCat, StalkingParams
+from catmouse.core.validate import check_bool, check_choice, fail, is_int, is_real
 
 __all__ = ["NamedCat", "Population", "POPULATION_V0", "POPULATIONS", "get_population", "PopulationCat",
            "check_day"]
@@ -238,15 +238,12 @@ DRAWS = ("random", "cycle")
 def check_day(sessions, rest_s, draw, per_motif) -> tuple:
     """The day's arguments checked (ValueError naming the bad one): ``(sessions, rest_s, draw,
     per_motif)``."""
-    if isinstance(sessions, bool) or not isinstance(sessions, (int, np.integer)) or sessions < 1:
-        raise ValueError(f"sessions={sessions!r}: must be a positive integer")
-    if (isinstance(rest_s, bool) or not isinstance(rest_s, (int, float))
-            or not (math.isfinite(rest_s) and rest_s >= 0)):
-        raise ValueError(f"rest_s={rest_s!r}: must be a non-negative number of seconds")
-    if draw not in DRAWS:
-        raise ValueError(f"draw={draw!r}: must be one of {DRAWS}")
-    if not isinstance(per_motif, bool):
-        raise ValueError(f"per_motif={per_motif!r}: must be True or False")
+    if not is_int(sessions, lo=1):
+        fail(None, "sessions", sessions, "must be a positive integer")
+    if not is_real(rest_s, lo=0.0):
+        fail(None, "rest_s", rest_s, "must be a non-negative number of seconds")
+    check_choice(None, "draw", draw, DRAWS)
+    check_bool(None, "per_motif", per_motif)
     return int(sessions), float(rest_s), draw, per_motif
 
 

@@ -21,6 +21,7 @@ import numpy as np
 
 from catmouse.behaviours.base import _Cat
 from catmouse.behaviours.control import inside_furniture, visible
+from catmouse.core.validate import check_bool, check_instance, fail, is_real
 
 __all__ = ["StalkingCat", "StalkingParams", "Habituation", "MOTIFS", "motif_of"]
 
@@ -136,25 +137,23 @@ class StalkingParams:
     0 is a cat that goes straight for its goal, 0.5 one that meanders."""
 
     def __post_init__(self):
+        o = "StalkingParams"
         for f in fields(self):
             v = getattr(self, f.name)
-            vals = v if isinstance(v, tuple) else (v,)
-            for x in vals:
-                if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x) or x < 0:
-                    raise ValueError(f"StalkingParams.{f.name}={v!r}: must be a finite non-negative number")
+            if not all(is_real(x, lo=0.0) for x in (v if isinstance(v, tuple) else (v,))):
+                fail(o, f.name, v, "must be a finite non-negative number")
         if not (isinstance(self.prey_speed, tuple) and len(self.prey_speed) == 2
                 and self.prey_speed[0] < self.prey_speed[1]):
-            raise ValueError(f"StalkingParams.prey_speed={self.prey_speed!r}: must be a (min, max) "
-                             "pair, min < max")
+            fail(o, "prey_speed", self.prey_speed, "must be a (min, max) pair, min < max")
         for name in ("initial_interest", "walk_away_below"):
-            if getattr(self, name) > 1.0:
-                raise ValueError(f"StalkingParams.{name}={getattr(self, name)!r}: must be in [0, 1]")
+            if not is_real(getattr(self, name), hi=1.0):
+                fail(o, name, getattr(self, name), "must be in [0, 1]")
         if not self.crouch_distance <= self.stalk_distance:
-            raise ValueError(f"StalkingParams.crouch_distance={self.crouch_distance!r}: must not exceed "
-                             f"stalk_distance={self.stalk_distance!r}")
+            fail(o, "crouch_distance", self.crouch_distance,
+                 f"must not exceed stalk_distance={self.stalk_distance!r}")
         for name in ("crouch_time", "pounce_time", "predict_horizon"):
-            if getattr(self, name) <= 0:
-                raise ValueError(f"StalkingParams.{name}={getattr(self, name)!r}: must be positive")
+            if not is_real(getattr(self, name), lo=0.0, lo_open=True):
+                fail(o, name, getattr(self, name), "must be positive")
 
 
 @dataclass
@@ -199,11 +198,9 @@ class Habituation:
 
     def __post_init__(self):
         for name in self.PARAMS:
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
-                raise ValueError(f"Habituation.{name}={v!r}: must be a positive number")
-        if not isinstance(self.per_motif, bool):
-            raise ValueError(f"Habituation.per_motif={self.per_motif!r}: must be True or False")
+            if not is_real(getattr(self, name), lo=0.0, lo_open=True):
+                fail("Habituation", name, getattr(self, name), "must be a positive number")
+        check_bool("Habituation", "per_motif", self.per_motif)
 
     def _key(self, motif: int) -> str:
         return f"{self.toy}/{MOTIFS[motif]}" if self.per_motif else self.toy
@@ -231,9 +228,9 @@ class Habituation:
         self.levels[key] = 1.0 - (1.0 - h) * math.exp(-self.rate * seconds)
 
     def rebound(self, seconds: float) -> float:
-        s = float(seconds)
-        if not (math.isfinite(s) and s >= 0):
+        if not is_real(seconds, lo=0.0):
             raise ValueError(f"Habituation.rest(seconds={seconds!r}): must be a non-negative number")
+        s = float(seconds)
         r = self.short * (1 - math.exp(-s / self.tau_short)) * math.exp(-s / self.tau_fade)
         return min(1.0, r + (1 - math.exp(-s / self.tau_long)))
 
@@ -296,10 +293,9 @@ class StalkingCat(_Cat):
             params = StalkingParams(**param_fields)
         elif param_fields:
             raise ValueError("StalkingCat: give either params or its fields, not both")
-        if not isinstance(params, StalkingParams):
-            raise ValueError(f"StalkingCat.params={params!r}: must be a StalkingParams")
-        if habituation is not None and not isinstance(habituation, Habituation):
-            raise ValueError(f"StalkingCat.habituation={habituation!r}: must be a Habituation")
+        check_instance("StalkingCat", "params", params, StalkingParams)
+        if habituation is not None:
+            check_instance("StalkingCat", "habituation", habituation, Habituation)
         self.params = params
         self.habituation = habituation
         self.sprint_speed = min(params.sprint_speed, self.v_max)

@@ -23,6 +23,7 @@ import numpy as np
 
 from catmouse.behaviours.base import ScriptedPolicy
 from catmouse.behaviours.control import Planner
+from catmouse.core.validate import fail, is_real
 from catmouse.core.validate import positive_number as _positive
 
 __all__ = ["StillToy", "RandomWalkToy", "CircleToy", "Figure8Toy", "RunAwayToy"]
@@ -83,9 +84,9 @@ class RandomWalkToy(_Toy):
         o = type(self).__name__
         self.speed = min(_positive(o, "speed", speed), self.v_max)
         self.mean_turn_interval = _positive(o, "mean_turn_interval", mean_turn_interval)
+        if not is_real(pause_probability, 0.0, 1.0):
+            fail(o, "pause_probability", pause_probability, "must be in [0, 1]")
         self.pause_probability = float(pause_probability)
-        if not 0.0 <= self.pause_probability <= 1.0:
-            raise ValueError(f"{o}.pause_probability={pause_probability!r}: must be in [0, 1]")
         self.pause_time = _positive(o, "pause_time", pause_time, allow_zero=True)
 
     def _reset(self):
@@ -136,7 +137,7 @@ class CircleToy(_Toy):
         W, H = config.room.width, config.room.height
         self.centre = (W / 2, H / 2) if centre is None else (float(centre[0]), float(centre[1]))
         if not (0 < self.centre[0] < W and 0 < self.centre[1] < H):
-            raise ValueError(f"{o}.centre={centre!r}: must lie inside the room")
+            fail(o, "centre", centre, "must lie inside the room")
         self.sense = -1.0 if clockwise else 1.0
 
     def desired_velocity(self, world):
@@ -230,10 +231,10 @@ class RunAwayToy(_Toy):
         self.keep_away = _positive(o, "keep_away", keep_away)
         self.alert_distance = _positive(o, "alert_distance", alert_distance)
         if self.alert_distance <= self.keep_away:
-            raise ValueError(f"{o}.alert_distance={alert_distance!r}: must exceed keep_away={keep_away!r}")
+            fail(o, "alert_distance", alert_distance, f"must exceed keep_away={keep_away!r}")
+        if not is_real(cruise, 0.0, 1.0, lo_open=True):
+            fail(o, "cruise", cruise, "must be in (0, 1]")
         self.cruise = float(cruise)
-        if not 0.0 < self.cruise <= 1.0:
-            raise ValueError(f"{o}.cruise={cruise!r}: must be in (0, 1]")
         self.speed = self.v_max if speed is None else min(_positive(o, "speed", speed), self.v_max)
 
     def _reset(self):

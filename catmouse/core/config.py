@@ -13,15 +13,17 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, fields, is_dataclass, replace
-from numbers import Integral, Real
+from numbers import Real
 from typing import Union
 
 from catmouse.core.layouts import coerce_shapes
 from catmouse.core.validate import check_bool as _check_bool
 from catmouse.core.validate import check_choice as _check_choice
+from catmouse.core.validate import check_instance as _check_instance
 from catmouse.core.validate import check_int as _check_int
 from catmouse.core.validate import check_real as _check_real
 from catmouse.core.validate import fail as _fail
+from catmouse.core.validate import is_int, is_real
 
 ACTION_MODES = ("discrete", "continuous")
 TOYS = ("mouse", "dot")
@@ -54,12 +56,12 @@ class RoomConfig:
         _check_real(o, "height", self.height, 1.0, 50.0)
         _check_real(o, "max_coverage", self.max_coverage, 0.0, 0.6)
         if (not isinstance(self.random_count, tuple) or len(self.random_count) != 2
-                or not all(isinstance(c, Integral) and not isinstance(c, bool) for c in self.random_count)
+                or not all(is_int(c) for c in self.random_count)
                 or not 0 <= self.random_count[0] <= self.random_count[1] <= 20):
             _fail(o, "random_count", self.random_count, "must be a (min, max) pair of integers, 0 <= "
                   "min <= max <= 20")
         if (not isinstance(self.random_size, tuple) or len(self.random_size) != 2
-                or not all(isinstance(c, Real) and math.isfinite(c) for c in self.random_size)
+                or not all(is_real(c) for c in self.random_size)
                 or not 0.3 <= self.random_size[0] <= self.random_size[1] <= min(self.width, self.height) / 2):
             _fail(o, "random_size", self.random_size,
                   "must be a (min, max) pair with 0.3 <= min <= max <= half the shorter room side")
@@ -337,12 +339,11 @@ class EnvConfig:
         _check_choice(o, "render_mode", self.render_mode, RENDER_MODES)
         for name, cls in (("room", RoomConfig), ("cat_body", BodyConfig), ("energy", EnergyConfig),
                           ("rewards", RewardConfig), ("obs", ObsConfig)):
-            if not isinstance(getattr(self, name), cls):
-                _fail(o, name, getattr(self, name), f"must be a {cls.__name__}")
+            _check_instance(o, name, getattr(self, name), cls)
         if self.toy_body is None:
             object.__setattr__(self, "toy_body", MOUSE_BODY if self.toy == "mouse" else DOT_BODY)
-        elif not isinstance(self.toy_body, BodyConfig):
-            _fail(o, "toy_body", self.toy_body, "must be a BodyConfig")
+        else:
+            _check_instance(o, "toy_body", self.toy_body, BodyConfig)
         _check_real(o, "catch_distance", self.catch_distance, 0.0, 5.0, lo_open=True)
         _check_real(o, "turn_rate", self.turn_rate, 0.0, 1e3, lo_open=True)
         _check_real(o, "facing_angle", self.facing_angle, 0.0, math.pi)

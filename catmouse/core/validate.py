@@ -1,9 +1,13 @@
 """The one home of the small validators of configs and parameters.
 
-Each raises a ``ValueError`` that names the owner (a config class or a scripted agent), the field
-and the value, ``"{owner}.{name}={value!r}: {why}"``, and returns nothing (or the checked value as
-a float, :func:`positive_number`). The env's configs (:mod:`catmouse.core.config`), the scripted
-toys (:mod:`catmouse.behaviours.toys`) and the baselines' configs (``agents/``) use these.
+Each ``check_*`` raises a ``ValueError`` that names the owner (a config class or a scripted agent),
+the field and the value, ``"{owner}.{name}={value!r}: {why}"`` (``"{name}={value!r}: {why}"`` with
+no owner), and returns nothing (or the checked value as a float, :func:`positive_number`). Where a
+caller's message says more than theirs (``must be a finite non-negative number``), it tests with
+the predicates :func:`is_real` / :func:`is_int` and raises with :func:`fail`. The env's configs
+(:mod:`catmouse.core.config`), the scripted cats and toys (:mod:`catmouse.behaviours.stalking`,
+:mod:`~catmouse.behaviours.population`, :mod:`~catmouse.behaviours.toys`) and the baselines'
+configs (``agents/``) use these.
 """
 
 from __future__ import annotations
@@ -11,12 +15,30 @@ from __future__ import annotations
 import math
 from numbers import Integral, Real
 
-__all__ = ["fail", "check_real", "check_int", "check_choice", "check_bool", "check_number", "positive_number"]
+__all__ = ["fail", "is_real", "is_int", "check_real", "check_int", "check_choice", "check_bool",
+           "check_instance", "check_number", "positive_number"]
 
 
-def fail(owner: str, name: str, value, why: str):
-    """Raise ``ValueError("{owner}.{name}={value!r}: {why}")``."""
-    raise ValueError(f"{owner}.{name}={value!r}: {why}")
+def fail(owner: str | None, name: str, value, why: str):
+    """Raise ``ValueError("{owner}.{name}={value!r}: {why}")`` (``"{name}={value!r}: {why}"`` when
+    `owner` is None or empty: a function's argument)."""
+    raise ValueError(f"{owner + '.' if owner else ''}{name}={value!r}: {why}")
+
+
+def is_real(value, lo=-math.inf, hi=math.inf, lo_open=False, hi_open=False) -> bool:
+    """Whether `value` is a finite real number (any ``numbers.Real`` but a bool) in [lo, hi] (open
+    ends as asked)."""
+    if isinstance(value, bool) or not isinstance(value, Real):
+        return False
+    v = float(value)
+    return math.isfinite(v) and (lo < v if lo_open else lo <= v) and (v < hi if hi_open else v <= hi)
+
+
+def is_int(value, lo=None, hi=None) -> bool:
+    """Whether `value` is an integer (any ``numbers.Integral`` but a bool), >= lo and <= hi when given."""
+    if isinstance(value, bool) or not isinstance(value, Integral):
+        return False
+    return (lo is None or value >= lo) and (hi is None or value <= hi)
 
 
 def check_real(owner, name, value, lo=-math.inf, hi=math.inf, lo_open=False, hi_open=False):
@@ -52,6 +74,12 @@ def check_bool(owner, name, value):
     """True or False itself."""
     if not isinstance(value, bool):
         fail(owner, name, value, "must be True or False")
+
+
+def check_instance(owner, name, value, cls):
+    """An instance of `cls`; the message names the class, ``must be a StalkingParams``."""
+    if not isinstance(value, cls):
+        fail(owner, name, value, f"must be a {cls.__name__}")
 
 
 def check_number(owner, name, value, lo, hi, lo_open=False, hi_open=False, integer=False):
