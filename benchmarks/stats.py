@@ -1,8 +1,9 @@
 """The statistics behind every claim: the interval of a mean, of a difference, and its wording.
 
 A claim that one thing beats, is faster than or reaches another is written only when the 95 %
-interval of the difference excludes 0 (:func:`claim`); otherwise the text says "not shown" and
-gives the difference and its interval. Two intervals of a difference:
+interval of the difference excludes 0 on its side (:func:`claim`); on the other side the text says
+the opposite is shown, and where the interval holds 0 it says "not shown"; each gives the
+difference and its interval. Two intervals of a difference:
 
 - :func:`welch` — Welch's t interval of ``mean(a) - mean(b)`` (unequal variances, the
   Welch–Satterthwaite degrees of freedom) and its two-sided p value. The unit is a run: ``a``
@@ -21,6 +22,8 @@ Both return a :class:`Diff`. :func:`mean_ci` is the Student-t interval of one me
 'A beats B (difference 4, 95 % interval [1.73, 6.27], Welch p = 0.008)'
 >>> claim(welch([3.0, 4.0, 5.0], [1.0, 2.0, 3.0]), "A beats B")
 'not shown: A beats B (difference 2, 95 % interval [-0.267, 4.27], Welch p = 0.07)'
+>>> claim(welch([1.0, 2.0, 3.0], [5.0, 6.0, 7.0]), "A beats B")
+'the opposite is shown, not that A beats B (difference -4, 95 % interval [-6.27, -1.73], Welch p = 0.008)'
 """
 
 from __future__ import annotations
@@ -169,10 +172,16 @@ def shown(d: Diff, higher_is_better: bool = True) -> bool:
     return d.lo > 0 if higher_is_better else d.hi < 0
 
 
-def claim(d: Diff, sentence: str, unit: str = "", higher_is_better: bool = True, digits: int = 3) -> str:
+def claim(d: Diff, sentence: str, unit: str = "", higher_is_better: bool = True, digits: int = 3,
+          opposite: str | None = None) -> str:
     """`sentence` (e.g. ``"BC→PPO reaches 95 s faster than PPO"``) followed by the difference and
-    its interval when :func:`shown`; otherwise ``"not shown: <sentence> (difference ...)"``."""
+    its interval when :func:`shown`; when the interval excludes 0 on the other side, the opposite
+    is shown: `opposite` (e.g. ``"PPO reaches it faster than BC→PPO"``) followed by the same, or
+    without it ``"the opposite is shown, not that <sentence> (difference ...)"``; otherwise (the
+    interval holds 0) ``"not shown: <sentence> (difference ...)"``."""
     text = interval_text(d, unit, digits)
     if shown(d, higher_is_better):
         return f"{sentence} ({text})"
+    if shown(d, not higher_is_better):
+        return f"{opposite} ({text})" if opposite else f"the opposite is shown, not that {sentence} ({text})"
     return f"not shown: {sentence} ({text})"

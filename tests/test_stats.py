@@ -97,7 +97,23 @@ def test_claim_wording():
     down = welch([1.0, 2.0, 3.0], [5.0, 6.0, 7.0])
     assert shown(down, higher_is_better=False) and not shown(down)
     assert claim(down, "A is faster", higher_is_better=False).startswith("A is faster (difference -4")
-    assert claim(up, "A is faster", higher_is_better=False).startswith("not shown: A is faster")
+    assert claim(flat, "A is faster", higher_is_better=False).startswith("not shown: A is faster (")
+
+
+def test_claim_says_when_the_opposite_is_shown():
+    up, down = welch([5.0, 6.0, 7.0], [1.0, 2.0, 3.0]), welch([1.0, 2.0, 3.0], [5.0, 6.0, 7.0])
+    text = "(difference -4, 95 % interval [-6.27, -1.73], Welch p = 0.008)"
+    assert claim(down, "A beats B") == f"the opposite is shown, not that A beats B {text}"
+    assert claim(down, "A beats B", opposite="B beats A") == f"B beats A {text}"
+    # lower is better (steps to reach a level): a positive interval shows "slower"
+    assert claim(up, "A is faster", higher_is_better=False).startswith(
+        "the opposite is shown, not that A is faster (difference 4, ")
+    slower = claim(up, "A is faster", higher_is_better=False, opposite="A is slower")
+    assert slower.startswith("A is slower (difference 4, ")
+    # the opposite sentence is used only where the opposite is shown
+    assert claim(up, "A beats B", opposite="B beats A").startswith("A beats B (difference 4")
+    flat = welch([3.0, 4.0, 5.0], [1.0, 2.0, 3.0])
+    assert claim(flat, "A beats B", opposite="B beats A").startswith("not shown: A beats B (")
 
 
 def test_large_numbers_are_written_without_an_exponent():
