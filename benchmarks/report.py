@@ -37,11 +37,26 @@ from benchmarks.metrics import mean_band
 from benchmarks.results import COLUMNS, _num, aggregate, collect, fmt, learners_of
 
 
+def table_row(cells) -> str:
+    """One row of a Markdown table: ``| a | b |``."""
+    return "| " + " | ".join(str(c) for c in cells) + " |"
+
+
+def table_head(cells) -> list:
+    """A Markdown table's head: its row of names and the rule under it."""
+    return [table_row(cells), "|" + "---|" * len(cells)]
+
+
+def claim_row(text: str, detail: str = "") -> str:
+    """A claim's line in the report: ``- <claim>; <detail>.`` (``- <claim>.`` without `detail`)."""
+    return f"- {text}; {detail}." if detail else f"- {text}."
+
+
 def table(groups: dict) -> list:
     learners = sorted({a for g in groups.values() for a in learners_of(g)})
     head = ["algorithm", "seeds", "train steps"] + [c[1] for c in COLUMNS] + [f"return {a}" for a in learners]
     head.append("how evaluation episodes ended")
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    lines = table_head(head)
     for algo, g in groups.items():
         if not g["evals"]:
             continue
@@ -51,7 +66,7 @@ def table(groups: dict) -> list:
         cells += [fmt(aggregate(g, k), d) for k, _, d in COLUMNS]
         cells += [fmt(aggregate(g, f"return_{a}"), 1) for a in learners]
         cells.append(end_reasons(g))
-        lines.append("| " + " | ".join(cells) + " |")
+        lines.append(table_row(cells))
     return lines
 
 
@@ -248,6 +263,7 @@ class Reach:
     bin_steps: int
     sentence: str
     kind: str = "lower"
+    unit: str = "env steps"
 
 
 REACH_CLAIMS = {
@@ -278,7 +294,7 @@ def side_values(results: Path, data: dict, task: str, side: str, metric: str) ->
     return out
 
 
-def claim_text(c: Claim, d: stats.Diff) -> str:
+def claim_text(c: Claim | Reach, d: stats.Diff) -> str:
     """The claim's sentence worded by its interval (:func:`benchmarks.stats.claim`)."""
     if c.kind == "same":
         text = stats.interval_text(d, c.unit)
@@ -296,8 +312,8 @@ def claim_lines(results: Path, data: dict, task: str) -> list:
         if len(a) < 2 or len(b) < 2:
             continue
         d = stats.welch(a, b)
-        lines.append(f"- {claim_text(c, d)}; {c.metric}: {c.a} {d.mean_a:.3g}, {c.b} {d.mean_b:.3g} "
-                     f"({d.n_a} and {d.n_b} seeds).")
+        lines.append(claim_row(claim_text(c, d), f"{c.metric}: {c.a} {d.mean_a:.3g}, {c.b} {d.mean_b:.3g} "
+                               f"({d.n_a} and {d.n_b} seeds)"))
     for r in REACH_CLAIMS.get(task, ()):
         groups = data.get(task, {})
         if not (groups.get(r.a, {}).get("seeds") and groups.get(r.b, {}).get("seeds")):
@@ -309,8 +325,7 @@ def claim_lines(results: Path, data: dict, task: str) -> list:
         if d is not None:
             per = "; ".join(f"{x}: " + ", ".join(f"{v:,}" if v is not None else "not reached" for v in steps)
                             for x, steps in ((r.a, a), (r.b, b)))
-            lines.append(f"- {stats.claim(d, r.sentence, 'env steps', higher_is_better=r.kind == 'higher')}; "
-                         f"per seed {per}.")
+            lines.append(claim_row(claim_text(r, d), f"per seed {per}"))
     if not lines:
         return []
     return ["### Claims and their intervals", "",
@@ -413,36 +428,34 @@ def sample_efficiency_lines(se: dict, groups: dict) -> list:
              f"{BIN_STEPS:,} env steps; {base}'s final level is the mean of its seeds' last bin, "
              f"{se['final']:.1f} s. Env steps until a bin first reaches {100 * REACH:.0f} % of it "
              f"({REACH * se['final']:.1f} s), per seed:", "",
-             "| algorithm | budget (env steps) | steps to reach, per seed | mean of the seeds "
-             "that reach it |",
-             "|---|---|---|---|"]
+             *table_head(["algorithm", "budget (env steps)", "steps to reach, per seed",
+                      "mean of the seeds that reach it"])]
     for a in se["reach"]:
         r = se["reach"][a]
         got = [v for v in r if v is not None]
         budget = max(e["train_steps"] for e in groups[a]["evals"])
         per = ", ".join(f"{v:,}" if v is not None else "not reached" for v in r)
         mean = f"{np.mean(got):,.0f} ({len(got)} of {len(r)})" if got else "–"
-        lines.append(f"| {a} | {budget:,} | {per} | {mean} |")
+        lines.append(table_row([a, f"{budget:,}", per, mean]))
     lines.append("")
     for a, d in se.get("welch", {}).items():
         if d is not None:
             sentence = (f"{a} reaches it in fewer env steps than {base} (Welch over the {d.n_a} and {d.n_b} "
                         "seeds that reach it)")
-            lines.append("- " + stats.claim(d, sentence, "env steps", higher_is_better=False) + ".")
+            lines.append(claim_row(stats.claim(d, sentence, "env steps", higher_is_better=False)))
     if se.get("sensitivity"):
         algos = list(se["welch"])
         lines += ["", f"The same difference (steps to reach, minus {base}'s; Welch over seeds, 95 % "
                   "interval) at other levels and bin widths; a difference whose interval excludes 0 at some "
                   "settings only is not shown:", "",
-                  "| level | bin (env steps) | " + " | ".join(algos) + " |",
-                  "|---|---|" + "---|" * len(algos)]
-        for row in se["sensitivity"]:
+                  *table_head(["level", "bin (env steps)", *algos])]
+        for setting in se["sensitivity"]:
             cells = []
             for a in algos:
-                d = row["welch"][a]
+                d = setting["welch"][a]
                 cells.append("–" if d is None else f"{d.diff:+,.0f} [{d.lo:,.0f}, {d.hi:,.0f}], p = {d.p:.2f}"
                              + (" (excludes 0)" if d.excludes_zero else ""))
-            lines.append(f"| {100 * row['level']:.0f} % | {row['bin_steps']:,} | " + " | ".join(cells) + " |")
+            lines.append(table_row([f"{100 * setting['level']:.0f} %", f"{setting['bin_steps']:,}", *cells]))
     if se.get("earliest_full"):
         lines += ["", f"With {se['earliest_full']:,} env steps before the first full-length training episode "
                   "can end (the worlds × the time limit in steps), the bins before it hold only episodes "
@@ -520,10 +533,10 @@ def render(results: Path, data: dict, plots: dict, report_cmd: str, reference: b
     if speed.exists():
         s = json.loads(speed.read_text())
         lines += ["## Speed", "", f"`{s.get('command', 'python -m benchmarks.runner_speed')}`", ""]
-        lines += ["| measurement | env steps/s |", "|---|---|"]
+        lines += table_head(["measurement", "env steps/s"])
         rows = s["steps_per_second"]
         for k, v in (rows.items() if isinstance(rows, dict) else rows):
-            lines.append(f"| {k} | {v:,.0f} |")
+            lines.append(table_row([k, f"{v:,.0f}"]))
         lines.append("")
     lines += batched_sections(results)
     lines += predictor_section(results)
@@ -542,11 +555,11 @@ def predictor_section(results: Path) -> list:
              f"{m['horizon_s']:g} s ahead, the mean over held-out sessions ± the half-width of its 95 % "
              f"interval across them (the model of fold {m['best_fold']}, the best on its "
              "validation sessions).", "",
-             "| predictor | error (m) |", "|---|---|"]
+             *table_head(["predictor", "error (m)"])]
     for name in ("predictor", "constant_velocity", "last_position"):
         v = e[name]
-        lines.append(f"| {name.replace('_', ' ')} | {v['mean']:.3f} ± "
-                     f"{(v['ci95'][1] - v['ci95'][0]) / 2:.3f} |")
+        half = (v["ci95"][1] - v["ci95"][0]) / 2
+        lines.append(table_row([name.replace("_", " "), f"{v['mean']:.3f} ± {half:.3f}"]))
     v = e["predictor_over_folds"]
     lines += ["", f"Over the {len(m['folds'])} folds' models the predictor's error is {v['mean']:.3f} m "
               f"[{v['ci95'][0]:.3f}, {v['ci95'][1]:.3f}].", "", "![predictor](predictor/predictor.png)", ""]
@@ -564,23 +577,23 @@ def batched_sections(results: Path) -> list:
     if path.exists():
         b = json.loads(path.read_text())
         lines += ["## Batched env speed", "", f"`{b['command']}`", "",
-                  "| task | single env (steps/s) | N | batched (env steps/s) | × single | µs per env step: "
-                  "pymunk + rest | target |", "|---|---|---|---|---|---|---|"]
+                  *table_head(["task", "single env (steps/s)", "N", "batched (env steps/s)", "× single",
+                           "µs per env step: pymunk + rest", "target"])]
         for task, e in b["tasks"].items():
             for n, r in e["batched"].items():
                 t = e.get("target")
                 target = "" if t is None or str(t["num_envs"]) != n else \
                     f"≥ {t['steps_per_second']:,}: {'met' if t['met'] else 'not met'}"
                 split = f"{r['physics_us']:.2f} + {r['rest_us']:.2f}" if "physics_us" in r else ""
-                lines.append(f"| {task} | {e['single_env']:,.0f} | {n} | {r['steps_per_second']:,.0f} | "
-                             f"{r['times_single']:.1f} | {split} | {target} |")
+                lines.append(table_row([task, f"{e['single_env']:,.0f}", n, f"{r['steps_per_second']:,.0f}",
+                                  f"{r['times_single']:.1f}", split, target]))
         lines.append("")
     path = results / "speed" / "train.json"
     if path.exists():
         t = json.loads(path.read_text())
         lines += ["## Deep-RL training speed", "", f"`{t['command']}` (task {t['task']})", "",
-                  "| learner | frames/s |", "|---|---|"]
-        lines += [f"| {k} | {v:,.0f} |" for k, v in t["frames_per_second"].items()]
+                  *table_head(["learner", "frames/s"])]
+        lines += [table_row([k, f"{v:,.0f}"]) for k, v in t["frames_per_second"].items()]
         lines.append("")
         if "fast_config" in t:
             fast = ", ".join(f"{k}={v}" for k, v in t["fast_config"].items())
@@ -596,13 +609,13 @@ def batched_sections(results: Path) -> list:
         q = json.loads(path.read_text())
         lines += ["## The batched env against the single env", "", f"`{q['command']}`: the "
                   f"scripted cat against the {q['toy']} toy, {q['episodes']} episodes on each env", "",
-                  "| task | figure | single env | batched | intervals overlap |", "|---|---|---|---|---|"]
+                  *table_head(["task", "figure", "single env", "batched", "intervals overlap"])]
         for task, e in q["tasks"].items():
             for key, v in e.items():
                 if isinstance(v, dict):
                     (m1, c1), (m2, c2) = v["single"], v["batched"]
-                    lines.append(f"| {task} | {key} | {m1:.3f} ± {c1:.3f} | {m2:.3f} ± {c2:.3f} | "
-                                 f"{'yes' if v['intervals_overlap'] else 'no'} |")
+                    lines.append(table_row([task, key, f"{m1:.3f} ± {c1:.3f}", f"{m2:.3f} ± {c2:.3f}",
+                                      "yes" if v["intervals_overlap"] else "no"]))
         lines.append("")
     return lines
 

@@ -175,6 +175,13 @@ def test_report_renders_the_predictor_against_its_guesses(tmp_path):
             "error is 0.310 m" in text)
 
 
+def test_table_and_claim_rows():
+    assert report.table_head(["task", "N"]) == ["| task | N |", "|---|---|"]
+    assert report.table_row(["a", 4, ""]) == "| a | 4 |  |"
+    assert report.claim_row("A beats B (d 1)", "per seed 1, 2") == "- A beats B (d 1); per seed 1, 2."
+    assert report.claim_row("A beats B (d 1)") == "- A beats B (d 1)."
+
+
 def test_the_curve_line_skips_bins_in_which_no_training_episode_ended():
     nan = float("nan")
     assert report.curve_line("ppo", ([1, 2, 3, 4], [4.0, 5.0, 6.0, 7.0])) == (
