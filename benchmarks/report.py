@@ -11,8 +11,10 @@ seeds ± the half-width of a 95 % Student-t interval over seeds (definitions:
 ``catmouse.core.metrics``; the summaries: ``benchmarks.metrics``). The README also lists the commands
 that produced the runs (from each ``config.json``), the git commits, the comparison figure
 (``comparison.png``: final duration per algorithm and the mean learning curves, written to
-``<task>/comparison.png`` beside the README), a task's ``NOTES.md`` when there is one, and the
-speed figures of ``runner_speed.json`` when present. Unfinished runs (no ``eval.json``) are
+``<task>/comparison.png`` beside the README), a task's ``NOTES.md`` when there is one, and, when
+present, the speed figures (``runner_speed.json``, ``speed/*.json``), the cat-motion predictor
+(``predictor/metrics.json``, and on the population's held-out cats ``predictor_v1/metrics.json``)
+and each task's suite (``suite/<task>/suite.json``). Unfinished runs (no ``eval.json``) are
 listed, not averaged.
 
 ``--serve`` serves the same tables, every run's curves, config and evaluation, and episode
@@ -540,6 +542,8 @@ def render(results: Path, data: dict, plots: dict, report_cmd: str, reference: b
         lines.append("")
     lines += batched_sections(results)
     lines += predictor_section(results)
+    lines += population_predictor_section(results)
+    lines += suite_sections(results)
     return "\n".join(lines)
 
 
@@ -555,17 +559,123 @@ def predictor_section(results: Path) -> list:
              f"{m['horizon_s']:g} s ahead, the mean over held-out sessions ± the half-width of its 95 % "
              f"interval across them (the model of fold {m['best_fold']}, the best on its "
              "validation sessions).", "",
-             *table_head(["predictor", "error (m)"])]
-    for name in ("predictor", "constant_velocity", "last_position"):
-        v = e[name]
-        half = (v["ci95"][1] - v["ci95"][0]) / 2
-        lines.append(table_row([name.replace("_", " "), f"{v['mean']:.3f} ± {half:.3f}"]))
+             *error_table(e)]
     v = e["predictor_over_folds"]
     lines += ["", f"Over the {len(m['folds'])} folds' models the predictor's error is {v['mean']:.3f} m "
               f"[{v['ci95'][0]:.3f}, {v['ci95'][1]:.3f}].", "", "![predictor](predictor/predictor.png)", ""]
     notes = results / "predictor" / "NOTES.md"
     if notes.exists():
         lines += [notes.read_text().strip(), ""]
+    return lines
+
+
+def error_table(errors: dict) -> list:
+    """The predictor's and the two guesses' held-out error: mean ± the half-width of its interval."""
+    lines = table_head(["predictor", "error (m)"])
+    for name in ("predictor", "constant_velocity", "last_position"):
+        v = errors[name]
+        half = (v["ci95"][1] - v["ci95"][0]) / 2
+        lines.append(table_row([name.replace("_", " "), f"{v['mean']:.3f} ± {half:.3f}"]))
+    return lines
+
+
+PREDICTOR_V1 = "predictor_v1"
+"""The predictor trained on the population's train cats, scored on its held-out cats (issue 24)."""
+PAIRED_GROUPS = ("overall", "still", "moving")
+"""The session groups of the paired table the report gives (the per-cat rows are in its NOTES.md)."""
+
+
+def paired_diff(entry: dict) -> stats.Diff | None:
+    """A paired-table entry of ``predictor_v1/metrics.json`` (predictor minus guess) as a
+    :class:`benchmarks.stats.Diff`; None where it has no interval (too few sessions)."""
+    if "ci95" not in entry:
+        return None
+    lo, hi = entry["ci95"]
+    return stats.Diff(entry["predictor_m"], entry["guess_m"], entry["diff_m"], lo, hi, entry["p"], 0.95,
+                      entry["method"], entry["n"], entry["n"])
+
+
+def population_predictor_section(results: Path) -> list:
+    """The predictor on the population's held-out cats, from ``predictor_v1/metrics.json``: its
+    error and the guesses', and the paired differences with their intervals, worded by
+    :func:`benchmarks.stats.claim` (lower error is better)."""
+    path = results / PREDICTOR_V1 / "metrics.json"
+    if not path.exists():
+        return []
+    m = json.loads(path.read_text())
+    p = m["provenance"]
+    dirty = " (dirty tree)" if p.get("git_dirty") else ""
+    lines = ["## Cat-motion predictor on the population's held-out cats", "",
+             f"`{' '.join(m['command'])}` at commit `{p['git_commit']}`{dirty}: {m['sessions']} sessions "
+             f"({len(m['train_sessions'])} to train on, {len(m['holdout_sessions'])} held out) with the toys "
+             f"{', '.join(m['toys'])}; trained on the cats {', '.join(m['cats']['train'])}, scored on the "
+             f"held-out cats {', '.join(m['cats']['holdout'])}. The error (m) of the cat's position "
+             f"{m['horizon_s']:g} s ahead, the mean over held-out sessions ± the half-width of its 95 % "
+             f"interval across them (the model of fold {m['best_fold']}, the best on its validation "
+             "sessions):", "", *error_table(m["holdout_error_m"]), "",
+             "Per held-out session, the predictor's mean error minus the guess's, averaged over the "
+             "sessions, with its 95 % paired bootstrap interval (below 0: the predictor's error is the "
+             f"smaller); the per-cat rows are in `{PREDICTOR_V1}/NOTES.md`:", "",
+             *table_head(["sessions", "n", "predictor − last position (m) [95 %]",
+                          "predictor − constant velocity (m) [95 %]"])]
+    paired = m["paired"]
+    for group in PAIRED_GROUPS:
+        cells = [group, paired["last_position"][group]["n"]]
+        for guess in ("last_position", "constant_velocity"):
+            d = paired_diff(paired[guess][group])
+            cells.append("–" if d is None else f"{d.diff:+.3f} [{d.lo:+.3f}, {d.hi:+.3f}]")
+        lines.append(table_row(cells))
+    lines.append("")
+    for group in PAIRED_GROUPS:
+        for guess in ("last_position", "constant_velocity"):
+            d = paired_diff(paired[guess][group])
+            if d is not None:
+                name = f"the {guess.replace('_', '-')} guess"
+                lines.append(claim_row(f"{group}: " + stats.claim(
+                    d, f"the predictor beats {name}", "m", higher_is_better=False,
+                    opposite=f"{name} beats the predictor")))
+    return lines + ["", f"![predictor on the population]({PREDICTOR_V1}/predictor.png)", ""]
+
+
+def _fixed(x, digits: int = 1) -> str:
+    return "–" if x is None or not math.isfinite(x) else f"{x:.{digits}f}"
+
+
+def _score(n: dict) -> str:
+    """A suite's normalised score and its interval: ``0.36 [0.27, 0.44]``."""
+    return f"{_fixed(n['score'], 2)} [{_fixed(n['lo'], 2)}, {_fixed(n['hi'], 2)}]"
+
+
+def _engaged(m: dict) -> str:
+    """A suite's engaged seconds per day and their interval: ``18.8 [15.5, 22.0]``."""
+    lo, hi = m["engaged_ci95"]
+    return f"{_fixed(m['engaged_s'])} [{_fixed(lo)}, {_fixed(hi)}]"
+
+
+def suite_sections(results: Path) -> list:
+    """The suite of each task (``suite/<task>/suite.json``, :mod:`benchmarks.suite`): per policy,
+    its normalised score on the train cats, and its engaged seconds per day and normalised score
+    on the held-out cats, each with its interval; the full table is the folder's ``suite.md``."""
+    lines = []
+    for path in sorted((results / "suite").glob("*/suite.json")):
+        s = json.loads(path.read_text())
+        dirty = " (dirty tree)" if s.get("git_dirty") else ""
+        cut = f", sessions cut to {s['max_cycles']} steps" if s.get("max_cycles") else ""
+        days = s["days"]
+        lines += [f"## The suite on `{s['task']}`", "",
+                  f"`{s['command']}` at commit `{s['git_commit']}`{dirty}: {days['train']} days with the "
+                  f"train cats and {days['heldout']} with the held-out cats, {s['sessions']} sessions a "
+                  f"day{cut}. Engaged: seconds the cat was engaged per day [95 % t interval over days]. "
+                  f"Normalised: (policy − floor) / (ceiling − floor) of the means, floor `{s['floor']}`, "
+                  f"ceiling `{s['ceiling']}` [95 % paired bootstrap interval over days]. The full table "
+                  f"(seconds played, latency, path efficiency, tiredness): "
+                  f"`{path.parent.relative_to(results).as_posix()}/suite.md`.", "",
+                  *table_head(["policy", "train: normalised", "held-out: engaged s/day",
+                               "held-out: normalised"])]
+        for r in s["rows"]:
+            lines.append(table_row([f"`{r['name']}`", _score(r["train_normalised"]), _engaged(r["heldout"]),
+                                    _score(r["heldout_normalised"])]))
+        lines.append("")
     return lines
 
 

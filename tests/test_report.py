@@ -182,6 +182,71 @@ def test_table_and_claim_rows():
     assert report.claim_row("A beats B (d 1)") == "- A beats B (d 1)."
 
 
+def paired_entry(predictor, guess, lo, hi, p, n=8):
+    return {"n": n, "predictor_m": predictor, "guess_m": guess, "diff_m": predictor - guess, "ci95": [lo, hi],
+            "p": p, "method": "paired bootstrap", "verdict": "written by predict.py, not read"}
+
+
+def test_report_renders_the_population_predictor_with_its_paired_differences(tmp_path):
+    write_run(tmp_path, "toy_vs_stalker-v0", "qlearning", 0, 10.0, 100.0)
+    (tmp_path / "predictor_v1").mkdir()
+    err = {n: {"mean": m, "ci95": [m - 0.04, m + 0.04], "n": 16} for n, m in
+           (("predictor", 0.3), ("constant_velocity", 0.4), ("last_position", 0.25))}
+    paired = {"last_position": {"overall": paired_entry(0.3, 0.25, 0.01, 0.09, 0.01, 16),
+                                "still": paired_entry(0.3, 0.1, 0.1, 0.3, 0.0),
+                                "moving": paired_entry(0.3, 0.3, -0.02, 0.02, 0.9)},
+              "constant_velocity": {"overall": paired_entry(0.3, 0.4, -0.15, -0.05, 0.0, 16),
+                                    "still": {"n": 1, "verdict": "too few sessions"},
+                                    "moving": paired_entry(0.3, 0.45, -0.2, -0.1, 0.0)}}
+    (tmp_path / "predictor_v1" / "metrics.json").write_text(json.dumps(
+        {"command": ["python", "-m", "benchmarks.predict", "--cats", "population"], "sessions": 64,
+         "train_sessions": ["t"] * 48, "holdout_sessions": ["h"] * 16, "toys": ["circle", "still"],
+         "cats": {"train": ["Ada", "Bart"], "holdout": ["Miso"]}, "horizon_s": 1.0, "best_fold": 0,
+         "holdout_error_m": err, "paired": paired,
+         "provenance": {"git_commit": "abc123", "git_dirty": False}}))
+    assert report.main(["--results", str(tmp_path), "--no-plot"]) == 0
+    text = (tmp_path / "README.md").read_text()
+    assert "## Cat-motion predictor on the population's held-out cats" in text
+    assert "at commit `abc123`: 64 sessions (48 to train on, 16 held out)" in text
+    assert "| last position | 0.250 ± 0.040 |" in text and "held-out cats Miso." in text
+    assert "| overall | 16 | +0.050 [+0.010, +0.090] | -0.100 [-0.150, -0.050] |" in text
+    assert "| still | 8 | +0.200 [+0.100, +0.300] | – |" in text
+    assert ("- overall: the last-position guess beats the predictor (difference 0.05 m, 95 % interval "
+            "[0.01, 0.09], paired bootstrap p = 0.01).") in text
+    assert "- overall: the predictor beats the constant-velocity guess (difference -0.1 m" in text
+    assert "- moving: not shown: the predictor beats the last-position guess (difference 0 m" in text
+    assert "still: the constant-velocity" not in text and "written by predict.py" not in text
+
+
+def test_report_renders_each_suite(tmp_path):
+    write_run(tmp_path, "toy_vs_stalker-v0", "qlearning", 0, 10.0, 100.0)
+
+    def row(name, engaged, lo, hi, train, heldout):
+        score = {"days": 4, "level": 0.95, "resamples": 10000}
+        return {"name": name, "run": None,
+                "heldout": {"days": 4, "engaged_s": engaged, "engaged_ci95": [lo, hi]},
+                "train_normalised": {**score, "score": train, "lo": train - 0.1, "hi": train + 0.1},
+                "heldout_normalised": {**score, "score": heldout, "lo": heldout - 0.2, "hi": heldout + 0.2}}
+    for task, rows in (("mouse_days-v0", [row("oracle", 37.45, 21.0, 53.9, 1.0, 1.0),
+                                          row("run_away", 18.75, 15.5, 22.0, 0.27, 0.36)]),
+                       ("playmeow_days-v0", [row("still", 0.7, -0.2, 1.6, -0.27, -0.24)])):
+        (tmp_path / "suite" / task).mkdir(parents=True)
+        (tmp_path / "suite" / task / "suite.json").write_text(json.dumps(
+            {"task": task, "command": f"python -m benchmarks.suite --task {task}", "git_commit": "def456",
+             "git_dirty": task == "playmeow_days-v0", "days": {"train": 4, "heldout": 4}, "sessions": 5,
+             "max_cycles": None, "floor": "random_walk", "ceiling": "oracle", "rows": rows}))
+    assert report.main(["--results", str(tmp_path), "--no-plot"]) == 0
+    text = (tmp_path / "README.md").read_text()
+    mouse = text.index("## The suite on `mouse_days-v0`")
+    playmeow = text.index("## The suite on `playmeow_days-v0`")
+    assert mouse < playmeow
+    assert "`python -m benchmarks.suite --task mouse_days-v0` at commit `def456`: 4 days" in text
+    assert "`python -m benchmarks.suite --task playmeow_days-v0` at commit `def456` (dirty tree)" in text
+    assert "| `run_away` | 0.27 [0.17, 0.37] | 18.8 [15.5, 22.0] | 0.36 [0.16, 0.56] |" in text
+    assert "| `still` | -0.27 [-0.37, -0.17] | 0.7 [-0.2, 1.6] | -0.24 [-0.44, -0.04] |" in text[playmeow:]
+    assert "`suite/mouse_days-v0/suite.md`" in text
+
+
 def test_the_curve_line_skips_bins_in_which_no_training_episode_ended():
     nan = float("nan")
     assert report.curve_line("ppo", ([1, 2, 3, 4], [4.0, 5.0, 6.0, 7.0])) == (
