@@ -427,7 +427,7 @@ class BC:
                 obs, _, term, trunc, _ = session.stepper.step({self.agent: action})
                 if term[self.agent] or trunc[self.agent]:
                     break
-            session.end_episode((self.report["cv_val_loss"], mine / steps))
+            session.end_steps((self.report["cv_val_loss"], mine / steps))
 
     def state_dict(self) -> dict:
         return pack_state({f"net{k}": net.state_dict() for k, net in enumerate(self.nets)},

@@ -138,7 +138,7 @@ class BCPPO(PPO):
                 batch, td = self.collect(env, td, session.collected)
                 extras = self.update(batch, session.steps, session.total_steps,
                                      critic_only=self.updates < c.warmup_batches)
-                session.end_batch(batch.numel(), extras)
+                session.end_steps(extras)
         finally:
             env.close()
 

@@ -254,7 +254,7 @@ class DQN:
                 batch, td = self.collect(env, td, eps, session.collected)
                 loss = self.update(batch, session.steps, session.total_steps)
                 lr = self.optim.param_groups[0]["lr"]
-                session.end_batch(batch.numel(), (loss, eps, lr))
+                session.end_steps((loss, eps, lr))
         finally:
             env.close()
 

@@ -77,7 +77,7 @@ class MCControl(TabularLearner):
                     break
             # --- then every visit's return updates the running mean of its Q(s, a)
             self.end_of_episode()
-            session.end_episode((eps,))
+            session.end_steps((eps,))
 
     def end_of_episode(self):
         """Every-visit update from the recorded episode: Q(s, a) is the mean of the returns

@@ -349,7 +349,7 @@ class PPO:
             while not session.done:
                 batch, td = self.collect(env, td, session.collected)
                 extras = self.update(batch, session.steps, session.total_steps)
-                session.end_batch(batch.numel(), extras)
+                session.end_steps(extras)
         finally:
             env.close()
 

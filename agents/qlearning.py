@@ -112,4 +112,4 @@ class QLearning(TabularLearner):
                         acts[a] = values[x]
                 if over:
                     break
-            session.end_episode((eps,))
+            session.end_steps((eps,))

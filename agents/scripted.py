@@ -75,7 +75,7 @@ class Scripted:
                 _, _, term, trunc, _ = stepper.step({})
                 if term["mouse_0"] or trunc["mouse_0"]:
                     break
-            session.end_episode()
+            session.end_steps()
 
     def state_dict(self) -> dict:
         return {}

@@ -15,18 +15,23 @@ The learner protocol
 * ``default_steps(task)`` (classmethod): the training budget when ``--steps`` is not given.
 * ``scripted_agents()``: agent -> (behaviour, params) that the learner adds to the task's scripted
   agents (``scripted`` uses it for its toy; ``{}`` for learners).
-* ``train(session)``: run whole episodes until ``session.done``; after each episode call
-  ``session.end_episode(extras)`` with the values of ``csv_extras`` (it takes the episode's
-  figures from the recorder around the stepper, logs the row, draws the progress bar, writes
-  checkpoints and tells when to stop). ``session.stepper`` is what to step,
-  ``session.env_seed(k)`` the seed of episode k, ``session.steps`` the env steps so far. A
-  learner imports nothing from ``benchmarks``: the session is all it sees of the runner.
+* ``train(session)``: step the env until ``session.done`` and call ``session.end_steps(extras)``
+  after each episode (or each batch: below), with the values of ``csv_extras``: the one call into
+  the runner (a single env's checkpoints fall between episodes, where a resumed run starts). The
+  session reads the env's ledger (``pop_episodes()``, the figures of the episodes that ended since
+  the last call, and ``frames``, the env steps so far: the recorder around the stepper,
+  :class:`catmouse.core.metrics.RecordEpisodeStatistics`, or the batched env), logs a row of
+  ``episodes.csv`` for each episode that ended, counts the env steps, draws the progress bar,
+  writes checkpoints and tells when to stop. ``session.stepper`` is what to step,
+  ``session.env_seed(k)`` the seed of episode k, ``session.episodes`` the episodes logged and
+  ``session.steps`` the env steps counted so far. A learner imports nothing from ``benchmarks``:
+  the session is all it sees of the runner.
 * ``state_dict() -> dict`` / ``load_state_dict(d)``: everything needed to continue exactly
   (arrays as numpy, the rest JSON-able), for checkpoints and ``--resume``.
 * ``save(run_dir)``: the final policy artefacts; ``load_policy(run_dir, task)`` (classmethod):
   an evaluation policy rebuilt from those files, with ``reset(seed)`` and ``act(obs) -> actions``
   for the task's learners.
-* ``csv_extras``: names of extra per-episode columns the learner passes to ``end_episode``.
+* ``csv_extras``: names of extra per-episode columns the learner passes to ``end_steps``.
 * ``run_name(config)`` (optional, static): the run folder's name when ``--name`` is not given
   (default: the algorithm's name; ``scripted`` gives ``scripted_<toy>``).
 
@@ -37,13 +42,13 @@ native TorchRL env (:mod:`catmouse.torchrl`), seeded by the run's seed, or on ``
 restored from the checkpoint mid-episode (its ``reset()`` then returns the restored
 observations). While it collects a batch the learner may call ``session.collected(frames)``
 after each step of its worlds (``frames``: ``num_envs``): the progress bar moves, nothing else
-does. After each batch of ``frames`` env steps (all worlds together) and its update it calls
-``session.end_batch(frames, extras)``: the session logs the episodes that ended in the batch
-(``episodes.csv``; ``extras`` as above, the batch's values), counts the frames, draws the
-progress bar and, when one is due, checkpoints the learner's ``state_dict`` and the env's worlds
-(``env.snapshot()``), then gives the env a fresh Space (``env.refresh()``), which is what a
-resumed run starts from: so a resumed run equals an uninterrupted one. The final evaluation is
-the same as for every learner: ``load_policy`` on the single pymunk env, on held-out seeds.
+does. After each batch and its update it calls ``session.end_steps(extras)`` (``extras`` as
+above, the batch's values), as a single-world learner does after each episode: the session
+logs the episodes that ended in the batch, counts its frames (all worlds together) and, when a
+checkpoint is due, saves the learner's ``state_dict`` and the env's worlds (``env.snapshot()``),
+then gives the env a fresh Space (``env.refresh()``), which is what a resumed run starts from:
+so a resumed run equals an uninterrupted one. The final evaluation is the same as for every
+learner: ``load_policy`` on the single pymunk env, on held-out seeds.
 """
 
 from __future__ import annotations

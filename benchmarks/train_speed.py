@@ -44,10 +44,12 @@ REFERENCE_JSON = REFERENCE / "speed" / "train.json"
 
 class TimingSession:
     """The runner's side of a batched learner's ``train`` (:mod:`benchmarks.registry`), without
-    files: an env from `make`, a frame budget, and the wall time after the first batch."""
+    files: an env from `make`, a frame budget, and the wall time after the first batch. Each
+    ``end_steps`` counts one batch of `frames_per_batch` frames (not the env's ``frames``: the
+    ``PettingZooWrapper`` env has none)."""
 
-    def __init__(self, make, total_steps: int):
-        self.make, self.total_steps = make, total_steps
+    def __init__(self, make, total_steps: int, frames_per_batch: int):
+        self.make, self.total_steps, self.frames_per_batch = make, total_steps, frames_per_batch
         self.steps, self.batches, self.t0, self.steps0 = 0, 0, None, 0
 
     @property
@@ -61,8 +63,8 @@ class TimingSession:
     def collected(self, frames: int) -> None:
         pass
 
-    def end_batch(self, frames: int, extras=()) -> None:
-        self.steps += int(frames)
+    def end_steps(self, extras=()) -> None:
+        self.steps += self.frames_per_batch
         self.batches += 1
         if self.batches == 1:
             self.t0, self.steps0 = time.perf_counter(), self.steps
@@ -74,7 +76,7 @@ class TimingSession:
 def ppo_frames_per_second(task, frames: int, make, seed: int = 0, **config) -> float:
     from agents.ppo import PPO
     learner = PPO(task, PPO.Config(**config), seed)
-    session = TimingSession(make, frames)
+    session = TimingSession(make, frames, learner.cfg.frames_per_batch)
     learner.train(session)
     return session.frames_per_second()
 

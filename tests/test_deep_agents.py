@@ -53,6 +53,7 @@ class PointChase(EnvBase):
         self.pos = torch.zeros(n, k, 2)
         self.target = torch.zeros(n, k, 2)
         self.t = torch.zeros(n, dtype=torch.long)
+        self.frames = 0  # the ledger's env steps, all worlds together, as catmouse.torchrl's env counts
         self._place(torch.ones(n, dtype=torch.bool))
 
     def _place(self, mask):
@@ -95,6 +96,7 @@ class PointChase(EnvBase):
             move = a[:, 0] if self.continuous else MOVES[a[:, 0]]
             self.pos[:, i] = (self.pos[:, i] + 0.1 * move).clamp(-1, 1)
         self.t += 1
+        self.frames += self.batch_size[0]
         dist = (self.target - self.pos).norm(dim=-1)  # [N, k]
         term = (dist < 0.1).any(-1, keepdim=True)
         trunc = (self.t >= self.max_steps).unsqueeze(-1) & ~term
@@ -155,14 +157,16 @@ class FakeSession:
         self.env = self.make(num_envs)
         if self.env_state is not None:
             self.env.restore(self.env_state)
+        self.frames0 = self.env.frames
         return self.env
 
     def collected(self, frames):
         pass
 
-    def end_batch(self, frames, extras):
+    def end_steps(self, extras):
         before = self.steps
-        self.steps += frames
+        self.steps += self.env.frames - self.frames0  # the frames since the last call, as Session counts
+        self.frames0 = self.env.frames
         self.rows.append(extras)
         if bool(self.every) and self.steps // self.every > before // self.every and not self.done:
             snap = self.env.snapshot()
@@ -458,6 +462,7 @@ def test_learners_run_on_the_batched_env(algo, task):
     session.learner = learner
     learner.train(session)
     assert len(session.rows) == 2 and all(np.isfinite(r[0]) for r in session.rows)
+    assert session.steps == 2 * learner.cfg.frames_per_batch == 2 * 128  # the env's frames, whole batches
     assert len(session.checkpoints) == 1
 
 

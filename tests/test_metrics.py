@@ -103,6 +103,42 @@ def test_recorder_adds_up_an_episode():
     assert row["duration_s"] == pytest.approx(0.3) and "path_m" not in row
 
 
+def test_both_envs_keep_one_ledger_of_finished_episodes_and_frames():
+    """The recorder of one world and the batched env answer the session alike: ``pop_episodes()``
+    gives each finished episode once, oldest first, and ``frames`` counts every env step (all
+    worlds together): the finished episodes' lengths plus the steps of the running ones."""
+    from catmouse.envs.batched import BatchEnv
+    from catmouse.tasks import get_task
+    task = get_task("cat_and_mouse-v0")
+    rng = np.random.default_rng(0)
+    env = task.make_env()
+    rec = RecordEpisodeStatistics(env)
+    assert (rec.frames, rec.pop_episodes()) == (0, [])
+    played = []
+    for k in range(2):
+        rec.reset(seed=k)
+        while env.agents:
+            rec.step({a: int(rng.integers(9)) for a in env.agents})
+        played.append(rec.episode)
+    rec.reset(seed=2)
+    for _ in range(3):  # a running episode: its steps count, it is not popped
+        rec.step({a: int(rng.integers(9)) for a in env.agents})
+    assert rec.pop_episodes() == played and rec.pop_episodes() == []
+    assert rec.frames == played[0]["length"] + played[1]["length"] + 3 and rec.episodes == 2
+
+    batch = BatchEnv(4, seed=0, **task.env)
+    batch.reset()
+    rows = []
+    for t in range(1, 301):
+        _, _, term, trunc, _ = batch.step({a: rng.integers(9, size=4) for a in batch.free_agents})
+        batch.reset_worlds(term | trunc)
+        assert batch.frames == 4 * t
+        if t % 100 == 0:
+            rows += batch.pop_episodes()
+            assert batch.frames == sum(r["length"] for r in rows) + int(batch.st.step.sum())
+    assert rows and batch.pop_episodes() == []
+
+
 def test_a_ledger_of_n_worlds_keeps_n_episodes_apart():
     """EpisodeLedger (N worlds at once, as the batch feeds it) gives each world the row a ledger
     of that world alone gives (as RecordEpisodeStatistics feeds it), bit for bit, with episodes

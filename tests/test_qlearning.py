@@ -63,8 +63,8 @@ def test_inline_training_loop_does_the_same_update():
         def env_seed(self, k):
             return 100 + k
 
-        def end_episode(self, extras=()):
-            self.steps += self.stepper.episode["length"]
+        def end_steps(self, extras=()):
+            self.steps += sum(e["length"] for e in self.stepper.pop_episodes())
             self.episodes += 1
 
     env = TASK.make_env()

@@ -125,6 +125,42 @@ def test_resume_equals_uninterrupted(tmp_path, algo):
     assert len(cfg["resumed"]) == 1
 
 
+def test_end_steps_logs_every_episode_the_ledger_finished_since_the_last_call(tmp_path):
+    """Session.end_steps reads the stepper's ledger: called once after two episodes and part of a
+    third, it logs both episodes (each row with the steps counted at the call) and counts every
+    env step; a batched learner's session has no ledger before make_env."""
+    from benchmarks.experiment.run import Run
+    from benchmarks.experiment.spec import prepare
+    spec = RunSpec(task="cat_and_mouse-v0", algo="qlearning", seed=0, steps=100_000, checkpoint_every=10**6,
+                   eval_every=0, out=str(tmp_path), quiet=True)
+    run = Run(prepare(spec))
+    run.build()
+    session = run.restore()
+    rng = np.random.default_rng(0)
+    lengths = []
+    for k in range(3):
+        session.stepper.reset(seed=session.env_seed(k))
+        for _ in range(10_000 if k < 2 else 5):
+            session.stepper.step({a: int(rng.integers(9)) for a in session.env.agents})
+            if not session.env.agents:
+                lengths.append(session.stepper.episode["length"])
+                break
+    assert len(lengths) == 2
+    session.end_steps((0.25,))
+    total = sum(lengths) + 5
+    assert (session.steps, session.episodes) == (total, 2)
+    assert [(r["episode"], r["steps"], r["length"], r["epsilon"]) for r in run.rows] == [
+        (0, total, lengths[0], 0.25), (1, total, lengths[1], 0.25)]
+    session.end_steps((0.5,))  # nothing new: no row, no steps
+    assert (session.steps, len(run.rows)) == (total, 2)
+
+    batched = Run(prepare(RunSpec(task="playmeow_dot-v1", algo="ppo", seed=0, steps=4096, out=str(tmp_path),
+                                  quiet=True)))
+    batched.build()
+    with pytest.raises(RuntimeError, match="make_env"):
+        batched.restore().end_steps()
+
+
 def damage_checkpoint(path: Path, how: str) -> str:
     """Damage checkpoint `path` in place; returns what the warning names."""
     if how == "truncated":

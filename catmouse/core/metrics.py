@@ -218,6 +218,9 @@ class RecordEpisodeStatistics:
     and :attr:`episodes` counts the episodes finished. With ``behaviour=True`` it also reads the
     bodies from ``env.world`` after every step, for ``path_m``, ``path_efficiency`` and
     ``response_latency_s`` (costlier: for evaluations).
+
+    Its ledger is the batched env's (:class:`catmouse.envs.batched.BatchEnv`): :meth:`pop_episodes`
+    (the metrics of the episodes finished since the last call) and :attr:`frames` (env steps so far).
     """
 
     def __init__(self, stepper, behaviour: bool = False):
@@ -235,6 +238,9 @@ class RecordEpisodeStatistics:
         self.episode = None
         """The metrics of the last finished episode (None before the first ends)."""
         self.episodes = 0
+        self.frames = 0
+        """Env steps stepped through the recorder since it was made."""
+        self._finished = []
 
     def __getattr__(self, name):
         return getattr(self.stepper, name)
@@ -257,6 +263,7 @@ class RecordEpisodeStatistics:
         out = self.stepper.step(actions)
         _, rewards, _, _, infos = out
         self.length += 1
+        self.frames += 1
         toy = infos[self.toy]
         bumps, prohibited, catches, engaged, rew = self._steps
         bumps.append(toy["bumps"])
@@ -270,6 +277,13 @@ class RecordEpisodeStatistics:
         if not self.env.agents:
             self.episode = self._finish(toy["end_reason"])
             self.episodes += 1
+            self._finished.append(self.episode)
+        return out
+
+    def pop_episodes(self) -> list:
+        """The metrics of the episodes that finished since the last call (one dict each, as
+        :attr:`episode`), oldest first."""
+        out, self._finished = self._finished, []
         return out
 
     def _follow(self, infos):

@@ -38,6 +38,9 @@ The API, for arrays of N worlds (agents in the env's order, cats then ``mouse_0`
     One dict per episode that finished since the last call, with the figures of
     :class:`catmouse.core.metrics.RecordEpisodeStatistics` (``length``, ``duration_s``,
     ``end_reason``, ``return_<agent>``, ``engaged_fraction``, ...) and the ``world``.
+``frames``
+    Env steps so far, all worlds together (N a ``step``), since the batch was made: with
+    :meth:`pop_episodes` the ledger that the recorder of one world has too (not in a snapshot).
 ``snapshot() -> bytes``, ``restore(bytes)``, ``refresh()``
     Checkpoints mid-episode: everything the batch needs to go on, back, and a fresh Space
     under the same worlds (what a restore starts from, so that a run that refreshes where it
@@ -236,6 +239,8 @@ class BatchEnv:
         self._seed = seed
         self.rng = None
         self.st = None
+        self.frames = 0
+        """Env steps so far, all worlds together (see the module docstring)."""
 
     # ------------------------------------------------------------------ build
     def _build(self, seed) -> None:
@@ -533,6 +538,7 @@ class BatchEnv:
         phys.step(fx, fy, p.dt_physics, p.substeps)
         st.x, st.y, st.vx, st.vy = phys.read()
         st.step += 1
+        self.frames += self.num_envs
         st.toy_contact = phys.toy_contact.copy()
         st.bumps = phys.toy_bumps.copy()
         self._rays = None

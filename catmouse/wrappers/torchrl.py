@@ -179,6 +179,11 @@ class CatMouseTorchEnv(EnvBase):
         """The figures of the episodes that ended since the last call (one dict each)."""
         return self.batch.pop_episodes()
 
+    @property
+    def frames(self) -> int:
+        """Env steps so far, all worlds together (``catmouse.envs.batched.BatchEnv.frames``)."""
+        return self.batch.frames
+
 
 def make_env(task: Task | str, num_envs: int, seed: int = 0, device="cpu", **kwargs) -> CatMouseTorchEnv:
     """A native TorchRL env of `task` on `num_envs` batched worlds (see the module docstring)."""
