@@ -4,6 +4,6 @@ The code (and its documentation: keys, shapes, resets) lives in :mod:`catmouse.w
 this module re-exports it. Importing it imports torch and torchrl.
 """
 
-from catmouse.wrappers.torchrl import CatMouseTorchEnv, group_of, make_env
+from catmouse.wrappers.torchrl import CatMouseParallelEnv, CatMouseTorchEnv, group_of, make_env, worker_seeds
 
-__all__ = ["CatMouseTorchEnv", "make_env", "group_of"]
+__all__ = ["CatMouseTorchEnv", "CatMouseParallelEnv", "make_env", "group_of", "worker_seeds"]

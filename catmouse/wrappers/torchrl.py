@@ -25,25 +25,49 @@ gives the figures of the episodes that ended since the last call
 at the next reset from that seed; the run of a seed is deterministic (see ``catmouse.envs.batched`` for how it
 relates to the single env). :meth:`CatMouseTorchEnv.snapshot` and :meth:`~CatMouseTorchEnv.restore` save and
 restore the worlds mid-episode (the runner's checkpoints).
+
+Both cores: ``make_env(task, num_envs, seed=s, workers=W)`` with ``W > 1`` returns a
+:class:`CatMouseParallelEnv`: TorchRL's own ``ParallelEnv`` of ``W`` :class:`CatMouseTorchEnv`
+halves (``num_envs / W`` worlds each, one process each, the data over shared memory), seen
+through TorchRL's ``BatchSizeTransform`` as one env of ``batch_size=[num_envs]`` with the keys,
+specs and reset masks above: world ``k * num_envs / W + j`` is world ``j`` of worker ``k``. The
+worlds of worker ``k`` are seeded with :func:`worker_seeds` ``(s, W)[k]``, the first 64-bit word
+of ``numpy.random.SeedSequence(s).spawn(W)[k]`` (``set_seed(s)`` seeds them the same way), so
+the same seed and ``W`` give the same run every time; a run with ``W`` workers is not the run
+with one (each half draws its own rooms and starts). :meth:`~CatMouseParallelEnv.pop_episodes`,
+``frames``, :meth:`~CatMouseParallelEnv.snapshot`, :meth:`~CatMouseParallelEnv.restore` and
+:meth:`~CatMouseParallelEnv.refresh` work across the workers (a snapshot restores only into an
+env of the same ``workers`` and ``num_envs``). ``workers=1`` (the default) is
+:class:`CatMouseTorchEnv` itself, as before the option existed. Close the env (``env.close()``)
+to end its processes.
 """
 
 from __future__ import annotations
+
+import functools
+import multiprocessing
+import pickle
 
 import numpy as np
 try:
     import torch
     from tensordict import TensorDict
     from torchrl.data import Bounded, Categorical, Composite, Unbounded
-    from torchrl.envs import EnvBase
+    from torchrl.envs import EnvBase, ParallelEnv, TransformedEnv
+    from torchrl.envs.transforms import BatchSizeTransform
 except ModuleNotFoundError as _e:  # without the 'rl' extra
     from catmouse.core.extras import missing_rl
     raise missing_rl(__name__, _e) from _e
 
 from catmouse.envs.batched import BatchEnv
 from catmouse.core.rules import N_ACTIONS
+from catmouse.core.validate import check_int
 from catmouse.tasks import Task, get_task
 
-__all__ = ["CatMouseTorchEnv", "make_env", "group_of"]
+__all__ = ["CatMouseTorchEnv", "CatMouseParallelEnv", "make_env", "group_of", "worker_seeds"]
+
+SNAPSHOT_FORMAT = "catmouse.parallel.1"
+"""The tag of a :meth:`CatMouseParallelEnv.snapshot` (one :meth:`CatMouseTorchEnv.snapshot` a worker)."""
 
 
 def group_of(agent: str) -> str:
@@ -100,6 +124,7 @@ class CatMouseTorchEnv(EnvBase):
     def _set_seed(self, seed):
         self._seed = seed
         self._built = False  # the next reset rebuilds the batch from this seed
+        self._restored = False  # (also after a restore)
         return seed
 
     def _observation(self, obs) -> dict:
@@ -167,6 +192,10 @@ class CatMouseTorchEnv(EnvBase):
     def restore(self, blob: bytes) -> None:
         """Continue from a :meth:`snapshot`; the next ``reset()`` returns the restored worlds'
         observations instead of starting new episodes."""
+        workers = _parallel_snapshot_workers(blob)
+        if workers is not None:
+            raise ValueError(f"restore: a snapshot of workers={workers} (CatMouseParallelEnv); this env "
+                             "has workers=1: restore it into make_env(..., workers=" f"{workers})")
         self.batch.restore(blob)
         self._built = True
         self._restored = True
@@ -185,6 +214,121 @@ class CatMouseTorchEnv(EnvBase):
         return self.batch.frames
 
 
-def make_env(task: Task | str, num_envs: int, seed: int = 0, device="cpu", **kwargs) -> CatMouseTorchEnv:
-    """A native TorchRL env of `task` on `num_envs` batched worlds (see the module docstring)."""
-    return CatMouseTorchEnv(task, num_envs, seed=seed, device=device, **kwargs)
+def worker_seeds(seed: int | None, workers: int) -> list:
+    """The seed of each worker's worlds: the first 64-bit word of
+    ``numpy.random.SeedSequence(seed).spawn(workers)[k]`` for worker ``k`` (fresh entropy for
+    ``seed=None``)."""
+    return [int(seq.generate_state(1, np.uint64)[0]) for seq in np.random.SeedSequence(seed).spawn(workers)]
+
+
+def _parallel_snapshot_workers(blob) -> int | None:
+    """The ``workers`` of a :meth:`CatMouseParallelEnv.snapshot`, None for any other bytes."""
+    try:
+        s = pickle.loads(blob)
+    except Exception:
+        return None
+    return s["workers"] if isinstance(s, dict) and s.get("format") == SNAPSHOT_FORMAT else None
+
+
+def _flatten_workers(data):
+    """``[workers, n, ...]`` -> ``[workers * n, ...]`` (data or specs)."""
+    return data.flatten(0, 1)
+
+
+class _FlattenWorkers(BatchSizeTransform):
+    """TorchRL's ``BatchSizeTransform`` that shows ``[workers, n]`` as ``[workers * n]``, and
+    reshapes the input of a reset (the ``_reset`` mask of ended worlds) back, as it does a step's."""
+
+    enable_inv_on_reset = True
+
+    def __init__(self):
+        super().__init__(reshape_fn=_flatten_workers)
+
+
+class CatMouseParallelEnv(TransformedEnv):
+    """The worlds of :class:`CatMouseTorchEnv` stepped in `workers` processes by TorchRL's
+    ``ParallelEnv`` (see the module docstring): the same keys and specs, ``batch_size=[num_envs]``.
+
+    `parallel_kwargs` go to ``ParallelEnv`` (by default ``mp_start_method="fork"`` where the
+    platform has it, ``daemon=True``, and ``num_threads`` left as torch has it in this process).
+    """
+
+    def __init__(self, task: Task | str, num_envs: int, seed: int | None = 0, workers: int = 2, device="cpu",
+                 state: bool | None = None, parallel_kwargs: dict | None = None, **batch_kwargs):
+        check_int(None, "num_envs", num_envs, lo=1)
+        check_int(None, "workers", workers, lo=2)
+        if num_envs % workers:
+            raise ValueError(f"workers={workers!r}: must divide num_envs={num_envs} (each worker steps "
+                             "num_envs / workers worlds)")
+        task = get_task(task) if isinstance(task, str) else task
+        if not isinstance(task, Task):
+            raise ValueError(f"task={task!r}: must be a task name or a catmouse.tasks.Task")
+        self.__dict__["task"] = task
+        self.__dict__["workers"] = workers
+        self.__dict__["worlds_per_worker"] = num_envs // workers
+        options = {"daemon": True, "num_threads": torch.get_num_threads()}
+        if "fork" in multiprocessing.get_all_start_methods():
+            options["mp_start_method"] = "fork"
+        options.update(parallel_kwargs or {})
+        half = functools.partial(CatMouseTorchEnv, task, num_envs // workers, device=device, state=state,
+                                 **batch_kwargs)
+        base = ParallelEnv(workers, half, create_env_kwargs=[{"seed": s} for s in worker_seeds(seed, workers)],
+                           **options)
+        super().__init__(base, _FlattenWorkers())
+
+    def _started(self) -> ParallelEnv:
+        """The ``ParallelEnv``, its workers started (they start at the first reset, or here)."""
+        if self.base_env.is_closed:
+            self.base_env.start()
+        return self.base_env
+
+    def set_seed(self, seed: int | None = None, static_seed: bool = False) -> int | None:
+        """Worker ``k``'s worlds from :func:`worker_seeds` ``(seed, workers)[k]``, rebuilt at the next
+        reset; returns `seed`."""
+        for k, s in enumerate(worker_seeds(seed, self.workers)):
+            self._started()[k].set_seed(s, static_seed=True)
+        return seed
+
+    def pop_episodes(self) -> list:
+        """The figures of the episodes that ended since the last call, worker after worker, each
+        ``world`` numbered in this env's batch (``k * num_envs / workers + j``)."""
+        rows = []
+        for k, part in enumerate(self._started().pop_episodes()):
+            rows += [{**row, "world": k * self.worlds_per_worker + row["world"]} for row in part]
+        return rows
+
+    @property
+    def frames(self) -> int:
+        """Env steps so far, all worlds of all workers together."""
+        return sum(self._started().frames)
+
+    def snapshot(self) -> bytes:
+        """The worlds of every worker (:meth:`CatMouseTorchEnv.snapshot`), as bytes."""
+        return pickle.dumps({"format": SNAPSHOT_FORMAT, "workers": self.workers,
+                             "parts": self._started().snapshot()}, protocol=pickle.HIGHEST_PROTOCOL)
+
+    def restore(self, blob: bytes) -> None:
+        """Continue from a :meth:`snapshot` of an env with the same `workers` and `num_envs`; the
+        next ``reset()`` returns the restored worlds' observations."""
+        workers = _parallel_snapshot_workers(blob)
+        if workers != self.workers:
+            raise ValueError(f"restore: a snapshot of workers={1 if workers is None else workers}; this env "
+                             f"has workers={self.workers}: restore it into make_env(..., workers="
+                             f"{1 if workers is None else workers})")
+        env = self._started()
+        for k, part in enumerate(pickle.loads(blob)["parts"]):
+            env[k].restore(part)
+
+    def refresh(self) -> None:
+        """A fresh Space under the same worlds in every worker (:meth:`CatMouseTorchEnv.refresh`)."""
+        self._started().refresh()
+
+
+def make_env(task: Task | str, num_envs: int, seed: int | None = 0, device="cpu", workers: int = 1,
+             **kwargs) -> CatMouseTorchEnv | CatMouseParallelEnv:
+    """A native TorchRL env of `task` on `num_envs` batched worlds, stepped in `workers` processes
+    (see the module docstring)."""
+    check_int(None, "workers", workers, lo=1)
+    if workers == 1:
+        return CatMouseTorchEnv(task, num_envs, seed=seed, device=device, **kwargs)
+    return CatMouseParallelEnv(task, num_envs, seed=seed, workers=workers, device=device, **kwargs)
