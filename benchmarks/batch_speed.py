@@ -26,6 +26,16 @@ of the rounds' ratios. VMAS is in the ``compare`` extra; JaxMARL is not (it is s
 saying so). Issue 25's targets at N = 1024: ``playmeow_dot-v1`` >= 2x VMAS, ``cat_and_mouse-v0``
 >= 3x.
 
+``--workers 1 2`` measures instead the TorchRL env on one and on two processes
+(``catmouse.torchrl.make_env(task, N, workers=W)``: TorchRL's ``ParallelEnv`` of ``W`` halves),
+in interleaved rounds as ``--peers`` (every round measures every task at every N with every W
+once): random actions drawn in advance from a seeded generator, ``step_and_maybe_reset`` as PPO
+steps it (the ended worlds restart), the workers started and a few steps taken before the clock
+starts. It writes each figure's median over the rounds and, per task and N, the speed of each W
+over ``W = 1`` (the median of the rounds' ratios), with the load averages before and after: on a
+machine that other jobs share, the ratio is not the idle machine's. Issue 25's target: two
+processes >= 1.7x one on an otherwise idle 2-core machine.
+
 Every JSON records where and when it was measured (``measured_on``: :mod:`benchmarks.machine`).
 """
 
@@ -33,6 +43,8 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import multiprocessing
+import os
 import platform
 import statistics
 import sys
@@ -54,6 +66,8 @@ PEER_TASKS = ("playmeow_dot-v1", "cat_and_mouse-v0")
 """catmouse's rows of ``--peers``."""
 PEER_TARGETS = {"playmeow_dot-v1": 2.0, "cat_and_mouse-v0": 3.0}
 """Issue 25: each task's speed over VMAS ``simple_tag`` 1 v 1 at N = 1024."""
+WORKERS_TARGET = 1.7
+"""Issue 25: two processes over one, on an otherwise idle 2-core machine."""
 VMAS = "VMAS simple_tag 1v1"
 JAXMARL = "JaxMARL MPE simple_tag 1v1"
 
@@ -164,6 +178,105 @@ def jaxmarl_steps_per_second(jaxmarl, num_envs: int, steps: int, seed: int = 0) 
     return length * num_envs / (time.perf_counter() - t0)
 
 
+def _workers_cpu_s() -> float | None:
+    """CPU seconds (user + system) so far of this process's live multiprocessing children, from
+    ``/proc/<pid>/stat`` (None where there is no ``/proc``)."""
+    total = 0.0
+    for child in multiprocessing.active_children():
+        try:
+            with open(f"/proc/{child.pid}/stat") as f:
+                fields = f.read().rsplit(")", 1)[1].split()
+        except OSError:
+            return None
+        total += (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    return total
+
+
+def torchrl_steps_per_second(task, num_envs: int, workers: int, steps: int, seed: int = 0) -> tuple:
+    """Env steps per second (worlds x steps) of the TorchRL env ``make_env(task, num_envs,
+    workers=workers)`` stepped by ``step_and_maybe_reset`` with random actions drawn in advance
+    (a seeded ``torch.Generator``); building the env, starting its workers and 4 steps come
+    before the clock starts. Also the CPU time per batched step, in ms, of this process and of
+    the workers together (None where it cannot be read): figures a busy machine changes less than
+    the wall clock."""
+    import torch
+
+    from catmouse.torchrl import make_env
+
+    env = make_env(task, num_envs, seed=seed, workers=workers)
+    try:
+        gen = torch.Generator().manual_seed(seed)
+        pool = 64
+        acts = []
+        for _ in range(pool):
+            step = {}
+            for g in env.action_spec.keys():
+                spec = env.action_spec[g, "action"]
+                if spec.dtype == torch.int64:
+                    step[g] = torch.randint(0, int(spec.space.n), spec.shape, generator=gen)
+                else:
+                    step[g] = 2 * torch.rand(spec.shape, generator=gen) - 1
+            acts.append(step)
+        td = env.reset()
+        calls = max(1, steps // num_envs)
+        for k in range(calls + 4):
+            if k == 4:
+                t0, cpu0, workers0 = time.perf_counter(), time.process_time(), _workers_cpu_s()
+            for g, a in acts[k % pool].items():
+                td[g, "action"] = a
+            _, td = env.step_and_maybe_reset(td)
+        elapsed, cpu, workers1 = time.perf_counter() - t0, time.process_time() - cpu0, _workers_cpu_s()
+        workers_ms = None if workers0 is None or workers1 is None else 1e3 * (workers1 - workers0) / calls
+        return calls * num_envs / elapsed, 1e3 * cpu / calls, workers_ms
+    finally:
+        env.close()
+
+
+def workers_speed(tasks, num_envs, workers, steps: int, rounds: int) -> dict:
+    """``--workers``: every task at every N with every worker count once a round, `rounds` rounds
+    (see the docstring). Returns the JSON's ``workers`` block; prints a line per measurement and
+    the table."""
+    if 1 not in workers:
+        raise ValueError(f"--workers {' '.join(map(str, workers))}: must include 1 (the ratios are over it)")
+    load_start = list(os.getloadavg())
+    names = [t.name for t in tasks]
+    runs = {name: {str(n): {str(w): [] for w in workers} for n in num_envs} for name in names}
+    cpu_ms = {name: {str(n): {str(w): [] for w in workers} for n in num_envs} for name in names}
+    for r in range(rounds):
+        for n in num_envs:
+            for task in tasks:
+                for w in workers:
+                    v, parent_ms, workers_ms = torchrl_steps_per_second(task, n, w, steps)
+                    runs[task.name][str(n)][str(w)].append(v)
+                    cpu_ms[task.name][str(n)][str(w)].append([parent_ms, workers_ms])
+                    cpu = f"; CPU per step {parent_ms:.1f} ms here" + (
+                        "" if w == 1 or workers_ms is None else f", {workers_ms:.1f} ms in the workers")
+                    print(f"  round {r + 1}/{rounds}: {task.name}, N = {n}, workers = {w}: {v:,.0f} env "
+                          f"steps/s{cpu}", flush=True)
+    load_end = list(os.getloadavg())
+    out = {"rounds": rounds, "steps": steps, "num_envs": list(num_envs), "workers": list(workers),
+           "load_average_start": load_start, "load_average_end": load_end, "steps_per_second": {},
+           "times_one_worker": {}, "rounds_steps_per_second": runs,
+           "rounds_cpu_ms_per_step": cpu_ms}
+    print(f"medians of {rounds} interleaved rounds, env steps/s (a ratio: the median of the rounds' "
+          f"ratios); load average {' '.join(f'{x:.2f}' for x in load_start)} at the start, "
+          f"{' '.join(f'{x:.2f}' for x in load_end)} at the end, on {os.cpu_count()} processors")
+    for name in names:
+        for n in map(str, num_envs):
+            by_w = runs[name][n]
+            med = {w: statistics.median(v) for w, v in by_w.items()}
+            ratios = {w: statistics.median(a / b for a, b in zip(v, by_w["1"])) for w, v in by_w.items()
+                      if w != "1"}
+            out["steps_per_second"].setdefault(name, {})[n] = med
+            out["times_one_worker"].setdefault(name, {})[n] = ratios
+            print(f"  {name:20s} N = {n:<6s} " + "  ".join(f"workers={w}: {v:10,.0f}" for w, v in med.items())
+                  + "".join(f"  ({w} workers = {x:.2f}x one)" for w, x in ratios.items()))
+    if os.getloadavg()[0] > 0.5 * (os.cpu_count() or 1) or load_start[0] > 0.5 * (os.cpu_count() or 1):
+        print(f"the machine was busy (load above half its processors): the target (2 workers >= "
+              f"{WORKERS_TARGET:g}x one) is for an otherwise idle machine and is not judged here")
+    return out
+
+
 def _optional(module: str):
     """`module` imported, or None where it is not installed."""
     try:
@@ -234,13 +347,27 @@ def main(argv=None):
                     help="rounds; each figure is its best round (with --peers: the median of the rounds)")
     ap.add_argument("--peers", action="store_true",
                     help="measure VMAS (and JaxMARL where installed) beside catmouse instead (see above)")
+    ap.add_argument("--workers", nargs="+", type=int, default=None,
+                    help="measure the TorchRL env on these worker counts instead, e.g. 1 2 (see above; "
+                         f"default tasks {' '.join(PEER_TASKS)})")
     add_json_output(ap, REFERENCE_JSON)
     args = ap.parse_args(argv)
     checked_json_output(ap, args)
     command = ["python", "-m", "benchmarks.batch_speed"] + list(sys.argv[1:] if argv is None else argv)
     info = machine_info(command)
     print(describe(info), flush=True)
-    tasks = [get_task(t) for t in (args.tasks or (PEER_TASKS if args.peers else TASKS))]
+    if args.peers and args.workers:
+        ap.error("--peers and --workers: one at a time")
+    tasks = [get_task(t) for t in (args.tasks or (PEER_TASKS if args.peers or args.workers else TASKS))]
+    if args.workers:
+        try:
+            block = workers_speed(tasks, args.num_envs, args.workers, args.steps, args.repeats)
+        except ValueError as e:
+            ap.error(str(e))
+        if args.json:
+            write_json_atomic(args.json, {"workers": block, "python": platform.python_version(),
+                                          "command": " ".join(command), "measured_on": load_at_end(info)})
+        return
     if args.peers:
         try:
             block = peers(tasks, args.num_envs, args.steps, args.repeats)

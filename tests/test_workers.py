@@ -95,7 +95,8 @@ def test_two_workers_have_the_specs_of_one(task):
         two.close()
 
 
-@pytest.mark.parametrize("workers, num_envs", [(0, 4), (-1, 4), (3, 4), (8, 4), (True, 4), (2.0, 4), ("2", 4)])
+@pytest.mark.parametrize("workers, num_envs", [(0, 4), (-1, 4), (3, 4), (8, 4), (True, 4), (2.0, 4),
+                                              ("2", 4)])
 def test_bad_workers_are_named(workers, num_envs):
     with pytest.raises(ValueError, match=r"workers=") as e:
         make_env("playmeow_dot-v1", num_envs, workers=workers)
@@ -182,3 +183,25 @@ def test_vector_view_on_two_workers_repeats_a_seed_and_restarts_ended_worlds():
     (a, ea), (b, eb) = trace(), trace()
     assert len(ea) >= 4 and ea == eb
     assert all(np.array_equal(x, y) for x, y in zip(a, b))
+
+
+def test_batch_speed_workers_writes_each_count_and_the_ratio(tmp_path, capsys):
+    """``python -m benchmarks.batch_speed --workers 1 2`` (a tiny run): a figure per task, N and
+    worker count, the ratio over one worker, the load averages; a list without 1 is refused."""
+    import json
+
+    from benchmarks import batch_speed
+
+    out = tmp_path / "workers.json"
+    batch_speed.main(["--workers", "1", "2", "--tasks", "playmeow_dot-v1", "--num-envs", "4", "--steps", "8",
+                      "--repeats", "1", "--json", str(out)])
+    block = json.loads(out.read_text())["workers"]
+    speeds = block["steps_per_second"]["playmeow_dot-v1"]["4"]
+    assert set(speeds) == {"1", "2"} and all(v > 0 for v in speeds.values())
+    ratio = block["times_one_worker"]["playmeow_dot-v1"]["4"]["2"]
+    assert ratio == pytest.approx(speeds["2"] / speeds["1"])
+    assert len(block["load_average_start"]) == 3 and len(block["rounds_cpu_ms_per_step"]) == 1
+    assert "2 workers = " in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        batch_speed.main(["--workers", "2", "--tasks", "playmeow_dot-v1", "--num-envs", "4", "--steps", "8"])
+    assert "must include 1" in capsys.readouterr().err

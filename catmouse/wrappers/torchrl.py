@@ -272,8 +272,8 @@ class CatMouseParallelEnv(TransformedEnv):
         options.update(parallel_kwargs or {})
         half = functools.partial(CatMouseTorchEnv, task, num_envs // workers, device=device, state=state,
                                  **batch_kwargs)
-        base = ParallelEnv(workers, half, create_env_kwargs=[{"seed": s} for s in worker_seeds(seed, workers)],
-                           **options)
+        seeds = [{"seed": s} for s in worker_seeds(seed, workers)]
+        base = ParallelEnv(workers, half, create_env_kwargs=seeds, **options)
         super().__init__(base, _FlattenWorkers())
 
     def _started(self) -> ParallelEnv:
