@@ -35,6 +35,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import re
 import shutil
 import sys
 import time
@@ -49,11 +50,12 @@ from benchmarks.registry import get_algorithm
 from benchmarks.tasks import Task, eval_env_seeds, get_task
 
 __all__ = ["PairPolicy", "FrozenAgent", "load_run", "crossplay", "algorithm_table", "frozen_cat_task",
-           "exploit_run", "main"]
+           "exploit_run", "recorded_task", "main"]
 
 METRICS = ("duration_s", "caught", "return_mouse_0", "return_cat_0")
 """Per-episode figures kept for every pair (``caught`` averages to the catch rate)."""
 TOY, CAT = "mouse_0", "cat_0"
+ROOT = Path(__file__).resolve().parents[1]
 
 
 # --------------------------------------------------------------------------- loading runs
@@ -339,6 +341,23 @@ def frozen_cat_task(base: Task, cat_run_dir) -> Task:
                 "as a scripted cat (catmouse.behaviours.external); the toy learns.",
                 env=base.env, learners=(TOY,), scripted={CAT: ("external", {"policy": frozen})},
                 steps=base.steps, eval_episodes=base.eval_episodes)
+
+
+def recorded_task(task_entry: dict) -> Task | None:
+    """The task of an exploit run folder rebuilt from its ``config.json`` task entry, or None when
+    the entry is not one: a name ``frozen_<algo>_cat`` whose ``cat_0`` is ``external`` with a
+    :class:`FrozenAgent`'s label, ``"<algo> cat_0 of <cat run folder>"``. The folder is read as
+    recorded, a relative one from the repository root (where the runner ran)."""
+    cat = task_entry.get("scripted", {}).get(CAT, {})
+    label = cat.get("params", {}).get("policy") if cat.get("behaviour") == "external" else None
+    m = re.fullmatch(rf"(\w+) {CAT} of (.+)", label) if isinstance(label, str) else None
+    if m is None or task_entry.get("name") != f"frozen_{m.group(1)}_cat":
+        return None
+    cat_dir = Path(m.group(2))
+    if not cat_dir.is_absolute() and not cat_dir.exists():
+        cat_dir = ROOT / cat_dir
+    _, cat_run = load_run(cat_dir)
+    return frozen_cat_task(get_task(cat_run["task"]["name"]), cat_dir)
 
 
 def exploit_run(base: Task, cat_run_dir, out: Path, steps: int, seed: int, resume: bool, command,

@@ -165,7 +165,11 @@ def load_run(run_dir, task_name=None) -> tuple:
     if not cfg_path.exists():
         raise ValueError(f"{cfg_path} not found: not a run folder")
     run = json.loads(cfg_path.read_text())["run"]
-    task = get_task(task_name or run["task"]["name"])
+    task = None
+    if task_name is None:  # an exploit run's task is built from the frozen cat it records
+        from benchmarks.crossplay import recorded_task
+        task = recorded_task(run["task"])
+    task = task or get_task(task_name or run["task"]["name"])
     if task_name is not None:
         _check_same_spaces(run["task"], task)
     return run, task, get_algorithm(run["algo"]).load_policy(run_dir, task)

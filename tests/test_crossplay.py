@@ -240,3 +240,19 @@ def test_tiny_exploit_run_writes_its_folder_and_resumes_as_complete(tmp_path):
     again = exploit_run(BASE, RUNS / "dqn" / "seed_4", tmp_path, steps=256, seed=4, resume=True,
                         command=["test"], overrides=small, eval_episodes=2)
     assert again["status"] == "complete (skipped)"
+    # evaluate rebuilds the task from the frozen cat the folder records, and --check reproduces it
+    from benchmarks.evaluate import evaluate_run
+    assert evaluate_run(run_dir, both=False)["per_episode"] == ev["per_episode"]
+
+
+def test_recorded_task_rebuilds_an_exploit_task_and_nothing_else():
+    from benchmarks.crossplay import recorded_task
+    label = "qlearning cat_0 of results/cat_and_mouse-v0/qlearning/seed_0"
+    entry = {"name": "frozen_qlearning_cat",
+             "scripted": {"cat_0": {"behaviour": "external", "params": {"policy": label}}}}
+    task = recorded_task(entry)
+    assert task.name == "frozen_qlearning_cat" and task.learners == ("mouse_0",)
+    assert task.env == BASE.env and str(task.scripted["cat_0"][1]["policy"]).startswith("qlearning cat_0 of ")
+    assert recorded_task({"name": "cat_and_mouse-v0", "scripted": {}}) is None
+    assert recorded_task(dict(entry, name="frozen_dqn_cat")) is None  # the label names another algo
+    assert recorded_task({"name": "x", "scripted": {"cat_0": {"behaviour": "stalker", "params": {}}}}) is None
