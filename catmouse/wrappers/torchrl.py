@@ -263,9 +263,14 @@ class CatMouseParallelEnv(TransformedEnv):
         task = get_task(task) if isinstance(task, str) else task
         if not isinstance(task, Task):
             raise ValueError(f"task={task!r}: must be a task name or a catmouse.tasks.Task")
-        self.__dict__["task"] = task
-        self.__dict__["workers"] = workers
-        self.__dict__["worlds_per_worker"] = num_envs // workers
+        # a half made here only to read its agents (it builds no worlds), and to check the options
+        half_here = CatMouseTorchEnv(task, num_envs // workers, seed=None, device=device, state=state,
+                                     **batch_kwargs)
+        # plain attributes of this env, set before TransformedEnv (which sends unknown names to
+        # the ParallelEnv, which sends them on to the workers) is initialised
+        self.__dict__.update(task=task, workers=workers, worlds_per_worker=num_envs // workers,
+                             learners=half_here.learners, groups=half_here.groups,
+                             with_state=half_here.with_state)
         options = {"daemon": True, "num_threads": torch.get_num_threads()}
         if "fork" in multiprocessing.get_all_start_methods():
             options["mp_start_method"] = "fork"
