@@ -34,7 +34,12 @@ steps it (the ended worlds restart), the workers started and a few steps taken b
 starts. It writes each figure's median over the rounds and, per task and N, the speed of each W
 over ``W = 1`` (the median of the rounds' ratios), with the load averages before and after: on a
 machine that other jobs share, the ratio is not the idle machine's. Issue 25's target: two
-processes >= 1.7x one on an otherwise idle 2-core machine.
+processes >= 1.7x one on an otherwise idle 2-core machine. ``--workers 1 2 --collector`` times
+TorchRL's collectors instead: ``Collector`` over one ``CatMouseTorchEnv`` of N worlds against
+``MultiSyncCollector`` over ``W`` halves (one process each, seeded by
+:func:`catmouse.wrappers.torchrl.worker_seeds`), a random policy (TorchRL's ``RandomPolicy``),
+batches of ``N x 32`` frames, one batch before the clock starts: each worker steps its half
+for a whole batch before it reports, where the ``ParallelEnv`` waits for its workers every step.
 
 Every JSON records where and when it was measured (``measured_on``: :mod:`benchmarks.machine`).
 """
@@ -42,6 +47,7 @@ Every JSON records where and when it was measured (``measured_on``: :mod:`benchm
 from __future__ import annotations
 
 import argparse
+import functools
 import importlib
 import multiprocessing
 import os
@@ -232,7 +238,45 @@ def torchrl_steps_per_second(task, num_envs: int, workers: int, steps: int, seed
         env.close()
 
 
-def workers_speed(tasks, num_envs, workers, steps: int, rounds: int) -> dict:
+def collector_frames_per_second(task, num_envs: int, workers: int, steps: int, seed: int = 0,
+                                rollout_len: int = 32) -> tuple:
+    """Frames per second (worlds x steps) of TorchRL's ``Collector`` over one ``CatMouseTorchEnv``
+    of `num_envs` worlds (``workers=1``) or its ``MultiSyncCollector`` over `workers` halves, with
+    TorchRL's ``RandomPolicy``, batches of ``num_envs * rollout_len`` frames; starting the workers
+    and one batch come before the clock starts. Also the CPU ms per step (of all worlds) of this
+    process and of the workers, as :func:`torchrl_steps_per_second`."""
+    from torchrl.collectors import Collector, MultiSyncCollector
+    from torchrl.envs.utils import RandomPolicy
+
+    from catmouse.torchrl import CatMouseTorchEnv, worker_seeds
+
+    if num_envs % workers:
+        raise ValueError(f"workers={workers!r}: must divide num_envs={num_envs}")
+    n = num_envs // workers
+    halves = [functools.partial(CatMouseTorchEnv, task.name, n, seed=s) for s in worker_seeds(seed, workers)]
+    policy = RandomPolicy(CatMouseTorchEnv(task, n).full_action_spec)
+    frames = num_envs * rollout_len
+    if workers == 1:
+        collector = Collector(halves[0], policy, frames_per_batch=frames, total_frames=-1)
+    else:
+        collector = MultiSyncCollector(halves, policy, frames_per_batch=frames, total_frames=-1,
+                                       cat_results="stack")
+    try:
+        batches = max(1, steps // frames)
+        it = iter(collector)
+        next(it)
+        t0, cpu0, workers0 = time.perf_counter(), time.process_time(), _workers_cpu_s()
+        for _ in range(batches):
+            next(it)
+        elapsed, cpu, workers1 = time.perf_counter() - t0, time.process_time() - cpu0, _workers_cpu_s()
+    finally:
+        collector.shutdown()
+    calls = batches * rollout_len
+    workers_ms = None if workers0 is None or workers1 is None else 1e3 * (workers1 - workers0) / calls
+    return batches * frames / elapsed, 1e3 * cpu / calls, workers_ms
+
+
+def workers_speed(tasks, num_envs, workers, steps: int, rounds: int, collector: bool = False) -> dict:
     """``--workers``: every task at every N with every worker count once a round, `rounds` rounds
     (see the docstring). Returns the JSON's ``workers`` block; prints a line per measurement and
     the table."""
@@ -246,7 +290,8 @@ def workers_speed(tasks, num_envs, workers, steps: int, rounds: int) -> dict:
         for n in num_envs:
             for task in tasks:
                 for w in workers:
-                    v, parent_ms, workers_ms = torchrl_steps_per_second(task, n, w, steps)
+                    measure = collector_frames_per_second if collector else torchrl_steps_per_second
+                    v, parent_ms, workers_ms = measure(task, n, w, steps)
                     runs[task.name][str(n)][str(w)].append(v)
                     cpu_ms[task.name][str(n)][str(w)].append([parent_ms, workers_ms])
                     cpu = f"; CPU per step {parent_ms:.1f} ms here" + (
@@ -254,7 +299,8 @@ def workers_speed(tasks, num_envs, workers, steps: int, rounds: int) -> dict:
                     print(f"  round {r + 1}/{rounds}: {task.name}, N = {n}, workers = {w}: {v:,.0f} env "
                           f"steps/s{cpu}", flush=True)
     load_end = list(os.getloadavg())
-    out = {"rounds": rounds, "steps": steps, "num_envs": list(num_envs), "workers": list(workers),
+    out = {"route": "collector" if collector else "ParallelEnv", "rounds": rounds, "steps": steps,
+           "num_envs": list(num_envs), "workers": list(workers),
            "load_average_start": load_start, "load_average_end": load_end, "steps_per_second": {},
            "times_one_worker": {}, "rounds_steps_per_second": runs,
            "rounds_cpu_ms_per_step": cpu_ms}
@@ -350,6 +396,8 @@ def main(argv=None):
     ap.add_argument("--workers", nargs="+", type=int, default=None,
                     help="measure the TorchRL env on these worker counts instead, e.g. 1 2 (see above; "
                          f"default tasks {' '.join(PEER_TASKS)})")
+    ap.add_argument("--collector", action="store_true",
+                    help="with --workers: time TorchRL's Collector / MultiSyncCollector instead of make_env")
     add_json_output(ap, REFERENCE_JSON)
     args = ap.parse_args(argv)
     checked_json_output(ap, args)
@@ -358,10 +406,13 @@ def main(argv=None):
     print(describe(info), flush=True)
     if args.peers and args.workers:
         ap.error("--peers and --workers: one at a time")
+    if args.collector and not args.workers:
+        ap.error("--collector: only with --workers")
     tasks = [get_task(t) for t in (args.tasks or (PEER_TASKS if args.peers or args.workers else TASKS))]
     if args.workers:
         try:
-            block = workers_speed(tasks, args.num_envs, args.workers, args.steps, args.repeats)
+            block = workers_speed(tasks, args.num_envs, args.workers, args.steps, args.repeats,
+                                  collector=args.collector)
         except ValueError as e:
             ap.error(str(e))
         if args.json:
