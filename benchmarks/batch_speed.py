@@ -31,9 +31,10 @@ saying so). Issue 25's targets at N = 1024: ``playmeow_dot-v1`` >= 2x VMAS, ``ca
 in interleaved rounds as ``--peers`` (every round measures every task at every N with every W
 once): random actions drawn in advance from a seeded generator, ``step_and_maybe_reset`` as PPO
 steps it (the ended worlds restart), the workers started and a few steps taken before the clock
-starts. It writes each figure's median over the rounds and, per task and N, the speed of each W
-over ``W = 1`` (the median of the rounds' ratios), with the load averages before and after: on a
-machine that other jobs share, the ratio is not the idle machine's. Issue 25's target: two
+starts, torch on one thread in this process as in each worker. It writes each figure's median
+over the rounds and, per task and N, the speed of each W over ``W = 1`` (the median of the
+rounds' ratios), with the load averages before and after: on a machine that other jobs share,
+the ratio is not the idle machine's. Issue 25's target: two
 processes >= 1.7x one on an otherwise idle 2-core machine. ``--workers 1 2 --collector`` times
 TorchRL's collectors instead: ``Collector`` over one ``CatMouseTorchEnv`` of N worlds against
 ``MultiSyncCollector`` over ``W`` halves (one process each, seeded by
@@ -282,6 +283,20 @@ def workers_speed(tasks, num_envs, workers, steps: int, rounds: int, collector: 
     the table."""
     if 1 not in workers:
         raise ValueError(f"--workers {' '.join(map(str, workers))}: must include 1 (the ratios are over it)")
+    import torch
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # as each worker has it (ParallelEnv's and the collectors' default)
+    try:
+        return _workers_rounds(tasks, num_envs, workers, steps, rounds, collector)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _workers_rounds(tasks, num_envs, workers, steps: int, rounds: int, collector: bool) -> dict:
+    """:func:`workers_speed`'s rounds and table, torch on one thread here."""
+    import torch
+
     load_start = list(os.getloadavg())
     names = [t.name for t in tasks]
     runs = {name: {str(n): {str(w): [] for w in workers} for n in num_envs} for name in names}
@@ -290,6 +305,7 @@ def workers_speed(tasks, num_envs, workers, steps: int, rounds: int, collector: 
         for n in num_envs:
             for task in tasks:
                 for w in workers:
+                    torch.set_num_threads(1)  # (TorchRL's ParallelEnv.close() raises it)
                     measure = collector_frames_per_second if collector else torchrl_steps_per_second
                     v, parent_ms, workers_ms = measure(task, n, w, steps)
                     runs[task.name][str(n)][str(w)].append(v)
@@ -299,8 +315,8 @@ def workers_speed(tasks, num_envs, workers, steps: int, rounds: int, collector: 
                     print(f"  round {r + 1}/{rounds}: {task.name}, N = {n}, workers = {w}: {v:,.0f} env "
                           f"steps/s{cpu}", flush=True)
     load_end = list(os.getloadavg())
-    out = {"route": "collector" if collector else "ParallelEnv", "rounds": rounds, "steps": steps,
-           "num_envs": list(num_envs), "workers": list(workers),
+    out = {"route": "collector" if collector else "ParallelEnv", "torch_threads": 1, "rounds": rounds,
+           "steps": steps, "num_envs": list(num_envs), "workers": list(workers),
            "load_average_start": load_start, "load_average_end": load_end, "steps_per_second": {},
            "times_one_worker": {}, "rounds_steps_per_second": runs,
            "rounds_cpu_ms_per_step": cpu_ms}

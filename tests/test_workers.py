@@ -105,20 +105,28 @@ def test_bad_workers_are_named(workers, num_envs):
         make_vector_env("playmeow_dot-v1", num_envs, workers=workers)
 
 
-def test_close_ends_the_worker_processes():
+def test_close_ends_the_worker_processes_and_keeps_torch_threads():
     before = set(multiprocessing.active_children())
-    env = make_env("playmeow_dot-v1", 4, seed=0, workers=2)
-    env.reset()
-    started = set(multiprocessing.active_children()) - before
-    assert len(started) == 2 and all(p.is_alive() for p in started)
-    env.close()
-    assert not any(p.is_alive() for p in started)
-    assert set(multiprocessing.active_children()) - before == set()
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        env = make_env("playmeow_dot-v1", 4, seed=0, workers=2)
+        env.reset()
+        started = set(multiprocessing.active_children()) - before
+        assert len(started) == 2 and all(p.is_alive() for p in started)
+        assert torch.get_num_threads() == 1
+        env.close()
+        assert not any(p.is_alive() for p in started)
+        assert set(multiprocessing.active_children()) - before == set()
+        assert torch.get_num_threads() == 1
+    finally:
+        torch.set_num_threads(threads)
 
 
 def test_snapshot_restores_across_workers_and_refuses_another_worker_count():
     """A snapshot mid-episode restored into a fresh env with workers=2 goes on exactly as the env
-    that refreshed where it snapshot; a snapshot of workers=1 is refused by workers=2, and back."""
+    that refreshed where it snapshot; a snapshot of workers=1 is refused by workers=2, and back,
+    and one of another num_envs too."""
     env = make_env("playmeow_dot-v1", 4, seed=2, workers=2, max_cycles=9)
     fresh = make_env("playmeow_dot-v1", 4, seed=7, workers=2, max_cycles=9)
     one = make_env("playmeow_dot-v1", 4, seed=2, max_cycles=9)
@@ -140,6 +148,9 @@ def test_snapshot_restores_across_workers_and_refuses_another_worker_count():
             fresh.restore(one.snapshot())
         with pytest.raises(ValueError, match=r"workers=2.*workers=1"):
             one.restore(blob)
+        wider = make_env("playmeow_dot-v1", 8, seed=2, workers=2, max_cycles=9)  # no process started
+        with pytest.raises(ValueError, match=r"num_envs=4.*num_envs=8"):
+            wider.restore(blob)
     finally:
         env.close()
         fresh.close()
@@ -196,6 +207,7 @@ def test_batch_speed_workers_writes_each_count_and_the_ratio(tmp_path, capsys):
     batch_speed.main(["--workers", "1", "2", "--tasks", "playmeow_dot-v1", "--num-envs", "4", "--steps", "8",
                       "--repeats", "1", "--json", str(out)])
     block = json.loads(out.read_text())["workers"]
+    assert block["route"] == "ParallelEnv"
     speeds = block["steps_per_second"]["playmeow_dot-v1"]["4"]
     assert set(speeds) == {"1", "2"} and all(v > 0 for v in speeds.values())
     ratio = block["times_one_worker"]["playmeow_dot-v1"]["4"]["2"]
@@ -205,3 +217,22 @@ def test_batch_speed_workers_writes_each_count_and_the_ratio(tmp_path, capsys):
     with pytest.raises(SystemExit):
         batch_speed.main(["--workers", "2", "--tasks", "playmeow_dot-v1", "--num-envs", "4", "--steps", "8"])
     assert "must include 1" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_batch_speed_workers_collector_route(tmp_path):
+    """``--workers 1 2 --collector``: TorchRL's Collector and MultiSyncCollector (spawned workers,
+    so slow to start), the same block with its route named; --collector alone is refused."""
+    import json
+
+    from benchmarks import batch_speed
+
+    out = tmp_path / "collector.json"
+    batch_speed.main(["--workers", "1", "2", "--collector", "--tasks", "playmeow_dot-v1", "--num-envs", "4",
+                      "--steps", "256", "--repeats", "1", "--json", str(out)])
+    block = json.loads(out.read_text())["workers"]
+    assert block["route"] == "collector"
+    speeds = block["steps_per_second"]["playmeow_dot-v1"]["4"]
+    assert set(speeds) == {"1", "2"} and all(v > 0 for v in speeds.values())
+    with pytest.raises(SystemExit):
+        batch_speed.main(["--collector", "--tasks", "playmeow_dot-v1"])

@@ -192,10 +192,10 @@ class CatMouseTorchEnv(EnvBase):
     def restore(self, blob: bytes) -> None:
         """Continue from a :meth:`snapshot`; the next ``reset()`` returns the restored worlds'
         observations instead of starting new episodes."""
-        workers = _parallel_snapshot_workers(blob)
-        if workers is not None:
-            raise ValueError(f"restore: a snapshot of workers={workers} (CatMouseParallelEnv); this env "
-                             "has workers=1: restore it into make_env(..., workers=" f"{workers})")
+        snap = _parallel_snapshot(blob)
+        if snap is not None:
+            raise ValueError(f"restore: a snapshot of workers={snap['workers']} (CatMouseParallelEnv); this "
+                             f"env has workers=1: restore it into make_env(..., workers={snap['workers']})")
         self.batch.restore(blob)
         self._built = True
         self._restored = True
@@ -221,13 +221,14 @@ def worker_seeds(seed: int | None, workers: int) -> list:
     return [int(seq.generate_state(1, np.uint64)[0]) for seq in np.random.SeedSequence(seed).spawn(workers)]
 
 
-def _parallel_snapshot_workers(blob) -> int | None:
-    """The ``workers`` of a :meth:`CatMouseParallelEnv.snapshot`, None for any other bytes."""
+def _parallel_snapshot(blob) -> dict | None:
+    """A :meth:`CatMouseParallelEnv.snapshot` unpacked (``workers``, ``num_envs``, ``parts``), None
+    for any other bytes."""
     try:
         s = pickle.loads(blob)
     except Exception:
         return None
-    return s["workers"] if isinstance(s, dict) and s.get("format") == SNAPSHOT_FORMAT else None
+    return s if isinstance(s, dict) and s.get("format") == SNAPSHOT_FORMAT else None
 
 
 def _flatten_workers(data):
@@ -268,9 +269,9 @@ class CatMouseParallelEnv(TransformedEnv):
                                      **batch_kwargs)
         # plain attributes of this env, set before TransformedEnv (which sends unknown names to
         # the ParallelEnv, which sends them on to the workers) is initialised
-        self.__dict__.update(task=task, workers=workers, worlds_per_worker=num_envs // workers,
-                             learners=half_here.learners, groups=half_here.groups,
-                             with_state=half_here.with_state)
+        self.__dict__.update(task=task, workers=workers, num_envs=num_envs,
+                             worlds_per_worker=num_envs // workers, learners=half_here.learners,
+                             groups=half_here.groups, with_state=half_here.with_state)
         options = {"daemon": True, "num_threads": torch.get_num_threads()}
         if "fork" in multiprocessing.get_all_start_methods():
             options["mp_start_method"] = "fork"
@@ -280,6 +281,15 @@ class CatMouseParallelEnv(TransformedEnv):
         seeds = [{"seed": s} for s in worker_seeds(seed, workers)]
         base = ParallelEnv(workers, half, create_env_kwargs=seeds, **options)
         super().__init__(base, _FlattenWorkers())
+
+    def close(self, *, raise_if_closed: bool = True) -> None:
+        """Ends the workers' processes (TorchRL's ``close``), and leaves torch's thread count in this
+        process as it was (``ParallelEnv.close`` raises it by the number of workers)."""
+        threads = torch.get_num_threads()
+        try:
+            super().close(raise_if_closed=raise_if_closed)
+        finally:
+            torch.set_num_threads(threads)
 
     def _started(self) -> ParallelEnv:
         """The ``ParallelEnv``, its workers started (they start at the first reset, or here)."""
@@ -310,18 +320,22 @@ class CatMouseParallelEnv(TransformedEnv):
     def snapshot(self) -> bytes:
         """The worlds of every worker (:meth:`CatMouseTorchEnv.snapshot`), as bytes."""
         return pickle.dumps({"format": SNAPSHOT_FORMAT, "workers": self.workers,
-                             "parts": self._started().snapshot()}, protocol=pickle.HIGHEST_PROTOCOL)
+                             "num_envs": self.num_envs, "parts": self._started().snapshot()},
+                            protocol=pickle.HIGHEST_PROTOCOL)
 
     def restore(self, blob: bytes) -> None:
         """Continue from a :meth:`snapshot` of an env with the same `workers` and `num_envs`; the
         next ``reset()`` returns the restored worlds' observations."""
-        workers = _parallel_snapshot_workers(blob)
-        if workers != self.workers:
-            raise ValueError(f"restore: a snapshot of workers={1 if workers is None else workers}; this env "
-                             f"has workers={self.workers}: restore it into make_env(..., workers="
-                             f"{1 if workers is None else workers})")
+        snap = _parallel_snapshot(blob)
+        if snap is None:
+            raise ValueError(f"restore: not a snapshot of a CatMouseParallelEnv (one of workers=1, or other "
+                             f"bytes); this env has workers={self.workers}")
+        if snap["workers"] != self.workers or snap["num_envs"] != self.num_envs:
+            raise ValueError(f"restore: a snapshot of workers={snap['workers']}, "
+                             f"num_envs={snap['num_envs']}; this env has workers={self.workers}, "
+                             f"num_envs={self.num_envs}")
         env = self._started()
-        for k, part in enumerate(pickle.loads(blob)["parts"]):
+        for k, part in enumerate(snap["parts"]):
             env[k].restore(part)
 
     def refresh(self) -> None:
