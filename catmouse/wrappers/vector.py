@@ -80,7 +80,7 @@ class CatMouseVectorEnv(VectorEnv):
             if seed is not None:
                 self._parallel.set_seed(seed)
             self._td = self._parallel.reset()
-            return self._td[self._group, "observation"][:, 0].numpy(), {}
+            return self._td[self._group, "observation"][:, 0].numpy().copy(), {}
         obs = self.batch.reset(seed=seed if seed is not None
                                else (self._seed if self.batch.st is None else None))
         return obs[self.agent], {}
@@ -109,15 +109,19 @@ class CatMouseVectorEnv(VectorEnv):
         self._td[g, "action"] = torch.as_tensor(np.asarray(actions)).reshape(self._action_shape)
         out, self._td = self._parallel.step_and_maybe_reset(self._td)
         nxt = out["next"]
-        terminated, truncated = nxt["terminated"][:, 0].numpy(), nxt["truncated"][:, 0].numpy()
+
+        def array(tensor):  # a copy: TorchRL may reuse the tensors' memory at the next step
+            return tensor.numpy().copy()
+
+        terminated, truncated = array(nxt["terminated"][:, 0]), array(nxt["truncated"][:, 0])
         infos = {}
         done = terminated | truncated
         if done.any():
-            infos["final_obs"] = nxt[g, "observation"][:, 0].numpy()
-            infos["_final_obs"] = done.copy()
+            infos["final_obs"] = array(nxt[g, "observation"][:, 0])
+            infos["_final_obs"] = done
             infos["episode"] = self._parallel.pop_episodes()
-        return (self._td[g, "observation"][:, 0].numpy(), nxt[g, "reward"][:, 0, 0].numpy(),
-                terminated, truncated, infos)
+        return (array(self._td[g, "observation"][:, 0]), array(nxt[g, "reward"][:, 0, 0]), terminated,
+                truncated, infos)
 
     def close_extras(self, **kwargs):
         """Ends the workers' processes (``workers > 1``)."""
