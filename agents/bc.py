@@ -96,6 +96,8 @@ class BCConfig(EarlyStopping):
         if not isinstance(self.demos, str) or not self.demos:
             raise ValueError(f"{o}.demos={self.demos!r}: give the folder of demonstrations, --set demos=DIR "
                              "(python -m catmouse.demo --record DIR --expert NAME --seeds ... records them)")
+        if not Path(self.demos).is_dir():
+            raise ValueError(f"{o}.demos={self.demos!r}: no such folder")
         check_number(o, "holdout_fraction", self.holdout_fraction, 0.0, 0.9, lo_open=True)
         check_number(o, "folds", self.folds, 2, 100, integer=True)
         if self.expert:

@@ -87,16 +87,20 @@ def test_cloning_drives_its_loss_down_and_is_deterministic(demos):
     assert all(torch.equal(a, b) for a, b in zip(net.state_dict().values(), net2.state_dict().values()))
 
 
-def test_bc_needs_its_demonstrations(tmp_path):
-    r = cli("--algo", "bc", "--task", TASK.name, "--out", str(tmp_path), "--quiet")
-    assert r.returncode == 2 and "demos=''" in r.stderr and "python -m catmouse.demo" in r.stderr
-    r = cli("--algo", "bc", "--task", TASK.name, "--out", str(tmp_path), "--quiet", "--set", "demos=nowhere")
-    assert r.returncode != 0 and "demos='nowhere': no such folder" in r.stderr
+def test_bc_needs_its_demonstrations(tmp_path, capsys):
+    from benchmarks.run import EXIT_BAD_INPUT, main  # in this process: a subprocess costs ~8 s of imports
+    assert main(["--algo", "bc", "--task", TASK.name, "--out", str(tmp_path), "--quiet"]) == EXIT_BAD_INPUT
+    err = capsys.readouterr().err
+    assert "demos=''" in err and "python -m catmouse.demo" in err
+    assert main(["--algo", "bc", "--task", TASK.name, "--out", str(tmp_path), "--quiet",
+                 "--set", "demos=nowhere"]) == EXIT_BAD_INPUT
+    assert "demos='nowhere': no such folder" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("algo,steps,extra", [("bc", 600, ["max_epochs=3", "hidden=[32,32]", "folds=2"]),
-                                              ("bc_ppo", 4800,
-                                               TINY_PPO + ["bc_max_epochs=3", "warmup_batches=1"])])
+                                              pytest.param("bc_ppo", 4800,
+                                                           TINY_PPO + ["bc_max_epochs=3", "warmup_batches=1"],
+                                                           marks=pytest.mark.slow)])
 def test_bc_and_bc_ppo_end_to_end_in_a_subprocess(tmp_path, demos, algo, steps, extra):
     r = cli("--algo", algo, "--task", TASK.name, "--steps", str(steps), "--eval-episodes", "2", "--out",
             str(tmp_path), "--quiet", "--set", f"demos={demos}", *extra, timeout=300)

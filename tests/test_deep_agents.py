@@ -256,7 +256,8 @@ def test_ppo_training_is_deterministic_and_ignores_the_global_rng(algo, task):
     assert not same(params(a), params(c))
 
 
-@pytest.mark.parametrize("task", ["playmeow_dot-v1", "cat_and_mouse-v0"])
+@pytest.mark.parametrize("task", ["playmeow_dot-v1",
+                                  pytest.param("cat_and_mouse-v0", marks=pytest.mark.slow)])
 def test_ppo_learns_the_point_chase(task):
     from agents.ppo import IPPO, PPO
     cls = PPO if task == "playmeow_dot-v1" else IPPO

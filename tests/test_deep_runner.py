@@ -17,9 +17,10 @@ TINY_DQN = ["num_envs=16", "rollout_len=8", "batch_size=64", "updates_per_batch=
 
 @pytest.mark.parametrize("algo,task,learners", [
     ("ppo", "toy_vs_stalker-v0", ["mouse_0"]),
-    ("ippo", "cat_and_mouse-v0", ["cat_0", "mouse_0"]),
-    ("mappo", "cat_and_mouse-v0", ["cat_0", "mouse_0"]),
-    ("dqn", "cat_and_mouse-v0", ["cat_0", "mouse_0"]),
+    # the others share the subprocess route; in-process they are tested by test_deep_agents
+    pytest.param("ippo", "cat_and_mouse-v0", ["cat_0", "mouse_0"], marks=pytest.mark.slow),
+    pytest.param("mappo", "cat_and_mouse-v0", ["cat_0", "mouse_0"], marks=pytest.mark.slow),
+    pytest.param("dqn", "cat_and_mouse-v0", ["cat_0", "mouse_0"], marks=pytest.mark.slow),
 ])
 def test_deep_end_to_end_in_a_subprocess(tmp_path, algo, task, learners):
     tiny = TINY_DQN if algo == "dqn" else TINY_PPO

@@ -96,6 +96,7 @@ def test_batch_speed_and_parity_benchmarks_write_their_figures(tmp_path, capsys)
     assert "target at N = 256" in printed and "duration_s" in printed
 
 
+@pytest.mark.slow  # ~45 s: it trains PPO three ways
 def test_train_speed_writes_every_row_and_the_default_configs_ceiling(tmp_path, capsys):
     from benchmarks import train_speed
     out = tmp_path / "train.json"
