@@ -165,7 +165,8 @@ def paired_table(rows, seed: int = 0, resamples: int = 10_000) -> dict:
                                 "ci95": [d.lo, d.hi], "p": d.p, "method": d.method,
                                 "verdict": "beats" if d.hi < 0 else "loses" if d.lo > 0 else "not shown",
                                 "claim": stats.claim(d, f"the predictor beats {GUESS_NAMES[guess]}", "m",
-                                                     higher_is_better=False)}
+                                                     higher_is_better=False,
+                                                     opposite=f"{GUESS_NAMES[guess]} beats the predictor")}
     return out
 
 
