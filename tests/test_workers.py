@@ -30,14 +30,7 @@ def _actions(env, steps: int, seed: int = 0) -> list:
 def _rollout(env, actions) -> list:
     """Each step's next observation, reward and done flags (step_and_maybe_reset, as PPO runs)."""
     td = env.reset()
-    out = [td["mouse", "observation"].clone()]
-    for a in actions:
-        td["mouse", "action"] = a
-        step, td = env.step_and_maybe_reset(td)
-        nxt = step["next"]
-        out += [nxt["mouse", "observation"].clone(), nxt["mouse", "reward"].clone(), nxt["done"].clone(),
-                td["mouse", "observation"].clone()]
-    return out
+    return [td["mouse", "observation"].clone()] + _rollout_from(env, td, actions)
 
 
 def _equal(a, b) -> bool:
