@@ -81,18 +81,14 @@ class Task:
     def make_stepper(self, env, extra_scripted: dict | None = None):
         """What a learner steps: the env itself, or a ``ScriptedDriver`` that fills in the
         scripted agents' actions (the task's and `extra_scripted`, agent -> (name, params))."""
-        from catmouse.behaviours import SCRIPTED_CATS, SCRIPTED_TOYS, ScriptedDriver
+        from catmouse.behaviours.driver import ScriptedDriver, make_policy
         scripted = dict(self.scripted)
         scripted.update(extra_scripted or {})
         if not scripted:
             return env
-        policies = {}
-        for agent, (name, params) in scripted.items():
-            table = SCRIPTED_TOYS if agent.startswith("mouse") else SCRIPTED_CATS
-            if name not in table:
-                raise ValueError(f"task {self.name}: scripted {agent}={name!r} is not one of {sorted(table)}")
-            policies[agent] = table[name](env.config, agent, **params)
-        return ScriptedDriver(env, policies)
+        return ScriptedDriver(env, {agent: make_policy(env.config, agent, name, params,
+                                                       what=f"task {self.name}: scripted")
+                                    for agent, (name, params) in scripted.items()})
 
     def gym_kwargs(self) -> dict:
         """The keyword arguments of :class:`catmouse.wrappers.SingleAgentEnv` for this task."""

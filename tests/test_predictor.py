@@ -278,7 +278,8 @@ def test_the_paired_table_is_the_mean_of_per_session_differences_with_a_bootstra
     assert predict.paired_table(r, seed=0) == t and predict.paired_table(r, seed=1) != t  # seeded
     worse = predict.paired_table(rows([0.1, 0.2, 0.15], [0.1, 0.1, 0.1], ["moving"] * 3, "aaa"))
     assert worse["last_position"]["overall"]["verdict"] == "loses"
-    assert worse["last_position"]["overall"]["claim"].startswith("the last-position guess beats the predictor (")
+    claim = worse["last_position"]["overall"]["claim"]
+    assert claim.startswith("the last-position guess beats the predictor (")
 
 
 def stalker_sets():

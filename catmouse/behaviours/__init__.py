@@ -22,7 +22,7 @@ follows a recorded session. Toys (:data:`SCRIPTED_TOYS`): ``still``, ``random_wa
 from catmouse.behaviours.base import ScriptedPolicy
 from catmouse.behaviours.cats import (ChaserCat, Habituation, PlayMeowCat, ReplayCat, StalkingCat,
                                       StalkingParams)
-from catmouse.behaviours.driver import ScriptedDriver, rollout
+from catmouse.behaviours.driver import ScriptedDriver, make_policy, rollout
 from catmouse.behaviours.external import ExternalPolicy
 from catmouse.behaviours.population import POPULATION_V0, PopulationCat
 from catmouse.behaviours.predicted import PredictedCat
@@ -41,4 +41,5 @@ SCRIPTED_TOYS: dict = {"still": StillToy, "random_walk": RandomWalkToy, "circle"
 
 __all__ = ["ScriptedPolicy", "ChaserCat", "StalkingCat", "StalkingParams", "Habituation", "PlayMeowCat",
            "ReplayCat", "PredictedCat", "StillToy", "RandomWalkToy", "CircleToy", "Figure8Toy", "RunAwayToy",
-           "ScriptedDriver", "rollout", "SCRIPTED_CATS", "SCRIPTED_TOYS", "PopulationCat", "POPULATION_V0"]
+           "ScriptedDriver", "make_policy", "rollout", "SCRIPTED_CATS", "SCRIPTED_TOYS", "PopulationCat",
+           "POPULATION_V0"]

@@ -8,7 +8,30 @@ import numpy as np
 
 from catmouse.core.metrics import RecordEpisodeStatistics
 
-__all__ = ["ScriptedDriver", "rollout", "policy_seeds"]
+__all__ = ["ScriptedDriver", "make_policy", "rollout", "policy_seeds"]
+
+
+def make_policy(config, agent: str, spec, params: dict | None = None, what: str = "opponents"):
+    """A scripted policy for `agent` from a behaviour name (of ``SCRIPTED_CATS`` for a cat, of
+    ``SCRIPTED_TOYS`` for a toy), a policy class (built as ``cls(config, agent, **params)``) or a
+    ready policy: the one builder behind every view that hides scripted agents (the Gymnasium
+    view's opponents, ``Task.make_stepper``). `what` names the argument in the errors."""
+    from catmouse.behaviours import SCRIPTED_CATS, SCRIPTED_TOYS
+    params = dict(params or {})
+    if isinstance(spec, str):
+        table = SCRIPTED_CATS if agent in config.cats else SCRIPTED_TOYS
+        if spec not in table:
+            kind = "cat" if agent in config.cats else "toy"
+            raise ValueError(f"{what}[{agent!r}]={spec!r}: not a scripted {kind}; one of {sorted(table)}")
+        return table[spec](config, agent, **params)
+    if isinstance(spec, type):
+        return spec(config, agent, **params)
+    if params:
+        raise ValueError(f"{what}[{agent!r}]: params given for a ready policy instance")
+    if not (hasattr(spec, "act") and hasattr(spec, "reset")):
+        raise ValueError(f"{what}[{agent!r}]={spec!r}: must be a behaviour name, a policy "
+                         "class or a policy")
+    return spec
 
 
 def policy_seeds(seed_seq: np.random.SeedSequence, agents) -> dict:

@@ -47,29 +47,10 @@ from __future__ import annotations
 
 import gymnasium as gym
 
+from catmouse.behaviours.driver import make_policy
 from catmouse.envs.single import CatMouseEnv
 
 __all__ = ["SingleAgentEnv", "make_policy"]
-
-
-def make_policy(config, agent: str, spec, params: dict | None = None):
-    """A scripted policy for `agent` from a behaviour name, a class or an instance."""
-    from catmouse.behaviours import SCRIPTED_CATS, SCRIPTED_TOYS
-    params = dict(params or {})
-    if isinstance(spec, str):
-        table = SCRIPTED_CATS if agent in config.cats else SCRIPTED_TOYS
-        if spec not in table:
-            kind = "cat" if agent in config.cats else "toy"
-            raise ValueError(f"opponents[{agent!r}]={spec!r}: not a scripted {kind}; one of {sorted(table)}")
-        return table[spec](config, agent, **params)
-    if isinstance(spec, type):
-        return spec(config, agent, **params)
-    if params:
-        raise ValueError(f"opponent_params[{agent!r}]: given for a ready policy instance")
-    if not (hasattr(spec, "act") and hasattr(spec, "reset")):
-        raise ValueError(f"opponents[{agent!r}]={spec!r}: must be a behaviour name, a policy "
-                         "class or a policy")
-    return spec
 
 
 class SingleAgentEnv(gym.Env):
