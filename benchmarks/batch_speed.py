@@ -301,12 +301,12 @@ def _workers_rounds(tasks, num_envs, workers, steps: int, rounds: int, collector
     names = [t.name for t in tasks]
     runs = {name: {str(n): {str(w): [] for w in workers} for n in num_envs} for name in names}
     cpu_ms = {name: {str(n): {str(w): [] for w in workers} for n in num_envs} for name in names}
+    measure = collector_frames_per_second if collector else torchrl_steps_per_second
     for r in range(rounds):
         for n in num_envs:
             for task in tasks:
                 for w in workers:
                     torch.set_num_threads(1)  # (TorchRL's ParallelEnv.close() raises it)
-                    measure = collector_frames_per_second if collector else torchrl_steps_per_second
                     v, parent_ms, workers_ms = measure(task, n, w, steps)
                     runs[task.name][str(n)][str(w)].append(v)
                     cpu_ms[task.name][str(n)][str(w)].append([parent_ms, workers_ms])
@@ -425,23 +425,17 @@ def main(argv=None):
     if args.collector and not args.workers:
         ap.error("--collector: only with --workers")
     tasks = [get_task(t) for t in (args.tasks or (PEER_TASKS if args.peers or args.workers else TASKS))]
-    if args.workers:
+    if args.workers or args.peers:
+        # one block instead of the rows below; the errors that are bad input, not a crash
+        key, bad_input = ("workers", ValueError) if args.workers else ("peers", ModuleNotFoundError)
         try:
-            block = workers_speed(tasks, args.num_envs, args.workers, args.steps, args.repeats,
-                                  collector=args.collector)
-        except ValueError as e:
+            block = (workers_speed(tasks, args.num_envs, args.workers, args.steps, args.repeats,
+                                   collector=args.collector) if args.workers
+                     else peers(tasks, args.num_envs, args.steps, args.repeats))
+        except bad_input as e:
             ap.error(str(e))
         if args.json:
-            write_json_atomic(args.json, {"workers": block, "python": platform.python_version(),
-                                          "command": " ".join(command), "measured_on": load_at_end(info)})
-        return
-    if args.peers:
-        try:
-            block = peers(tasks, args.num_envs, args.steps, args.repeats)
-        except ModuleNotFoundError as e:
-            ap.error(str(e))
-        if args.json:
-            write_json_atomic(args.json, {"peers": block, "python": platform.python_version(),
+            write_json_atomic(args.json, {key: block, "python": platform.python_version(),
                                           "command": " ".join(command), "measured_on": load_at_end(info)})
         return
     rows = {}

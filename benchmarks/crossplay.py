@@ -44,7 +44,7 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks import stats
-from benchmarks.evaluate import clean, differences, play
+from benchmarks.evaluate import clean, differences, play, run_entry
 from benchmarks.io import check_output, write_json_atomic, write_npz_atomic, write_text_atomic
 from benchmarks.registry import get_algorithm
 from benchmarks.tasks import Task, eval_env_seeds, get_task
@@ -62,10 +62,7 @@ ROOT = Path(__file__).resolve().parents[1]
 def load_run(run_dir) -> tuple:
     """``(policy, run)``: a run folder's evaluation policy (its algorithm's ``load_policy``) and
     its ``config.json`` run entry."""
-    cfg_path = Path(run_dir) / "config.json"
-    if not cfg_path.exists():
-        raise ValueError(f"{cfg_path} not found: not a run folder")
-    run = json.loads(cfg_path.read_text())["run"]
+    run = run_entry(run_dir)
     task = get_task(run["task"]["name"])
     return get_algorithm(run["algo"]).load_policy(run_dir, task), run
 
@@ -356,8 +353,7 @@ def recorded_task(task_entry: dict) -> Task | None:
     cat_dir = Path(m.group(2))
     if not cat_dir.is_absolute() and not cat_dir.exists():
         cat_dir = ROOT / cat_dir
-    _, cat_run = load_run(cat_dir)
-    return frozen_cat_task(get_task(cat_run["task"]["name"]), cat_dir)
+    return frozen_cat_task(get_task(run_entry(cat_dir)["task"]["name"]), cat_dir)
 
 
 def exploit_run(base: Task, cat_run_dir, out: Path, steps: int, seed: int, resume: bool, command,

@@ -155,16 +155,21 @@ def differences(recorded, now, path: str = "", added_ok: bool = False) -> list:
     return [] if recorded == now else [f"{path}: {recorded!r} there, {now!r} here"]
 
 
+def run_entry(run_dir) -> dict:
+    """The ``run`` entry of a run folder's ``config.json`` (``ValueError`` when there is none)."""
+    cfg_path = Path(run_dir) / "config.json"
+    if not cfg_path.exists():
+        raise ValueError(f"{cfg_path} not found: not a run folder")
+    return json.loads(cfg_path.read_text())["run"]
+
+
 def load_run(run_dir, task_name=None) -> tuple:
     """``(run, task, policy)`` of a finished run folder: its ``config.json`` run entry, its task
     (or, with `task_name`, that task: its learners and their spaces must be the run's), and its
     saved policy."""
     from benchmarks.registry import get_algorithm
     from benchmarks.tasks import get_task
-    cfg_path = Path(run_dir) / "config.json"
-    if not cfg_path.exists():
-        raise ValueError(f"{cfg_path} not found: not a run folder")
-    run = json.loads(cfg_path.read_text())["run"]
+    run = run_entry(run_dir)
     task = None
     if task_name is None:  # an exploit run's task is built from the frozen cat it records
         from benchmarks.crossplay import recorded_task
