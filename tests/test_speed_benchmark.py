@@ -122,7 +122,9 @@ def test_optimisation_floor_counts_the_configs_gradient_steps():
     from benchmarks import train_speed
     from catmouse.tasks import get_task
     task = get_task("playmeow_dot-v1")
-    small = dict(num_envs=8, rollout_len=32, minibatch_size=64, hidden=(16, 16), repeats=1)
+    # the best of 3 batches each: the default tests run in two processes, and one slow batch of the
+    # other's must not decide the comparison
+    small = dict(num_envs=8, rollout_len=32, minibatch_size=64, hidden=(16, 16), repeats=3)
     fast = train_speed.optimisation_frames_per_second(task, epochs=1, **small)
     slow = train_speed.optimisation_frames_per_second(task, epochs=20, **small)
     assert fast > 3 * slow > 0
