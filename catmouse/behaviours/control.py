@@ -88,10 +88,13 @@ class Planner:
     """Shortest paths for a disc of `radius` among `shapes` in a `width` x `height` room.
 
     ``occupied(x, y)`` tells whether the disc's centre cannot be at (x, y); ``waypoint(start,
-    goal)`` is the point to head for next (the goal itself when the straight line is free).
+    goal)`` is the point to head for next (the goal itself when the straight line is free). It
+    keeps the shortest-path trees of the last `trees` goal cells it was asked for (a tree depends
+    on the layout and the goal cell only).
     """
 
-    def __init__(self, shapes, width: float, height: float, radius: float, margin: float = 0.01):
+    def __init__(self, shapes, width: float, height: float, radius: float, margin: float = 0.01,
+                 trees: int = 256):
         self.shapes = tuple(shapes)
         self.width, self.height = width, height
         occ = occupancy(self.shapes, width, height, radius + margin)
@@ -120,8 +123,8 @@ class Planner:
             self._near = (near[0] * nx + near[1]).ravel()
         else:
             self._near = idx.ravel()
-        self._tree_source = None
-        self._pred = None
+        self._trees = {}   # goal cell -> its shortest-path tree, for the last `trees` goal cells asked for
+        self._keep = trees
 
     # ------------------------------------------------------------------ cells
     def cell(self, x: float, y: float) -> int:
@@ -161,11 +164,13 @@ class Planner:
 
     # ------------------------------------------------------------------ paths
     def _tree(self, goal_cell: int):
-        if goal_cell != self._tree_source:
-            _, self._pred = csgraph.dijkstra(self.graph, directed=False, indices=goal_cell,
-                                             return_predecessors=True)
-            self._tree_source = goal_cell
-        return self._pred
+        pred = self._trees.get(goal_cell)
+        if pred is None:  # a tree depends on the layout and the goal cell only: kept (19 kB each)
+            _, pred = csgraph.dijkstra(self.graph, directed=False, indices=goal_cell, return_predecessors=True)
+            if len(self._trees) >= self._keep:
+                del self._trees[next(iter(self._trees))]  # the oldest
+            self._trees[goal_cell] = pred
+        return pred
 
     def path(self, sx: float, sy: float, gx: float, gy: float, max_cells: int = 400) -> list:
         """Cells from the start's nearest free cell toward the goal's (at most `max_cells`), or
@@ -191,8 +196,28 @@ class Planner:
             return gx, gy
         if len(cells) == 1:
             return self.centre(cells[0])
-        for c in reversed(cells[1:]):
-            px, py = self.centre(c)
-            if self.clear(sx, sy, px, py, skip_start=GRID):
-                return px, py
+        far = cells[:0:-1]  # the farthest path cell in a clear line, as clear() cell by cell would find it
+        for k in range(0, len(far), 16):
+            ok = self._clear_from(sx, sy, far[k:k + 16], skip_start=GRID)
+            if ok.any():
+                return self.centre(far[k + int(np.argmax(ok))])
         return self.centre(cells[min(2, len(cells) - 1)])
+
+    def _clear_from(self, x0: float, y0: float, cells, skip_start: float) -> np.ndarray:
+        """``clear(x0, y0, *centre(c), skip_start)`` for each of the `cells`, in one pass over a
+        (cells, points) array: the same points by the same float operations, so the same answers."""
+        r, c = np.divmod(np.asarray(cells, dtype=np.int64), self.nx)
+        x1, y1 = (c + 0.5) * GRID, (r + 0.5) * GRID
+        L = np.array([math.hypot(a - x0, b - y0) for a, b in zip(x1.tolist(), y1.tolist())])
+        a, b = skip_start, L
+        n = np.where(b > a, ((b - a) / (GRID / 2)).astype(np.int64) + 2, 2)
+        step = (b - a) / (n - 1)  # never 0 where b > a (a tiny span has n = 2): no linspace special case
+        t = np.arange(int(n.max()), dtype=np.float64)[None, :] * step[:, None]
+        t += a
+        t = np.where(np.arange(t.shape[1]) >= (n - 1)[:, None], b[:, None], t)  # the last point is b
+        t /= np.maximum(L, 1e-12)[:, None]
+        xs = x0 + (x1 - x0)[:, None] * t
+        ys = y0 + (y1 - y0)[:, None] * t
+        cx = np.minimum(np.maximum((xs / GRID).astype(np.int64), 0), self.nx - 1)
+        cy = np.minimum(np.maximum((ys / GRID).astype(np.int64), 0), self.ny - 1)
+        return (b <= a) | ~self.occ[cy, cx].any(axis=1)

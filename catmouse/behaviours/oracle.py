@@ -59,7 +59,7 @@ SHADOW_SEED = 0
 def clone_policy(policy, rng: np.random.Generator | None = None):
     """A copy of a scripted policy whose state can be stepped without touching the original's.
 
-    A shallow copy whose containers (deques, lists, dicts, a :class:`Habituation`) are copied one
+    A shallow copy whose containers (deques, lists, dicts, arrays, a :class:`Habituation`) are copied one
     level deep, and whose random generator is a copy in the same state (`rng`, given, is set to
     that state and used, to save making one); what the policy only reads (its config, params,
     planner) is shared. About a hundred times cheaper than ``copy.deepcopy``, which copies the
@@ -74,6 +74,8 @@ def clone_policy(policy, rng: np.random.Generator | None = None):
             d[k] = list(v)
         elif isinstance(v, dict):
             d[k] = dict(v)
+        elif isinstance(v, np.ndarray):  # a stalking cat's path ring
+            d[k] = v.copy()
         elif isinstance(v, Habituation):
             d[k] = replace(v, levels=dict(v.levels))
         elif isinstance(v, np.random.Generator):

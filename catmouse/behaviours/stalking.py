@@ -324,7 +324,12 @@ class StalkingCat(_Cat):
         self._aim = None
         self._toy_hist = deque(maxlen=max(self.delay_steps + 1, 2))
         n = int(round(15.0 / self.dt))
-        self._path = deque(maxlen=n)  # toy positions, for predictability
+        # the toy's path over the last 15 s (predictability): per step its position, its chord over
+        # the half-window before it and 0.7 x the chord's length, a ring of n columns each written
+        # twice (slots s and s + n), so that the window in time order is one view
+        self._ring = np.zeros((5, 2 * n))
+        self._ring_len = n
+        self._count = 0               # positions appended this episode
         self._pending = deque()       # (due step, predicted x, y)
         self._err = [None, None]   # smoothed errors of the two predictors
         self.predictable = False    # the toy's motion was predictable at the last step
@@ -350,6 +355,16 @@ class StalkingCat(_Cat):
             self._seen = (tx, ty, 0.0, 0.0)
         return False
 
+    @property
+    def _path(self) -> list:
+        """The toy's positions for predictability, oldest first: (x, y) pairs (at most 15 s)."""
+        return [(float(a), float(b)) for a, b in zip(*self._window()[:2])]
+
+    def _window(self) -> np.ndarray:
+        """(5, steps) view of the ring in time order (x, y, chord x, chord y, 0.7 x its length)."""
+        n, c = self._ring_len, self._count
+        return self._ring[:, :c] if c < n else self._ring[:, c % n:c % n + n]
+
     def _prediction_error(self, x, y):
         """Feed the toy's position (x, y); returns the smoothed error (m) of the better of the two
         predictors (None until a prediction has fallen due)."""
@@ -362,13 +377,15 @@ class StalkingCat(_Cat):
                 e = 1.0 if pr is None else math.hypot(x - pr[0], y - pr[1])  # no prediction: a miss
                 old = self._err[k]
                 self._err[k] = e if old is None else (1 - a) * old + a * e
-        path = self._path
+        path = self._window()
+        n_path = path.shape[1]
         preds = [None, None]
         m = self._half_window
-        if len(path) >= 2 * m:
+        if n_path >= 2 * m:
             # constant speed and turn rate, from the chords of the last two half-windows (robust to
             # the jitter of discrete velocity levels)
-            (x0, y0), (x1, y1) = path[-2 * m], path[-m]
+            x0, y0 = float(path[0, n_path - 2 * m]), float(path[1, n_path - 2 * m])
+            x1, y1 = float(path[0, n_path - m]), float(path[1, n_path - m])
             h1, h2 = math.atan2(y1 - y0, x1 - x0), math.atan2(y - y1, x - x1)
             v = math.hypot(x - x1, y - y1) / m
             w = math.atan2(math.sin(h2 - h1), math.cos(h2 - h1)) / m
@@ -381,22 +398,29 @@ class StalkingCat(_Cat):
             preds[0] = (px, py)
             # the toy's own earlier motion from the nearest earlier point of its path heading the
             # same way (a repeated route: a figure-8, a circle driven on coarse levels)
-            old = len(path) - h - 5
-            if old > h + m:
-                arr = np.asarray(path)
-                cvx, cvy = x - x1, y - y1  # the last half-window's chord
-                cn = math.hypot(cvx, cvy)
-                pts = arr[m:old]
-                dis = arr[m:old] - arr[:old - m]
-                d2 = (pts[:, 0] - x) ** 2 + (pts[:, 1] - y) ** 2
-                same = dis[:, 0] * cvx + dis[:, 1] * cvy > 0.7 * np.hypot(dis[:, 0], dis[:, 1]) * cn
-                d2[~same] = np.inf
-                j = int(np.argmin(d2))
-                if cn > 0 and d2[j] < 0.1 ** 2:
+            old = n_path - h - 5
+            cvx, cvy = x - x1, y - y1  # the last half-window's chord
+            cn = math.hypot(cvx, cvy)
+            # (rows x and y, or the chord's x and y, in one operation: the same numbers, elementwise)
+            e = path[:2, m:old] - np.array(((x,), (y,))) if old > h + m and cn > 0 else None
+            # a hit needs a point within 0.1 m: with no |ex| < 0.11 every d2 >= 0.11 ** 2, no hit
+            if e is not None and (np.abs(e[0]) < 0.11).any():
+                e *= e
+                d2 = e[0] + e[1]
+                c = path[2:4, m:old] * np.array(((cvx,), (cvy,)))
+                same = c[0] + c[1] > path[4, m:old] * cn
+                j = int(np.argmin(np.where(same, d2, np.inf)))
+                if same[j] and d2[j] < 0.1 ** 2:
                     j += m
-                    preds[1] = (x + arr[j + h, 0] - arr[j, 0], y + arr[j + h, 1] - arr[j, 1])
+                    preds[1] = (x + path[0, j + h] - path[0, j], y + path[1, j + h] - path[1, j])
             self._pending.append((step + h, preds))
-        path.append((x, y))
+        n, s = self._ring_len, self._count % self._ring_len
+        if n_path >= m:  # the chord from the point a half-window earlier
+            cx, cy = x - path[0, n_path - m], y - path[1, n_path - m]
+            self._ring[:, s] = self._ring[:, s + n] = x, y, cx, cy, 0.7 * np.hypot(cx, cy)
+        else:
+            self._ring[:, s] = self._ring[:, s + n] = x, y, 0.0, 0.0, 0.0
+        self._count += 1
         errs = [e for e in self._err if e is not None]
         return min(errs) if errs else None
 

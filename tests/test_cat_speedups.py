@@ -1,0 +1,180 @@
+"""The cheaper stalking cat (issue 25) decides bit for bit as before: each faster routine against
+the routine it replaced, kept here as the reference, on recorded and random inputs."""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+
+import numpy as np
+import pytest
+from scipy.sparse import csgraph
+
+from catmouse.behaviours import StalkingCat
+from catmouse.behaviours.control import Planner
+from catmouse.core.layouts import GRID, Box, Circle
+from catmouse.tasks import get_task
+
+LAYOUTS = {
+    "living_room": None,  # the task's own furniture
+    "pieces": (Box(1.0, 0.8, 1.8, 1.4), Circle(2.8, 2.0, 0.35), Box(2.6, 0.3, 3.2, 0.9)),
+}
+W, H, R = 4.0, 3.0, 0.12
+
+
+def _planner(name):
+    if LAYOUTS[name] is None:
+        env = get_task("playmeow_dot-v1").make_env()
+        env.reset(seed=0)
+        return Planner(env.world.shapes, W, H, env.config.cat_body.radius)
+    return Planner(LAYOUTS[name], W, H, R)
+
+
+def _old_waypoint(p, sx, sy, gx, gy, lookahead=60):
+    """Planner.waypoint before issue 25: clear() on the path cells one at a time, farthest first."""
+    if p.clear(sx, sy, gx, gy, skip_start=GRID):
+        return gx, gy
+    cells = p.path(sx, sy, gx, gy, max_cells=lookahead + 1)
+    if not cells:
+        return gx, gy
+    if len(cells) == 1:
+        return p.centre(cells[0])
+    for c in reversed(cells[1:]):
+        px, py = p.centre(c)
+        if p.clear(sx, sy, px, py, skip_start=GRID):
+            return px, py
+    return p.centre(cells[min(2, len(cells) - 1)])
+
+
+@pytest.mark.parametrize("name", sorted(LAYOUTS))
+def test_clear_from_is_clear_cell_by_cell(name):
+    p = _planner(name)
+    rng = np.random.default_rng(0)
+    cells = rng.integers(p.nx * p.ny, size=300)
+    cells[:3] = p.cell(1.0, 1.0)  # a line shorter than skip_start
+    answers = set()
+    for _ in range(40):
+        sx, sy = rng.uniform(0.0, W), rng.uniform(0.0, H)
+        skip = GRID if rng.random() < 0.8 else 0.0
+        got = p._clear_from(sx, sy, cells, skip_start=skip)
+        want = [p.clear(sx, sy, *p.centre(c), skip_start=skip) for c in cells]
+        assert got.dtype == bool and got.tolist() == want
+        answers |= set(want)
+    assert answers == {True, False}
+
+
+@pytest.mark.parametrize("name", sorted(LAYOUTS))
+def test_waypoint_is_the_old_waypoint(name):
+    p, ref = _planner(name), _planner(name)
+    rng = np.random.default_rng(1)
+    free = np.flatnonzero(~p.occ.ravel())
+    blocked = 0
+    for _ in range(300):
+        sx, sy = p.centre(rng.choice(free))
+        sx, sy = sx + rng.uniform(-0.02, 0.02), sy + rng.uniform(-0.02, 0.02)
+        gx, gy = p.centre(rng.choice(free))
+        got = p.waypoint(sx, sy, gx, gy)
+        assert got == _old_waypoint(ref, sx, sy, gx, gy)
+        assert all(type(v) is float for v in got)
+        blocked += got != (gx, gy)
+    assert blocked > 50  # the path search ran often
+
+
+def test_the_kept_trees_are_dijkstras_and_bounded():
+    p = Planner(LAYOUTS["pieces"], W, H, R, trees=3)
+    for g in (100, 2000, 100, 3000, 4000, 2000):
+        _, pred = csgraph.dijkstra(p.graph, directed=False, indices=g, return_predecessors=True)
+        assert np.array_equal(p._tree(g), pred)
+        assert len(p._trees) <= 3
+    assert list(p._trees) == [2000, 3000, 4000]  # the oldest dropped first (100)
+
+
+class _OldPrediction:
+    """StalkingCat._prediction_error before issue 25 (the path a deque, searched as an array)."""
+
+    def __init__(self, cat):
+        self.dt, self.horizon_steps, self._half_window = cat.dt, cat.horizon_steps, cat._half_window
+        self._path = deque(maxlen=int(round(15.0 / cat.dt)))
+        self._pending, self._err, self.turn_rate, self._step = deque(), [None, None], 0.0, 0
+
+    def __call__(self, x, y):
+        h = self.horizon_steps
+        step = self._step
+        a = min(1.0, self.dt / 2.0)
+        while self._pending and self._pending[0][0] <= step:
+            _, preds = self._pending.popleft()
+            for k, pr in enumerate(preds):
+                e = 1.0 if pr is None else math.hypot(x - pr[0], y - pr[1])
+                old = self._err[k]
+                self._err[k] = e if old is None else (1 - a) * old + a * e
+        path = self._path
+        preds = [None, None]
+        m = self._half_window
+        if len(path) >= 2 * m:
+            (x0, y0), (x1, y1) = path[-2 * m], path[-m]
+            h1, h2 = math.atan2(y1 - y0, x1 - x0), math.atan2(y - y1, x - x1)
+            v = math.hypot(x - x1, y - y1) / m
+            w = math.atan2(math.sin(h2 - h1), math.cos(h2 - h1)) / m
+            self.turn_rate = w / self.dt
+            px, py, hh = x, y, h2 + w * m / 2
+            for _ in range(h):
+                hh += w
+                px += v * math.cos(hh)
+                py += v * math.sin(hh)
+            preds[0] = (px, py)
+            old = len(path) - h - 5
+            if old > h + m:
+                arr = np.asarray(path)
+                cvx, cvy = x - x1, y - y1
+                cn = math.hypot(cvx, cvy)
+                pts = arr[m:old]
+                dis = arr[m:old] - arr[:old - m]
+                d2 = (pts[:, 0] - x) ** 2 + (pts[:, 1] - y) ** 2
+                same = dis[:, 0] * cvx + dis[:, 1] * cvy > 0.7 * np.hypot(dis[:, 0], dis[:, 1]) * cn
+                d2[~same] = np.inf
+                j = int(np.argmin(d2))
+                if cn > 0 and d2[j] < 0.1 ** 2:
+                    j += m
+                    preds[1] = (x + arr[j + h, 0] - arr[j, 0], y + arr[j + h, 1] - arr[j, 1])
+            self._pending.append((step + h, preds))
+        path.append((x, y))
+        self._step += 1
+        errs = [e for e in self._err if e is not None]
+        return min(errs) if errs else None
+
+
+def _toy_paths(T=700):
+    """Recorded-like toy tracks: a figure-8 (a repeated route), a circle on coarse levels, a random
+    walk, a toy that stops and goes, one that stands still, and one along a straight line."""
+    rng = np.random.default_rng(2)
+    t = np.arange(T) * 0.1
+    jitter = 0.005 * rng.standard_normal((2, T))
+    walk = np.cumsum(0.05 * rng.standard_normal((2, T)), axis=1)
+    stop_go = np.where((t % 4) < 2, t % 4, 2.0)
+    return {
+        "figure8": (2 + 1.2 * np.sin(0.5 * t) + jitter[0], 1.5 + 0.8 * np.sin(t) + jitter[1]),
+        "circle": (np.round((2 + np.cos(0.6 * t)) / 0.04) * 0.04, np.round((1.5 + np.sin(0.6 * t)) / 0.04) * 0.04),
+        "walk": (2 + walk[0], 1.5 + walk[1]),
+        "stop_go": (1 + 0.3 * stop_go + 0.3 * np.floor(t / 4), 1.5 + 0 * t),
+        "still": (2 + 0 * t, 1 + 0 * t),
+        "line": (0.5 + 0.02 * t, 0.5 + 0.01 * t),
+    }
+
+
+@pytest.mark.parametrize("track", sorted(_toy_paths()))
+def test_prediction_error_is_the_old_one(track):
+    env = get_task("playmeow_dot-v1").make_env()
+    cat = StalkingCat(env.config, "cat_0")
+    xs, ys = _toy_paths()[track]
+    for episode in range(2):  # and again after a reset
+        cat.reset(np.random.default_rng(0))
+        ref = _OldPrediction(cat)
+        hits = 0
+        for x, y in zip(xs.tolist()[:600 - 300 * episode], ys.tolist()):
+            got, want = cat._prediction_error(x, y), ref(x, y)
+            cat._step += 1  # as _hunt does
+            assert got == want and cat.turn_rate == ref.turn_rate
+            hits += ref._pending[-1][1][1] is not None if ref._pending else 0
+        assert cat._path == list(ref._path)
+    if track in ("figure8", "circle"):
+        assert hits > 50  # the repeated-route predictor found its earlier points
