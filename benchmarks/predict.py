@@ -6,18 +6,20 @@ in training. The steps:
 
 1. **Sessions.** ``--sessions DIR``: every session log in DIR (the simulator's, the turret's,
    PlayMeow's imports). Else recorded against every scripted toy, ``--per-toy`` seeds each, into a
-   temporary folder that is removed afterwards: with ``--cats task`` (the default) the task's
+   temporary folder that is removed afterwards (``--keep-sessions DIR``: into DIR, kept for a later
+   ``--sessions DIR``): with ``--cats task`` (the default) the task's
    scripted cat (``playmeow_dot-v1``: the stalking cat, seeds 0, 1, ...); with ``--cats population``
    each train cat of the population (:mod:`catmouse.behaviours.population`, seeds 0, 1, ...) and
    each held-out cat (``--holdout-per-toy`` seeds from 10000), one fresh day per session. The
    sidecar names the ``cat`` and the ``toy_policy``.
 2. **Splits by session** (``catmouse.data``): ``--cats task``: 20 % held out at random;
    ``--cats population``: the held-out cats' sessions held out (a cat never seen in training).
-   Then ``--folds``-fold cross-validation by session on the rest.
+   Then ``--folds``-fold cross-validation on the rest, by session (``--fold-by session``, the default) or by
+   cat (``--fold-by cat``: each fold validates on cats it did not train on).
 3. **Training**, one model per fold (``catmouse.learning.predictor``: PlayMeow's network and
    settings, early stopping on the fold's validation sessions; features: the cat's and the dot's
    x, y, vx, vy, ax, ay, scaled on the fold's training sessions; ``--inputs``, ``--loss``,
-   ``--gate-m``, ``--weigh``: the options for still cats, PlayMeow's by default).
+   ``--gate-m``, ``--weigh``, ``--shrink``: the options for still cats, PlayMeow's by default).
 4. **Measure** on the held-out sessions, with the fold model of the best validation loss: each
    session's mean error in metres 1 s ahead of the model and of the two guesses; the mean over
    sessions with a 95 % Student-t interval; and the **paired comparison** (:func:`paired_table`):
@@ -217,8 +219,10 @@ def notes_text(m: dict) -> str:
              f"held-out cats: {', '.join(m['cats']['holdout'])}; toys: {', '.join(m['toys'])}.",
              f"- **Model**: inputs `{t['inputs']}`, loss `{t['loss']}`, every {t['weigh']} weighed alike, "
              f"gate {t['gate_m']:g} m, hidden {t['hidden']}, "
-             f"{len(m['folds'])} folds by session, fold {m['best_fold']}'s model (the best validation loss) "
-             "is `predictor.pt`.",
+             + (f"the displacement shrunk by {', '.join(str(f['shrink']) for f in m['folds'])} (by fold, fit "
+                "on its validation sessions), " if t.get("shrink") else "")
+             + f"{len(m['folds'])} folds by {t.get('fold_by', 'session')}, fold {m['best_fold']}'s model "
+             "(the best validation loss) is `predictor.pt`.",
              f"- **Measure**: per held-out session, the mean error (m) {m['horizon_s']:g} s ahead of the "
              "predictor and of each guess; the difference predictor minus guess, averaged over sessions, "
              "with a 95 % paired bootstrap interval over sessions (seeded). *Beats* only where the interval "
@@ -250,6 +254,21 @@ def split_sessions(args, logs, infos):
         held = set(population_sets()[1])
         return [i for i in ids if infos[i]["cat"] not in held], [i for i in ids if infos[i]["cat"] in held]
     return holdout_split(ids, args.holdout, args.seed)
+
+
+def cross_folds(ids, infos, k: int, seed: int, by: str = "session") -> list:
+    """``k`` folds ``(train, val)`` of the session ids `ids`: :func:`catmouse.data.kfold_by_session` of the
+    sessions themselves (``by="session"``), or of their cats (``by="cat"``: a fold validates on every
+    session of its cats and trains on the other cats' sessions)."""
+    if by == "session":
+        return kfold_by_session(ids, k, seed)
+    cats = list(dict.fromkeys(infos[i]["cat"] for i in ids))
+    if not 2 <= k <= len(cats):
+        raise ValueError(f"--folds {k} by cat: needs 2 to {len(cats)} (the cats to train on)")
+    folds = []
+    for tr, va in kfold_by_session(cats, k, seed):
+        folds.append(([i for i in ids if infos[i]["cat"] in tr], [i for i in ids if infos[i]["cat"] in va]))
+    return folds
 
 
 def population_sets(version: str = "v0") -> tuple:
@@ -289,6 +308,9 @@ def main(argv=None) -> int:
                                  "(benchmarks/predict.py).")
     ap.add_argument("--sessions", type=Path, help="session logs to learn from (default: record "
                     "the task's cat)")
+    ap.add_argument("--keep-sessions", type=Path, metavar="DIR",
+                    help="record the sessions into DIR and keep them there (it must hold no session logs "
+                    "yet), for a later --sessions DIR; default: a temporary folder, removed afterwards")
     ap.add_argument("--task", default="playmeow_dot-v1", help="task whose scripted cat is recorded")
     ap.add_argument("--cats", choices=("task", "population"), default="task",
                     help="task: the task's scripted cat, sessions held out at random (--holdout); "
@@ -316,6 +338,12 @@ def main(argv=None) -> int:
                     help="the training loss weighs every window alike (window, PlayMeow's) or every session "
                     "alike (session: a short session, such as a cat that walks away from a still toy, "
                     "counts as much as a long one, as in the per-session comparison)")
+    ap.add_argument("--shrink", action="store_true",
+                    help="after training, multiply the predicted displacement by the factor in [0, 1] that "
+                    "fits the fold's validation sessions best (0: the last-position guess)")
+    ap.add_argument("--fold-by", choices=("session", "cat"), default="session",
+                    help="cross-validation folds of sessions (session) or of whole cats (cat: each fold "
+                    "validates on cats it never trained on, as the held-out cats are)")
     ap.add_argument("--max-epochs", type=int, default=200, help="epochs at most per fold (early stopping)")
     ap.add_argument("--seed", type=int, default=0,
                     help="seed of the splits, of training and of the bootstrap")
@@ -327,20 +355,29 @@ def main(argv=None) -> int:
             or args.max_epochs < 1):
         ap.error("--per-toy >= 1, --holdout-per-toy >= 1, --folds >= 2, 0 < --holdout < 1 and "
                  "--max-epochs >= 1 are needed")
+    if args.keep_sessions and args.sessions:
+        ap.error(f"--keep-sessions {args.keep_sessions}: only for sessions recorded here, not with "
+                 "--sessions")
+    if args.keep_sessions and any(args.keep_sessions.glob("*.csv")):
+        ap.error(f"--keep-sessions {args.keep_sessions}: holds session logs already; name an empty folder")
     out = args.out or SCRATCH / "predictor"
     try:
         check_output(out, args.reference)
         get_task(args.task)
         training = PredictorTraining(max_epochs=args.max_epochs, seed=args.seed, inputs=args.inputs,
-                                     loss=args.loss, gate_m=args.gate_m)
+                                     loss=args.loss, gate_m=args.gate_m, shrink=args.shrink)
     except ValueError as e:
         ap.error(str(e))
     t0 = time.perf_counter()
     command = ["python", "-m", "benchmarks.predict", *(argv if argv is not None else sys.argv[1:])]
     made_by = provenance(command)  # the commit, at the start
     try:
-        with tempfile.TemporaryDirectory() as tmp:
-            logs = collect(args, Path(tmp))
+        if args.keep_sessions:
+            args.keep_sessions.mkdir(parents=True, exist_ok=True)
+            logs = collect(args, args.keep_sessions)
+        else:
+            with tempfile.TemporaryDirectory() as tmp:
+                logs = collect(args, Path(tmp))
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
@@ -356,7 +393,7 @@ def main(argv=None) -> int:
         # the same for every fold: only the scaler differs
         held_windows = session_windows(logs, hold_ids, cfg)
         datasets = [(tr, va, build_dataset(logs, tr, va, hold_ids, cfg))
-                    for tr, va in kfold_by_session(train_ids, args.folds, args.seed)]
+                    for tr, va in cross_folds(train_ids, infos, args.folds, args.seed, args.fold_by)]
         weights = [(session_weights(logs, tr, cfg), session_weights(logs, va, cfg)) if args.weigh == "session"
                    else None for tr, va, _ in datasets]
     except ValueError as e:  # a session too short for a window, a gap, a non-finite value
@@ -371,6 +408,8 @@ def main(argv=None) -> int:
         folds.append({"fold": k, "train_sessions": len(tr), "val_sessions": len(va), "epochs": len(hist),
                       "val_loss": val, "windows": {"train": len(ds.train[0]), "val": len(ds.val[0])},
                       "holdout_error_m": {n: float(np.mean(v)) for n, v in errs.items()}})
+        if training.shrink:
+            folds[-1]["shrink"] = hist[-1]["shrink"]
         print(f"fold {k}: {len(hist)} epochs, validation loss {val:.5f}; held-out error 1 s ahead: "
               + ", ".join(f"{n} {np.mean(v):.3f} m" for n, v in errs.items()), flush=True)
         if best is None or val < best[0]:
@@ -388,7 +427,7 @@ def main(argv=None) -> int:
     metrics = {
         "command": info["command"], "provenance": made_by, "horizon_s": cfg.horizon / cfg.rate_hz,
         "processing": asdict(cfg), "training": {**asdict(training), "hidden": list(training.hidden),
-                                                "weigh": args.weigh},
+                                                "weigh": args.weigh, "fold_by": args.fold_by},
         "sessions": len(logs), "toys": list(args.toys),
         "cats": {"train": list(dict.fromkeys(infos[i]["cat"] for i in train_ids)),
                  "holdout": list(dict.fromkeys(infos[i]["cat"] for i in hold_ids))},

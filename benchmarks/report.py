@@ -580,7 +580,19 @@ def error_table(errors: dict) -> list:
 
 
 PREDICTOR_V1 = "predictor_v1"
-"""The predictor trained on the population's train cats, scored on its held-out cats (issue 24)."""
+"""The predictor trained on the population's train cats, scored on its held-out cats (issue 24); the report
+reads the newest ``predictor_v<N>`` there is (:func:`newest_predictor`)."""
+
+
+def newest_predictor(results: Path) -> str:
+    """The name of the ``predictor_v<N>`` folder of `results` with a ``metrics.json`` and the largest N
+    (:data:`PREDICTOR_V1` where there is none)."""
+    found = [(int(p.parent.name.removeprefix("predictor_v")), p.parent.name)
+             for p in results.glob("predictor_v*/metrics.json")
+             if p.parent.name.removeprefix("predictor_v").isdigit()]
+    return max(found)[1] if found else PREDICTOR_V1
+
+
 PAIRED_GROUPS = ("overall", "still", "moving")
 """The session groups of the paired table the report gives (the per-cat rows are in its NOTES.md)."""
 
@@ -596,10 +608,11 @@ def paired_diff(entry: dict) -> stats.Diff | None:
 
 
 def population_predictor_section(results: Path) -> list:
-    """The predictor on the population's held-out cats, from ``predictor_v1/metrics.json``: its
-    error and the guesses', and the paired differences with their intervals, worded by
-    :func:`benchmarks.stats.claim` (lower error is better)."""
-    path = results / PREDICTOR_V1 / "metrics.json"
+    """The predictor on the population's held-out cats, from the newest ``predictor_v<N>/metrics.json``
+    (:func:`newest_predictor`): its error and the guesses', and the paired differences with their
+    intervals, worded by :func:`benchmarks.stats.claim` (lower error is better)."""
+    folder = newest_predictor(results)
+    path = results / folder / "metrics.json"
     if not path.exists():
         return []
     m = json.loads(path.read_text())
@@ -615,7 +628,7 @@ def population_predictor_section(results: Path) -> list:
              "sessions):", "", *error_table(m["holdout_error_m"]), "",
              "Per held-out session, the predictor's mean error minus the guess's, averaged over the "
              "sessions, with its 95 % paired bootstrap interval (below 0: the predictor's error is the "
-             f"smaller); the per-cat rows are in `{PREDICTOR_V1}/NOTES.md`:", "",
+             f"smaller); the per-cat rows are in `{folder}/NOTES.md`:", "",
              *table_head(["sessions", "n", "predictor − last position (m) [95 %]",
                           "predictor − constant velocity (m) [95 %]"])]
     paired = m["paired"]
@@ -634,7 +647,7 @@ def population_predictor_section(results: Path) -> list:
                 lines.append(claim_row(f"{group}: " + stats.claim(
                     d, f"the predictor beats {name}", "m", higher_is_better=False,
                     opposite=f"{name} beats the predictor")))
-    return lines + ["", f"![predictor on the population]({PREDICTOR_V1}/predictor.png)", ""]
+    return lines + ["", f"![predictor on the population]({folder}/predictor.png)", ""]
 
 
 def _fixed(x, digits: int = 1) -> str:

@@ -13,7 +13,9 @@ Options for cats that sit still (issue 24; the defaults are PlayMeow's, as above
 positions as offsets from the cat's last one, so a sitting cat looks the same wherever it sits),
 ``loss="distance"`` (metres, the measure itself), ``gate_m`` (a hurdle gate: a third output trained
 to say "the cat stays within ``gate_m`` m"; where it says so the prediction is the last position
-itself) and per-window ``weights`` in :func:`train_predictor` (e.g. every session alike).
+itself), ``shrink`` (the displacement times a factor in [0, 1] fit on the validation windows after
+training: 0 is the last-position guess, 1 the network as trained) and per-window ``weights`` in
+:func:`train_predictor` (e.g. every session alike).
 
 Two guesses to beat, computed from the same windows (:func:`guesses`): the **last position**
 (the cat stays where it is) and **constant velocity** (it keeps the velocity of the last step,
@@ -49,13 +51,14 @@ from catmouse.data.atomic import write_bytes_atomic
 from catmouse.data.processing import ProcessingConfig, Scaler, WindowedDataset
 from catmouse.learning.supervised import EarlyStopping, train_early_stopping
 
-__all__ = ["PredictorTraining", "CatMotionPredictor", "Predictor", "train_predictor", "guesses", "errors_m",
-           "save_predictor", "load_predictor"]
+__all__ = ["PredictorTraining", "CatMotionPredictor", "Predictor", "train_predictor", "fit_shrink",
+           "with_shrink", "guesses", "errors_m", "save_predictor", "load_predictor"]
 
 FORMAT = "catmouse-cat-motion-predictor"
-VERSION = 2
+VERSION = 3
 """Version 2 adds ``inputs`` and ``gate`` (a file without them, version 1, is an ``"absolute"`` model
-without a gate)."""
+without a gate); version 3 adds ``shrink`` (a model without one is still written as version 2, byte for
+byte as before)."""
 INPUTS = ("absolute", "relative")
 LOSSES = ("mse", "distance")
 
@@ -83,6 +86,12 @@ class PredictorTraining(EarlyStopping):
     whether the cat will be within ``gate_m`` metres of its last position ``horizon`` steps on; where it
     says so, the prediction is the last position itself, and the displacement is learned on the other
     windows only (a hurdle model: a sitting cat is predicted to sit, exactly)."""
+    shrink: bool = False
+    """False: the network's displacement as trained. True: after training, the displacement is multiplied
+    by the factor ``s`` in ``SHRINK_GRID`` (0, 0.01, ..., 1) that minimises the (weighted) mean distance in
+    metres on the validation windows (:func:`fit_shrink`; the first such ``s`` on a tie): where the
+    network's moves do not help on sessions it was not trained on, ``s`` goes towards 0, the last-position
+    guess."""
 
     def __post_init__(self):
         self.check("PredictorTraining")
@@ -95,6 +104,8 @@ class PredictorTraining(EarlyStopping):
         g = self.gate_m
         if isinstance(g, bool) or not isinstance(g, (int, float)) or not 0 <= g < 1:
             raise ValueError(f"PredictorTraining.gate_m={g!r}: must be a number of metres in [0, 1)")
+        if not isinstance(self.shrink, bool):
+            raise ValueError(f"PredictorTraining.shrink={self.shrink!r}: must be True or False")
 
 
 class CatMotionPredictor(nn.Module):
@@ -107,10 +118,13 @@ class CatMotionPredictor(nn.Module):
     so that the saved file carries them.
 
     With ``gate=True`` the last layer has a third output, the logit of "the cat stays" (see
-    :attr:`PredictorTraining.gate_m`): where it is above 0 the model returns the last position itself."""
+    :attr:`PredictorTraining.gate_m`): where it is above 0 the model returns the last position itself.
+
+    With `shrink` (a number in [0, 1], :attr:`PredictorTraining.shrink`) the displacement is multiplied by
+    it (a float, ``self.shrink``, that the saved file carries); None (the default): no factor at all."""
 
     def __init__(self, window: int, n_features: int, hidden=(128, 256, 128), seed: int = 0,
-                 inputs: str = "absolute", scaler_xy=None, gate: bool = False):
+                 inputs: str = "absolute", scaler_xy=None, gate: bool = False, shrink=None):
         super().__init__()
         if inputs not in INPUTS:
             raise ValueError(f"CatMotionPredictor.inputs={inputs!r}: must be one of {INPUTS}")
@@ -138,6 +152,11 @@ class CatMotionPredictor(nn.Module):
             layers += [lin, nn.ReLU()]
             last = h
         self.net = nn.Sequential(*layers[:-1])
+        self.has_shrink = shrink is not None
+        if self.has_shrink and (isinstance(shrink, bool) or not isinstance(shrink, (int, float))
+                                or not 0 <= shrink <= 1):
+            raise ValueError(f"CatMotionPredictor.shrink={shrink!r}: must be a number in [0, 1] or None")
+        self.shrink = float(shrink) if self.has_shrink else None
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         if x.ndim != 3 or x.shape[1:] != (self.window, self.n_features):
@@ -146,6 +165,8 @@ class CatMotionPredictor(nn.Module):
         move, stays = self.heads(x)
         if stays is not None:
             move = move * (stays <= 0).unsqueeze(-1)  # the gate: a cat judged to stay stays, exactly
+        if self.has_shrink:
+            move = move * self.shrink
         return x[:, -1, :2] + move
 
     def heads(self, x: torch.Tensor) -> tuple:
@@ -207,11 +228,11 @@ def train_predictor(ds: WindowedDataset, training: PredictorTraining | None = No
                          "both need some")
     model = CatMotionPredictor(X.shape[1], X.shape[2], tr.hidden, tr.seed, tr.inputs, _scaler_xy(ds),
                                gate=tr.gate_m > 0)
+    half = torch.as_tensor(ds.scaler._centre_half(ds.target_names)[1], dtype=torch.float32)
     if tr.loss == "mse" and weights is None and not model.gate:  # PlayMeow's
         history = train_early_stopping(model, lambda m, xb, yb: ((m(xb) - yb) ** 2).mean(), X, y,
                                        lambda m: _loss(m, Xv, yv), tr, tr.seed + 1, "train_predictor", log)
-        return model, history
-    half = torch.as_tensor(ds.scaler._centre_half(ds.target_names)[1], dtype=torch.float32)
+        return _shrunk(model, history, tr, Xv, yv, half, None)
 
     def err(pred, target):  # one value per window
         if tr.loss == "mse":
@@ -244,7 +265,46 @@ def train_predictor(ds: WindowedDataset, training: PredictorTraining | None = No
         return float(total / wv.sum())
 
     history = train_early_stopping(model, step_loss, X, yw, val_loss, tr, tr.seed + 1, "train_predictor", log)
+    return _shrunk(model, history, tr, Xv, yv, half, wv)
+
+
+def _shrunk(model, history, tr, Xv, yv, half, wv):
+    """``(model, history)``, the model with its shrink factor fit on the validation windows if
+    ``tr.shrink`` (then the last epoch's dict of `history` names it too)."""
+    if not tr.shrink:
+        return model, history
+    model = with_shrink(model, fit_shrink(model, Xv, yv, half, wv))
+    history[-1]["shrink"] = model.shrink
     return model, history
+
+
+SHRINK_GRID = np.round(np.linspace(0.0, 1.0, 101), 2)
+"""The factors :func:`fit_shrink` tries."""
+
+
+def fit_shrink(model: CatMotionPredictor, X: torch.Tensor, y: torch.Tensor, half, weights=None) -> float:
+    """The factor of :data:`SHRINK_GRID` by which `model`'s displacement (the gate applied) best fits the
+    scaled windows `X` and targets `y`: the least (weighted by `weights`, one per window) mean distance in
+    metres (`half`: the half-ranges of the scaler's x, y); the smallest such factor on a tie."""
+    if model.has_shrink:
+        raise ValueError("fit_shrink: the model has a shrink factor already")
+    model.eval()
+    with torch.no_grad():
+        last = X[:, -1, :2]
+        move = model(X) - last
+        w = torch.ones(len(X)) if weights is None else torch.as_tensor(weights, dtype=torch.float32)
+        h = torch.as_tensor(half, dtype=torch.float32)
+        cost = [float((w * torch.hypot(*((last + float(s) * move - y) * h).T)).sum() / w.sum())
+                for s in SHRINK_GRID]
+    return float(SHRINK_GRID[int(np.argmin(cost))])
+
+
+def with_shrink(model: CatMotionPredictor, shrink: float) -> CatMotionPredictor:
+    """A copy of `model` (the same weights and buffers) whose displacement is multiplied by `shrink`."""
+    out = CatMotionPredictor(model.window, model.n_features, model.hidden, inputs=model.inputs,
+                             gate=model.gate, shrink=shrink)
+    out.load_state_dict(model.state_dict())
+    return out.eval()
 
 
 def _scaler_xy(ds: WindowedDataset) -> np.ndarray:
@@ -276,10 +336,12 @@ def save_predictor(path, model: CatMotionPredictor, ds: WindowedDataset, info: d
     """One file (torch's format, plain types only: loads with ``weights_only=True``), atomically."""
     import io
 
-    blob = {"format": FORMAT, "version": VERSION, "window": model.window, "n_features": model.n_features,
-            "hidden": list(model.hidden), "inputs": model.inputs, "gate": model.gate,
-            "state_dict": model.state_dict(), "processing": asdict(ds.config),
+    blob = {"format": FORMAT, "version": VERSION if model.has_shrink else 2, "window": model.window,
+            "n_features": model.n_features, "hidden": list(model.hidden), "inputs": model.inputs,
+            "gate": model.gate, "state_dict": model.state_dict(), "processing": asdict(ds.config),
             "scaler": ds.scaler.to_dict(), "info": dict(info or {})}
+    if model.has_shrink:
+        blob["shrink"] = model.shrink
     buf = io.BytesIO()
     torch.save(blob, buf)
     return write_bytes_atomic(Path(path), buf.getvalue())
@@ -297,11 +359,12 @@ def load_predictor(path) -> Predictor:
     kind = blob.get("format") if isinstance(blob, dict) else type(blob).__name__
     if kind != FORMAT:
         raise ValueError(f"{path}: not a cat-motion predictor file (format {kind!r})")
-    if blob.get("version") not in (1, VERSION):
+    if blob.get("version") not in range(1, VERSION + 1):
         raise ValueError(f"{path}: predictor file version {blob.get('version')!r}, "
                          f"this code reads 1 to {VERSION}")
     model = CatMotionPredictor(blob["window"], blob["n_features"], blob["hidden"],
-                               inputs=blob.get("inputs", "absolute"), gate=blob.get("gate", False))
+                               inputs=blob.get("inputs", "absolute"), gate=blob.get("gate", False),
+                               shrink=blob.get("shrink"))
     model.load_state_dict(blob["state_dict"])
     model.eval()
     cfg = ProcessingConfig(**blob["processing"])
