@@ -11,6 +11,7 @@ import pytest
 from scipy.sparse import csgraph
 
 from catmouse.behaviours import StalkingCat
+from catmouse.behaviours.batched import BatchStalkingCat
 from catmouse.behaviours.control import Planner
 from catmouse.core.layouts import GRID, Box, Circle
 from catmouse.tasks import get_task
@@ -178,3 +179,110 @@ def test_prediction_error_is_the_old_one(track):
         assert cat._path == list(ref._path)
     if track in ("figure8", "circle"):
         assert hits > 50  # the repeated-route predictor found its earlier points
+
+
+class _OldBatchPrediction(BatchStalkingCat):
+    """BatchStalkingCat with its _prediction_error before issue 25 (the route search on every
+    candidate of every world)."""
+
+    def _prediction_error(self, x, y):
+        h, m, P = self.horizon_steps, self._half_window, self._path_len
+        k, g = self._step, self._clock
+        a = min(1.0, self.dt / 2.0)
+        made = lambda s: np.minimum(s, P) >= 2 * m  # noqa: E731  (a prediction is made at step s)
+        due = (k >= h) & made(k - h)
+        pr = self._preds[g % h]                                    # made h acts ago: (N, 2, 2)
+        e = np.where(np.isnan(pr[..., 0]), 1.0, np.hypot(x[:, None] - pr[..., 0], y[:, None] - pr[..., 1]))
+        old = self._err
+        self._err = np.where(due[:, None], np.where(np.isnan(old), e, (1 - a) * old + a * e), old)
+        # new predictions, where the path is long enough
+        n_path = np.minimum(k, P)
+        chrono = self._path[:, g % P:g % P + P]              # (5, P, N): the last P acts, oldest first
+        x0, y0 = chrono[0, P - 2 * m], chrono[1, P - 2 * m]
+        x1, y1 = chrono[0, P - m], chrono[1, P - m]
+        h1, h2 = np.arctan2(y1 - y0, x1 - x0), np.arctan2(y - y1, x - x1)
+        cvx, cvy = x - x1, y - y1                             # the last half-window's chord
+        cn = np.hypot(cvx, cvy)
+        v = cn / m
+        w = np.arctan2(np.sin(h2 - h1), np.cos(h2 - h1)) / m
+        with np.errstate(invalid="ignore"):
+            self.turn_rate = np.where(made(k), w / self.dt, 0.0)
+        # h steps at constant speed and turn rate; cumulative sums add in the single cat's order
+        hh = np.cumsum(np.vstack([h2 + w * m / 2, np.broadcast_to(w, (h, len(w)))]), axis=0)[1:]
+        px = np.cumsum(np.vstack([x, v * np.cos(hh)]), axis=0)[-1]
+        py = np.cumsum(np.vstack([y, v * np.sin(hh)]), axis=0)[-1]
+        preds = np.full((self.n_worlds, 2, 2), np.nan)
+        ok = made(k)
+        preds[ok, 0, 0], preds[ok, 0, 1] = px[ok], py[ok]
+        # the repeated route: the nearest earlier point heading the same way (first in time order)
+        route = ok & (n_path - h - 5 > h + m)
+        if route.any():
+            end = P - h - 5                                   # the single cat's `old`, in the window
+            n = end - m
+            if self._scratch.get("route", np.empty(0)).shape != (3, n, self.n_worlds):
+                self._scratch["route"] = np.empty((3, n, self.n_worlds))
+                self._scratch["bad"] = np.empty((n, self.n_worlds), dtype=bool)
+            d2, a, b = self._scratch["route"]                 # (candidates, N) scratch, no allocations
+            bad = self._scratch["bad"]
+            np.subtract(chrono[0, m:end], x, out=d2)          # d2 = ex * ex + ey * ey, as the single cat
+            np.multiply(d2, d2, out=d2)
+            np.subtract(chrono[1, m:end], y, out=a)
+            np.multiply(a, a, out=a)
+            np.add(d2, a, out=d2)
+            np.multiply(chrono[2, m:end], cvx, out=a)        # not the same way
+            np.multiply(chrono[3, m:end], cvy, out=b)
+            np.add(a, b, out=a)
+            np.multiply(chrono[4, m:end], cn, out=b)
+            np.less_equal(a, b, out=bad)
+            short = n_path < P                                # candidates from before the episode
+            if short.any():
+                bad |= np.arange(m, end)[:, None] < P - n_path + m
+            np.copyto(d2, np.inf, where=bad)
+            # a hit: the least d2 of the same-way candidates is within 0.1 m (then it is no inf);
+            # its first index is looked up in the worlds that hit only (argmin over axis 0 is slow)
+            hit = route & (cn > 0) & (d2.min(axis=0) < 0.1 ** 2)
+            cols = np.nonzero(hit)[0]
+            if cols.size:
+                cj = m + np.argmin(d2[:, cols], axis=0)       # the single cat's j (after its += m)
+                preds[cols, 1, 0] = x[cols] + chrono[0, cj + h, cols] - chrono[0, cj, cols]
+                preds[cols, 1, 1] = y[cols] + chrono[1, cj + h, cols] - chrono[1, cj, cols]
+        self._preds[g % h] = preds
+        # append: the position, its chord over the last half-window and 0.7 x the chord's length
+        sample = np.stack([x, y, cvx, cvy, 0.7 * cn])
+        self._path[:, g % P] = sample
+        self._path[:, g % P + P] = sample
+        return np.fmin(self._err[:, 0], self._err[:, 1])
+
+
+def _batch_tracks(N, T):
+    """(T, N) toy positions: the tracks of _toy_paths, each on several worlds, shifted in time."""
+    paths = list(_toy_paths(T + 40 * N).values())
+    xs = np.stack([paths[w % len(paths)][0][3 * w:3 * w + T] for w in range(N)], axis=1)
+    ys = np.stack([paths[w % len(paths)][1][3 * w:3 * w + T] for w in range(N)], axis=1)
+    return xs, ys
+
+
+def test_batched_prediction_error_is_the_old_one():
+    env = get_task("playmeow_dot-v1").make_env()
+    N, T = 24, 500
+    layouts = ((),)
+    new, old = (cls(env.config, N, layouts) for cls in (BatchStalkingCat, _OldBatchPrediction))
+    rng = np.random.default_rng(5)
+    for cat in (new, old):
+        cat.reset(np.ones(N, dtype=bool), np.random.default_rng(0))
+    xs, ys = _batch_tracks(N, T)
+    hits = 0
+    for k in range(T):
+        if k % 97 == 50:  # some worlds start a new episode
+            mask = rng.random(N) < 0.3
+            for cat in (new, old):
+                cat.reset(mask, np.random.default_rng(0))
+        got, want = new._prediction_error(xs[k], ys[k]), old._prediction_error(xs[k], ys[k])
+        np.testing.assert_array_equal(got, want)
+        np.testing.assert_array_equal(new._preds, old._preds)
+        np.testing.assert_array_equal(new.turn_rate, old.turn_rate)
+        hits += int(np.isfinite(old._preds[old._clock % old.horizon_steps, :, 1, 0]).sum())
+        for cat in (new, old):
+            cat._step += 1
+            cat._clock += 1
+    assert hits > 1000  # the repeated-route predictor found earlier points often

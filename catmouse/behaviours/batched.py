@@ -573,43 +573,53 @@ class BatchStalkingCat(_PlanningCat):
         w = np.arctan2(np.sin(h2 - h1), np.cos(h2 - h1)) / m
         with np.errstate(invalid="ignore"):
             self.turn_rate = np.where(made(k), w / self.dt, 0.0)
-        # h steps at constant speed and turn rate; cumulative sums add in the single cat's order
-        hh = np.cumsum(np.vstack([h2 + w * m / 2, np.broadcast_to(w, (h, len(w)))]), axis=0)[1:]
-        px = np.cumsum(np.vstack([x, v * np.cos(hh)]), axis=0)[-1]
-        py = np.cumsum(np.vstack([y, v * np.sin(hh)]), axis=0)[-1]
+        # h steps at constant speed and turn rate, the sums in the single cat's order (one step at a
+        # time, as a cumulative sum would add them; the cosines and sines of all h headings at once)
+        hh = np.empty((h, self.n_worlds))
+        hh[0] = h2 + w * m / 2 + w
+        for j in range(1, h):
+            np.add(hh[j - 1], w, out=hh[j])
+        ux, uy = np.cos(hh), np.sin(hh)
+        ux *= v
+        uy *= v
+        px, py = x + ux[0], y + uy[0]
+        for j in range(1, h):
+            px += ux[j]
+            py += uy[j]
         preds = np.full((self.n_worlds, 2, 2), np.nan)
         ok = made(k)
         preds[ok, 0, 0], preds[ok, 0, 1] = px[ok], py[ok]
-        # the repeated route: the nearest earlier point heading the same way (first in time order)
-        route = ok & (n_path - h - 5 > h + m)
+        # the repeated route: the nearest earlier point heading the same way (first in time order),
+        # a hit when within 0.1 m: d2 on every candidate, the rest on those within 0.1 m only
+        route = ok & (n_path - h - 5 > h + m) & (cn > 0)
         if route.any():
             end = P - h - 5                                   # the single cat's `old`, in the window
             n = end - m
-            if self._scratch.get("route", np.empty(0)).shape != (3, n, self.n_worlds):
-                self._scratch["route"] = np.empty((3, n, self.n_worlds))
-                self._scratch["bad"] = np.empty((n, self.n_worlds), dtype=bool)
-            d2, a, b = self._scratch["route"]                 # (candidates, N) scratch, no allocations
-            bad = self._scratch["bad"]
+            if self._scratch.get("route", np.empty(0)).shape != (2, n, self.n_worlds):
+                self._scratch["route"] = np.empty((2, n, self.n_worlds))
+                self._scratch["near"] = np.empty((n, self.n_worlds), dtype=bool)
+            d2, a = self._scratch["route"]                    # (candidates, N) scratch, no allocations
+            near = self._scratch["near"]
             np.subtract(chrono[0, m:end], x, out=d2)          # d2 = ex * ex + ey * ey, as the single cat
             np.multiply(d2, d2, out=d2)
             np.subtract(chrono[1, m:end], y, out=a)
             np.multiply(a, a, out=a)
             np.add(d2, a, out=d2)
-            np.multiply(chrono[2, m:end], cvx, out=a)        # not the same way
-            np.multiply(chrono[3, m:end], cvy, out=b)
-            np.add(a, b, out=a)
-            np.multiply(chrono[4, m:end], cn, out=b)
-            np.less_equal(a, b, out=bad)
-            short = n_path < P                                # candidates from before the episode
-            if short.any():
-                bad |= np.arange(m, end)[:, None] < P - n_path + m
-            np.copyto(d2, np.inf, where=bad)
-            # a hit: the least d2 of the same-way candidates is within 0.1 m (then it is no inf);
-            # its first index is looked up in the worlds that hit only (argmin over axis 0 is slow)
-            hit = route & (cn > 0) & (d2.min(axis=0) < 0.1 ** 2)
-            cols = np.nonzero(hit)[0]
-            if cols.size:
-                cj = m + np.argmin(d2[:, cols], axis=0)       # the single cat's j (after its += m)
+            np.less(d2, 0.1 ** 2, out=near)
+            # (time, world) pairs, time-major (flatnonzero: many times faster than a 2-d nonzero)
+            r, c = np.divmod(np.flatnonzero(near), self.n_worlds)
+            # in a routed world, not from before its episode, and heading the same way
+            keep = route[c] & (r >= P - n_path[c])
+            r, c = r[keep], c[keep]
+            t = m + r
+            same = ~(chrono[2, t, c] * cvx[c] + chrono[3, t, c] * cvy[c] <= chrono[4, t, c] * cn[c])
+            r, c = r[same], c[same]
+            if r.size:
+                # per world the least d2, the first in time among equals: sorted by world, d2, time
+                order = np.lexsort((r, d2[r, c], c))
+                r, c = r[order], c[order]
+                first = np.concatenate([[True], c[1:] != c[:-1]])
+                cols, cj = c[first], m + r[first]             # the single cat's j (after its += m)
                 preds[cols, 1, 0] = x[cols] + chrono[0, cj + h, cols] - chrono[0, cj, cols]
                 preds[cols, 1, 1] = y[cols] + chrono[1, cj + h, cols] - chrono[1, cj, cols]
         self._preds[g % h] = preds
