@@ -87,7 +87,7 @@ def test_the_kept_trees_are_dijkstras_and_bounded():
         _, pred = csgraph.dijkstra(p.graph, directed=False, indices=g, return_predecessors=True)
         assert np.array_equal(p._tree(g), pred)
         assert len(p._trees) <= 3
-    assert list(p._trees) == [2000, 3000, 4000]  # the oldest dropped first (100)
+    assert list(p._trees) == [3000, 4000, 2000]  # the one asked for longest ago dropped first
 
 
 class _OldPrediction:

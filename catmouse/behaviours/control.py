@@ -94,7 +94,7 @@ class Planner:
     """
 
     def __init__(self, shapes, width: float, height: float, radius: float, margin: float = 0.01,
-                 trees: int = 256):
+                 trees: int = 1024):
         self.shapes = tuple(shapes)
         self.width, self.height = width, height
         occ = occupancy(self.shapes, width, height, radius + margin)
@@ -123,8 +123,9 @@ class Planner:
             self._near = (near[0] * nx + near[1]).ravel()
         else:
             self._near = idx.ravel()
-        self._trees = {}   # goal cell -> its shortest-path tree, for the last `trees` goal cells asked for
+        self._trees = {}   # goal cell -> its shortest-path tree, the `trees` goal cells asked for last
         self._keep = trees
+        self._tree_type = np.min_scalar_type(-max(ny * nx, 9999))  # int16 where it holds every cell and -9999
 
     # ------------------------------------------------------------------ cells
     def cell(self, x: float, y: float) -> int:
@@ -164,12 +165,14 @@ class Planner:
 
     # ------------------------------------------------------------------ paths
     def _tree(self, goal_cell: int):
-        pred = self._trees.get(goal_cell)
-        if pred is None:  # a tree depends on the layout and the goal cell only: kept (19 kB each)
+        """The predecessors of every cell on its shortest path to `goal_cell` (-9999: none)."""
+        pred = self._trees.pop(goal_cell, None)
+        if pred is None:  # a tree depends on the layout and the goal cell only: kept (10 kB in a 4 x 3 m room)
             _, pred = csgraph.dijkstra(self.graph, directed=False, indices=goal_cell, return_predecessors=True)
+            pred = pred.astype(self._tree_type)
             if len(self._trees) >= self._keep:
-                del self._trees[next(iter(self._trees))]  # the oldest
-            self._trees[goal_cell] = pred
+                del self._trees[next(iter(self._trees))]  # the one asked for longest ago
+        self._trees[goal_cell] = pred
         return pred
 
     def path(self, sx: float, sy: float, gx: float, gy: float, max_cells: int = 400) -> list:
@@ -197,8 +200,8 @@ class Planner:
         if len(cells) == 1:
             return self.centre(cells[0])
         far = cells[:0:-1]  # the farthest path cell in a clear line, as clear() cell by cell would find it
-        for k in range(0, len(far), 16):
-            ok = self._clear_from(sx, sy, far[k:k + 16], skip_start=GRID)
+        for k in range(0, len(far), 32):  # 32 at a time: fewer, larger array operations
+            ok = self._clear_from(sx, sy, far[k:k + 32], skip_start=GRID)
             if ok.any():
                 return self.centre(far[k + int(np.argmax(ok))])
         return self.centre(cells[min(2, len(cells) - 1)])
@@ -218,6 +221,9 @@ class Planner:
         t /= np.maximum(L, 1e-12)[:, None]
         xs = x0 + (x1 - x0)[:, None] * t
         ys = y0 + (y1 - y0)[:, None] * t
-        cx = np.minimum(np.maximum((xs / GRID).astype(np.int64), 0), self.nx - 1)
-        cy = np.minimum(np.maximum((ys / GRID).astype(np.int64), 0), self.ny - 1)
-        return (b <= a) | ~self.occ[cy, cx].any(axis=1)
+        cx, cy = (xs / GRID).astype(np.int64), (ys / GRID).astype(np.int64)
+        if cx.min() < 0 or cx.max() >= self.nx or cy.min() < 0 or cy.max() >= self.ny:  # clear() clips
+            cx, cy = np.minimum(np.maximum(cx, 0), self.nx - 1), np.minimum(np.maximum(cy, 0), self.ny - 1)
+        cy *= self.nx
+        cy += cx
+        return (b <= a) | ~self.occ.ravel()[cy].any(axis=1)
