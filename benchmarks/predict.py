@@ -347,6 +347,8 @@ def main(argv=None) -> int:
     ap.add_argument("--max-epochs", type=int, default=200, help="epochs at most per fold (early stopping)")
     ap.add_argument("--seed", type=int, default=0,
                     help="seed of the splits, of training and of the bootstrap")
+    ap.add_argument("--threads", type=int, help="torch's intra-op threads for training (default: torch's "
+                    "own choice); 1 on a shared machine")
     ap.add_argument("--out", type=Path, help="output folder (default runs/predictor)")
     ap.add_argument("--reference", action="store_true",
                     help="allow --out inside results/ (results/predictor_v1)")
@@ -355,6 +357,8 @@ def main(argv=None) -> int:
             or args.max_epochs < 1):
         ap.error("--per-toy >= 1, --holdout-per-toy >= 1, --folds >= 2, 0 < --holdout < 1 and "
                  "--max-epochs >= 1 are needed")
+    if args.threads is not None and args.threads < 1:
+        ap.error(f"--threads {args.threads}: must be >= 1")
     if args.keep_sessions and args.sessions:
         ap.error(f"--keep-sessions {args.keep_sessions}: only for sessions recorded here, not with "
                  "--sessions")
@@ -399,6 +403,10 @@ def main(argv=None) -> int:
     except ValueError as e:  # a session too short for a window, a gap, a non-finite value
         print(f"error: {e}", file=sys.stderr)
         return 2
+    if args.threads:
+        import torch
+
+        torch.set_num_threads(args.threads)
     cpu0 = time.process_time()
     for k, (tr, va, ds) in enumerate(datasets):
         model, hist = train_predictor(ds, training, weights=weights[k])

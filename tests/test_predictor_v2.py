@@ -110,13 +110,16 @@ def test_kept_sessions_read_back_and_the_shrunk_model_by_cat_folds(tmp_path, mon
     monkeypatch.setattr(predict, "population_sets", stalker_sets)
     argv = ["--cats", "population", "--toys", "circle", "still", "--per-toy", "2", "--holdout-per-toy", "1",
             "--folds", "2", "--max-epochs", "2", "--inputs", "relative", "--loss", "distance", "--shrink",
-            "--fold-by", "cat"]
+            "--fold-by", "cat", "--threads", "1"]
     kept = tmp_path / "sessions"
+    monkeypatch.setattr(torch, "set_num_threads", lambda n: asked.append(n))  # leave this process alone
+    asked = []
     assert predict.main([*argv, "--keep-sessions", str(kept), "--out", str(tmp_path / "a")]) == 0
     assert sorted(p.name for p in kept.glob("*.csv")) == sorted(
         f"{c}_{t}_seed{s}.csv" for c, seeds in (("slow", (0, 1)), ("quick", (0, 1)), ("calm", (10000,)))
         for t in ("circle", "still") for s in seeds)
     a = json.loads((tmp_path / "a" / "metrics.json").read_text())
+    assert asked == [1]
     assert a["training"]["shrink"] and a["training"]["fold_by"] == "cat"
     assert [f["train_sessions"] for f in a["folds"]] == [4, 4]  # one cat's sessions each
     assert all(0 <= f["shrink"] <= 1 for f in a["folds"])
@@ -129,11 +132,11 @@ def test_kept_sessions_read_back_and_the_shrunk_model_by_cat_folds(tmp_path, mon
     for r in b["per_session"]:  # the same sessions, read back: the guesses' errors are the same
         assert r["last_position"] == by_name[r["session"]]["last_position"]
         assert r["constant_velocity"] == by_name[r["session"]]["constant_velocity"]
-    for bad in (["--keep-sessions", str(kept)],
+    for bad in (["--keep-sessions", str(kept)], ["--threads", "0"],
                 ["--keep-sessions", str(tmp_path / "k"), "--sessions", str(kept)]):
         with pytest.raises(SystemExit):
             predict.main([*argv, *bad, "--out", str(tmp_path / "c")])
-        assert "--keep-sessions" in capsys.readouterr().err
+        assert bad[0] in capsys.readouterr().err
     assert not (tmp_path / "c").exists()
 
 
