@@ -13,7 +13,9 @@ from scipy.sparse import csgraph
 from catmouse.behaviours import StalkingCat
 from catmouse.behaviours.batched import BatchStalkingCat
 from catmouse.behaviours.control import Planner
-from catmouse.core.layouts import GRID, Box, Circle
+from catmouse.behaviours.planner import BatchPlanner, _segment_hits  # noqa: F401 (the old waypoint's)
+from catmouse.core.config import make_config
+from catmouse.core.layouts import GRID, Box, Circle, living_room, random_layout
 from catmouse.tasks import get_task
 
 LAYOUTS = {
@@ -154,7 +156,8 @@ def _toy_paths(T=700):
     stop_go = np.where((t % 4) < 2, t % 4, 2.0)
     return {
         "figure8": (2 + 1.2 * np.sin(0.5 * t) + jitter[0], 1.5 + 0.8 * np.sin(t) + jitter[1]),
-        "circle": (np.round((2 + np.cos(0.6 * t)) / 0.04) * 0.04, np.round((1.5 + np.sin(0.6 * t)) / 0.04) * 0.04),
+        "circle": (np.round((2 + np.cos(0.6 * t)) / 0.04) * 0.04,
+                   np.round((1.5 + np.sin(0.6 * t)) / 0.04) * 0.04),
         "walk": (2 + walk[0], 1.5 + walk[1]),
         "stop_go": (1 + 0.3 * stop_go + 0.3 * np.floor(t / 4), 1.5 + 0 * t),
         "still": (2 + 0 * t, 1 + 0 * t),
@@ -286,3 +289,101 @@ def test_batched_prediction_error_is_the_old_one():
             cat._step += 1
             cat._clock += 1
     assert hits > 1000  # the repeated-route predictor found earlier points often
+
+
+class _OldBatchPlanner(BatchPlanner):
+    """BatchPlanner with its waypoint before issue 25 (the start and the goal pushed out of the
+    octagons in two passes)."""
+
+    def waypoint(self, layout, sx, sy, gx, gy, arrived: float = 0.02):
+        """(N,) points to head for from (sx, sy) to reach the free goal (gx, gy) around the
+        furniture: the goal itself when the straight line is clear (or no route exists)."""
+        lo, hi, ok = self.lo[layout], self.hi[layout], self.shape_ok[layout]
+        s_x, s_y = self._clamp(sx, sy)
+        g_x, g_y = self._clamp(gx, gy)
+        cs, cg = self._cell(s_x, s_y), self._cell(g_x, g_y)
+        # only the ends in cells near an octagon can be in one: push those out (exactly as all)
+        n = np.nonzero(self.touch[layout, cs] | self.touch[layout, cg])[0]
+        exact = np.zeros(len(layout), dtype=bool)
+        if n.size:
+            ln, hn, on = lo[n], hi[n], ok[n]
+            s_x[n], s_y[n] = self._push_out(ln, hn, on, s_x[n], s_y[n])
+            g_x[n], g_y[n] = self._push_out(ln, hn, on, g_x[n], g_y[n])
+            cs[n], cg[n] = self._cell(s_x[n], s_y[n]), self._cell(g_x[n], g_y[n])
+            # a piece still containing an end (overlapping pieces, a tight corner) does not block it
+            ok[n] = on & ~self._inside(ln, hn, on, s_x[n], s_y[n]) & ~self._inside(ln, hn, on, g_x[n], g_y[n])
+            exact[n] = (ok[n] != on).any(axis=-1)
+        blocked = _segment_hits(s_x, s_y, g_x, g_y, lo, hi, ok)
+        wx, wy = np.array(gx, dtype=np.float64), np.array(gy, dtype=np.float64)
+        rows = np.nonzero(blocked)[0]
+        if rows.size == 0 or self.node_ok.shape[1] == 0:
+            return wx, wy
+        lb = layout[rows]
+        nodes, nok = self.nodes[lb], self.node_ok[lb]           # (m, K, 2), (m, K)
+        ends_x = np.concatenate([s_x[rows], g_x[rows]])
+        ends_y = np.concatenate([s_y[rows], g_y[rows]])
+        hidden = self._hidden(np.concatenate([lb, lb]), np.concatenate([cs[rows], cg[rows]]), ends_x, ends_y,
+                              np.concatenate([ok[rows], ok[rows]]),
+                              np.concatenate([exact[rows], exact[rows]]))
+        ends_x, ends_y = ends_x[:, None], ends_y[:, None]
+        m = rows.size
+        seen_s, seen_g = nok & ~hidden[:m], nok & ~hidden[m:]
+        ds = np.hypot(nodes[..., 0] - ends_x[:m], nodes[..., 1] - ends_y[:m])
+        dg = np.hypot(nodes[..., 0] - ends_x[m:], nodes[..., 1] - ends_y[m:])
+        cg = np.where(seen_g, dg, np.inf)
+        dist = self.dist[0][None] if len(self.layouts) == 1 else self.dist[lb]
+        via = dist + cg[:, None, :]                             # (m, K first, K last)
+        last = np.argmin(via, axis=-1)
+        cost = np.where(seen_s, ds, np.inf) + np.take_along_axis(via, last[..., None], axis=-1)[..., 0]
+        first = np.argmin(cost, axis=-1)
+        r = np.arange(m)
+        found = np.isfinite(cost[r, first])
+        # at the first node already: head for the one after it (or the goal, when it is the last)
+        j = last[r, first]
+        step = np.where((ds[r, first] < arrived) & (first != j), self.next[lb, first, j], first)
+        at_last = (ds[r, first] < arrived) & (first == j)
+        pick = found & ~at_last
+        wx[rows[pick]] = nodes[r, step, 0][pick]
+        wy[rows[pick]] = nodes[r, step, 1][pick]
+        return wx, wy
+
+
+@pytest.mark.parametrize("which", ["living_room", "random"])
+def test_batched_waypoint_is_the_old_one(which):
+    cfg = make_config()
+    rng = np.random.default_rng(7)
+    layouts = ((living_room(4.0, 3.0),) if which == "living_room" else
+               tuple(random_layout(rng, 4.0, 3.0, [], cfg.room.random_count, cfg.room.random_size,
+                                   cfg.room.max_coverage, clearance=0.1) for _ in range(4)))
+    new, old = (cls(layouts, 4.0, 3.0, cfg.cat_body.radius) for cls in (BatchPlanner, _OldBatchPlanner))
+    N = 4000  # ends anywhere: in the open, near furniture, inside it, at the walls
+    lay = rng.integers(len(layouts), size=N)
+    sx, sy, gx, gy = (rng.uniform(0.0, size, N) for size in (4.0, 3.0, 4.0, 3.0))
+    gx, gy = new.free_goal(lay, gx, gy)
+    got, want = new.waypoint(lay, sx, sy, gx, gy), old.waypoint(lay, sx, sy, gx, gy)
+    np.testing.assert_array_equal(got[0], want[0])
+    np.testing.assert_array_equal(got[1], want[1])
+    assert np.count_nonzero(got[0] != gx) > 200  # many lines were blocked
+    assert np.count_nonzero(new.touch[lay, new._cell(sx, sy)]) > 100  # many starts were pushed out
+
+
+@pytest.mark.parametrize("n_layouts", [1, 3])
+def test_sight_with_one_layout_or_several_is_the_single_visible(n_layouts):
+    """One layout takes the broadcast path (no per-world copies of the furniture), several the
+    gathered one: both give control.visible and inside_furniture's answers."""
+    from catmouse.behaviours.control import inside_furniture, visible
+    from catmouse.behaviours.planner import Sight
+
+    rng = np.random.default_rng(11)
+    layouts = (living_room(4.0, 3.0), LAYOUTS["pieces"], (Circle(2.0, 1.5, 0.5),))[:n_layouts]
+    sight = Sight(layouts)
+    N = 1500
+    lay = rng.integers(n_layouts, size=N)
+    p = rng.uniform([0, 0, 0, 0], [4.0, 3.0, 4.0, 3.0], (N, 4))
+    p[:100, 2] = p[:100, 0]  # vertical and horizontal segments: the parallel cases
+    p[100:200, 3] = p[100:200, 1]
+    got = sight.visible(lay, p[:, 0], p[:, 1], p[:, 2], p[:, 3])
+    inside = sight.inside(lay, p[:, 0], p[:, 1])
+    assert got.tolist() == [visible(layouts[k], *q) for k, q in zip(lay, p)]
+    assert inside.tolist() == [inside_furniture(layouts[k], q[0], q[1]) for k, q in zip(lay, p)]
+    assert 0 < got.sum() < N and 0 < inside.sum() < N

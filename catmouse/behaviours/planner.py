@@ -90,28 +90,34 @@ class Sight:
         """(N,) bool: the point lies in (or on) a piece of furniture."""
         return self._in_box(layout, x, y).any(axis=1) | self._in_circle(layout, x, y).any(axis=1)
 
+    def _of(self, rows, layout):
+        """Each world's row of `rows` (per layout); with one layout, that row for all (broadcast)."""
+        return rows[:1] if len(self.layouts) == 1 else rows[layout]
+
     def _in_box(self, layout, x, y):
-        b = self.boxes[layout]
+        b = self._of(self.boxes, layout)
         x, y = x[:, None], y[:, None]
-        return (b[..., 0] <= x) & (x <= b[..., 2]) & (b[..., 1] <= y) & (y <= b[..., 3]) & self.box_ok[layout]
+        return ((b[..., 0] <= x) & (x <= b[..., 2]) & (b[..., 1] <= y) & (y <= b[..., 3])
+                & self._of(self.box_ok, layout))
 
     def _in_circle(self, layout, x, y):
-        c = self.circles[layout]
+        c = self._of(self.circles, layout)
         ex, ey = x[:, None] - c[..., 0], y[:, None] - c[..., 1]
-        return (ex * ex + ey * ey <= c[..., 2] * c[..., 2]) & self.circle_ok[layout]
+        return (ex * ex + ey * ey <= c[..., 2] * c[..., 2]) & self._of(self.circle_ok, layout)
 
     def visible(self, layout, x0, y0, x1, y1):
         """(N,) bool: no piece of furniture stands between (x0, y0) and (x1, y1); a piece that
         contains either end does not hide it."""
         skip_b = self._in_box(layout, x0, y0) | self._in_box(layout, x1, y1)
         skip_c = self._in_circle(layout, x0, y0) | self._in_circle(layout, x1, y1)
-        b = self.boxes[layout]
+        b = self._of(self.boxes, layout)
         ax, ay = x0[:, None], y0[:, None]
         dx, dy = (x1 - x0)[:, None], (y1 - y0)[:, None]
         # Liang–Barsky, as segment_hits_box: a side parallel to the segment and outside misses
-        t0 = np.zeros(b.shape[:2])
-        t1 = np.ones(b.shape[:2])
-        miss = np.zeros(b.shape[:2], dtype=bool)
+        shape = (len(x0), b.shape[1])
+        t0 = np.zeros(shape)
+        t1 = np.ones(shape)
+        miss = np.zeros(shape, dtype=bool)
         for p, q in ((-dx, ax - b[..., 0]), (dx, b[..., 2] - ax), (-dy, ay - b[..., 1]),
                      (dy, b[..., 3] - ay)):
             flat = p == 0.0
@@ -119,14 +125,14 @@ class Sight:
             t = q / np.where(flat, 1.0, p)
             t0 = np.where(~flat & (p < 0.0), np.maximum(t0, t), t0)
             t1 = np.where(~flat & (p > 0.0), np.minimum(t1, t), t1)
-        hit_b = ~miss & (t0 <= t1) & self.box_ok[layout] & ~skip_b
-        c = self.circles[layout]
+        hit_b = ~miss & (t0 <= t1) & self._of(self.box_ok, layout) & ~skip_b
+        c = self._of(self.circles, layout)
         L2 = dx * dx + dy * dy
         t = np.where(L2 == 0.0, 0.0,
                      np.maximum(0.0, np.minimum(1.0, ((c[..., 0] - ax) * dx + (c[..., 1] - ay) * dy)
                                                            / np.where(L2 == 0.0, 1.0, L2))))
         px, py = ax + t * dx - c[..., 0], ay + t * dy - c[..., 1]
-        hit_c = (px * px + py * py <= c[..., 2] * c[..., 2]) & self.circle_ok[layout] & ~skip_c
+        hit_c = (px * px + py * py <= c[..., 2] * c[..., 2]) & self._of(self.circle_ok, layout) & ~skip_c
         return ~(hit_b.any(axis=1) | hit_c.any(axis=1))
 
 
@@ -464,12 +470,18 @@ class BatchPlanner(OccupancyGrids):
         n = np.nonzero(self.touch[layout, cs] | self.touch[layout, cg])[0]
         exact = np.zeros(len(layout), dtype=bool)
         if n.size:
-            ln, hn, on = lo[n], hi[n], ok[n]
-            s_x[n], s_y[n] = self._push_out(ln, hn, on, s_x[n], s_y[n])
-            g_x[n], g_y[n] = self._push_out(ln, hn, on, g_x[n], g_y[n])
-            cs[n], cg[n] = self._cell(s_x[n], s_y[n]), self._cell(g_x[n], g_y[n])
+            # both ends in one pass (each point on its own: the same answers as two)
+            k = n.size
+            l2, h2, o2 = (np.concatenate([a[n], a[n]]) for a in (lo, hi, ok))
+            ex, ey = self._push_out(l2, h2, o2, np.concatenate([s_x[n], g_x[n]]),
+                                    np.concatenate([s_y[n], g_y[n]]))
+            s_x[n], s_y[n], g_x[n], g_y[n] = ex[:k], ey[:k], ex[k:], ey[k:]
+            cell = self._cell(ex, ey)
+            cs[n], cg[n] = cell[:k], cell[k:]
             # a piece still containing an end (overlapping pieces, a tight corner) does not block it
-            ok[n] = on & ~self._inside(ln, hn, on, s_x[n], s_y[n]) & ~self._inside(ln, hn, on, g_x[n], g_y[n])
+            inside = self._inside(l2, h2, o2, ex, ey)
+            on = o2[:k]
+            ok[n] = on & ~inside[:k] & ~inside[k:]
             exact[n] = (ok[n] != on).any(axis=-1)
         blocked = _segment_hits(s_x, s_y, g_x, g_y, lo, hi, ok)
         wx, wy = np.array(gx, dtype=np.float64), np.array(gy, dtype=np.float64)
