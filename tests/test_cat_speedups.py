@@ -387,3 +387,14 @@ def test_sight_with_one_layout_or_several_is_the_single_visible(n_layouts):
     assert got.tolist() == [visible(layouts[k], *q) for k, q in zip(lay, p)]
     assert inside.tolist() == [inside_furniture(layouts[k], q[0], q[1]) for k, q in zip(lay, p)]
     assert 0 < got.sum() < N and 0 < inside.sum() < N
+
+
+def test_batched_level_targets_are_made_once_read_only_and_by_the_scalar_rule():
+    from catmouse.behaviours.batched import _LEVELS, _level_targets
+    from catmouse.core import rules
+
+    t = _level_targets(1.5)
+    assert _level_targets(1.5) is t and not t.flags.writeable
+    assert t.tolist() == [list(rules.target_velocity_discrete(int(a), int(b), 1.5)) for a, b in _LEVELS]
+    with pytest.raises(ValueError):
+        t[0, 0] = 0.0

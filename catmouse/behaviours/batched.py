@@ -46,6 +46,7 @@ Where the batched cats differ from the single ones, and why:
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import fields
 
@@ -71,9 +72,13 @@ _LEVELS = np.array([(lx, ly) for ly in range(-rules.MAX_LEVEL, rules.MAX_LEVEL +
 _WIDTH = 2 * rules.MAX_LEVEL + 1
 
 
+@functools.lru_cache(maxsize=64)
 def _level_targets(v_max: float) -> np.ndarray:
-    """(25, 2): the commanded velocity of each level of `_LEVELS`, by the scalar rule itself."""
-    return np.array([rules.target_velocity_discrete(int(lx), int(ly), v_max) for lx, ly in _LEVELS])
+    """(25, 2): the commanded velocity of each level of `_LEVELS`, by the scalar rule itself (made
+    once per v_max: 25 scalar calls cost more than the rest of a step's choice; read-only)."""
+    t = np.array([rules.target_velocity_discrete(int(lx), int(ly), v_max) for lx, ly in _LEVELS])
+    t.flags.writeable = False
+    return t
 
 
 def velocity_to_action(discrete: bool, v_max: float, level_x, level_y, vx, vy, residual):
