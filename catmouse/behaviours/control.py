@@ -167,8 +167,9 @@ class Planner:
     def _tree(self, goal_cell: int):
         """The predecessors of every cell on its shortest path to `goal_cell` (-9999: none)."""
         pred = self._trees.pop(goal_cell, None)
-        if pred is None:  # a tree depends on the layout and the goal cell only: kept (10 kB in a 4 x 3 m room)
-            _, pred = csgraph.dijkstra(self.graph, directed=False, indices=goal_cell, return_predecessors=True)
+        if pred is None:  # a tree depends on the layout and the goal cell only: kept (10 kB, a 4 x 3 m room)
+            _, pred = csgraph.dijkstra(self.graph, directed=False, indices=goal_cell,
+                                       return_predecessors=True)
             pred = pred.astype(self._tree_type)
             if len(self._trees) >= self._keep:
                 del self._trees[next(iter(self._trees))]  # the one asked for longest ago
