@@ -148,3 +148,12 @@ def test_the_report_reads_the_newest_predictor_folder(tmp_path):
     for name in ("predictor_v1", "predictor_v2", "predictor_v10", "predictor_vx"):
         (tmp_path / name / "metrics.json").write_text("{}")
     assert newest_predictor(tmp_path) == "predictor_v10"  # by number, not by name; v11 has no metrics
+
+
+def test_predictor_v2_is_the_shrunk_model_of_its_best_fold():
+    m = json.loads(open("results/predictor_v2/metrics.json").read())
+    p = load_predictor("results/predictor_v2/predictor.pt")
+    best = m["folds"][m["best_fold"]]
+    assert p.model.shrink == best["shrink"] and p.model.gate and p.model.inputs == "relative"
+    assert p.info["fold"] == m["best_fold"] and p.info["command"] == m["command"]
+    assert m["best_fold"] == min(m["folds"], key=lambda f: f["val_loss"])["fold"]
