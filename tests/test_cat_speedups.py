@@ -166,9 +166,9 @@ def _toy_paths(T=700):
 
 
 @pytest.mark.parametrize("track", sorted(_toy_paths()))
-def test_prediction_error_is_the_old_one(track):
-    env = get_task("playmeow_dot-v1").make_env()
-    cat = StalkingCat(env.config, "cat_0")
+@pytest.mark.parametrize("control_hz", [10.0, 5.0, 20.0])  # other windows: 15 s, half-window, horizon
+def test_prediction_error_is_the_old_one(track, control_hz):
+    cat = StalkingCat(make_config(control_hz=control_hz, physics_hz=40.0), "cat_0")
     xs, ys = _toy_paths()[track]
     for episode in range(2):  # and again after a reset
         cat.reset(np.random.default_rng(0))
@@ -180,7 +180,7 @@ def test_prediction_error_is_the_old_one(track):
             assert got == want and cat.turn_rate == ref.turn_rate
             hits += ref._pending[-1][1][1] is not None if ref._pending else 0
         assert cat._path == list(ref._path)
-    if track in ("figure8", "circle"):
+    if track in ("figure8", "circle") and control_hz >= 10:  # (at 5 Hz a lap is longer than the 15 s kept)
         assert hits > 50  # the repeated-route predictor found its earlier points
 
 
@@ -265,11 +265,12 @@ def _batch_tracks(N, T):
     return xs, ys
 
 
-def test_batched_prediction_error_is_the_old_one():
-    env = get_task("playmeow_dot-v1").make_env()
+@pytest.mark.parametrize("control_hz", [10.0, 20.0])
+def test_batched_prediction_error_is_the_old_one(control_hz):
+    config = make_config(control_hz=control_hz, physics_hz=40.0)
     N, T = 24, 500
     layouts = ((),)
-    new, old = (cls(env.config, N, layouts) for cls in (BatchStalkingCat, _OldBatchPrediction))
+    new, old = (cls(config, N, layouts) for cls in (BatchStalkingCat, _OldBatchPrediction))
     rng = np.random.default_rng(5)
     for cat in (new, old):
         cat.reset(np.ones(N, dtype=bool), np.random.default_rng(0))
