@@ -150,9 +150,13 @@ def main(argv=None):
                     "PettingZooWrapper SerialEnv")
     ap.add_argument("--sb3-frames", type=int, default=40_960, help="frames of SB3's PPO")
     ap.add_argument("--sb3-envs", type=int, default=4, help="envs of SB3's DummyVecEnv")
+    ap.add_argument("--threads", type=int, default=None, help="torch threads of the batched PPO "
+                    "rows and of their ceiling's optimisation (default: PPOConfig's threads)")
     add_json_output(ap, REFERENCE_JSON)
     args = ap.parse_args(argv)
     checked_json_output(ap, args)
+    if args.threads is not None and args.threads < 1:
+        ap.error(f"--threads {args.threads}: must be at least 1")
     task = get_task(args.task)
     if task.gym_id is None:
         ap.error(f"--task {args.task}: has {len(task.learners)} learners; pick a task where one agent learns")
@@ -165,13 +169,15 @@ def main(argv=None):
 
     rows = {}
     from agents.ppo import PPOConfig
-    default = PPOConfig()
-    rows["ppo_batched"] = ppo_frames_per_second(task, args.frames, lambda n: make_env(task, n, seed=0))
+    threads = {} if args.threads is None else {"threads": args.threads}
+    default = PPOConfig(**threads)
+    rows["ppo_batched"] = ppo_frames_per_second(task, args.frames, lambda n: make_env(task, n, seed=0),
+                                                **threads)
     print(f"{'PPO, native batched env (256 worlds)':52s} {rows['ppo_batched']:10,.0f} frames/s", flush=True)
     # the ceiling of the default config here: its optimisation alone, then the env alone (the
     # collection's floor), the two in sequence as PPO runs them
     from benchmarks.batch_speed import batched_steps_per_second
-    opt = optimisation_frames_per_second(task)
+    opt = optimisation_frames_per_second(task, **threads)
     env_alone, _ = batched_steps_per_second(task, default.num_envs, max(args.frames // 2, default.num_envs))
     ceiling = 1.0 / (1.0 / opt + 1.0 / env_alone)
     print(f"{'  its optimisation alone (plain torch, random inputs)':52s} {opt:10,.0f} frames/s", flush=True)
@@ -180,7 +186,7 @@ def main(argv=None):
     print(f"{'  ceiling: the two in sequence, nothing else':52s} {ceiling:10,.0f} frames/s", flush=True)
     fast_label = ", ".join(f"{k}={v}" for k, v in FAST.items())
     rows["ppo_batched_fast"] = ppo_frames_per_second(task, args.frames,
-                                                     lambda n: make_env(task, n, seed=0), **FAST)
+                                                     lambda n: make_env(task, n, seed=0), **FAST, **threads)
     print(f"{'  the same with ' + fast_label:52s} {rows['ppo_batched_fast']:10,.0f} frames/s", flush=True)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -197,8 +203,9 @@ def main(argv=None):
     else:
         rows["sb3_ppo"] = sb3
         print(f"{f'Stable-Baselines3 PPO ({args.sb3_envs} envs, DummyVecEnv)':52s} {sb3:10,.0f} frames/s")
-    out = {"task": task.name, "frames_per_second": rows, "default_config": {k: getattr(default, k) for k in
-                                                                          ("epochs", "minibatch_size", "lr")},
+    used = ("epochs", "minibatch_size", "lr", "threads")
+    out = {"task": task.name, "frames_per_second": rows,
+           "default_config": {k: getattr(default, k) for k in used},
            "fast_config": FAST, "python": platform.python_version(),
            "machine": platform.machine(),
            "command": " ".join(command)}

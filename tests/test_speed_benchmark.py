@@ -112,9 +112,16 @@ def test_train_speed_writes_every_row_and_the_default_configs_ceiling(tmp_path, 
     assert c["ppo_batched_of_ceiling"] == rows["ppo_batched"] / c["ceiling"]
     assert got["target"]["met"] == (rows["ppo_batched"] >= train_speed.TARGET)
     assert got["target"]["within_default_ceiling"] == (c["ceiling"] >= train_speed.TARGET)
-    assert got["default_config"] == {"epochs": 10, "minibatch_size": 1024, "lr": 3e-4}
+    assert got["default_config"] == {"epochs": 10, "minibatch_size": 1024, "lr": 3e-4, "threads": 2}
     printed = capsys.readouterr().out
     assert "ceiling: the two in sequence" in printed and "target: batched PPO >= 10,000" in printed
+
+
+def test_train_speed_refuses_a_thread_count_below_one(capsys):
+    from benchmarks import train_speed
+    with pytest.raises(SystemExit) as e:
+        train_speed.main(["--threads", "0"])
+    assert e.value.code == 2 and "--threads 0: must be at least 1" in capsys.readouterr().err
 
 
 def test_optimisation_floor_counts_the_configs_gradient_steps():
