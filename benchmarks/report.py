@@ -689,6 +689,22 @@ def suite_sections(results: Path) -> list:
             lines.append(table_row([f"`{r['name']}`", _score(r["train_normalised"]), _engaged(r["heldout"]),
                                     _score(r["heldout_normalised"])]))
         lines.append("")
+        if s.get("algorithms"):
+            lines += ["By algorithm: the mean of its seeds' normalised scores [95 % t interval over seeds] "
+                      "and the generalisation gap (train − held-out, seed by seed).", "",
+                      *table_head(["algorithm", "seeds", "train: normalised", "held-out: normalised",
+                                   "gap"])]
+            for a in s["algorithms"]:
+                lines.append(table_row([f"`{a['name']}`", str(len(a["runs"])),
+                                        *(_score({"score": a[k]["mean"], "lo": a[k]["lo"], "hi": a[k]["hi"]})
+                                          for k in ("train", "heldout", "gap"))]))
+            lines += ["", *(f"- {c['claim']}." for c in s.get("comparisons") or [])]
+            h = s.get("headroom")
+            if h:
+                lines.append(f"- Headroom: the best algorithm on the held-out cats, `{h['best']}`, scores "
+                             f"{_fixed(h['score'], 2)} ({'below' if h['headroom'] else 'not below'} "
+                             f"{h['threshold']}).")
+            lines.append("")
     return lines
 
 

@@ -26,6 +26,13 @@ seconds per day (:func:`normalised`: 0 is the floor, 1 the oracle), with a 95 % 
 interval over days (:func:`normalised_score`); engaged seconds have Student-t intervals
 (:func:`benchmarks.stats.mean_ci`).
 
+Learned runs are also pooled by algorithm (:func:`algorithm_rows`: a run ``<task>/<algo>/seed_<n>``
+belongs to ``<task>/<algo>``): the mean normalised score over seeds on each cat set with its
+Student-t interval over seeds, the generalisation gap (train − held-out, seed by seed), every
+pair of algorithms compared with Welch's interval over seeds (:func:`comparisons`, worded by
+:func:`benchmarks.stats.claim`), and the headroom check (:func:`headroom`: the best algorithm's
+held-out score below :data:`HEADROOM`).
+
 Writes, atomically, ``<out>/suite.json`` (every day of every policy, the summaries, the command,
 the git commit) and ``<out>/suite.md`` (the table and the command that made it). ``<out>`` is
 ``runs/suite/<task>`` unless given; inside ``results/`` it needs ``--reference``. It resumes: each
@@ -46,7 +53,7 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks.io import SCRATCH, check_output, write_json_atomic, write_text_atomic
-from benchmarks.stats import mean_ci
+from benchmarks.stats import claim, mean_ci, welch
 
 ROOT = Path(__file__).resolve().parents[1]
 FLOOR = "random_walk"
@@ -56,6 +63,9 @@ CEILING = "oracle"
 SCRIPTED = ("still", "random_walk", "circle", "figure8", "run_away")
 """The scripted toys the suite plays (``catmouse.behaviours.SCRIPTED_TOYS``)."""
 CAT_SETS = ("train", "heldout")
+HEADROOM = 0.8
+"""The suite has headroom while the best algorithm's mean normalised score on the held-out cats is
+below this (issue 24: above it, the days are to be made harder)."""
 SEED = 24000
 """The env seed of day 0, session 0 (away from the runner's training and evaluation seeds)."""
 
@@ -130,6 +140,59 @@ def day_rows(sessions: list) -> dict:
                                 else math.nan),
             "tiredness": float(np.mean([s["tiredness"] for s in sessions])),
             "sessions": len(sessions)}
+
+
+def _interval(values) -> dict:
+    i = mean_ci(values)
+    return {"mean": i.mean, "lo": i.lo, "hi": i.hi, "n": i.n}
+
+
+def algorithm_rows(rows: list) -> list:
+    """The learned runs of `rows` grouped by algorithm: a run named ``<task>/<algo>/seed_<n>``
+    belongs to ``<task>/<algo>``. Per group: its runs, each run's normalised score on the train
+    and on the held-out cats, their means over seeds with a Student-t interval (NaN bounds with
+    one seed), the generalisation gap (train − held-out, run by run) and the held-out engaged
+    seconds per day, likewise. Groups in the order of their first run."""
+    groups = {}
+    for r in rows:
+        if isinstance(r.get("run"), str):  # a learned run (scripted toys, the floor, the oracle: None)
+            groups.setdefault(r["name"].rsplit("/", 1)[0], []).append(r)
+    out = []
+    for name, runs in groups.items():
+        train = [r["train_normalised"]["score"] for r in runs]
+        held = [r["heldout_normalised"]["score"] for r in runs]
+        out.append({"name": name, "runs": [r["name"] for r in runs],
+                    "train": _interval(train), "heldout": _interval(held),
+                    "gap": _interval([t - h for t, h in zip(train, held)]),
+                    "heldout_engaged_s": _interval([r["heldout"]["engaged_s"] for r in runs]),
+                    "train_scores": train, "heldout_scores": held})
+    return out
+
+
+def comparisons(algos: list) -> list:
+    """Every pair of algorithms with two runs or more: Welch's interval of the difference of their
+    held-out normalised scores over seeds (:func:`benchmarks.stats.welch`), with the claim it
+    backs (:func:`benchmarks.stats.claim`: written "scores higher" only where it excludes 0)."""
+    out = []
+    ok = [a for a in algos if len(a["heldout_scores"]) >= 2]
+    for i, a in enumerate(ok):
+        for b in ok[i + 1:]:
+            d = welch(a["heldout_scores"], b["heldout_scores"])
+            out.append({"a": a["name"], "b": b["name"], "diff": d.diff, "lo": d.lo, "hi": d.hi, "p": d.p,
+                        "claim": claim(d, f"`{a['name']}` scores higher than `{b['name']}` on the held-out "
+                                          "cats", opposite=f"`{b['name']}` scores higher than `{a['name']}` "
+                                                           "on the held-out cats")})
+    return out
+
+
+def headroom(algos: list) -> dict | None:
+    """The best algorithm by mean held-out normalised score, and whether it stays below
+    :data:`HEADROOM` (None without learned runs)."""
+    if not algos:
+        return None
+    best = max(algos, key=lambda a: a["heldout"]["mean"])
+    return {"best": best["name"], "score": best["heldout"]["mean"], "threshold": HEADROOM,
+            "headroom": bool(best["heldout"]["mean"] < HEADROOM)}
 
 
 # --------------------------------------------------------------------------- playing days
@@ -259,6 +322,29 @@ def markdown(result: dict) -> str:
                   _fmt(h["tiredness"])]
         lines.append("| " + " | ".join(cells) + " |")
     lines.append("")
+    algos = result.get("algorithms") or []
+    if algos:
+        lines += ["## By algorithm", "",
+                  "Each run's normalised score as above; per algorithm the mean over its seeds [95 % t "
+                  "interval over seeds], the generalisation gap (train − held-out, seed by seed) and the "
+                  "held-out engaged seconds per day.", "",
+                  "| algorithm | seeds | train: normalised | held-out: normalised | "
+                  "gap (train − held-out) | held-out: engaged s/day |", "|---|---|---|---|---|---|"]
+        for a in algos:
+            cells = [f"`{a['name']}`", str(len(a["runs"]))]
+            for k, digits in (("train", 2), ("heldout", 2), ("gap", 2), ("heldout_engaged_s", 1)):
+                i = a[k]
+                cells.append(f"{_fmt(i['mean'], digits)} [{_fmt(i['lo'], digits)}, {_fmt(i['hi'], digits)}]")
+            lines.append("| " + " | ".join(cells) + " |")
+        lines.append("")
+        lines += [f"- {c['claim']}." for c in result.get("comparisons") or []]
+        h = result.get("headroom")
+        if h:
+            verdict = ("below it: the suite has headroom" if h["headroom"] else
+                       "not below it: no headroom, the days are to be made harder")
+            lines.append(f"- Headroom: the best algorithm on the held-out cats, `{h['best']}`, scores "
+                         f"{h['score']:.2f}, {verdict} (threshold {h['threshold']}).")
+        lines.append("")
     return "\n".join(lines)
 
 
@@ -415,6 +501,9 @@ def main(argv=None) -> dict:
               "git_dirty": bool(_git("status", "--porcelain", "--", "catmouse", "agents", "benchmarks")),
               "days": days, "sessions": sessions, "seed": args.seed, "max_cycles": args.max_cycles,
               "floor": FLOOR, "ceiling": CEILING, "rows": rows}
+    result["algorithms"] = algorithm_rows(rows)
+    result["comparisons"] = comparisons(result["algorithms"])
+    result["headroom"] = headroom(result["algorithms"])
     write_json_atomic(Path(out) / "suite.json", _clean(result))
     write_text_atomic(Path(out) / "suite.md", markdown(result))
     if not args.quiet:

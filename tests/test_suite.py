@@ -70,6 +70,7 @@ def test_suite_command_writes_its_table_and_resumes(tmp_path):
     assert [r["name"] for r in data["rows"]] == ["random_walk", "oracle", "still"]
     assert data["command"].startswith("python -m benchmarks.suite --task playmeow_days-v0")
     assert data["command"] in table and "| `oracle` |" in table
+    assert data["algorithms"] == [] and data["comparisons"] == [] and data["headroom"] is None  # no runs
     rows = {r["name"]: r for r in result["rows"]}
     for cats, days in (("train", 1), ("heldout", 2)):
         assert [d["cat"] for d in rows["oracle"][f"{cats}_days"]] == [
@@ -114,3 +115,48 @@ def test_oracle_speed_times_whole_sessions():
     # a toy mouse plans every other step while the cat does not crouch, sprint or pounce
     steps = round(mouse["duration_s"] / 0.1)
     assert mouse["task"] == "toy_vs_stalker-v0" and steps / 2 <= mouse["decisions"] <= steps <= 12
+
+
+def _run_row(name, train, held, engaged=100.0):
+    return {"name": name, "run": f"results/{name}",
+            "train_normalised": {"score": train}, "heldout_normalised": {"score": held},
+            "heldout": {"engaged_s": engaged}}
+
+
+def test_algorithm_rows_pool_seeds_and_the_gap_is_seed_by_seed():
+    from benchmarks.stats import mean_ci
+    rows = [{"name": "random_walk", "run": None},
+            _run_row("t/ppo/seed_0", 0.30, 0.20, 120.0), _run_row("t/ppo/seed_1", 0.40, 0.25, 130.0),
+            _run_row("t/ppo/seed_2", 0.35, 0.30, 140.0), _run_row("t/bc_ppo/seed_0", 0.10, 0.05)]
+    algos = suite.algorithm_rows(rows)
+    assert [a["name"] for a in algos] == ["t/ppo", "t/bc_ppo"]
+    ppo = algos[0]
+    assert ppo["runs"] == ["t/ppo/seed_0", "t/ppo/seed_1", "t/ppo/seed_2"]
+    ci = mean_ci([0.20, 0.25, 0.30])
+    assert (ppo["heldout"]["mean"], ppo["heldout"]["lo"], ppo["heldout"]["hi"]) == (ci.mean, ci.lo, ci.hi)
+    assert ppo["gap"]["mean"] == pytest.approx(np.mean([0.10, 0.15, 0.05]))
+    assert ppo["heldout_engaged_s"]["mean"] == pytest.approx(130.0)
+    one = algos[1]
+    assert one["heldout"]["n"] == 1 and math.isnan(one["heldout"]["lo"])  # one seed: no interval
+    # one seed cannot be compared; the best algorithm and its headroom
+    assert suite.comparisons(algos) == []
+    h = suite.headroom(algos)
+    assert h == {"best": "t/ppo", "score": ppo["heldout"]["mean"], "threshold": 0.8, "headroom": True}
+    assert suite.headroom([]) is None
+
+
+def test_comparisons_claim_only_what_the_interval_shows():
+    rows = [_run_row(f"t/a/seed_{i}", 0.5, v) for i, v in enumerate([0.50, 0.52, 0.48])]
+    rows += [_run_row(f"t/b/seed_{i}", 0.5, v) for i, v in enumerate([0.20, 0.22, 0.18])]
+    rows += [_run_row(f"t/c/seed_{i}", 0.5, v) for i, v in enumerate([0.10, 0.60, 0.35])]
+    (ab, ac, bc) = suite.comparisons(suite.algorithm_rows(rows))
+    assert (ab["a"], ab["b"]) == ("t/a", "t/b") and ab["diff"] == pytest.approx(0.30)
+    assert ab["claim"].startswith("`t/a` scores higher than `t/b` on the held-out cats (difference 0.3")
+    assert ac["claim"].startswith("not shown: `t/a` scores higher than `t/c`")
+    assert bc["lo"] < 0 < bc["hi"] and bc["claim"].startswith("not shown:")
+    rows = [_run_row(f"t/low/seed_{i}", 0.0, v) for i, v in enumerate([0.10, 0.11, 0.09])]
+    rows += [_run_row(f"t/high/seed_{i}", 0.0, v) for i, v in enumerate([0.90, 0.91, 0.89])]
+    algos = suite.algorithm_rows(rows)
+    (d,) = suite.comparisons(algos)
+    assert d["claim"].startswith("`t/high` scores higher than `t/low` on the held-out cats")
+    assert suite.headroom(algos)["headroom"] is False and suite.headroom(algos)["best"] == "t/high"
