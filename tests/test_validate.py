@@ -61,6 +61,11 @@ def test_positive_number():
     assert positive_number("T", "speed", 2) == 2.0 and positive_number("T", "p", 0, allow_zero=True) == 0.0
     assert _msg(positive_number, "T", "speed", 0) == "T.speed=0: must be a positive number"
     assert _msg(positive_number, "T", "p", -1.0, allow_zero=True) == "T.p=-1.0: must be a non-negative number"
+    # a string or a bool is no number, even where float() would take it
+    assert _msg(positive_number, "T", "speed", "2") == "T.speed='2': must be a positive number"
+    assert _msg(positive_number, "T", "speed", True) == "T.speed=True: must be a positive number"
+    assert _msg(positive_number, "T", "speed", float("inf")) == "T.speed=inf: must be a positive number"
+    assert positive_number("T", "speed", np.float32(0.5)) == 0.5
 
 
 def test_predicates_and_fail():

@@ -92,8 +92,8 @@ def check_number(owner, name, value, lo, hi, lo_open=False, hi_open=False, integ
 
 
 def positive_number(owner, name, value, allow_zero=False) -> float:
-    """``float(value)``, which must be finite and > 0 (>= 0 when `allow_zero`)."""
-    v = float(value)
-    if not math.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
+    """``float(value)`` of a real number (not a bool, not a string), which must be finite and > 0
+    (>= 0 when `allow_zero`)."""
+    if not is_real(value, 0.0, lo_open=not allow_zero):
         fail(owner, name, value, f"must be a {'non-negative' if allow_zero else 'positive'} number")
-    return v
+    return float(value)
