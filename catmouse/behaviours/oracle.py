@@ -85,26 +85,6 @@ def clone_policy(policy, rng: np.random.Generator | None = None):
     return c
 
 
-class _MemoPlanner(Planner):
-    """A :class:`Planner` that keeps the shortest-path tree of every goal cell it was asked for
-    (up to `keep`, the oldest dropped first): the rollouts of the candidates ask the cat's
-    planner for many nearby goals, where the cat's own planner keeps one."""
-
-    def __init__(self, shapes, width, height, radius, keep=512):
-        super().__init__(shapes, width, height, radius)
-        self._trees = {}
-        self._keep = keep
-
-    def _tree(self, goal_cell: int):
-        tree = self._trees.get(goal_cell)
-        if tree is None:
-            tree = super()._tree(goal_cell)
-            if len(self._trees) >= self._keep:
-                del self._trees[next(iter(self._trees))]
-            self._trees[goal_cell] = tree
-        return tree
-
-
 def _scratch_world(w: WorldState) -> WorldState:
     """A copy of `w` for a rollout (its per-agent lists copied; the furniture shared)."""
     return WorldState(x=list(w.x), y=list(w.y), vx=list(w.vx), vy=list(w.vy), level_x=list(w.level_x),
@@ -318,8 +298,9 @@ class OracleToy(_Toy):
         cat = self.cat
         memo = self._cat_planner
         if memo is None or (memo.shapes is not world.shapes and memo.shapes != tuple(world.shapes)):
-            self._cat_planner = _MemoPlanner(world.shapes, self.config.room.width, self.config.room.height,
-                                             cat.radius)
+            # the candidates' rollouts ask the cat's planner for many nearby goals: 512 trees kept
+            self._cat_planner = Planner(world.shapes, self.config.room.width, self.config.room.height,
+                                        cat.radius, trees=512)
         kind = None if cat.rng is None else type(cat.rng.bit_generator)
         scratch = self._scratch_rng
         if kind is not None and (scratch is None or type(scratch.bit_generator) is not kind):
