@@ -2,8 +2,9 @@
 play with the train cats and with the held-out cats, normalised between floor and ceiling.
 
 ``python -m benchmarks.suite --task TASK [--runs RUN_DIR ...] [--days-train 12] [--days-heldout 8]
-[--out runs/suite/TASK] [--reference]``; ``python -m benchmarks.suite --oracle-speed`` times the
-oracle (:func:`oracle_speed`).
+[--out runs/suite/TASK] [--reference]``; ``--summary-only`` plays nothing and rewrites the summaries
+of an existing ``<out>/suite.json`` with this code (:func:`summarise_again`);
+``python -m benchmarks.suite --oracle-speed`` times the oracle (:func:`oracle_speed`).
 
 ``TASK`` is a days task: its scripted cat is the ``population`` cat
 (:class:`catmouse.behaviours.population.PopulationCat`), each episode one session of a day. Every
@@ -172,16 +173,19 @@ def algorithm_rows(rows: list) -> list:
 def comparisons(algos: list) -> list:
     """Every pair of algorithms with two runs or more: Welch's interval of the difference of their
     held-out normalised scores over seeds (:func:`benchmarks.stats.welch`), with the claim it
-    backs (:func:`benchmarks.stats.claim`: written "scores higher" only where it excludes 0)."""
+    backs (:func:`benchmarks.stats.claim`: written "scores higher" only where it excludes 0). Each
+    pair is put the way its means point: ``a`` is the one with the higher mean, so the difference
+    (``a − b``) the claim prints is the one its sentence states."""
     out = []
     ok = [a for a in algos if len(a["heldout_scores"]) >= 2]
-    for i, a in enumerate(ok):
-        for b in ok[i + 1:]:
+    for i, first in enumerate(ok):
+        for second in ok[i + 1:]:
+            a, b = ((first, second) if first["heldout"]["mean"] >= second["heldout"]["mean"]
+                    else (second, first))
             d = welch(a["heldout_scores"], b["heldout_scores"])
             out.append({"a": a["name"], "b": b["name"], "diff": d.diff, "lo": d.lo, "hi": d.hi, "p": d.p,
                         "claim": claim(d, f"`{a['name']}` scores higher than `{b['name']}` on the held-out "
-                                          "cats", opposite=f"`{b['name']}` scores higher than `{a['name']}` "
-                                                           "on the held-out cats")})
+                                          "cats")})
     return out
 
 
@@ -296,7 +300,10 @@ def _fmt(x, digits=1) -> str:
 def markdown(result: dict) -> str:
     """The suite's table, with the command and the commit that made it."""
     lines = [f"# The suite on `{result['task']}`", "",
-             f"Made by `{result['command']}` at commit `{result['git_commit']}`. Days: "
+             f"Made by `{result['command']}` at commit `{result['git_commit']}`"
+             + (f"; its summaries (by algorithm, the comparisons, the headroom) rewritten by "
+                f"`{result['summary']['command']}` at commit `{result['summary']['git_commit']}`"
+                if result.get("summary") else "") + ". Days: "
              f"{result['days']['train']} with the train cats, {result['days']['heldout']} with the held-out "
              "cats "
              f"(each cat in turn), {result['sessions']} sessions a day, env seeds from {result['seed']} "
@@ -423,6 +430,9 @@ def main(argv=None) -> dict:
     ap.add_argument("--reference", action="store_true",
                     help="allow --out inside results/ (the committed table)")
     ap.add_argument("--quiet", action="store_true")
+    ap.add_argument("--summary-only", action="store_true",
+                    help="play nothing: rewrite the summaries (by algorithm, comparisons, headroom) of "
+                         "<out>/suite.json from its days, and suite.md, with this commit's code")
     ap.add_argument("--oracle-speed", action="store_true",
                     help="only time the oracle: a whole session on two seeds of playmeow_dot-v1, or of "
                          "--task (a task with the stalking cat, e.g. toy_vs_stalker-v0); prints JSON")
@@ -433,6 +443,12 @@ def main(argv=None) -> dict:
         return {"oracle_speed": timing}
     if args.task is None:
         ap.error("--task is required (a days task: playmeow_days-v0, mouse_days-v0)")
+    if args.summary_only:
+        try:
+            out = check_output(args.out or SCRATCH / "suite" / args.task, args.reference)
+            return summarise_again(Path(out), args.task, argv, args.quiet)
+        except ValueError as e:
+            ap.error(str(e))
     try:
         task = get_task(args.task)
         population_cat(task, task.config, "train")
@@ -501,12 +517,38 @@ def main(argv=None) -> dict:
               "git_dirty": bool(_git("status", "--porcelain", "--", "catmouse", "agents", "benchmarks")),
               "days": days, "sessions": sessions, "seed": args.seed, "max_cycles": args.max_cycles,
               "floor": FLOOR, "ceiling": CEILING, "rows": rows}
-    result["algorithms"] = algorithm_rows(rows)
-    result["comparisons"] = comparisons(result["algorithms"])
-    result["headroom"] = headroom(result["algorithms"])
+    result = summarise(result)
     write_json_atomic(Path(out) / "suite.json", _clean(result))
     write_text_atomic(Path(out) / "suite.md", markdown(result))
     if not args.quiet:
+        print(markdown(result))
+    return result
+
+
+def summarise(result: dict) -> dict:
+    """`result` with its summaries made from its rows: :func:`algorithm_rows`, :func:`comparisons`,
+    :func:`headroom`."""
+    algos = algorithm_rows(result["rows"])
+    return {**result, "algorithms": algos, "comparisons": comparisons(algos), "headroom": headroom(algos)}
+
+
+def summarise_again(out: Path, task: str, argv=None, quiet: bool = False) -> dict:
+    """``--summary-only``: `out`'s ``suite.json`` with its summaries made again by this code from the
+    days it holds (nothing is played; the command and commit that played them are kept, this one's
+    recorded under ``summary``), and its ``suite.md`` written from it."""
+    path = out / "suite.json"
+    if not path.exists():
+        raise ValueError(f"--summary-only: no {path}: run the suite first")
+    result = json.loads(path.read_text())
+    if result.get("task") != task:
+        raise ValueError(f"--summary-only: {path} is the suite of {result.get('task')!r}, not of --task {task}")
+    argv_used = sys.argv[1:] if argv is None else list(argv)
+    result = summarise(result)
+    result["summary"] = {"command": "python -m benchmarks.suite " + " ".join(argv_used),
+                         "git_commit": _git("rev-parse", "HEAD")}
+    write_json_atomic(path, _clean(result))
+    write_text_atomic(out / "suite.md", markdown(result))
+    if not quiet:
         print(markdown(result))
     return result
 

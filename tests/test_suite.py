@@ -91,6 +91,39 @@ def test_suite_command_writes_its_table_and_resumes(tmp_path):
             == json.dumps(result["rows"], default=str, sort_keys=True))
 
 
+def test_summary_only_rewrites_the_summaries_and_plays_nothing(tmp_path, capsys):
+    suite.main(_tiny(tmp_path))
+    path = tmp_path / "suite.json"
+    data = json.loads(path.read_text())
+    # two learned "algorithms" written in as rows (copies of the oracle's and the still toy's days),
+    # their summaries left stale, as a suite made by older code would hold them
+    by_name = {r["name"]: r for r in data["rows"]}
+    for algo, source in (("t/up", "oracle"), ("t/down", "still")):
+        for seed in (0, 1):
+            data["rows"].append({**by_name[source], "name": f"{algo}/seed_{seed}", "run": f"x/{algo}/{seed}"})
+    data["comparisons"] = [{"claim": "stale"}]
+    path.write_text(json.dumps(data))
+    parts = {p.name: p.stat().st_mtime_ns for p in (tmp_path / "parts").iterdir()}
+    argv = ["--task", "playmeow_days-v0", "--out", str(tmp_path), "--summary-only", "--quiet"]
+    again = suite.main(argv)
+    assert {p.name: p.stat().st_mtime_ns for p in (tmp_path / "parts").iterdir()} == parts  # nothing played
+    assert again["rows"] == json.loads(path.read_text())["rows"] == data["rows"]
+    assert [a["name"] for a in again["algorithms"]] == ["t/up", "t/down"]
+    (c,) = again["comparisons"]
+    assert (c["a"], c["b"]) == ("t/up", "t/down") and c["diff"] > 0
+    assert again["command"] == data["command"] and again["git_commit"] == data["git_commit"]
+    assert again["summary"]["command"] == "python -m benchmarks.suite " + " ".join(argv)
+    table = (tmp_path / "suite.md").read_text()
+    assert "rewritten by `python -m benchmarks.suite --task playmeow_days-v0" in table
+    assert "stale" not in table and "`t/up` scores higher than `t/down`" in table
+    with pytest.raises(SystemExit) as e:
+        suite.main(["--task", "mouse_days-v0", "--out", str(tmp_path), "--summary-only"])
+    assert e.value.code == 2 and "is the suite of 'playmeow_days-v0'" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as e:
+        suite.main(["--task", "playmeow_days-v0", "--out", str(tmp_path / "none"), "--summary-only"])
+    assert e.value.code == 2 and "run the suite first" in capsys.readouterr().err
+
+
 def test_suite_command_refuses_bad_input(tmp_path, capsys):
     out = ["--out", str(tmp_path)]
     days = ["--task", "playmeow_days-v0"]
@@ -149,14 +182,17 @@ def test_comparisons_claim_only_what_the_interval_shows():
     rows = [_run_row(f"t/a/seed_{i}", 0.5, v) for i, v in enumerate([0.50, 0.52, 0.48])]
     rows += [_run_row(f"t/b/seed_{i}", 0.5, v) for i, v in enumerate([0.20, 0.22, 0.18])]
     rows += [_run_row(f"t/c/seed_{i}", 0.5, v) for i, v in enumerate([0.10, 0.60, 0.35])]
-    (ab, ac, bc) = suite.comparisons(suite.algorithm_rows(rows))
+    (ab, ac, cb) = suite.comparisons(suite.algorithm_rows(rows))
     assert (ab["a"], ab["b"]) == ("t/a", "t/b") and ab["diff"] == pytest.approx(0.30)
     assert ab["claim"].startswith("`t/a` scores higher than `t/b` on the held-out cats (difference 0.3")
     assert ac["claim"].startswith("not shown: `t/a` scores higher than `t/c`")
-    assert bc["lo"] < 0 < bc["hi"] and bc["claim"].startswith("not shown:")
+    # each pair the way its means point: c (mean 0.35) before b (0.20), its difference positive
+    assert (cb["a"], cb["b"]) == ("t/c", "t/b") and cb["diff"] == pytest.approx(0.15)
+    assert cb["lo"] < 0 < cb["hi"] and cb["claim"].startswith("not shown: `t/c` scores higher than `t/b`")
     rows = [_run_row(f"t/low/seed_{i}", 0.0, v) for i, v in enumerate([0.10, 0.11, 0.09])]
     rows += [_run_row(f"t/high/seed_{i}", 0.0, v) for i, v in enumerate([0.90, 0.91, 0.89])]
     algos = suite.algorithm_rows(rows)
     (d,) = suite.comparisons(algos)
-    assert d["claim"].startswith("`t/high` scores higher than `t/low` on the held-out cats")
+    assert (d["a"], d["b"]) == ("t/high", "t/low") and d["diff"] == pytest.approx(0.80)
+    assert d["claim"].startswith("`t/high` scores higher than `t/low` on the held-out cats (difference 0.8")
     assert suite.headroom(algos)["headroom"] is False and suite.headroom(algos)["best"] == "t/high"
