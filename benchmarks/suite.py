@@ -541,7 +541,8 @@ def summarise_again(out: Path, task: str, argv=None, quiet: bool = False) -> dic
         raise ValueError(f"--summary-only: no {path}: run the suite first")
     result = json.loads(path.read_text())
     if result.get("task") != task:
-        raise ValueError(f"--summary-only: {path} is the suite of {result.get('task')!r}, not of --task {task}")
+        raise ValueError(f"--summary-only: {path} is the suite of {result.get('task')!r}, "
+                         f"not of --task {task}")
     argv_used = sys.argv[1:] if argv is None else list(argv)
     result = summarise(result)
     result["summary"] = {"command": "python -m benchmarks.suite " + " ".join(argv_used),
