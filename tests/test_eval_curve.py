@@ -74,6 +74,36 @@ def test_resumed_curve_continues_as_an_uninterrupted_one(tmp_path):
     _same_points(read_curve(_dir(tmp_path / "a") / CURVE_FILE), read_curve(run_b / CURVE_FILE))
 
 
+class _Killed(BaseException):
+    """The process killed: nothing after the raise runs, no file is written at the end."""
+
+
+class KillAfter(StopAfter):
+    def is_set(self):
+        if super().is_set():
+            raise _Killed
+        return False
+
+
+def test_a_killed_run_resumes_with_the_time_it_had_trained(tmp_path):
+    kw = dict(out=str(tmp_path), algo="qlearning", curve_episodes=3, **KW)
+    with pytest.raises(_Killed):
+        run_one(RunSpec(**kw), stop=KillAfter(70))
+    run_dir = _dir(tmp_path)
+    assert not (run_dir / "timing.json").exists()  # written only at the end of a segment
+    done = run_one(RunSpec(resume=True, **kw))
+    assert done["status"] == "done"
+    resumed = json.loads((run_dir / "config.json").read_text())["resumed"][0]["from"]
+    first, second = json.loads((run_dir / "timing.json").read_text())["segments"]
+    # the killed segment's time up to the checkpoint resumed from, kept in that checkpoint
+    assert resumed == f"step_{first['end_steps']:012d}.npz" and first["start_steps"] == 0
+    assert 350 <= first["end_steps"] < 1050 and first["seconds"] > 0
+    assert second["start_steps"] == first["end_steps"] and second["end_steps"] == done["steps"]
+    # and the curve's training seconds go on from it
+    wall = read_curve(run_dir / CURVE_FILE)["wall_s"]
+    assert wall == sorted(wall)
+
+
 def test_bad_curve_settings_are_refused(tmp_path):
     from benchmarks.experiment import RunError
     with pytest.raises(RunError, match="--eval-every=-1"):

@@ -35,7 +35,9 @@ The run folder ``<out>/<task>/<algo>/seed_<n>/`` (``<algo>`` is ``--name`` when 
 ``curves.png``
     Game of Cat and Mouse's Figures 2 and 3 for this run.
 ``timing.json``
-    wall time and env steps per second of each training segment (not part of the result).
+    wall time and env steps per second of each training segment (not part of the result). Each
+    checkpoint holds its segment's time so far, so a run killed after a checkpoint resumes with
+    the time up to it (written here when it resumes).
 
 Determinism: episode k resets the env with ``train_env_seed(seed, k)`` and the learner's RNG is
 seeded with ``seed``; a checkpoint holds the learner's whole state at an episode boundary, so a

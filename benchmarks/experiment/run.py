@@ -49,6 +49,8 @@ class Run:
         self.env_state = None  # a batched learner's worlds, from the checkpoint resumed
         self.resumed_from, self.skipped = None, []  # the checkpoint resumed, the damaged ones skipped
         self.curve = None  # the periodic evaluation (eval_curve.csv), when the run has one
+        self.train_t0 = None  # perf_counter at the start of this segment's training
+        self.resumed_segment = None  # the training time recorded in the checkpoint resumed
 
     # ---------------------------------------------------------------- files
     def flush_rows(self):
@@ -63,7 +65,9 @@ class Run:
         if env is not None:  # a batched learner's worlds, and a fresh Space as a resumed run has
             arrays["env_state"] = np.frombuffer(env.snapshot(), dtype=np.uint8)
             env.refresh()
-        meta = {"format": 1, "steps": session.steps, "episodes": session.episodes, "state": rest}
+        meta = {"format": 1, "steps": session.steps, "episodes": session.episodes, "state": rest,
+                # this segment's training time so far: a run killed after this checkpoint resumes with it
+                "segment": None if self.train_t0 is None else self._segment(session.steps)}
         path = self.dir / CKPT_DIR / f"step_{session.steps:012d}.npz"
         write_npz_atomic(path, meta=np.array(json.dumps(meta)), **arrays)
         for old in sorted((self.dir / CKPT_DIR).glob("step_*.npz"))[:-self.p.spec.keep_checkpoints]:
@@ -94,6 +98,7 @@ class Run:
         except Exception as e:  # a damaged file or another run's content: say which and what
             raise _Damaged(f"{path}: {type(e).__name__}: {e}") from None
         self.env_state = env_state
+        self.resumed_segment = meta.get("segment")
         csv_path, n = self.dir / "episodes.csv", episodes
         rows = parse_rows(self.columns, csv_path.read_text(), csv_path, n) if csv_path.exists() else []
         if len(rows) < n:
@@ -148,10 +153,7 @@ class Run:
         self.build()
         session = self.restore()
         seconds = self.train(session)
-        segment = {"start_steps": self.steps0, "end_steps": session.steps, "seconds": round(seconds, 3),
-                   "steps_per_s": round((session.steps - self.steps0) / max(seconds, 1e-9), 1)}
-        if self.curve is not None:
-            segment["eval_curve_seconds"] = round(self.curve.eval_seconds, 3)
+        segment = self._segment(session.steps, seconds)
         timing = self._timing(segment)
         out = {"run": spec.label, "dir": str(self.dir), "steps": session.steps, "episodes": session.episodes,
                "steps_per_s": segment["steps_per_s"]}
@@ -190,6 +192,8 @@ class Run:
         if p.state == "resume":
             self.steps0, self.episodes0 = self.resume()
             self.next_checkpoint = (self.steps0 // self.every + 1) * self.every
+            if self.resumed_segment:  # the time up to the checkpoint, even if the run was killed after it
+                write_json_atomic(self.dir / "timing.json", self._timing(self.resumed_segment))
         self.curve = self.make_curve()
         self.write_config()
         session = Session(self, self.stepper, self.env, self.steps0, self.episodes0)
@@ -210,7 +214,7 @@ class Run:
                             mininterval=0.5 if tty else 30.0, smoothing=0.05)
         if self.curve is not None:
             self.curve.start()
-        t0 = time.perf_counter()
+        self.train_t0 = time.perf_counter()
         try:
             self.learner.train(session)
         except KeyboardInterrupt:
@@ -223,15 +227,29 @@ class Run:
         finally:
             if self.bar is not None:
                 self.bar.close()
-        seconds = time.perf_counter() - t0
+        seconds = self._train_seconds()
         if self.curve is not None:
-            seconds -= self.curve.eval_seconds  # the training's own time
             self.curve.finish(session)
         if session.batch_env is None or session.steps >= p.steps:
             self.checkpoint(session)
         else:  # a batched run resumes from its last regular checkpoint, where a full run refreshed too
             self.flush_rows()
         return seconds
+
+    def _train_seconds(self) -> float:
+        """This segment's training seconds so far, its periodic evaluations left out."""
+        seconds = time.perf_counter() - self.train_t0
+        return seconds - self.curve.eval_seconds if self.curve is not None else seconds
+
+    def _segment(self, steps: int, seconds: float | None = None) -> dict:
+        """This segment's entry of ``timing.json``, up to `steps` (`seconds`: its training seconds,
+        by default those so far)."""
+        seconds = self._train_seconds() if seconds is None else seconds
+        segment = {"start_steps": self.steps0, "end_steps": steps, "seconds": round(seconds, 3),
+                   "steps_per_s": round((steps - self.steps0) / max(seconds, 1e-9), 1)}
+        if self.curve is not None:
+            segment["eval_curve_seconds"] = round(self.curve.eval_seconds, 3)
+        return segment
 
     def make_curve(self) -> EvalCurve | None:
         """The periodic evaluation: a new run's from the spec (``eval_every`` None: the checkpoint
