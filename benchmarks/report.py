@@ -674,9 +674,12 @@ def suite_sections(results: Path) -> list:
         s = json.loads(path.read_text())
         dirty = " (dirty tree)" if s.get("git_dirty") else ""
         cut = f", sessions cut to {s['max_cycles']} steps" if s.get("max_cycles") else ""
+        again = (f" (its summaries rewritten by `{s['summary']['command']}` at commit "
+                 f"`{s['summary']['git_commit']}`)" if s.get("summary") else "")
         days = s["days"]
         lines += [f"## The suite on `{s['task']}`", "",
-                  f"`{s['command']}` at commit `{s['git_commit']}`{dirty}: {days['train']} days with the "
+                  f"`{s['command']}` at commit `{s['git_commit']}`{dirty}{again}: {days['train']} days "
+                  "with the "
                   f"train cats and {days['heldout']} with the held-out cats, {s['sessions']} sessions a "
                   f"day{cut}. Engaged: seconds the cat was engaged per day [95 % t interval over days]. "
                   f"Normalised: (policy − floor) / (ceiling − floor) of the means, floor `{s['floor']}`, "

@@ -234,13 +234,16 @@ def test_report_renders_each_suite(tmp_path):
         (tmp_path / "suite" / task / "suite.json").write_text(json.dumps(
             {"task": task, "command": f"python -m benchmarks.suite --task {task}", "git_commit": "def456",
              "git_dirty": task == "playmeow_days-v0", "days": {"train": 4, "heldout": 4}, "sessions": 5,
-             "max_cycles": None, "floor": "random_walk", "ceiling": "oracle", "rows": rows}))
+             "max_cycles": None, "floor": "random_walk", "ceiling": "oracle", "rows": rows,
+             **({"summary": {"command": "python -m benchmarks.suite --summary-only",
+                             "git_commit": "abc789"}} if task == "mouse_days-v0" else {})}))
     assert report.main(["--results", str(tmp_path), "--no-plot"]) == 0
     text = (tmp_path / "README.md").read_text()
     mouse = text.index("## The suite on `mouse_days-v0`")
     playmeow = text.index("## The suite on `playmeow_days-v0`")
     assert mouse < playmeow
-    assert "`python -m benchmarks.suite --task mouse_days-v0` at commit `def456`: 4 days" in text
+    assert ("`python -m benchmarks.suite --task mouse_days-v0` at commit `def456` (its summaries "
+            "rewritten by `python -m benchmarks.suite --summary-only` at commit `abc789`): 4 days") in text
     assert "`python -m benchmarks.suite --task playmeow_days-v0` at commit `def456` (dirty tree)" in text
     assert "| `run_away` | 0.27 [0.17, 0.37] | 18.8 [15.5, 22.0] | 0.36 [0.16, 0.56] |" in text
     assert "| `still` | -0.27 [-0.37, -0.17] | 0.7 [-0.2, 1.6] | -0.24 [-0.44, -0.04] |" in text[playmeow:]
