@@ -3,7 +3,7 @@ play with the train cats and with the held-out cats, normalised between floor an
 
 ``python -m benchmarks.suite --task TASK [--runs RUN_DIR ...] [--days-train 12] [--days-heldout 8]
 [--out runs/suite/TASK] [--reference]``; ``--summary-only`` plays nothing and rewrites the summaries
-of an existing ``<out>/suite.json`` with this code (:func:`summarise_again`);
+of an existing ``<out>/suite.json`` with this code (:func:`read_suite`);
 ``python -m benchmarks.suite --oracle-speed`` times the oracle (:func:`oracle_speed`).
 
 ``TASK`` is a days task: its scripted cat is the ``population`` cat
@@ -437,6 +437,7 @@ def main(argv=None) -> dict:
                     help="only time the oracle: a whole session on two seeds of playmeow_dot-v1, or of "
                          "--task (a task with the stalking cat, e.g. toy_vs_stalker-v0); prints JSON")
     args = ap.parse_args(argv)
+    command = "python -m benchmarks.suite " + " ".join(sys.argv[1:] if argv is None else argv)
     if args.oracle_speed:
         timing = oracle_speed(args.task or "playmeow_dot-v1")
         print(json.dumps(timing, indent=1))
@@ -445,10 +446,13 @@ def main(argv=None) -> dict:
         ap.error("--task is required (a days task: playmeow_days-v0, mouse_days-v0)")
     if args.summary_only:
         try:
-            out = check_output(args.out or SCRATCH / "suite" / args.task, args.reference)
-            return summarise_again(Path(out), args.task, argv, args.quiet)
+            out = Path(check_output(args.out or SCRATCH / "suite" / args.task, args.reference))
+            result = read_suite(out, args.task)
         except ValueError as e:
             ap.error(str(e))
+        result = summarise(result)
+        result["summary"] = {"command": command, "git_commit": _git("rev-parse", "HEAD")}
+        return write_suite(out, result, args.quiet)
     try:
         task = get_task(args.task)
         population_cat(task, task.config, "train")
@@ -511,18 +515,12 @@ def main(argv=None) -> dict:
             row[f"{cats}_days"] = played[name, cats]
         rows.append(row)
     sessions = played[FLOOR, "train"][0]["sessions"]
-    argv_used = sys.argv[1:] if argv is None else list(argv)
-    result = {"task": task.name, "command": "python -m benchmarks.suite " + " ".join(argv_used),
+    result = {"task": task.name, "command": command,
               "git_commit": commit,
               "git_dirty": bool(_git("status", "--porcelain", "--", "catmouse", "agents", "benchmarks")),
               "days": days, "sessions": sessions, "seed": args.seed, "max_cycles": args.max_cycles,
               "floor": FLOOR, "ceiling": CEILING, "rows": rows}
-    result = summarise(result)
-    write_json_atomic(Path(out) / "suite.json", _clean(result))
-    write_text_atomic(Path(out) / "suite.md", markdown(result))
-    if not args.quiet:
-        print(markdown(result))
-    return result
+    return write_suite(Path(out), summarise(result), args.quiet)
 
 
 def summarise(result: dict) -> dict:
@@ -532,10 +530,10 @@ def summarise(result: dict) -> dict:
     return {**result, "algorithms": algos, "comparisons": comparisons(algos), "headroom": headroom(algos)}
 
 
-def summarise_again(out: Path, task: str, argv=None, quiet: bool = False) -> dict:
-    """``--summary-only``: `out`'s ``suite.json`` with its summaries made again by this code from the
-    days it holds (nothing is played; the command and commit that played them are kept, this one's
-    recorded under ``summary``), and its ``suite.md`` written from it."""
+def read_suite(out: Path, task: str) -> dict:
+    """``--summary-only``: `out`'s ``suite.json``, which must be the suite of `task` (its summaries
+    are then made again by this code from the days it holds: nothing is played, the command and
+    commit that played them are kept, this one's recorded under ``summary``)."""
     path = out / "suite.json"
     if not path.exists():
         raise ValueError(f"--summary-only: no {path}: run the suite first")
@@ -543,11 +541,12 @@ def summarise_again(out: Path, task: str, argv=None, quiet: bool = False) -> dic
     if result.get("task") != task:
         raise ValueError(f"--summary-only: {path} is the suite of {result.get('task')!r}, "
                          f"not of --task {task}")
-    argv_used = sys.argv[1:] if argv is None else list(argv)
-    result = summarise(result)
-    result["summary"] = {"command": "python -m benchmarks.suite " + " ".join(argv_used),
-                         "git_commit": _git("rev-parse", "HEAD")}
-    write_json_atomic(path, _clean(result))
+    return result
+
+
+def write_suite(out: Path, result: dict, quiet: bool) -> dict:
+    """``<out>/suite.json`` and ``<out>/suite.md`` of `result`, atomically; printed unless `quiet`."""
+    write_json_atomic(out / "suite.json", _clean(result))
     write_text_atomic(out / "suite.md", markdown(result))
     if not quiet:
         print(markdown(result))
