@@ -90,6 +90,9 @@ def test_the_kept_trees_are_dijkstras_and_bounded():
         assert np.array_equal(p._tree(g), pred)
         assert len(p._trees) <= 3
     assert list(p._trees) == [3000, 4000, 2000]  # the one asked for longest ago dropped first
+    for bad in (0, 2.5, True):  # none kept could not be (the first tree asked for would crash)
+        with pytest.raises(ValueError, match="Planner.trees"):
+            Planner(LAYOUTS["pieces"], W, H, R, trees=bad)
 
 
 class _OldPrediction:

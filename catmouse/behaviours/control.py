@@ -16,6 +16,7 @@ from scipy import ndimage, sparse
 from scipy.sparse import csgraph
 
 from catmouse.core.layouts import GRID, Box, occupancy
+from catmouse.core.validate import check_int
 
 __all__ = ["Planner", "visible", "inside_furniture", "segment_hits_box", "segment_hits_circle"]
 
@@ -124,6 +125,7 @@ class Planner:
         else:
             self._near = idx.ravel()
         self._trees = {}   # goal cell -> its shortest-path tree, the `trees` goal cells asked for last
+        check_int("Planner", "trees", trees, lo=1)
         self._keep = trees
         self._tree_type = np.min_scalar_type(-max(ny * nx, 9999))  # int16 where it holds every cell and -9999
 
