@@ -10,7 +10,10 @@ With ``labels=`` (a demonstrator played with injected noise, :class:`~catmouse.b
 the actions it meant to play follow, in the same form: ``<agent>_intended_action`` or
 ``<agent>_intended_ax``, ``<agent>_intended_ay``; behavioural cloning learns those.
 
-* Positions and velocities are the physics bodies' after that tick (full float64 precision).
+* Positions and velocities are the physics bodies' after that tick (full float64 precision); the
+  last tick of a step carries the state the step ends in, after the env's wall clamp (a disc sunk
+  more than ``PENETRATION`` into a wall is put back inside), which is the state the next step
+  starts from and the one a replay compares against.
 * Cat tiredness, interest and engagement, and the events, change once per control step: a tick's
   row carries the values at the end of the step it belongs to.
 * A row's actions are those of the step its tick belongs to (row 0: the first step's).
@@ -180,6 +183,8 @@ class SessionRecorder:
             self._write(0.0, self._pending0, self._cat0, "", acts)
             self._pending0 = None
         last = len(self._ticks) - 1
+        if self._ticks:  # the step's end state, after the wall clamp (the module docstring)
+            self._ticks[last] = (self._ticks[last][0], list(zip(w.x, w.y, w.vx, w.vy)))
         for j, (k, bodies) in enumerate(self._ticks):
             self._write(k * dtp, bodies, cat_vals, ";".join(events) if j == last else "", acts)
         self._ticks = []

@@ -62,6 +62,20 @@ def test_a_session_that_does_not_replay_is_refused_naming_the_step(demos, tmp_pa
         replay_session(TASK, read_session(tmp_path / "bent"))
 
 
+def test_a_session_whose_toy_is_clamped_back_from_a_wall_replays(tmp_path):
+    # mouse_days-v0's run_away toy, session 0, sinks into the bottom wall at step 66 and the env puts
+    # it back inside; the log's last tick of that step must be the clamped state the replay reaches
+    task = get_task("mouse_days-v0")
+    record_demonstrations(tmp_path, task=task.name, expert="run_away", seeds=[0], realtime=False)
+    log = read_session(tmp_path / "demo_seed0.csv")
+    y, vy = log.column("mouse_0_y")[::task.config.substeps], log.column("mouse_0_vy")[::task.config.substeps]
+    r = task.config.toy_body.radius
+    assert ((y == r) & (vy == 0.0)).sum() == 1  # one step ends with the toy put back on the wall
+    assert (y >= r).all()
+    obs, acts = replay_session(task, log)
+    assert obs.shape == (log.meta["steps"], task_shapes(task).obs_dim["mouse"]) and len(acts) == len(obs)
+
+
 def test_sessions_of_another_env_config_are_refused_naming_the_field(tmp_path):
     record_demonstrations(tmp_path, task="toy_vs_stalker-v0", expert="circle", seeds=[0], max_seconds=1.0,
                           realtime=False)
