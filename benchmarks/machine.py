@@ -21,6 +21,7 @@ from __future__ import annotations
 import datetime as _dt
 import os
 import platform
+import sys
 from importlib import metadata
 
 PEERS = ("vmas", "mpe2", "stable-baselines3", "jaxmarl", "jax")
@@ -75,6 +76,17 @@ def machine_info(command) -> dict:
             "load_average": load, "git_commit": prov["git_commit"], "git_dirty": prov["git_dirty"],
             "packages": packages, "python": prov["python"], "platform": prov["platform"],
             "command": prov["command"]}
+
+
+def peak_rss_mib() -> float | None:
+    """This process's peak resident memory so far, MiB (``getrusage``'s ``ru_maxrss``: KiB on
+    Linux, bytes on macOS); None where the ``resource`` module is missing (Windows)."""
+    try:
+        import resource
+    except ImportError:
+        return None
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return round(peak / (2**20 if sys.platform == "darwin" else 2**10), 1)
 
 
 def load_at_end(info: dict) -> dict:

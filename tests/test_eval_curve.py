@@ -57,6 +57,7 @@ def test_periodic_evaluation_leaves_training_unchanged(tmp_path, algo):
     assert settings == {"every": 350, "episodes": 3, "env_seeds": curve_env_seeds(3, 3)[::2]}
     timing = json.loads((a / "timing.json").read_text())["segments"][0]
     assert timing["eval_curve_seconds"] == pytest.approx(sum(curve["eval_s"]), abs=0.01)
+    assert 20 < timing["peak_rss_mib"] < 64 * 1024  # this process's peak so far: torch alone is more than 20
 
 
 def test_resumed_curve_continues_as_an_uninterrupted_one(tmp_path):

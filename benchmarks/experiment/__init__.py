@@ -35,7 +35,8 @@ The run folder ``<out>/<task>/<algo>/seed_<n>/`` (``<algo>`` is ``--name`` when 
 ``curves.png``
     Game of Cat and Mouse's Figures 2 and 3 for this run.
 ``timing.json``
-    wall time and env steps per second of each training segment (not part of the result). Each
+    wall time, env steps per second and the process's peak resident memory so far
+    (``peak_rss_mib``) of each training segment (not part of the result). Each
     checkpoint holds its segment's time so far, so a run killed after a checkpoint resumes with
     the time up to it (written here when it resumes).
 

@@ -21,6 +21,7 @@ from benchmarks.experiment.session import Session
 from benchmarks.experiment.spec import (CKPT_DIR, DamagedCheckpointWarning, Prepared, RunError, RunSpec,
                                         _Damaged, batch_frames, checkpoints, latest_checkpoint,
                                         prepare, provenance)
+from benchmarks.machine import peak_rss_mib
 from benchmarks.io import write_json_atomic, write_npz_atomic, write_text_atomic
 from benchmarks.metrics import learning_curve
 from catmouse.core.metrics import RecordEpisodeStatistics
@@ -246,7 +247,8 @@ class Run:
         by default those so far)."""
         seconds = self._train_seconds() if seconds is None else seconds
         segment = {"start_steps": self.steps0, "end_steps": steps, "seconds": round(seconds, 3),
-                   "steps_per_s": round((steps - self.steps0) / max(seconds, 1e-9), 1)}
+                   "steps_per_s": round((steps - self.steps0) / max(seconds, 1e-9), 1),
+                   "peak_rss_mib": peak_rss_mib()}
         if self.curve is not None:
             segment["eval_curve_seconds"] = round(self.curve.eval_seconds, 3)
         return segment
