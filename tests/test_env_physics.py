@@ -220,6 +220,30 @@ def test_a_body_pushed_into_a_wall_is_put_back():
         w.read()
 
 
+def test_set_state_starts_a_scratch_world_where_the_other_is():
+    """A scratch World set to another's state steps as that one does (the oracle's rollouts):
+    exactly on free floor, within a millimetre against a wall (pymunk warm-starts a contact from
+    the previous tick's impulses, which the scratch world has not had)."""
+    radii, masses = (0.12, 0.04), (4.0, 0.2)
+    for start, force, close in ((((1.0, 1.0), (3.0, 2.0)), ((8.0, 4.0), (-0.3, 0.2)), 0.0),
+                                (((1.0, 0.2), (3.0, 2.0)), ((0.0, -40.0), (0.3, 0.0)), 1e-3)):
+        world = World(4.0, 3.0, living_room(), radii, masses, start, False)
+        scratch = World(4.0, 3.0, living_room(), radii, masses, [(2.0, 1.5), (0.5, 2.5)], False)
+        for _ in range(3):
+            world.step(force, 0.02, 5)
+        state = world.read()
+        scratch.set_state(*zip(*state))
+        assert scratch.peek() == state
+        for w in (world, scratch):
+            w.step(force, 0.02, 5)
+        got, want = np.array(scratch.read()), np.array(world.read())
+        assert np.abs(got[:, :2] - want[:, :2]).max() <= close
+        if close == 0.0:
+            assert (got == want).all()
+        else:
+            assert want[0, 1] == pytest.approx(0.12, abs=0.01)  # the cat pressed against the bottom wall
+
+
 def test_random_layouts_follow_their_rules():
     for seed in range(40):
         e = parallel_env()

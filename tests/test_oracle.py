@@ -120,6 +120,12 @@ def test_mouse_oracle_is_deterministic_and_plans_every_other_step_when_safe():
     driver = ScriptedDriver(env, {"cat_0": cat, "mouse_0": every})
     positions, _ = _session(env, driver, seed=3, steps=10)
     assert every.plans == len(positions) and every._shadows.keys() == {"run_away"}  # the tail only
+    assert toy.mouse_physics and toy.catch_margin == 0.05  # the env's physics in the rollouts
+    kinematic = OracleToy(env.config, cat=cat, mouse_physics=False)
+    assert kinematic.catch_margin == 0.15
+    driver = ScriptedDriver(env, {"cat_0": cat, "mouse_0": kinematic})
+    other, _ = _session(env, driver, seed=3, steps=40)
+    assert kinematic._world is None and kinematic.plans > 0 and other != runs[0]
 
 
 def test_mouse_oracle_outlasts_run_away():
@@ -192,6 +198,6 @@ def test_oracle_bad_input():
     for field, value in (("mouse_horizon", 0.2), ("mouse_policies", "run_away"),
                          ("mouse_policies", ("laser",)),
                          ("mouse_tail", "still"), ("catch_margin", -0.1), ("mouse_speeds", (0.0,)),
-                         ("mouse_replan", 0)):
+                         ("mouse_replan", 0), ("mouse_physics", "yes")):
         with pytest.raises(ValueError, match=field):
             OracleToy(mouse.config, cat=mcat, **{field: value})

@@ -8,11 +8,14 @@ candidate toy moves over a short horizon, scores each by the cat's engaged time,
 and tiredness at the horizon's end and the habituation the play costs (so that a day of
 sessions is planned for, not only the next second), and plays the best move's first step.
 
-The rollout replaces the physics by a kinematic stand-in (:func:`kinematic_step`): each body
+A dot's rollouts replace the physics by a kinematic stand-in (:func:`kinematic_step`): each body
 tracks its commanded velocity with its acceleration capped at ``a_max`` (what
 :func:`catmouse.core.rules.control_force` asks of the physics), inside the walls, and a disc that
-furniture stops (the cat; a toy mouse) stays out of the furniture as its planner's occupancy grid
-says. Heading, engagement and tiredness are the env's own rules
+furniture stops (the cat) stays out of the furniture as its planner's occupancy grid says. A toy
+mouse's rollouts (``mouse_physics``, the default) step the env's own physics instead: a scratch
+:class:`catmouse.core.physics.World` of the room, set to the rollout's start and pushed by the
+env's forces, so that the bodies move as in the env (the stand-in is a centimetre or two off a
+step, which decides a catch). Heading, engagement and tiredness are the env's own rules
 (:func:`catmouse.core.rules.cat_rules`).
 
 A toy mouse (which a catch ends) is planned further ahead (``mouse_horizon``, 1.5 s: a pounce is
@@ -43,6 +46,7 @@ from catmouse.behaviours.stalking import Habituation
 from catmouse.behaviours.toys import CircleToy, RandomWalkToy, RunAwayToy, _Toy
 from catmouse.core import rules
 from catmouse.core.params import Params
+from catmouse.core.physics import World
 from catmouse.core.state import WorldState
 from catmouse.core.validate import positive_number as _positive
 
@@ -170,7 +174,10 @@ class OracleToy(_Toy):
             from a private generator seeded :data:`SHADOW_SEED`) for the whole mouse horizon: the
             planner is at least as good as each of them over the horizon where its model is right.
         catch_margin: a toy mouse's rollout counts a catch within the env's catch distance plus this
-            many metres (the kinematic stand-in is a centimetre or two off the physics a step).
+            many metres (default 0.05 with ``mouse_physics``, 0.15 without: the kinematic stand-in is
+            a centimetre or two off the physics a step).
+        mouse_physics: a toy mouse's rollouts step the env's physics (a scratch world of the room)
+            rather than the kinematic stand-in (see the module docstring).
         mouse_tail: the name in :data:`MOUSE_POLICIES` that plays on after a held move (None:
             the move is held to the horizon's end).
 
@@ -185,8 +192,8 @@ class OracleToy(_Toy):
     def __init__(self, config, agent="mouse_0", *, cat, horizon=0.4, speeds=(0.3, 0.75, 1.2), directions=4,
                  interest_weight=10.0, tiredness_weight=10.0, habituation_weight=20.0, distance_weight=1.0,
                  end_penalty=100.0, stagger=True, keep_away=0.9, near_weight=20.0, mouse_horizon=1.5,
-                 mouse_policies=("run_away", "circle"), mouse_tail="run_away", catch_margin=0.15,
-                 mouse_speeds=None, mouse_replan=2):
+                 mouse_policies=("run_away", "circle"), mouse_tail="run_away", catch_margin=None,
+                 mouse_speeds=None, mouse_replan=2, mouse_physics=True):
         super().__init__(config, agent)
         o = type(self).__name__
         if config.n_cats != 1:
@@ -257,6 +264,12 @@ class OracleToy(_Toy):
         self.mouse_policies = tuple(dict.fromkeys(mouse_policies))
         self.mouse_tail = mouse_tail
         self._shadows = {}
+        if not isinstance(mouse_physics, bool):
+            raise ValueError(f"{o}.mouse_physics={mouse_physics!r}: must be True or False")
+        self.mouse_physics = mouse_physics
+        self._world, self._world_shapes = None, None
+        if catch_margin is None:
+            catch_margin = 0.05 if mouse_physics else 0.15
         self.catch_margin = _positive(o, "catch_margin", catch_margin, allow_zero=True)
         if not isinstance(mouse_replan, int) or isinstance(mouse_replan, bool) or mouse_replan < 1:
             raise ValueError(f"{o}.mouse_replan={mouse_replan!r}: must be a positive integer")
@@ -348,15 +361,27 @@ class OracleToy(_Toy):
             return rules.target_velocity_discrete(cat._level[0], cat._level[1], cat.v_max)
         return rules.target_velocity_continuous(float(a[0]), float(a[1]), cat.v_max)
 
+    def _scratch_physics(self, w: WorldState) -> World:
+        """The scratch physics of `w`'s room (built once per room), set to `w`'s bodies."""
+        p = self._p
+        if self._world is None or (self._world_shapes is not w.shapes
+                                   and self._world_shapes != tuple(w.shapes)):
+            self._world = World(p.width, p.height, w.shapes, p.radius, p.mass, list(zip(w.x, w.y)),
+                                toy_passes_furniture=p.dot)
+            self._world_shapes = w.shapes
+        self._world.set_state(w.x, w.y, w.vx, w.vy)
+        return self._world
+
     def _rollout(self, cat, w, cvx, cvy, move, toy=None) -> float:
         """The score of holding `move` (then the tail toy, for a mouse) or of playing `toy` (a
         copy of a shadow toy, whose first desired velocity is left in ``toy.first_move``)."""
         p = self._p
-        n = 0
+        n, t = 0, 1
         dt = self.dt
-        toy_planner = self.planner(w) if not p.dot else None
-        cat_planner = cat.planner(w)
-        if cat_planner.occupied(w.x[n], w.y[n]):
+        physics = self._scratch_physics(w) if self.mouse and self.mouse_physics else None
+        toy_planner = self.planner(w) if not p.dot and physics is None else None
+        cat_planner = cat.planner(w) if physics is None else None
+        if cat_planner is not None and cat_planner.occupied(w.x[n], w.y[n]):
             cat_planner = None
         engaged = 0.0
         ended = False
@@ -385,13 +410,18 @@ class OracleToy(_Toy):
             else:
                 mx, my = tvx, tvy
             interest = min(max(float(cat.interest), 0.0), 1.0)
-            w.x[n], w.y[n], w.vx[n], w.vy[n] = kinematic_step(
-                w.x[n], w.y[n], w.vx[n], w.vy[n], cx, cy, dt, p.a_max[n], p.radius[n], p.width, p.height,
-                cat_planner)
-            t = 1
-            w.x[t], w.y[t], w.vx[t], w.vy[t] = kinematic_step(
-                w.x[t], w.y[t], w.vx[t], w.vy[t], mx, my, dt, p.a_max[t], p.radius[t], p.width, p.height,
-                toy_planner)
+            if physics is not None:  # the env's forces and physics
+                physics.step([rules.control_force(w.vx[n], w.vy[n], cx, cy, dt, p.a_max[n], p.mass[n]),
+                              rules.control_force(w.vx[t], w.vy[t], mx, my, dt, p.a_max[t], p.mass[t])],
+                             p.dt_physics, p.substeps)
+                physics.read_into(w.x, w.y, w.vx, w.vy)
+            else:
+                w.x[n], w.y[n], w.vx[n], w.vy[n] = kinematic_step(
+                    w.x[n], w.y[n], w.vx[n], w.vy[n], cx, cy, dt, p.a_max[n], p.radius[n], p.width,
+                    p.height, cat_planner)
+                w.x[t], w.y[t], w.vx[t], w.vy[t] = kinematic_step(
+                    w.x[t], w.y[t], w.vx[t], w.vy[t], mx, my, dt, p.a_max[t], p.radius[t], p.width,
+                    p.height, toy_planner)
             r = rules.cat_rules(p, w.heading[n], w.tiredness[n], w.since_engaged[n], interest, w.x[n], w.y[n],
                                 w.vx[n], w.vy[n], False, w.x[t], w.y[t])
             w.heading[n], w.tiredness[n], w.since_engaged[n], w.engaged[n] = (r.heading, r.tiredness,

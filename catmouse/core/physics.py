@@ -164,6 +164,15 @@ class World:
         for body, v in held:
             body.velocity = v
 
+    def set_state(self, xs, ys, vxs, vys) -> None:
+        """Put every body at (x, y) with velocity (vx, vy) (one entry per body), the forces cleared:
+        a planner's scratch world rolled forward from a given state."""
+        for body, x, y, vx, vy in zip(self.bodies, xs, ys, vxs, vys):
+            body.position = (x, y)
+            body.velocity = (vx, vy)
+            body.force = (0.0, 0.0)
+            self.space.reindex_shapes_for_body(body)
+
     def peek(self) -> list:
         """[(x, y, vx, vy)] per body as pymunk has them now, unchecked (for per-tick hooks)."""
         return [shim.state(h) for h in self._handles]
