@@ -21,8 +21,8 @@ from benchmarks.experiment.session import Session
 from benchmarks.experiment.spec import (CKPT_DIR, DamagedCheckpointWarning, Prepared, RunError, RunSpec,
                                         _Damaged, batch_frames, checkpoints, latest_checkpoint,
                                         prepare, provenance)
-from benchmarks.machine import peak_rss_mib
 from benchmarks.io import write_json_atomic, write_npz_atomic, write_text_atomic
+from benchmarks.machine import peak_rss_mib
 from benchmarks.metrics import learning_curve
 from catmouse.core.metrics import RecordEpisodeStatistics
 
