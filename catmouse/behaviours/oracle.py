@@ -267,7 +267,7 @@ class OracleToy(_Toy):
         if not isinstance(mouse_physics, bool):
             raise ValueError(f"{o}.mouse_physics={mouse_physics!r}: must be True or False")
         self.mouse_physics = mouse_physics
-        self._world, self._world_shapes = None, None
+        self._world = None  # the scratch physics of the last room planned in (_scratch_physics)
         if catch_margin is None:
             catch_margin = 0.05 if mouse_physics else 0.15
         self.catch_margin = _positive(o, "catch_margin", catch_margin, allow_zero=True)
@@ -364,11 +364,10 @@ class OracleToy(_Toy):
     def _scratch_physics(self, w: WorldState) -> World:
         """The scratch physics of `w`'s room (built once per room), set to `w`'s bodies."""
         p = self._p
-        if self._world is None or (self._world_shapes is not w.shapes
-                                   and self._world_shapes != tuple(w.shapes)):
+        world = self._world
+        if world is None or (world.shapes is not w.shapes and world.shapes != tuple(w.shapes)):
             self._world = World(p.width, p.height, w.shapes, p.radius, p.mass, list(zip(w.x, w.y)),
                                 toy_passes_furniture=p.dot)
-            self._world_shapes = w.shapes
         self._world.set_state(w.x, w.y, w.vx, w.vy)
         return self._world
 

@@ -116,6 +116,7 @@ class World:
         space.on_collision(TOY, None, begin=self._toy_begin, separate=self._toy_separate)
         self.space = space
         self.width, self.height = width, height
+        self.shapes = tuple(shapes)
         self.radii = tuple(radii)
 
     def _toy_begin(self, arbiter, space, data):
