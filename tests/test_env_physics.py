@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from catmouse.env import parallel_env
-from catmouse.core.layouts import Box, Circle, connected, living_room, occupancy
+from catmouse.core.layouts import Box, Circle, connected, living_room, occupancy, same_layout
 from catmouse.core import physics as P
 from catmouse.core.physics import World
 from catmouse.core.rules import control_force
@@ -257,6 +257,15 @@ def test_random_layouts_follow_their_rules():
         for i in range(2):
             assert all(s.distance(e.world.x[i], e.world.y[i]) > e.params.radius[i] for s in shapes)
     assert connected(occupancy(living_room(), 4.0, 3.0, 0.14))
+
+
+def test_same_layout_is_identity_or_equal_shapes():
+    room = living_room()
+    assert same_layout(room, room)
+    assert same_layout(room, list(room))                      # a user's list of the same shapes
+    assert same_layout((), [])
+    assert not same_layout(room, room[:-1])
+    assert not same_layout(room, (*room[:-1], Box(0.5, 0.5, 0.4, 0.4)))
 
 
 def test_toy_contacts_open_and_close():

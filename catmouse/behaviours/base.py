@@ -33,7 +33,7 @@ from catmouse.core import observations
 from catmouse.core import rules
 from catmouse.core.config import EnvConfig
 from catmouse.core.params import Params
-from catmouse.core.layouts import living_room
+from catmouse.core.layouts import living_room, same_layout
 from catmouse.core.state import WorldState
 
 __all__ = ["ScriptedPolicy", "NoisyPolicy", "fixed_shapes", "velocity_to_action"]
@@ -302,7 +302,7 @@ class _Cat(ScriptedPolicy):
     def planner(self, world) -> Planner:
         """Shortest paths for this cat's disc, rebuilt when the layout changes."""
         p = self._planner
-        if p is None or (p.shapes is not world.shapes and p.shapes != tuple(world.shapes)):
+        if p is None or not same_layout(p.shapes, world.shapes):
             self._planner = p = Planner(world.shapes, self.config.room.width, self.config.room.height,
                                         self.radius)
         return p

@@ -46,6 +46,7 @@ from catmouse.behaviours.stalking import Habituation
 from catmouse.behaviours.toys import CircleToy, RandomWalkToy, RunAwayToy, _Toy
 from catmouse.core import rules
 from catmouse.core.params import Params
+from catmouse.core.layouts import same_layout
 from catmouse.core.physics import World
 from catmouse.core.state import WorldState
 from catmouse.core.validate import positive_number as _positive
@@ -310,7 +311,7 @@ class OracleToy(_Toy):
     def desired_velocity(self, world):
         cat = self.cat
         memo = self._cat_planner
-        if memo is None or (memo.shapes is not world.shapes and memo.shapes != tuple(world.shapes)):
+        if memo is None or not same_layout(memo.shapes, world.shapes):
             # the candidates' rollouts ask the cat's planner for many nearby goals: 512 trees kept
             self._cat_planner = Planner(world.shapes, self.config.room.width, self.config.room.height,
                                         cat.radius, trees=512)
@@ -365,7 +366,7 @@ class OracleToy(_Toy):
         """The scratch physics of `w`'s room (built once per room), set to `w`'s bodies."""
         p = self._p
         world = self._world
-        if world is None or (world.shapes is not w.shapes and world.shapes != tuple(w.shapes)):
+        if world is None or not same_layout(world.shapes, w.shapes):
             self._world = World(p.width, p.height, w.shapes, p.radius, p.mass, list(zip(w.x, w.y)),
                                 toy_passes_furniture=p.dot)
         self._world.set_state(w.x, w.y, w.vx, w.vy)

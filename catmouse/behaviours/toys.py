@@ -23,6 +23,7 @@ import numpy as np
 
 from catmouse.behaviours.base import ScriptedPolicy
 from catmouse.behaviours.control import Planner
+from catmouse.core.layouts import same_layout
 from catmouse.core.validate import fail, is_real
 from catmouse.core.validate import positive_number as _positive
 
@@ -40,7 +41,7 @@ class _Toy(ScriptedPolicy):
         """Free floor for the toy's disc (walls only for a dot), rebuilt when the layout changes."""
         shapes = () if self.config.toy == "dot" else world.shapes
         p = self._planner
-        if p is None or (p.shapes is not shapes and p.shapes != tuple(shapes)):
+        if p is None or not same_layout(p.shapes, shapes):
             self._planner = p = Planner(shapes, self.config.room.width, self.config.room.height,
                                         self.radius, margin=0.02)
         return p

@@ -106,6 +106,12 @@ def coerce_shapes(items: Iterable) -> tuple:
     return tuple(out)
 
 
+def same_layout(built_for: Sequence[Shape], shapes: Sequence[Shape]) -> bool:
+    """Whether something built for the shapes `built_for` (a tuple) serves the layout `shapes`:
+    the same object (the cheap common case: one world's layout, step after step) or equal shapes."""
+    return built_for is shapes or built_for == tuple(shapes)
+
+
 def check_inside(shapes: Sequence[Shape], width: float, height: float) -> None:
     for i, s in enumerate(shapes):
         x0, y0, x1, y1 = s.bounds
