@@ -208,6 +208,23 @@ def load_demonstrations(task, folder) -> Demonstrations:
                           [p.name for p in paths])
 
 
+def _check_folds(folder, n_pool: int, folds: int) -> None:
+    if n_pool < folds:
+        raise ValueError(f"demos={str(folder)!r}: {n_pool} sessions left after the hold-out, fewer than "
+                         f"folds={folds}")
+
+
+def check_demonstrations(task, folder, holdout_fraction: float, folds: int = 1) -> None:
+    """Raise ``ValueError`` unless every session log in `folder` replays on `task` (what
+    :func:`load_demonstrations` does) and at least `folds` sessions are left after holding out
+    `holdout_fraction` of them: a runner's check before a run folder is made."""
+    from catmouse.data import holdout_split
+
+    demos = load_demonstrations(task, folder)
+    pool, _ = holdout_split(len(demos.names), holdout_fraction)  # how many are held out: not the seed's
+    _check_folds(folder, len(pool), folds)
+
+
 def cloning_loss(net, obs, actions, continuous: bool) -> torch.Tensor:
     """Mean squared error of tanh(loc) (continuous) or cross-entropy of the logits (discrete)."""
     if continuous:
@@ -337,6 +354,12 @@ class BC:
                              f"{task.learners}")
 
     @classmethod
+    def check_run(cls, task, config: BCConfig) -> None:
+        """The demonstrations replay on `task` and leave enough sessions for the folds (`config`
+        is validated)."""
+        check_demonstrations(task, config.demos, config.holdout_fraction, config.folds)
+
+    @classmethod
     def default_steps(cls, task) -> int:
         return DEMO_STEPS
 
@@ -366,9 +389,7 @@ class BC:
         demos = load_demonstrations(self.task, cfg.demos)
         names = demos.names
         pool, held = holdout_split(list(range(len(names))), cfg.holdout_fraction, self.seed)
-        if len(pool) < cfg.folds:
-            raise ValueError(f"demos={cfg.demos!r}: {len(pool)} sessions left after the hold-out, fewer than "
-                             f"folds={cfg.folds}")
+        _check_folds(cfg.demos, len(pool), cfg.folds)
         folds = []
         for k, (tr, va) in enumerate(kfold_by_session(pool, cfg.folds, self.seed)):
             hist = clone(self.nets[k], demos, tr, va, cfg, self.shapes.continuous, self.seed * 1000 + k)

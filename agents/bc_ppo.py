@@ -34,7 +34,7 @@ except ModuleNotFoundError as _e:  # without the 'rl' extra
     from catmouse.core.extras import missing_rl
     raise missing_rl(__name__, _e) from _e
 
-from agents.bc import BCConfig, clone, load_demonstrations
+from agents.bc import BCConfig, check_demonstrations, clone, load_demonstrations
 from agents.nets import check_number
 from agents.ppo import DEFAULT_STEPS, PPO, PPOConfig
 
@@ -102,6 +102,11 @@ class BCPPO(PPO):
         super().check_task(task)
         if list(task.learners) != ["mouse_0"]:
             raise ValueError(f"bc_ppo clones the toy; task {task.name} has learners {list(task.learners)}")
+
+    @classmethod
+    def check_run(cls, task, config: BCPPOConfig) -> None:
+        """The demonstrations replay on `task` (`config` is validated)."""
+        check_demonstrations(task, config.demos, config.bc_val_fraction)
 
     @classmethod
     def default_steps(cls, task) -> int:

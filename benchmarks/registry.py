@@ -12,6 +12,10 @@ The learner protocol
   raising ``ValueError`` that names the field and the value. ``--set k=v`` on the command line
   overrides a field.
 * ``check_task(task)`` (classmethod): raise ``ValueError`` when the algorithm cannot run `task`.
+* ``check_run(task, config)`` (optional classmethod): raise ``ValueError`` when a new run of this
+  config cannot start for a reason its ``validate()`` cannot see (cloning's demonstrations must
+  replay on the task): called before the run folder is made, so bad input ends as the runner's
+  ``error:`` line, exit 2.
 * ``default_steps(task)`` (classmethod): the training budget when ``--steps`` is not given.
 * ``scripted_agents()``: agent -> (behaviour, params) that the learner adds to the task's scripted
   agents (``scripted`` uses it for its toy; ``{}`` for learners).

@@ -111,6 +111,24 @@ def test_bc_needs_its_demonstrations(tmp_path, capsys):
     assert "demos='nowhere': no such folder" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("algo", ["bc", "bc_ppo"])
+def test_demonstrations_that_do_not_replay_end_the_run_before_its_folder_is_made(tmp_path, capsys, algo):
+    from benchmarks.run import EXIT_BAD_INPUT, main
+    demos = tmp_path / "demos"
+    record_demonstrations(demos, task="toy_vs_stalker-v0", expert="circle", seeds=[0, 1], max_seconds=1.0,
+                          realtime=False)  # another task's env config: they cannot replay on TASK
+    out = tmp_path / "runs"
+    assert main(["--algo", algo, "--task", TASK.name, "--out", str(out), "--quiet",
+                 "--set", f"demos={demos}"]) == EXIT_BAD_INPUT
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and "recorded with another env config" in err and "Traceback" not in err
+    assert not out.exists()
+    assert main(["--algo", "bc", "--task", "toy_vs_stalker-v0", "--out", str(out), "--quiet",
+                 "--set", f"demos={demos}"]) == EXIT_BAD_INPUT  # they replay there, but 2 sessions are
+    assert "sessions left after the hold-out, fewer than folds=" in capsys.readouterr().err  # too few
+    assert not out.exists()
+
+
 @pytest.mark.parametrize("algo,steps,extra", [("bc", 600, ["max_epochs=3", "hidden=[32,32]", "folds=2"]),
                                               pytest.param("bc_ppo", 4800,
                                                            TINY_PPO + ["bc_max_epochs=3", "warmup_batches=1"],

@@ -242,5 +242,10 @@ def prepare(spec: RunSpec, task=None) -> Prepared:
                        "Run without --resume to start it.")
     elif run_dir.exists() and any(run_dir.iterdir()):
         raise RunError(f"{run_dir} exists and is not a run folder (no config.json); not writing into it")
+    if state == "new" and hasattr(cls, "check_run"):
+        try:
+            cls.check_run(task, cfg)
+        except ValueError as e:
+            raise RunError(str(e)) from None
     return Prepared(spec, task, cls, cfg, steps, n_eval, identity, state, ckpt)
 
