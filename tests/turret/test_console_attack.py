@@ -27,10 +27,12 @@ def test_an_attack_on_loopback_is_refused_and_never_delays_a_tick(tmp_path):
     # The loop runs under SCHED_FIFO where the machine allows it (the console's --rt-priority, as
     # docs/turret.md advises for a busy host): the 25 ms bound is the loop's, and on a machine
     # shared with other work a normal-priority loop can wake late whatever the console does.
+    # It takes ~30 s on an idle 2-core machine and 130 s beside six busy processes: the timeout
+    # only catches a hang.
     rt = ["--rt-priority", "20"] if _fifo_allowed() else []
     proc = subprocess.run([sys.executable, "-m", "benchmarks.turret_attack", "--rounds", "1", "--out",
                            str(tmp_path), "--name", "attack", *rt], cwd=ROOT, capture_output=True,
-                          text=True, timeout=180)
+                          text=True, timeout=900)
     assert (tmp_path / "attack.json").exists(), proc.stdout + proc.stderr
     res = json.loads((tmp_path / "attack.json").read_text())
     ph = res["phases"]
